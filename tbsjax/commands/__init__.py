@@ -1,0 +1,1 @@
+"""Subcommands of the `tbsjax` command line (one module each)."""

@@ -1,0 +1,21 @@
+"""Bearing moment M_f on the sleeve about x (paper Appendix A, L = [.., M_f]).
+
+'viscous':  M_f = −c·β̇                      (friction_viscous, N·m·s)
+'coulomb':  M_f = −M_c·tanh(β̇ / ε)           (friction_coulomb N·m, friction_smoothing ε rad/s)
+The tanh smoothing keeps the vector field differentiable; as ε → 0 it tends to
+the sign law. Only scenes with groove_friction ≠ 'off' call this.
+"""
+
+import jax.numpy as jnp
+
+
+def groove_friction_force(u, p, law: str):
+    """Q (4,): only the θ4 entry is non-zero."""
+    beta_dot = u[3]
+    if law == "viscous":
+        mf = -p.friction_viscous * beta_dot
+    elif law == "coulomb":
+        mf = -p.friction_coulomb * jnp.tanh(beta_dot / p.friction_smoothing)
+    else:
+        raise ValueError(law)
+    return jnp.zeros(4).at[3].set(mf)

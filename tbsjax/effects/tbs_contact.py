@@ -1,0 +1,113 @@
+"""The tripod-ball sliding (TBS) joint with clearance (MODEL.md, paper eq. 5–6, 15–18).
+
+Six roller stations ik (group i = 1..3 at γ_i = 120°(i−1), station k at s = ∓b along
+the shaft axis from the tripod plane). Station index j = 2(i−1) + k.
+
+Eccentricity of station ik in the y–z plane:
+    e_y = O3_y + l3 sin(θ3+ζo) + s_k sin θ3 + R_d cos γ_i cos θ3 − R_d cos(γ_i+θ4)
+    e_z = R_d sin γ_i − R_d sin(γ_i+θ4)
+r = |e|, δ = r − r0, λ = [δ > 0] (eq. 17), n = e/r, δ̇ = n·ė.
+Contact force p = λ·max(0, K δ^{3/2} + damping) acts on the shaft along −n; its
+generalized force is Q = −Σ p ∂r/∂q.
+
+Every power and norm uses the double-`where` form so values *and* gradients stay
+finite at e = 0 (the initial state) and at δ = 0 (contact onset, where δ^{1/2}
+and δ^{-1/2} appear in first and second derivatives).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+N_STATIONS = 6
+GAMMA = jnp.repeat(jnp.deg2rad(jnp.array([0.0, 120.0, 240.0])), 2)  # (6,)
+SIDE = jnp.tile(jnp.array([-1.0, 1.0]), 3)  # s_k / b  (6,)
+
+
+class ContactState(NamedTuple):
+    """Per-station contact quantities (shapes (6,) or (6, 2) with (y, z) last)."""
+
+    ecc: jnp.ndarray  # e_ik (6, 2), m
+    r: jnp.ndarray  # |e_ik| (6,), m
+    delta: jnp.ndarray  # r − r0 (6,), m (negative in free flight)
+    delta_dot: jnp.ndarray  # n·ė (6,), m/s
+    lam: jnp.ndarray  # contact state 0/1 (6,)
+    force: jnp.ndarray  # p_ik ≥ 0 (6,), N
+    normal: jnp.ndarray  # n_ik (6, 2)
+    Q: jnp.ndarray  # generalized force (4,)
+    dissipation: jnp.ndarray  # () W, power lost in contact damping (≥ 0 up to clipping)
+    potential: jnp.ndarray  # () J, elastic energy Σ (2/5) K δ₊^{5/2}
+
+
+def safe_pow(x, a):
+    """x₊**a with finite values and derivatives everywhere (0 for x ≤ 0)."""
+    pos = x > 0
+    return jnp.where(pos, jnp.where(pos, x, 1.0) ** a, 0.0)
+
+
+def safe_norm(e):
+    """|e| along the last axis with a finite gradient at e = 0."""
+    r2 = jnp.sum(e**2, axis=-1)
+    pos = r2 > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, r2, 1.0)), 0.0)
+
+
+def eccentricity(q, p):
+    """e_ik (6, 2) and its Jacobian ∂e/∂q (6, 2, 4) in closed form."""
+    t1, t2, t3, t4 = q[0], q[1], q[2], q[3]
+    s = SIDE * p.b
+    cg, sg = jnp.cos(GAMMA), jnp.sin(GAMMA)
+    cgb, sgb = jnp.cos(GAMMA + t4), jnp.sin(GAMMA + t4)
+    o3y = p.l1 * jnp.sin(t1) - p.l2 * jnp.sin(t2)
+    ey = (o3y + p.l3 * jnp.sin(t3 + p.zeta_o) + s * jnp.sin(t3)
+          + p.R_d * cg * jnp.cos(t3) - p.R_d * cgb)
+    ez = p.R_d * (sg - sgb)
+    ecc = jnp.stack([ey, ez], axis=-1)
+    ones = jnp.ones(N_STATIONS)
+    zeros = jnp.zeros(N_STATIONS)
+    dey = jnp.stack([
+        p.l1 * jnp.cos(t1) * ones,
+        -p.l2 * jnp.cos(t2) * ones,
+        p.l3 * jnp.cos(t3 + p.zeta_o) + s * jnp.cos(t3) - p.R_d * cg * jnp.sin(t3),
+        p.R_d * sgb,
+    ], axis=-1)
+    dez = jnp.stack([zeros, zeros, zeros, -p.R_d * cgb], axis=-1)
+    return ecc, jnp.stack([dey, dez], axis=1)
+
+
+def contact_force(delta, delta_dot, p, damping: str):
+    """Normal force magnitude p ≥ 0 per station (paper eq. 6) and the elastic part.
+
+    'none'   K δ^{3/2}
+    'paper'  K δ^{3/2} + μ δ^n δ̇           (eq. 5–6; n = 1 in the paper)
+    'hunt_crossley' / 'lankarani_nikravesh'   K δ^{3/2} (1 + χ δ̇)
+    """
+    elastic = p.K * safe_pow(delta, 1.5)
+    if damping == "none":
+        total = elastic
+    elif damping == "paper":
+        total = elastic + p.mu * safe_pow(delta, p.n) * delta_dot
+    elif damping in ("hunt_crossley", "lankarani_nikravesh"):
+        total = elastic * (1.0 + p.chi * delta_dot)
+    else:
+        raise ValueError(damping)
+    lam = (delta > 0).astype(delta.dtype)
+    return lam * jnp.maximum(total, 0.0), elastic, lam
+
+
+def tbs_contact(q, u, p, damping: str) -> ContactState:
+    """All contact quantities of the TBS joint at state (q, u)."""
+    ecc, jac = eccentricity(q, p)
+    r = safe_norm(ecc)
+    pos = r > 0
+    normal = jnp.where(pos[:, None], ecc / jnp.where(pos, r, 1.0)[:, None], 0.0)
+    dr_dq = jnp.einsum("jc,jcr->jr", normal, jac)  # ∂r/∂q (6, 4)
+    delta = r - p.r0
+    delta_dot = dr_dq @ u
+    force, elastic, lam = contact_force(delta, delta_dot, p, damping)
+    Q = -force @ dr_dq
+    dissipation = jnp.sum(lam * (force - elastic) * delta_dot)
+    potential = jnp.sum(0.4 * p.K * safe_pow(delta, 2.5))
+    return ContactState(ecc, r, delta, delta_dot, lam, force, normal, Q, dissipation, potential)

@@ -1,0 +1,130 @@
+"""The consistent equations of motion (paper eq. 19): one vector field for every mode.
+
+    M(q) u̇ = Q_gravity + Q_contact(λ) + Q_friction + Q_drive − h(q, u)
+
+The contact term is gated by λ_ik, decided from the state at every evaluation, so
+free flight and contact share one smooth-enough field and no event switching is
+needed. Which terms exist is decided in Python from the static :class:`Scene`.
+
+State layout (all float64), for the scene's free coordinates F ⊂ {θ1, θ2, θ3, θ4}:
+    y = [q_F, u_F, (W_drive, E_dissipated) if scene.energy_audit]
+With the constant-speed drive θ1 = θ10 + ωt is not a state.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from . import kane
+from .effects import (crank_motion, gravity_force, groove_friction_force, motor_torque,
+                      tbs_contact)
+from .effects.tbs_contact import ContactState
+from .kinematics import bodies as body_kinematics
+from .scene import Scene
+
+# Characteristic magnitudes of the states, used to make one absolute tolerance mean
+# the same thing for every component (see SolverConfig.atol): a 0.1 mm displacement
+# at each coordinate's lever arm, and that displacement at 100 rad/s for the rates.
+LENGTH_SCALE = 1e-4  # m
+RATE_SCALE = 100.0  # 1/s
+ENERGY_SCALE = 1e-3  # J
+
+
+class Evaluation(NamedTuple):
+    """Everything the equations compute at one (t, y)."""
+
+    q: jnp.ndarray  # (4,)
+    u: jnp.ndarray  # (4,)
+    u_dot: jnp.ndarray  # (4,)
+    Md: jnp.ndarray  # () input torque on the crank, N·m
+    bodies: tuple
+    contact: ContactState | None
+
+
+def n_states(scene: Scene) -> int:
+    return 2 * len(scene.free_coordinates) + (2 if scene.energy_audit else 0)
+
+
+def state_scale(scene: Scene, p) -> jnp.ndarray:
+    """Characteristic magnitude of each state component (same layout as y)."""
+    lever = jnp.stack([p.l1, p.l2, p.l3, p.R_d])
+    idx = jnp.array(scene.free_coordinates)
+    ang = LENGTH_SCALE / lever[idx]
+    parts = [ang, ang * RATE_SCALE]
+    if scene.energy_audit:
+        parts.append(jnp.full(2, ENERGY_SCALE))
+    return jnp.concatenate(parts)
+
+
+def unpack(t, y, p, scene: Scene):
+    """Full q, u (4,) from the state vector."""
+    free = list(scene.free_coordinates)
+    nf = len(free)
+    q = jnp.zeros(4).at[jnp.array(free)].set(y[:nf])
+    u = jnp.zeros(4).at[jnp.array(free)].set(y[nf:2 * nf])
+    if scene.drive == "constant_speed":
+        th1, w1 = crank_motion(t, p)
+        q = q.at[0].set(th1)
+        u = u.at[0].set(w1)
+    return q, u
+
+
+def evaluate(t, y, p, scene: Scene) -> Evaluation:
+    """Solve Kane's equations at (t, y): accelerations, input torque, contact state."""
+    q, u = unpack(t, y, p, scene)
+    bs = body_kinematics(q, u, p)
+    M = kane.mass_matrix(bs)
+    # generalized active force without the drive torque (eq. 11): a sum of effects
+    Q = -kane.velocity_forces(bs)
+    if scene.gravity:
+        Q = Q + gravity_force(bs, p)
+    contact = None
+    if scene.joint == "clearance":
+        contact = tbs_contact(q, u, p, scene.damping)
+        Q = Q + contact.Q
+    if scene.groove_friction != "off":
+        Q = Q + groove_friction_force(u, p, scene.groove_friction)
+
+    free = jnp.array(scene.free_coordinates)
+    if scene.drive == "constant_speed":
+        # u̇1 = 0: solve the free rows; the first Kane equation then yields M_d.
+        u_dot_f = jnp.linalg.solve(M[free][:, free], Q[free])
+        u_dot = jnp.zeros(4).at[free].set(u_dot_f)
+        Md = M[0] @ u_dot - Q[0]
+    else:  # motor through a flywheel
+        Md = motor_torque(u[0], p)
+        M = M.at[0, 0].add(p.flywheel_inertia)
+        Q = Q.at[0].add(Md)
+        u_dot_f = jnp.linalg.solve(M[free][:, free], Q[free])
+        u_dot = jnp.zeros(4).at[free].set(u_dot_f)
+    return Evaluation(q, u, u_dot, Md, bs, contact)
+
+
+def vector_field(t, y, args):
+    """dy/dt for diffrax: args = (params, scene) with scene static (closed over)."""
+    p, scene = args
+    ev = evaluate(t, y, p, scene)
+    free = jnp.array(scene.free_coordinates)
+    parts = [ev.u[free], ev.u_dot[free]]
+    if scene.energy_audit:
+        w_rate = ev.Md * ev.u[0]  # power of the drive torque
+        diss = ev.contact.dissipation if ev.contact is not None else jnp.zeros(())
+        if scene.groove_friction != "off":
+            diss = diss - groove_friction_force(ev.u, p, scene.groove_friction)[3] * ev.u[3]
+        parts.append(jnp.stack([w_rate, diss]))
+    return jnp.concatenate(parts)
+
+
+def mechanical_energy(ev: Evaluation, p, scene: Scene):
+    """T + V_gravity + V_contact (+ flywheel) at one evaluation (J)."""
+    from .effects import gravity_potential
+
+    T = kane.kinetic_energy(ev.bodies, ev.u)
+    if scene.drive == "motor":
+        T = T + 0.5 * p.flywheel_inertia * ev.u[0] ** 2
+    V = gravity_potential(ev.bodies, p) if scene.gravity else 0.0
+    if ev.contact is not None:
+        V = V + ev.contact.potential
+    return T + V

@@ -1,0 +1,172 @@
+"""The static scene: which effects exist, which outputs are wanted, how to solve.
+
+A :class:`Scene` and a :class:`SolverConfig` are frozen, hashable Python data fixed
+per compile. Python ``if`` statements on their fields run at trace time, so an effect
+that is switched off never enters the compiled graph (MuJoCo MJX's disable-flag
+pattern). Everything numeric that a user might vary (K, μ, r0, ω, …) lives in
+:class:`tbsjax.Params` instead and is traced.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+
+from .errors import InputError
+
+OBSERVABLES = (
+    "theta1", "alpha", "beta", "y3", "y3_ddot", "Md", "Md0", "Fy",
+    "Fa_1", "Fa_2", "Fa_3", "phi_1", "phi_2", "phi_3",
+    "lam_1", "lam_2", "lam_3", "F1y",
+)
+#: observables that exist only when the joint has clearance
+CONTACT_OBSERVABLES = ("Fy", "Fa_1", "Fa_2", "Fa_3", "phi_1", "phi_2", "phi_3",
+                       "lam_1", "lam_2", "lam_3")
+#: SI unit suffix of each observable in trace files (MODEL.md: ``name_unit``)
+UNITS = {
+    "theta1": "rad", "alpha": "rad", "beta": "rad", "y3": "m", "y3_ddot": "m_s2",
+    "Md": "Nm", "Md0": "Nm", "Fy": "N", "Fa_1": "N", "Fa_2": "N", "Fa_3": "N",
+    "phi_1": "rad", "phi_2": "rad", "phi_3": "rad", "lam_1": "bool", "lam_2": "bool",
+    "lam_3": "bool", "F1y": "N",
+}
+
+JOINTS = ("clearance", "ideal")
+DAMPINGS = ("none", "paper", "hunt_crossley", "lankarani_nikravesh")
+FRICTIONS = ("off", "viscous", "coulomb")
+DRIVES = ("constant_speed", "motor")
+
+
+def _choice(name, value, allowed):
+    if value not in allowed:
+        raise InputError(f"{name}: must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Static description of the physics to simulate.
+
+    joint            'clearance' (TBS model, MODEL.md) or 'ideal' (nominal 1-DOF
+                     mechanism in closed form; no ODE is solved).
+    gravity          include gravity (g along −y).
+    groove_rotation  the sleeve may rotate about x (θ4 = β is a state); off: fixed sleeve.
+    damping          contact damping law: 'none', 'paper' (μ·δ^n·δ̇), 'hunt_crossley'
+                     or 'lankarani_nikravesh' (K·χ·δ^1.5·δ̇, see docs/effects.md).
+    groove_friction  bearing moment M_f on the sleeve: 'off', 'viscous', 'coulomb' (smoothed).
+    drive            'constant_speed' (paper assumption 3) or 'motor' (DC-motor line
+                     through a flywheel; the crank speed is then a state).
+    outputs          observables to compute (names of MODEL.md); others are not computed.
+    energy_audit     integrate the drive's work and the contact dissipation alongside
+                     the motion (two extra quadrature states) for energy-balance checks.
+    """
+
+    joint: str = "clearance"
+    gravity: bool = True
+    groove_rotation: bool = True
+    damping: str = "paper"
+    groove_friction: str = "off"
+    drive: str = "constant_speed"
+    outputs: tuple[str, ...] = OBSERVABLES
+    energy_audit: bool = False
+
+    def __post_init__(self):
+        _choice("joint", self.joint, JOINTS)
+        _choice("damping", self.damping, DAMPINGS)
+        _choice("groove_friction", self.groove_friction, FRICTIONS)
+        _choice("drive", self.drive, DRIVES)
+        for name in ("gravity", "groove_rotation", "energy_audit"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"{name}: must be true or false, got {getattr(self, name)!r}")
+        outs = self.outputs
+        if isinstance(outs, str):
+            outs = (outs,)
+        outs = tuple(outs)
+        for o in outs:
+            if o not in OBSERVABLES:
+                raise InputError(f"outputs: unknown observable {o!r}; allowed: {', '.join(OBSERVABLES)}")
+        if not outs:
+            raise InputError("outputs: must name at least one observable")
+        object.__setattr__(self, "outputs", tuple(o for o in OBSERVABLES if o in outs))
+        if self.joint == "ideal":
+            if self.groove_friction != "off":
+                raise InputError("groove_friction: must be 'off' when joint = 'ideal' (the sleeve does not move)")
+            if self.drive != "constant_speed":
+                raise InputError("drive: joint = 'ideal' is solved in closed form and needs drive = 'constant_speed'")
+            bad = [o for o in self.outputs if o in CONTACT_OBSERVABLES]
+            if bad:
+                raise InputError(f"outputs: {', '.join(bad)} need joint = 'clearance'")
+        if not self.groove_rotation and self.groove_friction != "off":
+            raise InputError("groove_friction: needs groove_rotation = true (a fixed sleeve has no bearing moment)")
+
+    @property
+    def free_coordinates(self) -> tuple[int, ...]:
+        """Indices into q = [θ1, θ2, θ3, θ4] that are integrated as states."""
+        idx = [1, 2]
+        if self.drive == "motor":
+            idx = [0] + idx
+        if self.groove_rotation:
+            idx.append(3)
+        return tuple(idx)
+
+    def replace(self, **changes) -> "Scene":
+        names = {f.name for f in fields(self)}
+        for k in changes:
+            if k not in names:
+                raise InputError(f"unknown scene key {k!r}; allowed: {', '.join(sorted(names))}")
+        return replace(self, **changes)
+
+
+SOLVERS_IMPLICIT = ("Kvaerno3", "Kvaerno4", "Kvaerno5")
+SOLVERS_EXPLICIT = ("Tsit5", "Dopri5", "Dopri8", "Bosh3", "Heun")
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Static solver settings (changing them recompiles).
+
+    name        any diffrax solver class name ('Kvaerno5' default; 'Kvaerno3/4',
+                'Tsit5', 'Dopri5', 'Dopri8', …).
+    rtol, atol  tolerances of the PID controller. ``atol`` is relative to each state's
+                characteristic scale (angles: r0/l-based, rates: ω-based), so one number
+                means the same for α (µrad) and the crank-link angle.
+    pcoeff, icoeff, dcoeff  PID coefficients (diffrax defaults 0, 1, 0 are an I
+                controller; non-smooth contact onset prefers a damped PI).
+    max_steps   step budget of one solve (static: a changed budget recompiles).
+    newton      root finder of implicit solvers: 'verychord' (diffrax default) or 'newton'.
+    dt0         initial step (s); the paper used 1e-5 s.
+    """
+
+    name: str = "Kvaerno5"
+    rtol: float = 1e-6
+    atol: float = 1e-6
+    pcoeff: float = 0.3
+    icoeff: float = 0.4
+    dcoeff: float = 0.0
+    max_steps: int = 200_000
+    newton: str = "newton"
+    dt0: float = 1e-5
+
+    def __post_init__(self):
+        import diffrax
+
+        solver = getattr(diffrax, str(self.name), None)
+        if not isinstance(solver, type) or not issubclass(solver, diffrax.AbstractSolver):
+            raise InputError(f"solver: unknown diffrax solver {self.name!r}; e.g. "
+                             f"{', '.join(SOLVERS_IMPLICIT + SOLVERS_EXPLICIT)}")
+        for name, lo, hi in (("rtol", 1e-14, 1.0), ("atol", 1e-16, 1.0)):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not (lo <= v <= hi):
+                raise InputError(f"{name}: must be a number in [{lo:g}, {hi:g}], got {v!r}")
+        if not isinstance(self.max_steps, int) or self.max_steps < 10:
+            raise InputError(f"max_steps: must be an integer >= 10, got {self.max_steps!r}")
+        if self.newton not in ("verychord", "newton"):
+            raise InputError(f"newton: must be 'verychord' or 'newton', got {self.newton!r}")
+        if not (isinstance(self.dt0, (int, float)) and self.dt0 > 0):
+            raise InputError(f"dt0: must be > 0 s, got {self.dt0!r}")
+
+    @property
+    def implicit(self) -> bool:
+        import diffrax
+
+        return issubclass(getattr(diffrax, self.name), diffrax.AbstractImplicitSolver)
+
+    def replace(self, **changes) -> "SolverConfig":
+        return replace(self, **changes)

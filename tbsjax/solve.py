@@ -1,0 +1,239 @@
+"""simulate(): the diffrax set-up, status checks and the quasi-steady cycle.
+
+Two layers:
+
+* :func:`solve_cycles` — pure and jit/vmap/grad-friendly: parameters in, a
+  :class:`RawSolution` pytree out (saved states, observables, step counts and an
+  integer status). It never raises: a member that did not reach its end has
+  ``ok == False`` and NaN (not inf) observables, so a batch is not spoiled.
+* :func:`simulate` — the user's entry point: validates input, reuses compiled code
+  (in-process and JAX's persistent compilation cache), checks the status and raises
+  :class:`SimulationError` with the limit that was hit, and returns a :class:`Trace`
+  of numpy arrays.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from . import nominal
+from .equations import n_states, state_scale, vector_field
+from .errors import InputError, SimulationError
+from .observe import figures_of_merit, observe, observe_ideal
+from .params import Params
+from .scene import Scene, SolverConfig
+
+STATUS_NAMES = {int(item._value): name for name, item in diffrax.RESULTS._name_to_item.items()}
+_ADVICE = {
+    "max_steps_reached": "raise SolverConfig(max_steps=...) or loosen rtol/atol; stiff contact "
+                         "(large K) and many cycles need more steps",
+    "nonlinear_divergence": "the implicit solver's Newton iteration diverged; try newton='newton' "
+                            "or a smaller dt0",
+    "nonlinear_max_steps_reached": "the implicit solver's Newton iteration did not converge; try "
+                                   "newton='newton' or tighter tolerances",
+    "singular": "the mass matrix became singular: check masses, inertias and lengths",
+    "dt_min_reached": "the step size collapsed: the contact may be too stiff for the tolerances",
+}
+
+
+def status_name(code) -> str:
+    return STATUS_NAMES.get(int(code), f"unknown({int(code)})")
+
+
+class RawSolution(eqx.Module):
+    """Pure output of :func:`solve_cycles` (arrays; batched by vmap)."""
+
+    t: jnp.ndarray  # (N,) saved times, s
+    y: jnp.ndarray  # (N, n_states) saved states
+    observables: dict  # name -> (N,)
+    merit: dict  # 'delta_alpha', 'eta_Md' -> ()
+    steps: jnp.ndarray  # () accepted + rejected steps
+    rejected_steps: jnp.ndarray  # ()
+    status: jnp.ndarray  # () diffrax RESULTS code (0 = successful)
+    ok: jnp.ndarray  # () bool
+
+
+def make_solver(cfg: SolverConfig):
+    cls = getattr(diffrax, cfg.name)
+    if cfg.implicit:
+        finder = optx.Newton if cfg.newton == "newton" else diffrax.VeryChord
+        return cls(root_finder=diffrax.with_stepsize_controller_tols(finder)())
+    return cls()
+
+
+def initial_y(p: Params, scene: Scene):
+    q0, u0 = nominal.initial_state(p)
+    free = jnp.array(scene.free_coordinates)
+    parts = [q0[free], u0[free]]
+    if scene.energy_audit:
+        parts.append(jnp.zeros(2))
+    return jnp.concatenate(parts)
+
+
+def sample_times(p: Params, cycles, samples: int):
+    """N evenly spaced crank angles over the last of `cycles` revolutions."""
+    T = p.period
+    return (cycles - 1.0) * T + T * jnp.arange(samples) / samples
+
+
+def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverConfig = SolverConfig(),
+                 samples: int = 720, t_save=None, adjoint: str = "recursive") -> RawSolution:
+    """Integrate `cycles` crank revolutions and observe the last one (pure; jit-able).
+
+    p        Params (traced); cycles: number of revolutions (traced scalar)
+    samples  static number of saved samples over the last cycle
+    t_save   optional (N,) array of save times overriding the last-cycle grid
+    adjoint  'recursive' (checkpointed reverse mode) or 'forward' (forward mode)
+    """
+    cycles = jnp.asarray(cycles, jnp.float64)
+    ts = sample_times(p, cycles, samples) if t_save is None else jnp.asarray(t_save)
+    if scene.joint == "ideal":  # closed form, no ODE at all
+        th1 = p.theta10 + p.omega * ts
+        obs = jax.vmap(lambda a: observe_ideal(a, p, scene))(th1)
+        zero = jnp.zeros((), jnp.int32)
+        return RawSolution(ts, th1[:, None], obs, figures_of_merit(obs), zero, zero, zero,
+                           jnp.ones((), bool))
+    t_end = cycles * p.period if t_save is None else ts[-1]
+    controller = diffrax.PIDController(
+        rtol=solver.rtol, atol=solver.atol * state_scale(scene, p),
+        pcoeff=solver.pcoeff, icoeff=solver.icoeff, dcoeff=solver.dcoeff,
+    )
+    adj = diffrax.ForwardMode() if adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field), make_solver(solver), t0=0.0, t1=t_end, dt0=solver.dt0,
+        y0=initial_y(p, scene), args=(p, scene), saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=controller, max_steps=solver.max_steps, throw=False, adjoint=adj,
+    )
+    ok = sol.result == diffrax.RESULTS.successful
+    # throw=False leaves inf in unreached outputs: replace them by NaN explicitly and
+    # evaluate the observables on a finite placeholder so no inf/NaN enters the graph.
+    y_safe = jnp.where(ok, sol.ys, initial_y(p, scene)[None, :])
+    obs = jax.vmap(lambda t, y: observe(t, y, p, scene))(ts, y_safe)
+    nan = jnp.asarray(jnp.nan)
+    obs = {k: jnp.where(ok, v, nan) for k, v in obs.items()}
+    ys = jnp.where(ok, sol.ys, nan)
+    steps = sol.stats["num_steps"]
+    rejected = steps - sol.stats["num_accepted_steps"]
+    return RawSolution(ts, ys, obs, figures_of_merit(obs), steps, rejected,
+                       sol.result._value, ok)
+
+
+# --- the user-facing entry point ---------------------------------------------------------
+
+@dataclass
+class SolveStats:
+    name: str
+    rtol: float
+    atol: float
+    steps: int
+    rejected_steps: int
+    compile_s: float
+    run_s: float
+    status: str
+
+    def to_dict(self):
+        return {k: getattr(self, k) for k in ("name", "rtol", "atol", "steps", "rejected_steps",
+                                              "compile_s", "run_s", "status")}
+
+
+@dataclass
+class Trace:
+    """One simulated quasi-steady cycle (numpy arrays, SI units)."""
+
+    t: np.ndarray  # (N,) s
+    observables: dict[str, np.ndarray]  # name -> (N,)
+    delta_alpha: float | None  # rad (eq. 20)
+    eta_Md: float | None  # N·m (eq. 21)
+    solver: SolveStats
+    params: Params
+    scene: Scene
+    cycles: int
+    states: np.ndarray = field(repr=False, default=None)
+
+    def __getitem__(self, name):
+        return self.observables[name]
+
+    @property
+    def crank_angle_deg(self):
+        """Crank angle within the cycle, degrees in [0, 360)."""
+        return np.degrees(np.mod(self.observables["theta1"], 2 * np.pi)) if "theta1" in self.observables \
+            else np.degrees(np.mod(float(self.params.theta10) + float(self.params.omega) * self.t, 2 * np.pi))
+
+
+_COMPILED: dict = {}
+
+
+def _compiled_solver(scene, solver, samples, adjoint, p, cycles):
+    key = (scene, solver, samples, adjoint)
+    if key in _COMPILED:
+        return _COMPILED[key], 0.0
+    fn = jax.jit(lambda pp, cc: solve_cycles(pp, cc, scene=scene, solver=solver,
+                                              samples=samples, adjoint=adjoint))
+    t0 = time.perf_counter()
+    compiled = fn.lower(p, cycles).compile()
+    dt = time.perf_counter() - t0
+    _COMPILED[key] = compiled
+    return compiled, dt
+
+
+def check_run_args(cycles, samples):
+    if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
+        raise InputError(f"cycles: must be an integer >= 1, got {cycles!r}")
+    if cycles > 10_000:
+        raise InputError(f"cycles: must be <= 10000, got {cycles}")
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise InputError(f"samples: must be an integer >= 2, got {samples!r}")
+    if samples > 1_000_000:
+        raise InputError(f"samples: must be <= 1000000, got {samples}")
+
+
+def simulate(params: Params | None = None, *, scene: Scene | None = None,
+             solver: SolverConfig | None = None, cycles: int = 5, samples: int = 720) -> Trace:
+    """Simulate the mechanism and return the last (quasi-steady) crank cycle.
+
+    params   Params (default: the paper's at 0.07 mm, 75 rpm)
+    scene    Scene (default: clearance joint, gravity, rotating groove, paper damping)
+    solver   SolverConfig (default Kvaerno5, see docs/accuracy.md)
+    cycles   crank revolutions to integrate (≥ 1); the last is saved
+    samples  evenly spaced crank angles saved over the last cycle (≥ 2)
+
+    Raises InputError for bad input and SimulationError when the solver did not reach
+    the end (the message names the limit and what to change). Changing parameter
+    values reuses the compiled solve; changing scene, solver or samples compiles once.
+    """
+    params = Params.paper() if params is None else params
+    scene = Scene() if scene is None else scene
+    solver = SolverConfig() if solver is None else solver
+    if not isinstance(params, Params):
+        raise InputError(f"params: must be a tbsjax.Params, got {type(params).__name__}")
+    params.validate()
+    check_run_args(cycles, samples)
+    cyc = jnp.asarray(float(cycles))
+    compiled, compile_s = _compiled_solver(scene, solver, samples, "recursive", params, cyc)
+    t0 = time.perf_counter()
+    raw = compiled(params, cyc)
+    raw = jax.block_until_ready(raw)
+    run_s = time.perf_counter() - t0
+    status = status_name(raw.status)
+    steps = int(raw.steps)
+    if not bool(raw.ok):
+        hint = _ADVICE.get(status, "see diffrax's message")
+        raise SimulationError(
+            f"solver {solver.name} stopped before the end of {cycles} cycles: {status} after "
+            f"{steps} steps (max_steps={solver.max_steps}, rtol={solver.rtol:g}, "
+            f"atol={solver.atol:g}); {hint}", status=status, steps=steps)
+    obs = {k: np.asarray(v) for k, v in raw.observables.items()}
+    merit = {k: float(v) for k, v in raw.merit.items()}
+    stats = SolveStats(solver.name, solver.rtol, solver.atol, steps, int(raw.rejected_steps),
+                       round(compile_s, 3), round(run_s, 3), status)
+    return Trace(np.asarray(raw.t), obs, merit.get("delta_alpha"), merit.get("eta_Md"), stats,
+                 params, scene, int(cycles), np.asarray(raw.y))

@@ -1,0 +1,36 @@
+"""Shared fixtures. JAX compilation dominates test time, so tests share compiled
+solves: use the configurations below (same scene, solver and samples hit the same
+compiled executable in tbsjax.solve's in-process cache, and the persistent cache
+across sessions)."""
+
+import os
+
+os.environ.setdefault("TBSJAX_CACHE_DIR", os.path.join(os.path.dirname(__file__), "..", ".jax_cache"))
+
+import pytest  # noqa: E402
+
+import tbsjax  # noqa: E402
+
+#: Damping that makes impacts lose ~20% of their energy at 1 cm/s (docs/model.md).
+MU_DAMPED = 3.5e7
+
+#: The solver most tests share (the project default).
+SOLVER = tbsjax.SolverConfig()
+#: A fast explicit solver for tests whose point is physics, not the solver.
+FAST = tbsjax.SolverConfig(name="Tsit5", rtol=1e-7, atol=1e-7)
+
+
+@pytest.fixture(scope="session")
+def paper_params():
+    return tbsjax.Params.paper()
+
+
+@pytest.fixture(scope="session")
+def damped_params():
+    return tbsjax.Params.paper(mu=MU_DAMPED)
+
+
+@pytest.fixture(scope="session")
+def damped_trace(damped_params):
+    """Default solver, 2 cycles, 360 samples, damped contact at 0.07 mm / 75 rpm."""
+    return tbsjax.simulate(damped_params, cycles=2, samples=360)
