@@ -20,8 +20,9 @@ from .params import MM, RPM, Params  # noqa: E402
 from .scene import OBSERVABLES, UNITS, Scene, SolverConfig  # noqa: E402
 from .solve import RawSolution, Trace, simulate, solve_cycles  # noqa: E402
 from . import nominal  # noqa: E402
+from .sweeps import SweepResult, sweep  # noqa: E402
 
 __all__ = ["InputError", "MM", "OBSERVABLES", "Params", "RPM", "RawSolution", "Scene",
            "SimulationError", "SolverConfig", "Trace", "UNITS", "nominal", "simulate",
-           "solve_cycles"]
+           "solve_cycles", "SweepResult", "sweep"]
 __version__ = "0.1.0"

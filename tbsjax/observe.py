@@ -10,32 +10,49 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from . import kane, nominal
-from .equations import evaluate
-from .scene import Scene
+from .effects import tbs_contact
+from .equations import evaluate, unpack
+from .kinematics import bodies as body_kinematics
+from .scene import CONTACT_OBSERVABLES, Scene
+
+
+#: observables that need the equations of motion solved at the saved time (u̇ or M_d)
+DYNAMIC_OBSERVABLES = ("y3_ddot", "Md", "F1y")
 
 
 def observe(t, y, p, scene: Scene) -> dict[str, jnp.ndarray]:
-    """Observables at one saved time (scalars), only those in scene.outputs."""
+    """Observables at one saved time (scalars), only those in scene.outputs.
+
+    Three tiers, each computed only when a wanted name needs it, so the traced graph
+    holds nothing else: the coordinates alone (θ1, α, β), the body kinematics (y3),
+    the contact state (Fy, Fa_i, φ_i, λ_i) and the full equations of motion
+    (ÿ3, M_d, F1y: a linear solve of Kane's equations). M_d0 is the nominal closed
+    form at the same crank angle."""
     want = set(scene.outputs)
-    ev = evaluate(t, y, p, scene)
-    _, link, slider, _ = ev.bodies
+    q, u = unpack(t, y, p, scene)
     out = {}
     if "theta1" in want:
-        out["theta1"] = ev.q[0]
+        out["theta1"] = q[0]
     if "alpha" in want:
-        out["alpha"] = ev.q[2]
+        out["alpha"] = q[2]
     if "beta" in want:
-        out["beta"] = ev.q[3]
+        out["beta"] = q[3]
+    ev = evaluate(t, y, p, scene) if want & set(DYNAMIC_OBSERVABLES) else None
     if "y3" in want:
-        out["y3"] = slider.position[1]
-    a3 = kane.mass_centre_acceleration(slider, ev.u_dot)
-    if "y3_ddot" in want:
-        out["y3_ddot"] = a3[1]
-    if "Md" in want:
-        out["Md"] = ev.Md
+        bs = ev.bodies if ev is not None else body_kinematics(q, u, p)
+        out["y3"] = bs[2].position[1]
+    if ev is not None:
+        _, link, slider, _ = ev.bodies
+        a3 = kane.mass_centre_acceleration(slider, ev.u_dot)
+        if "y3_ddot" in want:
+            out["y3_ddot"] = a3[1]
+        if "Md" in want:
+            out["Md"] = ev.Md
     if "Md0" in want:
-        out["Md0"] = nominal.input_torque(ev.q[0], p, scene.gravity)
-    c = ev.contact
+        out["Md0"] = nominal.input_torque(q[0], p, scene.gravity)
+    if not want & (set(CONTACT_OBSERVABLES) | {"F1y"}):
+        return out
+    c = ev.contact if ev is not None else tbs_contact(q, u, p, scene.damping)
     # force of the groove on the shaft: −Σ p n per station, (y, z) components
     f_station = -c.force[:, None] * c.normal  # (6, 2)
     fy_total = jnp.sum(f_station[:, 0])
@@ -61,9 +78,7 @@ def observe_ideal(theta1, p, scene: Scene) -> dict[str, jnp.ndarray]:
     """Observables of the ideal (no-clearance) mechanism in closed form."""
     want = set(scene.outputs)
     q, u, ud = nominal.motion(theta1, p)
-    from .kinematics import bodies
-
-    _, link, slider, _ = bodies(q, u, p)
+    _, link, slider, _ = body_kinematics(q, u, p)
     out = {}
     if "theta1" in want:
         out["theta1"] = theta1
@@ -75,11 +90,12 @@ def observe_ideal(theta1, p, scene: Scene) -> dict[str, jnp.ndarray]:
         out["y3"] = slider.position[1]
     if "y3_ddot" in want:
         out["y3_ddot"] = kane.mass_centre_acceleration(slider, ud)[1]
-    md0 = nominal.input_torque(theta1, p, scene.gravity)
-    if "Md" in want:
-        out["Md"] = md0
-    if "Md0" in want:
-        out["Md0"] = md0
+    if want & {"Md", "Md0"}:
+        md0 = nominal.input_torque(theta1, p, scene.gravity)
+        if "Md" in want:
+            out["Md"] = md0
+        if "Md0" in want:
+            out["Md0"] = md0
     if "F1y" in want:
         out["F1y"] = nominal.joint_forces(theta1, p, scene.gravity)[0][1]
     return out

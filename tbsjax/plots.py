@@ -35,3 +35,219 @@ def plot_trace(trace, path, *, title: str | None = None):
     fig.tight_layout()
     fig.savefig(path, dpi=110, format="png")
     plt.close(fig)
+
+
+# --- sweeps (tbsjax.sweeps.SweepResult) ------------------------------------------------------
+
+def _sweep_plane(result, **fixed):
+    """(clearances (nc,), speeds (nr,), member index (nc, nr)) of the clearance × rpm plane.
+    Other swept parameters are held at `fixed` values (default: their first value)."""
+    from .errors import InputError
+
+    for key in ("clearance_mm", "rpm"):
+        if key not in result.swept:
+            raise InputError(f"plot: the sweep has no {key!r} axis (swept: {', '.join(result.swept)})")
+    mask = np.ones(len(result), bool)
+    for name, v in result.swept.items():
+        if name in ("clearance_mm", "rpm"):
+            continue
+        target = fixed.get(name, v[0])
+        mask &= np.isclose(v, target, rtol=1e-12, atol=0.0)
+    idx = np.flatnonzero(mask)
+    cl = np.unique(result.swept["clearance_mm"][idx])
+    rpm = np.unique(result.swept["rpm"][idx])
+    table = np.full((len(cl), len(rpm)), -1)
+    for i in idx:
+        table[np.searchsorted(cl, result.swept["clearance_mm"][i]),
+              np.searchsorted(rpm, result.swept["rpm"][i])] = i
+    return cl, rpm, table
+
+
+def plot_merit_vs_speed(result, path, *, clearances_mm=None, **fixed):
+    """δ_α and η_Md against crank speed, one line per clearance: the paper's Fig. 15.
+    Failed members are gaps (NaN). `clearances_mm` picks a subset (nearest values)."""
+    cl, rpm, table = _sweep_plane(result, **fixed)
+    rows = range(len(cl)) if clearances_mm is None else \
+        sorted({int(np.argmin(np.abs(cl - c))) for c in clearances_mm})
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    cmap = plt.get_cmap("viridis")
+    for n, i in enumerate(rows):
+        sel = table[i]
+        ok = sel >= 0
+        colour = cmap(n / max(len(rows) - 1, 1))
+        lab = f"r0 = {cl[i]:.3g} mm"
+        axes[0].plot(rpm[ok], result.delta_alpha[sel[ok]] * 1e3, "s-", ms=3, color=colour, label=lab)
+        axes[1].plot(rpm[ok], result.eta_Md[sel[ok]], "s-", ms=3, color=colour, label=lab)
+    axes[0].set_ylabel("δ_α = α_max − α_min (mrad)")
+    axes[1].set_ylabel("η_Md = max |M_d − M_d0| (N·m)")
+    for ax in axes:
+        ax.set_xlabel("crank speed (rpm)")
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=7, ncol=2 if len(rows) > 6 else 1)
+    fig.suptitle(f"figures of merit vs speed (last of {result.cycles} cycles, "
+                 f"{result.solver.name}); paper Fig. 15", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, format="png")
+    plt.close(fig)
+    return path
+
+
+def plot_eta_map(result, path, **fixed):
+    """Heat map of η_Md over (clearance, speed); failed members are grey."""
+    cl, rpm, table = _sweep_plane(result, **fixed)
+    eta = np.where(table >= 0, result.eta_Md[np.maximum(table, 0)], np.nan)
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    ax.set_facecolor("0.8")  # NaN cells (failed or missing members) show the background
+    mesh = ax.pcolormesh(np.arange(len(rpm) + 1), np.arange(len(cl) + 1), eta, cmap="magma",
+                         shading="flat")
+    ax.set_xticks(np.arange(len(rpm)) + 0.5, [f"{r:.4g}" for r in rpm], rotation=45, fontsize=7)
+    step = max(1, len(cl) // 12)
+    ax.set_yticks(np.arange(len(cl))[::step] + 0.5, [f"{c:.3g}" for c in cl[::step]], fontsize=7)
+    ax.set_xlabel("crank speed (rpm)")
+    ax.set_ylabel("clearance r0 (mm)")
+    fig.colorbar(mesh, ax=ax, label="η_Md (N·m)")
+    ax.set_title(f"η_Md over clearance and speed ({result.solver.name}, grey: failed)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, format="png")
+    plt.close(fig)
+    return path
+
+
+def plot_clearance_traces(result, path, *, rpm=183.0, clearances_mm=(0.07, 0.13), **fixed):
+    """α and M_d against crank angle for two (or more) clearances at one speed: the
+    paper's Fig. 14. Needs a sweep run with keep_traces=("alpha", "Md")."""
+    from .errors import InputError
+
+    if "alpha" not in result.traces or "Md" not in result.traces:
+        raise InputError("plot: run the sweep with keep_traces=('alpha', 'Md') for trace plots")
+    cl, speeds, table = _sweep_plane(result, **fixed)
+    j = int(np.argmin(np.abs(speeds - rpm)))
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    styles = ["-", "--", ":", "-."]
+    for n, c in enumerate(clearances_mm):
+        i = table[int(np.argmin(np.abs(cl - c))), j]
+        if i < 0:
+            continue
+        p = result.member_params(int(i))
+        ang = np.degrees(np.mod(float(p.theta10) + float(p.omega) * result.t[i], 2 * np.pi))
+        order = np.argsort(ang)
+        lab = f"r0 = {result.swept['clearance_mm'][i]:.3g} mm"
+        axes[0].plot(ang[order], result.traces["alpha"][i][order] * 1e3, styles[n % 4], color="k",
+                     lw=0.9, label=lab)
+        axes[1].plot(ang[order], result.traces["Md"][i][order], styles[n % 4], color="k", lw=0.9,
+                     label=lab)
+    axes[0].set_ylabel("α (mrad)")
+    axes[1].set_ylabel("M_d (N·m)")
+    axes[1].set_xlabel("crank angle θ1 (deg)")
+    axes[1].set_xlim(0, 360)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"effect of clearance at {speeds[j]:.4g} rpm (paper Fig. 14)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, format="png")
+    plt.close(fig)
+    return path
+
+
+# --- the paper's Figs 5–15 (tbsjax.report; issue 8) --------------------------------------
+
+def paper_crank_panels(path, panels, *, title: str, marks=(), dpi: int = 100):
+    """Stacked panels of quantities against crank angle (the paper's Figs 5–11, 14).
+
+    panels  list of (ylabel, curves); a curve is a dict with 'x' (deg), 'y', 'label' and
+            optional matplotlib keywords ('color', 'lw', 'ls', 'alpha')
+    marks   list of (angle_deg, label): dashed vertical lines (e.g. the change angle)"""
+    fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.3 * len(panels) + 0.6), sharex=True,
+                             squeeze=False)
+    for ax, (ylabel, curves) in zip(axes[:, 0], panels):
+        for c in curves:
+            kw = {k: c[k] for k in ("color", "lw", "ls", "alpha") if k in c}
+            kw.setdefault("lw", 0.9)
+            ax.plot(c["x"], c["y"], label=c.get("label"), **kw)
+        for ang, lab in marks:
+            ax.axvline(ang, color="0.4", ls="--", lw=0.7)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        if any(c.get("label") for c in curves):
+            ax.legend(loc="best", fontsize=7)
+    for ang, lab in marks:
+        axes[0, 0].annotate(lab, (ang, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
+                            ha="left", va="bottom", color="0.3")
+    axes[-1, 0].set_xlabel("crank angle θ1 (deg)")
+    axes[-1, 0].set_xlim(0, 360)
+    axes[-1, 0].set_xticks(range(0, 361, 45))
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi, format="png")
+    plt.close(fig)
+    return path
+
+
+def paper_polar_figure(path, runs, *, title: str, dpi: int = 100):
+    """The paper's Fig. 12: each roller group's contact force (radius, N) against its
+    direction φ_i (angle from +z toward +y). runs: list of (subtitle, [(phi, Fa, label)])."""
+    fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 4.4),
+                             subplot_kw={"projection": "polar"}, squeeze=False)
+    for ax, (sub, groups) in zip(axes[0], runs):
+        for phi, fa, lab in groups:
+            sel = np.asarray(fa) > 0
+            ax.scatter(np.asarray(phi)[sel], np.asarray(fa)[sel], s=3, label=lab, alpha=0.6)
+        ax.set_title(sub, fontsize=8)
+        ax.legend(loc="lower left", fontsize=7, markerscale=3)
+        ax.tick_params(labelsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi, format="png")
+    plt.close(fig)
+    return path
+
+
+def paper_contact_state_figure(path, runs, *, title: str, dpi: int = 100):
+    """The paper's Fig. 13: contact state λ_i of each roller group over one cycle; shaded
+    = separated. runs: list of (subtitle, angle_deg (N,), [lam_1, lam_2, lam_3])."""
+    fig, axes = plt.subplots(len(runs), 1, figsize=(7, 1.5 * len(runs) + 0.8), squeeze=False,
+                             sharex=True)
+    for ax, (sub, ang, lams) in zip(axes[:, 0], runs):
+        ang = np.asarray(ang)
+        for i, lam in enumerate(lams):
+            free = np.asarray(lam) < 0.5
+            ax.fill_between(ang, i + 0.6, i + 1.4, where=free, step="mid", color="C3",
+                            alpha=0.7, lw=0)
+            ax.fill_between(ang, i + 0.6, i + 1.4, where=~free, step="mid", color="C0",
+                            alpha=0.25, lw=0)
+        ax.set_yticks([1, 2, 3])
+        ax.set_yticklabels(["group 1", "group 2", "group 3"], fontsize=7)
+        ax.set_title(sub + "   (red: separated, blue: contact)", fontsize=8)
+    axes[-1, 0].set_xlabel("crank angle θ1 (deg)")
+    axes[-1, 0].set_xlim(0, 360)
+    axes[-1, 0].set_xticks(range(0, 361, 45))
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi, format="png")
+    plt.close(fig)
+    return path
+
+
+def paper_speed_figure(path, series, *, title: str, dpi: int = 100):
+    """The paper's Fig. 15: δ_α (mrad) and η_Md (N·m) against crank speed (rpm).
+
+    series  list of (label, rpm (M,), delta_alpha_rad (M,), eta_Md_Nm (M,))"""
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    for lab, rpm, da, eta in series:
+        axes[0].plot(rpm, np.asarray(da) * 1e3, "s-", ms=3, lw=0.9, label=lab)
+        axes[1].plot(rpm, eta, "s-", ms=3, lw=0.9, label=lab)
+    axes[0].set_ylabel("δ_α (mrad)")
+    axes[1].set_ylabel("η_Md (N·m)")
+    for ax in axes:
+        ax.set_xlabel("crank speed (rpm)")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+        ax.axvspan(380, 400, color="0.85", lw=0)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi, format="png")
+    plt.close(fig)
+    return path

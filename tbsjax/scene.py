@@ -49,11 +49,14 @@ class Scene:
     gravity          include gravity (g along −y).
     groove_rotation  the sleeve may rotate about x (θ4 = β is a state); off: fixed sleeve.
     damping          contact damping law: 'none', 'paper' (μ·δ^n·δ̇), 'hunt_crossley'
-                     or 'lankarani_nikravesh' (K·χ·δ^1.5·δ̇, see docs/effects.md).
+                     or 'lankarani_nikravesh' (K·χ·δ^1.5·δ̇, the same force; the names
+                     differ in how χ is chosen from a restitution, see docs/effects.md).
     groove_friction  bearing moment M_f on the sleeve: 'off', 'viscous', 'coulomb' (smoothed).
     drive            'constant_speed' (paper assumption 3) or 'motor' (DC-motor line
                      through a flywheel; the crank speed is then a state).
     outputs          observables to compute (names of MODEL.md); others are not computed.
+                     The default, all of them, means all that the scene has (an ideal
+                     joint has no contact observables); naming one it lacks is an error.
     energy_audit     integrate the drive's work and the contact dissipation alongside
                      the motion (two extra quadrature states) for energy-balance checks.
     """
@@ -90,6 +93,12 @@ class Scene:
                 raise InputError("groove_friction: must be 'off' when joint = 'ideal' (the sleeve does not move)")
             if self.drive != "constant_speed":
                 raise InputError("drive: joint = 'ideal' is solved in closed form and needs drive = 'constant_speed'")
+            if self.energy_audit:
+                raise InputError("energy_audit: needs joint = 'clearance' (the ideal joint "
+                                 "integrates nothing; its energy balance is exact)")
+            if self.outputs == OBSERVABLES:  # "everything": everything this scene has
+                object.__setattr__(self, "outputs", tuple(o for o in OBSERVABLES
+                                                          if o not in CONTACT_OBSERVABLES))
             bad = [o for o in self.outputs if o in CONTACT_OBSERVABLES]
             if bad:
                 raise InputError(f"outputs: {', '.join(bad)} need joint = 'clearance'")
@@ -98,7 +107,13 @@ class Scene:
 
     @property
     def free_coordinates(self) -> tuple[int, ...]:
-        """Indices into q = [θ1, θ2, θ3, θ4] that are integrated as states."""
+        """Indices into q = [θ1, θ2, θ3, θ4] that are integrated as states.
+
+        θ2, θ3 always (with clearance the link and the shaft tilt are free), θ1 only
+        with the motor drive, θ4 only with a rotating groove; none for the ideal joint,
+        whose one degree of freedom is prescribed and solved in closed form."""
+        if self.joint == "ideal":
+            return ()
         idx = [1, 2]
         if self.drive == "motor":
             idx = [0] + idx

@@ -86,13 +86,18 @@ def sample_times(p: Params, cycles, samples: int):
 
 
 def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverConfig = SolverConfig(),
-                 samples: int = 720, t_save=None, adjoint: str = "recursive") -> RawSolution:
+                 samples: int = 720, t_save=None, adjoint: str = "recursive",
+                 y0=None, tolerances=None) -> RawSolution:
     """Integrate `cycles` crank revolutions and observe the last one (pure; jit-able).
 
     p        Params (traced); cycles: number of revolutions (traced scalar)
     samples  static number of saved samples over the last cycle
     t_save   optional (N,) array of save times overriding the last-cycle grid
     adjoint  'recursive' (checkpointed reverse mode) or 'forward' (forward mode)
+    y0       optional (n_states,) initial state (layout of equations.py) replacing the
+             paper's centred start, e.g. rollers already pressed into the grooves
+    tolerances  optional traced (2,) array (rtol, atol) replacing solver.rtol/atol, so a
+             tolerance sweep compiles once (benchmarks/accuracy.py)
     """
     cycles = jnp.asarray(cycles, jnp.float64)
     ts = sample_times(p, cycles, samples) if t_save is None else jnp.asarray(t_save)
@@ -103,20 +108,23 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
         return RawSolution(ts, th1[:, None], obs, figures_of_merit(obs), zero, zero, zero,
                            jnp.ones((), bool))
     t_end = cycles * p.period if t_save is None else ts[-1]
+    y_start = initial_y(p, scene) if y0 is None else jnp.asarray(y0, jnp.float64)
+    rtol, atol = (solver.rtol, solver.atol) if tolerances is None else \
+        (tolerances[0], tolerances[1])
     controller = diffrax.PIDController(
-        rtol=solver.rtol, atol=solver.atol * state_scale(scene, p),
+        rtol=rtol, atol=atol * state_scale(scene, p),
         pcoeff=solver.pcoeff, icoeff=solver.icoeff, dcoeff=solver.dcoeff,
     )
     adj = diffrax.ForwardMode() if adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field), make_solver(solver), t0=0.0, t1=t_end, dt0=solver.dt0,
-        y0=initial_y(p, scene), args=(p, scene), saveat=diffrax.SaveAt(ts=ts),
+        y0=y_start, args=(p, scene), saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=controller, max_steps=solver.max_steps, throw=False, adjoint=adj,
     )
     ok = sol.result == diffrax.RESULTS.successful
     # throw=False leaves inf in unreached outputs: replace them by NaN explicitly and
     # evaluate the observables on a finite placeholder so no inf/NaN enters the graph.
-    y_safe = jnp.where(ok, sol.ys, initial_y(p, scene)[None, :])
+    y_safe = jnp.where(ok, sol.ys, y_start[None, :])
     obs = jax.vmap(lambda t, y: observe(t, y, p, scene))(ts, y_safe)
     nan = jnp.asarray(jnp.nan)
     obs = {k: jnp.where(ok, v, nan) for k, v in obs.items()}

@@ -7,7 +7,7 @@ import math
 
 from ..errors import InputError
 from ..params import Params
-from ..scene import Scene, SolverConfig
+from ..scene import DAMPINGS, DRIVES, FRICTIONS, JOINTS, OBSERVABLES, Scene, SolverConfig
 
 
 def finite_float(text):
@@ -43,6 +43,56 @@ def add_physics_arguments(p: argparse.ArgumentParser):
     s.add_argument("--max-steps", type=int, default=None, help="step budget of the solve (>= 10)")
 
 
+def add_scene_arguments(p: argparse.ArgumentParser):
+    """--scene FILE and one flag per Scene field; a flag overrides the file's value."""
+    g = p.add_argument_group("scene (flags override the --scene file)")
+    g.add_argument("--scene", default=None, metavar="FILE",
+                   help="scene file (TOML, rig units; see scenes/ and docs/effects.md)")
+    g.add_argument("--joint", choices=JOINTS, default=None,
+                   help="'clearance' (TBS model) or 'ideal' (nominal mechanism, closed form)")
+    g.add_argument("--gravity", action=argparse.BooleanOptionalAction, default=None,
+                   help="include gravity (default on)")
+    g.add_argument("--groove-rotation", action=argparse.BooleanOptionalAction, default=None,
+                   help="let the sleeve rotate (β a state; default on); --no-groove-rotation fixes it")
+    g.add_argument("--damping", choices=DAMPINGS, default=None, help="contact damping law (default 'paper')")
+    g.add_argument("--groove-friction", choices=FRICTIONS, default=None,
+                   help="bearing moment on the sleeve (default 'off')")
+    g.add_argument("--drive", choices=DRIVES, default=None,
+                   help="'constant_speed' (paper) or 'motor' (torque–speed line + flywheel)")
+    g.add_argument("--outputs", default=None, metavar="NAMES",
+                   help=f"comma-separated observables to compute (default all): {','.join(OBSERVABLES)}")
+    g.add_argument("--energy-audit", action=argparse.BooleanOptionalAction, default=None,
+                   help="integrate drive work and dissipated energy (two extra states)")
+
+
+SCENE_FLAGS = (("joint", "joint"), ("gravity", "gravity"), ("groove_rotation", "groove_rotation"),
+               ("damping", "damping"), ("groove_friction", "groove_friction"), ("drive", "drive"),
+               ("energy_audit", "energy_audit"))
+
+
+def scene_from_args(args, base: Scene | None = None) -> Scene:
+    """The base scene (file or default) with the scene flags applied."""
+    changes = {field: getattr(args, flag) for flag, field in SCENE_FLAGS
+               if getattr(args, flag, None) is not None}
+    if getattr(args, "outputs", None) is not None:
+        changes["outputs"] = tuple(o.strip() for o in args.outputs.split(",") if o.strip())
+    if not changes:
+        return base or Scene()
+    merged = {**(_scene_kwargs(base) if base else {}), **changes}
+    if base is not None and "outputs" not in changes and base.outputs == Scene(joint=base.joint).outputs:
+        merged.pop("outputs")  # the base asked for everything: keep asking for everything
+    try:
+        return Scene(**merged)
+    except InputError as exc:
+        raise InputError(f"{exc} (scene after the command-line flags)") from None
+
+
+def _scene_kwargs(scene: Scene) -> dict:
+    from dataclasses import fields
+
+    return {f.name: getattr(scene, f.name) for f in fields(scene)}
+
+
 def params_from_args(args, base: dict | None = None) -> Params:
     kw = dict(base or {})
     if args.clearance_mm is not None:
@@ -73,27 +123,54 @@ def add_parser(sub):
     p = sub.add_parser("simulate", help="simulate one run and write CSV + JSON + PNG",
                        description="Simulate the crank–slider with TBS clearance and write the "
                        "last (quasi-steady) cycle: CSV trace, JSON sidecar and PNG of α, ÿ3, Md.")
+    add_scene_arguments(p)
     add_physics_arguments(p)
-    p.add_argument("--cycles", type=int, default=5, help="crank revolutions to integrate (>= 1); the last is saved")
-    p.add_argument("--samples", type=int, default=720, help="evenly spaced crank angles saved over the last cycle (>= 2)")
+    p.add_argument("--cycles", type=int, default=None,
+                   help="crank revolutions to integrate (>= 1; default: the scene file's, else 5); the last is saved")
+    p.add_argument("--samples", type=int, default=None,
+                   help="evenly spaced crank angles saved over the last cycle (>= 2; default: file's, else 720)")
     p.add_argument("--out", default="run.csv", help="output CSV path; the sidecar .json and the .png take its stem")
     p.add_argument("--no-plot", action="store_true", help="skip the PNG")
     return p
 
 
+PHYSICS_FLAGS = (("clearance_mm", "clearance_mm"), ("rpm", "rpm"), ("K", "K"), ("mu", "mu"),
+                 ("damping_exponent", "n"))
+
+
 def run(args) -> int:
     from ..io import write_trace
+    from ..scene_file import SceneFile, load_scene, parameters_used, why_unused
     from ..solve import simulate
 
     if not str(args.out).endswith(".csv"):
         raise InputError(f"--out: must be a .csv path, got {args.out!r}")
-    params = params_from_args(args)
-    scene = Scene()
-    solver = solver_from_args(args)
-    trace = simulate(params, scene=scene, solver=solver, cycles=args.cycles, samples=args.samples)
-    paths = write_trace(trace, args.out, plot=not args.no_plot)
+    sf = load_scene(args.scene) if args.scene else SceneFile()
+    scene = scene_from_args(args, sf.scene)
+    # A physics flag the scene would ignore is a mistake worth reporting (e.g. --mu with
+    # --damping hunt_crossley); values from the file were checked against the file's scene.
+    used = parameters_used(scene)
+    for flag, field in PHYSICS_FLAGS:
+        if getattr(args, flag) is not None and field not in used:
+            raise InputError(f"--{flag.replace('_', '-')}: {field} is not used by this scene "
+                             f"({why_unused(field, scene)})")
+    base = dict(sf.params)
+    if scene.joint == "ideal":
+        base.setdefault("clearance_mm", 0.0)
+    params = params_from_args(args, base=base)
+    solver = solver_from_args(args, sf.solver)
+    cycles = args.cycles if args.cycles is not None else (sf.cycles or 5)
+    samples = args.samples if args.samples is not None else (sf.samples or 720)
+    trace = simulate(params, scene=scene, solver=solver, cycles=cycles, samples=samples)
+    extra = {"scene_file": sf.source, "description": sf.description} if args.scene else None
+    paths = write_trace(trace, args.out, plot=not args.no_plot, extra_sidecar=extra)
     s = trace.solver
-    print(f"δ_α = {trace.delta_alpha:.4g} rad, η_Md = {trace.eta_Md:.4g} N·m; {s.name}: "
+    merit = []
+    if trace.delta_alpha is not None:
+        merit.append(f"δ_α = {trace.delta_alpha:.4g} rad")
+    if trace.eta_Md is not None:
+        merit.append(f"η_Md = {trace.eta_Md:.4g} N·m")
+    print(f"{', '.join(merit) or 'no figures of merit in these outputs'}; {s.name}: "
           f"{s.steps} steps ({s.rejected_steps} rejected), compile {s.compile_s:.2f} s, run {s.run_s:.2f} s")
     print("wrote " + ", ".join(map(str, paths)))
     return 0

@@ -78,11 +78,18 @@ def eccentricity(q, p):
 
 
 def contact_force(delta, delta_dot, p, damping: str):
-    """Normal force magnitude p ≥ 0 per station (paper eq. 6) and the elastic part.
+    """Normal force magnitude p ≥ 0 per station (paper eq. 6), the elastic part and λ.
 
-    'none'   K δ^{3/2}
-    'paper'  K δ^{3/2} + μ δ^n δ̇           (eq. 5–6; n = 1 in the paper)
-    'hunt_crossley' / 'lankarani_nikravesh'   K δ^{3/2} (1 + χ δ̇)
+    'none'   K δ^{3/2}                      (Hertz, no loss: e = 1)
+    'paper'  K δ^{3/2} + μ δ^n δ̇           (eq. 5–6, MODEL.md; n = 1 in the paper)
+    'hunt_crossley', 'lankarani_nikravesh'  K δ^{3/2} (1 + χ δ̇)
+
+    The last two are one force law. Lankarani–Nikravesh write χ = 3(1−e²)/(4 v⁻) with
+    v⁻ the approach speed of the current impact; without storing v⁻ (which would need
+    event detection and a state per station) χ is a constant, i.e. the law is
+    calibrated at one reference speed. The names differ only in how χ is chosen from
+    a target restitution e (:func:`damping_factor`). Every law is clipped at p ≥ 0 so
+    a separating roller is not pulled back (this is what makes e(χv) saturate).
     """
     elastic = p.K * safe_pow(delta, 1.5)
     if damping == "none":
@@ -95,6 +102,24 @@ def contact_force(delta, delta_dot, p, damping: str):
         raise ValueError(damping)
     lam = (delta > 0).astype(delta.dtype)
     return lam * jnp.maximum(total, 0.0), elastic, lam
+
+
+def damping_factor(e, v_ref, law: str = "hunt_crossley"):
+    """χ (s/m) of p = Kδ^{3/2}(1 + χδ̇) for restitution ≈ e at approach speed v_ref (m/s).
+
+    'hunt_crossley'        χ = 3(1 − e) / (2 v_ref)    (Hunt & Crossley 1975)
+    'lankarani_nikravesh'  χ = 3(1 − e²) / (4 v_ref)   (Lankarani & Nikravesh 1990)
+
+    Both are first order in 1 − e (they agree as e → 1 and under-damp for e ≲ 0.9);
+    :func:`tbsjax.restitution.restitution` gives the exact e of any χ (docs/effects.md).
+    For this law e depends on χ·v only, so a χ chosen at v_ref gives a larger e at
+    slower impacts and a smaller one at faster impacts.
+    """
+    if law == "hunt_crossley":
+        return 1.5 * (1.0 - e) / v_ref
+    if law == "lankarani_nikravesh":
+        return 0.75 * (1.0 - e**2) / v_ref
+    raise ValueError(f"damping_factor: law must be 'hunt_crossley' or 'lankarani_nikravesh', got {law!r}")
 
 
 def tbs_contact(q, u, p, damping: str) -> ContactState:

@@ -1,0 +1,327 @@
+"""Hard-case stability matrix (issue 7): every case solved, measured and checked.
+
+    python benchmarks/stability.py            # the whole matrix, prints docs/stability.md's table
+    python benchmarks/stability.py --quick    # 1 K value only (a smoke run)
+
+The matrix is K ∈ {1e8, 1e9, 1e10, 1e11} N/m^1.5 × r0 ∈ {0, 1 µm, 0.06, 0.13, 1.5 mm}
+× {60, 429, 1500} rpm × μ ∈ {0, 2 (paper), 3.5e7 (strong damping)}, each over a short
+horizon of a quarter crank cycle from the paper's centred (zero-eccentricity) start,
+plus a few extra cases: ≥ 50-cycle horizons and a start with the rollers pressed into
+the grooves. For every case it records
+
+* steps and wall seconds of the solve and its diffrax status,
+* whether every saved state and observable is finite,
+* δ_max, the deepest station penetration over the saved states (tbsjax.equations
+  .evaluate(...).contact.delta), against the energy bound δ_E below,
+* the energy residual W − E − [E_mech(t) − E_mech(0)] relative to the work scale,
+* the forward-mode gradient of a trace loss w.r.t. (K, μ, r0), and on the smooth
+  cases (settled damped contact) its agreement with central finite differences.
+
+Cost design (the CI budget is 4 min on 2 cores): ONE compiled primal solve and ONE
+compiled gradient serve every case (parameters, save times and the initial press are
+traced arguments; shapes are fixed), and cases run one after the other. A vmapped
+batch would also need one compile, but inside a vmapped while-loop every member steps
+until the slowest has finished (here 20k steps at K = 1e11 against 120 at 1500 rpm
+and K = 1e8), which measured 2.3× slower than running the cases in sequence.
+
+tests/test_stress.py imports this module and asserts on the same records.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import tbsjax
+from tbsjax import Params, Scene, SolverConfig, solve_cycles
+from tbsjax.equations import evaluate, mechanical_energy
+from tbsjax.solve import initial_y, status_name
+
+K_VALUES = (1e8, 1e9, 1e10, 1e11)  # N/m^1.5
+R0_VALUES = (0.0, 1e-6, 0.06e-3, 0.13e-3, 1.5e-3)  # m
+RPM_VALUES = (60.0, 429.0, 1500.0)
+MU_VALUES = (0.0, 2.0, 3.5e7)  # 0, the paper's, strong damping (tests/conftest.py MU_DAMPED)
+#: horizon of the matrix cases, crank revolutions (1/4 cycle: 250 ms at 60 rpm, 10 ms at 1500)
+MATRIX_CYCLES = 0.25
+
+SCENE = Scene(outputs=("alpha", "y3", "Md"), energy_audit=True)
+#: Tsit5 for every family: the contact is stiff only in the sense of short contact
+#: times (≥ 10 µs at K = 1e11), which an explicit solver resolves at ~20 µs/step, while
+#: Kvaerno5 costs ~0.3 ms/step and a second compile.
+SOLVER = SolverConfig(name="Tsit5", rtol=1e-7, atol=1e-7, max_steps=200_000)
+N_SAVE = 801  # saved states per case: δ_max and the energy balance are read from them
+
+#: energy residual tolerance, relative to the work scale max|W| + max|E|
+ENERGY_RTOL = 5e-3
+#: finite-difference agreement on the smooth cases (relative, per parameter)
+FD_RTOL = 2e-2
+FD_STEP = 1e-3  # relative central-difference step
+#: depth of the pressed start: every station 10 µm into its groove
+PRESS_DEPTH = 10e-6  # m
+#: loss scales: α in 0.1 mrad, y3 in 10 µm
+ALPHA_SCALE = 1e-4
+Y3_SCALE = 1e-5
+
+
+@dataclass(frozen=True)
+class Case:
+    """One hard case (SI, rpm at the edge)."""
+
+    K: float
+    r0: float
+    rpm: float
+    mu: float
+    cycles: float = MATRIX_CYCLES
+    press: float = 0.0  # m; > 0: start with every station pressed this deep
+    family: str = "matrix"
+
+    @property
+    def smooth(self) -> bool:
+        """Settled damped contact: strong damping, the shaft resting in deep contact
+        from the start (r0 ≤ 1 µm) at the slowest speed. Gradients there are smooth
+        functions of (K, μ, r0) and finite differences must agree with them."""
+        return self.family == "matrix" and self.mu >= 1e7 and self.r0 <= 1e-6 and self.rpm == 60.0
+
+    @property
+    def name(self) -> str:
+        r0 = "0" if self.r0 == 0 else (f"{self.r0 * 1e6:g}µm" if self.r0 < 1e-5 else f"{self.r0 * 1e3:g}mm")
+        s = f"K={self.K:.0e} r0={r0} {self.rpm:g}rpm μ={self.mu:g}"
+        if self.family != "matrix":
+            s = f"[{self.family}] {s} {self.cycles:g}cyc"
+        return s
+
+    def params(self) -> Params:
+        return Params.from_rig(rpm=self.rpm, K=self.K, mu=self.mu, r0=self.r0)
+
+
+def matrix_cases(k_values=K_VALUES) -> list[Case]:
+    return [Case(K, r0, rpm, mu) for K, r0, rpm, mu in
+            itertools.product(k_values, R0_VALUES, RPM_VALUES, MU_VALUES)]
+
+
+def extra_cases() -> list[Case]:
+    """Long horizons at cheap conditions (1500 rpm: ~1000 steps per cycle) and pressed starts."""
+    return [
+        Case(1e9, 0.13e-3, 1500.0, 3.5e7, cycles=50, family="long"),
+        Case(1e8, 0.0, 1500.0, 0.0, cycles=50, family="long"),
+        Case(1e9, 0.07e-3, 60.0, 2.0, cycles=0.25, press=PRESS_DEPTH, family="pressed"),
+        Case(1e9, 0.07e-3, 60.0, 3.5e7, cycles=0.25, press=PRESS_DEPTH, family="pressed"),
+        Case(1e11, 0.07e-3, 429.0, 3.5e7, cycles=0.25, press=1e-6, family="pressed"),
+    ]
+
+
+def all_cases(k_values=K_VALUES) -> list[Case]:
+    return matrix_cases(k_values) + extra_cases()
+
+
+# --- the solve, shared by every case --------------------------------------------------------
+
+def start_state(p: Params, press):
+    """Initial state: the paper's centred start (press = 0), or the shaft lowered so that
+    every station is `press` (m) into its groove, with O3 at rest vertically.
+
+    O3_y = l1 sin θ1 − l2 sin θ2 (MODEL.md); at θ3 = θ4 = 0 every station's
+    eccentricity is (O3_y, 0), so O3_y = −(r0 + press) presses all six equally."""
+    y = initial_y(p, SCENE)
+    offset = jnp.where(press > 0, p.r0 + press, 0.0)
+    th2 = jnp.arcsin((p.l1 * jnp.sin(p.theta10) + offset) / p.l2)
+    th2_dot = p.l1 * jnp.cos(p.theta10) * p.omega / (p.l2 * jnp.cos(th2))
+    nf = len(SCENE.free_coordinates)  # y = [θ2, θ3, θ4, θ̇2, θ̇3, θ̇4, W, E]
+    return y.at[0].set(th2).at[nf].set(th2_dot)
+
+
+def save_times(p: Params, cycles):
+    return jnp.linspace(0.0, cycles * p.period, N_SAVE)
+
+
+def _solve(p, cycles, press, adjoint="recursive"):
+    return solve_cycles(p, 1.0, scene=SCENE, solver=SOLVER, samples=N_SAVE,
+                        t_save=save_times(p, cycles), y0=start_state(p, press), adjoint=adjoint)
+
+
+def trace_loss(sol):
+    """A trace loss of the kind identify/ minimises: mean squared α and y3 (scaled)."""
+    return (jnp.mean((sol.observables["alpha"] / ALPHA_SCALE) ** 2)
+            + jnp.mean((sol.observables["y3"] / Y3_SCALE) ** 2))
+
+
+def _diagnostics(sol, p):
+    """δ_max (m), energy residual (J), work scale (J), all-finite flag of one solution."""
+    def at(t, y):
+        ev = evaluate(t, y, p, SCENE)
+        return jnp.max(ev.contact.delta), mechanical_energy(ev, p, SCENE)
+
+    delta, e_mech = jax.vmap(at)(sol.t, sol.y)
+    W, E = sol.y[:, -2], sol.y[:, -1]
+    residual = W - E - (e_mech - e_mech[0])
+    scale = jnp.max(jnp.abs(W)) + jnp.max(jnp.abs(E))
+    finite = (jnp.all(jnp.isfinite(sol.y)) & jnp.all(jnp.isfinite(sol.t))
+              & jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in sol.observables.values()])))
+    return {"delta_max": jnp.max(delta), "energy_residual": jnp.max(jnp.abs(residual)),
+            "work_scale": scale, "e_mech_swing": jnp.max(e_mech) - jnp.min(e_mech),
+            "finite": finite, "loss": trace_loss(sol)}
+
+
+@jax.jit
+def primal(p, cycles, press):
+    sol = _solve(p, cycles, press)
+    return sol.steps, sol.rejected_steps, sol.status, _diagnostics(sol, p)
+
+
+@jax.jit
+def loss_and_grad(theta, p, cycles, press):
+    """L and ∂L/∂(K, μ, r0) by forward mode (3 tangents through the adaptive solve)."""
+    def loss(th):
+        q = p.replace(K=th[0], mu=th[1], r0=th[2])
+        return trace_loss(_solve(q, cycles, press, adjoint="forward"))
+
+    val, jvp_fn = jax.linearize(loss, theta)
+    return val, jax.vmap(jvp_fn)(jnp.eye(3))
+
+
+def energy_depth_bound(case: Case, work_scale, e_mech_swing):
+    """δ_E: the penetration at which ONE station would store all the energy in play,
+    0.4·K·δ_E^2.5 = max|W| + max|E| + (E_mech swing) + 6·0.4·K·press^2.5 (MODEL.md's
+    elastic energy). No physical motion can press a station deeper."""
+    stored0 = 6 * 0.4 * case.K * case.press ** 2.5
+    energy = work_scale + e_mech_swing + stored0
+    return (energy / (0.4 * case.K)) ** 0.4
+
+
+@dataclass
+class Record:
+    case: Case
+    steps: int
+    rejected: int
+    status: str
+    seconds: float
+    finite: bool
+    delta_max: float  # m
+    delta_bound: float  # m
+    energy_rel: float  # |residual| / work scale
+    work_scale: float  # J
+    loss: float
+    grad: np.ndarray  # (3,) ∂L/∂(K, μ, r0)
+    grad_finite: bool
+    fd_rel: np.ndarray | None  # (3,) relative disagreement with finite differences, smooth cases
+    grad_seconds: float
+
+    @property
+    def ok(self) -> bool:
+        return (self.status == "successful" and self.finite and self.delta_max <= self.delta_bound
+                and self.energy_rel <= ENERGY_RTOL and self.grad_finite
+                and (self.fd_rel is None or bool(np.all(self.fd_rel <= FD_RTOL))))
+
+
+def _fd_scale(case: Case):
+    """Central-difference steps for (K, μ, r0)."""
+    return np.array([FD_STEP * case.K, FD_STEP * max(case.mu, 1e3), max(FD_STEP * case.r0, 1e-9)])
+
+
+def finite_difference(case: Case):
+    """Central differences of the trace loss w.r.t. (K, μ, r0) with the primal solve."""
+    p = case.params()
+    h = _fd_scale(case)
+    out = np.empty(3)
+    for i, name in enumerate(("K", "mu", "r0")):
+        base = getattr(p, name)
+        lp = primal(p.replace(**{name: base + h[i]}), *_horizon(case))[3]["loss"]
+        lm = primal(p.replace(**{name: base - h[i]}), *_horizon(case))[3]["loss"]
+        out[i] = (float(lp) - float(lm)) / (2 * h[i])
+    return out
+
+
+def _horizon(case: Case):
+    """(cycles, press) as float64 arrays: the same avals every call, so no retrace."""
+    return jnp.asarray(case.cycles, jnp.float64), jnp.asarray(case.press, jnp.float64)
+
+
+def run_case(case: Case, *, gradients: bool = True) -> Record:
+    p = case.params()
+    cyc, press = _horizon(case)
+    t0 = time.perf_counter()
+    steps, rejected, status, d = jax.block_until_ready(primal(p, cyc, press))
+    seconds = time.perf_counter() - t0
+    d = {k: float(v) for k, v in d.items()}
+    grad, grad_finite, fd_rel, gsec = np.full(3, np.nan), False, None, 0.0
+    if gradients:
+        t0 = time.perf_counter()
+        theta = jnp.array([case.K, case.mu, case.r0])
+        _, g = jax.block_until_ready(loss_and_grad(theta, p, cyc, press))
+        grad = np.asarray(g)
+        grad_finite = bool(np.all(np.isfinite(grad)))
+        if case.smooth:
+            fd = finite_difference(case)
+            # compare on the scale of each parameter's sensitivity, floor 1e-6·L per step
+            floor = 1e-6 * abs(d["loss"]) / _fd_scale(case)
+            fd_rel = np.abs(grad - fd) / np.maximum(np.abs(fd), floor)
+        gsec = time.perf_counter() - t0
+    work = max(d["work_scale"], 1e-12)
+    return Record(case, int(steps), int(rejected), status_name(status), seconds, bool(d["finite"]),
+                  d["delta_max"], energy_depth_bound(case, d["work_scale"], d["e_mech_swing"]),
+                  d["energy_residual"] / work, d["work_scale"], d["loss"], grad, grad_finite,
+                  fd_rel, gsec)
+
+
+def compile_all(case: Case):
+    """Compile the primal and the gradient once (timings of the cases then exclude it)."""
+    p = case.params()
+    args = (p, *_horizon(case))
+    t0 = time.perf_counter()
+    jax.block_until_ready(primal(*args))
+    t1 = time.perf_counter()
+    jax.block_until_ready(loss_and_grad(jnp.array([case.K, case.mu, case.r0]), *args))
+    return t1 - t0, time.perf_counter() - t1
+
+
+def format_table(records: list[Record]) -> str:
+    lines = ["| case | steps (rej.) | s | δ_max µm | δ_E µm | energy resid. / work | gradient check |",
+             "|---|---|---|---|---|---|---|"]
+    for r in records:
+        if not r.grad_finite:
+            g = "NOT finite"
+        elif r.fd_rel is not None:
+            g = "finite, FD agrees to " + "/".join(f"{x:.0e}" for x in r.fd_rel)
+        else:
+            g = "finite"
+        flag = "" if r.ok else " **FAIL**"
+        lines.append(f"| {r.case.name}{flag} | {r.steps} ({r.rejected}) | {r.seconds:.3f} | "
+                     f"{r.delta_max * 1e6:.3g} | {r.delta_bound * 1e6:.3g} | {r.energy_rel:.1e} | {g} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="K = 1e9 only")
+    ap.add_argument("--no-gradients", action="store_true")
+    args = ap.parse_args(argv)
+    cases = all_cases((1e9,) if args.quick else K_VALUES)
+    t_start = time.perf_counter()
+    c_primal, c_grad = compile_all(cases[0])
+    records = [run_case(c, gradients=not args.no_gradients) for c in cases]
+    total = time.perf_counter() - t_start
+    print(format_table(records))
+    n_ok = sum(r.ok for r in records)
+    smooth = [r for r in records if r.fd_rel is not None]
+    print(f"\n{n_ok} of {len(records)} cases pass; solver {SOLVER.name} rtol={SOLVER.rtol:g} "
+          f"atol={SOLVER.atol:g} max_steps={SOLVER.max_steps}; {N_SAVE} saved states per case")
+    print(f"compile: primal {c_primal:.1f} s, gradient {c_grad:.1f} s; total wall {total:.1f} s "
+          f"(solves {sum(r.seconds for r in records):.1f} s, gradients+FD "
+          f"{sum(r.grad_seconds for r in records):.1f} s); {len(smooth)} smooth cases FD-checked")
+    worst = max(records, key=lambda r: r.energy_rel)
+    print(f"worst energy residual {worst.energy_rel:.2e} of the work scale ({worst.case.name}); "
+          f"deepest penetration {max(r.delta_max for r in records) * 1e6:.3g} µm; "
+          f"most steps {max(r.steps for r in records)}")
+    return 0 if n_ok == len(records) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,137 @@
+"""The rig's signal chain, shared by data generation and fitting (differentiable).
+
+What a sample of each channel is (a model of the rig, our decisions where the paper
+is silent; see docs/identify.md):
+
+* **α** from two eddy-current displacement sensors a distance ``eddy_spacing_m``
+  apart along the shaft, each reading the shaft's offset normal to the sleeve axis:
+  α_meas = (d₂ − d₁)/L = sin α for a rigid shaft. Their bandwidth (~10 kHz) is far
+  above the sampling rate, so no lag. Each sensor's noise σ_d gives
+  σ_α = √2 σ_d / L.
+* **ÿ3** from an accelerometer on the slider (gravity offset removed by its
+  calibration) behind a first-order low-pass at ``accel_cutoff_hz`` (its mounting
+  resonance / charge amplifier): impact spikes are smoothed, as on a real rig.
+* **M_d** derived from the motor's electrical power, P/ω, which is slower and
+  noisier: a first-order lag at ``torque_cutoff_hz``.
+* Every channel is then sampled by an integrating ADC: a sample at t_i is the mean
+  of the filtered signal over (t_i − Δ, t_i], computed from ``oversample`` points per
+  interval. Additive white Gaussian noise (std per channel) comes last, so the
+  residuals of a fit are independent with known variances.
+
+The optional zero-phase 40 Hz smoothing the paper uses for its Fig. 14 is
+:func:`smooth_for_display`: applied to plots only, because smoothing measured data
+before a fit would correlate its noise and void the Fisher covariance.
+
+Shapes: fine-grid signals (N·m,), sampled signals (N,), with N samples and
+m = ``oversample``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tbsjax import InputError
+
+
+@dataclass(frozen=True)
+class SensorChain:
+    """Static description of the signal chain (hashable: part of the compiled fit)."""
+
+    oversample: int = 4
+    eddy_spacing_m: float = 0.10
+    accel_cutoff_hz: float = 500.0
+    torque_cutoff_hz: float = 25.0
+
+    def __post_init__(self):
+        if isinstance(self.oversample, bool) or not isinstance(self.oversample, int) \
+                or not 1 <= self.oversample <= 64:
+            raise InputError(f"oversample: must be an integer in [1, 64], got {self.oversample!r}")
+        for name in ("eddy_spacing_m", "accel_cutoff_hz", "torque_cutoff_hz"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise InputError(f"{name}: must be a number > 0, got {v!r}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "SensorChain":
+        if not d:
+            return cls()
+        known = {k: d[k] for k in ("oversample", "eddy_spacing_m", "accel_cutoff_hz",
+                                   "torque_cutoff_hz") if k in d}
+        return cls(**known)
+
+
+def fine_times(t_samples, oversample: int):
+    """Times (N·m,) at which the model is evaluated for samples at t_samples (N,).
+
+    Sample i integrates (t_i − Δ, t_i]; its m points sit at t_i − Δ·(m−1−j)/m."""
+    t = jnp.asarray(t_samples)
+    dt = (t[-1] - t[0]) / (t.shape[0] - 1)
+    offs = -dt * (oversample - 1 - jnp.arange(oversample)) / oversample
+    return (t[:, None] + offs[None, :]).reshape(-1)
+
+
+def first_order_lowpass(x, dt, cutoff_hz):
+    """Causal first-order low-pass (exact for a piecewise-constant input): y' = (x − y)/τ.
+
+    x (M,) sampled every dt (s); τ = 1/(2π f_c); starts at rest on x[0]."""
+    a = jnp.exp(-2.0 * jnp.pi * cutoff_hz * dt)
+
+    def step(y, xk):
+        y = a * y + (1.0 - a) * xk
+        return y, y
+
+    _, y = jax.lax.scan(step, x[0], x)
+    return y
+
+
+def block_mean(x_fine, oversample: int):
+    """Integrating ADC: mean of each consecutive block of `oversample` points (N·m,) -> (N,)."""
+    return x_fine.reshape(-1, oversample).mean(axis=1)
+
+
+def measure(fine: dict, dt_fine, chain: SensorChain) -> dict:
+    """Noise-free sampled channels from model signals on the fine grid.
+
+    fine: 'alpha' (rad), 'y3_ddot' (m/s²), 'Md' (N·m), each (N·m,); dt_fine (s).
+    Returns the same keys, (N,) each."""
+    m = chain.oversample
+    alpha = jnp.sin(fine["alpha"])  # (d2 − d1)/L of two displacement sensors
+    acc = first_order_lowpass(fine["y3_ddot"], dt_fine, chain.accel_cutoff_hz)
+    md = first_order_lowpass(fine["Md"], dt_fine, chain.torque_cutoff_hz)
+    return {"alpha": block_mean(alpha, m), "y3_ddot": block_mean(acc, m),
+            "Md": block_mean(md, m)}
+
+
+def alpha_noise_from_eddy(sigma_displacement_m, chain: SensorChain):
+    """σ_α (rad) of α = (d₂ − d₁)/L from two independent sensors of std σ_d (m)."""
+    return math.sqrt(2.0) * sigma_displacement_m / chain.eddy_spacing_m
+
+
+def add_noise(clean: dict, noise_std: dict, rng: np.random.Generator) -> dict:
+    """Clean sampled channels plus independent Gaussian noise of the given std (SI)."""
+    return {k: np.asarray(v) + noise_std[k] * rng.standard_normal(np.shape(v))
+            for k, v in clean.items()}
+
+
+def smooth_for_display(x, dt, cutoff_hz=40.0):
+    """Zero-phase smoothing (first-order low-pass forward then backward), for plots."""
+    x = np.asarray(x, float)
+    a = math.exp(-2.0 * math.pi * cutoff_hz * dt)
+    y = np.empty_like(x)
+    acc = x[0]
+    for i, v in enumerate(x):
+        acc = a * acc + (1 - a) * v
+        y[i] = acc
+    acc = y[-1]
+    for i in range(len(y) - 1, -1, -1):
+        acc = a * acc + (1 - a) * y[i]
+        y[i] = acc
+    return y

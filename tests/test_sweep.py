@@ -1,0 +1,222 @@
+"""Sweeps (tbsjax.sweeps): vmapped members equal single simulate() runs, a failing
+member keeps its status without spoiling the others, CSV, grid parsing, gradients
+against finite differences, and 2 devices against 1 (subprocess, stress).
+
+Compile budget: one sweep executable (Tsit5, 1 cycle, 36 samples, chunks of 4), one
+simulate() executable with the same solver, one gradient executable."""
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import tbsjax
+from tbsjax.cli import main
+from tbsjax.sweeps import execution_plan, expand_grid, parse_values
+
+MU_DAMPED = 3.5e7  # tests/conftest.py: impacts at 1 cm/s lose ~20% of their energy
+
+#: max_steps is chosen so that 60 rpm (≈8.5k steps per cycle) runs out of budget while
+#: 429 and 1500 rpm (≈1–2.5k) finish: one static solver, one failing member per clearance.
+SOLVER = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=5000)
+RUN = dict(solver=SOLVER, cycles=1, samples=36)
+GRID = {"clearance_mm": "0.07,0.13", "rpm": [60, 429, 1500]}
+CHUNK = 4  # 6 members -> 2 chunks, the second padded: exercises ordering and padding
+
+
+@pytest.fixture(scope="module")
+def base():
+    return tbsjax.Params.paper(mu=MU_DAMPED)
+
+
+@pytest.fixture(scope="module")
+def result(base):
+    return tbsjax.sweep(base, grid=GRID, chunk_size=CHUNK, **RUN)
+
+
+def test_sweep_is_the_public_function():
+    # tbsjax.sweep is the function (the module is tbsjax.sweeps, so nothing shadows it)
+    assert callable(tbsjax.sweep) and tbsjax.sweep.__module__ == "tbsjax.sweeps"
+
+
+def test_grid_order_and_shape(result):
+    assert result.grid_shape == (2, 3)
+    np.testing.assert_array_equal(result.swept["clearance_mm"], [0.07] * 3 + [0.13] * 3)
+    np.testing.assert_array_equal(result.swept["rpm"], [60, 429, 1500] * 2)
+    assert result.timing["chunks"] == 2 and result.timing["chunk_size"] == CHUNK
+    assert result.on_grid(result.eta_Md).shape == (2, 3)
+
+
+def test_members_equal_single_simulate(result):
+    for i in np.flatnonzero(result.ok):
+        tr = tbsjax.simulate(result.member_params(i), **RUN)
+        assert float(tr.params.rpm) == pytest.approx(result.swept["rpm"][i])
+        assert result.delta_alpha[i] == pytest.approx(tr.delta_alpha, rel=1e-6)
+        assert result.eta_Md[i] == pytest.approx(tr.eta_Md, rel=1e-6)
+        assert result.max_abs_y3_ddot[i] == pytest.approx(np.max(np.abs(tr["y3_ddot"])), rel=1e-6)
+        fmax = max(np.max(tr[f"Fa_{k}"]) for k in (1, 2, 3))
+        assert result.max_contact_force[i] == pytest.approx(fmax, rel=1e-6)
+        frac = [np.mean(tr[f"lam_{k}"]) for k in (1, 2, 3)]
+        np.testing.assert_allclose(result.contact_fraction[i], frac, atol=1e-12)
+        assert abs(int(result.steps[i]) - tr.solver.steps) <= 0.01 * tr.solver.steps
+    # the physics the figures must show: a larger clearance tilts the shaft more
+    da = result.on_grid(result.delta_alpha)
+    assert np.all(da[1, 1:] > da[0, 1:])
+
+
+def test_failing_member_reports_status_and_spares_others(result):
+    fails = result.swept["rpm"] == 60
+    assert np.array_equal(~result.ok, fails)
+    assert {result.status_names[i] for i in np.flatnonzero(fails)} == {"max_steps_reached"}
+    assert np.all(np.isnan(result.delta_alpha[fails])) and np.all(np.isnan(result.eta_Md[fails]))
+    assert np.all(result.steps[fails] == SOLVER.max_steps)
+    assert np.all(np.isfinite(result.delta_alpha[~fails]))
+    assert result.n_failed == 2
+    # independent confirmation: the single run of that member raises for the same reason
+    with pytest.raises(tbsjax.SimulationError, match="max_steps_reached"):
+        tbsjax.simulate(result.member_params(int(np.flatnonzero(fails)[0])), **RUN)
+
+
+def test_order_does_not_change_results_and_values_do_not_recompile(base, result):
+    given = tbsjax.sweep(base, grid=GRID, chunk_size=CHUNK, order="given", **RUN)
+    assert given.timing["compile_s"] == 0.0  # same static set-up: no new compile
+    np.testing.assert_array_equal(given.steps, result.steps)
+    np.testing.assert_allclose(given.eta_Md, result.eta_Md, rtol=1e-12)
+    # lockstep: grid order mixes 60 rpm with 1500 rpm in a chunk; cost order groups them
+    assert result.lockstep_efficiency > given.lockstep_efficiency
+
+
+def test_execution_plan_covers_every_member_and_deals_round_robin():
+    cost = np.array([5.0, 1.0, 4.0, 3.0, 2.0])
+    plan = execution_plan(cost, 5, 4, 2)
+    assert plan.shape == (2, 4)
+    assert set(plan.ravel()) == set(range(5))
+    # chunk 0 holds the 4 costliest (0, 2, 3, 4); device 0 gets ranks 0, 2 -> members 0, 3
+    np.testing.assert_array_equal(plan[0], [0, 3, 2, 4])
+    np.testing.assert_array_equal(plan[1], [1, 1, 1, 1])  # padding repeats the last member
+
+
+def test_cli_writes_csv_with_the_sweep_values(tmp_path, result, capsys):
+    out = tmp_path / "s.csv"
+    rc = main(["sweep", "--clearance-mm", "0.07,0.13", "--rpm", "60,429,1500", "--mu", "3.5e7",
+               "--solver", "Tsit5", "--rtol", "1e-6", "--atol", "1e-6", "--max-steps", "5000",
+               "--cycles", "1", "--samples", "36", "--chunk-size", str(CHUNK), "--quiet",
+               "--out", str(out)])
+    assert rc == 0
+    assert "6 members (2 failed)" in capsys.readouterr().out
+    with open(out) as fh:
+        rows = list(csv.DictReader(fh))
+    header = list(rows[0])
+    required = ["clearance_mm", "rpm", "delta_alpha_rad", "eta_Md_Nm", "max_abs_y3_ddot_m_s2",
+                "max_contact_force_N", "contact_fraction_1", "contact_fraction_2",
+                "contact_fraction_3", "steps", "status"]
+    assert header[:2] == ["clearance_mm", "rpm"]
+    assert [h for h in header if h in required] == required
+    assert len(rows) == 6
+    for i, row in enumerate(rows):
+        assert float(row["clearance_mm"]) == result.swept["clearance_mm"][i]
+        assert float(row["rpm"]) == result.swept["rpm"][i]
+        assert row["status"] == result.status_names[i]
+        assert int(row["steps"]) == result.steps[i]
+        v = float(row["eta_Md_Nm"])
+        assert (math.isnan(v) and not result.ok[i]) or v == result.eta_Md[i]
+    side = json.loads(out.with_suffix(".json").read_text())
+    assert side["members"] == 6 and side["failed"] == 2 and side["grid"]["rpm"] == [60, 429, 1500] * 2
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--rpm", "60:1500"], "rpm: a range must be start:stop:count"),
+    (["--rpm", "60:1500:x"], "rpm: count in start:stop:count must be an integer"),
+    (["--rpm", "60,abc"], "rpm: not a number"),
+    (["--rpm=-5,60"], "rpm: must be > 0 rpm"),
+    (["--clearance-mm", "0.07,inf", "--rpm", "60,75"], "clearance_mm: values must be finite"),
+    (["--rpm", "75"], "give at least one parameter with several values"),
+    (["--param", "Kx=1,2"], "unknown sweep parameter 'Kx'"),
+    (["--param", "K=-1,1e9"], "K: must be > 0"),
+    (["--param", "r0=1e-4,2e-4", "--clearance-mm", "0.1"], "r0 given twice"),
+])
+def test_cli_bad_grid_exits_2_without_output(tmp_path, capsys, argv, msg):
+    out = tmp_path / "bad.csv"
+    assert main(["sweep", *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("tbsjax: error: ") and msg in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_parse_values():
+    np.testing.assert_allclose(parse_values("x", "0.06:1.5:16"), np.linspace(0.06, 1.5, 16))
+    assert parse_values("x", "0.06:1.5:16")[[0, -1]].tolist() == [0.06, 1.5]  # inclusive
+    assert parse_values("x", "60,75,183,429,1500").tolist() == [60, 75, 183, 429, 1500]
+    np.testing.assert_allclose(parse_values("K", "1e8:1e10:3:log"), [1e8, 1e9, 1e10])
+    assert parse_values("x", 2.5).tolist() == [2.5]
+    assert parse_values("x", [1, 2]).tolist() == [1.0, 2.0]
+    assert parse_values("x", "3:3:1").tolist() == [3.0]
+    for bad, msg in [("", "empty"), ("1:2:0", "count"), ("1:2:1", "count 1 needs start == stop"),
+                     ("1:2:3:lin", "a range must be"), ("-1:2:3:log", "log range"),
+                     ("nan", "finite"), ([], "non-empty")]:
+        with pytest.raises(tbsjax.InputError, match=msg):
+            parse_values("x", bad)
+    names, values, shape = expand_grid({"K": "1,2,3", "rpm": "60,75"})
+    assert names == ["K", "rpm"] and shape == (3, 2)
+    np.testing.assert_array_equal(values[:, 0], [1, 1, 2, 2, 3, 3])  # first key slowest
+    with pytest.raises(tbsjax.InputError, match="r0 given twice"):
+        expand_grid({"r0": [1e-4], "clearance_mm": [0.1]})
+
+
+def test_gradient_through_sweep_matches_finite_differences(base):
+    grid = {"clearance_mm": [0.13], "rpm": [429, 1500]}
+    g = tbsjax.sweep(base, grid=grid, chunk_size=2, wrt=("r0", "clearance_mm"),
+                     of=("delta_alpha", "eta_Md"), **RUN)
+    assert g.ok.all()
+    # the same compiled (value-only) sweep at r0 ± h gives central differences
+    h = 1e-7  # m, 0.08 % of r0
+    r0 = 0.13e-3
+    fd = tbsjax.sweep(base, grid={"r0": [r0 - h, r0 + h], "rpm": [429, 1500]}, chunk_size=CHUNK,
+                      **RUN)
+    assert fd.ok.all()
+    for fig in ("delta_alpha", "eta_Md"):
+        vals = fd.on_grid(getattr(fd, fig))  # (2 r0, 2 rpm)
+        central = (vals[1] - vals[0]) / (2 * h)
+        np.testing.assert_allclose(g.gradients[(fig, "r0")], central, rtol=0.03)
+        # rig units: d/d(clearance_mm) = d/dr0 · 1e-3 m/mm
+        np.testing.assert_allclose(g.gradients[(fig, "clearance_mm")],
+                                   g.gradients[(fig, "r0")] * 1e-3, rtol=1e-12)
+    np.testing.assert_allclose(g.delta_alpha, fd.on_grid(fd.delta_alpha).mean(axis=0), rtol=1e-3)
+
+
+TWO_DEVICES = textwrap.dedent("""
+    import os, json, numpy as np
+    import jax, tbsjax
+    assert jax.device_count() == 2, jax.devices()
+    base = tbsjax.Params.paper(mu=3.5e7)
+    solver = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=5000)
+    kw = dict(grid={"clearance_mm": "0.07,0.13", "rpm": [60, 429, 1500]}, solver=solver,
+              cycles=1, samples=36, chunk_size=4)
+    two = tbsjax.sweep(base, **kw)
+    one = tbsjax.sweep(base, devices=jax.devices()[:1], **kw)
+    print(json.dumps({"devices": [two.timing["devices"], one.timing["devices"]],
+                      "steps": [two.steps.tolist(), one.steps.tolist()],
+                      "eta": [two.eta_Md.tolist(), one.eta_Md.tolist()],
+                      "status": [two.status_names, one.status_names]}))
+""")
+
+
+@pytest.mark.stress
+def test_two_devices_equal_one(tmp_path):
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu")
+    proc = subprocess.run([sys.executable, "-c", TWO_DEVICES], env=env, capture_output=True,
+                          text=True, timeout=600, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert res["devices"] == [2, 1]
+    assert res["steps"][0] == res["steps"][1]
+    assert res["status"][0] == res["status"][1]
+    np.testing.assert_allclose(np.array(res["eta"][0], float), np.array(res["eta"][1], float),
+                               rtol=1e-12, equal_nan=True)
