@@ -68,7 +68,7 @@ CASES = {
               dict(clearance_mm=1.5, rpm=1500, mu=MU_DAMPED)),
 }
 
-DIFFRAX = ("Kvaerno5", "Kvaerno4", "Kvaerno3", "Tsit5", "Dopri5", "Dopri8")
+DIFFRAX = ("Kvaerno5", "Kvaerno4", "Kvaerno3", "Tsit5", "Dopri8", "Dopri5")
 SCIPY = ("Radau", "BDF", "LSODA")
 DEFAULT = tbsjax.SolverConfig().name
 FULL_RTOLS = tuple(10.0 ** -k for k in range(3, 11))
@@ -96,10 +96,11 @@ class DiffraxRunner:
         t0 = time.perf_counter()
         self.compiled = fn.lower(p, jnp.array([1e-6, 1e-6])).compile()
         self.compile_s = time.perf_counter() - t0
+        # one warm call (first-call allocations), not timed; later calls reuse it
+        jax.block_until_ready(self.compiled(p, jnp.array([1e-3, 1e-3])))
 
     def run(self, p, rtol):
         tol = jnp.array([rtol, rtol])
-        jax.block_until_ready(self.compiled(p, tol))  # warm (allocations), not timed
         t0 = time.perf_counter()
         raw = jax.block_until_ready(self.compiled(p, tol))
         run_s = time.perf_counter() - t0
@@ -144,11 +145,10 @@ class ScipyRunner:
         def jac(t, y):
             return np.asarray(self.jac(t, y, p))
 
-        kw = {} if method == "LSODA" else {}
         t0 = time.perf_counter()
         try:
             sol = solve_ivp(fun, (0.0, T), y0, method=method, t_eval=ts, rtol=rtol, atol=atol,
-                            jac=jac, first_step=1e-5, **kw)
+                            jac=jac, first_step=1e-5)
         except _TimeUp:
             return dict(signals=None, run_s=time.perf_counter() - t0, steps=None, rejected=None,
                         status="timed out")

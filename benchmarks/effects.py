@@ -5,10 +5,13 @@ damping law, gravity, rotating groove, constant crank speed, all observables). E
 switches one effect off (or, for the effects the default leaves out, on) and reports,
 measured side by side in this one run:
 
-* run time of the solve (compiled once beforehand, best of ``--repeats``) and its ratio
-  to the default case, plus the solver's step count (load-independent);
+* run time of the solve (compiled once beforehand, best of ``--repeats`` interleaved
+  rounds) and its ratio to the default case, plus the solver's step count, which does
+  not depend on the load of the (shared) machine;
 * the change in α, ÿ3 and M_d over the last cycle, max |x − x_default| divided by the
   range (max − min) of x_default: 0 = no visible change, 1 = as large as the signal.
+  The "noise floor" row repeats the default at 10× tighter tolerances: changes at or
+  below its level are the solver's, not the effect's.
 
     python benchmarks/effects.py                 # 75 rpm, 3 cycles
     python benchmarks/effects.py --rpm 429 --cycles 3
@@ -28,11 +31,13 @@ MU_DAMPED = 3.5e7  # impacts at 1 cm/s lose ~20 % of their energy (tests/conftes
 COMPARED = ("alpha", "y3_ddot", "Md")
 
 
-def cases():
-    """(label, scene, SI parameter overrides) — the default first."""
+def cases(solver):
+    """(label, scene, solver, SI parameter overrides) — the default first."""
     base = Scene()
-    return [
+    tight = solver.replace(rtol=solver.rtol / 10, atol=solver.atol / 10)
+    rows = [
         ("default (all effects of the paper)", base, {}),
+        (f"default at rtol = atol = {tight.rtol:g} (solver noise floor)", base, {}),
         ("gravity off", base.replace(gravity=False), {}),
         ("groove rotation off (fixed sleeve)", base.replace(groove_rotation=False), {}),
         ("contact damping off (elastic Hertz)", base.replace(damping="none"), {}),
@@ -42,6 +47,8 @@ def cases():
          {"friction_viscous": 0.01}),
         ("+ motor drive (5 N·m·s, 0.05 kg·m²)", base.replace(drive="motor"), {}),
     ]
+    return [(label, scene, tight if "noise floor" in label else solver, extra)
+            for label, scene, extra in rows]
 
 
 def relative_change(x, ref):
@@ -55,28 +62,31 @@ def main(argv=None):
     ap.add_argument("--clearance-mm", type=float, default=0.07)
     ap.add_argument("--cycles", type=int, default=3)
     ap.add_argument("--samples", type=int, default=360)
-    ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--repeats", type=int, default=2, help="interleaved timing rounds (best kept)")
     args = ap.parse_args(argv)
     solver = SolverConfig()
     print(f"tbsjax effects benchmark: {args.clearance_mm} mm, {args.rpm:g} rpm, μ = {MU_DAMPED:g}, "
           f"{args.cycles} cycles, {args.samples} samples, solver {solver.name}/{solver.newton} "
           f"rtol={solver.rtol:g}")
+    todo = cases(solver)
+    traces, runs, firsts = {}, {}, {}
+    # Rounds interleave the cases so a load change on the shared machine hits all rows;
+    # each row keeps its best (least disturbed) run time.
+    for rnd in range(args.repeats):
+        for label, scene, cfg, extra in todo:
+            p = Params.paper(clearance_mm=args.clearance_mm, rpm=args.rpm, mu=MU_DAMPED, **extra)
+            t0 = time.perf_counter()
+            tr = tbsjax.simulate(p, scene=scene, solver=cfg, cycles=args.cycles, samples=args.samples)
+            if rnd == 0:
+                traces[label], firsts[label] = tr, time.perf_counter() - t0 - tr.solver.run_s
+                print(f"  done: {label} ({time.perf_counter() - t0:.1f} s incl. compile)", flush=True)
+            runs[label] = min(runs.get(label, float("inf")), tr.solver.run_s)
+    ref = traces[todo[0][0]]
     rows = []
-    ref = None
-    for label, scene, extra in cases():
-        p = Params.paper(clearance_mm=args.clearance_mm, rpm=args.rpm, mu=MU_DAMPED, **extra)
-        t0 = time.perf_counter()
-        tr = tbsjax.simulate(p, scene=scene, solver=solver, cycles=args.cycles, samples=args.samples)
-        first = time.perf_counter() - t0
-        run_s = tr.solver.run_s
-        for _ in range(args.repeats - 1):
-            run_s = min(run_s, tbsjax.simulate(p, scene=scene, solver=solver, cycles=args.cycles,
-                                               samples=args.samples).solver.run_s)
-        if ref is None:
-            ref = tr
+    for label, *_ in todo:
+        tr = traces[label]
         changes = [relative_change(tr[k], ref[k]) for k in COMPARED]
-        rows.append((label, tr.solver.steps, run_s, first - tr.solver.run_s, changes))
-        print(f"  done: {label} ({first:.1f} s incl. compile)", flush=True)
+        rows.append((label, tr.solver.steps, runs[label], firsts[label], changes))
 
     base_run = rows[0][2]
     head = (f"| case | steps | run (s) | run / default | Δα / range | Δÿ3 / range | ΔMd / range |\n"

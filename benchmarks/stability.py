@@ -14,8 +14,10 @@ the grooves. For every case it records
 * δ_max, the deepest station penetration over the saved states (tbsjax.equations
   .evaluate(...).contact.delta), against the energy bound δ_E below,
 * the energy residual W − E − [E_mech(t) − E_mech(0)] relative to the work scale,
-* the forward-mode gradient of a trace loss w.r.t. (K, μ, r0), and on the smooth
-  cases (settled damped contact) its agreement with central finite differences.
+* a forward-mode directional derivative of a trace loss w.r.t. (K, μ, r0) along a
+  direction with every component non-zero (finite iff the whole gradient is finite),
+  and on the smooth cases (settled damped contact) each component against central
+  finite differences.
 
 Cost design (the CI budget is 4 min on 2 cores): ONE compiled primal solve and ONE
 compiled gradient serve every case (parameters, save times and the initial press are
@@ -60,7 +62,7 @@ SOLVER = SolverConfig(name="Tsit5", rtol=1e-7, atol=1e-7, max_steps=200_000)
 N_SAVE = 801  # saved states per case: δ_max and the energy balance are read from them
 
 #: energy residual tolerance, relative to the work scale max|W| + max|E|
-ENERGY_RTOL = 5e-3
+ENERGY_RTOL = 2e-3
 #: finite-difference agreement on the smooth cases (relative, per parameter)
 FD_RTOL = 2e-2
 FD_STEP = 1e-3  # relative central-difference step
@@ -85,10 +87,13 @@ class Case:
 
     @property
     def smooth(self) -> bool:
-        """Settled damped contact: strong damping, the shaft resting in deep contact
-        from the start (r0 ≤ 1 µm) at the slowest speed. Gradients there are smooth
-        functions of (K, μ, r0) and finite differences must agree with them."""
-        return self.family == "matrix" and self.mu >= 1e7 and self.r0 <= 1e-6 and self.rpm == 60.0
+        """Settled damped contact: strong damping at the slowest speed with the shaft in
+        permanent contact, i.e. no clearance (r0 = 0), or r0 = 1 µm where K ≤ 1e10 makes
+        the measured penetration (≥ 2.8 µm) exceed r0. Gradients there are smooth
+        functions of (K, μ, r0) and finite differences must agree with them. (At K = 1e11
+        and r0 = 1 µm the shaft, 0.9 µm deep, bounces: not smooth.)"""
+        return (self.family == "matrix" and self.mu >= 1e7 and self.rpm == 60.0
+                and (self.r0 == 0.0 or (self.r0 <= 1e-6 and self.K <= 1e10)))
 
     @property
     def name(self) -> str:
@@ -111,7 +116,7 @@ def extra_cases() -> list[Case]:
     """Long horizons at cheap conditions (1500 rpm: ~1000 steps per cycle) and pressed starts."""
     return [
         Case(1e9, 0.13e-3, 1500.0, 3.5e7, cycles=50, family="long"),
-        Case(1e8, 0.0, 1500.0, 0.0, cycles=50, family="long"),
+        Case(1e9, 0.0, 1500.0, 2.0, cycles=50, family="long"),
         Case(1e9, 0.07e-3, 60.0, 2.0, cycles=0.25, press=PRESS_DEPTH, family="pressed"),
         Case(1e9, 0.07e-3, 60.0, 3.5e7, cycles=0.25, press=PRESS_DEPTH, family="pressed"),
         Case(1e11, 0.07e-3, 429.0, 3.5e7, cycles=0.25, press=1e-6, family="pressed"),
@@ -165,8 +170,12 @@ def _diagnostics(sol, p):
     scale = jnp.max(jnp.abs(W)) + jnp.max(jnp.abs(E))
     finite = (jnp.all(jnp.isfinite(sol.y)) & jnp.all(jnp.isfinite(sol.t))
               & jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in sol.observables.values()])))
-    return {"delta_max": jnp.max(delta), "energy_residual": jnp.max(jnp.abs(residual)),
-            "work_scale": scale, "e_mech_swing": jnp.max(e_mech) - jnp.min(e_mech),
+    any_inf = (jnp.any(jnp.isinf(sol.y))
+               | jnp.any(jnp.stack([jnp.any(jnp.isinf(v)) for v in sol.observables.values()])))
+    # safe_norm maps a NaN eccentricity to r = 0: report NaN, not −r0, for a failed solve
+    delta_max = jnp.where(jnp.all(jnp.isfinite(sol.y)), jnp.max(delta), jnp.nan)
+    return {"delta_max": delta_max, "delta_start": delta[0], "any_inf": any_inf,
+            "energy_residual": jnp.max(jnp.abs(residual)), "work_scale": scale, "e_mech_swing": jnp.max(e_mech) - jnp.min(e_mech),
             "finite": finite, "loss": trace_loss(sol)}
 
 
@@ -177,14 +186,18 @@ def primal(p, cycles, press):
 
 
 @jax.jit
-def loss_and_grad(theta, p, cycles, press):
-    """L and ∂L/∂(K, μ, r0) by forward mode (3 tangents through the adaptive solve)."""
+def loss_and_jvp(theta, direction, p, cycles, press):
+    """L and its directional derivative ∂L/∂θ · v, θ = (K, μ, r0), by forward mode.
+
+    One tangent costs ~2.5 primal solves (a full 3-column Jacobian ~10). Along a
+    direction with every component non-zero, a NaN or inf in any component of ∂L/∂θ
+    makes the directional derivative NaN or inf, so one JVP proves the whole gradient
+    finite; the smooth cases add the three coordinate directions for the FD check."""
     def loss(th):
         q = p.replace(K=th[0], mu=th[1], r0=th[2])
         return trace_loss(_solve(q, cycles, press, adjoint="forward"))
 
-    val, jvp_fn = jax.linearize(loss, theta)
-    return val, jax.vmap(jvp_fn)(jnp.eye(3))
+    return jax.jvp(loss, (theta,), (direction,))
 
 
 def energy_depth_bound(case: Case, work_scale, e_mech_swing):
@@ -202,41 +215,75 @@ class Record:
     steps: int
     rejected: int
     status: str
-    seconds: float
-    finite: bool
+    seconds: float  # wall
+    cpu_seconds: float  # process CPU time of the solve (less sensitive to a shared machine)
+    finite: bool  # every saved state, time and observable finite
+    any_inf: bool  # an inf anywhere (never allowed, not even in a failed solve)
     delta_max: float  # m
+    delta_start: float  # m, deepest station at t = 0 (−r0 from the centred start)
     delta_bound: float  # m
     energy_rel: float  # |residual| / work scale
     work_scale: float  # J
     loss: float
-    grad: np.ndarray  # (3,) ∂L/∂(K, μ, r0)
+    dloss: float  # ∂L/∂θ · log_scale, θ = (K, μ, r0)
     grad_finite: bool
     fd_rel: np.ndarray | None  # (3,) relative disagreement with finite differences, smooth cases
     grad_seconds: float
 
     @property
+    def sensitivity(self) -> float:
+        """|∂L/∂θ · v| / L: the loss's relative change per unit change of log K, log μ and
+        log r0 together. O(1) on smooth cases; through impacts at large K it reaches 1e18
+        (finite, but no optimiser can use it)."""
+        return abs(self.dloss) / max(abs(self.loss), 1e-300)
+
+    @property
+    def start_ok(self) -> bool:
+        """The saved t = 0 state is the requested start: zero eccentricity (δ = −r0
+        exactly) or every station `press` deep (to 1 nm: asin/sin round-off)."""
+        want = self.case.press if self.case.press > 0 else -self.case.r0
+        return abs(self.delta_start - want) <= (1e-9 if self.case.press > 0 else 1e-15)
+
+    @property
     def ok(self) -> bool:
-        return (self.status == "successful" and self.finite and self.delta_max <= self.delta_bound
+        return (self.status == "successful" and self.start_ok and self.finite and not self.any_inf
+                and self.delta_max <= self.delta_bound
                 and self.energy_rel <= ENERGY_RTOL and self.grad_finite
                 and (self.fd_rel is None or bool(np.all(self.fd_rel <= FD_RTOL))))
 
 
-def _fd_scale(case: Case):
-    """Central-difference steps for (K, μ, r0)."""
-    return np.array([FD_STEP * case.K, FD_STEP * max(case.mu, 1e3), max(FD_STEP * case.r0, 1e-9)])
+def log_scale(case: Case):
+    """Per-parameter scale v of the directional derivatives: ∂L/∂θ·v ≈ ∂L/∂log θ
+    (μ = 0 and r0 = 0 get 1e3 N·s/m² and 1 µm so every component is non-zero)."""
+    return np.array([case.K, max(case.mu, 1e3), max(case.r0, 1e-6)])
 
 
-def finite_difference(case: Case):
-    """Central differences of the trace loss w.r.t. (K, μ, r0) with the primal solve."""
+def _loss(p, case):
+    return float(primal(p, *_horizon(case))[3]["loss"])
+
+
+def fd_check(case: Case):
+    """Forward-mode ∂L/∂θ_i·v_i against central differences, i = K, μ, r0.
+
+    Returns (jvp (3,), fd (3,), relative disagreement (3,))."""
     p = case.params()
-    h = _fd_scale(case)
-    out = np.empty(3)
+    theta = jnp.array([case.K, case.mu, case.r0])
+    v = log_scale(case)
+    jv, fd = np.empty(3), np.empty(3)
     for i, name in enumerate(("K", "mu", "r0")):
-        base = getattr(p, name)
-        lp = primal(p.replace(**{name: base + h[i]}), *_horizon(case))[3]["loss"]
-        lm = primal(p.replace(**{name: base - h[i]}), *_horizon(case))[3]["loss"]
-        out[i] = (float(lp) - float(lm)) / (2 * h[i])
-    return out
+        e = np.zeros(3)
+        e[i] = v[i]
+        jv[i] = float(loss_and_jvp(theta, jnp.asarray(e), p, *_horizon(case))[1])
+        h = FD_STEP * v[i]
+        base = float(getattr(p, name))
+        lp = _loss(p.replace(**{name: base + h}), case)
+        lm = _loss(p.replace(**{name: base - h}), case)
+        fd[i] = (lp - lm) / (2 * FD_STEP)
+    # each component's error relative to the largest sensitivity (the usual gradient check,
+    # ‖·‖∞): a component far smaller than that, like ∂L/∂log μ in settled contact, is below
+    # the solver's noise over the FD step (rtol 1e-7 moves L by ~1e-6 relative)
+    scale = max(float(np.max(np.abs(fd))), 1e-300)
+    return jv, fd, np.abs(jv - fd) / scale
 
 
 def _horizon(case: Case):
@@ -247,27 +294,25 @@ def _horizon(case: Case):
 def run_case(case: Case, *, gradients: bool = True) -> Record:
     p = case.params()
     cyc, press = _horizon(case)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     steps, rejected, status, d = jax.block_until_ready(primal(p, cyc, press))
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     d = {k: float(v) for k, v in d.items()}
-    grad, grad_finite, fd_rel, gsec = np.full(3, np.nan), False, None, 0.0
+    djvp, grad_finite, fd_rel, gsec = float("nan"), False, None, 0.0
     if gradients:
         t0 = time.perf_counter()
         theta = jnp.array([case.K, case.mu, case.r0])
-        _, g = jax.block_until_ready(loss_and_grad(theta, p, cyc, press))
-        grad = np.asarray(g)
-        grad_finite = bool(np.all(np.isfinite(grad)))
+        _, dl = jax.block_until_ready(loss_and_jvp(theta, jnp.asarray(log_scale(case)), p, cyc, press))
+        djvp = float(dl)
+        grad_finite = math.isfinite(djvp)
         if case.smooth:
-            fd = finite_difference(case)
-            # compare on the scale of each parameter's sensitivity, floor 1e-6·L per step
-            floor = 1e-6 * abs(d["loss"]) / _fd_scale(case)
-            fd_rel = np.abs(grad - fd) / np.maximum(np.abs(fd), floor)
+            fd_rel = fd_check(case)[2]
         gsec = time.perf_counter() - t0
     work = max(d["work_scale"], 1e-12)
-    return Record(case, int(steps), int(rejected), status_name(status), seconds, bool(d["finite"]),
-                  d["delta_max"], energy_depth_bound(case, d["work_scale"], d["e_mech_swing"]),
-                  d["energy_residual"] / work, d["work_scale"], d["loss"], grad, grad_finite,
+    return Record(case, int(steps), int(rejected), status_name(status), seconds, cpu,
+                  bool(d["finite"]), bool(d["any_inf"]), d["delta_max"], d["delta_start"],
+                  energy_depth_bound(case, d["work_scale"], d["e_mech_swing"]),
+                  d["energy_residual"] / work, d["work_scale"], d["loss"], djvp, grad_finite,
                   fd_rel, gsec)
 
 
@@ -278,44 +323,144 @@ def compile_all(case: Case):
     t0 = time.perf_counter()
     jax.block_until_ready(primal(*args))
     t1 = time.perf_counter()
-    jax.block_until_ready(loss_and_grad(jnp.array([case.K, case.mu, case.r0]), *args))
+    theta = jnp.array([case.K, case.mu, case.r0])
+    jax.block_until_ready(loss_and_jvp(theta, jnp.asarray(log_scale(case)), *args))
     return t1 - t0, time.perf_counter() - t1
 
 
 def format_table(records: list[Record]) -> str:
-    lines = ["| case | steps (rej.) | s | δ_max µm | δ_E µm | energy resid. / work | gradient check |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| case | steps (rej.) | wall s | CPU s | δ_max µm | δ_E µm | energy resid. / work | gradient check |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in records:
         if not r.grad_finite:
             g = "NOT finite"
         elif r.fd_rel is not None:
-            g = "finite, FD agrees to " + "/".join(f"{x:.0e}" for x in r.fd_rel)
+            g = (f"finite (\\|∂L·v\\|/L = {r.sensitivity:.1e}), FD agrees to "
+                 + "/".join(f"{x:.0e}" for x in r.fd_rel))
         else:
-            g = "finite"
+            g = f"finite (\\|∂L·v\\|/L = {r.sensitivity:.1e})"
         flag = "" if r.ok else " **FAIL**"
-        lines.append(f"| {r.case.name}{flag} | {r.steps} ({r.rejected}) | {r.seconds:.3f} | "
+        lines.append(f"| {r.case.name}{flag} | {r.steps} ({r.rejected}) | {r.seconds:.3f} | {r.cpu_seconds:.3f} | "
                      f"{r.delta_max * 1e6:.3g} | {r.delta_bound * 1e6:.3g} | {r.energy_rel:.1e} | {g} |")
     return "\n".join(lines)
+
+
+def bad_input_table() -> str:
+    """The corpus of tests/test_bad_input.py with the message each input gets (no solve)."""
+    import contextlib
+    import importlib.util
+    import io
+    import tempfile
+    from pathlib import Path
+
+    from tbsjax.cli import main as cli_main
+
+    path = Path(__file__).resolve().parents[1] / "tests" / "test_bad_input.py"
+    spec = importlib.util.spec_from_file_location("tbsjax_bad_input_corpus", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    rows = ["| door | bad input | message |", "|---|---|---|"]
+    for label, call, _ in mod.API_CASES:
+        try:
+            call()
+            msg = "(accepted!)"
+        except Exception as exc:  # noqa: BLE001 - the table shows whatever comes out
+            msg = f"{type(exc).__name__}: {exc}"
+        rows.append(f"| Python | {label} | `{msg}` |")
+    with tempfile.TemporaryDirectory() as d:
+        dp = Path(d)
+        (dp / "adir.csv").mkdir()
+        (dp / "taken.json").mkdir()
+        (dp / "afile.txt").write_text("x\n")
+        for label, argv, _ in mod.CLI_CASES:
+            argv = [a.replace("{d}", "OUT") for a in argv]
+            shown = " ".join(argv)
+            argv = [a.replace("OUT", d) for a in argv]
+            if "--out" not in argv:
+                argv += ["--out", str(dp / "run.csv")]
+            err = io.StringIO()
+            with contextlib.redirect_stderr(err):
+                try:
+                    rc = cli_main(["simulate", *argv])
+                except SystemExit as exc:
+                    rc = exc.code
+            line = next((ln for ln in err.getvalue().splitlines() if "error:" in ln), "")
+            rows.append(f"| `tbsjax simulate` (exit {rc}) | `{shown}` | `{line.replace(d, 'OUT')}` |")
+        try:
+            from identify import traces
+        except ImportError:
+            traces = None
+        if traces is not None:
+            for label, kw, _ in mod.CSV_CASES:
+                sub = dp / label.replace(" ", "_").replace("'", "").replace("!", "")
+                sub.mkdir()
+                try:
+                    traces.read_trace(mod._write(sub, **kw))
+                    msg = "(accepted!)"
+                except Exception as exc:  # noqa: BLE001
+                    msg = f"{type(exc).__name__}: {str(exc).replace(str(sub) + '/', '')}"
+                rows.append(f"| `identify.traces.read_trace` | {label} | `{msg}` |")
+    return "\n".join(rows)
+
+
+def compare_vmap(k_values=(1e9,)) -> str:
+    """Side by side in one run: the matrix cases of `k_values` (no gradients) as one
+    vmapped batch against one after the other, both through one compile each."""
+    cases = matrix_cases(k_values)
+    ps = [c.params() for c in cases]
+    stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *ps)
+    cyc = jnp.full(len(cases), MATRIX_CYCLES)
+    press = jnp.zeros(len(cases))
+    batched = jax.jit(jax.vmap(lambda p, c, q: primal.__wrapped__(p, c, q)))
+    jax.block_until_ready(batched(stacked, cyc, press))  # compile
+    jax.block_until_ready(primal(ps[0], *_horizon(cases[0])))
+    t0 = time.perf_counter()
+    steps_b = np.asarray(jax.block_until_ready(batched(stacked, cyc, press))[0])
+    t_batch = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    steps_s = [int(jax.block_until_ready(primal(p, *_horizon(c)))[0]) for p, c in zip(ps, cases)]
+    t_seq = time.perf_counter() - t0
+    same = int(np.sum(steps_b == np.asarray(steps_s)))
+    return (f"{len(cases)} cases (K in {k_values}), {sum(steps_s)} steps in all, the slowest "
+            f"{max(steps_s)}: vmapped batch {t_batch:.2f} s, one after the other {t_seq:.2f} s, "
+            f"ratio {t_batch / t_seq:.2f} (step counts identical in {same} of {len(cases)})")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="K = 1e9 only")
     ap.add_argument("--no-gradients", action="store_true")
+    ap.add_argument("--bad-input", action="store_true",
+                    help="print the bad-input corpus and the message each gets, then exit")
+    ap.add_argument("--compare-vmap", action="store_true",
+                    help="time the K = 1e9 cases vmapped against sequential, then exit")
     args = ap.parse_args(argv)
+    if args.compare_vmap:
+        print(compare_vmap())
+        return 0
+    if args.bad_input:
+        print(bad_input_table())
+        return 0
     cases = all_cases((1e9,) if args.quick else K_VALUES)
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     c_primal, c_grad = compile_all(cases[0])
     records = [run_case(c, gradients=not args.no_gradients) for c in cases]
-    total = time.perf_counter() - t_start
+    total, cpu_total = time.perf_counter() - t_start, time.process_time() - cpu_start
     print(format_table(records))
     n_ok = sum(r.ok for r in records)
     smooth = [r for r in records if r.fd_rel is not None]
     print(f"\n{n_ok} of {len(records)} cases pass; solver {SOLVER.name} rtol={SOLVER.rtol:g} "
           f"atol={SOLVER.atol:g} max_steps={SOLVER.max_steps}; {N_SAVE} saved states per case")
-    print(f"compile: primal {c_primal:.1f} s, gradient {c_grad:.1f} s; total wall {total:.1f} s "
+    print(f"compile: primal {c_primal:.1f} s, gradient {c_grad:.1f} s; total wall {total:.1f} s, "
+          f"CPU {cpu_total:.1f} s "
           f"(solves {sum(r.seconds for r in records):.1f} s, gradients+FD "
           f"{sum(r.grad_seconds for r in records):.1f} s); {len(smooth)} smooth cases FD-checked")
+    wild = [r for r in records if r.sensitivity > 1e3]
+    print(f"{len(wild)} cases have a finite but exploding derivative, |∂L·v|/L > 1e3 "
+          f"(largest {max(r.sensitivity for r in records):.1e}): "
+          + f"{sum(r.case.smooth for r in wild)} of them smooth; by K: "
+          + ", ".join(f"{k:.0e}: {sum(r.case.K == k for r in wild)}" for k in K_VALUES))
     worst = max(records, key=lambda r: r.energy_rel)
     print(f"worst energy residual {worst.energy_rel:.2e} of the work scale ({worst.case.name}); "
           f"deepest penetration {max(r.delta_max for r in records) * 1e6:.3g} µm; "

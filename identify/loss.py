@@ -79,9 +79,19 @@ class TraceData:
         self.measured = jnp.asarray(np.stack([trace.channels[c] for c in CHANNELS]))  # (3, N)
         self.sigma = jnp.asarray([noise_std[c] for c in CHANNELS])  # (3,)
 
-    @property
-    def args(self):
-        return (self.base, self.t_fine, self.measured, self.sigma)
+    def args(self, window_s: float | None = None):
+        """Arguments of the compiled residuals for the samples with t ≤ window_s (all if
+        None). Later samples get weight 0 and their model times are clamped to the
+        window's end, so the solve stops there (same shapes: no recompile)."""
+        n = self.measured.shape[1]
+        used = n if window_s is None else int(np.searchsorted(self.trace.t, window_s, "right"))
+        used = max(used, 2)
+        weight = np.zeros(n)
+        weight[:used] = 1.0
+        m = self.t_fine.shape[0] // n
+        t_fine = np.asarray(self.t_fine).copy()
+        t_fine[used * m:] = t_fine[used * m - 1]
+        return (self.base, jnp.asarray(t_fine), self.measured, self.sigma, jnp.asarray(weight))
 
 
 def predict(z, base: Params, t_fine, cfg: ModelConfig):
@@ -95,10 +105,12 @@ def predict(z, base: Params, t_fine, cfg: ModelConfig):
     return jnp.stack([meas[c] for c in CHANNELS]), sol.ok
 
 
-def weighted_residuals(z, base, t_fine, measured, sigma, cfg: ModelConfig):
-    """(measured − model)/σ, flattened (3N,); NaN where the solve failed."""
+def weighted_residuals(z, base, t_fine, measured, sigma, weight, cfg: ModelConfig):
+    """weight·(measured − model)/σ, flattened (3N,) channel-major; NaN if the solve failed.
+
+    measured (3, N), sigma (3,), weight (N,) of 0/1 (the fitted window)."""
     model, ok = predict(z, base, t_fine, cfg)
-    r = (measured - model) / sigma[:, None]
+    r = weight[None, :] * (measured - model) / sigma[:, None]
     return jnp.where(ok, r, jnp.nan).reshape(-1)
 
 
@@ -119,11 +131,11 @@ class CompiledModel:
         self._res_jac = jax.jit(lambda z, *a: _with_primal(res, z, *a))
         self._predict = jax.jit(lambda z, base, t_fine: predict(z, base, t_fine, cfg))
 
-    def residuals(self, z, data: TraceData) -> np.ndarray:
-        return np.asarray(self._res(jnp.asarray(z), *data.args))
+    def residuals(self, z, data: TraceData, window_s=None) -> np.ndarray:
+        return np.asarray(self._res(jnp.asarray(z), *data.args(window_s)))
 
-    def residuals_and_jacobian(self, z, data: TraceData):
-        r, J = self._res_jac(jnp.asarray(z), *data.args)
+    def residuals_and_jacobian(self, z, data: TraceData, window_s=None):
+        r, J = self._res_jac(jnp.asarray(z), *data.args(window_s))
         return np.asarray(r), np.asarray(J)
 
     def predict(self, z, data: TraceData) -> np.ndarray:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -119,8 +120,8 @@ def _read_csv(path: Path):
     rows = list(csv.reader(lines))
     header = [h.strip() for h in rows[0]]
     if len(set(header)) != len(header):
-        dup = next(h for h in header if header.count(h) > 1)
-        raise TraceError(f"{path}: row 1 (header), column {header.index(dup) + 1} {dup!r}: "
+        j = next(j for j, h in enumerate(header) if h in header[:j])
+        raise TraceError(f"{path}: row 1 (header), column {j + 1} {header[j]!r}: "
                          f"duplicated column name")
     for j, name in enumerate(header):
         right = _unit_mismatch(name, header)
@@ -160,12 +161,12 @@ def _check_time(path, t, row_nos):
         what = "duplicated time" if dt[bad[0]] == 0 else "time not increasing"
         raise TraceError(f"{path}: row {row_nos[k]}, column 't_s': {what} ({t[k]:.9g} s after "
                          f"{t[k - 1]:.9g} s); time must be strictly increasing")
-    step = (t[-1] - t[0]) / (len(t) - 1)
+    step = float(np.median(dt))  # the rate most samples follow; the odd one is named
     uneven = np.flatnonzero(np.abs(dt - step) > SPACING_RTOL * step)
     if uneven.size:
         k = uneven[0] + 1
         raise TraceError(f"{path}: row {row_nos[k]}, column 't_s': uneven sampling (step "
-                         f"{dt[k - 1]:.6g} s, mean step {step:.6g} s); one sampling rate is required")
+                         f"{dt[k - 1]:.6g} s, usual step {step:.6g} s); one sampling rate is required")
 
 
 def _number(path, side, key, lo, hi, unit):
@@ -267,4 +268,6 @@ def write_trace(path, *, t, theta1, channels: dict, clearance_mm: float, rpm: fl
         np.savetxt(tmp_csv, data, delimiter=",", header=",".join(names), comments="",
                    fmt=f"%.{digits}g")
         tmp_json.write_text(json.dumps(side, indent=2) + "\n")
+    for p in (path, jpath):  # temp files are created private; data files are for sharing
+        os.chmod(p, 0o644)
     return [path, jpath]

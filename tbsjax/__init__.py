@@ -3,7 +3,15 @@ tripod-ball sliding (TBS) joint has clearance (see docs/model.md)."""
 
 import os
 
-import jax
+# Equinox implements runtime checks (eqx.error_if) with host callbacks, and JAX refuses
+# to put executables with host callbacks into its persistent compilation cache. tbsjax
+# checks every solve's status explicitly (solve_cycles returns it, simulate raises), so
+# we let such checks produce NaN instead; that makes repeated runs reuse compiled code
+# across processes (measured: compile 22.5 s -> 5.2 s for a second process). Must be set
+# before equinox is first imported; a user's own setting wins.
+os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

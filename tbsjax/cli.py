@@ -12,7 +12,7 @@ import sys
 
 from .errors import InputError, SimulationError
 
-COMMANDS = ["simulate", "sweep"]
+COMMANDS = ["simulate", "sweep", "report"]
 
 
 def build_parser(commands=COMMANDS) -> argparse.ArgumentParser:

@@ -18,6 +18,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from . import kane
+from .linalg import solve_spd  # unrolled Cholesky: LAPACK calls dominate a 3×3 solve
 from .effects import (crank_motion, gravity_force, groove_friction_force, motor_torque,
                       tbs_contact)
 from .effects.tbs_contact import ContactState
@@ -90,14 +91,14 @@ def evaluate(t, y, p, scene: Scene) -> Evaluation:
     free = jnp.array(scene.free_coordinates)
     if scene.drive == "constant_speed":
         # u̇1 = 0: solve the free rows; the first Kane equation then yields M_d.
-        u_dot_f = jnp.linalg.solve(M[free][:, free], Q[free])
+        u_dot_f = solve_spd(M[free][:, free], Q[free])
         u_dot = jnp.zeros(4).at[free].set(u_dot_f)
         Md = M[0] @ u_dot - Q[0]
     else:  # motor through a flywheel
         Md = motor_torque(u[0], p)
         M = M.at[0, 0].add(p.flywheel_inertia)
         Q = Q.at[0].add(Md)
-        u_dot_f = jnp.linalg.solve(M[free][:, free], Q[free])
+        u_dot_f = solve_spd(M[free][:, free], Q[free])
         u_dot = jnp.zeros(4).at[free].set(u_dot_f)
     return Evaluation(q, u, u_dot, Md, bs, contact)
 

@@ -105,14 +105,20 @@ class Params(eqx.Module):
             if not hasattr(v, "dtype") or getattr(v, "dtype", None) != jnp.float64:
                 try:
                     object.__setattr__(self, f.name, jnp.asarray(v, dtype=jnp.float64))
-                except TypeError as exc:  # e.g. a string
+                except (TypeError, ValueError) as exc:  # e.g. a string
                     raise InputError(f"{f.name}: must be a number, got {v!r}") from exc
 
     # --- constructors in the rig's units -------------------------------------------------
     @classmethod
-    def paper(cls, *, clearance_mm: float = 0.07, rpm: float = 75.0, **overrides) -> "Params":
+    def paper(cls, *, clearance_mm: float | None = None, rpm: float | None = None,
+              **overrides) -> "Params":
         """The paper's values (Table B1, K = 1e9 N/m^1.5, μ = 2, n = 1) at a given
-        clearance (mm) and crank speed (rpm); other fields by SI keyword."""
+        clearance (mm, default 0.07) and crank speed (rpm, default 75); other fields by
+        SI keyword (r0= or omega= instead of the rig units, not both)."""
+        if clearance_mm is None and "r0" not in overrides:
+            clearance_mm = 0.07
+        if rpm is None and "omega" not in overrides:
+            rpm = 75.0
         p = cls.from_rig(clearance_mm=clearance_mm, rpm=rpm, **overrides)
         return p
 
@@ -125,6 +131,10 @@ class Params(eqx.Module):
         for k in si_fields:
             if k not in names:
                 raise InputError(f"unknown parameter {k!r}; allowed: {', '.join(sorted(names))}")
+        # the same quantity twice (rig unit and SI) would silently let one win
+        for rig, si in (("clearance_mm", "r0"), ("rpm", "omega")):
+            if locals()[rig] is not None and si in si_fields:
+                raise InputError(f"{si}: give either {rig} or {si}, not both")
         if clearance_mm is not None:
             _check_number("clearance_mm", clearance_mm, 0.0, 100.0, True, "mm")
             si_fields["r0"] = float(clearance_mm) * MM

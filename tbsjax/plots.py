@@ -67,8 +67,11 @@ def plot_merit_vs_speed(result, path, *, clearances_mm=None, **fixed):
     """δ_α and η_Md against crank speed, one line per clearance: the paper's Fig. 15.
     Failed members are gaps (NaN). `clearances_mm` picks a subset (nearest values)."""
     cl, rpm, table = _sweep_plane(result, **fixed)
-    rows = range(len(cl)) if clearances_mm is None else \
-        sorted({int(np.argmin(np.abs(cl - c))) for c in clearances_mm})
+    if clearances_mm is None:  # all, or 5 spread over the range when there are many
+        rows = range(len(cl)) if len(cl) <= 6 else \
+            sorted(set(np.linspace(0, len(cl) - 1, 5).round().astype(int).tolist()))
+    else:
+        rows = sorted({int(np.argmin(np.abs(cl - c))) for c in clearances_mm})
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     cmap = plt.get_cmap("viridis")
     for n, i in enumerate(rows):
@@ -83,7 +86,7 @@ def plot_merit_vs_speed(result, path, *, clearances_mm=None, **fixed):
     for ax in axes:
         ax.set_xlabel("crank speed (rpm)")
         ax.grid(alpha=0.3)
-    axes[1].legend(fontsize=7, ncol=2 if len(rows) > 6 else 1)
+    axes[1].legend(fontsize=7)
     fig.suptitle(f"figures of merit vs speed (last of {result.cycles} cycles, "
                  f"{result.solver.name}); paper Fig. 15", fontsize=10)
     fig.tight_layout()

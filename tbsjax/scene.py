@@ -145,7 +145,10 @@ class SolverConfig:
     pcoeff, icoeff, dcoeff  PID coefficients (diffrax defaults 0, 1, 0 are an I
                 controller; non-smooth contact onset prefers a damped PI).
     max_steps   step budget of one solve (static: a changed budget recompiles).
-    newton      root finder of implicit solvers: 'verychord' (diffrax default) or 'newton'.
+    newton      root finder of implicit solvers: 'newton' (optimistix Newton, default),
+                'chord' (Jacobian once per step) or 'verychord' (diffrax's default).
+    root_tol_factor  (1/s) the root finder's tolerance on the stage derivatives is
+                the controller's on the states times this (see solve.make_solver).
     dt0         initial step (s); the paper used 1e-5 s.
     """
 
@@ -158,6 +161,7 @@ class SolverConfig:
     max_steps: int = 200_000
     newton: str = "newton"
     dt0: float = 1e-5
+    root_tol_factor: float = 100.0
 
     def __post_init__(self):
         import diffrax
@@ -166,16 +170,31 @@ class SolverConfig:
         if not isinstance(solver, type) or not issubclass(solver, diffrax.AbstractSolver):
             raise InputError(f"solver: unknown diffrax solver {self.name!r}; e.g. "
                              f"{', '.join(SOLVERS_IMPLICIT + SOLVERS_EXPLICIT)}")
+        # The PID controller needs an error estimate, and the vector field is one ODETerm:
+        # fixed-step (Euler), SDE and split (KenCarp, SemiImplicitEuler) solvers would only
+        # fail later, inside the compile.
+        if (not issubclass(solver, diffrax.AbstractAdaptiveSolver)
+                or getattr(solver, "term_structure", None) is not diffrax.AbstractTerm):
+            raise InputError(f"solver: {self.name!r} is not an adaptive ODE solver; use one of "
+                             f"{', '.join(SOLVERS_IMPLICIT + SOLVERS_EXPLICIT)}")
         for name, lo, hi in (("rtol", 1e-14, 1.0), ("atol", 1e-16, 1.0)):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not (lo <= v <= hi):
                 raise InputError(f"{name}: must be a number in [{lo:g}, {hi:g}], got {v!r}")
         if not isinstance(self.max_steps, int) or self.max_steps < 10:
             raise InputError(f"max_steps: must be an integer >= 10, got {self.max_steps!r}")
-        if self.newton not in ("verychord", "newton"):
-            raise InputError(f"newton: must be 'verychord' or 'newton', got {self.newton!r}")
-        if not (isinstance(self.dt0, (int, float)) and self.dt0 > 0):
-            raise InputError(f"dt0: must be > 0 s, got {self.dt0!r}")
+        if self.newton not in ("newton", "chord", "verychord"):
+            raise InputError(f"newton: must be 'newton', 'chord' or 'verychord', got {self.newton!r}")
+        if not (isinstance(self.root_tol_factor, (int, float)) and self.root_tol_factor > 0):
+            raise InputError(f"root_tol_factor: must be > 0 1/s, got {self.root_tol_factor!r}")
+        if not (isinstance(self.dt0, (int, float)) and 0 < self.dt0 < 1.0):
+            raise InputError(f"dt0: must be in (0, 1) s, got {self.dt0!r}")
+        for name in ("pcoeff", "icoeff", "dcoeff"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0 <= v <= 2):
+                raise InputError(f"{name}: must be a number in [0, 2], got {v!r}")
+        if self.icoeff == 0 and self.pcoeff == 0:
+            raise InputError("icoeff: must be > 0 when pcoeff = 0 (the step size would never adapt)")
 
     @property
     def implicit(self) -> bool:

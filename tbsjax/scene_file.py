@@ -172,7 +172,10 @@ def parse_scene(data: dict, source: str = "<dict>") -> SceneFile:
                 raise InputError(f"run.{k}: must be an integer >= {1 if k == 'cycles' else 2}, got {v!r}")
             run[k] = v
     sf = SceneFile(scene, params, solver, run.get("cycles"), run.get("samples"), desc, source)
-    sf.build_params()  # every value in range (InputError names the field)
+    try:
+        sf.build_params()  # every value in its allowed range
+    except InputError as exc:
+        raise InputError(f"params.{exc}") from None
     return sf
 
 

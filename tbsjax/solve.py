@@ -62,12 +62,28 @@ class RawSolution(eqx.Module):
     ok: jnp.ndarray  # () bool
 
 
-def make_solver(cfg: SolverConfig):
+def make_solver(cfg: SolverConfig, rtol=None, atol=None):
+    """The diffrax solver of `cfg`; rtol () and atol (n_states,) are the step-size
+    controller's tolerances (default cfg.rtol, cfg.atol), from which an implicit
+    solver's root finder takes its own.
+
+    Diffrax solves each implicit stage for the stage derivative f_i = dy/dt, and its
+    ``with_stepsize_controller_tols`` measures that iteration with the controller's
+    tolerances on y: for the rate rows it asks for accelerations to ~1e-8 rad/s², so a
+    Chord iteration (Jacobian kept over the step) never converges and Newton must
+    re-linearise at every iteration. The stage value is y_i = … + γ h f_i, so a
+    tolerance on y is one on f_i times 1/(γh); ``root_tol_factor`` (1/s) states it in
+    the units of the states per 1/root_tol_factor seconds (docs/accuracy.md).
+    """
     cls = getattr(diffrax, cfg.name)
-    if cfg.implicit:
-        finder = optx.Newton if cfg.newton == "newton" else diffrax.VeryChord
-        return cls(root_finder=diffrax.with_stepsize_controller_tols(finder)())
-    return cls()
+    if not cfg.implicit:
+        return cls()
+    if cfg.newton == "verychord":  # diffrax's default, kept for comparison
+        return cls(root_finder=diffrax.with_stepsize_controller_tols(diffrax.VeryChord)())
+    rtol = cfg.rtol if rtol is None else rtol
+    atol = cfg.atol if atol is None else atol
+    finder = optx.Chord if cfg.newton == "chord" else optx.Newton
+    return cls(root_finder=finder(rtol=rtol, atol=atol * cfg.root_tol_factor))
 
 
 def initial_y(p: Params, scene: Scene):
@@ -111,13 +127,14 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
     y_start = initial_y(p, scene) if y0 is None else jnp.asarray(y0, jnp.float64)
     rtol, atol = (solver.rtol, solver.atol) if tolerances is None else \
         (tolerances[0], tolerances[1])
+    atol_states = atol * state_scale(scene, p)
     controller = diffrax.PIDController(
-        rtol=rtol, atol=atol * state_scale(scene, p),
+        rtol=rtol, atol=atol_states,
         pcoeff=solver.pcoeff, icoeff=solver.icoeff, dcoeff=solver.dcoeff,
     )
     adj = diffrax.ForwardMode() if adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field), make_solver(solver), t0=0.0, t1=t_end, dt0=solver.dt0,
+        diffrax.ODETerm(vector_field), make_solver(solver, rtol, atol_states), t0=0.0, t1=t_end, dt0=solver.dt0,
         y0=y_start, args=(p, scene), saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=controller, max_steps=solver.max_steps, throw=False, adjoint=adj,
     )
@@ -223,6 +240,10 @@ def simulate(params: Params | None = None, *, scene: Scene | None = None,
     solver = SolverConfig() if solver is None else solver
     if not isinstance(params, Params):
         raise InputError(f"params: must be a tbsjax.Params, got {type(params).__name__}")
+    if not isinstance(scene, Scene):
+        raise InputError(f"scene: must be a tbsjax.Scene, got {type(scene).__name__}")
+    if not isinstance(solver, SolverConfig):
+        raise InputError(f"solver: must be a tbsjax.SolverConfig, got {type(solver).__name__}")
     params.validate()
     check_run_args(cycles, samples)
     cyc = jnp.asarray(float(cycles))

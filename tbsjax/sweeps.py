@@ -503,7 +503,9 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
     for k in of:
         if k not in DIFFERENTIABLE:
             raise InputError(f"of: must be among {', '.join(DIFFERENTIABLE)}, got {k!r}")
-    wrt_si = tuple(RIG_UNITS[w][0] if w in RIG_UNITS else check_name(w) for w in wrt)
+    # SI fields to differentiate by, each once (r0 and clearance_mm share one JVP)
+    wrt_field = [RIG_UNITS[w][0] if w in RIG_UNITS else check_name(w) for w in wrt]
+    wrt_si = tuple(dict.fromkeys(wrt_field))
     scene = scene.replace(outputs=tuple(set(scene.outputs) | set(SWEEP_OUTPUTS) | set(keep)))
 
     names, values, shape = expand_grid(grid)
@@ -562,9 +564,9 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
     if wrt_si:
         jac = out["jacobian"]  # (M, len(of), len(wrt))
         for i, fig in enumerate(of):
-            for j, w in enumerate(wrt):
-                scale = RIG_UNITS[w][1] if w in RIG_UNITS else 1.0
-                gradients[(fig, w)] = jac[:, i, j] * scale
+            for w, fld in zip(wrt, wrt_field):
+                scale = RIG_UNITS[w][1] if w in RIG_UNITS else 1.0  # chain rule to rig units
+                gradients[(fig, w)] = jac[:, i, wrt_si.index(fld)] * scale
     swept = {n: values[:, j].copy() for j, n in enumerate(names)}
     return SweepResult(
         swept=swept, grid_shape=shape, delta_alpha=out["delta_alpha"], eta_Md=out["eta_Md"],

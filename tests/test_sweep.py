@@ -134,7 +134,7 @@ def test_cli_writes_csv_with_the_sweep_values(tmp_path, result, capsys):
     (["--rpm", "60:1500"], "rpm: a range must be start:stop:count"),
     (["--rpm", "60:1500:x"], "rpm: count in start:stop:count must be an integer"),
     (["--rpm", "60,abc"], "rpm: not a number"),
-    (["--rpm=-5,60"], "rpm: must be > 0 rpm"),
+    (["--rpm=-5,60"], "rpm: must be in (0, 100000] rpm"),
     (["--clearance-mm", "0.07,inf", "--rpm", "60,75"], "clearance_mm: values must be finite"),
     (["--rpm", "75"], "give at least one parameter with several values"),
     (["--param", "Kx=1,2"], "unknown sweep parameter 'Kx'"),
@@ -169,25 +169,27 @@ def test_parse_values():
         expand_grid({"r0": [1e-4], "clearance_mm": [0.1]})
 
 
+#: gradients are checked at a tight tolerance: at 1e-6 the adaptive step sequence makes
+#: central differences scatter by ±2.5 % with h (docs/sweeps.md), at 1e-9 by < 0.1 %.
+GRAD_SOLVER = tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=20000)
+
+
 def test_gradient_through_sweep_matches_finite_differences(base):
-    grid = {"clearance_mm": [0.13], "rpm": [429, 1500]}
-    g = tbsjax.sweep(base, grid=grid, chunk_size=2, wrt=("r0", "clearance_mm"),
-                     of=("delta_alpha", "eta_Md"), **RUN)
+    r0, h = 0.13e-3, 1e-7  # m; h = 0.08 % of r0
+    g = tbsjax.sweep(base, grid={"r0": [r0 - h, r0 + h], "rpm": [429, 1500]}, chunk_size=CHUNK,
+                     solver=GRAD_SOLVER, cycles=1, samples=36, wrt=("r0", "clearance_mm"),
+                     of=("delta_alpha", "eta_Md"))
     assert g.ok.all()
-    # the same compiled (value-only) sweep at r0 ± h gives central differences
-    h = 1e-7  # m, 0.08 % of r0
-    r0 = 0.13e-3
-    fd = tbsjax.sweep(base, grid={"r0": [r0 - h, r0 + h], "rpm": [429, 1500]}, chunk_size=CHUNK,
-                      **RUN)
-    assert fd.ok.all()
     for fig in ("delta_alpha", "eta_Md"):
-        vals = fd.on_grid(getattr(fd, fig))  # (2 r0, 2 rpm)
+        vals = g.on_grid(getattr(g, fig))  # (2 r0, 2 rpm)
         central = (vals[1] - vals[0]) / (2 * h)
-        np.testing.assert_allclose(g.gradients[(fig, "r0")], central, rtol=0.03)
+        # mean of the forward-mode derivatives at r0 ± h: the derivative at r0 to O(h²)
+        ad = g.on_grid(g.gradients[(fig, "r0")]).mean(axis=0)
+        np.testing.assert_allclose(ad, central, rtol=3e-3)
+        assert np.all(np.abs(ad) > 100)  # not a vanishing derivative: δ_α grows with r0
         # rig units: d/d(clearance_mm) = d/dr0 · 1e-3 m/mm
         np.testing.assert_allclose(g.gradients[(fig, "clearance_mm")],
                                    g.gradients[(fig, "r0")] * 1e-3, rtol=1e-12)
-    np.testing.assert_allclose(g.delta_alpha, fd.on_grid(fd.delta_alpha).mean(axis=0), rtol=1e-3)
 
 
 TWO_DEVICES = textwrap.dedent("""

@@ -134,6 +134,24 @@ def add_parser(sub):
     return p
 
 
+def check_output_path(out, *, plot: bool = True, flag: str = "--out"):
+    """Fail before any solve if the outputs (CSV, its .json and .png) cannot be written:
+    an output name that is a directory, or a parent that is not a writable directory."""
+    import os
+    from pathlib import Path
+
+    csv = Path(out)
+    for target in [csv, csv.with_suffix(".json")] + ([csv.with_suffix(".png")] if plot else []):
+        if target.is_dir():
+            raise InputError(f"{flag}: {str(target)!r} is a directory; give a file path")
+    parent = csv.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent  # atomic_outputs creates missing folders below this one
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{flag}: cannot create {str(csv)!r}: {str(parent)!r} is not a "
+                         f"writable directory")
+
+
 PHYSICS_FLAGS = (("clearance_mm", "clearance_mm"), ("rpm", "rpm"), ("K", "K"), ("mu", "mu"),
                  ("damping_exponent", "n"))
 
@@ -145,6 +163,7 @@ def run(args) -> int:
 
     if not str(args.out).endswith(".csv"):
         raise InputError(f"--out: must be a .csv path, got {args.out!r}")
+    check_output_path(args.out, plot=not args.no_plot)
     sf = load_scene(args.scene) if args.scene else SceneFile()
     scene = scene_from_args(args, sf.scene)
     # A physics flag the scene would ignore is a mistake worth reporting (e.g. --mu with
@@ -163,7 +182,10 @@ def run(args) -> int:
     samples = args.samples if args.samples is not None else (sf.samples or 720)
     trace = simulate(params, scene=scene, solver=solver, cycles=cycles, samples=samples)
     extra = {"scene_file": sf.source, "description": sf.description} if args.scene else None
-    paths = write_trace(trace, args.out, plot=not args.no_plot, extra_sidecar=extra)
+    try:  # atomic: on any failure no output file (nor temporary) is left behind
+        paths = write_trace(trace, args.out, plot=not args.no_plot, extra_sidecar=extra)
+    except OSError as exc:
+        raise InputError(f"--out: cannot write {args.out!r}: {exc.strerror or exc}") from None
     s = trace.solver
     merit = []
     if trace.delta_alpha is not None:

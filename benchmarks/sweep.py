@@ -1,0 +1,133 @@
+"""Sweep throughput, measured side by side in one run (docs/sweeps.md).
+
+    python benchmarks/sweep.py                      # the issue's grid, 1 cycle, Tsit5
+    python benchmarks/sweep.py --cycles 2 --chunk-size 8
+
+1. a Python loop of single jitted solves (tbsjax.solve_cycles, one member per call)
+   against the vmapped sweep over the same members, in grid order and in cost order
+   (the lockstep cost: grid order mixes 60 rpm with 1500 rpm inside a chunk);
+2. the same sweep on 2 devices against 1 (CPU host devices forced with
+   XLA_FLAGS=--xla_force_host_platform_device_count=N, set before jax is imported).
+
+Compile times are excluded from the ratios and printed separately. CPU time per wall
+second is printed too: on a shared machine it shows whether the second core was free.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+
+def parse_args(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--clearance-mm", default="0.06:1.5:16")
+    ap.add_argument("--rpm", default="60,75,183,429,1500")
+    ap.add_argument("--mu", type=float, default=3.5e7, help="contact damping (default: damped, settles at low speed)")
+    ap.add_argument("--cycles", type=int, default=1)
+    ap.add_argument("--samples", type=int, default=90)
+    ap.add_argument("--chunk-size", type=int, default=16)
+    ap.add_argument("--solver", default="Tsit5")
+    ap.add_argument("--tol", type=float, default=1e-6, help="rtol = atol")
+    ap.add_argument("--devices", type=int, default=2, help="host devices to force for the sharding test")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved timing rounds (best is kept)")
+    return ap.parse_args(argv)
+
+
+args = parse_args()
+if "jax" in sys.modules:
+    raise SystemExit("benchmarks/sweep.py must set XLA_FLAGS before jax is imported")
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                           f" --xla_force_host_platform_device_count={args.devices}").strip()
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+import tbsjax  # noqa: E402
+from tbsjax.sweeps import SWEEP_OUTPUTS, expand_grid, member_fields, member_figures  # noqa: E402
+
+
+def timed(fn):
+    w0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - w0, time.process_time() - c0
+
+
+def main():
+    solver = tbsjax.SolverConfig(name=args.solver, rtol=args.tol, atol=args.tol)
+    base = tbsjax.Params.paper(mu=args.mu)
+    grid = {"clearance_mm": args.clearance_mm, "rpm": args.rpm}
+    run = dict(solver=solver, cycles=args.cycles, samples=args.samples, chunk_size=args.chunk_size)
+    names, values, shape = expand_grid(grid)
+    fields = member_fields(base, names, values)
+    m = len(values)
+    devs = jax.devices()
+    print(f"jax {jax.__version__}, {len(devs)} {devs[0].platform} devices, {os.cpu_count()} cores, "
+          f"load average {os.getloadavg()[0]:.1f}")
+    print(f"grid clearance_mm={args.clearance_mm} x rpm={args.rpm}: {m} members, mu={args.mu:g}, "
+          f"{solver.name} rtol=atol={args.tol:g}, {args.cycles} cycle(s), {args.samples} samples, "
+          f"chunk {args.chunk_size}")
+
+    # --- 1. Python loop of single jitted solves (compile once, then one call per member)
+    scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
+    single = jax.jit(lambda p, c: member_figures(tbsjax.solve_cycles(
+        p, c, scene=scene, solver=solver, samples=args.samples)))
+    members = [tbsjax.Params(**{k: v[i] for k, v in fields.items()}) for i in range(m)]
+    cyc = float(args.cycles)
+    t0 = time.perf_counter()
+    single_c = single.lower(members[0], cyc).compile()
+    compile_single = time.perf_counter() - t0
+
+    def loop():
+        return [jax.block_until_ready(single_c(p, cyc)) for p in members]
+
+    configs = [("vmapped, grid order", "given", devs[:1]), ("vmapped, cost order", "cost", devs[:1]),
+               (f"vmapped, cost order, {len(devs)} devices", "cost", devs)]
+    compiles = [f"single solve {compile_single:.1f} s"]
+    runs = {"Python loop of single jitted solves": loop}
+    for label, order, devices in configs:
+        first = tbsjax.sweep(base, grid=grid, order=order, devices=devices, **run)  # compiles
+        compiles.append(f"{label}: {first.timing['compile_s']:.1f} s")
+        runs[label] = (lambda o=order, d=devices: tbsjax.sweep(base, grid=grid, order=o, devices=d, **run))
+    # Interleave the configurations and keep each one's fastest round: on a shared machine
+    # the load changes from second to second, and the minimum is the least disturbed run.
+    best = {k: (math.inf, math.inf, None) for k in runs}
+    for _ in range(args.rounds):
+        for label, fn in runs.items():
+            out, wall, cpu = timed(fn)
+            if wall < best[label][0]:
+                best[label] = (wall, cpu, out)
+    loop_out = best["Python loop of single jitted solves"][2]
+    loop_steps = np.array([int(o["steps"]) for o in loop_out])
+    loop_eta = np.array([float(o["eta_Md"]) for o in loop_out])
+    for label, _, _ in configs:
+        r = best[label][2]
+        assert np.allclose(r.steps, loop_steps, rtol=0.02), "sweep and loop disagree on steps"
+        np.testing.assert_allclose(r.eta_Md, loop_eta, rtol=1e-6, equal_nan=True)
+
+    total = loop_steps.sum()
+    print(f"\nsteps per member: min {loop_steps.min()}, median {int(np.median(loop_steps))}, "
+          f"max {loop_steps.max()} (sum {total}); failed: {int(np.sum(np.isnan(loop_eta)))}")
+    print("compile: " + "; ".join(compiles))
+    print(f"best of {args.rounds} interleaved rounds:")
+    print(f"{'run':44s} {'wall s':>7s} {'cpu s':>6s} {'cpu/wall':>8s} {'us/member-step':>14s} "
+          f"{'lockstep eff.':>13s} {'speed-up':>8s}")
+    lw, lc, _ = best["Python loop of single jitted solves"]
+    for label in runs:
+        wall, cpu, r = best[label]
+        eff = 1.0 if label.startswith("Python") else r.lockstep_efficiency
+        print(f"{label:44s} {wall:7.2f} {cpu:6.2f} {cpu / wall:8.2f} {wall / total * 1e6:14.1f} "
+              f"{eff:13.2f} {lw / wall:8.2f}")
+    g, c1, c2 = (best[label] for label, _, _ in configs)
+    print(f"\nvmapped (cost order) vs Python loop: {lw / c1[0]:.2f}x wall, {lc / c1[1]:.2f}x cpu time")
+    print(f"lockstep: cost order vs grid order: {g[0] / c1[0]:.2f}x wall, {g[1] / c1[1]:.2f}x cpu time "
+          f"(efficiency {c1[2].lockstep_efficiency:.2f} vs {g[2].lockstep_efficiency:.2f})")
+    print(f"{len(devs)} devices vs 1 (same sweep, cost order): {c1[0] / c2[0]:.2f}x wall")
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()

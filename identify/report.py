@@ -1,0 +1,110 @@
+"""Presenting a fit: the JSON result, the printed table and the overlay plot."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .traces import CHANNELS
+
+
+def common_truth(traces):
+    """The truth {K, mu} if every trace's sidecar states the same one, else None."""
+    truths = [t.truth for t in traces]
+    if not truths or any(t is None for t in truths):
+        return None
+    first = truths[0]
+    if all(abs(t["K"] / first["K"] - 1) < 1e-9 and abs(t["mu"] - first["mu"]) <= 1e-9 * max(first["mu"], 1)
+           for t in truths):
+        return first
+    return None
+
+
+def result_dict(result, unc, traces) -> dict:
+    """{"K": {...}, "mu": {...}, "loss", "iterations", "seconds", ...} (JSON-ready)."""
+    truth = common_truth(traces)
+    return {
+        "K": unc.K.to_dict(truth["K"] if truth else None),
+        "mu": unc.mu.to_dict(truth["mu"] if truth else None),
+        "correlation_lnK_lnmu": unc.correlation,
+        "loss": result.loss,
+        "chi2_reduced": unc.chi2_reduced,
+        "n_residuals": result.n_residuals,
+        "iterations": result.iterations,
+        "seconds": result.seconds,
+        "converged": result.converged,
+        "noise": result.noise_source,
+        "covariance_lnK_lnmu": unc.cov_log.tolist(),
+        "stages": [{"window_s": s.window_s, "iterations": s.iterations, "loss": s.loss}
+                   for s in result.stages],
+        "starts": result.starts,
+        "traces": [{"file": str(t.path), "clearance_mm": t.clearance_mm, "rpm": t.rpm,
+                    "samples": t.n} for t in traces],
+        "units": {"K": "N/m^1.5", "mu": "N*s/m^2 (damping exponent n = 1)"},
+    }
+
+
+def table(out: dict) -> str:
+    rows = [("parameter", "estimate", "95% interval", "truth", "identifiable")]
+    for name, unit in (("K", "N/m^1.5"), ("mu", "N·s/m²")):
+        d = out[name]
+        rows.append((f"{name} ({unit})", f"{d['estimate']:.4g}",
+                     f"[{d['ci95'][0]:.4g}, {d['ci95'][1]:.4g}]",
+                     f"{d['truth']:.4g}" if "truth" in d else "-",
+                     "yes" if d["identifiable"] else "NO"))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    for name in ("K", "mu"):
+        if out[name].get("reason"):
+            lines.append(f"{name} not identifiable: {out[name]['reason']}")
+    lines.append(f"corr(ln K, ln mu) = {out['correlation_lnK_lnmu']:.3f}; loss {out['loss']:.6g} "
+                 f"(reduced chi2 {out['chi2_reduced']:.3f}, {out['n_residuals']} residuals); "
+                 f"{out['iterations']} LM iterations in {out['seconds']:.1f} s")
+    return "\n".join(lines)
+
+
+def plot_fit(result, traces, path):
+    """Measured vs fitted α, ÿ3, M_d per trace (columns) and the loss history."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    problem = result.problem
+    n = len(traces)
+    fig, axes = plt.subplots(4, n, figsize=(2.6 * n + 1, 8.5), squeeze=False)
+    labels = {"alpha": "α (mrad)", "y3_ddot": "ÿ3 (m/s²)", "Md": "M_d (N·m)"}
+    for j, d in enumerate(problem.data):
+        tr = d.trace
+        # model = measured − σ·r over the whole window (reuses the compiled residuals)
+        r, _ = problem.model.residuals_and_jacobian(result.z, d)
+        fitted = np.asarray(d.measured) - np.asarray(d.sigma)[:, None] * r.reshape(3, -1)
+        for i, c in enumerate(CHANNELS):
+            s = 1e3 if c == "alpha" else 1.0
+            ax = axes[i, j]
+            ax.plot(tr.t * 1e3, tr.channels[c] * s, ".", ms=2, color="0.5", label="measured")
+            ax.plot(tr.t * 1e3, fitted[i] * s, "-", lw=1.0, color="C3", label="fitted")
+            if j == 0:
+                ax.set_ylabel(labels[c])
+            ax.grid(alpha=0.3)
+            ax.tick_params(labelsize=7)
+        axes[0, j].set_title(f"{tr.clearance_mm:g} mm, {tr.rpm:g} rpm", fontsize=9)
+        axes[2, j].set_xlabel("t (ms)", fontsize=8)
+    axes[0, 0].legend(fontsize=7, loc="best")
+    gs = axes[3, 0].get_gridspec()
+    for ax in axes[3, :]:
+        ax.remove()
+    axh = fig.add_subplot(gs[3, :])
+    loss = np.array([h["loss"] for h in result.history if h["accepted"]])
+    stage = [h["stage"] for h in result.history if h["accepted"]]
+    axh.semilogy(np.arange(1, len(loss) + 1), loss, "o-", ms=3)
+    for k in range(1, len(stage)):
+        if stage[k] != stage[k - 1]:
+            axh.axvline(k + 0.5, color="0.7", lw=0.8)
+    axh.set_xlabel("accepted LM step (vertical lines: next start or window)")
+    axh.set_ylabel("loss ½Σr²")
+    axh.grid(alpha=0.3)
+    fig.suptitle(f"K = {result.K:.4g} N/m^1.5, μ = {result.mu:.4g} N·s/m²", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100, format="png")
+    plt.close(fig)

@@ -1,0 +1,127 @@
+"""Gauss–Newton (Fisher) covariance at the optimum, 95% intervals and identifiability.
+
+With residuals r = (measured − model)/σ of independent Gaussian noise, the Fisher
+information of the fit coordinates z is F = JᵀJ (J = ∂r/∂z from the fit's last
+forward-mode evaluation) and Cov(ẑ) ≈ s²·F⁻¹. s² = max(1, χ²/(n − 2)): when the
+residuals are larger than the stated noise (model error, wrong σ) the intervals
+widen by the reduced χ², never shrink. z maps linearly to (ln K, ln μ)
+(identify.loss.LOG_JACOBIAN), so intervals are symmetric in log space:
+K·exp(±1.96 sd), asymmetric in K.
+
+A parameter is reported **not identifiable** when its 95% interval spans more than a
+factor MAX_RATIO, when the information is near-singular (condition number above
+MAX_CONDITION), or when the estimate sits on the search box; the reason is given.
+For μ the reason also quotes the damping force of one impact, μ·δ·v with the
+Hertz deflection δ = (m g / K)^{2/3} of the slider's weight and v = 1 cm/s, and the
+energy that impact loses (tbsjax.restitution.energy_loss).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tbsjax import Params
+
+from . import loss as L
+
+Z95 = 1.959963984540054
+MAX_RATIO = 3.0
+MAX_CONDITION = 1e12
+SLIDER_MASS_KG = 1.05
+IMPACT_SPEED = 0.01  # m/s
+
+
+@dataclass
+class ParameterEstimate:
+    name: str
+    estimate: float
+    ci95: tuple[float, float]
+    identifiable: bool
+    reason: str
+    sd_log: float  # standard deviation of ln(parameter)
+
+    def to_dict(self, truth: float | None = None):
+        d = {"estimate": self.estimate, "ci95": list(self.ci95), "identifiable": self.identifiable,
+             "sd_log": self.sd_log}
+        if self.reason:
+            d["reason"] = self.reason
+        if truth is not None:
+            d["truth"] = truth
+            d["relative_error"] = self.estimate / truth - 1.0
+            d["covers_truth"] = bool(self.ci95[0] <= truth <= self.ci95[1])
+        return d
+
+
+@dataclass
+class Uncertainty:
+    K: ParameterEstimate
+    mu: ParameterEstimate
+    correlation: float  # corr(ln K, ln μ)
+    cov_log: np.ndarray  # (2, 2) covariance of (ln K, ln μ)
+    cov_z: np.ndarray  # (2, 2) covariance of the fit coordinates
+    chi2_reduced: float
+    scale: float  # s² applied to F⁻¹
+    condition: float  # condition number of F
+
+
+def damping_force(K, mu, n=1.0):
+    """Damping force of one impact (N): μ δ^n v at the slider-weight Hertz deflection."""
+    delta = (SLIDER_MASS_KG * 9.81 / K) ** (2.0 / 3.0)
+    return mu * delta**n * IMPACT_SPEED
+
+
+def energy_loss_of(K, mu):
+    from tbsjax.restitution import energy_loss
+
+    return float(energy_loss(Params(K=K, mu=mu)))
+
+
+def covariance(J: np.ndarray, r: np.ndarray):
+    """(cov_z, chi2_reduced, scale, condition) from the weighted Jacobian (R, 2)."""
+    F = J.T @ J
+    n = r.size - 2
+    chi2_red = float(r @ r) / max(n, 1)
+    scale = max(1.0, chi2_red)
+    w = np.linalg.eigvalsh(F)
+    cond = float(w[-1] / w[0]) if w[0] > 0 else math.inf
+    if cond < 1e15:
+        cov = scale * np.linalg.inv(F)
+    else:  # singular: infinite variance along the null direction
+        cov = scale * np.linalg.pinv(F)
+        _, vecs = np.linalg.eigh(F)
+        v = vecs[:, 0]
+        cov = cov + 1e30 * np.outer(v, v)
+    return cov, chi2_red, scale, cond
+
+
+def analyse(z, J, r) -> Uncertainty:
+    """Intervals and identifiability at the optimum z (2,) with J (R, 2), r (R,)."""
+    cov_z, chi2_red, scale, cond = covariance(J, r)
+    A = L.LOG_JACOBIAN
+    cov_log = A @ cov_z @ A.T
+    K, mu = (float(v) for v in L.to_physical(np.asarray(z)))
+    sd = np.sqrt(np.maximum(np.diag(cov_log), 0.0))
+    corr = float(cov_log[0, 1] / (sd[0] * sd[1])) if sd[0] > 0 and sd[1] > 0 and np.isfinite(sd).all() \
+        else float("nan")
+    at_bound = (np.asarray(z) <= L.Z_LOWER + 1e-6) | (np.asarray(z) >= L.Z_UPPER - 1e-6)
+    ests = []
+    for i, (name, value) in enumerate((("K", K), ("mu", mu))):
+        s = float(sd[i])
+        lo, hi = value * math.exp(-Z95 * min(s, 700.0 / Z95)), value * math.exp(Z95 * min(s, 700.0 / Z95))
+        ratio = math.exp(2 * Z95 * s) if s < 300 else math.inf
+        reasons = []
+        if ratio > MAX_RATIO:
+            reasons.append(f"95% interval spans a factor {ratio:.3g} (> {MAX_RATIO:g})")
+        if cond > MAX_CONDITION:
+            reasons.append(f"Fisher information near-singular (condition {cond:.2g})")
+        # the z coordinate that moves this parameter most
+        if at_bound[i] or (i == 1 and at_bound[1]):
+            reasons.append("estimate on the search box edge")
+        if reasons and name == "mu":
+            reasons.append(f"damping force of a 1 cm/s impact ~{damping_force(K, mu):.1g} N; it "
+                           f"loses {energy_loss_of(K, mu):.1g} of its energy: the traces cannot see it")
+        ests.append(ParameterEstimate(name, value, (lo, hi), not reasons, "; ".join(reasons), s))
+    return Uncertainty(ests[0], ests[1], corr, cov_log, cov_z, chi2_red, scale, cond)

@@ -1,0 +1,139 @@
+"""The fit, its covariance and the identifiability flag on a short, cheap configuration.
+
+One trace: 0.07 mm at 429 rpm, the first 30 ms at 1 kHz (30 samples, 120 model
+points). All tests share one compiled residual-and-Jacobian function (module
+fixture). The synthetic "measurement" is made with that same model (inverse crime on
+purpose: these tests are about the optimizer and the statistics; the shipped data
+use a 1000× tighter solver, see docs/identify.md)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import tbsjax
+from identify import fit as F
+from identify import loss as L
+from identify import uncertainty as U
+from identify.traces import MeasuredTrace
+
+K_TRUE, MU_TRUE = 2.0e9, 7.83e7
+N = 30
+RPM = 429.0
+
+
+def _trace(channels, std, clearance_mm=0.07):
+    t = np.arange(1, N + 1) * 1e-3
+    return MeasuredTrace(path=__import__("pathlib").Path(f"synthetic_{clearance_mm}.csv"), t=t,
+                         theta1=RPM * tbsjax.RPM * t, channels=channels, clearance_mm=clearance_mm,
+                         rpm=RPM, sidecar={"noise_std": {"alpha_rad": std["alpha"],
+                                                         "y3_ddot_m_s2": std["y3_ddot"],
+                                                         "Md_Nm": std["Md"]}})
+
+
+@pytest.fixture(scope="module")
+def model():
+    return L.CompiledModel()
+
+
+def _clean(model, K, mu, clearance_mm=0.07):
+    """Noise-free model channels (3, N) from the compiled residuals (measured = 0, σ = 1)."""
+    zeros = {c: np.zeros(N) for c in ("alpha", "y3_ddot", "Md")}
+    tr = _trace(zeros, {"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0}, clearance_mm)
+    d = L.TraceData(tr, tbsjax.Params(), {"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0}, model.cfg.chain)
+    r, _ = model.residuals_and_jacobian(L.from_physical(K, mu), d)
+    return -r.reshape(3, N)
+
+
+def _noisy(clean, seed, frac=(0.02, 0.02, 0.04)):
+    rng = np.random.default_rng(seed)
+    std = {c: f * np.ptp(clean[i]) for i, (c, f) in enumerate(zip(("alpha", "y3_ddot", "Md"), frac))}
+    ch = {c: clean[i] + std[c] * rng.standard_normal(N) for i, c in enumerate(std)}
+    return ch, std
+
+
+@pytest.fixture(scope="module")
+def truth_trace(model):
+    clean = _clean(model, K_TRUE, MU_TRUE)
+    ch, std = _noisy(clean, seed=3)
+    return _trace(ch, std)
+
+
+def test_fit_recovers_truth_from_moderate_offset(model, truth_trace):
+    # start 40% too stiff and with 2× the damping: inside the 30 ms funnel
+    res = F.fit([truth_trace], starts=[(1.4 * K_TRUE, 2.0 * MU_TRUE)], windows_s=(0.015,),
+                model=model, max_iter=25)
+    unc = U.analyse(res.z, res.jacobian, res.residuals)
+    assert res.K == pytest.approx(K_TRUE, rel=0.05)
+    assert res.mu == pytest.approx(MU_TRUE, rel=0.10)
+    # the estimate agrees with the truth within its own 95% interval (this seed)
+    assert unc.K.ci95[0] < K_TRUE < unc.K.ci95[1]
+    assert unc.mu.ci95[0] < MU_TRUE < unc.mu.ci95[1]
+    assert unc.K.identifiable and unc.mu.identifiable
+    # a noise-consistent fit: reduced chi² near 1 (3N − 2 = 88 dof: sd 0.15)
+    assert 0.6 < unc.chi2_reduced < 1.5
+    assert res.iterations < 60 and res.converged
+
+
+def test_covariance_matches_finite_difference_hessian(model, truth_trace):
+    res = F.fit([truth_trace], starts=[(K_TRUE, MU_TRUE)], windows_s=(), model=model, max_iter=20)
+    problem = res.problem
+    z0 = res.z
+    cost = lambda z: F._cost(problem.evaluate(z)[0])  # noqa: E731
+    # Hessian of ½Σr² by central differences at ~1 sd of each coordinate
+    cov_gn = np.linalg.inv(res.jacobian.T @ res.jacobian)
+    h = np.sqrt(np.diag(cov_gn))
+    H = np.zeros((2, 2))
+    for i in range(2):
+        for j in range(2):
+            ei, ej = np.eye(2)[i] * h[i], np.eye(2)[j] * h[j]
+            H[i, j] = (cost(z0 + ei + ej) - cost(z0 + ei - ej) - cost(z0 - ei + ej)
+                       + cost(z0 - ei - ej)) / (4 * h[i] * h[j])
+    cov_fd = np.linalg.inv(H)
+    # Gauss–Newton drops Σ r ∇²r (small at a noise-level optimum): agree to 25%
+    np.testing.assert_allclose(np.sqrt(np.diag(cov_fd)), np.sqrt(np.diag(cov_gn)), rtol=0.25)
+
+
+def test_covariance_linear_model_closed_form():
+    # r = (y − A z)/σ with σ = 1: Cov(ẑ) = (AᵀA)⁻¹ exactly and 95% intervals cover ~95%
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((200, 2)) * [3.0, 0.5] + [0.0, 1.0]
+    cov, chi2, scale, cond = U.covariance(-A, rng.standard_normal(200))
+    np.testing.assert_allclose(cov / scale, np.linalg.inv(A.T @ A), rtol=1e-10)
+    hits = 0
+    z_true = np.array([0.3, -0.2])
+    for seed in range(400):
+        y = A @ z_true + np.random.default_rng(seed).standard_normal(200)
+        z_hat = np.linalg.lstsq(A, y, rcond=None)[0]
+        c, _, _, _ = U.covariance(-A, y - A @ z_hat)
+        hits += abs(z_hat[0] - z_true[0]) < U.Z95 * math.sqrt(c[0, 0])
+    assert 0.92 < hits / 400 < 0.99  # max(1, χ²) keeps it at or a bit above 95%
+
+
+def test_paper_mu_flagged_not_identifiable(model):
+    clean = _clean(model, 1.0e9, 2.0)
+    ch, std = _noisy(clean, seed=5)
+    tr = _trace(ch, std)
+    problem = F.Problem([tr], model=model)
+    z = L.from_physical(1.0e9, 2.0)
+    r, J = problem.evaluate(z)
+    unc = U.analyse(z, J, r)
+    assert not unc.mu.identifiable
+    assert "damping force" in unc.mu.reason and "cannot see it" in unc.mu.reason
+    assert unc.mu.ci95[1] / unc.mu.ci95[0] > 1e3
+    assert unc.K.identifiable  # stiffness is still seen: the impacts are elastic
+    assert U.damping_force(1.0e9, 2.0) < 1e-6
+
+
+def test_hertz_start_and_restitution_start():
+    # K = 4/3 E* sqrt(Re): steel ball 8 mm in an 8.32 mm groove
+    e_star = 210e9 / (2 * (1 - 0.3**2))
+    re = math.sqrt(1 / (1 / 8e-3 - 1 / 8.32e-3) * 8e-3)
+    assert F.hertz_stiffness() == pytest.approx(4 / 3 * e_star * math.sqrt(re), rel=1e-12)
+    assert 1e10 < F.hertz_stiffness() < 1e11
+    K0, mu0 = F.physics_start()
+    assert K0 == F.hertz_stiffness()
+    from tbsjax.restitution import restitution
+
+    e = float(restitution(tbsjax.Params(K=K0, mu=mu0)))
+    assert e == pytest.approx(F.START_RESTITUTION, abs=0.02)
