@@ -19,7 +19,11 @@ once for all tolerances and cases; the compile time is that of one simulate call
 
 Every case is measured over the FIRST cycle from the nominal start: at 429 rpm and
 with the paper's near-elastic μ the quasi-steady cycle is not unique (impacts are
-chaotic), so later cycles of two accurate solvers need not agree.
+chaotic), so later cycles of two accurate solvers need not agree. Where even the two
+references part within the first cycle, the signal errors are taken over the leading
+window on which they agree to 1e-4 of each range (printed in degrees of crank angle),
+and the errors of δ_α and η_Md (paper eq. 20–21) over the whole first cycle are shown
+beside them.
 
 Usage:
     python benchmarks/accuracy.py --quick            # ~5 min: 2 cases, few solvers
@@ -52,7 +56,10 @@ from tbsjax.solve import initial_y, solve_cycles, status_name
 MU_DAMPED = 3.5e7  # impacts at 1 cm/s lose ~20% of their energy (docs/model.md)
 SAMPLES = 360
 SIGNALS = ("alpha", "y3_ddot", "Md")
-SCENE = tbsjax.Scene(outputs=("theta1",) + SIGNALS)
+SCENE = tbsjax.Scene(outputs=("theta1", "Md0") + SIGNALS)
+#: the error window ends where the two references first differ by more than this
+#: fraction of a signal's range (chaotic impacts; the whole cycle otherwise)
+WINDOW_AGREEMENT = 1e-4
 BENCH_MAX_STEPS = 2_000_000  # large enough that no run in the grid stops on it
 
 CASES = {
@@ -69,6 +76,7 @@ CASES = {
 }
 
 DIFFRAX = ("Kvaerno5", "Kvaerno4", "Kvaerno3", "Tsit5", "Dopri8", "Dopri5")
+FULL_SOLVERS = ("Kvaerno5", "Kvaerno4", "Kvaerno3", "Tsit5", "Dopri8") + ("Radau", "BDF", "LSODA")
 SCIPY = ("Radau", "BDF", "LSODA")
 DEFAULT = tbsjax.SolverConfig().name
 FULL_RTOLS = tuple(10.0 ** -k for k in range(3, 11))
@@ -76,6 +84,12 @@ FULL_RTOLS = tuple(10.0 ** -k for k in range(3, 11))
 # for them (a decade of rtol costs Kvaerno3 ~2.2x the steps, scipy's BDF/LSODA more).
 RTOL_LIMIT = {"Kvaerno3": 1e-8, "Kvaerno4": 1e-9, "Radau": 1e-9, "BDF": 1e-8, "LSODA": 1e-9}
 REF_RTOL = 1e-11
+# The rattling case (~700 impacts per cycle) costs every solver ~10x more steps: its
+# grid stops at 1e-8 and its reference is at 1e-10.
+# K = 1e11 costs every solver ~10x more steps too (the Kvaerno5 reference at 1e-11:
+# 362,000 steps): its grid stops at 1e-7 and its reference is at 1e-9.
+CASE_RTOL_MIN = {"rattling": 1e-8, "stiff": 1e-7}
+CASE_REF_RTOL = {"rattling": 1e-10, "stiff": 1e-9}
 
 
 def case_params(case):
@@ -104,7 +118,7 @@ class DiffraxRunner:
         t0 = time.perf_counter()
         raw = jax.block_until_ready(self.compiled(p, tol))
         run_s = time.perf_counter() - t0
-        return dict(signals={k: np.asarray(raw.observables[k]) for k in SIGNALS},
+        return dict(signals={k: np.asarray(raw.observables[k]) for k in SIGNALS + ("Md0",)},
                     run_s=run_s, steps=int(raw.steps), rejected=int(raw.rejected_steps),
                     status=status_name(raw.status))
 
@@ -158,22 +172,39 @@ class ScipyRunner:
                         status=f"failed: {sol.message}")
         out = self.obs(jnp.asarray(ts), jnp.asarray(sol.y.T), p)
         # solve_ivp does not report accepted/rejected steps; nfev and njev are what it has
-        return dict(signals={k: np.asarray(out[k]) for k in SIGNALS}, run_s=run_s,
+        return dict(signals={k: np.asarray(out[k]) for k in SIGNALS + ("Md0",)}, run_s=run_s,
                     steps=None, rejected=None, nfev=int(sol.nfev), njev=int(sol.njev),
                     status="successful")
 
 
 # --- errors and ratios ---------------------------------------------------------------------
 
-def signal_errors(sig, ref):
-    """max |x − x_ref| / range(x_ref) per signal (NaN when the run failed)."""
+def merits(sig):
+    """δ_α = α_max − α_min and η_Md = max |Md − Md0| (paper eq. 20–21) over the cycle."""
+    return float(np.ptp(sig["alpha"])), float(np.max(np.abs(sig["Md"] - sig["Md0"])))
+
+
+def agreement_window(sig, ref):
+    """Number of leading samples on which `sig` and `ref` agree to WINDOW_AGREEMENT of
+    each signal's range (all samples when they agree throughout), at least 10."""
+    bad = np.zeros(SAMPLES, bool)
+    for k in SIGNALS:
+        bad |= ~(np.abs(sig[k] - ref[k]) <= WINDOW_AGREEMENT * np.ptp(ref[k]))
+    return SAMPLES if not bad.any() else max(10, int(np.argmax(bad)))
+
+
+def signal_errors(sig, ref, window=SAMPLES):
+    """max |x − x_ref| / range(x_ref) per signal over the first `window` samples, and
+    the relative errors of δ_α and η_Md over the whole cycle (NaN when the run failed)."""
     if sig is None:
-        return {k: float("nan") for k in SIGNALS}
+        return {k: float("nan") for k in SIGNALS + ("delta_alpha", "eta_Md")}
     out = {}
     for k in SIGNALS:
-        rng = float(np.ptp(ref[k]))
-        out[k] = float(np.max(np.abs(sig[k] - ref[k])) / rng) if np.all(np.isfinite(sig[k])) \
-            else float("nan")
+        rng = float(np.ptp(ref[k][:window]))
+        out[k] = float(np.max(np.abs(sig[k][:window] - ref[k][:window])) / rng) \
+            if np.all(np.isfinite(sig[k])) else float("nan")
+    for name, a, b in zip(("delta_alpha", "eta_Md"), merits(sig), merits(ref)):
+        out[name] = abs(a - b) / abs(b)
     return out
 
 
@@ -227,8 +258,21 @@ def main(argv=None):
     ap.add_argument("--solvers", default=None, help="comma-separated subset of solvers")
     ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per scipy run")
     ap.add_argument("--out-dir", default=os.path.join(os.path.dirname(__file__), "..", "docs"))
-    ap.add_argument("--no-gradients", action="store_true")
+    ap.add_argument("--gradients", choices=("first", "last", "off"), default="last",
+                    help="when to measure the gradient cost")
+    ap.add_argument("--gradient-solver", default=DEFAULT, help="solver of the gradient-cost runs")
+    ap.add_argument("--micro", action="store_true",
+                    help="only the per-evaluation costs (vector field, Jacobian, linear solves)")
+    ap.add_argument("--replot", default=None,
+                    help="comma-separated accuracy.json files to merge: table, ratios, plot")
     args = ap.parse_args(argv)
+    if args.micro:
+        return per_evaluation_cost()
+    if args.gradients == "first" and args.cases == "none":  # gradients only
+        _save(args.out_dir, [], {}, {}, None, gradient_cost(solver=args.gradient_solver))
+        return 0
+    if args.replot:
+        return replot(args.replot.split(","), args.out_dir)
 
     if args.quick:
         cases = ["settled", "stiff"]
@@ -238,7 +282,7 @@ def main(argv=None):
         time_limit = min(args.time_limit, 30.0)
     else:
         cases = list(CASES)
-        solvers = list(DIFFRAX + SCIPY)
+        solvers = list(FULL_SOLVERS)
         rtols = FULL_RTOLS
         ref_rtol = REF_RTOL
         time_limit = args.time_limit
@@ -267,31 +311,39 @@ def main(argv=None):
     print("compile time (s): " + ", ".join(f"{s} {v:.1f}" for s, v in compile_s.items()))
     sys.stdout.flush()
 
+    grads = gradient_cost(solver=args.gradient_solver) if args.gradients == "first" else None
     runs, refs = [], {}
     for case in cases:
         p = case_params(case)
-        ref = runners["Kvaerno5"].run(p, ref_rtol)
-        chk = runners["Dopri8"].run(p, ref_rtol)
-        agree = signal_errors(chk["signals"], ref["signals"]) if ref["signals"] else None
+        tightest = max(min(rtols), CASE_RTOL_MIN.get(case, 0.0))
+        case_ref_rtol = min(max(ref_rtol, CASE_REF_RTOL.get(case, 0.0)), tightest / 10)
+        ref = runners["Kvaerno5"].run(p, case_ref_rtol)
+        chk = runners["Dopri8"].run(p, case_ref_rtol)
+        window = agreement_window(chk["signals"], ref["signals"])
+        agree = signal_errors(chk["signals"], ref["signals"], window)
         floor = worst(agree)
-        refs[case] = dict(description=CASES[case][0], rtol=ref_rtol, kvaerno5=_strip(ref),
-                          dopri8=_strip(chk), agreement=agree, floor=floor)
+        refs[case] = dict(description=CASES[case][0], rtol=case_ref_rtol, kvaerno5=_strip(ref),
+                          dopri8=_strip(chk), agreement=agree, floor=floor,
+                          window_deg=360.0 * window / SAMPLES,
+                          merits=dict(zip(("delta_alpha", "eta_Md"), merits(ref["signals"]))))
         print(f"\n## {case}: {CASES[case][0]}")
-        print(f"reference Kvaerno5 rtol={ref_rtol:g}: {ref['steps']} steps, {ref['run_s']:.1f} s; "
+        print(f"reference Kvaerno5 rtol={case_ref_rtol:g}: {ref['steps']} steps, {ref['run_s']:.1f} s; "
               f"Dopri8: {chk['steps']} steps, {chk['run_s']:.1f} s; they agree to "
-              + ", ".join(f"{k} {v:.1e}" for k, v in agree.items()))
+              + ", ".join(f"{k} {v:.1e}" for k, v in agree.items())
+              + f" over the first {360.0 * window / SAMPLES:.0f}° of crank angle (errors below "
+              "use this window; δ_α and η_Md the whole cycle)")
         print(f"{'solver':9s} {'rtol':>7s} {'err_alpha':>9s} {'err_y3dd':>9s} {'err_Md':>9s} "
-              f"{'run_s':>8s} {'steps':>8s} {'rejected':>8s} status")
+              f"{'err_dA':>8s} {'err_eta':>8s} {'run_s':>8s} {'steps':>8s} {'rejected':>8s} status")
         sys.stdout.flush()
         for s in solvers:
             for rtol in rtols:
-                if rtol < RTOL_LIMIT.get(s, 0.0):
+                if rtol < RTOL_LIMIT.get(s, 0.0) or rtol < CASE_RTOL_MIN.get(case, 0.0):
                     continue
                 if s in DIFFRAX:
                     r = runners[s].run(p, rtol)
                 else:
                     r = runners["scipy"].run(s, p, rtol, time_limit)
-                errs = signal_errors(r["signals"], ref["signals"])
+                errs = signal_errors(r["signals"], ref["signals"], window)
                 row = dict(case=case, solver=s, rtol=rtol, errors=errs, error=worst(errs),
                            **{k: v for k, v in r.items() if k != "signals"})
                 runs.append(row)
@@ -300,12 +352,21 @@ def main(argv=None):
                 if r.get("nfev") is not None:
                     steps, rej = f"f{r['nfev']}", f"J{r['njev']}"
                 print(f"{s:9s} {rtol:7.0e} {errs['alpha']:9.1e} {errs['y3_ddot']:9.1e} "
-                      f"{errs['Md']:9.1e} {r['run_s']:8.3f} {steps:>8s} {rej:>8s} {r['status']}")
+                      f"{errs['Md']:9.1e} {errs['delta_alpha']:8.1e} {errs['eta_Md']:8.1e} {r['run_s']:8.3f} {steps:>8s} {rej:>8s} {r['status']}")
                 sys.stdout.flush()
-                _save(args.out_dir, runs, refs, compile_s, None, None)
+                _save(args.out_dir, runs, refs, compile_s, None, grads)
                 if r["status"] == "timed out":
                     break  # tighter tolerances only take longer
 
+    ratios = print_ratios(runs, refs, cases)
+    if args.gradients == "last":
+        grads = gradient_cost(solver=args.gradient_solver)
+    _save(args.out_dir, runs, refs, compile_s, ratios, grads)
+    plot(args.out_dir, runs, refs, cases)
+    return 0
+
+
+def print_ratios(runs, refs, cases):
     ratios = []
     print("\n## equal accuracy: time of the cheapest run reaching the error level (worst of "
           "α, ÿ3, Md), ratios to the default " + DEFAULT)
@@ -313,9 +374,54 @@ def main(argv=None):
         for row in equal_accuracy_ratios(runs, case, (1e-2, 1e-3, 1e-4, 1e-5), refs[case]["floor"]):
             ratios.append(row)
             print(_fmt_ratio(row))
-    grads = None if args.no_gradients else gradient_cost()
-    _save(args.out_dir, runs, refs, compile_s, ratios, grads)
-    plot(args.out_dir, runs, refs, cases)
+    return ratios
+
+
+def replot(paths, out_dir):
+    """Merge the JSON of several (partial) runs: print the table and ratios, plot."""
+    runs, refs, compile_s, grads = [], {}, {}, None
+    for path in paths:
+        with open(path) as fh:
+            d = json.load(fh)
+        # a (case, solver) measured again in a later file replaces the earlier runs;
+        # a case's reference is the one of the last file that has it
+        again = {(r["case"], r["solver"]) for r in d["runs"]}
+        runs = [r for r in runs if (r["case"], r["solver"]) not in again] + d["runs"]
+        refs.update(d["references"])
+        compile_s.update({f"{k} ({os.path.basename(os.path.dirname(path))})": v
+                          for k, v in d["compile_s"].items()})
+        if d.get("gradients"):  # one entry per file: each may use another solver
+            grads = dict(grads or {}, **{os.path.basename(os.path.dirname(path)): d["gradients"]})
+    cases = [c for c in CASES if c in refs]
+    print("compile time (s): " + ", ".join(f"{s} {v:.1f}" for s, v in compile_s.items()))
+    for case in cases:
+        ag = refs[case]["agreement"]
+        print(f"\n## {case}: {refs[case]['description']}")
+        print(f"reference Kvaerno5 rtol={refs[case]['rtol']:g} ({refs[case]['kvaerno5']['steps']} steps) "
+              f"vs Dopri8 ({refs[case]['dopri8']['steps']} steps): "
+              + ", ".join(f"{k} {v:.1e}" for k, v in ag.items()))
+        if "window_deg" in refs[case]:
+            print(f"error window: first {refs[case]['window_deg']:.0f}° of crank angle")
+        print(f"| solver | rtol | err α | err ÿ3 | err Md | err δα | err ηMd | run s | steps | rejected | status |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        for r in runs:
+            if r["case"] != case:
+                continue
+            e = r["errors"]
+            steps = r["steps"] if r["steps"] is not None else (f"nfev {r['nfev']}" if r.get("nfev") else "-")
+            rej = r["rejected"] if r["rejected"] is not None else (f"njev {r['njev']}" if r.get("njev") else "-")
+            m = lambda k: f"{e[k]:.1e}" if k in e else "-"
+            print(f"| {r['solver']} | {r['rtol']:.0e} | {e['alpha']:.1e} | {e['y3_ddot']:.1e} | "
+                  f"{e['Md']:.1e} | {m('delta_alpha')} | {m('eta_Md')} | {r['run_s']:.3f} | {steps} | "
+                  f"{rej} | {r['status']} |")
+    ratios = print_ratios(runs, refs, cases)
+    for label, g in (grads or {}).items():
+        print(f"\n## gradient cost ({label})")
+        for name, r in g.items():
+            print(f"{name:24s} run {r['run_s']:.3f} s  ratio {r['ratio']:.2f}  compile {r['compile_s']:.1f} s")
+    os.makedirs(out_dir, exist_ok=True)
+    _save(out_dir, runs, refs, compile_s, ratios, grads)
+    plot(out_dir, runs, refs, cases)
     return 0
 
 
@@ -345,11 +451,11 @@ def _save(out_dir, runs, refs, compile_s, ratios, grads):
 
 # --- gradient cost -------------------------------------------------------------------------
 
-def gradient_cost(case="settled", rtol=1e-6, repeats=3):
+def gradient_cost(case="settled", rtol=1e-6, repeats=3, solver=DEFAULT):
     """Time of ∂loss/∂(log K, log μ) over one cycle, reverse and forward mode, against
     the forward solve with the same solver (default) and tolerance."""
     p0 = case_params(case)
-    cfg = tbsjax.SolverConfig(rtol=rtol, atol=rtol)
+    cfg = tbsjax.SolverConfig(name=solver, rtol=rtol, atol=rtol)
     target = solve_cycles(p0.replace(K=1.2 * p0.K, mu=0.8 * p0.mu), 1.0, scene=SCENE,
                           solver=cfg, samples=SAMPLES)
     scale = {k: float(np.ptp(np.asarray(target.observables[k]))) for k in SIGNALS}
@@ -381,13 +487,61 @@ def gradient_cost(case="settled", rtol=1e-6, repeats=3):
         out[name] = dict(compile_s=comp, run_s=min(ts),
                          grad=None if name == "forward solve" else np.asarray(val[1]).tolist())
     base = out["forward solve"]["run_s"]
-    print(f"\n## gradient cost ({case}, {DEFAULT}, rtol=atol={rtol:g}, 1 cycle, "
+    print(f"\n## gradient cost ({case}, {solver}, rtol=atol={rtol:g}, 1 cycle, "
           f"loss over α, ÿ3, Md; min of {repeats})")
     for name, r in out.items():
         r["ratio"] = r["run_s"] / base
         g = "" if r["grad"] is None else f"  dL/dlog(K, mu) = {r['grad'][0]:+.4e}, {r['grad'][1]:+.4e}"
         print(f"{name:24s} run {r['run_s']:.3f} s  ratio {r['ratio']:.2f}  compile {r['compile_s']:.1f} s{g}")
     return out
+
+
+# --- per-evaluation costs ------------------------------------------------------------------
+
+def per_evaluation_cost(n_loop=2000, repeats=5):
+    """µs per vector-field evaluation and per jacfwd, with the mass-matrix solve by
+    LAPACK (jnp.linalg.solve) and by the unrolled Cholesky (tbsjax.linalg.solve_spd),
+    and of the 6×6 LU solve a Newton/Chord iteration makes; timed inside one jitted
+    fori_loop each (no dispatch), interleaved, min of `repeats`."""
+    import lineax as lx
+    from tbsjax import equations
+
+    scene = tbsjax.Scene()
+    p = case_params("settled")
+    y0 = initial_y(p, scene) + jnp.array([0.0, 3e-4, 1e-4, 1e-3, 1e-3, 1e-3])  # in contact
+
+    def compiled(body):
+        def run(y):
+            return jax.lax.fori_loop(0, n_loop, lambda i, acc: acc + body(y + 1e-12 * i),
+                                     jnp.zeros(()))
+        c = jax.jit(run).lower(y0).compile()
+        c(y0).block_until_ready()
+        return c
+
+    f = lambda y: vector_field(0.01, y, (p, scene))
+    fns = {}
+    for label, solve in (("LAPACK", jnp.linalg.solve), ("unrolled", equations.solve_spd)):
+        saved = equations.solve_spd
+        equations.solve_spd = solve  # trace-time swap: the compiled code keeps its solver
+        try:
+            fns[f"vector field, {label} 3x3 solve"] = compiled(lambda y: f(y).sum())
+            fns[f"jacfwd of it, {label}"] = compiled(lambda y: jax.jacfwd(f)(y).sum())
+        finally:
+            equations.solve_spd = saved
+    A = jnp.eye(6) + 0.01 * jnp.outer(y0, y0)
+    fns["6x6 LU solve (lineax)"] = compiled(lambda y: lx.linear_solve(
+        lx.MatrixLinearOperator(A + 1e-9 * jnp.outer(y, y)), y,
+        lx.AutoLinearSolver(well_posed=None), throw=False).value.sum())
+    times = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, c in fns.items():
+            t0 = time.perf_counter()
+            c(y0).block_until_ready()
+            times[k].append(1e6 * (time.perf_counter() - t0) / n_loop)
+    print("## per-evaluation cost (µs, min of %d, interleaved)" % repeats)
+    for k, v in times.items():
+        print(f"{k:34s} {min(v):8.2f}")
+    return 0
 
 
 # --- plot ----------------------------------------------------------------------------------

@@ -6,8 +6,8 @@ draws fresh noise at the shipped noise levels and the fit is REDONE: Levenberg�
 Marquardt over the whole traces with its own Jacobian and covariance at its own
 optimum. The refits start from the seed-0 estimate of the full pipeline instead of
 rerunning the lattice and the short windows: those stages only bring the fit into
-the final basin, whose radius (~0.3 in the fit coordinates, docs/identify.md) is ~300×
-the seed-to-seed scatter (sd ~1e-3), so every seed's start is inside it.
+the final basin, which extends at least 0.1–0.2 in the fit coordinates (docs/identify.md)
+— 100× the seed-to-seed scatter (sd ~1e-3) — so every seed's start is inside it.
 
 Usage:  python benchmarks/identify_calibration.py [n_seeds]   (default 20)
 """
@@ -22,7 +22,7 @@ from identify import fit as F
 from identify import loss as L
 from identify import synth as S
 from identify.traces import CHANNELS, REQUIRED, MeasuredTrace
-from identify.uncertainty import analyse
+from identify.uncertainty import analyse, secant_jacobian
 
 
 
@@ -64,16 +64,24 @@ def main(argv):
         d = np.array([np.log(u.K.estimate / Kt), np.log(u.mu.estimate / mt)])
         sd = np.sqrt(np.diag(u.cov_log))
         cover = (u.K.ci95[0] <= Kt <= u.K.ci95[1], u.mu.ci95[0] <= mt <= u.mu.ci95[1])
-        rows.append((seed, *d, *(d / sd), *cover, u.chi2_reduced, it))
+        # the alternative: covariance from the ±1 sd secant Jacobian
+        us = analyse(z, secant_jacobian(problem.residuals, z, J), r)
+        sd_s = np.sqrt(np.diag(us.cov_log))
+        cover_s = (us.K.ci95[0] <= Kt <= us.K.ci95[1], us.mu.ci95[0] <= mt <= us.mu.ci95[1])
+        rows.append((seed, *d, *(d / sd), *cover, u.chi2_reduced, it, *(d / sd_s), *cover_s))
         print(f"seed {seed:2d}: K/K_true−1 = {u.K.estimate / Kt - 1:+.5f} (sd {sd[0]:.5f})  "
               f"μ/μ_true−1 = {u.mu.estimate / mt - 1:+.5f} (sd {sd[1]:.5f})  covers K {cover[0]!s:5} "
-              f"μ {cover[1]!s:5}  χ²_red {u.chi2_reduced:.3f}  {it} it", flush=True)
+              f"μ {cover[1]!s:5}  χ²_red {u.chi2_reduced:.3f}  {it} it | secant sd "
+              f"{sd_s[0]:.5f} {sd_s[1]:.5f} covers {cover_s[0]!s:5} {cover_s[1]!s:5}", flush=True)
     a = np.array(rows, dtype=float)
     print(f"\n{n_seeds} refits in {time.perf_counter() - t0:.1f} s")
     print(f"coverage of the 95% intervals: K {a[:, 5].mean() * 100:.0f}%, μ {a[:, 6].mean() * 100:.0f}%, "
           f"both {(a[:, 5] * a[:, 6]).mean() * 100:.0f}%")
     print(f"pulls (ln est − ln true)/sd: K mean {a[:, 3].mean():+.2f} std {a[:, 3].std(ddof=1):.2f}; "
           f"μ mean {a[:, 4].mean():+.2f} std {a[:, 4].std(ddof=1):.2f} (ideal 0, 1)")
+    print(f"secant (±1 sd) covariance: coverage K {a[:, 11].mean() * 100:.0f}%, μ "
+          f"{a[:, 12].mean() * 100:.0f}%, both {(a[:, 11] * a[:, 12]).mean() * 100:.0f}%; pulls std K "
+          f"{a[:, 9].std(ddof=1):.2f}, μ {a[:, 10].std(ddof=1):.2f}")
     print(f"mean reduced χ² {a[:, 7].mean():.3f}; scatter of ln K {a[:, 1].std(ddof=1):.5f}, "
           f"of ln μ {a[:, 2].std(ddof=1):.5f}")
 

@@ -28,6 +28,16 @@ def main():
     z0 = L.from_physical(1.10 * Kt, 0.90 * mt)
     problem.evaluate(z0)  # compile residuals + Jacobian
     problem.residuals(z0)  # compile residuals only
+    t0 = time.perf_counter()
+    for _ in range(3):
+        problem.evaluate(z0)
+    t_jac = (time.perf_counter() - t0) / 3
+    t0 = time.perf_counter()
+    for _ in range(3):
+        problem.residuals(z0)
+    t_res = (time.perf_counter() - t0) / 3
+    print(f"one evaluation over all traces: residuals {t_res:.3f} s, residuals + jacfwd "
+          f"{t_jac:.3f} s ({t_jac / t_res:.1f}×)")
 
     def report(name, z, seconds, evals):
         K, mu = (float(v) for v in L.to_physical(z))

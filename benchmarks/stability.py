@@ -2,6 +2,8 @@
 
     python benchmarks/stability.py            # the whole matrix, prints docs/stability.md's table
     python benchmarks/stability.py --quick    # 1 K value only (a smoke run)
+    python benchmarks/stability.py --compare-vmap   # vmapped batch vs sequential, one run
+    python benchmarks/stability.py --bad-input      # the bad-input corpus and its messages
 
 The matrix is K ∈ {1e8, 1e9, 1e10, 1e11} N/m^1.5 × r0 ∈ {0, 1 µm, 0.06, 0.13, 1.5 mm}
 × {60, 429, 1500} rpm × μ ∈ {0, 2 (paper), 3.5e7 (strong damping)}, each over a short
@@ -9,7 +11,7 @@ horizon of a quarter crank cycle from the paper's centred (zero-eccentricity) st
 plus a few extra cases: ≥ 50-cycle horizons and a start with the rollers pressed into
 the grooves. For every case it records
 
-* steps and wall seconds of the solve and its diffrax status,
+* steps, wall and CPU seconds of the solve and its diffrax status,
 * whether every saved state and observable is finite,
 * δ_max, the deepest station penetration over the saved states (tbsjax.equations
   .evaluate(...).contact.delta), against the energy bound δ_E below,
@@ -20,11 +22,11 @@ the grooves. For every case it records
   finite differences.
 
 Cost design (the CI budget is 4 min on 2 cores): ONE compiled primal solve and ONE
-compiled gradient serve every case (parameters, save times and the initial press are
+compiled forward-mode derivative serve every case (parameters, save times and the initial press are
 traced arguments; shapes are fixed), and cases run one after the other. A vmapped
 batch would also need one compile, but inside a vmapped while-loop every member steps
-until the slowest has finished (here 20k steps at K = 1e11 against 120 at 1500 rpm
-and K = 1e8), which measured 2.3× slower than running the cases in sequence.
+until the slowest has finished (38k steps at K = 1e11 against ~70 at 1500 rpm), and
+`--compare-vmap` measured the 45 K = 1e9 cases 2.3× slower vmapped than in sequence.
 
 tests/test_stress.py imports this module and asserts on the same records.
 """
@@ -226,7 +228,7 @@ class Record:
     work_scale: float  # J
     loss: float
     dloss: float  # ∂L/∂θ · log_scale, θ = (K, μ, r0)
-    grad_finite: bool
+    grad_finite: bool | None  # None: gradients not checked (--no-gradients)
     fd_rel: np.ndarray | None  # (3,) relative disagreement with finite differences, smooth cases
     grad_seconds: float
 
@@ -248,7 +250,7 @@ class Record:
     def ok(self) -> bool:
         return (self.status == "successful" and self.start_ok and self.finite and not self.any_inf
                 and self.delta_max <= self.delta_bound
-                and self.energy_rel <= ENERGY_RTOL and self.grad_finite
+                and self.energy_rel <= ENERGY_RTOL and self.grad_finite is not False
                 and (self.fd_rel is None or bool(np.all(self.fd_rel <= FD_RTOL))))
 
 
@@ -298,7 +300,7 @@ def run_case(case: Case, *, gradients: bool = True) -> Record:
     steps, rejected, status, d = jax.block_until_ready(primal(p, cyc, press))
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     d = {k: float(v) for k, v in d.items()}
-    djvp, grad_finite, fd_rel, gsec = float("nan"), False, None, 0.0
+    djvp, grad_finite, fd_rel, gsec = float("nan"), None, None, 0.0
     if gradients:
         t0 = time.perf_counter()
         theta = jnp.array([case.K, case.mu, case.r0])
@@ -332,7 +334,9 @@ def format_table(records: list[Record]) -> str:
     lines = ["| case | steps (rej.) | wall s | CPU s | δ_max µm | δ_E µm | energy resid. / work | gradient check |",
              "|---|---|---|---|---|---|---|---|"]
     for r in records:
-        if not r.grad_finite:
+        if r.grad_finite is None:
+            g = "not checked"
+        elif not r.grad_finite:
             g = "NOT finite"
         elif r.fd_rel is not None:
             g = (f"finite (\\|∂L·v\\|/L = {r.sensitivity:.1e}), FD agrees to "
@@ -401,6 +405,24 @@ def bad_input_table() -> str:
                 except Exception as exc:  # noqa: BLE001
                     msg = f"{type(exc).__name__}: {str(exc).replace(str(sub) + '/', '')}"
                 rows.append(f"| `identify.traces.read_trace` | {label} | `{msg}` |")
+        try:
+            from identify.cli import main as identify_main
+        except ImportError:
+            identify_main = None
+        if identify_main is not None:
+            for label, kw, _ in mod.CSV_CASES[:4] + mod.CSV_CASES[-3:]:
+                sub = dp / ("fit_" + label.replace(" ", "_").replace("'", "").replace("!", ""))
+                sub.mkdir()
+                csv = mod._write(sub, **kw)
+                err = io.StringIO()
+                with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+                    try:
+                        rc = identify_main(["fit", str(csv), "--json", str(sub / "result.json")])
+                    except SystemExit as exc:
+                        rc = exc.code
+                line = next((ln for ln in err.getvalue().splitlines() if "error:" in ln), "")
+                rows.append(f"| `identify fit` (exit {rc}) | {label} | "
+                            f"`{line.replace(str(sub) + '/', '')}` |")
     return "\n".join(rows)
 
 

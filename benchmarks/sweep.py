@@ -34,6 +34,9 @@ def parse_args(argv=None):
     ap.add_argument("--tol", type=float, default=1e-6, help="rtol = atol")
     ap.add_argument("--devices", type=int, default=2, help="host devices to force for the sharding test")
     ap.add_argument("--rounds", type=int, default=3, help="interleaved timing rounds (best is kept)")
+    ap.add_argument("--batch-scaling", action="store_true",
+                    help="only measure CPU time per member-step against batch size (identical "
+                         "members, so no lockstep waste): what batching alone buys on this CPU")
     return ap.parse_args(argv)
 
 
@@ -56,7 +59,35 @@ def timed(fn):
     return out, time.perf_counter() - w0, time.process_time() - c0
 
 
+def batch_scaling():
+    """CPU time per member-step of a vmapped solve of B identical members (1500 rpm, 0.13 mm)."""
+    from tbsjax.sweeps import member_solve
+
+    solver = tbsjax.SolverConfig(name=args.solver, rtol=args.tol, atol=args.tol)
+    scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
+    p = tbsjax.Params.paper(clearance_mm=0.13, rpm=1500, mu=args.mu)
+    f = lambda pp: member_solve(pp, float(args.cycles), scene=scene, solver=solver,  # noqa: E731
+                                samples=args.samples)["steps"]
+    single = jax.jit(f)
+    steps1 = int(single(p))
+    print(f"{solver.name} rtol=atol={args.tol:g}, {args.cycles} cycle(s) at 1500 rpm, 0.13 mm: "
+          f"{steps1} steps; best of 3, CPU time")
+    print(f"{'batch':>6s} {'us/member-step':>15s} {'single solve us/step':>21s} {'ratio':>6s}")
+    for b in (2, 4, 8, 16, 64, 256):
+        pb = jax.tree.map(lambda x: jax.numpy.broadcast_to(x, (b,)), p)
+        batched = jax.jit(jax.vmap(f))
+        steps = int(jax.block_until_ready(batched(pb)).max())
+        best_b = best_1 = math.inf
+        for _ in range(3):
+            best_b = min(best_b, timed(lambda: jax.block_until_ready(batched(pb)))[2])
+            best_1 = min(best_1, timed(lambda: jax.block_until_ready(single(p)))[2])
+        per_b, per_1 = best_b / b / steps * 1e6, best_1 / steps1 * 1e6
+        print(f"{b:6d} {per_b:15.2f} {per_1:21.2f} {per_1 / per_b:6.2f}", flush=True)
+
+
 def main():
+    if args.batch_scaling:
+        return batch_scaling()
     solver = tbsjax.SolverConfig(name=args.solver, rtol=args.tol, atol=args.tol)
     base = tbsjax.Params.paper(mu=args.mu)
     grid = {"clearance_mm": args.clearance_mm, "rpm": args.rpm}

@@ -50,9 +50,13 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--json", dest="json_out", default=None, help="write the result as JSON here")
     f.add_argument("--plot", default=None, help="write a PNG: measured vs fitted α, ÿ3, M_d and the loss history")
     f.add_argument("--start", type=_start, action="append", default=None, metavar="K,MU",
-                   help="a start (N/m^1.5, N·s/m²); repeat for several (default: Hertz's K, /10 and "
-                   "/100 at restitution 0.9)")
-    f.add_argument("--max-iter", type=int, default=30, help="LM iterations per stage (default 30)")
+                   help="a start (N/m^1.5, N·s/m²); repeat for several; a 9×9 lattice is scored "
+                   "around each (default: Hertz's K at restitution 0.9)")
+    f.add_argument("--optimizer", choices=("lbfgs", "lm"), default="lbfgs",
+                   help="lbfgs: optax L-BFGS with a zoom line search (default); lm: "
+                   "Levenberg–Marquardt (docs/identify.md compares them)")
+    f.add_argument("--max-iter", type=int, default=30,
+                   help="optimizer iterations per stage (default 30)")
     f.add_argument("--quiet", action="store_true", help="no progress bar")
     f.set_defaults(_run=run_fit)
 
@@ -96,7 +100,7 @@ def run_fit(args) -> int:
     if not 1 <= args.max_iter <= 1000:
         raise InputError(f"--max-iter: must be in [1, 1000], got {args.max_iter}")
     traces = [read_trace(p) for p in expand(args.traces)]
-    result = F.fit(traces, starts=args.start, max_iter=args.max_iter,
+    result = F.fit(traces, starts=args.start, max_iter=args.max_iter, optimizer=args.optimizer,
                    progress=None if args.quiet else F.text_progress())
     unc = analyse(result.z, result.jacobian, result.residuals)
     out = result_dict(result, unc, traces)

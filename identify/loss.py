@@ -6,7 +6,9 @@ Fit coordinates z = (z_K, z_D) (dimensionless, O(1)):
 
 Dissipation per impact depends on μ/K^0.8 (Hertz scaling: with δ_max ~ (m v²/K)^{2/5}
 the damping-to-elastic force ratio of the paper law is ~ μ v^{3/5} / (K^{4/5} m^{1/5})),
-so z_D is the restitution coordinate and is nearly uncorrelated with z_K.
+so z_D is the restitution coordinate: the start lattice and the first steps move along
+"same restitution, stiffer" and "more damping". (At the shipped optimum the traces see
+more than restitution and corr(z_K, z_D) = −0.91; see docs/identify.md.)
 
 The model of one trace is the run-up from the paper's §5 initial state (shaft centred,
 nominal mechanism) at t = 0 over the trace's window, passed through the sensor chain
@@ -37,7 +39,7 @@ Z_UPPER = np.array([math.log(1e13 / K_REF), math.log(1e12 / MU_REF) - 0.8 * math
 
 #: observables the fit needs from the solver (nothing else is computed)
 FIT_SCENE = Scene(outputs=("alpha", "y3_ddot", "Md"))
-#: explicit Tsit5: ~7× cheaper per cycle than Kvaerno5 here, forward-mode friendly,
+#: explicit Tsit5: ~8× cheaper per cycle than Kvaerno5 here, forward-mode friendly,
 #: and its error at rtol = atol = 1e-6 is < 0.1% of each signal's range, far below
 #: the sensor noise (docs/identify.md, "solver").
 FIT_SOLVER = SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=200_000)
@@ -129,7 +131,6 @@ class CompiledModel:
         self._res = jax.jit(res)
         # jacfwd of a ForwardMode solve: two tangents, the Gauss–Newton Jacobian directly
         self._res_jac = jax.jit(lambda z, *a: _with_primal(res, z, *a))
-        self._predict = jax.jit(lambda z, base, t_fine: predict(z, base, t_fine, cfg))
 
     def residuals(self, z, data: TraceData, window_s=None) -> np.ndarray:
         return np.asarray(self._res(jnp.asarray(z), *data.args(window_s)))
@@ -137,10 +138,6 @@ class CompiledModel:
     def residuals_and_jacobian(self, z, data: TraceData, window_s=None):
         r, J = self._res_jac(jnp.asarray(z), *data.args(window_s))
         return np.asarray(r), np.asarray(J)
-
-    def predict(self, z, data: TraceData) -> np.ndarray:
-        model, _ = self._predict(jnp.asarray(z), data.base, data.t_fine)
-        return np.asarray(model)
 
 
 def _with_primal(f, z, *args):

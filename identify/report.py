@@ -26,10 +26,13 @@ def result_dict(result, unc, traces) -> dict:
         "K": unc.K.to_dict(truth["K"] if truth else None),
         "mu": unc.mu.to_dict(truth["mu"] if truth else None),
         "correlation_lnK_lnmu": unc.correlation,
+        "energy_loss_1cm_s": unc.energy_loss_1cm_s,
         "loss": result.loss,
         "chi2_reduced": unc.chi2_reduced,
         "n_residuals": result.n_residuals,
+        "optimizer": result.optimizer,
         "iterations": result.iterations,
+        "evaluations": result.evaluations,
         "seconds": result.seconds,
         "converged": result.converged,
         "noise": result.noise_source,
@@ -41,6 +44,9 @@ def result_dict(result, unc, traces) -> dict:
                     "samples": t.n} for t in traces],
         "units": {"K": "N/m^1.5", "mu": "N*s/m^2 (damping exponent n = 1)"},
     }
+
+
+_OPTIMIZER_NAMES = {"lbfgs": "L-BFGS (optax)", "lm": "LM"}
 
 
 def table(out: dict) -> str:
@@ -59,7 +65,8 @@ def table(out: dict) -> str:
             lines.append(f"{name} not identifiable: {out[name]['reason']}")
     lines.append(f"corr(ln K, ln mu) = {out['correlation_lnK_lnmu']:.3f}; loss {out['loss']:.6g} "
                  f"(reduced chi2 {out['chi2_reduced']:.3f}, {out['n_residuals']} residuals); "
-                 f"{out['iterations']} LM iterations in {out['seconds']:.1f} s")
+                 f"{out['iterations']} {_OPTIMIZER_NAMES.get(out.get('optimizer'), 'LM')} "
+                 f"iterations in {out['seconds']:.1f} s")
     return "\n".join(lines)
 
 
@@ -101,7 +108,8 @@ def plot_fit(result, traces, path):
     for k in range(1, len(stage)):
         if stage[k] != stage[k - 1]:
             axh.axvline(k + 0.5, color="0.7", lw=0.8)
-    axh.set_xlabel("accepted LM step (vertical lines: next start or window)")
+    axh.set_xlabel(f"accepted {_OPTIMIZER_NAMES.get(result.optimizer, 'LM')} step "
+                   "(vertical lines: next start or window)")
     axh.set_ylabel("loss ½Σr²")
     axh.grid(alpha=0.3)
     fig.suptitle(f"K = {result.K:.4g} N/m^1.5, μ = {result.mu:.4g} N·s/m²", fontsize=10)

@@ -1,7 +1,7 @@
 """Synthetic stand-ins for the rig's traces (one seeded, reproducible command).
 
 Each stand-in is the run-up of the mechanism from the paper's §5 initial state
-(nominal mechanism, shaft centred) over ``window_cycles`` crank revolutions, simulated
+(nominal mechanism, shaft centred) over a window of ``window_s`` seconds, simulated
 with a tolerance 1000× tighter than the fit's (so the fit's own solver error is part
 of what it must tolerate), passed through the sensor chain of
 :mod:`identify.sensors`, plus Gaussian noise of a stated fraction of each channel's
@@ -10,7 +10,6 @@ clean range. The truth and the noise levels are written into the sidecar.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 

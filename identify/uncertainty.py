@@ -10,7 +10,10 @@ K·exp(±1.96 sd), asymmetric in K.
 
 A parameter is reported **not identifiable** when its 95% interval spans more than a
 factor MAX_RATIO, when the information is near-singular (condition number above
-MAX_CONDITION), or when the estimate sits on the search box; the reason is given.
+MAX_CONDITION), when the estimate sits on the search box, or — for both parameters —
+when the fit is poor (χ²_red > MAX_CHI2_REDUCED: the optimum does not reproduce the
+traces, so its local curvature says nothing about the uncertainty); μ also when an
+impact at the estimate loses < MIN_ENERGY_LOSS of its energy. The reason is given.
 For μ the reason also quotes the damping force of one impact, μ·δ·v with the
 Hertz deflection δ = (m g / K)^{2/3} of the slider's weight and v = 1 cm/s, and the
 energy that impact loses (tbsjax.restitution.energy_loss).
@@ -30,6 +33,11 @@ from . import loss as L
 Z95 = 1.959963984540054
 MAX_RATIO = 3.0
 MAX_CONDITION = 1e12
+#: a fit whose residuals exceed the stated noise this much does not reproduce the traces
+MAX_CHI2_REDUCED = 2.0
+#: below this energy loss per 1 cm/s impact, damping changes a rebound by < 0.5%, under
+#: the 2–4% sensor noise of any one bounce: μ is indistinguishable from zero damping
+MIN_ENERGY_LOSS = 0.01
 SLIDER_MASS_KG = 1.05
 IMPACT_SPEED = 0.01  # m/s
 
@@ -65,6 +73,7 @@ class Uncertainty:
     chi2_reduced: float
     scale: float  # s² applied to F⁻¹
     condition: float  # condition number of F
+    energy_loss_1cm_s: float  # energy fraction a 1 cm/s impact loses at the estimate
 
 
 def damping_force(K, mu, n=1.0):
@@ -101,12 +110,17 @@ def analyse(z, J, r) -> Uncertainty:
     """Intervals and identifiability at the optimum z (2,) with J (R, 2), r (R,)."""
     cov_z, chi2_red, scale, cond = covariance(J, r)
     A = L.LOG_JACOBIAN
+    # the weakest direction of the information in (ln K, ln μ): who is near-singular
+    J_log = J @ np.linalg.inv(A)
+    w, vecs = np.linalg.eigh(J_log.T @ J_log)
+    weak = np.abs(vecs[:, 0])
     cov_log = A @ cov_z @ A.T
     K, mu = (float(v) for v in L.to_physical(np.asarray(z)))
     sd = np.sqrt(np.maximum(np.diag(cov_log), 0.0))
     corr = float(cov_log[0, 1] / (sd[0] * sd[1])) if sd[0] > 0 and sd[1] > 0 and np.isfinite(sd).all() \
         else float("nan")
     at_bound = (np.asarray(z) <= L.Z_LOWER + 1e-6) | (np.asarray(z) >= L.Z_UPPER - 1e-6)
+    loss_1cm = energy_loss_of(K, mu)
     ests = []
     for i, (name, value) in enumerate((("K", K), ("mu", mu))):
         s = float(sd[i])
@@ -115,13 +129,39 @@ def analyse(z, J, r) -> Uncertainty:
         reasons = []
         if ratio > MAX_RATIO:
             reasons.append(f"95% interval spans a factor {ratio:.3g} (> {MAX_RATIO:g})")
-        if cond > MAX_CONDITION:
+        if cond > MAX_CONDITION and weak[i] > 0.3:
             reasons.append(f"Fisher information near-singular (condition {cond:.2g})")
         # the z coordinate that moves this parameter most
         if at_bound[i] or (i == 1 and at_bound[1]):
             reasons.append("estimate on the search box edge")
+        if chi2_red > MAX_CHI2_REDUCED:
+            reasons.append(f"poor fit: reduced chi2 {chi2_red:.3g} > {MAX_CHI2_REDUCED:g}, the "
+                           f"model does not reproduce the traces at this optimum (a local minimum "
+                           f"or a wrong model), so its interval cannot be trusted")
+        if name == "mu" and abs(loss_1cm) < MIN_ENERGY_LOSS:
+            reasons.append(f"damping too weak to see (< {MIN_ENERGY_LOSS:g} energy loss per impact)")
         if reasons and name == "mu":
             reasons.append(f"damping force of a 1 cm/s impact ~{damping_force(K, mu):.1g} N; it "
-                           f"loses {energy_loss_of(K, mu):.1g} of its energy: the traces cannot see it")
+                           f"loses {abs(loss_1cm):.1g} of its energy: the traces cannot see it")
         ests.append(ParameterEstimate(name, value, (lo, hi), not reasons, "; ".join(reasons), s))
-    return Uncertainty(ests[0], ests[1], corr, cov_log, cov_z, chi2_red, scale, cond)
+    return Uncertainty(ests[0], ests[1], corr, cov_log, cov_z, chi2_red, scale, cond, loss_1cm)
+
+
+def secant_jacobian(residuals, z, J, *, scale: float = 1.0):
+    """Central differences of the residuals over ±scale standard deviations of each fit
+    coordinate (sd from the forward-mode J). (R, 2).
+
+    The forward-mode J is the derivative of the *discrete* adaptive solve: exact for
+    it, but the step-size controller makes it jitter from point to point (its sd
+    changes by ~±15% between noise seeds whose optima differ by 1e-3). The secant
+    over ±1 sd measures the residuals' response over the range the interval is about,
+    and averages that jitter out. residuals: z -> (R,)."""
+    F = J.T @ J
+    sd = np.sqrt(np.diag(np.linalg.pinv(F)))
+    sd = np.where(np.isfinite(sd) & (sd > 0), np.minimum(sd, 1.0), 1e-3) * scale
+    cols = []
+    for i in range(2):
+        e = np.zeros(2)
+        e[i] = sd[i]
+        cols.append((residuals(z + e) - residuals(z - e)) / (2 * sd[i]))
+    return np.stack(cols, axis=1)

@@ -37,8 +37,17 @@ def atomic_outputs(*paths):
             os.close(fd)
             temps.append(Path(tmp))
         yield temps
-        for tmp, t in zip(temps, targets):
-            os.replace(tmp, t)
+        placed = []
+        try:
+            for tmp, t in zip(temps, targets):
+                os.replace(tmp, t)
+                placed.append(t)
+        except OSError:
+            # all or nothing: a set of outputs with one missing is a partial output
+            for t in placed:
+                with contextlib.suppress(OSError):
+                    t.unlink()
+            raise
         temps = []
     finally:
         for tmp in temps:

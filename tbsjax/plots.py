@@ -9,6 +9,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def save_figure(fig, path, *, title: str | None = None, dpi: int = 110):
+    """Common ending of every figure: optional suptitle, tight layout, PNG, close."""
+    if title is not None:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi, format="png")
+    plt.close(fig)
+    return path
+
+
 def plot_trace(trace, path, *, title: str | None = None):
     """α, ÿ3 and M_d (with M_d0) against crank angle: the paper's Figs 5, 8 and 9."""
     ang = trace.crank_angle_deg
@@ -32,9 +42,7 @@ def plot_trace(trace, path, *, title: str | None = None):
     p = trace.params
     fig.suptitle(title or f"r0 = {float(p.clearance_mm):.3g} mm, {float(p.rpm):.4g} rpm, "
                  f"K = {float(p.K):.3g}, μ = {float(p.mu):.3g}  (cycle {trace.cycles})", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110, format="png")
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 # --- sweeps (tbsjax.sweeps.SweepResult) ------------------------------------------------------
@@ -89,10 +97,7 @@ def plot_merit_vs_speed(result, path, *, clearances_mm=None, **fixed):
     axes[1].legend(fontsize=7)
     fig.suptitle(f"figures of merit vs speed (last of {result.cycles} cycles, "
                  f"{result.solver.name}); paper Fig. 15", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_eta_map(result, path, **fixed):
@@ -101,8 +106,15 @@ def plot_eta_map(result, path, **fixed):
     eta = np.where(table >= 0, result.eta_Md[np.maximum(table, 0)], np.nan)
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     ax.set_facecolor("0.8")  # NaN cells (failed or missing members) show the background
+    finite = eta[np.isfinite(eta)]
+    # η_Md spans decades between 60 and 1500 rpm: a log scale keeps the slow rows readable
+    norm = None
+    if finite.size and finite.min() > 0 and finite.max() / finite.min() > 30:
+        from matplotlib.colors import LogNorm
+
+        norm = LogNorm(vmin=finite.min(), vmax=finite.max())
     mesh = ax.pcolormesh(np.arange(len(rpm) + 1), np.arange(len(cl) + 1), eta, cmap="magma",
-                         shading="flat")
+                         shading="flat", norm=norm)
     ax.set_xticks(np.arange(len(rpm)) + 0.5, [f"{r:.4g}" for r in rpm], rotation=45, fontsize=7)
     step = max(1, len(cl) // 12)
     ax.set_yticks(np.arange(len(cl))[::step] + 0.5, [f"{c:.3g}" for c in cl[::step]], fontsize=7)
@@ -110,10 +122,7 @@ def plot_eta_map(result, path, **fixed):
     ax.set_ylabel("clearance r0 (mm)")
     fig.colorbar(mesh, ax=ax, label="η_Md (N·m)")
     ax.set_title(f"η_Md over clearance and speed ({result.solver.name}, grey: failed)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_clearance_traces(result, path, *, rpm=183.0, clearances_mm=(0.07, 0.13), **fixed):
@@ -147,10 +156,7 @@ def plot_clearance_traces(result, path, *, rpm=183.0, clearances_mm=(0.07, 0.13)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle(f"effect of clearance at {speeds[j]:.4g} rpm (paper Fig. 14)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 # --- the paper's Figs 5–15 (tbsjax.report; issue 8) --------------------------------------
@@ -180,11 +186,7 @@ def paper_crank_panels(path, panels, *, title: str, marks=(), dpi: int = 100):
     axes[-1, 0].set_xlabel("crank angle θ1 (deg)")
     axes[-1, 0].set_xlim(0, 360)
     axes[-1, 0].set_xticks(range(0, 361, 45))
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi, format="png")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, title=title, dpi=dpi)
 
 
 def paper_polar_figure(path, runs, *, title: str, dpi: int = 100):
@@ -199,11 +201,7 @@ def paper_polar_figure(path, runs, *, title: str, dpi: int = 100):
         ax.set_title(sub, fontsize=8)
         ax.legend(loc="lower left", fontsize=7, markerscale=3)
         ax.tick_params(labelsize=7)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi, format="png")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, title=title, dpi=dpi)
 
 
 def paper_contact_state_figure(path, runs, *, title: str, dpi: int = 100):
@@ -225,11 +223,7 @@ def paper_contact_state_figure(path, runs, *, title: str, dpi: int = 100):
     axes[-1, 0].set_xlabel("crank angle θ1 (deg)")
     axes[-1, 0].set_xlim(0, 360)
     axes[-1, 0].set_xticks(range(0, 361, 45))
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi, format="png")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, title=title, dpi=dpi)
 
 
 def paper_speed_figure(path, series, *, title: str, dpi: int = 100):
@@ -249,8 +243,4 @@ def paper_speed_figure(path, series, *, title: str, dpi: int = 100):
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
         ax.axvspan(380, 400, color="0.85", lw=0)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi, format="png")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, title=title, dpi=dpi)

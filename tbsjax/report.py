@@ -23,14 +23,19 @@ one station unloads and the shaft tilts across the clearance (α ≈ ±r0/b). So
 crank angles where x_F(θ1) of the *nominal* mechanism crosses ±b predict where the
 motion changes suddenly (:func:`load_line`, :func:`predicted_change_angles`); it
 depends on the linkage and tripod geometry and speed but not on the clearance. In a
-simulation the detector is the crank angle of the largest |α̇| over the quasi-steady
-cycle (:func:`change_angle`), α̇ taken from the saved states.
+simulation the detector is the crank angle where α, low-passed to 6 crank harmonics
+(which removes rocking and rattling between impacts), rises fastest
+(:func:`change_angle` with direction=+1: a load line entering x_F < −b tilts α up);
+:func:`fastest_tilt_angle` (largest raw |α̇|) is reported beside it.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache, partial
@@ -121,8 +126,9 @@ def solve_batch(params: list[Params], cycles, labels=None, *, scene: Scene = Sce
     batched  True: one jax.vmap call (members step in lockstep, so it costs
              B × the slowest member's steps); False (default): a loop over one jitted
              solve, which costs the sum of the members' steps. On the shared 2-core CPU
-             the loop measured ~3x cheaper for these runs, whose step counts differ by 10x
-             (docs/notes/issue-8.md); on an accelerator the batch wins.
+             the loop measured 2.0x cheaper on 4 of these members, whose step counts
+             differ ~2x (benchmarks/paper_report.py); a batch pays where a step of B
+             members costs about one member's (accelerators).
     Returns B :class:`Cycle`, each sorted by crank angle over the last cycle."""
     B = len(params)
     cyc = np.broadcast_to(np.asarray(cycles, np.float64), (B,))
@@ -238,31 +244,31 @@ def change_angle_sensitivity(p: Params, angle_deg: float,
     return {f: float(-getattr(d_p, f) / d_theta * 180.0 / np.pi) for f in fields}
 
 
-@partial(jax.jit, static_argnames="field")
-def _tune_residual(p, v, theta, station, field):
+@partial(jax.jit, static_argnames="name")
+def _tune_residual(p, v, theta, station, name):
     def residual(value):
-        pp = p.replace(**{field: value})
+        pp = p.replace(**{name: value})
         return nominal_loads(theta, pp)["x_F"] - station * pp.b
 
     return jax.value_and_grad(residual)(v)
 
 
 def tune_change_angle(p: Params, target_deg: float = PAPER_CHANGE_ANGLE_DEG,
-                      field: str = "l3", station: float = -1.0, iterations: int = 20):
-    """Newton on one geometry field so that x_F(target) = station·b (the load line reaches
-    a bearing station at the target crank angle), with d x_F/d field from jax.grad.
+                      name: str = "l3", station: float = -1.0, iterations: int = 20):
+    """Newton on one geometry field `name` so that x_F(target) = station·b (the load line reaches
+    a bearing station at the target crank angle), with d x_F/d(name) from jax.grad.
 
     Returns (Params, history of (value, x_F(target) − station·b))."""
     th = jnp.asarray(math.radians(target_deg))
-    v = jnp.asarray(getattr(p, field), jnp.float64)
+    v = jnp.asarray(getattr(p, name), jnp.float64)
     hist = []
     for _ in range(iterations):
-        r, g = _tune_residual(p, v, th, jnp.asarray(station, jnp.float64), field)
+        r, g = _tune_residual(p, v, th, jnp.asarray(station, jnp.float64), name)
         hist.append((float(v), float(r)))
         if abs(float(r)) < 1e-12:
             break
         v = v - r / g
-    return p.replace(**{field: v}), hist
+    return p.replace(**{name: v}), hist
 
 
 # --- claim metrics (pure numpy) ------------------------------------------------------------
@@ -417,8 +423,7 @@ def _metrics(c: Cycle) -> dict:
 
 
 def main_runs(geometries: dict, cycles: float, samples: int) -> dict[str, Cycle]:
-    """Runs of Figs 5–14: each geometry × damping × (0.07 mm 75 rpm, 0.07/0.13 mm 183 rpm,
-    0.13 mm 75 rpm), one vmapped batch."""
+    """Runs of Figs 5–14: each geometry × damping × (0.07 and 0.13 mm at 75 and 183 rpm)."""
     conds = [(0.07, 75.0), (0.13, 75.0), (0.07, 183.0), (0.13, 183.0)]
     params, labels = [], []
     for gname, geo in geometries.items():
@@ -432,8 +437,9 @@ def main_runs(geometries: dict, cycles: float, samples: int) -> dict[str, Cycle]
 
 def speed_sweep(rpms, geo: dict, samples: int, min_cycles: float = 6.0,
                 clearance_mm: float = 0.13) -> dict:
-    """δ_α and η_Md against speed (Fig. 15), both dampings, one vmapped batch. Faster runs
-    get more revolutions so that every member integrates ≥ ~2.4 s... of settling time."""
+    """δ_α and η_Md against speed (Fig. 15), both dampings. Faster runs get more
+    revolutions (min_cycles·√(rpm/75), at most 30) so that they also settle: 6 cycles are
+    4.8 s at 75 rpm, 27 cycles 1.1 s at 1500 rpm."""
     params, cycles, keys = [], [], []
     for d in DAMPINGS:
         for rpm in rpms:
@@ -491,7 +497,24 @@ def geometry_scan(zeta_gs=(0.0, 0.15, 0.3, 0.5), l3_offsets_mm=(-3.0, 0.0, 3.0))
     return rows
 
 
-def judge_claims(runs: dict, sweep: dict, tuned: dict, repeat: dict | None = None) -> list[dict]:
+def geometry_sim_scan(tuned: dict, offsets_mm=(-2.0, -1.0, 1.0, 2.0), cycles: float = 8.0,
+                      samples: int = 1440) -> list[dict]:
+    """Simulated check of the predictor's fragility: the tuned geometry with l3 moved by
+    a few mm (damped, 0.07 mm, 75 rpm): predicted change angles against the simulated
+    tilt onset and δ_α."""
+    ps = [paper_params("damped", **{**tuned, "l3": tuned["l3"] + o * 1e-3}) for o in offsets_mm]
+    rows = []
+    for off, c in zip(offsets_mm, solve_batch(ps, cycles, [f"{o:+g}mm" for o in offsets_mm],
+                                              samples=samples)):
+        m = _metrics(c)
+        rows.append({"l3_offset_mm": off, "predicted_deg": m["predicted_change_deg"],
+                     "sim_onset_deg": m["tilt_onset_deg"], "delta_alpha_mrad": m["delta_alpha_rad"] * 1e3,
+                     "min_groups": m["min_groups"], "ok": c.ok})
+    return rows
+
+
+def judge_claims(runs: dict, sweep: dict, tuned: dict, repeat: dict | None = None,
+                 sim_scan: list | None = None) -> list[dict]:
     """The paper's claims with our numbers and verdicts (see module docstring)."""
     m = {k: _metrics(c) for k, c in runs.items()}
     key = lambda g, d, r0=0.07, rpm=75: f"{g}/{d}/{r0:g}mm/{rpm:g}rpm"  # noqa: E731
@@ -513,7 +536,8 @@ def judge_claims(runs: dict, sweep: dict, tuned: dict, repeat: dict | None = Non
             "tuned_delta_alpha_mrad": [mt["delta_alpha_rad"] * 1e3, mt13["delta_alpha_rad"] * 1e3],
             "elastic_sim_deg": [m[key("model", "elastic")]["change_angle_deg"],
                                 m[key("model", "elastic", 0.13)]["change_angle_deg"]],
-            "tuned_sensitivity_deg_per_mm_l3": change_angle_sensitivity(pt, PAPER_CHANGE_ANGLE_DEG)["l3"] * 1e-3}
+            "tuned_sensitivity_deg_per_mm_l3": change_angle_sensitivity(pt, PAPER_CHANGE_ANGLE_DEG)["l3"] * 1e-3,
+            "l3_scan": sim_scan or []}
     sim_gap = abs(mt["tilt_onset_deg"] - mt13["tilt_onset_deg"])
     near = all(abs(a - PAPER_CHANGE_ANGLE_DEG) <= 30 for a in (mt["tilt_onset_deg"], mt13["tilt_onset_deg"]))
     verdict = "holds only for some geometry" if (not md["predicted_change_deg"] and near and sim_gap <= 20) \
@@ -770,6 +794,9 @@ def _simulate_all(rep: Report, *, quick: bool, samples: int, cycles: float, log)
               "alpha_rms_diff_rad": float(np.sqrt(np.mean((nxt["alpha"] - cur["alpha"]) ** 2)))}
     repeat["spread"] = abs(repeat["eta_Md_Nm"][1] - repeat["eta_Md_Nm"][0]) / max(repeat["eta_Md_Nm"])
     rep.timing["repeat_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    rep.geometry["sim_scan"] = geometry_sim_scan(rep.geometry["tuned"], cycles=cycles, samples=samples)
+    rep.timing["geometry_sim_scan_s"] = time.perf_counter() - t
     return repeat
 
 
@@ -794,9 +821,11 @@ def build_report(out_dir, *, quick: bool = False, cache=None, log=print) -> Repo
     rep.timing["geometry_s"] = time.perf_counter() - t0
     log(f"tuned geometry {tuned} ({rep.timing['geometry_s']:.1f} s)")
     cache = Path(cache) if cache else None
-    if cache is not None and cache.exists():
+    from_cache = cache is not None and cache.exists()
+    if from_cache:
         saved = pickle.loads(cache.read_bytes())
         rep.runs, rep.sweep, repeat = saved["runs"], saved["sweep"], saved["repeat"]
+        rep.geometry["sim_scan"] = saved["sim_scan"]
         rep.timing.update(saved["timing"])
         log(f"loaded the simulations from {cache}")
     else:
@@ -804,21 +833,33 @@ def build_report(out_dir, *, quick: bool = False, cache=None, log=print) -> Repo
         if cache is not None:
             with atomic_outputs(cache) as (tmp,):
                 tmp.write_bytes(pickle.dumps({"runs": rep.runs, "sweep": rep.sweep, "repeat": repeat,
+                                              "sim_scan": rep.geometry["sim_scan"],
                                               "timing": dict(rep.timing)}))
-    rep.claims = judge_claims(rep.runs, rep.sweep["model"], tuned, repeat)
+    rep.claims = judge_claims(rep.runs, rep.sweep["model"], tuned, repeat, rep.geometry["sim_scan"])
     t = time.perf_counter()
-    draw_figures(rep, out)
-    rep.timing["figures_s"] = time.perf_counter() - t
-    rep.timing["total_s"] = time.perf_counter() - t0
-    summary = {
-        "solver": {"name": REPORT_SOLVER.name, "rtol": REPORT_SOLVER.rtol, "atol": REPORT_SOLVER.atol},
-        "samples_per_cycle": samples, "cycles": cycles, "quick": quick,
-        "dampings_mu": DAMPINGS, "geometry": rep.geometry,
-        "runs": {k: _metrics(c) for k, c in rep.runs.items()},
-        "sweep": rep.sweep, "claims": rep.claims, "timing_s": rep.timing,
-    }
-    with atomic_outputs(out / "claims.json", out / "claims.md") as (tj, tm):
-        tj.write_text(json.dumps(_jsonable(summary), indent=1, ensure_ascii=False) + "\n")
-        tm.write_text(claims_markdown(rep.claims))
+    # figures go to a scratch folder first and are moved in with the JSON: a failed run
+    # leaves the previous report whole
+    scratch = Path(tempfile.mkdtemp(prefix=".report.", dir=out))
+    try:
+        figures = draw_figures(rep, scratch)
+        rep.timing["figures_s"] = time.perf_counter() - t
+        rep.timing["total_s"] = time.perf_counter() - t0
+        summary = {
+            "solver": {"name": REPORT_SOLVER.name, "rtol": REPORT_SOLVER.rtol, "atol": REPORT_SOLVER.atol},
+            "samples_per_cycle": samples, "cycles": cycles, "quick": quick,
+            "simulations_from_cache": bool(cache is not None and from_cache),
+            "dampings_mu": DAMPINGS, "geometry": rep.geometry,
+            "runs": {k: _metrics(c) for k, c in rep.runs.items()},
+            "sweep": rep.sweep, "claims": rep.claims, "timing_s": rep.timing,
+        }
+        with atomic_outputs(out / "claims.json", out / "claims.md") as (tj, tm):
+            tj.write_text(json.dumps(_jsonable(summary), indent=1, ensure_ascii=False) + "\n")
+            tm.write_text(claims_markdown(rep.claims))
+            for tmp in (tj, tm):
+                os.chmod(tmp, 0o644)  # mkstemp's 0600 is for secrets, not a report
+            for f in figures:
+                os.replace(f, out / f.name)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
     log(f"wrote {out}/claims.json, claims.md and figures ({rep.timing['total_s']:.1f} s in all)")
     return rep

@@ -115,6 +115,8 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
     tolerances  optional traced (2,) array (rtol, atol) replacing solver.rtol/atol, so a
              tolerance sweep compiles once (benchmarks/accuracy.py)
     """
+    if isinstance(cycles, (int, float, np.integer, np.floating)) and not cycles >= 1:
+        raise InputError(f"cycles: must be >= 1 (the last cycle is saved), got {cycles!r}")
     cycles = jnp.asarray(cycles, jnp.float64)
     ts = sample_times(p, cycles, samples) if t_save is None else jnp.asarray(t_save)
     if scene.joint == "ideal":  # closed form, no ODE at all

@@ -416,13 +416,13 @@ def swept_column(name: str) -> str:
     """CSV header of a swept parameter: rig units as given, SI fields unit-suffixed."""
     if name in RIG_UNITS:
         return name
-    unit = _FIELD_UNITS_CSV.get(name)
-    return f"{name}_{unit}" if unit else name
+    unit = _FIELD_UNITS_CSV.get(name) or _si_unit(name)
+    return name if unit == "-" else f"{name}_{unit}"  # dimensionless (n): bare name
 
 
 def gradient_column(figure: str, wrt: str) -> str:
     """e.g. ('delta_alpha', 'r0') -> 'd_delta_alpha_rad__d_r0_m'."""
-    return f"d_{COLUMNS[figure]}__d_{swept_column(wrt) if wrt in RIG_UNITS else wrt + '_' + _si_unit(wrt)}"
+    return f"d_{COLUMNS[figure]}__d_{swept_column(wrt)}"
 
 
 def _si_unit(name):
@@ -452,6 +452,17 @@ def _cell(x):
     if isinstance(x, (int, np.integer)):
         return int(x)
     return repr(float(x))
+
+
+def _progress(file, chunk, chunks, done, members, elapsed_s):
+    """One line per chunk; on a terminal, a bar redrawn in place."""
+    text = f"sweep: chunk {chunk}/{chunks} ({done}/{members} members) {elapsed_s:.1f} s"
+    if getattr(file, "isatty", lambda: False)():
+        filled = round(30 * chunk / chunks)
+        end = "\n" if chunk == chunks else ""
+        print(f"\r[{'#' * filled}{'.' * (30 - filled)}] {text}", end=end, file=file, flush=True)
+    else:
+        print(text, file=file, flush=True)
 
 
 # --- the entry point -----------------------------------------------------------------------
@@ -546,9 +557,8 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
         # padded slots repeat a real member: writing them twice stores the same value
         jax.tree.map(lambda dst, src: dst.__setitem__(idx, src), out, res)
         if file is not None:
-            done = min((c + 1) * chunk, m)
-            print(f"sweep: chunk {c + 1}/{len(plan)} ({done}/{m} members) "
-                  f"{time.perf_counter() - t_run:.1f} s", file=file, flush=True)
+            _progress(file, c + 1, len(plan), min((c + 1) * chunk, m), m,
+                      time.perf_counter() - t_run)
     run_s = time.perf_counter() - t_run
 
     steps = out["steps"].astype(np.int64)

@@ -1,12 +1,13 @@
 """The fit, its covariance and the identifiability flag on a short, cheap configuration.
 
-One trace: 0.07 mm at 429 rpm, the first 30 ms at 1 kHz (30 samples, 120 model
+One trace: 0.07 mm at 183 rpm, the first 30 ms at 1 kHz (30 samples, 120 model
 points). All tests share one compiled residual-and-Jacobian function (module
 fixture). The synthetic "measurement" is made with that same model (inverse crime on
 purpose: these tests are about the optimizer and the statistics; the shipped data
 use a 1000× tighter solver, see docs/identify.md)."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,12 +20,12 @@ from identify.traces import MeasuredTrace
 
 K_TRUE, MU_TRUE = 2.0e9, 7.83e7
 N = 30
-RPM = 429.0
+RPM = 183.0
 
 
 def _trace(channels, std, clearance_mm=0.07):
     t = np.arange(1, N + 1) * 1e-3
-    return MeasuredTrace(path=__import__("pathlib").Path(f"synthetic_{clearance_mm}.csv"), t=t,
+    return MeasuredTrace(path=Path(f"synthetic_{clearance_mm}.csv"), t=t,
                          theta1=RPM * tbsjax.RPM * t, channels=channels, clearance_mm=clearance_mm,
                          rpm=RPM, sidecar={"noise_std": {"alpha_rad": std["alpha"],
                                                          "y3_ddot_m_s2": std["y3_ddot"],
@@ -59,10 +60,15 @@ def truth_trace(model):
     return _trace(ch, std)
 
 
-def test_fit_recovers_truth_from_moderate_offset(model, truth_trace):
-    # start 40% too stiff and with 2× the damping: inside the 30 ms funnel
-    res = F.fit([truth_trace], starts=[(1.4 * K_TRUE, 2.0 * MU_TRUE)], windows_s=(0.015,),
-                model=model, max_iter=25)
+@pytest.mark.parametrize("optimizer", ["lm", "lbfgs"])
+def test_fit_recovers_truth_from_moderate_offset(model, truth_trace, optimizer):
+    # start 25% too stiff and with 40% less damping; windows 10, 20 ms, then all 30 ms
+    res = F.fit([truth_trace], starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)], windows_s=(0.01, 0.02),
+                model=model, max_iter=25, lattice=False, optimizer=optimizer)
+    assert res.optimizer == optimizer
+    if optimizer == "lbfgs":
+        # optax's zoom line search asks for value and gradient at every trial: r+J solves only
+        assert res.evaluations["residuals"] == 0 and res.evaluations["jacobian"] > res.iterations
     unc = U.analyse(res.z, res.jacobian, res.residuals)
     assert res.K == pytest.approx(K_TRUE, rel=0.05)
     assert res.mu == pytest.approx(MU_TRUE, rel=0.10)
@@ -75,8 +81,38 @@ def test_fit_recovers_truth_from_moderate_offset(model, truth_trace):
     assert res.iterations < 60 and res.converged
 
 
+def test_lbfgs_gradient_is_jacobian_transpose_residual(model, truth_trace):
+    # the optax objective's reverse-mode gradient (custom_vjp over the host callback) must be
+    # the forward-mode Jᵀr, and agree with central differences of ½Σr² along each coordinate
+    import jax
+
+    problem = F.Problem([truth_trace], model=model)
+    z = L.from_physical(1.1 * K_TRUE, 0.9 * MU_TRUE)
+    host = F._HostObjective(problem, None)
+    previous, F._HostObjective.active = F._HostObjective.active, host
+    try:
+        value, grad = jax.value_and_grad(F._objective)(jax.numpy.asarray(z))
+    finally:
+        F._HostObjective.active = previous
+    r, J = problem.evaluate(z)
+    assert float(value) == pytest.approx(0.5 * r @ r, rel=1e-12)
+    np.testing.assert_allclose(np.asarray(grad), J.T @ r, rtol=1e-12)
+    # FD step 0.01 in z: smaller steps see the adaptive solve's step-size jitter (at 1e-3 the
+    # quotients scatter by ~10%, at 1e-4 by 15–500%); at 0.01 they agree with Jᵀr to 1.5/5%
+    h = 1e-2
+    fd = [(F._cost(problem.residuals(z + h * e)) - F._cost(problem.residuals(z - h * e))) / (2 * h)
+          for e in np.eye(2)]
+    np.testing.assert_allclose(np.asarray(grad), fd, rtol=0.15)
+
+
+def test_unknown_optimizer_is_input_error(truth_trace, model):
+    with pytest.raises(tbsjax.InputError, match="optimizer: must be one of lbfgs, lm"):
+        F.fit([truth_trace], model=model, optimizer="adam", lattice=False)
+
+
 def test_covariance_matches_finite_difference_hessian(model, truth_trace):
-    res = F.fit([truth_trace], starts=[(K_TRUE, MU_TRUE)], windows_s=(), model=model, max_iter=20)
+    res = F.fit([truth_trace], starts=[(K_TRUE, MU_TRUE)], windows_s=(), model=model, max_iter=20,
+                lattice=False)
     problem = res.problem
     z0 = res.z
     cost = lambda z: F._cost(problem.evaluate(z)[0])  # noqa: E731
@@ -137,3 +173,18 @@ def test_hertz_start_and_restitution_start():
 
     e = float(restitution(tbsjax.Params(K=K0, mu=mu0)))
     assert e == pytest.approx(F.START_RESTITUTION, abs=0.02)
+
+
+def test_noise_estimate_from_second_differences():
+    # smooth signal + white noise of known std: the MAD of Δ² recovers σ (√6 σ for Δ²)
+    t = np.linspace(0, 1, 4000)
+    rng = np.random.default_rng(7)
+    ch = {"alpha": 1e-3 * np.sin(6 * t) + 2e-5 * rng.standard_normal(t.size),
+          "y3_ddot": 5 * np.cos(4 * t) + 0.3 * rng.standard_normal(t.size),
+          "Md": 0.2 * t + 0.01 * rng.standard_normal(t.size)}
+    tr = MeasuredTrace(path=Path("x.csv"), t=t, theta1=t, channels=ch,
+                       clearance_mm=0.07, rpm=75.0)
+    est = F.estimate_noise(tr)
+    assert est["alpha"] == pytest.approx(2e-5, rel=0.05)
+    assert est["y3_ddot"] == pytest.approx(0.3, rel=0.05)
+    assert est["Md"] == pytest.approx(0.01, rel=0.05)

@@ -174,7 +174,7 @@ def test_parse_values():
 GRAD_SOLVER = tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=20000)
 
 
-def test_gradient_through_sweep_matches_finite_differences(base):
+def test_gradient_through_sweep_matches_finite_differences(base, tmp_path):
     r0, h = 0.13e-3, 1e-7  # m; h = 0.08 % of r0
     g = tbsjax.sweep(base, grid={"r0": [r0 - h, r0 + h], "rpm": [429, 1500]}, chunk_size=CHUNK,
                      solver=GRAD_SOLVER, cycles=1, samples=36, wrt=("r0", "clearance_mm"),
@@ -190,6 +190,17 @@ def test_gradient_through_sweep_matches_finite_differences(base):
         # rig units: d/d(clearance_mm) = d/dr0 · 1e-3 m/mm
         np.testing.assert_allclose(g.gradients[(fig, "clearance_mm")],
                                    g.gradients[(fig, "r0")] * 1e-3, rtol=1e-12)
+    # the CLI's --grad writes the same derivatives (same compiled executable)
+    out = tmp_path / "g.csv"
+    assert main(["sweep", "--param", f"r0={r0 - h},{r0 + h}", "--rpm", "429,1500", "--mu", "3.5e7",
+                 "--solver", "Tsit5", "--rtol", "1e-9", "--atol", "1e-9", "--max-steps", "20000",
+                 "--cycles", "1", "--samples", "36", "--chunk-size", str(CHUNK), "--grad", "r0",
+                 "--quiet", "--out", str(out)]) == 0
+    with open(out) as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0])[:2] == ["rpm", "r0_m"]  # named flags first, then --param
+    col = [float(r["d_delta_alpha_rad__d_r0_m"]) for r in rows]  # rpm slowest here
+    np.testing.assert_allclose(col, g.gradients[("delta_alpha", "r0")][[0, 2, 1, 3]], rtol=1e-12)
 
 
 TWO_DEVICES = textwrap.dedent("""
@@ -222,3 +233,21 @@ def test_two_devices_equal_one(tmp_path):
     assert res["status"][0] == res["status"][1]
     np.testing.assert_allclose(np.array(res["eta"][0], float), np.array(res["eta"][1], float),
                                rtol=1e-12, equal_nan=True)
+
+
+def test_plots_of_a_sweep(result, tmp_path):
+    from tbsjax.plots import _sweep_plane, plot_eta_map, plot_merit_vs_speed
+
+    cl, rpm, table = _sweep_plane(result)
+    assert cl.tolist() == [0.07, 0.13] and rpm.tolist() == [60, 429, 1500]
+    for i, c in enumerate(cl):
+        for j, r in enumerate(rpm):
+            k = table[i, j]
+            assert result.swept["clearance_mm"][k] == c and result.swept["rpm"][k] == r
+    for fn in (plot_merit_vs_speed, plot_eta_map):  # NaN (failed) members must not break them
+        path = fn(result, tmp_path / f"{fn.__name__}.png")
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(tbsjax.InputError, match="keep_traces"):
+        from tbsjax.plots import plot_clearance_traces
+
+        plot_clearance_traces(result, tmp_path / "x.png")

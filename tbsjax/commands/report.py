@@ -14,7 +14,7 @@ def add_parser(sub):
                        "183 rpm for Fig. 14; 60–1500 rpm at 0.13 mm for Fig. 15) with the paper's "
                        "μ = 2 and a damped μ = 3.5e7, at MODEL.md's geometry and at a geometry tuned "
                        "to put the sudden change at 113°; write PNG figures, claims.json and "
-                       "claims.md. About 3 min of one idle CPU core (Tsit5, rtol = atol = 1e-7).")
+                       "claims.md. About 2 min on the shared CPU: 3.1M Tsit5 steps (rtol = atol = 1e-7).")
     p.add_argument("--out", default="docs/paper", help="output folder (created; default docs/paper)")
     p.add_argument("--quick", action="store_true",
                    help="smoke run: 3 cycles, 360 samples, 3 speeds (same code, not the numbers)")
