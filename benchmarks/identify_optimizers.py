@@ -14,7 +14,7 @@ import time
 
 from identify import fit as F
 from identify import loss as L
-from identify.report import common_truth
+from identify.report import common_truth, offset_starts
 from identify.traces import read_trace
 from identify.uncertainty import analyse
 
@@ -31,10 +31,7 @@ def main(argv):
               windows_s=(), optimizer=opt)
     print(f"{len(traces)} traces, truth K = {Kt:.4g}, μ = {mt:.4g}; warm-up (compiles) "
           f"{time.perf_counter() - t0:.1f} s")
-    starts = [("physics (Hertz, e=0.9)", F.physics_start())]
-    for fk in (0.1, 10.0):
-        for fm in (0.1, 10.0):
-            starts.append((f"K×{fk:g}, μ×{fm:g}", (Kt * fk, mt * fm)))
+    starts = offset_starts(Kt, mt, physics_start=F.physics_start())
     print(f"{'start':<23} {'opt':<6} {'K/K_true':>9} {'μ/μ_true':>9} {'K 95% CI / truth':>18} "
           f"{'μ 95% CI / truth':>18} {'loss':>9} {'iters':>5} {'res':>4} {'r+J':>4} {'s':>6}")
     total = {opt: 0.0 for opt in F.OPTIMIZERS}

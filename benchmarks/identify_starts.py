@@ -12,7 +12,7 @@ import time
 
 from identify import fit as F
 from identify import loss as L
-from identify.report import common_truth
+from identify.report import common_truth, offset_starts
 from identify.traces import read_trace
 from identify.uncertainty import analyse
 
@@ -23,10 +23,7 @@ def main(argv):
     truth = common_truth(traces)
     Kt, mt = truth["K"], truth["mu"]
     model = L.CompiledModel()
-    starts = [("physics (Hertz, e=0.9)", F.physics_start())]
-    for fk in (0.1, 10.0):
-        for fm in (0.1, 10.0):
-            starts.append((f"K×{fk:g}, μ×{fm:g}", (Kt * fk, mt * fm)))
+    starts = offset_starts(Kt, mt, physics_start=F.physics_start())
     print(f"{len(traces)} traces, truth K = {Kt:.4g}, μ = {mt:.4g}")
     print(f"{'start':<24} {'K/K_true':>9} {'μ/μ_true':>9} {'K 95% CI / truth':>18} "
           f"{'μ 95% CI / truth':>18} {'iters':>5} {'s':>6}")

@@ -19,6 +19,16 @@ def common_truth(traces):
     return None
 
 
+def offset_starts(K_true, mu_true, *, physics_start, factors=(0.1, 10.0)):
+    """The benchmarks' start set: the physics start and the corners K·f × μ·f for f in
+    `factors` (10× too low / too high in each parameter). [(label, (K, μ))]"""
+    starts = [("physics (Hertz, e=0.9)", physics_start)]
+    for fk in factors:
+        for fm in factors:
+            starts.append((f"K×{fk:g}, μ×{fm:g}", (K_true * fk, mu_true * fm)))
+    return starts
+
+
 def result_dict(result, unc, traces) -> dict:
     """{"K": {...}, "mu": {...}, "loss", "iterations", "seconds", ...} (JSON-ready)."""
     truth = common_truth(traces)

@@ -37,6 +37,11 @@ def atomic_outputs(*paths):
             os.close(fd)
             temps.append(Path(tmp))
         yield temps
+        # mkstemp creates files readable by the owner only; give outputs the usual mode
+        umask = os.umask(0)
+        os.umask(umask)
+        for tmp in temps:
+            os.chmod(tmp, 0o666 & ~umask)
         placed = []
         try:
             for tmp, t in zip(temps, targets):

@@ -279,6 +279,15 @@ def _chunk_function(mesh: Mesh, *, scene, solver, samples, keep, wrt, of):
     batched = jax.vmap(lambda p, c: member_solve(p, c, scene=scene, solver=solver,
                                                  samples=samples, keep=keep, wrt=wrt, of=of),
                        in_axes=(0, None))
+    if mesh.devices.size == 1:
+        return jax.jit(batched)
+    if solver.implicit:
+        # diffrax's implicit stages (lineax) fail inside shard_map ("pytree does not match
+        # out_structure"), so implicit solvers are partitioned by XLA from the sharded
+        # member axis instead: correct, but the devices' loops then advance in lockstep.
+        member = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
+        return jax.jit(batched, in_shardings=(member, NamedSharding(mesh, PartitionSpec())),
+                       out_shardings=member)
     # Each device runs its own while-loop over its own members (no per-step collective);
     # check_vma is off because diffrax's internals carry unannotated loop state.
     sharded = jax.shard_map(batched, mesh=mesh, in_specs=(PartitionSpec(MESH_AXIS), PartitionSpec()),

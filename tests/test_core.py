@@ -307,6 +307,12 @@ def test_cli_simulate_writes_trace_sidecar_plot(tmp_path, damped_trace, capsys):
                                    "run_s", "status"}
     assert side["solver"]["status"] == "successful"
     assert out.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # written under temporary names, then renamed: the usual file mode, no leftovers
+    import os
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (out.stat().st_mode & 0o777) == (0o666 & ~umask)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "run.json", "run.png"]
     assert "δ_α" in capsys.readouterr().out
 
 

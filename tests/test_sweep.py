@@ -251,3 +251,16 @@ def test_plots_of_a_sweep(result, tmp_path):
         from tbsjax.plots import plot_clearance_traces
 
         plot_clearance_traces(result, tmp_path / "x.png")
+
+
+def test_default_implicit_solver_sweeps():
+    """The project default (Kvaerno5) through the sweep's batched path: regression for
+    diffrax's implicit stages failing inside shard_map (single device: plain vmap)."""
+    import tbsjax
+
+    r = tbsjax.sweep(tbsjax.Params.paper(mu=3.5e7), grid={"rpm": "75,183"}, cycles=1,
+                     samples=30, chunk_size=2)
+    assert list(r.status) == [0, 0]  # diffrax RESULTS.successful
+    assert np.all(np.isfinite(r.delta_alpha)) and np.all(r.delta_alpha > 1e-3)
+    # faster crank, harder first fall onto the rollers: larger torque deviation
+    assert r.eta_Md[1] > r.eta_Md[0] > 0
