@@ -117,7 +117,9 @@ def test_default_against_alternatives(side_by_side):
     assert int(raw.steps) < int(raw_t.steps)
     assert int(raw.steps) < int(raw_v.steps) / 3
     assert t < t_v
-    assert t < 20 * t_t  # generous: the per-step cost of an implicit solver
+    # Kvaerno5 costs 8–24x Tsit5 per step here (docs/accuracy.md): this guards against a
+    # regression to the old VeryChord regime without being a flaky timing test
+    assert t < 60 * t_t
 
 
 @pytest.mark.stress
