@@ -8,22 +8,17 @@ compiled model shared; a warm-up fit first so no row pays a compile). Prints acc
 Usage:  python benchmarks/identify_optimizers.py [data/rig_*.csv]
 """
 
-import glob
 import sys
 import time
 
 from identify import fit as F
 from identify import loss as L
-from identify.report import common_truth, offset_starts
-from identify.traces import read_trace
+from identify.report import load_truthful_campaign, offset_starts
 from identify.uncertainty import analyse
 
 
 def main(argv):
-    files = argv or sorted(glob.glob("data/rig_*.csv"))
-    traces = [read_trace(f) for f in files]
-    truth = common_truth(traces)
-    Kt, mt = truth["K"], truth["mu"]
+    traces, Kt, mt = load_truthful_campaign(argv)
     model = L.CompiledModel()
     t0 = time.perf_counter()
     for opt in F.OPTIMIZERS:  # warm-up: compiles residuals, Jacobian and the optax step

@@ -6,22 +6,17 @@ stand-ins data/rig_*.csv from the physics start and from the four corners
 the compile. Usage:  python benchmarks/identify_starts.py [data/rig_*.csv]
 """
 
-import glob
 import sys
 import time
 
 from identify import fit as F
 from identify import loss as L
-from identify.report import common_truth, offset_starts
-from identify.traces import read_trace
+from identify.report import load_truthful_campaign, offset_starts
 from identify.uncertainty import analyse
 
 
 def main(argv):
-    files = argv or sorted(glob.glob("data/rig_*.csv"))
-    traces = [read_trace(f) for f in files]
-    truth = common_truth(traces)
-    Kt, mt = truth["K"], truth["mu"]
+    traces, Kt, mt = load_truthful_campaign(argv)
     model = L.CompiledModel()
     starts = offset_starts(Kt, mt, physics_start=F.physics_start())
     print(f"{len(traces)} traces, truth K = {Kt:.4g}, μ = {mt:.4g}")

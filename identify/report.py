@@ -19,6 +19,20 @@ def common_truth(traces):
     return None
 
 
+def load_truthful_campaign(files=None, pattern="data/rig_*.csv"):
+    """(traces, K_true, mu_true) of the synthetic traces `files` (default: the shipped
+    stand-ins); for benchmarks, which need a stated common truth to score against."""
+    import glob
+
+    from .traces import read_trace
+
+    traces = [read_trace(f) for f in (files or sorted(glob.glob(pattern)))]
+    truth = common_truth(traces)
+    if truth is None:
+        raise ValueError("traces: these benchmarks need sidecars stating one common truth")
+    return traces, truth["K"], truth["mu"]
+
+
 def offset_starts(K_true, mu_true, *, physics_start, factors=(0.1, 10.0)):
     """The benchmarks' start set: the physics start and the corners K·f × μ·f for f in
     `factors` (10× too low / too high in each parameter). [(label, (K, μ))]"""
