@@ -75,8 +75,9 @@ CASES = {
               dict(clearance_mm=1.5, rpm=1500, mu=MU_DAMPED)),
 }
 
-DIFFRAX = ("Kvaerno5", "Kvaerno4", "Kvaerno3", "Tsit5", "Dopri8", "Dopri5")
-FULL_SOLVERS = ("Kvaerno5", "Kvaerno4", "Kvaerno3", "Tsit5", "Dopri8") + ("Radau", "BDF", "LSODA")
+DIFFRAX = ("Kvaerno5", "Kvaerno4", "Kvaerno3", "Kvaerno5-diffrax", "Tsit5", "Dopri8", "Dopri5")
+FULL_SOLVERS = ("Kvaerno5", "Kvaerno4", "Kvaerno3", "Kvaerno5-diffrax", "Tsit5", "Dopri8") + \
+    ("Radau", "BDF", "LSODA")
 SCIPY = ("Radau", "BDF", "LSODA")
 DEFAULT = tbsjax.SolverConfig().name
 FULL_RTOLS = tuple(10.0 ** -k for k in range(3, 11))
@@ -92,6 +93,14 @@ CASE_RTOL_MIN = {"rattling": 1e-8, "stiff": 1e-7}
 CASE_REF_RTOL = {"rattling": 1e-10, "stiff": 1e-9}
 
 
+def solver_config(label, **kw):
+    """'Kvaerno5' etc.: tbsjax's default stage solve (fused); 'Kvaerno5-diffrax':
+    diffrax's own Kvaerno5 with the optimistix Newton root finder (the former default)."""
+    if label.endswith("-diffrax"):
+        return tbsjax.SolverConfig(name=label[:-len("-diffrax")], newton="newton", **kw)
+    return tbsjax.SolverConfig(name=label, **kw)
+
+
 def case_params(case):
     return tbsjax.Params.paper(**CASES[case][1])
 
@@ -103,9 +112,11 @@ class DiffraxRunner:
 
     def __init__(self, name):
         self.name = name
-        self.cfg = tbsjax.SolverConfig(name=name, max_steps=BENCH_MAX_STEPS)
+        self.cfg = solver_config(name, max_steps=BENCH_MAX_STEPS)
+        # primal runs: the forward-mode adjoint (plain loops), as simulate uses
         fn = jax.jit(lambda p, tol: solve_cycles(p, 1.0, scene=SCENE, solver=self.cfg,
-                                                  samples=SAMPLES, tolerances=tol))
+                                                  samples=SAMPLES, tolerances=tol,
+                                                  adjoint="forward"))
         p = case_params("settled")
         t0 = time.perf_counter()
         self.compiled = fn.lower(p, jnp.array([1e-6, 1e-6])).compile()
@@ -455,9 +466,9 @@ def gradient_cost(case="settled", rtol=1e-6, repeats=3, solver=DEFAULT):
     """Time of ∂loss/∂(log K, log μ) over one cycle, reverse and forward mode, against
     the forward solve with the same solver (default) and tolerance."""
     p0 = case_params(case)
-    cfg = tbsjax.SolverConfig(name=solver, rtol=rtol, atol=rtol)
+    cfg = solver_config(solver, rtol=rtol, atol=rtol)
     target = solve_cycles(p0.replace(K=1.2 * p0.K, mu=0.8 * p0.mu), 1.0, scene=SCENE,
-                          solver=cfg, samples=SAMPLES)
+                          solver=cfg, samples=SAMPLES, adjoint="forward")
     scale = {k: float(np.ptp(np.asarray(target.observables[k]))) for k in SIGNALS}
 
     def loss(theta, adjoint):
@@ -468,7 +479,7 @@ def gradient_cost(case="settled", rtol=1e-6, repeats=3, solver=DEFAULT):
 
     theta = jnp.log(jnp.array([p0.K, p0.mu]))
     fns = {
-        "forward solve": jax.jit(lambda th: loss(th, "recursive")),
+        "forward solve": jax.jit(lambda th: loss(th, "forward")),
         "reverse (checkpointed)": jax.jit(jax.value_and_grad(lambda th: loss(th, "recursive"))),
         "forward mode": jax.jit(lambda th: (loss(th, "forward"),
                                             jax.jacfwd(lambda x: loss(x, "forward"))(th))),
@@ -547,6 +558,7 @@ def per_evaluation_cost(n_loop=2000, repeats=5):
 # --- plot ----------------------------------------------------------------------------------
 
 STYLE = {"Kvaerno5": ("C0", "o", "-"), "Kvaerno4": ("C1", "s", "-"), "Kvaerno3": ("C2", "^", "-"),
+         "Kvaerno5-diffrax": ("C9", "D", "-."),
          "Tsit5": ("C3", "o", "--"), "Dopri5": ("C4", "s", "--"), "Dopri8": ("C5", "^", "--"),
          "Radau": ("C6", "o", ":"), "BDF": ("C7", "s", ":"), "LSODA": ("C8", "^", ":")}
 

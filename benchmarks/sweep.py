@@ -105,7 +105,7 @@ def main():
     # --- 1. Python loop of single jitted solves (compile once, then one call per member)
     scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
     single = jax.jit(lambda p, c: member_figures(tbsjax.solve_cycles(
-        p, c, scene=scene, solver=solver, samples=args.samples)))
+        p, c, scene=scene, solver=solver, samples=args.samples, adjoint="forward")))
     members = [tbsjax.Params(**{k: v[i] for k, v in fields.items()}) for i in range(m)]
     cyc = float(args.cycles)
     t0 = time.perf_counter()

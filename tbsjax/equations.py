@@ -22,7 +22,7 @@ from .linalg import solve_spd  # unrolled Cholesky: LAPACK calls dominate a 3×3
 from .effects import (crank_motion, gravity_force, groove_friction_force, motor_torque,
                       tbs_contact)
 from .effects.tbs_contact import ContactState
-from .kinematics import bodies as body_kinematics
+from .kinematics import bodies as body_kinematics, trig
 from .scene import Scene
 
 # Characteristic magnitudes of the states, used to make one absolute tolerance mean
@@ -59,23 +59,45 @@ def state_scale(scene: Scene, p) -> jnp.ndarray:
     return jnp.concatenate(parts)
 
 
+def _place(values, idx, n=4):
+    """Length-n vector with values[k] at static index idx[k] and zeros elsewhere.
+
+    Built from static slices and a stack: a scatter (``.at[idx].set``) or a gather with
+    an index array costs more than the arithmetic of this small model on CPU, and
+    batched (vmap, jacfwd) it is slower still."""
+    pos = {i: k for k, i in enumerate(idx)}
+    zero = jnp.zeros((), values.dtype)
+    return jnp.stack([values[pos[i]] if i in pos else zero for i in range(n)])
+
+
+def _take(x, idx):
+    """x[idx] for a static index tuple, without a gather."""
+    return jnp.stack([x[i] for i in idx])
+
+
+def _take2(A, idx):
+    """A[idx][:, idx] for a static index tuple, without a gather."""
+    return jnp.stack([jnp.stack([A[i, j] for j in idx]) for i in idx])
+
+
 def unpack(t, y, p, scene: Scene):
     """Full q, u (4,) from the state vector."""
-    free = list(scene.free_coordinates)
+    free = tuple(scene.free_coordinates)
     nf = len(free)
-    q = jnp.zeros(4).at[jnp.array(free)].set(y[:nf])
-    u = jnp.zeros(4).at[jnp.array(free)].set(y[nf:2 * nf])
+    q = _place(y[:nf], free)
+    u = _place(y[nf:2 * nf], free)
     if scene.drive == "constant_speed":
         th1, w1 = crank_motion(t, p)
-        q = q.at[0].set(th1)
-        u = u.at[0].set(w1)
+        q = jnp.concatenate([th1[None], q[1:]])
+        u = jnp.concatenate([w1[None], u[1:]])
     return q, u
 
 
 def evaluate(t, y, p, scene: Scene) -> Evaluation:
     """Solve Kane's equations at (t, y): accelerations, input torque, contact state."""
     q, u = unpack(t, y, p, scene)
-    bs = body_kinematics(q, u, p)
+    tr = trig(q)  # sin q, cos q once, shared by the bodies and the contact
+    bs = body_kinematics(q, u, p, tr)
     M = kane.mass_matrix(bs)
     # generalized active force without the drive torque (eq. 11): a sum of effects
     Q = -kane.velocity_forces(bs)
@@ -83,23 +105,23 @@ def evaluate(t, y, p, scene: Scene) -> Evaluation:
         Q = Q + gravity_force(bs, p)
     contact = None
     if scene.joint == "clearance":
-        contact = tbs_contact(q, u, p, scene.damping)
+        contact = tbs_contact(q, u, p, scene.damping, tr)
         Q = Q + contact.Q
     if scene.groove_friction != "off":
         Q = Q + groove_friction_force(u, p, scene.groove_friction)
 
-    free = jnp.array(scene.free_coordinates)
+    free = tuple(scene.free_coordinates)
     if scene.drive == "constant_speed":
         # u̇1 = 0: solve the free rows; the first Kane equation then yields M_d.
-        u_dot_f = solve_spd(M[free][:, free], Q[free])
-        u_dot = jnp.zeros(4).at[free].set(u_dot_f)
+        u_dot_f = solve_spd(_take2(M, free), _take(Q, free))
+        u_dot = _place(u_dot_f, free)
         Md = M[0] @ u_dot - Q[0]
     else:  # motor through a flywheel
         Md = motor_torque(u[0], p)
-        M = M.at[0, 0].add(p.flywheel_inertia)
-        Q = Q.at[0].add(Md)
-        u_dot_f = solve_spd(M[free][:, free], Q[free])
-        u_dot = jnp.zeros(4).at[free].set(u_dot_f)
+        M = M + p.flywheel_inertia * jnp.eye(4)[0][:, None] * jnp.eye(4)[0][None, :]
+        Q = Q + Md * jnp.eye(4)[0]
+        u_dot_f = solve_spd(_take2(M, free), _take(Q, free))
+        u_dot = _place(u_dot_f, free)
     return Evaluation(q, u, u_dot, Md, bs, contact)
 
 
@@ -107,8 +129,8 @@ def vector_field(t, y, args):
     """dy/dt for diffrax: args = (params, scene) with scene static (closed over)."""
     p, scene = args
     ev = evaluate(t, y, p, scene)
-    free = jnp.array(scene.free_coordinates)
-    parts = [ev.u[free], ev.u_dot[free]]
+    free = tuple(scene.free_coordinates)
+    parts = [_take(ev.u, free), _take(ev.u_dot, free)]
     if scene.energy_audit:
         w_rate = ev.Md * ev.u[0]  # power of the drive torque
         diss = ev.contact.dissipation if ev.contact is not None else jnp.zeros(())

@@ -20,14 +20,19 @@ import jax.numpy as jnp
 from .kinematics import BodyKinematics
 
 
+# The contractions below are over the two in-plane components only; written as products
+# and sums they fuse into a few elementwise kernels, where ``@`` would make each one a
+# separate (on CPU, comparatively expensive) dot call, and more of them under jacfwd.
+
 def mass_matrix(bodies: tuple[BodyKinematics, ...]) -> jnp.ndarray:
     """M(q) = Σ m vᵀv + J ϖϖᵀ, shape (N, N)."""
-    return sum(b.mass * b.v.T @ b.v + b.inertia * jnp.outer(b.w, b.w) for b in bodies)
+    return sum(b.mass * jnp.sum(b.v[:, :, None] * b.v[:, None, :], axis=0)
+               + b.inertia * jnp.outer(b.w, b.w) for b in bodies)
 
 
 def velocity_forces(bodies: tuple[BodyKinematics, ...]) -> jnp.ndarray:
     """h(q, u) = Σ m vᵀ a_bias (the generalized inertia force at u̇ = 0, negated)."""
-    return sum(b.mass * b.v.T @ b.a_bias for b in bodies)
+    return sum(b.mass * jnp.sum(b.v * b.a_bias[:, None], axis=0) for b in bodies)
 
 
 def kinetic_energy(bodies, u) -> jnp.ndarray:

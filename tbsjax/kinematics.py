@@ -16,6 +16,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 
 
 class BodyKinematics(NamedTuple):
@@ -33,6 +34,44 @@ def _unit(a):
     return jnp.stack([jnp.cos(a), jnp.sin(a)])
 
 
+class Trig(NamedTuple):
+    """sin q and cos q (4,) of a state, computed once per evaluation and shared by
+    the bodies and the contact (:func:`trig`)."""
+
+    s: jnp.ndarray  # (4,) sin θ1..θ4
+    c: jnp.ndarray  # (4,) cos θ1..θ4
+
+
+def _sin_cos_once(a):
+    """sin a and cos a of a vector a (n,), evaluated once and stored.
+
+    XLA fuses an elementwise producer into every kernel that consumes it, so without
+    care sin q would be re-evaluated in each of the ~8 kernels using it (and there per
+    output element where a value is broadcast over the six stations). An identity
+    gather is a consumer that reuses its operand's elements; XLA does not fuse an
+    expensive op (sin, cos) into such a consumer, so the two are computed in one kernel
+    and the gather (exact, cheap) is what the other kernels fuse. Measured on CPU: the
+    vector field over a batch of states ~1.5× faster, its jacfwd ~1.25×."""
+    n = a.shape[-1]
+    sc = jnp.concatenate([jnp.sin(a), jnp.cos(a)])[np.arange(2 * n)]
+    return sc[:n], sc[n:]
+
+
+def trig(q) -> Trig:
+    """sin q and cos q: one vector sine and cosine for all four coordinates."""
+    return Trig(*_sin_cos_once(q))
+
+
+def shifted(tr: Trig, i: int, zeta):
+    """(sin, cos)(q_i + ζ) by the angle-addition formula from sin/cos q_i and sin/cos ζ.
+
+    sin/cos ζ depend on parameters only: a vmap over states does not batch them, and
+    in a loop with fixed parameters XLA hoists them out (seen for lax.fori_loop)."""
+    sz, cz = _sin_cos_once(jnp.reshape(zeta, (1,)))
+    s, c = tr.s[i], tr.c[i]
+    return s * cz[0] + c * sz[0], c * cz[0] - s * sz[0]
+
+
 def crank_pin(q, p):
     """O2 = l1·(cos θ1, sin θ1)."""
     return p.l1 * _unit(q[0])
@@ -48,14 +87,16 @@ def link_end(q, p):
     return crank_pin(q, p) + p.l2 * link_direction(q)
 
 
-def bodies(q, u, p) -> tuple[BodyKinematics, ...]:
+def bodies(q, u, p, tr: Trig | None = None) -> tuple[BodyKinematics, ...]:
     """Crank B1, link B2, slider B3 and groove B4 at state (q, u).
 
-    Partial velocities as in Appendix A of the paper (with ζg kept general)."""
-    t1, t2, t3, _ = q[0], q[1], q[2], q[3]
-    u1, u2, u3, _ = u[0], u[1], u[2], u[3]
-    s1, c1, s2, c2 = jnp.sin(t1), jnp.cos(t1), jnp.sin(t2), jnp.cos(t2)
-    sg, cg = jnp.sin(t3 + p.zeta_g), jnp.cos(t3 + p.zeta_g)
+    Partial velocities as in Appendix A of the paper (with ζg kept general).
+    tr: the state's :func:`trig` if the caller already has it (computed otherwise)."""
+    if tr is None:
+        tr = trig(q)
+    u1, u2, u3 = u[0], u[1], u[2]
+    s1, c1, s2, c2 = tr.s[0], tr.c[0], tr.s[1], tr.c[1]
+    sg, cg = shifted(tr, 2, p.zeta_g)  # θ3 + ζg
     z = jnp.zeros(())
     zero2 = jnp.zeros(2)
 

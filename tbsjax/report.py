@@ -98,7 +98,8 @@ class Cycle:
 
 
 def _one_cycle(p, cycles, scene, solver, samples):
-    raw = solve_cycles(p, cycles, scene=scene, solver=solver, samples=samples)
+    raw = solve_cycles(p, cycles, scene=scene, solver=solver, samples=samples,
+                       adjoint="forward")  # primal only: the fastest loops
     # α̇ and α̈ from the equations of motion at the saved states (not by differencing)
     ev = jax.vmap(lambda t, y: evaluate(t, y, p, scene))(raw.t, raw.y)
     extra = {"alpha_dot": ev.u[:, 2], "alpha_ddot": ev.u_dot[:, 2]}

@@ -131,6 +131,8 @@ class Scene:
 
 SOLVERS_IMPLICIT = ("Kvaerno3", "Kvaerno4", "Kvaerno5")
 SOLVERS_EXPLICIT = ("Tsit5", "Dopri5", "Dopri8", "Bosh3", "Heun")
+#: stage solvers of the implicit (Kvaerno) solvers
+NEWTONS = ("fused", "newton", "chord", "verychord")
 
 
 @dataclass(frozen=True)
@@ -145,10 +147,19 @@ class SolverConfig:
     pcoeff, icoeff, dcoeff  PID coefficients (diffrax defaults 0, 1, 0 are an I
                 controller; non-smooth contact onset prefers a damped PI).
     max_steps   step budget of one solve (static: a changed budget recompiles).
-    newton      root finder of implicit solvers: 'newton' (optimistix Newton, default),
-                'chord' (Jacobian once per step) or 'verychord' (diffrax's default).
-    root_tol_factor  (1/s) the root finder's tolerance on the stage derivatives is
-                the controller's on the states times this (see solve.make_solver).
+    newton      stage solver of the Kvaerno solvers: 'fused' (default: the same
+                Kvaerno tableau stepped by tbsjax.esdirk.FusedKvaerno, a simplified
+                Newton iteration with a re-used Jacobian; ~3-4× faster per step), or
+                diffrax's own Kvaerno with an optimistix root finder: 'newton'
+                (optimistix Newton), 'chord' (Jacobian once per step) or 'verychord'
+                (diffrax's default).
+    root_tol_factor  (1/s) for 'newton'/'chord': the root finder's tolerance on the
+                stage derivatives is the controller's on the states times this
+                (see solve.make_solver).
+    kappa       for 'fused': a stage is accepted when its estimated iteration error is
+                ≤ kappa in the controller's error norm (Hairer & Wanner: 0.01–0.1).
+    max_iters   for 'fused': Newton iterations per stage before the Jacobian is
+                recomputed (and, failing again, the step is rejected).
     dt0         initial step (s); the paper used 1e-5 s.
     """
 
@@ -159,9 +170,11 @@ class SolverConfig:
     icoeff: float = 0.4
     dcoeff: float = 0.0
     max_steps: int = 200_000
-    newton: str = "newton"
+    newton: str = "fused"
     dt0: float = 1e-5
     root_tol_factor: float = 100.0
+    kappa: float = 0.05
+    max_iters: int = 6
 
     def __post_init__(self):
         import diffrax
@@ -183,8 +196,18 @@ class SolverConfig:
                 raise InputError(f"{name}: must be a number in [{lo:g}, {hi:g}], got {v!r}")
         if not isinstance(self.max_steps, int) or self.max_steps < 10:
             raise InputError(f"max_steps: must be an integer >= 10, got {self.max_steps!r}")
-        if self.newton not in ("newton", "chord", "verychord"):
-            raise InputError(f"newton: must be 'newton', 'chord' or 'verychord', got {self.newton!r}")
+        if self.newton not in NEWTONS:
+            raise InputError(f"newton: must be one of {', '.join(map(repr, NEWTONS))}, got {self.newton!r}")
+        if (self.newton == "fused" and self.name not in SOLVERS_IMPLICIT
+                and issubclass(solver, diffrax.AbstractImplicitSolver)):
+            raise InputError(f"newton: 'fused' exists for {', '.join(SOLVERS_IMPLICIT)}, not "
+                             f"{self.name!r}; use newton='newton'")
+        if isinstance(self.kappa, bool) or not isinstance(self.kappa, (int, float)) \
+                or not (1e-6 <= self.kappa <= 1.0):
+            raise InputError(f"kappa: must be a number in [1e-06, 1], got {self.kappa!r}")
+        if isinstance(self.max_iters, bool) or not isinstance(self.max_iters, int) \
+                or not (1 <= self.max_iters <= 50):
+            raise InputError(f"max_iters: must be an integer in [1, 50], got {self.max_iters!r}")
         if not (isinstance(self.root_tol_factor, (int, float)) and self.root_tol_factor > 0):
             raise InputError(f"root_tol_factor: must be > 0 1/s, got {self.root_tol_factor!r}")
         if not (isinstance(self.dt0, (int, float)) and 0 < self.dt0 < 1.0):

@@ -62,7 +62,7 @@ class RawSolution(eqx.Module):
     ok: jnp.ndarray  # () bool
 
 
-def make_solver(cfg: SolverConfig, rtol=None, atol=None):
+def make_solver(cfg: SolverConfig, rtol=None, atol=None, reverse: bool = True):
     """The diffrax solver of `cfg`; rtol () and atol (n_states,) are the step-size
     controller's tolerances (default cfg.rtol, cfg.atol), from which an implicit
     solver's root finder takes its own.
@@ -78,10 +78,15 @@ def make_solver(cfg: SolverConfig, rtol=None, atol=None):
     cls = getattr(diffrax, cfg.name)
     if not cfg.implicit:
         return cls()
-    if cfg.newton == "verychord":  # diffrax's default, kept for comparison
-        return cls(root_finder=diffrax.with_stepsize_controller_tols(diffrax.VeryChord)())
     rtol = cfg.rtol if rtol is None else rtol
     atol = cfg.atol if atol is None else atol
+    if cfg.newton == "fused":
+        from .esdirk import FusedKvaerno
+
+        return FusedKvaerno(rtol=rtol, atol=atol, kappa=cfg.kappa, order_=int(cfg.name[-1]),
+                            max_iters=cfg.max_iters, loop="bounded" if reverse else "lax")
+    if cfg.newton == "verychord":  # diffrax's default, kept for comparison
+        return cls(root_finder=diffrax.with_stepsize_controller_tols(diffrax.VeryChord)())
     finder = optx.Chord if cfg.newton == "chord" else optx.Newton
     return cls(root_finder=finder(rtol=rtol, atol=atol * cfg.root_tol_factor))
 
@@ -109,12 +114,18 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
     p        Params (traced); cycles: number of revolutions (traced scalar)
     samples  static number of saved samples over the last cycle
     t_save   optional (N,) array of save times overriding the last-cycle grid
-    adjoint  'recursive' (checkpointed reverse mode) or 'forward' (forward mode)
+    adjoint  'recursive' (checkpointed reverse mode: jax.grad works) or 'forward'
+             (forward mode: jax.jvp/jacfwd work, jax.grad does not). With the default
+             fused Kvaerno, 'forward' also runs its Newton loops as plain while loops,
+             ~1.5-2× cheaper per step: use it whenever no reverse mode is needed (simulate,
+             sweeps, identify and the report do)
     y0       optional (n_states,) initial state (layout of equations.py) replacing the
              paper's centred start, e.g. rollers already pressed into the grooves
     tolerances  optional traced (2,) array (rtol, atol) replacing solver.rtol/atol, so a
              tolerance sweep compiles once (benchmarks/accuracy.py)
     """
+    if adjoint not in ("recursive", "forward"):
+        raise InputError(f"adjoint: must be 'recursive' or 'forward', got {adjoint!r}")
     if isinstance(cycles, (int, float, np.integer, np.floating)) and not cycles >= 1:
         raise InputError(f"cycles: must be >= 1 (the last cycle is saved), got {cycles!r}")
     cycles = jnp.asarray(cycles, jnp.float64)
@@ -136,7 +147,7 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
     )
     adj = diffrax.ForwardMode() if adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field), make_solver(solver, rtol, atol_states), t0=0.0, t1=t_end, dt0=solver.dt0,
+        diffrax.ODETerm(vector_field), make_solver(solver, rtol, atol_states, reverse=adjoint == "recursive"), t0=0.0, t1=t_end, dt0=solver.dt0,
         y0=y_start, args=(p, scene), saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=controller, max_steps=solver.max_steps, throw=False, adjoint=adj,
     )
@@ -249,7 +260,7 @@ def simulate(params: Params | None = None, *, scene: Scene | None = None,
     params.validate()
     check_run_args(cycles, samples)
     cyc = jnp.asarray(float(cycles))
-    compiled, compile_s = _compiled_solver(scene, solver, samples, "recursive", params, cyc)
+    compiled, compile_s = _compiled_solver(scene, solver, samples, "forward", params, cyc)  # primal only
     t0 = time.perf_counter()
     raw = compiled(params, cyc)
     raw = jax.block_until_ready(raw)

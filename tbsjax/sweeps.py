@@ -248,7 +248,7 @@ def member_solve(p: Params, cycles, *, scene: Scene, solver: SolverConfig, sampl
     def run(theta):
         pp = p.replace(**dict(zip(wrt, theta))) if wrt else p
         raw = solve_cycles(pp, cycles, scene=scene, solver=solver, samples=samples,
-                           adjoint="forward" if wrt else "recursive")
+                           adjoint="forward")  # no reverse mode here: the fast loops
         figs = member_figures(raw)
         figs["traces"] = {k: raw.observables[k] for k in keep}
         if keep:

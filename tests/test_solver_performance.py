@@ -86,21 +86,27 @@ def test_compile_time_of_default_simulate(damped_params):
 
 @pytest.fixture(scope="module")
 def side_by_side():
-    """Default (Kvaerno5 + Newton) and Tsit5 at the default tolerances on a quarter
-    cycle of the settled case, the default's old root finder VeryChord on the same."""
+    """The default (Kvaerno5, fused stage solve), diffrax's own Kvaerno5 with the
+    optimistix Newton and Chord root finders and its default VeryChord, and Tsit5, at
+    the default tolerances on a quarter cycle of the settled case (primal runs: the
+    forward-mode adjoint, as simulate uses). Wall times: best of 2."""
     p = tbsjax.Params.paper(mu=MU_DAMPED)
     out = {}
     for label, cfg in (("default", tbsjax.SolverConfig()),
                        ("tsit5", tbsjax.SolverConfig(name="Tsit5")),
+                       ("newton", tbsjax.SolverConfig(newton="newton")),
                        ("chord", tbsjax.SolverConfig(newton="chord")),
                        ("verychord", tbsjax.SolverConfig(newton="verychord"))):
         fn = jax.jit(lambda pp, cfg=cfg: solve_cycles(pp, 1.0, solver=cfg, samples=90,
-                                                      t_save=short_window(pp)))
+                                                      t_save=short_window(pp), adjoint="forward"))
         c = fn.lower(p).compile()
         jax.block_until_ready(c(p))
-        t0 = time.perf_counter()
-        raw = jax.block_until_ready(c(p))
-        out[label] = (raw, time.perf_counter() - t0)
+        times = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            raw = jax.block_until_ready(c(p))
+            times.append(time.perf_counter() - t0)
+        out[label] = (raw, min(times))
     return out
 
 
@@ -108,27 +114,35 @@ def side_by_side():
 def test_default_against_alternatives(side_by_side):
     raw, t = side_by_side["default"]
     raw_t, t_t = side_by_side["tsit5"]
+    raw_n, t_n = side_by_side["newton"]
     raw_v, t_v = side_by_side["verychord"]
-    assert bool(raw.ok) and bool(raw_t.ok) and bool(raw_v.ok)
-    # the three agree on the physics (the solvers, not the model, differ)
+    assert bool(raw.ok) and bool(raw_t.ok) and bool(raw_n.ok) and bool(raw_v.ok)
+    # they agree on the physics (the solvers, not the model, differ)
     a, at = np.asarray(raw.observables["alpha"]), np.asarray(raw_t.observables["alpha"])
+    an = np.asarray(raw_n.observables["alpha"])
     assert np.max(np.abs(a - at)) < 1e-3 * np.ptp(at)
-    # Newton: fewer steps than the explicit solver and than VeryChord
+    assert np.max(np.abs(a - an)) < 1e-3 * np.ptp(at)
+    # the same method as diffrax's Kvaerno5 takes about its steps (same tableau and
+    # error estimate; measured 1567 vs 1533), fewer than the explicit solver and far
+    # fewer than VeryChord
+    assert abs(int(raw.steps) - int(raw_n.steps)) < 0.15 * int(raw_n.steps)
     assert int(raw.steps) < int(raw_t.steps)
     assert int(raw.steps) < int(raw_v.steps) / 3
-    assert t < t_v
-    # Kvaerno5 costs 8–24x Tsit5 per step here (docs/accuracy.md): this guards against a
-    # regression to the old VeryChord regime without being a flaky timing test
-    assert t < 60 * t_t
+    # the fused stage solve is what makes Kvaerno5 affordable: measured 3-4x faster than
+    # diffrax's Newton per solve and 1.5-3x Tsit5's time (docs/accuracy.md); bounds
+    # leave room for a shared CPU
+    assert t < t_n / 1.8
+    assert t < 6 * t_t
 
 
 @pytest.mark.stress
 def test_chord_converges_with_stage_tolerances(side_by_side):
     """With the root finder's tolerance stated for stage derivatives (root_tol_factor)
-    a Chord iteration, Jacobian kept over the step, needs about Newton's steps; with the
-    controller's y-tolerances (diffrax's with_stepsize_controller_tols) it stalled
-    (~200,000 steps per cycle, nearly all rejected)."""
-    raw, _ = side_by_side["default"]
+    diffrax's Kvaerno5 with a Chord iteration, Jacobian kept over the step, needs about
+    Newton's steps; with the controller's y-tolerances (diffrax's
+    with_stepsize_controller_tols) it stalled (~200,000 steps per cycle, nearly all
+    rejected)."""
+    raw, _ = side_by_side["newton"]
     raw_c, _ = side_by_side["chord"]
     assert bool(raw_c.ok)
     assert int(raw_c.steps) < 1.3 * int(raw.steps)
@@ -138,31 +152,68 @@ def test_chord_converges_with_stage_tolerances(side_by_side):
 
 @pytest.mark.stress
 def test_gradient_cost_against_forward_solve():
-    """∂loss/∂(log K, log μ) by reverse (checkpointed) mode over a quarter cycle costs at
-    most a few forward solves (issue 4 target: ≤ 4×; asserted ≤ 10× on a shared CPU)."""
+    """∂loss/∂(log K, log μ) over a quarter cycle with the default solver. Forward mode
+    (two tangents) costs ≤ 4× the forward solve (issue 4's target; measured 1.2-1.4×);
+    reverse (checkpointed) mode gives the same gradient (the two compiled programs round
+    differently, which moves the adaptive steps: measured 0.5-2.3% apart) and both are
+    within 5% of central differences (the derivative of an adaptive solve at rtol 1e-6)."""
     p0 = tbsjax.Params.paper(mu=MU_DAMPED)
     cfg = tbsjax.SolverConfig()
 
-    def loss(theta):
+    def loss(theta, adjoint):
         p = p0.replace(K=jnp.exp(theta[0]), mu=jnp.exp(theta[1]))
-        sol = solve_cycles(p, 1.0, solver=cfg, samples=90, t_save=short_window(p))
+        sol = solve_cycles(p, 1.0, solver=cfg, samples=90, t_save=short_window(p),
+                           adjoint=adjoint)
         return jnp.mean((sol.observables["alpha"] / 1e-3) ** 2)
 
     theta = jnp.log(jnp.array([p0.K, p0.mu]))
-    fwd = jax.jit(loss).lower(theta).compile()
-    grad = jax.jit(jax.value_and_grad(loss)).lower(theta).compile()
+    fwd = jax.jit(lambda th: loss(th, "forward")).lower(theta).compile()
+    jac = jax.jit(jax.jacfwd(lambda th: loss(th, "forward"))).lower(theta).compile()
+    rev = jax.jit(jax.grad(lambda th: loss(th, "recursive"))).lower(theta).compile()
     jax.block_until_ready(fwd(theta))
-    jax.block_until_ready(grad(theta))
+    jax.block_until_ready(jac(theta))
     t_f, t_g = [], []
-    for _ in range(2):  # interleaved, so both see the same load
+    for _ in range(3):  # interleaved, so both see the same load
         t0 = time.perf_counter(); jax.block_until_ready(fwd(theta)); t_f.append(time.perf_counter() - t0)
-        t0 = time.perf_counter(); _, g = jax.block_until_ready(grad(theta)); t_g.append(time.perf_counter() - t0)
-    assert np.all(np.isfinite(np.asarray(g)))
-    # the gradient is the one finite differences give (central, in log K)
-    h = 1e-3
-    fd = (float(fwd(theta + jnp.array([h, 0.0]))) - float(fwd(theta - jnp.array([h, 0.0])))) / (2 * h)
-    assert abs(float(g[0]) - fd) < 0.05 * abs(fd) + 1e-12
-    assert min(t_g) < 10 * min(t_f)
+        t0 = time.perf_counter(); g = jax.block_until_ready(jac(theta)); t_g.append(time.perf_counter() - t0)
+    g_rev = np.asarray(rev(theta))
+    g = np.asarray(g)
+    assert np.all(np.isfinite(g)) and np.all(np.isfinite(g_rev))
+    np.testing.assert_allclose(g_rev, g, rtol=0.05)
+    h = 1e-2  # a 1% change: smaller steps see the adaptive step sequence's jitter
+    fd = np.array([(float(fwd(theta + h * e)) - float(fwd(theta - h * e))) / (2 * h)
+                   for e in jnp.eye(2)])
+    np.testing.assert_allclose(g, fd, rtol=0.05)
+    assert min(t_g) < 4 * min(t_f), f"forward-mode gradient {min(t_g):.3f} s vs solve {min(t_f):.3f} s"
+
+
+def _linear_stiff(order, lam, rtol):
+    """y' = λ(y − cos t) − sin t, y(0) = 1 (exact y = cos t, a stiff relaxation onto it)
+    stepped by FusedKvaerno and by Tsit5; returns (error, steps) of each."""
+    import diffrax
+
+    from tbsjax.esdirk import FusedKvaerno
+
+    term = diffrax.ODETerm(lambda t, y, args: args * (y - jnp.cos(t)) - jnp.sin(t))
+    out = {}
+    for name, solver in (("fused", FusedKvaerno(rtol=rtol, atol=rtol, order_=order)),
+                         ("tsit5", diffrax.Tsit5())):
+        sol = diffrax.diffeqsolve(term, solver, 0.0, 3.0, 1e-3, jnp.ones(2), args=lam,
+                                  saveat=diffrax.SaveAt(t1=True), max_steps=200_000,
+                                  stepsize_controller=diffrax.PIDController(rtol=rtol, atol=rtol))
+        out[name] = (float(jnp.max(jnp.abs(sol.ys[-1] - jnp.cos(3.0)))), int(sol.stats["num_steps"]))
+    return out
+
+
+@pytest.mark.parametrize("order", [3, 4, 5])
+def test_fused_kvaerno_on_a_stiff_linear_problem(order):
+    """The fused solver is the Kvaerno method (tableau from diffrax): accurate to the
+    tolerance, and stable where an explicit solver is step-limited (λ = −1e5)."""
+    res = _linear_stiff(order, -1e5, 1e-6)
+    err, steps = res["fused"]
+    assert err < 1e-5
+    assert steps < 200
+    assert res["tsit5"][1] > 50 * steps  # Tsit5 needs ~λ·T/3 ≈ 1e5 steps
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 6])

@@ -20,10 +20,16 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
+
+from ..kinematics import Trig, shifted, trig
 
 N_STATIONS = 6
 GAMMA = jnp.repeat(jnp.deg2rad(jnp.array([0.0, 120.0, 240.0])), 2)  # (6,)
 SIDE = jnp.tile(jnp.array([-1.0, 1.0]), 3)  # s_k / b  (6,)
+# cos γ_i, sin γ_i of the three groups (float64 numpy constants, as jnp.cos(GAMMA) gives)
+_GAMMA3 = np.deg2rad(np.array([0.0, 120.0, 240.0]))
+_COS_G3, _SIN_G3 = np.cos(_GAMMA3), np.sin(_GAMMA3)
 
 
 class ContactState(NamedTuple):
@@ -47,6 +53,15 @@ def safe_pow(x, a):
     return jnp.where(pos, jnp.where(pos, x, 1.0) ** a, 0.0)
 
 
+def safe_pow_half(x, k: int):
+    """x₊**(k + 1/2) for a static integer k ≥ 0 as x₊ᵏ·√x₊: the value of
+    ``safe_pow(x, k + 0.5)`` to rounding, with one square root instead of a power
+    (exp and log), and the same double `where` (finite derivatives, 0 for x ≤ 0)."""
+    pos = x > 0
+    xs = jnp.where(pos, x, 1.0)
+    return jnp.where(pos, xs**k * jnp.sqrt(xs), 0.0)
+
+
 def safe_norm(e):
     """|e| along the last axis with a finite gradient at e = 0."""
     r2 = jnp.sum(e**2, axis=-1)
@@ -54,23 +69,31 @@ def safe_norm(e):
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, r2, 1.0)), 0.0)
 
 
-def eccentricity(q, p):
-    """e_ik (6, 2) and its Jacobian ∂e/∂q (6, 2, 4) in closed form."""
-    t1, t2, t3, t4 = q[0], q[1], q[2], q[3]
+def eccentricity(q, p, tr: Trig | None = None):
+    """e_ik (6, 2) and its Jacobian ∂e/∂q (6, 2, 4) in closed form.
+
+    tr: the state's :func:`tbsjax.kinematics.trig` if the caller already has it.
+    sin/cos(θ3+ζo) and sin/cos(γ_i+θ4) come from sin/cos θ3, θ4 by the angle-addition
+    formula, the latter for the three groups, then repeated to the six stations."""
+    if tr is None:
+        tr = trig(q)
+    s1, s2, s3, s4 = tr.s[0], tr.s[1], tr.s[2], tr.s[3]
+    c1, c2, c3, c4 = tr.c[0], tr.c[1], tr.c[2], tr.c[3]
+    s3o, c3o = shifted(tr, 2, p.zeta_o)  # θ3 + ζo
     s = SIDE * p.b
-    cg, sg = jnp.cos(GAMMA), jnp.sin(GAMMA)
-    cgb, sgb = jnp.cos(GAMMA + t4), jnp.sin(GAMMA + t4)
-    o3y = p.l1 * jnp.sin(t1) - p.l2 * jnp.sin(t2)
-    ey = (o3y + p.l3 * jnp.sin(t3 + p.zeta_o) + s * jnp.sin(t3)
-          + p.R_d * cg * jnp.cos(t3) - p.R_d * cgb)
+    cg, sg = jnp.repeat(_COS_G3, 2), jnp.repeat(_SIN_G3, 2)
+    cgb = jnp.repeat(_COS_G3 * c4 - _SIN_G3 * s4, 2)  # cos(γ+θ4)
+    sgb = jnp.repeat(_SIN_G3 * c4 + _COS_G3 * s4, 2)  # sin(γ+θ4)
+    o3y = p.l1 * s1 - p.l2 * s2
+    ey = o3y + p.l3 * s3o + s * s3 + p.R_d * cg * c3 - p.R_d * cgb
     ez = p.R_d * (sg - sgb)
     ecc = jnp.stack([ey, ez], axis=-1)
     ones = jnp.ones(N_STATIONS)
     zeros = jnp.zeros(N_STATIONS)
     dey = jnp.stack([
-        p.l1 * jnp.cos(t1) * ones,
-        -p.l2 * jnp.cos(t2) * ones,
-        p.l3 * jnp.cos(t3 + p.zeta_o) + s * jnp.cos(t3) - p.R_d * cg * jnp.sin(t3),
+        p.l1 * c1 * ones,
+        -p.l2 * c2 * ones,
+        p.l3 * c3o + s * c3 - p.R_d * cg * s3,
         p.R_d * sgb,
     ], axis=-1)
     dez = jnp.stack([zeros, zeros, zeros, -p.R_d * cgb], axis=-1)
@@ -91,7 +114,7 @@ def contact_force(delta, delta_dot, p, damping: str):
     a target restitution e (:func:`damping_factor`). Every law is clipped at p ≥ 0 so
     a separating roller is not pulled back (this is what makes e(χv) saturate).
     """
-    elastic = p.K * safe_pow(delta, 1.5)
+    elastic = p.K * safe_pow_half(delta, 1)
     if damping == "none":
         total = elastic
     elif damping == "paper":
@@ -122,17 +145,21 @@ def damping_factor(e, v_ref, law: str = "hunt_crossley"):
     raise ValueError(f"damping_factor: law must be 'hunt_crossley' or 'lankarani_nikravesh', got {law!r}")
 
 
-def tbs_contact(q, u, p, damping: str) -> ContactState:
-    """All contact quantities of the TBS joint at state (q, u)."""
-    ecc, jac = eccentricity(q, p)
+def tbs_contact(q, u, p, damping: str, tr: Trig | None = None) -> ContactState:
+    """All contact quantities of the TBS joint at state (q, u).
+
+    tr: the state's :func:`tbsjax.kinematics.trig` if the caller already has it. The
+    small contractions are written as products and sums, which XLA fuses (a dot would
+    be a separate library call each)."""
+    ecc, jac = eccentricity(q, p, tr)
     r = safe_norm(ecc)
     pos = r > 0
     normal = jnp.where(pos[:, None], ecc / jnp.where(pos, r, 1.0)[:, None], 0.0)
-    dr_dq = jnp.einsum("jc,jcr->jr", normal, jac)  # ∂r/∂q (6, 4)
+    dr_dq = jnp.sum(normal[:, :, None] * jac, axis=1)  # ∂r/∂q (6, 4)
     delta = r - p.r0
-    delta_dot = dr_dq @ u
+    delta_dot = jnp.sum(dr_dq * u, axis=1)
     force, elastic, lam = contact_force(delta, delta_dot, p, damping)
-    Q = -force @ dr_dq
+    Q = -jnp.sum(force[:, None] * dr_dq, axis=0)
     dissipation = jnp.sum(lam * (force - elastic) * delta_dot)
-    potential = jnp.sum(0.4 * p.K * safe_pow(delta, 2.5))
+    potential = jnp.sum(0.4 * p.K * safe_pow_half(delta, 2))
     return ContactState(ecc, r, delta, delta_dot, lam, force, normal, Q, dissipation, potential)
