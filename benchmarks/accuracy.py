@@ -83,7 +83,8 @@ DEFAULT = tbsjax.SolverConfig().name
 FULL_RTOLS = tuple(10.0 ** -k for k in range(3, 11))
 # Low-order methods need very many steps at tight tolerances; the grid is thinned
 # for them (a decade of rtol costs Kvaerno3 ~2.2x the steps, scipy's BDF/LSODA more).
-RTOL_LIMIT = {"Kvaerno3": 1e-8, "Kvaerno4": 1e-9, "Radau": 1e-9, "BDF": 1e-8, "LSODA": 1e-9}
+RTOL_LIMIT = {"Kvaerno3": 1e-8, "Kvaerno4": 1e-9, "Kvaerno5-diffrax": 1e-9, "Radau": 1e-9, "BDF": 1e-8,
+              "LSODA": 1e-9}
 REF_RTOL = 1e-11
 # The rattling case (~700 impacts per cycle) costs every solver ~10x more steps: its
 # grid stops at 1e-8 and its reference is at 1e-10.

@@ -134,15 +134,19 @@ def main():
     loop_out = best["Python loop of single jitted solves"][2]
     loop_steps = np.array([int(o["steps"]) for o in loop_out])
     loop_eta = np.array([float(o["eta_Md"]) for o in loop_out])
-    # A batched implicit solve takes slightly different step sequences than a single one
-    # (the vmapped Newton loop runs until every member has converged; measured: 3650 vs
-    # 3595 steps at 75 rpm), so its members agree only to the tolerance's accuracy.
+    # A batched implicit solve takes other step sequences than a single one (the fused
+    # Kvaerno re-linearises every step under vmap instead of when its iteration slows,
+    # see tbsjax.esdirk), so its members agree only to the tolerance's accuracy, and the
+    # rattling members (high speed) are chaotic: their η_Md agrees only to ~5%.
     implicit = tbsjax.SolverConfig(name=args.solver).implicit
-    # and rattling members (high speed) are chaotic: their η_Md agrees only to ~5%.
-    steps_rtol, eta_rtol = (0.15, 0.1) if implicit else (0.02, 1e-6)
+    steps_rtol, eta_rtol = (None, 0.1) if implicit else (0.02, 1e-6)
     for label, _, _ in configs:
         r = best[label][2]
-        assert np.allclose(r.steps, loop_steps, rtol=steps_rtol), "sweep and loop disagree on steps"
+        if steps_rtol is not None:
+            assert np.allclose(r.steps, loop_steps, rtol=steps_rtol), "sweep and loop disagree on steps"
+        else:
+            print(f"{label}: steps / loop's steps: median {np.median(r.steps / loop_steps):.3f}, "
+                  f"range {np.min(r.steps / loop_steps):.3f}-{np.max(r.steps / loop_steps):.3f}")
         np.testing.assert_allclose(r.eta_Md, loop_eta, rtol=eta_rtol, equal_nan=True)
 
     total = loop_steps.sum()

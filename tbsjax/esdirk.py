@@ -25,7 +25,12 @@ ODEs II, §IV.8), written for small systems:
   step-size controller's weighted RMS norm; stop at once when θ ≥ 1 (diverging);
 * a stage that fails (diverges, or not converged in ``max_iters``) is linearised again
   at its current iterate and iterated once more; if that fails too the step's error
-  estimate is +inf and the controller rejects and shrinks the step (diffrax's rule).
+  estimate is +inf and the controller rejects and shrinks the step (diffrax's rule);
+* the stages run in a ``fori_loop`` (the tableau as matrices), so the compiled graph
+  holds the vector field twice (iteration and retry) and its Jacobian twice, not once
+  per stage: compile time stays that of diffrax's Kvaerno5. (Measured alternatives:
+  unrolled stages with one retry per step were ~1.5× slower per step; a retry test
+  inside the iteration ~2×.)
 
 Loops: ``loop="lax"`` (a plain while loop, fastest; forward-mode derivatives go
 through it) or ``loop="bounded"`` (equinox's bounded while loop, which reverse-mode
@@ -76,6 +81,10 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
     order_       3, 4 or 5 (the tableau of diffrax.Kvaerno3/4/5)
     max_iters    Newton iterations per stage and Jacobian (static)
     loop         'lax' or 'bounded' (reverse-mode differentiable), static
+    batched      True when the solve runs under vmap (a sweep): a lax.cond whose
+                 predicate differs between members becomes a select that runs both
+                 branches, so there the Jacobian is recomputed every step and a failed
+                 stage rejects the step instead of re-linearising (static)
     """
 
     rtol: float | jax.Array
@@ -85,6 +94,7 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
     order_: int = eqx.field(static=True, default=5)
     max_iters: int = eqx.field(static=True, default=6)
     loop: str = eqx.field(static=True, default="lax")
+    batched: bool = eqx.field(static=True, default=False)
 
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar = ThirdOrderHermitePolynomialInterpolation
@@ -109,8 +119,10 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
 
     def init(self, terms, t0, t1, y0, args):
         zero = jnp.zeros((), jnp.int32)
-        return FusedState(terms.vf(t0, y0, args), self._jacobian(terms, t0, y0, args),
-                          jnp.zeros((), bool), jnp.ones((), y0.dtype), zero, zero + 1)
+        # no Jacobian yet: the first step computes it (one copy fewer in the compiled graph)
+        n = y0.shape[0]
+        return FusedState(terms.vf(t0, y0, args), jnp.zeros((n, n), y0.dtype),
+                          jnp.ones((), bool), jnp.ones((), y0.dtype), zero, zero)
 
     def step(self, terms, t0, t1, y0, args, solver_state: FusedState, made_jump):
         tab = _TABLEAUS[self.order_]
@@ -142,9 +154,11 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
         def jacobian(t, y):
             return self._jacobian(terms, t, y, args)
 
-        # the Jacobian the last step found slow is recomputed here (skipped otherwise)
-        J, n_jac = jax.lax.cond(st.refresh, lambda: (jacobian(t0, y0), st.jacobians + 1),
-                                lambda: (st.jac, st.jacobians))
+        if self.batched:  # no branches under vmap: a fresh Jacobian every step
+            J, n_jac = jacobian(t0, y0), st.jacobians + 1
+        else:  # the Jacobian the last step found slow is recomputed here (else skipped)
+            J, n_jac = jax.lax.cond(st.refresh, lambda: (jacobian(t0, y0), st.jacobians + 1),
+                                    lambda: (st.jac, st.jacobians))
 
         def stage(i, carry):
             ks, J, W_inv, eta, ok, slow, iters, n_jac = carry
@@ -156,7 +170,7 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
                 """Iterate Y = base + γh f(t_i, Y) from Y with the matrix W_inv."""
 
                 def cond(z):
-                    k, _, _, _, done, failed = z[:6]
+                    done, failed = z[4], z[5]
                     return ~done & ~failed
 
                 def body(z):
@@ -187,15 +201,17 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
                 Jn = jacobian(t_i, Ys)
                 Wn = w_inverse(Jn)
                 Y2, done2, k2, eta2, th2 = newton(Ys, Jn, Wn, jnp.ones((), dtype))
+                # θ = 1 marks the step slow: the next one starts from a fresh Jacobian
                 return Y2, done2, k2, eta2, jnp.ones((), dtype), Jn, Wn, n_jac + 1
 
-            Y, done, k2, eta, th_max, J, W_inv, n_jac = jax.lax.cond(
-                done, lambda: (Y, done, int0, eta, th_max, J, W_inv, n_jac), relinearise)
-            total = k1 + k2
-            refreshed = false
+            if self.batched:
+                k2 = int0
+            else:
+                Y, done, k2, eta, th_max, J, W_inv, n_jac = jax.lax.cond(
+                    done, lambda: (Y, done, int0, eta, th_max, J, W_inv, n_jac), relinearise)
             ks = ks.at[i].set((Y - base) / gamma)
-            return (ks, J, W_inv, eta, ok & done, slow | refreshed | (th_max > self.slow_theta),
-                    iters + total, n_jac)
+            return (ks, J, W_inv, eta, ok & done, slow | (th_max > self.slow_theta),
+                    iters + k1 + k2, n_jac)
 
         ks = jnp.zeros((s, n), dtype).at[0].set(h * f0)
         carry = (ks, J, w_inverse(J), st.eta, jnp.ones((), bool), false, st.iterations, n_jac)

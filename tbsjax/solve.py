@@ -62,7 +62,8 @@ class RawSolution(eqx.Module):
     ok: jnp.ndarray  # () bool
 
 
-def make_solver(cfg: SolverConfig, rtol=None, atol=None, reverse: bool = True):
+def make_solver(cfg: SolverConfig, rtol=None, atol=None, reverse: bool = True,
+                batched: bool = False):
     """The diffrax solver of `cfg`; rtol () and atol (n_states,) are the step-size
     controller's tolerances (default cfg.rtol, cfg.atol), from which an implicit
     solver's root finder takes its own.
@@ -84,7 +85,8 @@ def make_solver(cfg: SolverConfig, rtol=None, atol=None, reverse: bool = True):
         from .esdirk import FusedKvaerno
 
         return FusedKvaerno(rtol=rtol, atol=atol, kappa=cfg.kappa, order_=int(cfg.name[-1]),
-                            max_iters=cfg.max_iters, loop="bounded" if reverse else "lax")
+                            max_iters=cfg.max_iters, loop="bounded" if reverse else "lax",
+                            batched=batched)
     if cfg.newton == "verychord":  # diffrax's default, kept for comparison
         return cls(root_finder=diffrax.with_stepsize_controller_tols(diffrax.VeryChord)())
     finder = optx.Chord if cfg.newton == "chord" else optx.Newton
@@ -108,7 +110,7 @@ def sample_times(p: Params, cycles, samples: int):
 
 def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverConfig = SolverConfig(),
                  samples: int = 720, t_save=None, adjoint: str = "recursive",
-                 y0=None, tolerances=None) -> RawSolution:
+                 y0=None, tolerances=None, batched: bool = False) -> RawSolution:
     """Integrate `cycles` crank revolutions and observe the last one (pure; jit-able).
 
     p        Params (traced); cycles: number of revolutions (traced scalar)
@@ -123,6 +125,8 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
              paper's centred start, e.g. rollers already pressed into the grooves
     tolerances  optional traced (2,) array (rtol, atol) replacing solver.rtol/atol, so a
              tolerance sweep compiles once (benchmarks/accuracy.py)
+    batched  static: True when this solve will run under jax.vmap (tbsjax.sweep); the
+             fused Kvaerno then avoids data-dependent branches (see esdirk.FusedKvaerno)
     """
     if adjoint not in ("recursive", "forward"):
         raise InputError(f"adjoint: must be 'recursive' or 'forward', got {adjoint!r}")
@@ -147,7 +151,8 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
     )
     adj = diffrax.ForwardMode() if adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field), make_solver(solver, rtol, atol_states, reverse=adjoint == "recursive"), t0=0.0, t1=t_end, dt0=solver.dt0,
+        diffrax.ODETerm(vector_field), make_solver(solver, rtol, atol_states, reverse=adjoint == "recursive",
+                                                    batched=batched), t0=0.0, t1=t_end, dt0=solver.dt0,
         y0=y_start, args=(p, scene), saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=controller, max_steps=solver.max_steps, throw=False, adjoint=adj,
     )

@@ -248,7 +248,8 @@ def member_solve(p: Params, cycles, *, scene: Scene, solver: SolverConfig, sampl
     def run(theta):
         pp = p.replace(**dict(zip(wrt, theta))) if wrt else p
         raw = solve_cycles(pp, cycles, scene=scene, solver=solver, samples=samples,
-                           adjoint="forward")  # no reverse mode here: the fast loops
+                           adjoint="forward",  # no reverse mode here: the fast loops
+                           batched=True)  # always run under vmap
         figs = member_figures(raw)
         figs["traces"] = {k: raw.observables[k] for k in keep}
         if keep:
@@ -281,10 +282,11 @@ def _chunk_function(mesh: Mesh, *, scene, solver, samples, keep, wrt, of):
                        in_axes=(0, None))
     if mesh.devices.size == 1:
         return jax.jit(batched)
-    if solver.implicit:
-        # diffrax's implicit stages (lineax) fail inside shard_map ("pytree does not match
-        # out_structure"), so implicit solvers are partitioned by XLA from the sharded
-        # member axis instead: correct, but the devices' loops then advance in lockstep.
+    if solver.implicit and solver.newton != "fused":
+        # diffrax's own implicit stages (lineax) fail inside shard_map ("pytree does not
+        # match out_structure"), so they are partitioned by XLA from the sharded member
+        # axis instead: correct, but the devices' loops then advance in lockstep. The
+        # fused Kvaerno (the default) has no lineax call and takes the shard_map path.
         member = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
         return jax.jit(batched, in_shardings=(member, NamedSharding(mesh, PartitionSpec())),
                        out_shardings=member)

@@ -235,6 +235,36 @@ def test_two_devices_equal_one(tmp_path):
                                rtol=1e-12, equal_nan=True)
 
 
+TWO_DEVICES_DEFAULT = textwrap.dedent("""
+    import json, jax, tbsjax
+    assert jax.device_count() == 2, jax.devices()
+    kw = dict(grid={"clearance_mm": "0.07,0.13", "rpm": "75,429"}, cycles=1, samples=30,
+              chunk_size=4)
+    base = tbsjax.Params.paper(mu=3.5e7)
+    two = tbsjax.sweep(base, **kw)
+    one = tbsjax.sweep(base, devices=jax.devices()[:1], **kw)
+    print(json.dumps({"steps": [two.steps.tolist(), one.steps.tolist()],
+                      "eta": [two.eta_Md.tolist(), one.eta_Md.tolist()],
+                      "status": [two.status_names, one.status_names]}))
+""")
+
+
+@pytest.mark.stress
+def test_default_solver_on_two_devices(tmp_path):
+    """The default fused Kvaerno5 runs under shard_map (each device its own loop); its
+    members agree with one device's to the tolerance (a batched solve rounds differently,
+    which moves the adaptive steps: measured ≤ 1.4% in steps, ≤ 1.3e-3 in η_Md)."""
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu")
+    proc = subprocess.run([sys.executable, "-c", TWO_DEVICES_DEFAULT], env=env,
+                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert res["status"][0] == res["status"][1] == ["successful"] * 4
+    np.testing.assert_allclose(res["steps"][0], res["steps"][1], rtol=0.05)
+    np.testing.assert_allclose(res["eta"][0], res["eta"][1], rtol=1e-2)
+
+
 def test_plots_of_a_sweep(result, tmp_path):
     from tbsjax.plots import _sweep_plane, plot_eta_map, plot_merit_vs_speed
 
