@@ -149,7 +149,8 @@ class SolverConfig:
     max_steps   step budget of one solve (static: a changed budget recompiles).
     newton      stage solver of the Kvaerno solvers: 'fused' (default: the same
                 Kvaerno tableau stepped by tbsjax.esdirk.FusedKvaerno, a simplified
-                Newton iteration with a re-used Jacobian; ~3-4× faster per step), or
+                Newton iteration with a re-used Jacobian; ~3-4× faster per step; other
+                implicit diffrax solvers, which it does not cover, then use 'newton'), or
                 diffrax's own Kvaerno with an optimistix root finder: 'newton'
                 (optimistix Newton), 'chord' (Jacobian once per step) or 'verychord'
                 (diffrax's default).
@@ -198,10 +199,6 @@ class SolverConfig:
             raise InputError(f"max_steps: must be an integer >= 10, got {self.max_steps!r}")
         if self.newton not in NEWTONS:
             raise InputError(f"newton: must be one of {', '.join(map(repr, NEWTONS))}, got {self.newton!r}")
-        if (self.newton == "fused" and self.name not in SOLVERS_IMPLICIT
-                and issubclass(solver, diffrax.AbstractImplicitSolver)):
-            raise InputError(f"newton: 'fused' exists for {', '.join(SOLVERS_IMPLICIT)}, not "
-                             f"{self.name!r}; use newton='newton'")
         if isinstance(self.kappa, bool) or not isinstance(self.kappa, (int, float)) \
                 or not (1e-6 <= self.kappa <= 1.0):
             raise InputError(f"kappa: must be a number in [1e-06, 1], got {self.kappa!r}")

@@ -30,7 +30,7 @@ from .equations import n_states, state_scale, vector_field
 from .errors import InputError, SimulationError
 from .observe import figures_of_merit, observe, observe_ideal
 from .params import Params
-from .scene import Scene, SolverConfig
+from .scene import SOLVERS_IMPLICIT, Scene, SolverConfig
 
 STATUS_NAMES = {int(item._value): name for name, item in diffrax.RESULTS._name_to_item.items()}
 _ADVICE = {
@@ -81,7 +81,7 @@ def make_solver(cfg: SolverConfig, rtol=None, atol=None, reverse: bool = True,
         return cls()
     rtol = cfg.rtol if rtol is None else rtol
     atol = cfg.atol if atol is None else atol
-    if cfg.newton == "fused":
+    if cfg.newton == "fused" and cfg.name in SOLVERS_IMPLICIT:
         from .esdirk import FusedKvaerno
 
         return FusedKvaerno(rtol=rtol, atol=atol, kappa=cfg.kappa, order_=int(cfg.name[-1]),
@@ -150,9 +150,9 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
         pcoeff=solver.pcoeff, icoeff=solver.icoeff, dcoeff=solver.dcoeff,
     )
     adj = diffrax.ForwardMode() if adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
+    stepper = make_solver(solver, rtol, atol_states, reverse=adjoint == "recursive", batched=batched)
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field), make_solver(solver, rtol, atol_states, reverse=adjoint == "recursive",
-                                                    batched=batched), t0=0.0, t1=t_end, dt0=solver.dt0,
+        diffrax.ODETerm(vector_field), stepper, t0=0.0, t1=t_end, dt0=solver.dt0,
         y0=y_start, args=(p, scene), saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=controller, max_steps=solver.max_steps, throw=False, adjoint=adj,
     )

@@ -205,6 +205,24 @@ def _linear_stiff(order, lam, rtol):
     return out
 
 
+def test_make_solver_picks_the_stage_solver():
+    """'fused' (the default) steps the Kvaernos with FusedKvaerno (bounded loops only for
+    reverse mode, no branches under vmap); other implicit solvers keep optimistix Newton."""
+    import diffrax
+
+    from tbsjax.esdirk import FusedKvaerno
+    from tbsjax.solve import make_solver
+
+    s = make_solver(tbsjax.SolverConfig(name="Kvaerno4"), reverse=False)
+    assert isinstance(s, FusedKvaerno) and s.order_ == 4 and s.loop == "lax" and not s.batched
+    s = make_solver(tbsjax.SolverConfig(), reverse=True, batched=True)
+    assert s.order_ == 5 and s.loop == "bounded" and s.batched
+    s = make_solver(tbsjax.SolverConfig(name="ImplicitEuler"))
+    assert isinstance(s, diffrax.ImplicitEuler)
+    s = make_solver(tbsjax.SolverConfig(newton="newton"))
+    assert isinstance(s, diffrax.Kvaerno5)
+
+
 @pytest.mark.parametrize("order", [3, 4, 5])
 def test_fused_kvaerno_on_a_stiff_linear_problem(order):
     """The fused solver is the Kvaerno method (tableau from diffrax): accurate to the
