@@ -23,13 +23,8 @@ import tbsjax
 from tbsjax.equations import state_scale, vector_field
 from tbsjax.solve import initial_y, make_solver
 
-MU_DAMPED = 3.5e7
-CASES = {
-    "settled": dict(clearance_mm=0.07, rpm=75, mu=MU_DAMPED),
-    "impacts": dict(clearance_mm=0.07, rpm=429, mu=MU_DAMPED),
-    "stiff": dict(clearance_mm=0.07, rpm=75, mu=MU_DAMPED, K=1e11),
-    "large": dict(clearance_mm=1.5, rpm=1500, mu=MU_DAMPED),
-}
+from accuracy import CASES, case_params  # the study's cases (benchmarks/accuracy.py)
+
 SOLVERS = {"Kvaerno5 (fused)": dict(), "Kvaerno5 (diffrax Newton)": dict(newton="newton"),
            "Tsit5": dict(name="Tsit5")}
 
@@ -60,7 +55,9 @@ def main(argv=None):
     print(f"{'case':8s} {'solver':26s} {'wall s':>8s} {'steps':>7s} {'rejected':>8s} {'us/step':>8s} "
           f"{'iters/acc':>9s} {'jac/acc':>8s}")
     for case in args.cases.split(","):
-        p = tbsjax.Params.paper(**CASES[case])
+        if case not in CASES:
+            ap.error(f"unknown case {case!r}; one of {', '.join(CASES)}")
+        p = case_params(case)
         runs = {label: compiled_solve(tbsjax.SolverConfig(**kw), p, scene, args.rtol)
                 for label, kw in SOLVERS.items()}
         best = {label: float("inf") for label in runs}

@@ -118,8 +118,9 @@ def evaluate(t, y, p, scene: Scene) -> Evaluation:
         Md = M[0] @ u_dot - Q[0]
     else:  # motor through a flywheel
         Md = motor_torque(u[0], p)
-        M = M + p.flywheel_inertia * jnp.eye(4)[0][:, None] * jnp.eye(4)[0][None, :]
-        Q = Q + Md * jnp.eye(4)[0]
+        e1 = jnp.eye(4)[0]  # (an update by .at[0] would be a scatter)
+        M = M + p.flywheel_inertia * jnp.outer(e1, e1)
+        Q = Q + Md * e1
         u_dot_f = solve_spd(_take2(M, free), _take(Q, free))
         u_dot = _place(u_dot_f, free)
     return Evaluation(q, u, u_dot, Md, bs, contact)
