@@ -89,25 +89,34 @@ def side_by_side():
     """The default (Kvaerno5, fused stage solve), diffrax's own Kvaerno5 with the
     optimistix Newton and Chord root finders and its default VeryChord, and Tsit5, at
     the default tolerances on a quarter cycle of the settled case (primal runs: the
-    forward-mode adjoint, as simulate uses). Wall times: best of 2."""
+    forward-mode adjoint, as simulate uses).
+
+    Times are this process's CPU seconds (another job on the machine does not count),
+    best of ROUNDS rounds that run every solver once in turn, so a slow spell of the
+    machine hits all of them alike (the CI run of a741ec9 timed each solver twice in a
+    row and measured 1.67x where the idle ratio is 3-4x)."""
     p = tbsjax.Params.paper(mu=MU_DAMPED)
-    out = {}
-    for label, cfg in (("default", tbsjax.SolverConfig()),
-                       ("tsit5", tbsjax.SolverConfig(name="Tsit5")),
-                       ("newton", tbsjax.SolverConfig(newton="newton")),
-                       ("chord", tbsjax.SolverConfig(newton="chord")),
-                       ("verychord", tbsjax.SolverConfig(newton="verychord"))):
+    compiled, raws = {}, {}
+    for label, cfg in SOLVERS:
         fn = jax.jit(lambda pp, cfg=cfg: solve_cycles(pp, 1.0, solver=cfg, samples=90,
                                                       t_save=short_window(pp), adjoint="forward"))
-        c = fn.lower(p).compile()
-        jax.block_until_ready(c(p))
-        times = []
-        for _ in range(2):
-            t0 = time.perf_counter()
-            raw = jax.block_until_ready(c(p))
-            times.append(time.perf_counter() - t0)
-        out[label] = (raw, min(times))
-    return out
+        compiled[label] = fn.lower(p).compile()
+        raws[label] = jax.block_until_ready(compiled[label](p))
+    times = {label: [] for label in compiled}
+    for _ in range(ROUNDS):
+        for label, c in compiled.items():
+            t0 = time.process_time()
+            jax.block_until_ready(c(p))
+            times[label].append(time.process_time() - t0)
+    return {label: (raws[label], min(times[label])) for label in compiled}
+
+
+ROUNDS = 5
+SOLVERS = (("default", tbsjax.SolverConfig()),
+           ("tsit5", tbsjax.SolverConfig(name="Tsit5")),
+           ("newton", tbsjax.SolverConfig(newton="newton")),
+           ("chord", tbsjax.SolverConfig(newton="chord")),
+           ("verychord", tbsjax.SolverConfig(newton="verychord")))
 
 
 @pytest.mark.stress
@@ -131,8 +140,9 @@ def test_default_against_alternatives(side_by_side):
     # the fused stage solve is what makes Kvaerno5 affordable: measured 3-4x faster than
     # diffrax's Newton per solve and 1.5-3x Tsit5's time (docs/accuracy.md); bounds
     # leave room for a shared CPU
-    assert t < t_n / 1.8
-    assert t < 6 * t_t
+    msg = f"CPU s: default {t:.3f}, diffrax Newton {t_n:.3f} ({t_n / t:.2f}x), Tsit5 {t_t:.3f}"
+    assert t < t_n / 1.8, msg  # idle: 3.98x (0.060 vs 0.239 s)
+    assert t < 6 * t_t, msg
 
 
 @pytest.mark.stress
