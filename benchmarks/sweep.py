@@ -4,9 +4,11 @@
     python benchmarks/sweep.py --cycles 2 --chunk-size 8
 
 1. a Python loop of single jitted solves (tbsjax.solve_cycles, one member per call)
-   against the vmapped sweep over the same members, in grid order and in cost order
-   (the lockstep cost: grid order mixes 60 rpm with 1500 rpm inside a chunk);
-2. the same sweep on 2 devices against 1 (CPU host devices forced with
+   against the sweep over the same members: the default pool (tbsjax.pool: --slots
+   members stepped together, a finished member's slot refilled at once) and the
+   lockstep vmapped solve (--chunk-size members per diffeqsolve) in grid order and in
+   cost order (the lockstep cost: grid order mixes 60 rpm with 1500 rpm in a chunk);
+2. the pool on 2 devices against 1 (CPU host devices forced with
    XLA_FLAGS=--xla_force_host_platform_device_count=N, set before jax is imported).
 
 Compile times are excluded from the ratios and printed separately. CPU time per wall
@@ -29,7 +31,11 @@ def parse_args(argv=None):
     ap.add_argument("--mu", type=float, default=3.5e7, help="contact damping (default: damped, settles at low speed)")
     ap.add_argument("--cycles", type=int, default=1)
     ap.add_argument("--samples", type=int, default=90)
-    ap.add_argument("--chunk-size", type=int, default=16)
+    ap.add_argument("--chunk-size", type=int, default=16, help="lockstep chunk (members per vmapped solve)")
+    ap.add_argument("--slots", type=int, default=None,
+                    help="pool: members stepped together per device (default: the sweep's)")
+    ap.add_argument("--pool-chunk-size", type=int, default=None,
+                    help="pool: members per compiled call (default: the sweep's, 256)")
     ap.add_argument("--solver", default="Tsit5")
     ap.add_argument("--tol", type=float, default=1e-6, help="rtol = atol")
     ap.add_argument("--devices", type=int, default=2, help="host devices to force for the sharding test")
@@ -91,7 +97,9 @@ def main():
     solver = tbsjax.SolverConfig(name=args.solver, rtol=args.tol, atol=args.tol)
     base = tbsjax.Params.paper(mu=args.mu)
     grid = {"clearance_mm": args.clearance_mm, "rpm": args.rpm}
-    run = dict(solver=solver, cycles=args.cycles, samples=args.samples, chunk_size=args.chunk_size)
+    run = dict(solver=solver, cycles=args.cycles, samples=args.samples)
+    lockstep = dict(run, schedule="lockstep", chunk_size=args.chunk_size)
+    pool = dict(run, schedule="pool", slots=args.slots, chunk_size=args.pool_chunk_size)
     names, values, shape = expand_grid(grid)
     fields = member_fields(base, names, values)
     m = len(values)
@@ -100,29 +108,33 @@ def main():
           f"load average {os.getloadavg()[0]:.1f}")
     print(f"grid clearance_mm={args.clearance_mm} x rpm={args.rpm}: {m} members, mu={args.mu:g}, "
           f"{solver.name} rtol=atol={args.tol:g}, {args.cycles} cycle(s), {args.samples} samples, "
-          f"chunk {args.chunk_size}")
+          f"lockstep chunk {args.chunk_size}, pool slots {args.slots or 'auto'}")
 
     # --- 1. Python loop of single jitted solves (compile once, then one call per member)
     scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
-    single = jax.jit(lambda p, c: member_figures(tbsjax.solve_cycles(
-        p, c, scene=scene, solver=solver, samples=args.samples, adjoint="forward")))
-    members = [tbsjax.Params(**{k: v[i] for k, v in fields.items()}) for i in range(m)]
+    # cycles compiled in, as the pool does (a constant: 15-20% faster than an argument)
     cyc = float(args.cycles)
+    single = jax.jit(lambda p: member_figures(tbsjax.solve_cycles(
+        p, cyc, scene=scene, solver=solver, samples=args.samples, adjoint="forward")))
+    members = [tbsjax.Params(**{k: v[i] for k, v in fields.items()}) for i in range(m)]
     t0 = time.perf_counter()
-    single_c = single.lower(members[0], cyc).compile()
+    single_c = single.lower(members[0]).compile()
     compile_single = time.perf_counter() - t0
 
     def loop():
-        return [jax.block_until_ready(single_c(p, cyc)) for p in members]
+        return [jax.block_until_ready(single_c(p)) for p in members]
 
-    configs = [("vmapped, grid order", "given", devs[:1]), ("vmapped, cost order", "cost", devs[:1]),
-               (f"vmapped, cost order, {len(devs)} devices", "cost", devs)]
+    configs = [("pool, cost order", "cost", devs[:1], pool),
+               ("lockstep, grid order", "given", devs[:1], lockstep),
+               ("lockstep, cost order", "cost", devs[:1], lockstep),
+               (f"pool, cost order, {len(devs)} devices", "cost", devs, pool)]
     compiles = [f"single solve {compile_single:.1f} s"]
     runs = {"Python loop of single jitted solves": loop}
-    for label, order, devices in configs:
-        first = tbsjax.sweep(base, grid=grid, order=order, devices=devices, **run)  # compiles
+    for label, order, devices, kw in configs:
+        first = tbsjax.sweep(base, grid=grid, order=order, devices=devices, **kw)  # compiles
         compiles.append(f"{label}: {first.timing['compile_s']:.1f} s")
-        runs[label] = (lambda o=order, d=devices: tbsjax.sweep(base, grid=grid, order=o, devices=d, **run))
+        runs[label] = (lambda o=order, d=devices, kw=kw: tbsjax.sweep(base, grid=grid, order=o,
+                                                                      devices=d, **kw))
     # Interleave the configurations and keep each one's fastest round: on a shared machine
     # the load changes from second to second, and the minimum is the least disturbed run.
     best = {k: (math.inf, math.inf, None) for k in runs}
@@ -140,7 +152,7 @@ def main():
     # rattling members (high speed) are chaotic: their η_Md agrees only to ~5%.
     implicit = tbsjax.SolverConfig(name=args.solver).implicit
     steps_rtol, eta_rtol = (None, 0.1) if implicit else (0.02, 1e-6)
-    for label, _, _ in configs:
+    for label, *_ in configs:
         r = best[label][2]
         if steps_rtol is not None:
             assert np.allclose(r.steps, loop_steps, rtol=steps_rtol), "sweep and loop disagree on steps"
@@ -162,11 +174,14 @@ def main():
         eff = 1.0 if label.startswith("Python") else r.lockstep_efficiency
         print(f"{label:44s} {wall:7.2f} {cpu:6.2f} {cpu / wall:8.2f} {wall / total * 1e6:14.1f} "
               f"{eff:13.2f} {lw / wall:8.2f}")
-    g, c1, c2 = (best[label] for label, _, _ in configs)
-    print(f"\nvmapped (cost order) vs Python loop: {lw / c1[0]:.2f}x wall, {lc / c1[1]:.2f}x cpu time")
+    p1, g, c1, p2 = (best[label] for label, *_ in configs)
+    print(f"\npool vs Python loop: {lw / p1[0]:.2f}x wall, {lc / p1[1]:.2f}x cpu time "
+          f"(efficiency {p1[2].lockstep_efficiency:.2f}, {p1[2].timing['slots']} slots)")
+    print(f"lockstep (cost order) vs Python loop: {lw / c1[0]:.2f}x wall, {lc / c1[1]:.2f}x cpu time")
+    print(f"pool vs lockstep (cost order): {c1[0] / p1[0]:.2f}x wall, {c1[1] / p1[1]:.2f}x cpu time")
     print(f"lockstep: cost order vs grid order: {g[0] / c1[0]:.2f}x wall, {g[1] / c1[1]:.2f}x cpu time "
           f"(efficiency {c1[2].lockstep_efficiency:.2f} vs {g[2].lockstep_efficiency:.2f})")
-    print(f"{len(devs)} devices vs 1 (same sweep, cost order): {c1[0] / c2[0]:.2f}x wall")
+    print(f"{len(devs)} devices vs 1 (pool, cost order): {p1[0] / p2[0]:.2f}x wall")
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 

@@ -144,30 +144,45 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
     y_start = initial_y(p, scene) if y0 is None else jnp.asarray(y0, jnp.float64)
     rtol, atol = (solver.rtol, solver.atol) if tolerances is None else \
         (tolerances[0], tolerances[1])
-    atol_states = atol * state_scale(scene, p)
-    controller = diffrax.PIDController(
-        rtol=rtol, atol=atol_states,
-        pcoeff=solver.pcoeff, icoeff=solver.icoeff, dcoeff=solver.dcoeff,
-    )
+    controller, stepper = stepping(p, scene, solver, rtol, atol, reverse=adjoint == "recursive",
+                                   batched=batched)
     adj = diffrax.ForwardMode() if adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
-    stepper = make_solver(solver, rtol, atol_states, reverse=adjoint == "recursive", batched=batched)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field), stepper, t0=0.0, t1=t_end, dt0=solver.dt0,
         y0=y_start, args=(p, scene), saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=controller, max_steps=solver.max_steps, throw=False, adjoint=adj,
     )
-    ok = sol.result == diffrax.RESULTS.successful
+    return finish(p, scene, ts, sol.ys, y_start, sol.result._value, sol.stats["num_steps"],
+                  sol.stats["num_accepted_steps"])
+
+
+def stepping(p: Params, scene: Scene, solver: SolverConfig, rtol=None, atol=None, *,
+             reverse: bool = False, batched: bool = False):
+    """(step-size controller, diffrax solver) of one solve: the PID controller with the
+    configured coefficients and per-state absolute tolerances atol × state_scale."""
+    rtol = solver.rtol if rtol is None else rtol
+    atol = solver.atol if atol is None else atol
+    atol_states = atol * state_scale(scene, p)
+    controller = diffrax.PIDController(
+        rtol=rtol, atol=atol_states,
+        pcoeff=solver.pcoeff, icoeff=solver.icoeff, dcoeff=solver.dcoeff,
+    )
+    return controller, make_solver(solver, rtol, atol_states, reverse=reverse, batched=batched)
+
+
+def finish(p: Params, scene: Scene, ts, ys, y_start, status, steps, accepted) -> RawSolution:
+    """RawSolution from the saved states of a solve that ended with `status` (a diffrax
+    RESULTS code, 0 = successful) after `steps` steps of which `accepted` were kept."""
+    ok = status == 0
     # throw=False leaves inf in unreached outputs: replace them by NaN explicitly and
     # evaluate the observables on a finite placeholder so no inf/NaN enters the graph.
-    y_safe = jnp.where(ok, sol.ys, y_start[None, :])
+    y_safe = jnp.where(ok, ys, y_start[None, :])
     obs = jax.vmap(lambda t, y: observe(t, y, p, scene))(ts, y_safe)
     nan = jnp.asarray(jnp.nan)
     obs = {k: jnp.where(ok, v, nan) for k, v in obs.items()}
-    ys = jnp.where(ok, sol.ys, nan)
-    steps = sol.stats["num_steps"]
-    rejected = steps - sol.stats["num_accepted_steps"]
-    return RawSolution(ts, ys, obs, figures_of_merit(obs), steps, rejected,
-                       sol.result._value, ok)
+    ys = jnp.where(ok, ys, nan)
+    return RawSolution(ts, ys, obs, figures_of_merit(obs), steps, steps - accepted,
+                       jnp.asarray(status, jnp.int32), ok)
 
 
 # --- the user-facing entry point ---------------------------------------------------------

@@ -20,18 +20,29 @@ observables; the other members are unaffected (solve_cycles never raises).
 Grid keys are any :class:`tbsjax.Params` field in SI units (``K``, ``mu``, ``r0``…)
 or the rig units ``clearance_mm`` (→ r0) and ``rpm`` (→ ω).
 
-Lockstep
---------
-A vmapped diffrax solve is one ``while_loop`` for the whole batch: it iterates until
-the slowest member has finished, and every iteration evaluates the vector field of
-every member (finished ones are masked, not skipped). A chunk therefore costs about
-``chunk_size × max(steps in chunk)`` member-steps. Steps per cycle grow with the
-period (60 rpm needs ~8× the steps of 1500 rpm) and with contact stiffness and fall
-with the clearance, so by default (``order="cost"``) members are sorted by that
-expected cost before they are cut into chunks, and within a chunk they are dealt to
-the devices round-robin so every device gets the same mix. Results are returned in
-grid order whatever the execution order. ``SweepResult.lockstep_efficiency`` is
-Σ steps / Σ (members × slowest member of its device block): 1 means no waste.
+Scheduling
+----------
+By default (``schedule="pool"``, :mod:`tbsjax.pool`) each device steps ``slots``
+members together and hands a finished member's slot to the next member of its share
+of the chunk at once, so the batch stays full until the chunk runs dry: members whose
+step counts differ 20× (60 against 1500 rpm) no longer wait for each other. Its
+members take exactly the steps of single solves (the same diffrax solver and
+controller calls, in the same order).
+
+``schedule="lockstep"`` (needed for gradients, ``wrt``) is one vmapped diffrax solve
+per chunk: one ``while_loop`` for the whole batch that iterates until the slowest
+member has finished, every iteration evaluating the vector field of every member
+(finished ones are masked, not skipped). A chunk therefore costs about
+``chunk_size × max(steps in chunk)`` member-steps.
+
+Either way, by default (``order="cost"``) members are sorted by expected cost (steps
+per cycle grow with the period — 60 rpm needs ~8× the steps of 1500 rpm — and with
+contact stiffness, and fall with the clearance) before they are cut into chunks, and
+within a chunk they are dealt to the devices round-robin so every device gets the same
+mix; the pool then starts the costliest first and ends on the cheapest. Results are
+returned in grid order whatever the execution order. ``SweepResult.lockstep_efficiency``
+is Σ steps / Σ (slot capacity used): for the lockstep, capacity is members × the
+slowest member of their device block; for the pool, slots × the batch's steps.
 
 Devices
 -------
@@ -59,6 +70,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from .errors import InputError
 from .params import MM, RPM, Params
 from .scene import OBSERVABLES, Scene, SolverConfig
+from .pool import run_pool
 from .solve import check_run_args, solve_cycles, status_name
 
 #: rig-unit grid keys: name -> (Params field, SI value per rig unit)
@@ -74,6 +86,8 @@ COLUMNS = {"delta_alpha": "delta_alpha_rad", "eta_Md": "eta_Md_Nm",
 _FIELD_UNITS_CSV = {"r0": "m", "omega": "rad_s", "K": "N_m1.5", "mu": "N_s_m1+n"}
 MESH_AXIS = "members"
 ORDERS = ("cost", "given")
+SCHEDULES = ("pool", "lockstep")
+DEFAULT_SLOTS = 32
 
 
 # --- grid specification ---------------------------------------------------------------
@@ -202,13 +216,15 @@ def expected_cost(fields_si: dict[str, np.ndarray], cycles: float) -> np.ndarray
     return per_time * stiffness * clearance
 
 
-def execution_plan(cost: np.ndarray | None, m: int, chunk: int, n_dev: int) -> np.ndarray:
+def execution_plan(cost: np.ndarray | None, m: int, chunk: int, n_dev: int,
+                   return_valid: bool = False):
     """Member index for every slot of every chunk: (n_chunks, chunk) int array.
 
     Members sorted by descending cost (or kept in grid order when cost is None) are cut
     into chunks; inside a chunk, slot d·(chunk/n_dev) + k of device d holds the member
     of rank k·n_dev + d (round-robin), so each device's block has the same mix. The last
-    chunk is padded with its own last member (a valid, equally cheap duplicate)."""
+    chunk is padded with its own last member (a valid, equally cheap duplicate); with
+    return_valid, also the (n_chunks, chunk) bool mask that is False on the padding."""
     order = np.arange(m) if cost is None else np.argsort(-cost, kind="stable")
     n_chunks = -(-m // chunk)
     padded = np.concatenate([order, np.full(n_chunks * chunk - m, order[-1])])
@@ -216,7 +232,10 @@ def execution_plan(cost: np.ndarray | None, m: int, chunk: int, n_dev: int) -> n
     per_dev = chunk // n_dev
     # rank r = k·n_dev + d → slot d·per_dev + k
     ranks = np.arange(chunk).reshape(per_dev, n_dev).T.reshape(-1)
-    return plan[:, ranks]
+    if not return_valid:
+        return plan[:, ranks]
+    valid = (np.arange(n_chunks * chunk) < m).reshape(n_chunks, chunk)
+    return plan[:, ranks], valid[:, ranks]
 
 
 # --- the compiled chunk -----------------------------------------------------------------
@@ -239,6 +258,15 @@ def member_figures(raw) -> dict[str, jnp.ndarray]:
     }
 
 
+def kept_figures(raw, keep: tuple = ()) -> dict:
+    """member_figures plus the kept traces (and their times when any are kept)."""
+    figs = member_figures(raw)
+    figs["traces"] = {k: raw.observables[k] for k in keep}
+    if keep:
+        figs["t"] = raw.t
+    return figs
+
+
 def member_solve(p: Params, cycles, *, scene: Scene, solver: SolverConfig, samples: int,
                  keep: tuple = (), wrt: tuple = (), of: tuple = ()):
     """One member: figures (and kept traces, and d figures/d wrt) — pure, vmap-able.
@@ -250,10 +278,7 @@ def member_solve(p: Params, cycles, *, scene: Scene, solver: SolverConfig, sampl
         raw = solve_cycles(pp, cycles, scene=scene, solver=solver, samples=samples,
                            adjoint="forward",  # no reverse mode here: the fast loops
                            batched=True)  # always run under vmap
-        figs = member_figures(raw)
-        figs["traces"] = {k: raw.observables[k] for k in keep}
-        if keep:
-            figs["t"] = raw.t
+        figs = kept_figures(raw, keep)
         return jnp.stack([figs[k] for k in of]) if of else jnp.zeros(0), figs
 
     theta0 = jnp.stack([getattr(p, k) for k in wrt]) if wrt else jnp.zeros(0)
@@ -295,6 +320,28 @@ def _chunk_function(mesh: Mesh, *, scene, solver, samples, keep, wrt, of):
     sharded = jax.shard_map(batched, mesh=mesh, in_specs=(PartitionSpec(MESH_AXIS), PartitionSpec()),
                             out_specs=PartitionSpec(MESH_AXIS), check_vma=False)
     return jax.jit(sharded)
+
+
+def _pool_function(mesh: Mesh, *, scene, solver, samples, keep, slots, cycles):
+    """jit(shard_map(run_pool)): each device re-batches its own share of the queue.
+
+    `cycles` is compiled in (a constant): measured 15-20% faster per sweep than passing
+    it as an argument, for a recompile when it changes."""
+    def run(p, valid):
+        out, stats = run_pool(p, valid, float(cycles), scene=scene, solver=solver,
+                              samples=samples, slots=slots,
+                              figures=lambda raw: kept_figures(raw, keep))
+        return out, jax.tree.map(lambda x: x[None], stats)  # (1,) per device
+
+    if mesh.devices.size == 1:
+        return jax.jit(run)
+    if solver.implicit and solver.newton != "fused":  # see _chunk_function
+        member = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
+        return jax.jit(run, in_shardings=(member, member),
+                       out_shardings=(member, NamedSharding(mesh, PartitionSpec())))
+    spec = PartitionSpec(MESH_AXIS)
+    return jax.jit(jax.shard_map(run, mesh=mesh, in_specs=(spec, spec),
+                                 out_specs=(spec, spec), check_vma=False))
 
 
 def _put(tree, sharding):
@@ -480,8 +527,9 @@ def _progress(file, chunk, chunks, done, members, elapsed_s):
 
 def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
           solver: SolverConfig | None = None, cycles: int = 3, samples: int = 360,
-          chunk_size: int = 64, order: str = "cost", devices=None, keep_traces=(),
-          wrt=(), of=("delta_alpha", "eta_Md"), progress=False) -> SweepResult:
+          chunk_size: int | None = None, order: str = "cost", devices=None, keep_traces=(),
+          wrt=(), of=("delta_alpha", "eta_Md"), progress=False, schedule: str | None = None,
+          slots: int | None = None) -> SweepResult:
     """Run the Cartesian grid of parameters as vmapped, chunked, sharded solves.
 
     base         Params every member starts from (default: the paper's, Params.paper())
@@ -492,9 +540,17 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
                  cycle on CPU for damped contact (docs/sweeps.md)
     cycles       crank revolutions per member (the last is observed); samples per cycle
     chunk_size   members per compiled call (bounds memory; rounded up to a multiple of
-                 the device count; one compile serves every chunk)
+                 the device count; one compile serves every chunk). Default 256 for
+                 the pool, 64 for lockstep
     order        'cost' (sort members by expected step count to limit lockstep waste) or
                  'given' (grid order)
+    schedule     'pool' (default without `wrt`): `slots` members per device stepped
+                 together, a finished member's slot refilled at once from the chunk
+                 (tbsjax.pool); 'lockstep': one vmapped diffeqsolve per chunk, which
+                 runs until its slowest member is done (needed for `wrt`)
+    slots        members stepped together per device by the pool; default: a chunk's
+                 members per device / 2.5, at most 32 (the fastest on this 2-core CPU,
+                 docs/sweeps.md: 32 for the issue's 80 members on one device, 16 on two)
     devices      devices of the 1-D mesh (default jax.devices())
     keep_traces  observable names whose (M, samples) traces to keep (for Fig. 14 plots)
     wrt          parameters to differentiate by (SI Params fields or clearance_mm/rpm);
@@ -512,10 +568,17 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
     if scene.joint != "clearance":
         raise InputError("scene.joint: a sweep needs joint = 'clearance' (contact figures)")
     check_run_args(cycles, samples)
-    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
+    if chunk_size is not None and (isinstance(chunk_size, bool) or
+                                   not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
         raise InputError(f"chunk_size: must be an integer >= 1, got {chunk_size!r}")
     if order not in ORDERS:
         raise InputError(f"order: must be one of {', '.join(map(repr, ORDERS))}, got {order!r}")
+    if schedule is not None and schedule not in SCHEDULES:
+        raise InputError(f"schedule: must be one of {', '.join(map(repr, SCHEDULES))}, "
+                         f"got {schedule!r}")
+    if slots is not None and (isinstance(slots, bool) or not isinstance(slots, (int, np.integer))
+                              or not 1 <= slots <= 4096):
+        raise InputError(f"slots: must be an integer in [1, 4096], got {slots!r}")
     keep = tuple(keep_traces)
     for k in keep:
         if k not in OBSERVABLES:
@@ -528,7 +591,16 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
     # SI fields to differentiate by, each once (r0 and clearance_mm share one JVP)
     wrt_field = [RIG_UNITS[w][0] if w in RIG_UNITS else check_name(w) for w in wrt]
     wrt_si = tuple(dict.fromkeys(wrt_field))
-    scene = scene.replace(outputs=tuple(set(scene.outputs) | set(SWEEP_OUTPUTS) | set(keep)))
+    if schedule is None:
+        schedule = "lockstep" if wrt_si else "pool"
+    if schedule == "pool" and wrt_si:
+        raise InputError("schedule: 'pool' computes no derivatives; use schedule='lockstep' "
+                         "(the default when wrt is given)")
+    if chunk_size is None:
+        chunk_size = 256 if schedule == "pool" else 64
+    # only what the sweep keeps: each further observable costs at every harvest (measured
+    # with all 18 of the default scene: the issue's 80-member grid 1.11 s against 0.80 s)
+    scene = scene.replace(outputs=tuple(set(SWEEP_OUTPUTS) | set(keep)))
 
     names, values, shape = expand_grid(grid)
     fields_si = member_fields(base, names, values)
@@ -540,33 +612,51 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
     chunk = min(int(chunk_size), m)
     chunk = -(-chunk // n_dev) * n_dev
     cost = expected_cost(fields_si, float(cycles)) if order == "cost" else None
-    plan = execution_plan(cost, m, chunk, n_dev)
+    plan, valid = execution_plan(cost, m, chunk, n_dev, return_valid=True)
+    pool = schedule == "pool"
 
-    key = (scene, solver, samples, keep, wrt_si, of if wrt_si else (), chunk, tuple(mesh.devices.flat))
+    if slots is None:  # members per slot ≈ 2.5: the fastest on this CPU (docs/sweeps.md)
+        slots = min(DEFAULT_SLOTS, max(1, math.ceil(chunk // n_dev / 2.5)))
+    key = (scene, solver, samples, keep, wrt_si, of if wrt_si else (), chunk, tuple(mesh.devices.flat),
+           schedule, (int(slots), int(cycles)) if pool else None)
     sharding = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
     cyc = jnp.asarray(float(cycles))
+
+    def call_args(c):
+        p = _put(Params(**{k: v[plan[c]] for k, v in fields_si.items()}), sharding)
+        return (p, _put(valid[c], sharding)) if pool else (p, cyc)
+
     compile_s = 0.0
     fn = _COMPILED.get(key)
     if fn is None:
         t0 = time.perf_counter()
-        jitted = _chunk_function(mesh, scene=scene, solver=solver, samples=samples, keep=keep,
-                                 wrt=wrt_si, of=of if wrt_si else ())
-        example = _put(Params(**{k: v[plan[0]] for k, v in fields_si.items()}), sharding)
-        fn = jitted.lower(example, cyc).compile()
+        if pool:
+            jitted = _pool_function(mesh, scene=scene, solver=solver, samples=samples, keep=keep,
+                                    slots=int(slots), cycles=int(cycles))
+        else:
+            jitted = _chunk_function(mesh, scene=scene, solver=solver, samples=samples, keep=keep,
+                                     wrt=wrt_si, of=of if wrt_si else ())
+        fn = jitted.lower(*call_args(0)).compile()
         compile_s = time.perf_counter() - t0
         _COMPILED[key] = fn
 
     out = file = None
     if progress:
         file = sys.stderr if progress is True else progress
+    capacity = 0
     t_run = time.perf_counter()
     for c, idx in enumerate(plan):
-        chunk_params = _put(Params(**{k: v[idx] for k, v in fields_si.items()}), sharding)
-        res = _to_host(jax.block_until_ready(fn(chunk_params, cyc)))
+        res = _to_host(jax.block_until_ready(fn(*call_args(c))))
+        if pool:
+            res, stats = res
+            slots_used = min(int(slots), chunk // n_dev)
+            capacity += int(np.sum(stats["iterations"])) * slots_used
         if out is None:
             out = jax.tree.map(lambda a: np.empty((m,) + a.shape[1:], a.dtype), res)
-        # padded slots repeat a real member: writing them twice stores the same value
-        jax.tree.map(lambda dst, src: dst.__setitem__(idx, src), out, res)
+        # padding: the lockstep repeats a real member (writing it twice stores the same
+        # value); the pool's padding rows are not solved and are dropped here
+        keep_rows = valid[c]
+        jax.tree.map(lambda dst, src: dst.__setitem__(idx[keep_rows], src[keep_rows]), out, res)
         if file is not None:
             _progress(file, c + 1, len(plan), min((c + 1) * chunk, m), m,
                       time.perf_counter() - t_run)
@@ -574,12 +664,17 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
 
     steps = out["steps"].astype(np.int64)
     per_dev = chunk // n_dev
-    block_max = steps[plan].reshape(len(plan), n_dev, per_dev).max(axis=-1)  # (chunks, dev)
+    if pool:  # the members' steps over the slots' capacity
+        efficiency = float(steps.sum() / capacity) if capacity else 1.0
+    else:  # each device block runs until its slowest member is done
+        block_max = steps[plan].reshape(len(plan), n_dev, per_dev).max(axis=-1)  # (chunks, dev)
+        efficiency = float(steps.sum() / (block_max.sum() * per_dev))
     timing = {
         "compile_s": round(compile_s, 3), "run_s": round(run_s, 3), "members": m,
         "chunks": len(plan), "chunk_size": chunk, "devices": n_dev, "order": order,
-        "solver": solver.name,
-        "lockstep_efficiency": float(steps.sum() / (block_max.sum() * per_dev)),
+        "solver": solver.name, "schedule": schedule,
+        "slots": min(int(slots), per_dev) if pool else None,
+        "lockstep_efficiency": efficiency,
     }
     gradients = {}
     if wrt_si:

@@ -28,6 +28,7 @@ SOLVER = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=5000)
 RUN = dict(solver=SOLVER, cycles=1, samples=36)
 GRID = {"clearance_mm": "0.07,0.13", "rpm": [60, 429, 1500]}
 CHUNK = 4  # 6 members -> 2 chunks, the second padded: exercises ordering and padding
+SLOTS = 2  # the pool steps 2 of a chunk's 4 members at a time: exercises the refill
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +38,12 @@ def base():
 
 @pytest.fixture(scope="module")
 def result(base):
-    return tbsjax.sweep(base, grid=GRID, chunk_size=CHUNK, **RUN)
+    return tbsjax.sweep(base, grid=GRID, chunk_size=CHUNK, slots=SLOTS, **RUN)
+
+
+@pytest.fixture(scope="module")
+def lockstep(base):
+    return tbsjax.sweep(base, grid=GRID, chunk_size=CHUNK, schedule="lockstep", **RUN)
 
 
 def test_sweep_is_the_public_function():
@@ -84,12 +90,71 @@ def test_failing_member_reports_status_and_spares_others(result):
 
 
 def test_order_does_not_change_results_and_values_do_not_recompile(base, result):
-    given = tbsjax.sweep(base, grid=GRID, chunk_size=CHUNK, order="given", **RUN)
+    given = tbsjax.sweep(base, grid=GRID, chunk_size=CHUNK, slots=SLOTS, order="given", **RUN)
     assert given.timing["compile_s"] == 0.0  # same static set-up: no new compile
     np.testing.assert_array_equal(given.steps, result.steps)
     np.testing.assert_allclose(given.eta_Md, result.eta_Md, rtol=1e-12)
     # lockstep: grid order mixes 60 rpm with 1500 rpm in a chunk; cost order groups them
     assert result.lockstep_efficiency > given.lockstep_efficiency
+
+
+def test_pool_equals_lockstep_and_wastes_less(result, lockstep):
+    """The pool (default) and the lockstep vmapped diffeqsolve take the same steps and give
+    the same figures (the pool calls diffrax's solver and controller as its loop does);
+    the pool refills a finished member's slot, so fewer slot-steps are wasted."""
+    assert result.timing["schedule"] == "pool" and result.timing["slots"] == SLOTS
+    assert lockstep.timing["schedule"] == "lockstep" and lockstep.timing["slots"] is None
+    np.testing.assert_array_equal(result.steps, lockstep.steps)
+    np.testing.assert_array_equal(result.rejected_steps, lockstep.rejected_steps)
+    np.testing.assert_array_equal(result.status, lockstep.status)
+    for name in ("delta_alpha", "eta_Md", "max_abs_y3_ddot", "max_contact_force"):
+        np.testing.assert_allclose(getattr(result, name), getattr(lockstep, name), rtol=1e-9,
+                                   equal_nan=True)
+    np.testing.assert_allclose(result.contact_fraction, lockstep.contact_fraction, atol=1e-12)
+    # chunk 0 holds 60 rpm (5000 steps, out of budget) beside 429 rpm (~1.5-2.5k): the
+    # lockstep block of 4 idles ~40%; the pool keeps 2 slots busy but for the chunk's tail
+    assert lockstep.lockstep_efficiency < 0.75
+    assert result.lockstep_efficiency > lockstep.lockstep_efficiency + 0.1
+
+
+def test_pool_figures_of_a_failed_member_and_padding():
+    """Pool internals: padding (valid False) takes no steps; a member out of budget keeps
+    max_steps_reached and NaN figures; the others are unaffected; every real member is
+    harvested exactly once (the output row order is the queue's)."""
+    import jax
+    import jax.numpy as jnp
+
+    from tbsjax.pool import run_pool
+    from tbsjax.sweeps import SWEEP_OUTPUTS, kept_figures
+
+    scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
+    rpm = np.array([1500.0, 60.0, 429.0, 1500.0, 1500.0])  # the last one is padding
+    ps = [tbsjax.Params.paper(mu=MU_DAMPED, rpm=r, clearance_mm=0.13) for r in rpm]
+    queue = jax.tree.map(lambda *xs: jnp.stack(xs), *ps)
+    valid = jnp.array([True, True, True, True, False])
+    out, stats = jax.jit(lambda q, v: run_pool(
+        q, v, 1.0, scene=scene, solver=SOLVER, samples=36, slots=SLOTS,
+        figures=lambda raw: kept_figures(raw, ("alpha",))))(queue, valid)
+    steps = np.asarray(out["steps"])
+    from tbsjax.solve import status_name
+
+    assert steps[4] == 0  # padding
+    assert status_name(np.asarray(out["status"])[1]) == "max_steps_reached"
+    assert steps[1] == SOLVER.max_steps and np.isnan(float(out["eta_Md"][1]))
+    assert steps[0] == steps[3] > 0  # the same member twice: the same steps
+    assert np.all(np.asarray(out["ok"])[[0, 2, 3]])
+    assert np.all(np.isfinite(np.asarray(out["traces"]["alpha"])[[0, 2, 3]]))
+    # every live slot-step is one member step
+    assert int(stats["live"]) == int(steps[:4].sum())
+
+
+def test_sweep_schedule_and_slots_are_checked(base):
+    with pytest.raises(tbsjax.InputError, match="schedule"):
+        tbsjax.sweep(base, grid={"rpm": [60]}, schedule="eager")
+    with pytest.raises(tbsjax.InputError, match="slots"):
+        tbsjax.sweep(base, grid={"rpm": [60]}, slots=0)
+    with pytest.raises(tbsjax.InputError, match="schedule: 'pool' computes no derivatives"):
+        tbsjax.sweep(base, grid={"rpm": [60]}, schedule="pool", wrt="r0")
 
 
 def test_execution_plan_covers_every_member_and_deals_round_robin():
@@ -100,14 +165,17 @@ def test_execution_plan_covers_every_member_and_deals_round_robin():
     # chunk 0 holds the 4 costliest (0, 2, 3, 4); device 0 gets ranks 0, 2 -> members 0, 3
     np.testing.assert_array_equal(plan[0], [0, 3, 2, 4])
     np.testing.assert_array_equal(plan[1], [1, 1, 1, 1])  # padding repeats the last member
+    plan2, valid = execution_plan(cost, 5, 4, 2, return_valid=True)
+    np.testing.assert_array_equal(plan2, plan)
+    np.testing.assert_array_equal(valid, [[True] * 4, [True, False, False, False]])
 
 
 def test_cli_writes_csv_with_the_sweep_values(tmp_path, result, capsys):
     out = tmp_path / "s.csv"
     rc = main(["sweep", "--clearance-mm", "0.07,0.13", "--rpm", "60,429,1500", "--mu", "3.5e7",
                "--solver", "Tsit5", "--rtol", "1e-6", "--atol", "1e-6", "--max-steps", "5000",
-               "--cycles", "1", "--samples", "36", "--chunk-size", str(CHUNK), "--quiet",
-               "--out", str(out)])
+               "--cycles", "1", "--samples", "36", "--chunk-size", str(CHUNK), "--slots",
+               str(SLOTS), "--quiet", "--out", str(out)])
     assert rc == 0
     assert "6 members (2 failed)" in capsys.readouterr().out
     with open(out) as fh:

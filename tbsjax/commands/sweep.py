@@ -47,8 +47,15 @@ def add_parser(sub):
     r = p.add_argument_group("run")
     r.add_argument("--cycles", type=int, default=3, help="crank revolutions per member; the last is observed")
     r.add_argument("--samples", type=int, default=360, help="samples saved over the last cycle")
-    r.add_argument("--chunk-size", type=int, default=64,
-                   help="members per compiled call (bounds memory; multiple of the device count)")
+    r.add_argument("--chunk-size", type=int, default=None,
+                   help="members per compiled call (bounds memory; multiple of the device count; "
+                        "default 256 with the pool, 64 with lockstep)")
+    r.add_argument("--schedule", choices=("pool", "lockstep"), default=None,
+                   help="'pool' (default): refill a finished member's slot at once; 'lockstep': one "
+                        "vmapped solve per chunk (the default with --grad)")
+    r.add_argument("--slots", type=int, default=None,
+                   help="members stepped together per device by the pool (default: members per "
+                        "device / 2.5, at most 32)")
     r.add_argument("--order", choices=("cost", "given"), default="cost",
                    help="'cost': group members of similar expected step count (default); 'given': grid order")
     r.add_argument("--grad", default=None, metavar="NAMES",
@@ -107,7 +114,8 @@ def run(args) -> int:
     wrt = tuple(s.strip() for s in args.grad.split(",") if s.strip()) if args.grad else ()
     result = sweep(base, grid=grid, scene=Scene(), solver=solver_from_args(args),
                    cycles=args.cycles, samples=args.samples, chunk_size=args.chunk_size,
-                   order=args.order, wrt=wrt, progress=not args.quiet)
+                   order=args.order, wrt=wrt, progress=not args.quiet,
+                   schedule=args.schedule, slots=args.slots)
     paths = [Path(args.out), Path(args.out).with_suffix(".json")]
     plots = []
     if args.plots:
