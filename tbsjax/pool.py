@@ -66,6 +66,7 @@ class Slot(eqx.Module):
     y_start: jax.Array  # (n,)
     motion: Motion
     k: jax.Array  # () int32: next save index
+    t_save: jax.Array  # () s: ts[k], +inf once every sample is saved
     ys: jax.Array  # (samples, n) saved states
 
 
@@ -90,6 +91,7 @@ def start(p: Params, member, cycles, *, scene: Scene, solver: SolverConfig, samp
     motion = Motion(t0, tnext, y0, sstate, cstate, zero, zero, zero)
     return Slot(jnp.asarray(member, jnp.int32), jnp.ones((), bool), p,
                 sample_times(p, cycles, samples), t_end, t_floor, y0, motion, zero,
+                sample_times(p, cycles, samples)[0],
                 jnp.zeros((samples, y0.shape[0]), jnp.float64))
 
 
@@ -143,20 +145,24 @@ def step_slots(sl: Slot, live, *, scene: Scene, solver: SolverConfig) -> Slot:
     t0, t1 = sl.motion.tprev, sl.motion.tnext
     saving = live & keep
 
-    def due(k):
-        return saving & (k < samples) & (sl.ts[rows, jnp.minimum(k, samples - 1)] <= t1)
+    def due(t_save):
+        return saving & (t_save <= t1)
 
     def save(z):
-        k, ys = z
-        need, kc = due(k), jnp.minimum(k, samples - 1)
+        k, t_save, ys = z
+        need, kc = due(t_save), jnp.minimum(k, samples - 1)
         y_k = jax.vmap(lambda a, b_, d, t: interp_cls(t0=a, t1=b_, **d).evaluate(t))(
-            t0, t1, dense, sl.ts[rows, kc])
+            t0, t1, dense, t_save)
         ys = ys.at[rows, kc].set(jnp.where(need[:, None], y_k, ys[rows, kc]))
-        return k + need.astype(jnp.int32), ys
+        k = k + need.astype(jnp.int32)
+        t_next = jnp.where(k < samples, sl.ts[rows, jnp.minimum(k, samples - 1)], jnp.inf)
+        return k, jnp.where(need, t_next, t_save), ys
 
-    k, ys = jax.lax.while_loop(lambda z: jnp.any(due(z[0])), save, (sl.k, sl.ys))
-    return eqx.tree_at(lambda s: (s.motion, s.k, s.ys), sl,
-                       (_where_rows(live, new, sl.motion), k, ys))
+    # the next save time is carried, so a step without a save pays one comparison
+    k, t_save, ys = jax.lax.while_loop(lambda z: jnp.any(due(z[1])), save,
+                                       (sl.k, sl.t_save, sl.ys))
+    return eqx.tree_at(lambda s: (s.motion, s.k, s.t_save, s.ys), sl,
+                       (_where_rows(live, new, sl.motion), k, t_save, ys))
 
 
 def run_pool(queue: Params, valid, cycles, *, scene: Scene, solver: SolverConfig,

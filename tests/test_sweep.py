@@ -362,3 +362,40 @@ def test_default_implicit_solver_sweeps():
     assert np.all(np.isfinite(r.delta_alpha)) and np.all(r.delta_alpha > 1e-3)
     # faster crank, harder first fall onto the rollers: larger torque deviation
     assert r.eta_Md[1] > r.eta_Md[0] > 0
+
+
+@pytest.mark.stress
+def test_pool_throughput_against_a_loop_of_single_solves(base):
+    """Issue 6's throughput on its own grid (16 clearances x 5 speeds, Tsit5 1e-6, one
+    cycle): the pool against a Python loop of single jitted solves of the same members,
+    best of 3 interleaved rounds. Idle measurements 2.8-3.7x (docs/sweeps.md); the bound
+    leaves room for a shared CI machine. Steps equal the loop's member by member."""
+    import time
+
+    import jax
+
+    from tbsjax.sweeps import SWEEP_OUTPUTS, expand_grid, member_fields, member_figures
+
+    solver = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6)
+    grid = {"clearance_mm": "0.06:1.5:16", "rpm": "60,75,183,429,1500"}
+    kw = dict(grid=grid, solver=solver, cycles=1, samples=90)
+    scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
+    names, values, _ = expand_grid(grid)
+    fields = member_fields(base, names, values)
+    members = [tbsjax.Params(**{k: v[i] for k, v in fields.items()}) for i in range(len(values))]
+    single = jax.jit(lambda p: member_figures(tbsjax.solve_cycles(
+        p, 1.0, scene=scene, solver=solver, samples=90, adjoint="forward"))).lower(members[0]).compile()
+    first = tbsjax.sweep(base, **kw)  # compiles the pool
+    loop_t, pool_t = [], []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        loop = [jax.block_until_ready(single(p)) for p in members]
+        loop_t.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        res = tbsjax.sweep(base, **kw)
+        pool_t.append(time.perf_counter() - t0)
+    np.testing.assert_array_equal(res.steps, [int(o["steps"]) for o in loop])
+    np.testing.assert_array_equal(res.steps, first.steps)
+    assert res.timing["slots"] == 32 and res.lockstep_efficiency > 0.9
+    ratio = min(loop_t) / min(pool_t)
+    assert ratio > 2.0, f"pool {min(pool_t):.2f} s vs loop {min(loop_t):.2f} s: {ratio:.2f}x"
