@@ -133,8 +133,10 @@ def run(args) -> int:
     paths += [p for p, _ in plots]
     t = result.timing
     print(f"{len(result)} members ({result.n_failed} failed) on {t['devices']} device(s), "
-          f"{t['chunks']} chunk(s) of {t['chunk_size']}: compile {t['compile_s']:.1f} s, "
-          f"run {t['run_s']:.1f} s, lockstep efficiency {t['lockstep_efficiency']:.2f}")
+          f"{t['chunks']} chunk(s) of {t['chunk_size']}, "
+          + (f"pool of {t['slots']} slots" if t["schedule"] == "pool" else "lockstep")
+          + f": compile {t['compile_s']:.1f} s, run {t['run_s']:.1f} s, "
+          f"slot efficiency {t['lockstep_efficiency']:.2f}")
     if result.n_failed:
         names = sorted(set(n for n, ok in zip(result.status_names, result.ok) if not ok))
         print(f"failed members: {result.n_failed} ({', '.join(names)}); see the status column",
