@@ -368,8 +368,9 @@ def test_default_implicit_solver_sweeps():
 def test_pool_throughput_against_a_loop_of_single_solves(base):
     """Issue 6's throughput on its own grid (16 clearances x 5 speeds, Tsit5 1e-6, one
     cycle): the pool against a Python loop of single jitted solves of the same members,
-    best of 3 interleaved rounds. Idle measurements 2.8-3.7x (docs/sweeps.md); the bound
-    leaves room for a shared CI machine. Steps equal the loop's member by member."""
+    best of 3 interleaved rounds in CPU time. The ratios are benchmarks/sweep.py's job
+    (docs/sweeps.md: 3.0-3.3x wall, 2.9-3.3x CPU); this bound only guards against losing
+    the re-batching, with room for a shared CI machine. Steps equal the loop's."""
     import time
 
     import jax
@@ -386,16 +387,17 @@ def test_pool_throughput_against_a_loop_of_single_solves(base):
     single = jax.jit(lambda p: member_figures(tbsjax.solve_cycles(
         p, 1.0, scene=scene, solver=solver, samples=90, adjoint="forward"))).lower(members[0]).compile()
     first = tbsjax.sweep(base, **kw)  # compiles the pool
-    loop_t, pool_t = [], []
+    loop_t, pool_t = [], []  # CPU seconds of this process: other jobs do not count
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         loop = [jax.block_until_ready(single(p)) for p in members]
-        loop_t.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        loop_t.append(time.process_time() - t0)
+        t0 = time.process_time()
         res = tbsjax.sweep(base, **kw)
-        pool_t.append(time.perf_counter() - t0)
+        pool_t.append(time.process_time() - t0)
     np.testing.assert_array_equal(res.steps, [int(o["steps"]) for o in loop])
     np.testing.assert_array_equal(res.steps, first.steps)
     assert res.timing["slots"] == 32 and res.lockstep_efficiency > 0.9
     ratio = min(loop_t) / min(pool_t)
-    assert ratio > 2.0, f"pool {min(pool_t):.2f} s vs loop {min(loop_t):.2f} s: {ratio:.2f}x"
+    # a regression to lockstep-like waste (1.0-1.2x in CPU time) fails this
+    assert ratio > 1.5, f"CPU s: pool {min(pool_t):.2f} vs loop {min(loop_t):.2f}: {ratio:.2f}x"
