@@ -615,10 +615,12 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
     plan, valid = execution_plan(cost, m, chunk, n_dev, return_valid=True)
     pool = schedule == "pool"
 
+    per_dev = chunk // n_dev
     if slots is None:  # members per slot ≈ 2.5: the fastest on this CPU (docs/sweeps.md)
-        slots = min(DEFAULT_SLOTS, max(1, math.ceil(chunk // n_dev / 2.5)))
+        slots = min(DEFAULT_SLOTS, max(1, math.ceil(per_dev / 2.5)))
+    slots = min(int(slots), per_dev)  # run_pool uses no more slots than a device has members
     key = (scene, solver, samples, keep, wrt_si, of if wrt_si else (), chunk, tuple(mesh.devices.flat),
-           schedule, (int(slots), int(cycles)) if pool else None)
+           schedule, (slots, int(cycles)) if pool else None)
     sharding = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
     cyc = jnp.asarray(float(cycles))
 
@@ -632,7 +634,7 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
         t0 = time.perf_counter()
         if pool:
             jitted = _pool_function(mesh, scene=scene, solver=solver, samples=samples, keep=keep,
-                                    slots=int(slots), cycles=int(cycles))
+                                    slots=slots, cycles=int(cycles))
         else:
             jitted = _chunk_function(mesh, scene=scene, solver=solver, samples=samples, keep=keep,
                                      wrt=wrt_si, of=of if wrt_si else ())
@@ -649,8 +651,7 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
         res = _to_host(jax.block_until_ready(fn(*call_args(c))))
         if pool:
             res, stats = res
-            slots_used = min(int(slots), chunk // n_dev)
-            capacity += int(np.sum(stats["iterations"])) * slots_used
+            capacity += int(np.sum(stats["iterations"])) * slots
         if out is None:
             out = jax.tree.map(lambda a: np.empty((m,) + a.shape[1:], a.dtype), res)
         # padding: the lockstep repeats a real member (writing it twice stores the same
@@ -663,7 +664,6 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
     run_s = time.perf_counter() - t_run
 
     steps = out["steps"].astype(np.int64)
-    per_dev = chunk // n_dev
     if pool:  # the members' steps over the slots' capacity
         efficiency = float(steps.sum() / capacity) if capacity else 1.0
     else:  # each device block runs until its slowest member is done
@@ -673,7 +673,7 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
         "compile_s": round(compile_s, 3), "run_s": round(run_s, 3), "members": m,
         "chunks": len(plan), "chunk_size": chunk, "devices": n_dev, "order": order,
         "solver": solver.name, "schedule": schedule,
-        "slots": min(int(slots), per_dev) if pool else None,
+        "slots": slots if pool else None,
         "lockstep_efficiency": efficiency,
     }
     gradients = {}
