@@ -44,6 +44,9 @@ import time
 
 import numpy as np
 
+import tbsjax  # noqa: E402
+
+tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 import tbsjax
 import jax
 import jax.numpy as jnp

@@ -10,6 +10,9 @@ tbsjax.restitution.restitution for each law, next to the closed-form calibration
 import jax
 import jax.numpy as jnp
 
+import tbsjax  # noqa: E402
+
+tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 from tbsjax import Params
 from tbsjax.effects import damping_factor
 from tbsjax.restitution import restitution

@@ -24,6 +24,9 @@ import time
 
 import numpy as np
 
+import tbsjax  # noqa: E402
+
+tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 import tbsjax
 from tbsjax import Params, Scene, SolverConfig
 

@@ -18,11 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from identify import fit as F
-from identify import loss as L
-from identify import synth as S
-from identify.traces import CHANNELS, REQUIRED, MeasuredTrace
-from identify.uncertainty import analyse, secant_jacobian
+import tbsjax  # noqa: E402
+
+tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
+from tbsjax.identify import fit as F
+from tbsjax.identify import loss as L
+from tbsjax.identify import synth as S
+from tbsjax.identify.traces import CHANNELS, REQUIRED, MeasuredTrace
+from tbsjax.identify.uncertainty import analyse, secant_jacobian
 
 
 

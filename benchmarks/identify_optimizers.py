@@ -11,10 +11,13 @@ Usage:  python benchmarks/identify_optimizers.py [data/rig_*.csv]
 import sys
 import time
 
-from identify import fit as F
-from identify import loss as L
-from identify.report import load_truthful_campaign, offset_starts
-from identify.uncertainty import analyse
+import tbsjax  # noqa: E402
+
+tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
+from tbsjax.identify import fit as F
+from tbsjax.identify import loss as L
+from tbsjax.identify.report import load_truthful_campaign, offset_starts
+from tbsjax.identify.uncertainty import analyse
 
 
 def main(argv):

@@ -14,10 +14,13 @@ import time
 import numpy as np
 from scipy.optimize import least_squares
 
-from identify import fit as F
-from identify import loss as L
-from identify.report import common_truth
-from identify.traces import read_trace
+import tbsjax  # noqa: E402
+
+tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
+from tbsjax.identify import fit as F
+from tbsjax.identify import loss as L
+from tbsjax.identify.report import common_truth
+from tbsjax.identify.traces import read_trace
 
 
 def main():

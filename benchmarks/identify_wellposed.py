@@ -16,10 +16,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import tbsjax  # noqa: E402
+
+tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 from tbsjax import Params, SolverConfig, solve_cycles
 
-from identify import loss as L
-from identify import synth as S
+from tbsjax.identify import loss as L
+from tbsjax.identify import synth as S
 
 N = 120
 TIGHT = SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=1_000_000)

@@ -1,4 +1,4 @@
-"""How tbsjax.report should batch its runs: one jax.vmap call against a loop over one
+"""How tbsjax.studies.paper should batch its runs: one jax.vmap call against a loop over one
 jitted solve, side by side on the same members (issue 8).
 
 A vmapped diffrax solve steps all members in lockstep until the slowest finishes, so it
@@ -17,7 +17,10 @@ import time
 
 import jax
 
-from tbsjax import report as R
+import tbsjax  # noqa: E402
+
+tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
+from tbsjax.studies import paper as R
 
 
 def main():

@@ -44,6 +44,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import tbsjax  # noqa: E402
+
+tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 import tbsjax
 from tbsjax import Params, Scene, SolverConfig, solve_cycles
 from tbsjax.equations import evaluate, mechanical_energy
@@ -392,7 +395,7 @@ def bad_input_table() -> str:
             line = next((ln for ln in err.getvalue().splitlines() if "error:" in ln), "")
             rows.append(f"| `tbsjax simulate` (exit {rc}) | `{shown}` | `{line.replace(d, 'OUT')}` |")
         try:
-            from identify import traces
+            from tbsjax.identify import traces
         except ImportError:
             traces = None
         if traces is not None:
@@ -406,7 +409,7 @@ def bad_input_table() -> str:
                     msg = f"{type(exc).__name__}: {str(exc).replace(str(sub) + '/', '')}"
                 rows.append(f"| `identify.traces.read_trace` | {label} | `{msg}` |")
         try:
-            from identify.cli import main as identify_main
+            from tbsjax.identify.cli import main as identify_main
         except ImportError:
             identify_main = None
         if identify_main is not None:

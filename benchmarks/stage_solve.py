@@ -19,6 +19,9 @@ import time
 import diffrax
 import jax
 
+import tbsjax  # noqa: E402
+
+tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 import tbsjax
 from tbsjax.equations import state_scale, vector_field
 from tbsjax.solve import initial_y, make_solver

@@ -56,6 +56,9 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import tbsjax  # noqa: E402
+
+tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
+import tbsjax  # noqa: E402
 from tbsjax.sweeps import SWEEP_OUTPUTS, expand_grid, member_fields, member_figures  # noqa: E402
 
 

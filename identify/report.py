@@ -96,14 +96,11 @@ def table(out: dict) -> str:
 
 def plot_fit(result, traces, path):
     """Measured vs fitted α, ÿ3, M_d per trace (columns) and the loss history."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tbsjax.plots import subplots
 
     problem = result.problem
     n = len(traces)
-    fig, axes = plt.subplots(4, n, figsize=(2.6 * n + 1, 8.5), squeeze=False)
+    fig, axes = subplots(4, n, figsize=(2.6 * n + 1, 8.5), squeeze=False)
     labels = {"alpha": "α (mrad)", "y3_ddot": "ÿ3 (m/s²)", "Md": "M_d (N·m)"}
     for j, d in enumerate(problem.data):
         tr = d.trace
@@ -139,4 +136,3 @@ def plot_fit(result, traces, path):
     fig.suptitle(f"K = {result.K:.4g} N/m^1.5, μ = {result.mu:.4g} N·s/m²", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100, format="png")
-    plt.close(fig)

@@ -28,7 +28,12 @@ def build_parser(commands=COMMANDS) -> argparse.ArgumentParser:
 
 
 def run_cli(parser: argparse.ArgumentParser, argv=None, prog="tbsjax") -> int:
+    """Parse, configure the process (tbsjax.configure: 64-bit mode, compilation cache)
+    and run the subcommand; user errors become one line and exit status 2."""
     args = parser.parse_args(argv)
+    from .config import configure
+
+    configure()
     try:
         return int(args._run(args) or 0)
     except (InputError, SimulationError, FileNotFoundError, IsADirectoryError) as exc:

@@ -18,6 +18,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .config import require_x64
 from .errors import InputError
 
 RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
@@ -99,6 +100,7 @@ class Params(eqx.Module):
     flywheel_inertia: jnp.ndarray = 0.05
 
     def __post_init__(self):
+        require_x64()  # float32 would silently drop nanometre deflections
         # Store every field as a float64 array so pytrees of Params have one structure.
         for f in fields(self):
             v = getattr(self, f.name)

@@ -1,12 +1,18 @@
-"""Figures (matplotlib, Agg backend: no display needed)."""
+"""Figures (matplotlib). Built on ``matplotlib.figure.Figure`` directly, never pyplot:
+no backend is chosen or changed (a notebook keeps its inline backend) and no display
+is needed; ``Figure.savefig`` renders PNG with Agg."""
 
 from __future__ import annotations
 
 import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+
+def subplots(*args, figsize=None, **kw):
+    """(fig, axes) like ``pyplot.subplots``, without pyplot's global figure manager."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*args, **kw)
 
 
 def save_figure(fig, path, *, title: str | None = None, dpi: int = 110):
@@ -15,7 +21,6 @@ def save_figure(fig, path, *, title: str | None = None, dpi: int = 110):
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=dpi, format="png")
-    plt.close(fig)
     return path
 
 
@@ -27,7 +32,7 @@ def plot_trace(trace, path, *, title: str | None = None):
     obs = {k: np.asarray(v)[order] for k, v in trace.observables.items()}
     panels = [(k, lab) for k, lab in (("alpha", "α (mrad)"), ("y3_ddot", "ÿ3 (m/s²)"),
                                       ("Md", "M_d (N·m)")) if k in obs]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.4 * len(panels)), sharex=True,
+    fig, axes = subplots(len(panels), 1, figsize=(7, 2.4 * len(panels)), sharex=True,
                              squeeze=False)
     for ax, (k, lab) in zip(axes[:, 0], panels):
         scale = 1e3 if k == "alpha" else 1.0
@@ -80,8 +85,8 @@ def plot_merit_vs_speed(result, path, *, clearances_mm=None, **fixed):
             sorted(set(np.linspace(0, len(cl) - 1, 5).round().astype(int).tolist()))
     else:
         rows = sorted({int(np.argmin(np.abs(cl - c))) for c in clearances_mm})
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    cmap = plt.get_cmap("viridis")
+    fig, axes = subplots(1, 2, figsize=(10, 3.8))
+    cmap = matplotlib.colormaps["viridis"]
     for n, i in enumerate(rows):
         sel = table[i]
         ok = sel >= 0
@@ -104,7 +109,7 @@ def plot_eta_map(result, path, **fixed):
     """Heat map of η_Md over (clearance, speed); failed members are grey."""
     cl, rpm, table = _sweep_plane(result, **fixed)
     eta = np.where(table >= 0, result.eta_Md[np.maximum(table, 0)], np.nan)
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig, ax = subplots(figsize=(6.5, 4.5))
     ax.set_facecolor("0.8")  # NaN cells (failed or missing members) show the background
     finite = eta[np.isfinite(eta)]
     # η_Md spans decades between 60 and 1500 rpm: a log scale keeps the slow rows readable
@@ -134,7 +139,7 @@ def plot_clearance_traces(result, path, *, rpm=183.0, clearances_mm=(0.07, 0.13)
         raise InputError("plot: run the sweep with keep_traces=('alpha', 'Md') for trace plots")
     cl, speeds, table = _sweep_plane(result, **fixed)
     j = int(np.argmin(np.abs(speeds - rpm)))
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    fig, axes = subplots(2, 1, figsize=(7, 5), sharex=True)
     styles = ["-", "--", ":", "-."]
     for n, c in enumerate(clearances_mm):
         i = table[int(np.argmin(np.abs(cl - c))), j]
@@ -159,7 +164,7 @@ def plot_clearance_traces(result, path, *, rpm=183.0, clearances_mm=(0.07, 0.13)
     return save_figure(fig, path)
 
 
-# --- the paper's Figs 5–15 (tbsjax.report; issue 8) --------------------------------------
+# --- the paper's Figs 5–15 (tbsjax.studies.paper; issue 8) --------------------------------------
 
 def paper_crank_panels(path, panels, *, title: str, marks=(), dpi: int = 100):
     """Stacked panels of quantities against crank angle (the paper's Figs 5–11, 14).
@@ -167,7 +172,7 @@ def paper_crank_panels(path, panels, *, title: str, marks=(), dpi: int = 100):
     panels  list of (ylabel, curves); a curve is a dict with 'x' (deg), 'y', 'label' and
             optional matplotlib keywords ('color', 'lw', 'ls', 'alpha')
     marks   list of (angle_deg, label): dashed vertical lines (e.g. the change angle)"""
-    fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.3 * len(panels) + 0.6), sharex=True,
+    fig, axes = subplots(len(panels), 1, figsize=(7, 2.3 * len(panels) + 0.6), sharex=True,
                              squeeze=False)
     for ax, (ylabel, curves) in zip(axes[:, 0], panels):
         for c in curves:
@@ -192,7 +197,7 @@ def paper_crank_panels(path, panels, *, title: str, marks=(), dpi: int = 100):
 def paper_polar_figure(path, runs, *, title: str, dpi: int = 100):
     """The paper's Fig. 12: each roller group's contact force (radius, N) against its
     direction φ_i (angle from +z toward +y). runs: list of (subtitle, [(phi, Fa, label)])."""
-    fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 4.4),
+    fig, axes = subplots(1, len(runs), figsize=(4.2 * len(runs), 4.4),
                              subplot_kw={"projection": "polar"}, squeeze=False)
     for ax, (sub, groups) in zip(axes[0], runs):
         for phi, fa, lab in groups:
@@ -207,7 +212,7 @@ def paper_polar_figure(path, runs, *, title: str, dpi: int = 100):
 def paper_contact_state_figure(path, runs, *, title: str, dpi: int = 100):
     """The paper's Fig. 13: contact state λ_i of each roller group over one cycle; shaded
     = separated. runs: list of (subtitle, angle_deg (N,), [lam_1, lam_2, lam_3])."""
-    fig, axes = plt.subplots(len(runs), 1, figsize=(7, 1.5 * len(runs) + 0.8), squeeze=False,
+    fig, axes = subplots(len(runs), 1, figsize=(7, 1.5 * len(runs) + 0.8), squeeze=False,
                              sharex=True)
     for ax, (sub, ang, lams) in zip(axes[:, 0], runs):
         ang = np.asarray(ang)
@@ -230,7 +235,7 @@ def paper_speed_figure(path, series, *, title: str, dpi: int = 100):
     """The paper's Fig. 15: δ_α (mrad) and η_Md (N·m) against crank speed (rpm).
 
     series  list of (label, rpm (M,), delta_alpha_rad (M,), eta_Md_Nm (M,))"""
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    fig, axes = subplots(1, 2, figsize=(9, 3.6))
     for lab, rpm, da, eta in series:
         axes[0].plot(rpm, np.asarray(da) * 1e3, "s-", ms=3, lw=0.9, label=lab)
         axes[1].plot(rpm, eta, "s-", ms=3, lw=0.9, label=lab)

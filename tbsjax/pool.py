@@ -36,6 +36,7 @@ import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
 
+from ._compat import traced_without_callbacks
 from .equations import vector_field
 from .params import Params
 from .scene import Scene, SolverConfig
@@ -168,6 +169,7 @@ def step_slots(sl: Slot, live, *, scene: Scene, solver: SolverConfig) -> Slot:
                        (_where_rows(live, new, sl.motion), k, t_save, ys))
 
 
+@traced_without_callbacks
 def run_pool(queue: Params, valid, cycles, *, scene: Scene, solver: SolverConfig,
              samples: int, slots: int, figures):
     """Solve every member of `queue` (Params with a leading axis Q) with `slots` slots.

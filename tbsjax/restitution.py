@@ -17,6 +17,7 @@ import diffrax
 import jax
 import jax.numpy as jnp
 
+from ._compat import traced_without_callbacks
 from .effects.tbs_contact import contact_force
 from .params import Params
 
@@ -26,6 +27,7 @@ def hertz_duration(K, m, v):
     return 2.87 * (m**2 / (K**2 * v)) ** 0.2
 
 
+@traced_without_callbacks
 def restitution(p: Params, *, m_eff=1.05, v_impact=0.01, damping: str = "paper"):
     """Coefficient of restitution e ∈ (0, 1] of one impact (m_eff kg at v_impact m/s)."""
     v = jnp.asarray(v_impact, jnp.float64)

@@ -26,6 +26,7 @@ import numpy as np
 import optimistix as optx
 
 from . import nominal
+from ._compat import traced_without_callbacks
 from .equations import n_states, state_scale, vector_field
 from .errors import InputError, SimulationError
 from .observe import figures_of_merit, observe, observe_ideal
@@ -108,6 +109,7 @@ def sample_times(p: Params, cycles, samples: int):
     return (cycles - 1.0) * T + T * jnp.arange(samples) / samples
 
 
+@traced_without_callbacks
 def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverConfig = SolverConfig(),
                  samples: int = 720, t_save=None, adjoint: str = "recursive",
                  y0=None, tolerances=None, batched: bool = False) -> RawSolution:

@@ -5,11 +5,15 @@ across sessions)."""
 
 import os
 
-os.environ.setdefault("TBSJAX_CACHE_DIR", os.path.join(os.path.dirname(__file__), "..", ".jax_cache"))
+import pytest
 
-import pytest  # noqa: E402
+import tbsjax
 
-import tbsjax  # noqa: E402
+# The entry point configures the process (importing tbsjax changes nothing global):
+# 64-bit mode and the persistent compilation cache (TBSJAX_CACHE_DIR, else the repo's
+# .jax_cache, shared by every test session).
+tbsjax.configure(cache_dir=os.environ.get("TBSJAX_CACHE_DIR")
+                 or os.path.join(os.path.dirname(__file__), "..", ".jax_cache"))
 
 #: Damping that makes impacts lose ~20% of their energy at 1 cm/s (docs/model.md).
 MU_DAMPED = 3.5e7

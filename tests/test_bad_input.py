@@ -227,8 +227,10 @@ def test_cli_stand_in_trace_is_written(tmp_path, capsys, monkeypatch):
 
 @pytest.fixture(scope="module")
 def traces():
-    """identify.traces (issue 5); its cases are skipped, not failed, while it is missing."""
-    return pytest.importorskip("identify.traces", reason="identify.traces (issue 5) not importable")
+    """tbsjax.identify.traces (a broken import fails these tests, it does not skip them)."""
+    import tbsjax.identify.traces as traces
+
+    return traces
 
 
 HEADER = ["t_s", "theta1_rad", "alpha_rad", "y3_ddot_m_s2", "Md_Nm"]
@@ -329,7 +331,8 @@ def test_trace_bad_input(traces, label, kw, needles, tmp_path):
 
 
 def _identify_main():
-    cli = pytest.importorskip("identify.cli", reason="identify.cli (issue 5) not importable yet")
+    import tbsjax.identify.cli as cli
+
     return cli.main
 
 

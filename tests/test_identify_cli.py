@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from identify.cli import main
+from tbsjax.identify.cli import main
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -45,7 +45,7 @@ def test_optimizer_flag_reaches_fit_and_report(tmp_path, monkeypatch, capsys, ar
     # the command line to fit() and back into the JSON and the table
     import numpy as np
 
-    from identify import fit as F
+    from tbsjax.identify import fit as F
 
     seen = {}
 
@@ -73,7 +73,7 @@ def test_unknown_optimizer_flag_exits_2(capsys):
 
 
 def test_shipped_data_are_small_and_readable():
-    from identify.traces import read_trace
+    from tbsjax.identify.traces import read_trace
 
     files = sorted(DATA.glob("rig_*.csv"))
     assert len(files) == 6

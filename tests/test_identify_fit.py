@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 import tbsjax
-from identify import fit as F
-from identify import loss as L
-from identify import uncertainty as U
-from identify.traces import MeasuredTrace
+from tbsjax.identify import fit as F
+from tbsjax.identify import loss as L
+from tbsjax.identify import uncertainty as U
+from tbsjax.identify.traces import MeasuredTrace
 
 K_TRUE, MU_TRUE = 2.0e9, 7.83e7
 N = 30

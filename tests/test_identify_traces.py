@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import tbsjax
-from identify import sensors
-from identify.traces import TraceError, read_trace, write_trace
+from tbsjax.identify import sensors
+from tbsjax.identify.traces import TraceError, read_trace, write_trace
 
 RPM = 75.0
 

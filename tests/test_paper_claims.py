@@ -1,4 +1,4 @@
-"""The claim computations of tbsjax.report (issue 8), each against an independent answer:
+"""The claim computations of tbsjax.studies.paper (issue 8), each against an independent answer:
 synthetic signals with a known lead / extent / trend, hand statics for the load line,
 finite differences for the change-angle gradients and for α̈, and the clearance bound
 on the tilt of a shaft lying across its bearing stations."""
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import tbsjax
-from tbsjax import report as R
+from tbsjax.studies import paper as R
 
 ANG = np.arange(1440) * 0.25  # deg, uniform over one cycle
 TH = np.radians(ANG)

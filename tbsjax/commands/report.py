@@ -25,7 +25,7 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..report import build_report
+    from tbsjax.studies.paper import build_report
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():

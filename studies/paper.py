@@ -45,12 +45,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import kane, nominal
-from .equations import evaluate
-from .kinematics import bodies as body_kinematics
-from .params import Params
-from .scene import Scene, SolverConfig
-from .solve import solve_cycles
+from tbsjax import kane, nominal
+from tbsjax.equations import evaluate
+from tbsjax.kinematics import bodies as body_kinematics
+from tbsjax.params import Params
+from tbsjax.scene import Scene, SolverConfig
+from tbsjax.solve import solve_cycles
 
 PAPER_CHANGE_ANGLE_DEG = 113.0
 MU_PAPER = 2.0
@@ -665,7 +665,7 @@ FIGURE_RUNS = (("model/damped", "MODEL.md geometry, damped (μ = 3.5e7)", "C0"),
 
 
 def draw_figures(rep: Report, out: Path) -> list[Path]:
-    from . import plots
+    from tbsjax import plots
 
     runs = rep.runs
     base = "0.07mm/75rpm"
@@ -809,7 +809,7 @@ def build_report(out_dir, *, quick: bool = False, cache=None, log=print) -> Repo
            figures and verdicts without simulating), else they are saved there"""
     import pickle
 
-    from .io import atomic_outputs
+    from tbsjax.io import atomic_outputs
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
