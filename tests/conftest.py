@@ -38,3 +38,22 @@ def damped_params():
 def damped_trace(damped_params):
     """Default solver, 2 cycles, 360 samples, damped contact at 0.07 mm / 75 rpm."""
     return tbsjax.simulate(damped_params, cycles=2, samples=360)
+
+
+#: A tight-tolerance reference by another method (explicit, 8th order) for the damped
+#: case of `damped_trace`: the same saved times, the same observation code.
+REFERENCE = tbsjax.SolverConfig(name="Dopri8", rtol=1e-10, atol=1e-10, max_steps=200_000)
+
+
+@pytest.fixture(scope="session")
+def damped_reference(damped_params):
+    """Dopri8 at rtol = atol = 1e-10 of `damped_trace`'s case (2 cycles, 360 samples):
+    21,772 steps, ~12 s with its compile; agrees with scipy's DOP853 at 1e-10 on the
+    same vector field to 3e-7 of each signal's range (tests/test_reference_solutions.py,
+    stress)."""
+    import jax
+
+    raw = jax.jit(lambda pp: tbsjax.solve_cycles(pp, 2.0, scene=tbsjax.Scene(), solver=REFERENCE,
+                                                  samples=360, adjoint="forward"))(damped_params)
+    assert bool(raw.ok)
+    return raw

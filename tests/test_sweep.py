@@ -70,7 +70,9 @@ def test_members_equal_single_simulate(result):
         assert result.max_contact_force[i] == pytest.approx(fmax, rel=1e-6)
         frac = [np.mean(tr[f"lam_{k}"]) for k in (1, 2, 3)]
         np.testing.assert_allclose(result.contact_fraction[i], frac, atol=1e-12)
-        assert abs(int(result.steps[i]) - tr.solver.steps) <= 0.01 * tr.solver.steps
+        # the pool steps diffrax's solver and controller as a single solve does: the same steps
+        assert int(result.steps[i]) == tr.solver.steps
+        assert int(result.rejected_steps[i]) == tr.solver.rejected_steps
     # the physics the figures must show: a larger clearance tilts the shaft more
     da = result.on_grid(result.delta_alpha)
     assert np.all(da[1, 1:] > da[0, 1:])
@@ -351,9 +353,10 @@ def test_plots_of_a_sweep(result, tmp_path):
         plot_clearance_traces(result, tmp_path / "x.png")
 
 
-def test_default_implicit_solver_sweeps():
-    """The project default (Kvaerno5) through the sweep's batched path: regression for
-    diffrax's implicit stages failing inside shard_map (single device: plain vmap)."""
+def test_default_solver_sweeps_on_one_device():
+    """The project default (fused Kvaerno5) through the sweep's pool on one device. (The
+    shard_map regression on 2 devices is test_default_solver_on_two_devices, stress; the
+    comparison with independent solves is tests/test_sweep_reference.py.)"""
     import tbsjax
 
     r = tbsjax.sweep(tbsjax.Params.paper(mu=3.5e7), grid={"rpm": "75,183"}, cycles=1,
