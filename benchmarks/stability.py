@@ -66,8 +66,25 @@ SCENE = Scene(outputs=("alpha", "y3", "Md"), energy_audit=True)
 SOLVER = SolverConfig(name="Tsit5", rtol=1e-7, atol=1e-7, max_steps=200_000)
 N_SAVE = 801  # saved states per case: δ_max and the energy balance are read from them
 
-#: energy residual tolerance, relative to the work scale max|W| + max|E|
-ENERGY_RTOL = 2e-3
+#: energy residual tolerance, relative to the work scale max|W| + max|E|: the loosest
+#: bound (energy_bound gives each case its own, a few × the measured worst of its class)
+ENERGY_RTOL = 1.5e-3
+
+
+def energy_bound(case) -> float:
+    """The energy-residual bound of one case: ~3-5× the worst measured in its class
+    (docs/stability.md, run of 2026-12-16; residuals span 1e-10 … 5.5e-4, median 2e-8,
+    growing with the number of hard impacts per unit time).
+
+    rpm ≥ 429 (≤ 1/4 cycle, or 50 cycles for [long]): worst 9.5e-7 → 3e-6
+    60 rpm, damped (μ ≥ 1e7):                        worst 2.2e-5 (K = 1e11) → 1e-4
+    60 rpm, elastic (μ = 0 or the paper's 2):        worst 5.5e-4 (1.5 mm) → 1.5e-3
+    """
+    if case.rpm >= 429.0:
+        return 3e-6
+    if case.mu >= 1e7:
+        return 1e-4
+    return ENERGY_RTOL
 #: finite-difference agreement on the smooth cases (relative, per parameter)
 FD_RTOL = 2e-2
 FD_STEP = 1e-3  # relative central-difference step
@@ -253,7 +270,7 @@ class Record:
     def ok(self) -> bool:
         return (self.status == "successful" and self.start_ok and self.finite and not self.any_inf
                 and self.delta_max <= self.delta_bound
-                and self.energy_rel <= ENERGY_RTOL and self.grad_finite is not False
+                and self.energy_rel <= energy_bound(self.case) and self.grad_finite is not False
                 and (self.fd_rel is None or bool(np.all(self.fd_rel <= FD_RTOL))))
 
 

@@ -101,8 +101,13 @@ def test_readme_command_recovers_truth(tmp_path, capsys, optimizer):
     assert rc == 0
     res = json.loads(out.read_text())
     assert res["optimizer"] == optimizer
-    assert res["K"]["estimate"] == pytest.approx(2.0e9, rel=0.05)
-    assert res["mu"]["estimate"] == pytest.approx(7.83e7, rel=0.10)
+    # docs/identify.md: "K within 0.2% and μ within 0.05% of the truth from every start,
+    # every 95% interval covering it" (measured 0.9980-1.0000 and 0.9995-1.0001)
+    assert res["K"]["estimate"] == pytest.approx(2.0e9, rel=2.5e-3)
+    assert res["mu"]["estimate"] == pytest.approx(7.83e7, rel=1e-3)
+    for name, truth in (("K", 2.0e9), ("mu", 7.83e7)):
+        lo, hi = res[name]["ci95"]
+        assert lo <= truth <= hi, (name, lo, hi)
     assert res["K"]["identifiable"] and res["mu"]["identifiable"]
     assert res["iterations"] > 0 and res["seconds"] < 120
     assert png.stat().st_size > 10_000

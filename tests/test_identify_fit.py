@@ -94,9 +94,10 @@ def test_lbfgs_gradient_is_jacobian_transpose_residual(model, truth_trace):
         value, grad = jax.value_and_grad(F._objective)(jax.numpy.asarray(z))
     finally:
         F._HostObjective.active = previous
-    r, J = problem.evaluate(z)
+    r, _ = problem.evaluate(z)
     assert float(value) == pytest.approx(0.5 * r @ r, rel=1e-12)
-    np.testing.assert_allclose(np.asarray(grad), J.T @ r, rtol=1e-12)
+    # (no comparison with J.T @ r here: the custom_vjp returns that product by construction;
+    # the independent check is the finite differences below, issue 16 finding 8)
     # FD step 0.01 in z: smaller steps see the adaptive solve's step-size jitter (at 1e-3 the
     # quotients scatter by ~10%, at 1e-4 by 15–500%); at 0.01 they agree with Jᵀr to 1.5/5%
     h = 1e-2

@@ -141,7 +141,15 @@ def test_nominal_torque_and_force_of_the_cycle_match_the_ideal_scene(damped_cycl
     ideal = tbsjax.simulate(c.params, scene=tbsjax.Scene(joint="ideal", outputs=("theta1", "Md", "F1y")),
                             cycles=3, samples=720)
     order = np.argsort(np.mod(ideal["theta1"], 2 * np.pi))
-    assert c.nominal["Md0"] == pytest.approx(ideal["Md"][order], abs=1e-10)
+    # M_d0 = dE/dθ1 of the nominal mechanism's energy written out by hand in test_core
+    # (central differences), not nominal.input_torque again (issue 16 finding 8)
+    from test_core import _nominal_energy_numpy
+
+    w, h = float(c.params.omega), 1e-5
+    th = np.radians(np.asarray(c.angle_deg))
+    dE = np.array([(_nominal_energy_numpy(a + h, w) - _nominal_energy_numpy(a - h, w)) / (2 * h)
+                   for a in th])
+    np.testing.assert_allclose(c.nominal["Md0"], dE, rtol=0, atol=1e-8 * np.abs(dE).max() + 1e-10)
     assert c.nominal["F1y"] == pytest.approx(ideal["F1y"][order], abs=1e-9)
 
 

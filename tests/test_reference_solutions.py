@@ -35,6 +35,10 @@ def _errors(obs, ref_obs):
 
 def test_default_simulate_matches_a_tight_dopri8_reference(damped_trace, damped_reference):
     assert damped_trace.solver.name == "Kvaerno5" and damped_trace.solver.rtol == 1e-6
+    # the saved times: N evenly spaced crank angles over the last cycle, from 0° (closed form)
+    T = 60.0 / 75.0
+    np.testing.assert_allclose(damped_trace.t, T + T * np.arange(360) / 360, rtol=1e-13)
+    assert damped_trace.crank_angle_deg[0] == pytest.approx(0.0, abs=1e-9)
     np.testing.assert_allclose(damped_trace.t, np.asarray(damped_reference.t), rtol=0, atol=1e-15)
     err = _errors(damped_trace.observables, damped_reference.observables)
     for k, e in err.items():
@@ -174,3 +178,15 @@ def test_restitution_against_scipy_of_the_hertz_damped_impact(mu):
     if mu == 7.83e7:  # data/README.md: this μ makes the impact lose 25% of its energy
         assert 1 - e**2 == pytest.approx(0.25, abs=0.01)
     assert math.isfinite(e) and 0 < e <= 1.0 + 1e-6
+
+
+def test_rig_units_are_converted_at_the_edge():
+    """clearance in mm and speed in rpm become SI once, in Params.from_rig (numbers typed
+    here: 0.07 mm = 7e-5 m, 75 rpm = 2.5π rad/s, 183 rpm = 6.1π rad/s)."""
+    p = tbsjax.Params.from_rig(clearance_mm=0.07, rpm=75.0)
+    assert float(p.r0) == pytest.approx(7.0e-5, rel=1e-15)
+    assert float(p.omega) == pytest.approx(7.853981633974483, rel=1e-15)
+    q = tbsjax.Params.paper(clearance_mm=0.13, rpm=183.0)
+    assert float(q.r0) == pytest.approx(1.3e-4, rel=1e-15)
+    assert float(q.omega) == pytest.approx(6.1 * math.pi, rel=1e-15)
+    assert q.rpm == pytest.approx(183.0, rel=1e-15) and q.clearance_mm == pytest.approx(0.13)

@@ -8,7 +8,8 @@ one compiled forward-mode derivative serve them all) and asserts per case:
 * the saved start is the requested one (zero eccentricity: δ = −r0 exactly);
 * no NaN or inf in any saved state, time or observable;
 * δ_max ≤ δ_E, the depth at which one station would hold all the energy in play;
-* |W − E − ΔE_mech| ≤ 2e-3 × (max|W| + max|E|) at every saved time;
+* |W − E − ΔE_mech| ≤ b × (max|W| + max|E|) at every saved time, b = stability.energy_bound:
+  3e-6 at ≥ 429 rpm, 1e-4 damped at 60 rpm, 1.5e-3 elastic at 60 rpm (3-5× the measured worst);
 * the directional derivative of the trace loss along (K, μ, r0) (all components
   non-zero) is finite, and on the smooth cases each component matches central
   finite differences to 2 %.
@@ -68,7 +69,8 @@ def test_hard_case(case):
     assert r.start_ok, f"start δ = {r.delta_start:g} m"
     assert r.finite and not r.any_inf
     assert r.delta_max <= r.delta_bound, f"δ_max {r.delta_max:g} m > δ_E {r.delta_bound:g} m"
-    assert r.energy_rel <= stability.ENERGY_RTOL, f"energy residual {r.energy_rel:.2e} of the work"
+    bound = stability.energy_bound(case)
+    assert r.energy_rel <= bound, f"energy residual {r.energy_rel:.2e} of the work (bound {bound:g})"
     assert r.grad_finite, f"directional derivative {r.dloss}"
     if case.smooth:
         assert (r.fd_rel <= stability.FD_RTOL).all(), f"FD disagreement K/μ/r0 {r.fd_rel}"

@@ -402,5 +402,7 @@ def test_pool_throughput_against_a_loop_of_single_solves(base):
     np.testing.assert_array_equal(res.steps, first.steps)
     assert res.timing["slots"] == 32 and res.lockstep_efficiency > 0.9
     ratio = min(loop_t) / min(pool_t)
-    # a regression to lockstep-like waste (1.0-1.2x in CPU time) fails this
-    assert ratio > 1.5, f"CPU s: pool {min(pool_t):.2f} vs loop {min(loop_t):.2f}: {ratio:.2f}x"
+    # docs/sweeps.md claims ≥ 3x (measured 2.9-3.3x CPU, idle); the bound is that claim less
+    # 20% for a shared CI machine (issue 16: 1.5x could not tell 1.9x from 3x); a regression
+    # to lockstep-like waste (1.0-1.2x) fails it by far
+    assert ratio > 2.4, f"CPU s: pool {min(pool_t):.2f} vs loop {min(loop_t):.2f}: {ratio:.2f}x"
