@@ -41,7 +41,9 @@ SWEEP = ["tests/test_sweep.py::test_grid_order_and_shape",
          "tests/test_sweep.py::test_failing_member_reports_status_and_spares_others",
          "tests/test_sweep.py::test_pool_equals_lockstep_and_wastes_less",
          "tests/test_sweep.py::test_pool_figures_of_a_failed_member_and_padding"]
-SYNTH = ["tests/test_synth_reproducible.py"]
+SYNTH = ["tests/test_synth_reproducible.py::test_identify_synth_is_byte_for_byte_reproducible",
+         "tests/test_synth_reproducible.py::test_synth_sample_times_and_noise_are_as_documented",
+         "tests/test_synth_reproducible.py::test_sensor_chain_against_closed_forms"]
 CLI = ["tests/test_core.py::test_cli_simulate_writes_trace_sidecar_plot"]
 
 

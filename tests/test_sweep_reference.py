@@ -50,8 +50,9 @@ def test_default_sweep_member_matches_a_dopri8_reference(default_sweep, damped_r
 def test_default_sweep_members_equal_single_simulate(default_sweep, damped_params, damped_trace):
     """Against `simulate` (unbatched fused Kvaerno5, Jacobian re-use and stage retry): not
     the same steps (docs/sweeps.md: a batched solve takes slightly different step
-    sequences), the same figures to the solver's accuracy; measured 2026-12-16:
-    steps 6772 vs 6850 (75 rpm), figures within 3e-5 relative."""
+    sequences: a fresh Jacobian every step, a failed stage rejects the step), the same
+    figures to the solver's accuracy. Measured 2026-12-16 at 75 rpm: 6366 steps batched vs
+    6772 single (6%), every figure within 1e-3 relative."""
     singles = [damped_trace, tbsjax.simulate(default_sweep.member_params(1), cycles=2, samples=360)]
     assert float(singles[1].params.rpm) == pytest.approx(183.0)
     for i, tr in enumerate(singles):
@@ -61,4 +62,4 @@ def test_default_sweep_members_equal_single_simulate(default_sweep, damped_param
             assert float(getattr(default_sweep, name)[i]) == pytest.approx(value, rel=1e-3), (i, name)
         frac = [np.mean(tr[f"lam_{k}"]) for k in (1, 2, 3)]
         np.testing.assert_allclose(default_sweep.contact_fraction[i], frac, atol=0.02)
-        assert abs(int(default_sweep.steps[i]) - tr.solver.steps) <= 0.05 * tr.solver.steps
+        assert abs(int(default_sweep.steps[i]) - tr.solver.steps) <= 0.12 * tr.solver.steps

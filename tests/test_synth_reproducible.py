@@ -40,8 +40,7 @@ def test_identify_synth_is_byte_for_byte_reproducible(tmp_path, capsys):
     names = sorted(p.name for p in outs[0].iterdir())
     assert names == ["rig_070um_183rpm.csv", "rig_070um_183rpm.json"]
     for name in names:
-        a, b = (o / name).read_bytes(), (o2 / name).read_bytes() if (o2 := outs[1]) else None
-        assert a == b, name
+        assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes(), name
     # another seed draws other noise (the seed is used), the same clean record underneath
     assert main(["synth", "--out", str(tmp_path / "c"), "--seed", "4"] + SYNTH_ARGS) == 0
     capsys.readouterr()
