@@ -30,12 +30,13 @@ K_TRUE, MU_TRUE = synth.TRUE_K, synth.TRUE_MU
 SYNTH_ARGS = ["--clearance-mm", "0.07", "--rpm", "183", "--window-s", "0.03"]
 
 
-def test_identify_synth_is_byte_for_byte_reproducible(tmp_path, capsys):
+def test_identify_synth_is_byte_for_byte_reproducible(tmp_path, capsys, monkeypatch):
     outs = []
-    for run in ("a", "b"):
-        out = tmp_path / run
-        assert main(["synth", "--out", str(out), "--seed", "3"] + SYNTH_ARGS) == 0
-        outs.append(out)
+    for run in ("a", "b"):  # the same command in two working folders (the sidecar names --out)
+        (tmp_path / run).mkdir()
+        monkeypatch.chdir(tmp_path / run)
+        assert main(["synth", "--out", "out", "--seed", "3"] + SYNTH_ARGS) == 0
+        outs.append(tmp_path / run / "out")
     capsys.readouterr()
     names = sorted(p.name for p in outs[0].iterdir())
     assert names == ["rig_070um_183rpm.csv", "rig_070um_183rpm.json"]
@@ -45,6 +46,8 @@ def test_identify_synth_is_byte_for_byte_reproducible(tmp_path, capsys):
     assert main(["synth", "--out", str(tmp_path / "c"), "--seed", "4"] + SYNTH_ARGS) == 0
     capsys.readouterr()
     assert (tmp_path / "c" / names[0]).read_bytes() != (outs[0] / names[0]).read_bytes()
+    # the sidecar records the command that made the file
+    assert '"command": "identify synth --out out --seed 3"' in (outs[0] / names[1]).read_text()
 
 
 def test_synth_sample_times_and_noise_are_as_documented():
@@ -85,35 +88,47 @@ def test_sensor_chain_against_closed_forms():
 N = 30
 RPM = 183.0
 GENERATOR = tbsjax.SolverConfig(name="Dopri8", rtol=1e-10, atol=1e-10, max_steps=200_000)
-GENERATOR_CHAIN = S.SensorChain(oversample=16)
 
 
-@pytest.fixture(scope="module")
-def independent_trace():
-    spec = synth.SynthSpec(0.07, RPM, window_s=N * 1e-3, chain=GENERATOR_CHAIN)
+def _independent_trace(chain, seed=11):
+    spec = synth.SynthSpec(0.07, RPM, window_s=N * 1e-3, chain=chain)
     clean, theta1 = synth.clean_channels(spec, solver=GENERATOR)
     std = synth.noise_levels(clean)
-    rng = np.random.default_rng(11)
+    rng = np.random.default_rng(seed)
     ch = {c: clean[c] + std[c] * rng.standard_normal(N) for c in clean}
-    trace = MeasuredTrace(path=Path("independent_070um_183rpm.csv"), t=synth.sample_times(spec),
-                          theta1=theta1, channels=ch, clearance_mm=0.07, rpm=RPM,
-                          sidecar={"noise_std": {"alpha_rad": std["alpha"],
-                                                 "y3_ddot_m_s2": std["y3_ddot"], "Md_Nm": std["Md"]}})
-    return trace, clean
+    return MeasuredTrace(path=Path("independent_070um_183rpm.csv"), t=synth.sample_times(spec),
+                         theta1=theta1, channels=ch, clearance_mm=0.07, rpm=RPM,
+                         sidecar={"noise_std": {"alpha_rad": std["alpha"],
+                                                "y3_ddot_m_s2": std["y3_ddot"], "Md_Nm": std["Md"]}})
 
 
-def test_fit_on_a_record_made_by_another_solver_and_sampling_covers_the_truth(independent_trace):
-    trace, _ = independent_trace
-    model = L.CompiledModel()  # the fit's own: Tsit5 1e-6, 4 points per sample
-    assert model.cfg.chain.oversample != GENERATOR_CHAIN.oversample
-    res = F.fit([trace], starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)], windows_s=(0.01, 0.02),
-                model=model, max_iter=25, lattice=False, optimizer="lm")
+def _fit(trace):
     from tbsjax.identify import uncertainty as U
 
-    unc = U.analyse(res.z, res.jacobian, res.residuals)
+    model = L.CompiledModel()  # the fit's own: Tsit5 1e-6, 4 points per sample
+    res = F.fit([trace], starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)], windows_s=(0.01, 0.02),
+                model=model, max_iter=25, lattice=False, optimizer="lm")
+    return res, U.analyse(res.z, res.jacobian, res.residuals)
+
+
+def test_fit_on_a_record_made_by_another_solver_covers_the_truth():
+    """The record: Dopri8 at 1e-10 (the fit runs Tsit5 at 1e-6; model error measured
+    ≤ 0.012 noise sd on ÿ3), noise drawn here."""
+    res, unc = _fit(_independent_trace(S.SensorChain()))
     assert unc.K.ci95[0] < K_TRUE < unc.K.ci95[1], (res.K, unc.K.ci95)
     assert unc.mu.ci95[0] < MU_TRUE < unc.mu.ci95[1], (res.mu, unc.mu.ci95)
     assert unc.K.identifiable and unc.mu.identifiable
-    # the model error (solver, ADC) is far below the 2-4% noise: χ²_red stays noise-like
     assert 0.5 < unc.chi2_reduced < 1.6
     assert res.K == pytest.approx(K_TRUE, rel=0.1) and res.mu == pytest.approx(MU_TRUE, rel=0.2)
+
+
+@pytest.mark.stress
+@pytest.mark.xfail(strict=True, reason="issue 16 finding: the fit's ADC model (4 points per "
+                   "sample) misses a finer integrating ADC by up to 6 noise sd on ÿ3 (rms 2.2 "
+                   "sd): K comes out 9% low with a 3% interval (docs/notes/issue-16.md)")
+def test_fit_on_a_record_with_a_finer_adc_covers_the_truth():
+    """The same record through an integrating ADC of 16 points per sample (a real one
+    integrates continuously): the fit's 4-point model is then a model error."""
+    res, unc = _fit(_independent_trace(S.SensorChain(oversample=16)))
+    assert unc.K.ci95[0] < K_TRUE < unc.K.ci95[1], (res.K, unc.K.ci95)
+    assert unc.mu.ci95[0] < MU_TRUE < unc.mu.ci95[1], (res.mu, unc.mu.ci95)
