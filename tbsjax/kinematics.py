@@ -101,7 +101,7 @@ def bodies(q, u, p, tr: Trig | None = None) -> tuple[BodyKinematics, ...]:
     zero2 = jnp.zeros(2)
 
     d1 = jnp.stack([-s1, c1])  # d(cos, sin)/dθ1
-    d2 = jnp.stack([-s2, -c2])  # d e2/dθ2
+    d2 = jnp.stack([-s2, c2])  # d e2/dθ2
     d3 = jnp.stack([-sg, cg])
 
     crank = BodyKinematics(
