@@ -101,13 +101,13 @@ def bodies(q, u, p, tr: Trig | None = None) -> tuple[BodyKinematics, ...]:
     zero2 = jnp.zeros(2)
 
     d1 = jnp.stack([-s1, c1])  # d(cos, sin)/dθ1
-    d2 = jnp.stack([-s2, c2])  # d e2/dθ2
+    d2 = jnp.stack([-s2, -c2])  # d e2/dθ2
     d3 = jnp.stack([-sg, cg])
 
     crank = BodyKinematics(
         mass=p.m1, inertia=p.J1, position=p.rho1 * jnp.stack([c1, s1]),
         v=jnp.stack([p.rho1 * d1, zero2, zero2, zero2], axis=1),
-        a_bias=-p.rho1 * u1**2 * jnp.stack([c1, s1]),
+        a_bias=p.rho1 * u1**2 * jnp.stack([c1, s1]),
         w=jnp.stack([1.0 + z, z, z, z]),
     )
     o2 = p.l1 * jnp.stack([c1, s1])
