@@ -107,7 +107,7 @@ def bodies(q, u, p, tr: Trig | None = None) -> tuple[BodyKinematics, ...]:
     crank = BodyKinematics(
         mass=p.m1, inertia=p.J1, position=p.rho1 * jnp.stack([c1, s1]),
         v=jnp.stack([p.rho1 * d1, zero2, zero2, zero2], axis=1),
-        a_bias=p.rho1 * u1**2 * jnp.stack([c1, s1]),
+        a_bias=-p.rho1 * u1**2 * jnp.stack([c1, s1]),
         w=jnp.stack([1.0 + z, z, z, z]),
     )
     o2 = p.l1 * jnp.stack([c1, s1])
