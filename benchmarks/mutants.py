@@ -66,8 +66,11 @@ MUTANTS = [
     Mutant("kinematics-crank-bias", "tbsjax/kinematics.py",
            "a_bias=-p.rho1 * u1**2 * jnp.stack([c1, s1]),",
            "a_bias=p.rho1 * u1**2 * jnp.stack([c1, s1]),",
-           PHYSICS + ["tests/test_core.py::test_nominal_joint_forces_balance"],
-           what="sign of the crank's centripetal acceleration"),
+           ["tests/test_core.py::test_nominal_joint_forces_balance"] + PHYSICS,
+           what="sign of the crank's centripetal acceleration (equivalent: see docs/testing.md)"),
+    Mutant("kinematics-slider-bias", "tbsjax/kinematics.py",
+           "- p.rho3 * u3**2 * jnp.stack([cg, sg])),", "+ p.rho3 * u3**2 * jnp.stack([cg, sg])),",
+           PHYSICS, what="sign of the slider's centripetal term about the tilt axis"),
     Mutant("hertz-exponent", "tbsjax/effects/tbs_contact.py",
            "elastic = p.K * safe_pow_half(delta, 1)", "elastic = p.K * delta",
            PHYSICS, what="Hertz δ^1.5 → δ^1"),
@@ -204,7 +207,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-stress", action="store_true", help="do not run stress tests for survivors")
     ap.add_argument("--baseline", action="store_true",
                     help="first run every selection on the unmutated code (must pass)")
-    ap.add_argument("--timeout", type=float, default=900.0, help="seconds per pytest run")
+    ap.add_argument("--timeout", type=float, default=300.0,
+                    help="seconds per pytest run (the slowest baseline selection takes ~100 s "
+                         "on a loaded 2-core CPU; a mutant that hangs a loop times out)")
     ap.add_argument("--json", default=None, help="write the results here")
     args = ap.parse_args(argv)
     mutants = MUTANTS
