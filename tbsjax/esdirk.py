@@ -44,13 +44,13 @@ from typing import ClassVar
 
 import diffrax
 import equinox as eqx
-import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
 import numpy as np
-from diffrax._local_interpolation import ThirdOrderHermitePolynomialInterpolation
 
-_TABLEAUS = {3: diffrax.Kvaerno3.tableau, 4: diffrax.Kvaerno4.tableau, 5: diffrax.Kvaerno5.tableau}
+from ._compat import kvaerno_tableau, while_loop
+
+_TABLEAUS = {k: kvaerno_tableau(k) for k in (3, 4, 5)}
 _TINY = 1e-300
 
 
@@ -97,7 +97,7 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
     batched: bool = eqx.field(static=True, default=False)
 
     term_structure: ClassVar = diffrax.AbstractTerm
-    interpolation_cls: ClassVar = ThirdOrderHermitePolynomialInterpolation
+    interpolation_cls: ClassVar = diffrax.ThirdOrderHermitePolynomialInterpolation
 
     def __check_init__(self):
         if self.order_ not in _TABLEAUS:
@@ -188,7 +188,7 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
 
                 z0 = (int0, Y, jnp.full((), jnp.inf, dtype), jnp.maximum(eta, 1e-16) ** 0.8,
                       false, false, jnp.zeros((), dtype))
-                k, Y, _, eta, done, _, th_max = eqxi.while_loop(
+                k, Y, _, eta, done, _, th_max = while_loop(
                     cond, body, z0, max_steps=self.max_iters, kind=self.loop)
                 return Y, done, k, eta, th_max
 

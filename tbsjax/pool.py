@@ -32,17 +32,15 @@ from __future__ import annotations
 
 import diffrax
 import equinox as eqx
-import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
 
-from ._compat import traced_without_callbacks
+from ._compat import (MAX_STEPS_REACHED, SUCCESSFUL, clip_to_end, merge_results,
+                      t1_clip_floor, traced_without_callbacks)
 from .equations import vector_field
 from .params import Params
 from .scene import Scene, SolverConfig
 from .solve import finish, initial_y, sample_times, stepping
-
-_MAX_STEPS_CODE = int(diffrax.RESULTS.max_steps_reached._value)
 
 
 class Motion(eqx.Module):
@@ -90,7 +88,7 @@ def start(p: Params, member, cycles, *, scene: Scene, solver: SolverConfig, samp
                                     stepper.error_order(terms))
     tnext = jnp.minimum(tnext, t_end)
     sstate = stepper.init(terms, t0, tnext, y0, args)
-    t_floor = jax.lax.fori_loop(0, 100, lambda _, t: eqxi.prevbefore(t), t_end)
+    t_floor = t1_clip_floor(t_end)
     zero = jnp.zeros((), jnp.int32)
     motion = Motion(t0, tnext, y0, sstate, cstate, zero, zero, zero)
     return Slot(jnp.asarray(member, jnp.int32), jnp.ones((), bool), p,
@@ -101,12 +99,12 @@ def start(p: Params, member, cycles, *, scene: Scene, solver: SolverConfig, samp
 
 def running(m: Motion, t_end, max_steps: int):
     """diffrax's loop condition: not at the end, no error, step budget left."""
-    return (m.tprev < t_end) & (m.result == 0) & (m.steps < max_steps)
+    return (m.tprev < t_end) & (m.result == SUCCESSFUL) & (m.steps < max_steps)
 
 
 def status(m: Motion, t_end, max_steps: int):
     """The final RESULTS code: diffrax's, or max_steps_reached short of the end."""
-    return jnp.where((m.result == 0) & (m.tprev < t_end), _MAX_STEPS_CODE,
+    return jnp.where((m.result == SUCCESSFUL) & (m.tprev < t_end), MAX_STEPS_REACHED,
                      m.result).astype(jnp.int32)
 
 
@@ -121,12 +119,10 @@ def advance(p: Params, t_end, t_floor, m: Motion, *, scene: Scene, solver: Solve
     keep, tprev, tnext, _, cstate, cres = controller.adapt_step_size(
         m.tprev, m.tnext, m.y, y1, args, y_error, stepper.error_order(terms), m.controller_state)
     tprev = jnp.minimum(tprev, t_end)
-    clip = tnext > t_floor
-    tnext = jnp.where(clip, jnp.where(keep, t_end, tprev + 0.5 * (t_end - tprev)), tnext)
+    tnext = clip_to_end(tprev, tnext, t_end, t_floor, keep)
     y = jnp.where(keep, y1, m.y)
     sstate = jax.tree.map(lambda a, b: jnp.where(keep, a, b), sstate, m.solver_state)
-    result = jnp.where(m.result == 0, jnp.where(keep, sres._value, 0), m.result)
-    result = jnp.where(result == 0, cres._value, result).astype(jnp.int32)
+    result = merge_results(m.result, sres, cres, keep)
     new = Motion(tprev, tnext, y, sstate, cstate, m.steps + 1,
                  m.accepted + keep.astype(jnp.int32), result)
     return new, keep, dense

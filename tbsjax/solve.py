@@ -26,14 +26,14 @@ import numpy as np
 import optimistix as optx
 
 from . import nominal
-from ._compat import traced_without_callbacks
+from ._compat import RESULT_NAMES, result_code, traced_without_callbacks
 from .equations import n_states, state_scale, vector_field
 from .errors import InputError, SimulationError
 from .observe import figures_of_merit, observe, observe_ideal
 from .params import Params
 from .scene import SOLVERS_IMPLICIT, Scene, SolverConfig
 
-STATUS_NAMES = {int(item._value): name for name, item in diffrax.RESULTS._name_to_item.items()}
+STATUS_NAMES = RESULT_NAMES  # int code -> diffrax RESULTS name
 _ADVICE = {
     "max_steps_reached": "raise SolverConfig(max_steps=...) or loosen rtol/atol; stiff contact "
                          "(large K) and many cycles need more steps",
@@ -154,7 +154,7 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
         y0=y_start, args=(p, scene), saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=controller, max_steps=solver.max_steps, throw=False, adjoint=adj,
     )
-    return finish(p, scene, ts, sol.ys, y_start, sol.result._value, sol.stats["num_steps"],
+    return finish(p, scene, ts, sol.ys, y_start, result_code(sol.result), sol.stats["num_steps"],
                   sol.stats["num_accepted_steps"])
 
 
