@@ -67,6 +67,7 @@ class FusedState(eqx.Module):
     eta: jax.Array  # () the last stage's convergence-rate estimate η
     iterations: jax.Array  # () int32: Newton iterations so far (accepted steps)
     jacobians: jax.Array  # () int32: Jacobian evaluations so far (accepted steps)
+    retries: jax.Array  # () int32: stages re-linearised and iterated again (accepted steps)
 
 
 class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
@@ -122,7 +123,7 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
         # no Jacobian yet: the first step computes it (one copy fewer in the compiled graph)
         n = y0.shape[0]
         return FusedState(terms.vf(t0, y0, args), jnp.zeros((n, n), y0.dtype),
-                          jnp.ones((), bool), jnp.ones((), y0.dtype), zero, zero)
+                          jnp.ones((), bool), jnp.ones((), y0.dtype), zero, zero, zero)
 
     def step(self, terms, t0, t1, y0, args, solver_state: FusedState, made_jump):
         tab = _TABLEAUS[self.order_]
@@ -161,7 +162,7 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
                                     lambda: (st.jac, st.jacobians))
 
         def stage(i, carry):
-            ks, J, W_inv, eta, ok, slow, iters, n_jac = carry
+            ks, J, W_inv, eta, ok, slow, iters, n_jac, n_retry = carry
             base = y0 + A[i] @ ks
             Y_pred = base + gamma * (P[i] @ ks)
             t_i = t0 + c[i] * h
@@ -202,26 +203,28 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
                 Wn = w_inverse(Jn)
                 Y2, done2, k2, eta2, th2 = newton(Ys, Jn, Wn, jnp.ones((), dtype))
                 # θ = 1 marks the step slow: the next one starts from a fresh Jacobian
-                return Y2, done2, k2, eta2, jnp.ones((), dtype), Jn, Wn, n_jac + 1
+                return Y2, done2, k2, eta2, jnp.ones((), dtype), Jn, Wn, n_jac + 1, n_retry + 1
 
             if self.batched:
                 k2 = int0
             else:
-                Y, done, k2, eta, th_max, J, W_inv, n_jac = jax.lax.cond(
-                    done, lambda: (Y, done, int0, eta, th_max, J, W_inv, n_jac), relinearise)
+                Y, done, k2, eta, th_max, J, W_inv, n_jac, n_retry = jax.lax.cond(
+                    done, lambda: (Y, done, int0, eta, th_max, J, W_inv, n_jac, n_retry),
+                    relinearise)
             ks = ks.at[i].set((Y - base) / gamma)
             return (ks, J, W_inv, eta, ok & done, slow | (th_max > self.slow_theta),
-                    iters + k1 + k2, n_jac)
+                    iters + k1 + k2, n_jac, n_retry)
 
         ks = jnp.zeros((s, n), dtype).at[0].set(h * f0)
-        carry = (ks, J, w_inverse(J), st.eta, jnp.ones((), bool), false, st.iterations, n_jac)
-        ks, J, _, eta, ok, slow, iters, n_jac = jax.lax.fori_loop(1, s, stage, carry)
+        carry = (ks, J, w_inverse(J), st.eta, jnp.ones((), bool), false, st.iterations, n_jac,
+                 st.retries)
+        ks, J, _, eta, ok, slow, iters, n_jac, n_retry = jax.lax.fori_loop(1, s, stage, carry)
 
         b_sol = jnp.asarray(tab.b_sol, dtype)
         b_err = jnp.asarray(tab.b_error, dtype)
         y1 = y0 + b_sol @ ks
         y_error = jnp.where(ok, b_err @ ks, jnp.inf)
         f1 = ks[-1] / h
-        new_state = FusedState(f1, J, slow, eta, iters, n_jac)
+        new_state = FusedState(f1, J, slow, eta, iters, n_jac, n_retry)
         dense_info = dict(y0=y0, y1=y1, k0=ks[0], k1=ks[-1])
         return y1, y_error, dense_info, new_state, diffrax.RESULTS.successful
