@@ -365,6 +365,7 @@ def test_default_implicit_solver_sweeps():
 
 
 @pytest.mark.stress
+@pytest.mark.timing
 def test_pool_throughput_against_a_loop_of_single_solves(base):
     """Issue 6's throughput on its own grid (16 clearances x 5 speeds, Tsit5 1e-6, one
     cycle): the pool against a Python loop of single jitted solves of the same members,
