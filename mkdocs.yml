@@ -1,0 +1,42 @@
+# The API reference: `pip install ".[docs]" && mkdocs build --strict` (.ci/run builds it).
+# Docstrings are written in diffrax's style (**Arguments:** / **Returns:** lists, markdown),
+# rendered as markdown; the measurements and figures live in docs/*.md, not in docstrings.
+site_name: tbsjax
+site_description: Differentiable JAX simulator of a crank-slider with a clearance TBS joint
+repo_url: ""
+docs_dir: docs
+# only the reference is a site page; the other docs/ files stay plain markdown read on GitHub
+exclude_docs: |
+  /*
+  !/api/
+theme:
+  name: readthedocs
+nav:
+  - Overview: api/index.md
+  - Configure and errors: api/configure.md
+  - Parameters and scene: api/params.md
+  - Simulate: api/simulate.md
+  - Sweeps: api/sweep.md
+  - Identify: api/identify.md
+  - Solver (FusedKvaerno): api/esdirk.md
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]  # the source tree: tbsjax/ and identify/ (installed as tbsjax.identify)
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            members_order: source
+            show_signature_annotations: true
+            separate_signature: true
+            merge_init_into_class: true
+            filters: ["!^_"]
+markdown_extensions:
+  - admonition
+  - toc:
+      permalink: true
