@@ -1,6 +1,6 @@
 # The API reference: `pip install ".[docs]" && mkdocs build --strict` (.ci/run builds it).
-# Docstrings are written in diffrax's style (**Arguments:** / **Returns:** lists, markdown),
-# rendered as markdown; the measurements and figures live in docs/*.md, not in docstrings.
+# Docstrings of the public API are in Google style (Args:/Returns:/Raises:/Attributes:);
+# the measurements and figures live in docs/*.md, not in docstrings.
 site_name: tbsjax
 site_description: Differentiable JAX simulator of a crank-slider with a clearance TBS joint
 repo_url: ""
@@ -28,6 +28,11 @@ plugins:
           paths: [.]  # the source tree: tbsjax/ and identify/ (installed as tbsjax.identify)
           options:
             docstring_style: google
+            # an Args: entry naming no parameter still fails --strict; a parameter with no
+            # annotation (cycles, t_save: traced or Python numbers) does not
+            docstring_options:
+              warn_missing_types: false
+              warn_unknown_params: true
             show_source: false
             show_root_heading: true
             show_root_full_path: true

@@ -23,18 +23,18 @@ def configure(*, x64: bool = True, cache_dir: str | None = None,
               persistent_cache: bool = True) -> dict:
     """Configure JAX for tbsjax in this process and return what was set.
 
-    **Arguments:**
+    Args:
+        x64: turn on JAX's 64-bit mode (``jax_enable_x64``). tbsjax computes in float64
+            throughout (contact deflections of nanometres against lengths of
+            decimetres); it refuses to run without it.
+        cache_dir: folder of JAX's persistent compilation cache. Default: the
+            environment's ``TBSJAX_CACHE_DIR``, else ``JAX_COMPILATION_CACHE_DIR`` if
+            JAX already has one, else ``~/.cache/tbsjax/jax``. Compiling a solve takes
+            seconds; the cache lets a second process skip it.
+        persistent_cache: False leaves JAX's cache settings untouched.
 
-    - `x64`: turn on JAX's 64-bit mode (``jax_enable_x64``). tbsjax computes in
-      float64 throughout (contact deflections of nanometres against lengths of
-      decimetres); it refuses to run without it.
-    - `cache_dir`: folder of JAX's persistent compilation cache. Default: the
-      environment's ``TBSJAX_CACHE_DIR``, else ``JAX_COMPILATION_CACHE_DIR`` if JAX
-      already has one, else ``~/.cache/tbsjax/jax``. Compiling a solve takes 5–20 s
-      on a small CPU; the cache makes a second process start in about a second.
-    - `persistent_cache`: False leaves JAX's cache settings untouched.
-
-    **Returns:** a dict of the settings applied (``{"jax_enable_x64": True, ...}``).
+    Returns:
+        dict: the settings applied (``{"jax_enable_x64": True, ...}``).
     """
     applied = {}
     if x64:

@@ -73,19 +73,29 @@ class FusedState(eqx.Module):
 class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
     """Kvaerno's ESDIRK method (order 3, 4 or 5) with a fused simplified-Newton stage solve.
 
-    rtol, atol   weights of the Newton iteration's norm (the step-size controller's:
-                 atol may be a per-state array)
-    kappa        accept a stage when its estimated iteration error is ≤ kappa in that
-                 norm (Hairer & Wanner use 0.01–0.1 of the step tolerance)
-    slow_theta   recompute the Jacobian for the next step when a stage converged with
-                 a rate θ above this
-    order_       3, 4 or 5 (the tableau of diffrax.Kvaerno3/4/5)
-    max_iters    Newton iterations per stage and Jacobian (static)
-    loop         'lax' or 'bounded' (reverse-mode differentiable), static
-    batched      True when the solve runs under vmap (a sweep): a lax.cond whose
-                 predicate differs between members becomes a select that runs both
-                 branches, so there the Jacobian is recomputed every step and a failed
-                 stage rejects the step instead of re-linearising (static)
+    A ``diffrax.AbstractAdaptiveSolver`` for a flat array state: use it as any diffrax
+    solver, with an adaptive step-size controller whose tolerances are also given here.
+    The final solver state (``diffrax.SaveAt(solver_state=True)``) counts the Newton
+    iterations, Jacobian evaluations and stage retries of the accepted steps.
+
+    Attributes:
+        rtol: relative weight of the Newton iteration's norm (the step-size
+            controller's rtol).
+        atol: absolute weight of that norm (the controller's atol; may be a per-state
+            array).
+        kappa: accept a stage when its estimated iteration error is ≤ kappa in that norm
+            (Hairer & Wanner use 0.01–0.1 of the step tolerance).
+        slow_theta: recompute the Jacobian for the next step when a stage converged with
+            a rate θ above this.
+        order_: 3, 4 or 5 (the tableau of diffrax.Kvaerno3/4/5); static.
+        max_iters: Newton iterations per stage and Jacobian; static.
+        loop: ``"lax"`` (a plain while loop, forward-mode differentiable) or
+            ``"bounded"`` (reverse-mode differentiable, e.g. with
+            ``diffrax.RecursiveCheckpointAdjoint``); static.
+        batched: True when the solve runs under ``jax.vmap`` (a sweep): a ``lax.cond``
+            whose predicate differs between members becomes a select that runs both
+            branches, so there the Jacobian is recomputed every step and a failed stage
+            rejects the step instead of re-linearising; static.
     """
 
     rtol: float | jax.Array

@@ -115,20 +115,32 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
                  y0=None, tolerances=None, batched: bool = False) -> RawSolution:
     """Integrate `cycles` crank revolutions and observe the last one (pure; jit-able).
 
-    p        Params (traced); cycles: number of revolutions (traced scalar)
-    samples  static number of saved samples over the last cycle
-    t_save   optional (N,) array of save times overriding the last-cycle grid
-    adjoint  'recursive' (checkpointed reverse mode: jax.grad works) or 'forward'
-             (forward mode: jax.jvp/jacfwd work, jax.grad does not). With the default
-             fused Kvaerno, 'forward' also runs its Newton loops as plain while loops,
-             ~1.5-2× cheaper per step: use it whenever no reverse mode is needed (simulate,
-             sweeps, identify and the report do)
-    y0       optional (n_states,) initial state (layout of equations.py) replacing the
-             paper's centred start, e.g. rollers already pressed into the grooves
-    tolerances  optional traced (2,) array (rtol, atol) replacing solver.rtol/atol, so a
-             tolerance sweep compiles once (benchmarks/accuracy.py)
-    batched  static: True when this solve will run under jax.vmap (tbsjax.sweep); the
-             fused Kvaerno then avoids data-dependent branches (see esdirk.FusedKvaerno)
+    Never raises on a failed solve: the returned status says what happened, and a member
+    that did not reach its end has ``ok == False`` and NaN observables.
+
+    Args:
+        p: the parameters (traced).
+        cycles: number of revolutions (a traced scalar, ≥ 1).
+        scene: what is modelled (static).
+        solver: the solver and its tolerances (static).
+        samples: number of saved samples over the last cycle (static).
+        t_save: optional (N,) array of save times overriding the last-cycle grid.
+        adjoint: ``"recursive"`` (checkpointed reverse mode: ``jax.grad`` works) or
+            ``"forward"`` (forward mode: ``jax.jvp``/``jacfwd`` work, ``jax.grad`` does
+            not). With the default fused Kvaerno, ``"forward"`` also runs its Newton
+            loops as plain while loops, cheaper per step: use it whenever no reverse
+            mode is needed (simulate, sweeps, identify and the report do).
+        y0: optional (n_states,) initial state (the layout of ``tbsjax.equations``)
+            replacing the paper's centred start, e.g. rollers already pressed into the
+            grooves.
+        tolerances: optional traced (2,) array (rtol, atol) replacing
+            ``solver.rtol``/``solver.atol``, so a tolerance sweep compiles once.
+        batched: static; True when this solve will run under ``jax.vmap`` (as in
+            ``tbsjax.sweep``): the fused Kvaerno then avoids data-dependent branches.
+
+    Returns:
+        RawSolution: saved states, observables, figures of merit, step counts and the
+            diffrax status code (0 = successful).
     """
     if adjoint not in ("recursive", "forward"):
         raise InputError(f"adjoint: must be 'recursive' or 'forward', got {adjoint!r}")
@@ -260,15 +272,25 @@ def simulate(params: Params | None = None, *, scene: Scene | None = None,
              solver: SolverConfig | None = None, cycles: int = 5, samples: int = 720) -> Trace:
     """Simulate the mechanism and return the last (quasi-steady) crank cycle.
 
-    params   Params (default: the paper's at 0.07 mm, 75 rpm)
-    scene    Scene (default: clearance joint, gravity, rotating groove, paper damping)
-    solver   SolverConfig (default Kvaerno5, see docs/accuracy.md)
-    cycles   crank revolutions to integrate (≥ 1); the last is saved
-    samples  evenly spaced crank angles saved over the last cycle (≥ 2)
+    Changing parameter values reuses the compiled solve; changing scene, solver or
+    samples compiles once.
 
-    Raises InputError for bad input and SimulationError when the solver did not reach
-    the end (the message names the limit and what to change). Changing parameter
-    values reuses the compiled solve; changing scene, solver or samples compiles once.
+    Args:
+        params: the traced parameters (default: the paper's at 0.07 mm, 75 rpm).
+        scene: what is modelled (default: clearance joint, gravity, rotating groove,
+            paper damping).
+        solver: the solver and its tolerances (default: Kvaerno5 with the fused stage
+            solve; see docs/accuracy.md).
+        cycles: crank revolutions to integrate (≥ 1); the last is saved.
+        samples: evenly spaced crank angles saved over the last cycle (≥ 2).
+
+    Returns:
+        Trace: the last cycle's observables, δ_α and η_Md, and the solver's statistics.
+
+    Raises:
+        InputError: bad input (the message names the field and its allowed range).
+        SimulationError: the solver did not reach the end (the message names the limit
+            that was hit and what to change).
     """
     params = Params.paper() if params is None else params
     scene = Scene() if scene is None else scene
