@@ -4,8 +4,8 @@ diffrax's :class:`diffrax.Kvaerno5` solves each of its six implicit stages with 
 optimistix root finder: a while loop whose every iteration runs termination tests,
 a lineax LU solve (a pivot gather and two triangular-solve library calls) and
 diffrax's stage bookkeeping, with a fresh Jacobian per step or per iteration. On this
-model's 6–8 states those small operations, not the arithmetic, set the cost of a step:
-~8–24× a Tsit5 step (docs/accuracy.md).
+model's 6–8 states those small operations, not the arithmetic, set the cost of a step
+(docs/accuracy.md has the measurements).
 
 :class:`FusedKvaerno` is a :class:`diffrax.AbstractAdaptiveSolver` that takes the
 Kvaerno tableau from diffrax (Kvaerno3, 4 or 5: the same coefficients, stage
@@ -28,13 +28,12 @@ ODEs II, §IV.8), written for small systems:
   estimate is +inf and the controller rejects and shrinks the step (diffrax's rule);
 * the stages run in a ``fori_loop`` (the tableau as matrices), so the compiled graph
   holds the vector field twice (iteration and retry) and its Jacobian twice, not once
-  per stage: compile time stays that of diffrax's Kvaerno5. (Measured alternatives:
-  unrolled stages with one retry per step were ~1.5× slower per step; a retry test
-  inside the iteration ~2×.)
+  per stage: compile time stays that of diffrax's Kvaerno5. (Unrolled stages with one
+  retry per step, and a retry test inside the iteration, measured slower per step.)
 
 Loops: ``loop="lax"`` (a plain while loop, fastest; forward-mode derivatives go
 through it) or ``loop="bounded"`` (equinox's bounded while loop, which reverse-mode
-differentiation needs; ~2× the per-step overhead). :func:`tbsjax.solve.make_solver`
+differentiation needs; more overhead per step). :func:`tbsjax.solve.make_solver`
 picks "bounded" only for the checkpointed reverse-mode adjoint.
 """
 

@@ -42,23 +42,26 @@ def _choice(name, value, allowed):
 
 @dataclass(frozen=True)
 class Scene:
-    """Static description of the physics to simulate.
+    """Static description of the physics to simulate (changing it recompiles).
 
-    joint            'clearance' (TBS model, MODEL.md) or 'ideal' (nominal 1-DOF
-                     mechanism in closed form; no ODE is solved).
-    gravity          include gravity (g along −y).
-    groove_rotation  the sleeve may rotate about x (θ4 = β is a state); off: fixed sleeve.
-    damping          contact damping law: 'none', 'paper' (μ·δ^n·δ̇), 'hunt_crossley'
-                     or 'lankarani_nikravesh' (K·χ·δ^1.5·δ̇, the same force; the names
-                     differ in how χ is chosen from a restitution, see docs/effects.md).
-    groove_friction  bearing moment M_f on the sleeve: 'off', 'viscous', 'coulomb' (smoothed).
-    drive            'constant_speed' (paper assumption 3) or 'motor' (DC-motor line
-                     through a flywheel; the crank speed is then a state).
-    outputs          observables to compute (names of MODEL.md); others are not computed.
-                     The default, all of them, means all that the scene has (an ideal
-                     joint has no contact observables); naming one it lacks is an error.
-    energy_audit     integrate the drive's work and the contact dissipation alongside
-                     the motion (two extra quadrature states) for energy-balance checks.
+    Attributes:
+        joint: ``'clearance'`` (the TBS model, MODEL.md) or ``'ideal'`` (the nominal 1-DOF
+            mechanism in closed form; no ODE is solved).
+        gravity: include gravity (g along −y).
+        groove_rotation: the sleeve may rotate about x (θ4 = β is a state); off: a fixed
+            sleeve.
+        damping: contact damping law: ``'none'``, ``'paper'`` (μ·δ^n·δ̇),
+            ``'hunt_crossley'`` or ``'lankarani_nikravesh'`` (K·χ·δ^1.5·δ̇, the same force;
+            the names differ in how χ is chosen from a restitution, see docs/effects.md).
+        groove_friction: bearing moment M_f on the sleeve: ``'off'``, ``'viscous'``,
+            ``'coulomb'`` (smoothed).
+        drive: ``'constant_speed'`` (paper assumption 3) or ``'motor'`` (a DC-motor line
+            through a flywheel; the crank speed is then a state).
+        outputs: observables to compute (names of MODEL.md); others are not computed. The
+            default, all of them, means all that the scene has (an ideal joint has no
+            contact observables); naming one it lacks is an error.
+        energy_audit: integrate the drive's work and the contact dissipation alongside the
+            motion (two extra quadrature states) for energy-balance checks.
     """
 
     joint: str = "clearance"
@@ -139,29 +142,33 @@ NEWTONS = ("fused", "newton", "chord", "verychord")
 class SolverConfig:
     """Static solver settings (changing them recompiles).
 
-    name        any diffrax solver class name ('Kvaerno5' default; 'Kvaerno3/4',
-                'Tsit5', 'Dopri5', 'Dopri8', …).
-    rtol, atol  tolerances of the PID controller. ``atol`` is relative to each state's
-                characteristic scale (angles: r0/l-based, rates: ω-based), so one number
-                means the same for α (µrad) and the crank-link angle.
-    pcoeff, icoeff, dcoeff  PID coefficients (diffrax defaults 0, 1, 0 are an I
-                controller; non-smooth contact onset prefers a damped PI).
-    max_steps   step budget of one solve (static: a changed budget recompiles).
-    newton      stage solver of the Kvaerno solvers: 'fused' (default: the same
-                Kvaerno tableau stepped by tbsjax.esdirk.FusedKvaerno, a simplified
-                Newton iteration with a re-used Jacobian; ~3-4× faster per step; other
-                implicit diffrax solvers, which it does not cover, then use 'newton'), or
-                diffrax's own Kvaerno with an optimistix root finder: 'newton'
-                (optimistix Newton), 'chord' (Jacobian once per step) or 'verychord'
-                (diffrax's default).
-    root_tol_factor  (1/s) for 'newton'/'chord': the root finder's tolerance on the
-                stage derivatives is the controller's on the states times this
-                (see solve.make_solver).
-    kappa       for 'fused': a stage is accepted when its estimated iteration error is
-                ≤ kappa in the controller's error norm (Hairer & Wanner: 0.01–0.1).
-    max_iters   for 'fused': Newton iterations per stage before the Jacobian is
-                recomputed (and, failing again, the step is rejected).
-    dt0         initial step (s); the paper used 1e-5 s.
+    Attributes:
+        name: any diffrax solver class name (``'Kvaerno5'`` default; ``'Kvaerno3'``,
+            ``'Kvaerno4'``, ``'Tsit5'``, ``'Dopri5'``, ``'Dopri8'``, …).
+        rtol: relative tolerance of the PID step-size controller.
+        atol: absolute tolerance, relative to each state's characteristic scale (angles:
+            r0/l-based, rates: ω-based), so one number means the same for α (µrad) and the
+            crank-link angle.
+        pcoeff: proportional coefficient of the PID controller (diffrax's defaults 0, 1, 0
+            are an I controller; non-smooth contact onset prefers a damped PI).
+        icoeff: integral coefficient of the PID controller.
+        dcoeff: derivative coefficient of the PID controller.
+        max_steps: step budget of one solve (static: a changed budget recompiles).
+        newton: stage solver of the Kvaerno solvers: ``'fused'`` (default: the same
+            Kvaerno tableau stepped by [`FusedKvaerno`][tbsjax.esdirk.FusedKvaerno], a simplified
+            Newton iteration with a re-used Jacobian; other implicit diffrax solvers,
+            which it does not cover, then use ``'newton'``), or diffrax's own Kvaerno with
+            an optimistix root finder: ``'newton'`` (optimistix Newton), ``'chord'``
+            (Jacobian once per step) or ``'verychord'`` (diffrax's default). Costs:
+            docs/accuracy.md.
+        root_tol_factor: (1/s) for ``'newton'``/``'chord'``: the root finder's tolerance
+            on the stage derivatives is the controller's on the states times this (see
+            ``tbsjax.solve.make_solver``).
+        kappa: for ``'fused'``: a stage is accepted when its estimated iteration error is
+            ≤ kappa in the controller's error norm (Hairer & Wanner: 0.01–0.1).
+        max_iters: for ``'fused'``: Newton iterations per stage before the Jacobian is
+            recomputed (and, failing again, the step is rejected).
+        dt0: initial step (s); the paper used 1e-5 s.
     """
 
     name: str = "Kvaerno5"

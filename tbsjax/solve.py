@@ -51,7 +51,19 @@ def status_name(code) -> str:
 
 
 class RawSolution(eqx.Module):
-    """Pure output of :func:`solve_cycles` (arrays; batched by vmap)."""
+    """Pure output of [`solve_cycles`][tbsjax.solve_cycles] (arrays; batched by vmap).
+
+    Attributes:
+        t: (N,) saved times, s.
+        y: (N, n_states) saved states (NaN when the solve failed).
+        observables: name -> (N,) observable (NaN when the solve failed).
+        merit: ``'delta_alpha'`` (rad) and ``'eta_Md'`` (N·m) -> () figures of merit.
+        steps: () accepted + rejected steps.
+        rejected_steps: () rejected steps.
+        status: () diffrax RESULTS code (0 = successful; ``tbsjax.solve.status_name``
+            names it).
+        ok: () bool, ``status == 0``.
+    """
 
     t: jnp.ndarray  # (N,) saved times, s
     y: jnp.ndarray  # (N, n_states) saved states
@@ -140,7 +152,7 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
 
     Returns:
         RawSolution: saved states, observables, figures of merit, step counts and the
-            diffrax status code (0 = successful).
+            diffrax status code, 0 = successful ([`RawSolution`][tbsjax.RawSolution]).
     """
     if adjoint not in ("recursive", "forward"):
         raise InputError(f"adjoint: must be 'recursive' or 'forward', got {adjoint!r}")
@@ -219,7 +231,21 @@ class SolveStats:
 
 @dataclass
 class Trace:
-    """One simulated quasi-steady cycle (numpy arrays, SI units)."""
+    """One simulated quasi-steady cycle (numpy arrays, SI units); ``trace[name]`` is
+    ``trace.observables[name]``.
+
+    Attributes:
+        t: (N,) saved times, s.
+        observables: name -> (N,) observable (MODEL.md names and units).
+        delta_alpha: δ_α, rad (paper eq. 20), None where the scene has no α.
+        eta_Md: η_Md, N·m (paper eq. 21), None where the scene has no M_d.
+        solver: the solver's name, tolerances, step counts, compile and run seconds and
+            status.
+        params: the parameters simulated.
+        scene: the scene simulated.
+        cycles: crank revolutions integrated (the last is saved).
+        states: (N, n_states) saved states.
+    """
 
     t: np.ndarray  # (N,) s
     observables: dict[str, np.ndarray]  # name -> (N,)
@@ -285,7 +311,8 @@ def simulate(params: Params | None = None, *, scene: Scene | None = None,
         samples: evenly spaced crank angles saved over the last cycle (≥ 2).
 
     Returns:
-        Trace: the last cycle's observables, δ_α and η_Md, and the solver's statistics.
+        Trace: the last cycle's observables, δ_α and η_Md, and the solver's statistics
+            ([`Trace`][tbsjax.Trace]).
 
     Raises:
         InputError: bad input (the message names the field and its allowed range).
