@@ -4,21 +4,18 @@
 site_name: tbsjax
 site_description: Differentiable JAX simulator of a crank-slider with a clearance TBS joint
 repo_url: ""
-docs_dir: docs
-# only the reference is a site page; the other docs/ files stay plain markdown read on GitHub
-exclude_docs: |
-  /*
-  !/api/
+# only the reference is the site; the other docs/ files stay plain markdown read as files
+docs_dir: docs/api
 theme:
   name: readthedocs
 nav:
-  - Overview: api/index.md
-  - Configure and errors: api/configure.md
-  - Parameters and scene: api/params.md
-  - Simulate: api/simulate.md
-  - Sweeps: api/sweep.md
-  - Identify: api/identify.md
-  - Solver (FusedKvaerno): api/esdirk.md
+  - Overview: index.md
+  - Configure and errors: configure.md
+  - Parameters and scene: params.md
+  - Simulate: simulate.md
+  - Sweeps: sweep.md
+  - Identify: identify.md
+  - Solver (FusedKvaerno): esdirk.md
 plugins:
   - search
   - mkdocstrings:
