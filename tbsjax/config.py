@@ -1,10 +1,10 @@
-"""Process configuration: :func:`configure`, called by the entry points.
+"""Process configuration: ``configure``, called by the entry points.
 
-Importing :mod:`tbsjax` changes nothing global (no environment variables, no
+Importing ``tbsjax`` changes nothing global (no environment variables, no
 ``jax.config`` updates, no matplotlib backend). A program that uses tbsjax calls
-:func:`configure` once, before it builds any arrays; the two command-line programs, the
+``configure`` once, before it builds any arrays; the two command-line programs, the
 test suite's ``conftest.py`` and the benchmarks do. The library itself only checks
-what it needs (:func:`require_x64`) and raises :class:`tbsjax.InputError` otherwise.
+what it needs (``require_x64``) and raises ``tbsjax.InputError`` otherwise.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Error types of tbsjax.
 
-Bad input is a :class:`InputError` (a ``ValueError``) whose one-line message names
+Bad input is a ``InputError`` (a ``ValueError``) whose one-line message names
 the field and the allowed range; a solve that did not reach its end is a
-:class:`SimulationError` that says which limit was hit and what to change.
+``SimulationError`` that says which limit was hit and what to change.
 """
 
 

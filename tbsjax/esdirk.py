@@ -1,13 +1,13 @@
 """A fused Kvaerno ESDIRK step for diffrax: the same method, a cheaper stage solve.
 
-diffrax's :class:`diffrax.Kvaerno5` solves each of its six implicit stages with an
+diffrax's ``diffrax.Kvaerno5`` solves each of its six implicit stages with an
 optimistix root finder: a while loop whose every iteration runs termination tests,
 a lineax LU solve (a pivot gather and two triangular-solve library calls) and
 diffrax's stage bookkeeping, with a fresh Jacobian per step or per iteration. On this
 model's 6–8 states those small operations, not the arithmetic, set the cost of a step
 (docs/accuracy.md has the measurements).
 
-:class:`FusedKvaerno` is a :class:`diffrax.AbstractAdaptiveSolver` that takes the
+``FusedKvaerno`` is a ``diffrax.AbstractAdaptiveSolver`` that takes the
 Kvaerno tableau from diffrax (Kvaerno3, 4 or 5: the same coefficients, stage
 predictor, embedded error estimate and Hermite dense output — the same method) and
 solves the stages with the simplified Newton iteration of Hairer & Wanner (Solving
@@ -33,7 +33,7 @@ ODEs II, §IV.8), written for small systems:
 
 Loops: ``loop="lax"`` (a plain while loop, fastest; forward-mode derivatives go
 through it) or ``loop="bounded"`` (equinox's bounded while loop, which reverse-mode
-differentiation needs; more overhead per step). :func:`tbsjax.solve.make_solver`
+differentiation needs; more overhead per step). ``tbsjax.solve.make_solver``
 picks "bounded" only for the checkpointed reverse-mode adjoint.
 """
 

@@ -1,6 +1,6 @@
 """Physical parameters of the crank–slider with a TBS clearance joint.
 
-A :class:`Params` is a pytree of float64 scalars (SI units), so every value can be
+A ``Params`` is a pytree of float64 scalars (SI units), so every value can be
 differentiated and vmapped; changing a value never recompiles. Table B1 of the
 paper gives masses, lengths and inertias; MODEL.md gives the tripod geometry
 defaults (l3, R_d, b, ζg, ζo) that the paper leaves out.

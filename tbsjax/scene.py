@@ -1,10 +1,10 @@
 """The static scene: which effects exist, which outputs are wanted, how to solve.
 
-A :class:`Scene` and a :class:`SolverConfig` are frozen, hashable Python data fixed
+A ``Scene`` and a ``SolverConfig`` are frozen, hashable Python data fixed
 per compile. Python ``if`` statements on their fields run at trace time, so an effect
 that is switched off never enters the compiled graph (MuJoCo MJX's disable-flag
 pattern). Everything numeric that a user might vary (K, μ, r0, ω, …) lives in
-:class:`tbsjax.Params` instead and is traced.
+``tbsjax.Params`` instead and is traced.
 """
 
 from __future__ import annotations

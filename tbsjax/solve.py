@@ -2,13 +2,13 @@
 
 Two layers:
 
-* :func:`solve_cycles` — pure and jit/vmap/grad-friendly: parameters in, a
-  :class:`RawSolution` pytree out (saved states, observables, step counts and an
+* ``solve_cycles`` — pure and jit/vmap/grad-friendly: parameters in, a
+  ``RawSolution`` pytree out (saved states, observables, step counts and an
   integer status). It never raises: a member that did not reach its end has
   ``ok == False`` and NaN (not inf) observables, so a batch is not spoiled.
-* :func:`simulate` — the user's entry point: validates input, reuses compiled code
+* ``simulate`` — the user's entry point: validates input, reuses compiled code
   (in-process and JAX's persistent compilation cache), checks the status and raises
-  :class:`SimulationError` with the limit that was hit, and returns a :class:`Trace`
+  ``SimulationError`` with the limit that was hit, and returns a ``Trace``
   of numpy arrays.
 """
 
