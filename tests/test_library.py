@@ -109,6 +109,23 @@ def test_compiled_solve_has_no_host_callback(damped_params, adjoint):
     assert "callback" in user.lower()
 
 
+@pytest.mark.stress
+def test_default_solve_is_written_to_the_persistent_cache(tmp_path):
+    """The point of no host callback: compiling the default solve in a fresh process with
+    an empty cache folder leaves entries there (JAX skips executables with callbacks)."""
+    cache = tmp_path / "cache"
+    out = _python(f"""
+        import jax, tbsjax
+        tbsjax.configure(cache_dir={str(cache)!r})
+        p = tbsjax.Params.paper(mu=3.5e7)
+        jax.jit(lambda p: tbsjax.solve_cycles(p, 1.0, samples=30, adjoint="forward").merit) \\
+            .lower(p).compile()
+        print("compiled")
+    """)
+    assert out.strip() == "compiled"
+    assert any(cache.rglob("*")), "nothing written to the persistent compilation cache"
+
+
 # --- packaging: pip install . beside pre-commit ----------------------------------------------
 
 @pytest.mark.packaging

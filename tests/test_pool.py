@@ -113,9 +113,18 @@ def test_slots_are_refilled_as_members_finish(tsit5):
 
 
 @pytest.mark.stress
-def test_default_solver_members_equal_single_solves():
-    """The default implicit solver (FusedKvaerno, batched form) in the pool."""
+def test_default_solver_members_match_single_solves():
+    """The default implicit solver (FusedKvaerno, batched form) in the pool. Its stage
+    solve inverts a matrix, which XLA rounds differently batched (the pool's slots) and
+    unbatched (a single solve), so the adaptive step sequences part by a few steps
+    (measured 637 vs 642 at 1500 rpm): steps within 3%, figures within the solve's
+    accuracy, not to rounding. Statuses equal, and the refill as above."""
     solver = tbsjax.SolverConfig(max_steps=5000)
     (out, stats), singles = _pool(solver, slots=3), _singles(solver)
-    _check_against_singles(out, singles)
+    for j, ref in enumerate(singles):
+        assert int(out["status"][j]) == int(ref["status"]), j
+        if bool(ref["ok"]):
+            assert abs(int(out["steps"][j]) - int(ref["steps"])) <= 0.03 * int(ref["steps"]), j
+            for name in ("delta_alpha", "eta_Md"):
+                np.testing.assert_allclose(out[name][j], ref[name], rtol=1e-3)
     assert stats["iterations"] == _list_schedule([int(s) for s in out["steps"][:5]], 3)
