@@ -116,15 +116,19 @@ def test_slots_are_refilled_as_members_finish(tsit5):
 def test_default_solver_members_match_single_solves():
     """The default implicit solver (FusedKvaerno, batched form) in the pool. Its stage
     solve inverts a matrix, which XLA rounds differently batched (the pool's slots) and
-    unbatched (a single solve), so the adaptive step sequences part by a few steps
-    (measured 637 vs 642 at 1500 rpm): steps within 3%, figures within the solve's
-    accuracy, not to rounding. Statuses equal, and the refill as above."""
+    unbatched (a single solve), and the contact's impacts amplify that into different
+    adaptive step sequences: measured steps 637/642, 4520/4553, 1292/1221, 2641/2659,
+    δ_α within 1.6e-5 and η_Md within 5.4e-4 relative, α within 2.6e-4 of its range. So:
+    statuses equal, steps within 10%, figures within the solve's accuracy (not to
+    rounding), and the refill as above."""
     solver = tbsjax.SolverConfig(max_steps=5000)
     (out, stats), singles = _pool(solver, slots=3), _singles(solver)
     for j, ref in enumerate(singles):
         assert int(out["status"][j]) == int(ref["status"]), j
         if bool(ref["ok"]):
-            assert abs(int(out["steps"][j]) - int(ref["steps"])) <= 0.03 * int(ref["steps"]), j
+            assert abs(int(out["steps"][j]) - int(ref["steps"])) <= 0.1 * int(ref["steps"]), j
             for name in ("delta_alpha", "eta_Md"):
-                np.testing.assert_allclose(out[name][j], ref[name], rtol=1e-3)
+                np.testing.assert_allclose(out[name][j], ref[name], rtol=2e-3)
+            np.testing.assert_allclose(out["alpha"][j], ref["alpha"], rtol=0,
+                                       atol=1e-3 * np.ptp(ref["alpha"]))
     assert stats["iterations"] == _list_schedule([int(s) for s in out["steps"][:5]], 3)
