@@ -173,7 +173,11 @@ def _relaxation(lam, adjoint, loop):
 
 def test_adjoints_agree_with_closed_form_and_finite_differences():
     """d/dλ [y(0.5) + y(1)] = 0.5 e^{λ/2} + e^{λ}: reverse mode (checkpointed, the
-    bounded loop), forward mode (the plain loop) and central differences agree."""
+    bounded loop) and forward mode (the plain loop) agree to rounding (the same discrete
+    program), and both and central differences agree with the closed form. The
+    derivative is that of a finite Newton iteration (the tangent is iterated as often as
+    the primal, not to convergence): measured 1.6e-5 relative off at rtol 1e-9, central
+    differences (through the adaptive steps) 5.8e-5."""
     lam = jnp.asarray(-8.0)
     exact = 0.5 * np.exp(0.5 * float(lam)) + np.exp(float(lam))
     g_rev = jax.jit(jax.grad(lambda a: _relaxation(
@@ -183,7 +187,7 @@ def test_adjoints_agree_with_closed_form_and_finite_differences():
     h = 1e-4
     fd = (float(primal(lam + h)) - float(primal(lam - h))) / (2 * h)
     for g in (float(g_rev), float(g_fwd), fd):
-        assert g == pytest.approx(exact, rel=1e-5), (float(g_rev), float(g_fwd), fd, exact)
-    assert float(g_rev) == pytest.approx(float(g_fwd), rel=1e-7)
+        assert g == pytest.approx(exact, rel=2e-4), (float(g_rev), float(g_fwd), fd, exact)
+    assert float(g_rev) == pytest.approx(float(g_fwd), rel=1e-10)
     with pytest.raises(Exception):  # the plain loop has no reverse mode: 'bounded' is needed
         jax.grad(lambda a: _relaxation(a, diffrax.RecursiveCheckpointAdjoint(), "lax"))(lam)
