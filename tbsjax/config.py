@@ -1,10 +1,10 @@
-"""Process configuration: :func:`configure`, called by the entry points.
+"""Process configuration: ``configure``, called by the entry points.
 
-Importing :mod:`tbsjax` changes nothing global (no environment variables, no
+Importing ``tbsjax`` changes nothing global (no environment variables, no
 ``jax.config`` updates, no matplotlib backend). A program that uses tbsjax calls
-:func:`configure` once, before it builds any arrays; the two command-line programs, the
+``configure`` once, before it builds any arrays; the two command-line programs, the
 test suite's ``conftest.py`` and the benchmarks do. The library itself only checks
-what it needs (:func:`require_x64`) and raises :class:`tbsjax.InputError` otherwise.
+what it needs (``require_x64``) and raises ``tbsjax.InputError`` otherwise.
 """
 
 from __future__ import annotations
@@ -23,18 +23,18 @@ def configure(*, x64: bool = True, cache_dir: str | None = None,
               persistent_cache: bool = True) -> dict:
     """Configure JAX for tbsjax in this process and return what was set.
 
-    **Arguments:**
+    Args:
+        x64: turn on JAX's 64-bit mode (``jax_enable_x64``). tbsjax computes in float64
+            throughout (contact deflections of nanometres against lengths of
+            decimetres); it refuses to run without it.
+        cache_dir: folder of JAX's persistent compilation cache. Default: the
+            environment's ``TBSJAX_CACHE_DIR``, else ``JAX_COMPILATION_CACHE_DIR`` if
+            JAX already has one, else ``~/.cache/tbsjax/jax``. Compiling a solve takes
+            seconds; the cache lets a second process skip it.
+        persistent_cache: False leaves JAX's cache settings untouched.
 
-    - `x64`: turn on JAX's 64-bit mode (``jax_enable_x64``). tbsjax computes in
-      float64 throughout (contact deflections of nanometres against lengths of
-      decimetres); it refuses to run without it.
-    - `cache_dir`: folder of JAX's persistent compilation cache. Default: the
-      environment's ``TBSJAX_CACHE_DIR``, else ``JAX_COMPILATION_CACHE_DIR`` if JAX
-      already has one, else ``~/.cache/tbsjax/jax``. Compiling a solve takes 5–20 s
-      on a small CPU; the cache makes a second process start in about a second.
-    - `persistent_cache`: False leaves JAX's cache settings untouched.
-
-    **Returns:** a dict of the settings applied (``{"jax_enable_x64": True, ...}``).
+    Returns:
+        dict: the settings applied (``{"jax_enable_x64": True, ...}``).
     """
     applied = {}
     if x64:

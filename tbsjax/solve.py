@@ -2,13 +2,13 @@
 
 Two layers:
 
-* :func:`solve_cycles` — pure and jit/vmap/grad-friendly: parameters in, a
-  :class:`RawSolution` pytree out (saved states, observables, step counts and an
+* ``solve_cycles`` — pure and jit/vmap/grad-friendly: parameters in, a
+  ``RawSolution`` pytree out (saved states, observables, step counts and an
   integer status). It never raises: a member that did not reach its end has
   ``ok == False`` and NaN (not inf) observables, so a batch is not spoiled.
-* :func:`simulate` — the user's entry point: validates input, reuses compiled code
+* ``simulate`` — the user's entry point: validates input, reuses compiled code
   (in-process and JAX's persistent compilation cache), checks the status and raises
-  :class:`SimulationError` with the limit that was hit, and returns a :class:`Trace`
+  ``SimulationError`` with the limit that was hit, and returns a ``Trace``
   of numpy arrays.
 """
 
@@ -26,14 +26,14 @@ import numpy as np
 import optimistix as optx
 
 from . import nominal
-from ._compat import traced_without_callbacks
+from ._compat import RESULT_NAMES, result_code, traced_without_callbacks
 from .equations import n_states, state_scale, vector_field
 from .errors import InputError, SimulationError
 from .observe import figures_of_merit, observe, observe_ideal
 from .params import Params
 from .scene import SOLVERS_IMPLICIT, Scene, SolverConfig
 
-STATUS_NAMES = {int(item._value): name for name, item in diffrax.RESULTS._name_to_item.items()}
+STATUS_NAMES = RESULT_NAMES  # int code -> diffrax RESULTS name
 _ADVICE = {
     "max_steps_reached": "raise SolverConfig(max_steps=...) or loosen rtol/atol; stiff contact "
                          "(large K) and many cycles need more steps",
@@ -51,7 +51,19 @@ def status_name(code) -> str:
 
 
 class RawSolution(eqx.Module):
-    """Pure output of :func:`solve_cycles` (arrays; batched by vmap)."""
+    """Pure output of [`solve_cycles`][tbsjax.solve_cycles] (arrays; batched by vmap).
+
+    Attributes:
+        t: (N,) saved times, s.
+        y: (N, n_states) saved states (NaN when the solve failed).
+        observables: name -> (N,) observable (NaN when the solve failed).
+        merit: ``'delta_alpha'`` (rad) and ``'eta_Md'`` (N·m) -> () figures of merit.
+        steps: () accepted + rejected steps.
+        rejected_steps: () rejected steps.
+        status: () diffrax RESULTS code (0 = successful; ``tbsjax.solve.status_name``
+            names it).
+        ok: () bool, ``status == 0``.
+    """
 
     t: jnp.ndarray  # (N,) saved times, s
     y: jnp.ndarray  # (N, n_states) saved states
@@ -115,20 +127,32 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
                  y0=None, tolerances=None, batched: bool = False) -> RawSolution:
     """Integrate `cycles` crank revolutions and observe the last one (pure; jit-able).
 
-    p        Params (traced); cycles: number of revolutions (traced scalar)
-    samples  static number of saved samples over the last cycle
-    t_save   optional (N,) array of save times overriding the last-cycle grid
-    adjoint  'recursive' (checkpointed reverse mode: jax.grad works) or 'forward'
-             (forward mode: jax.jvp/jacfwd work, jax.grad does not). With the default
-             fused Kvaerno, 'forward' also runs its Newton loops as plain while loops,
-             ~1.5-2× cheaper per step: use it whenever no reverse mode is needed (simulate,
-             sweeps, identify and the report do)
-    y0       optional (n_states,) initial state (layout of equations.py) replacing the
-             paper's centred start, e.g. rollers already pressed into the grooves
-    tolerances  optional traced (2,) array (rtol, atol) replacing solver.rtol/atol, so a
-             tolerance sweep compiles once (benchmarks/accuracy.py)
-    batched  static: True when this solve will run under jax.vmap (tbsjax.sweep); the
-             fused Kvaerno then avoids data-dependent branches (see esdirk.FusedKvaerno)
+    Never raises on a failed solve: the returned status says what happened, and a member
+    that did not reach its end has ``ok == False`` and NaN observables.
+
+    Args:
+        p: the parameters (traced).
+        cycles: number of revolutions (a traced scalar, ≥ 1).
+        scene: what is modelled (static).
+        solver: the solver and its tolerances (static).
+        samples: number of saved samples over the last cycle (static).
+        t_save: optional (N,) array of save times overriding the last-cycle grid.
+        adjoint: ``"recursive"`` (checkpointed reverse mode: ``jax.grad`` works) or
+            ``"forward"`` (forward mode: ``jax.jvp``/``jacfwd`` work, ``jax.grad`` does
+            not). With the default fused Kvaerno, ``"forward"`` also runs its Newton
+            loops as plain while loops, cheaper per step: use it whenever no reverse
+            mode is needed (simulate, sweeps, identify and the report do).
+        y0: optional (n_states,) initial state (the layout of ``tbsjax.equations``)
+            replacing the paper's centred start, e.g. rollers already pressed into the
+            grooves.
+        tolerances: optional traced (2,) array (rtol, atol) replacing
+            ``solver.rtol``/``solver.atol``, so a tolerance sweep compiles once.
+        batched: static; True when this solve will run under ``jax.vmap`` (as in
+            ``tbsjax.sweep``): the fused Kvaerno then avoids data-dependent branches.
+
+    Returns:
+        RawSolution: saved states, observables, figures of merit, step counts and the
+            diffrax status code, 0 = successful ([`RawSolution`][tbsjax.RawSolution]).
     """
     if adjoint not in ("recursive", "forward"):
         raise InputError(f"adjoint: must be 'recursive' or 'forward', got {adjoint!r}")
@@ -154,7 +178,7 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
         y0=y_start, args=(p, scene), saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=controller, max_steps=solver.max_steps, throw=False, adjoint=adj,
     )
-    return finish(p, scene, ts, sol.ys, y_start, sol.result._value, sol.stats["num_steps"],
+    return finish(p, scene, ts, sol.ys, y_start, result_code(sol.result), sol.stats["num_steps"],
                   sol.stats["num_accepted_steps"])
 
 
@@ -207,7 +231,21 @@ class SolveStats:
 
 @dataclass
 class Trace:
-    """One simulated quasi-steady cycle (numpy arrays, SI units)."""
+    """One simulated quasi-steady cycle (numpy arrays, SI units); ``trace[name]`` is
+    ``trace.observables[name]``.
+
+    Attributes:
+        t: (N,) saved times, s.
+        observables: name -> (N,) observable (MODEL.md names and units).
+        delta_alpha: δ_α, rad (paper eq. 20), None where the scene has no α.
+        eta_Md: η_Md, N·m (paper eq. 21), None where the scene has no M_d.
+        solver: the solver's name, tolerances, step counts, compile and run seconds and
+            status.
+        params: the parameters simulated.
+        scene: the scene simulated.
+        cycles: crank revolutions integrated (the last is saved).
+        states: (N, n_states) saved states.
+    """
 
     t: np.ndarray  # (N,) s
     observables: dict[str, np.ndarray]  # name -> (N,)
@@ -260,15 +298,26 @@ def simulate(params: Params | None = None, *, scene: Scene | None = None,
              solver: SolverConfig | None = None, cycles: int = 5, samples: int = 720) -> Trace:
     """Simulate the mechanism and return the last (quasi-steady) crank cycle.
 
-    params   Params (default: the paper's at 0.07 mm, 75 rpm)
-    scene    Scene (default: clearance joint, gravity, rotating groove, paper damping)
-    solver   SolverConfig (default Kvaerno5, see docs/accuracy.md)
-    cycles   crank revolutions to integrate (≥ 1); the last is saved
-    samples  evenly spaced crank angles saved over the last cycle (≥ 2)
+    Changing parameter values reuses the compiled solve; changing scene, solver or
+    samples compiles once.
 
-    Raises InputError for bad input and SimulationError when the solver did not reach
-    the end (the message names the limit and what to change). Changing parameter
-    values reuses the compiled solve; changing scene, solver or samples compiles once.
+    Args:
+        params: the traced parameters (default: the paper's at 0.07 mm, 75 rpm).
+        scene: what is modelled (default: clearance joint, gravity, rotating groove,
+            paper damping).
+        solver: the solver and its tolerances (default: Kvaerno5 with the fused stage
+            solve; see docs/accuracy.md).
+        cycles: crank revolutions to integrate (≥ 1); the last is saved.
+        samples: evenly spaced crank angles saved over the last cycle (≥ 2).
+
+    Returns:
+        Trace: the last cycle's observables, δ_α and η_Md, and the solver's statistics
+            ([`Trace`][tbsjax.Trace]).
+
+    Raises:
+        InputError: bad input (the message names the field and its allowed range).
+        SimulationError: the solver did not reach the end (the message names the limit
+            that was hit and what to change).
     """
     params = Params.paper() if params is None else params
     scene = Scene() if scene is None else scene
