@@ -21,7 +21,9 @@ import numpy as np
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-from tbsjax.identify import fit as F
+from tbsjax.identify import fitting as F
+from tbsjax.identify import optimize as O
+from tbsjax.identify.start import physics_start
 from tbsjax.identify import loss as L
 from tbsjax.identify import synth as S
 from tbsjax.identify.traces import CHANNELS, REQUIRED, MeasuredTrace
@@ -55,14 +57,14 @@ def main(argv):
     z_true = L.from_physical(Kt, mt)
     model = L.CompiledModel()
     t0 = time.perf_counter()
-    first = F.fit(noisy_traces(cleans, 0), model=model)
+    first = F.fit_traces(noisy_traces(cleans, 0), model=model)
     print(f"seed 0 full pipeline: K/K_true = {first.K / Kt:.4f}, μ/μ_true = {first.mu / mt:.4f}, "
           f"{first.iterations} iterations, {time.perf_counter() - t0:.1f} s")
     rows = []
     t0 = time.perf_counter()
     for seed in range(n_seeds):
         problem = F.Problem(noisy_traces(cleans, seed), model=model)
-        z, r, J, cost, it, conv = F.levenberg_marquardt(problem, first.z, max_iter=30)
+        z, r, J, cost, it, conv = O.levenberg_marquardt(problem, first.z, max_iter=30)
         u = analyse(z, J, r)
         d = np.array([np.log(u.K.estimate / Kt), np.log(u.mu.estimate / mt)])
         sd = np.sqrt(np.diag(u.cov_log))

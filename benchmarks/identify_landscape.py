@@ -13,7 +13,9 @@ import numpy as np
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-from tbsjax.identify import fit as F
+from tbsjax.identify import fitting as F
+from tbsjax.identify import optimize as O
+from tbsjax.identify.start import physics_start
 from tbsjax.identify import loss as L
 from tbsjax.identify.report import common_truth
 from tbsjax.identify.traces import read_trace
@@ -33,7 +35,7 @@ def main():
             for d in OFFSETS:
                 z = z0.copy()
                 z[ax] += d
-                row.append(F._cost(problem.residuals(z, w)))
+                row.append(O.cost(problem.residuals(z, w)))
             label = f"{'all' if w is None else f'{w * 1e3:.0f} ms'} {name}"
             print(f"{label:<11} " + " ".join(f"{v:8.3g}" for v in row), flush=True)
 

@@ -14,7 +14,9 @@ import time
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-from tbsjax.identify import fit as F
+from tbsjax.identify import fitting as F
+from tbsjax.identify import optimize as O
+from tbsjax.identify.start import physics_start
 from tbsjax.identify import loss as L
 from tbsjax.identify.report import load_truthful_campaign, offset_starts
 from tbsjax.identify.uncertainty import analyse
@@ -24,19 +26,19 @@ def main(argv):
     traces, Kt, mt = load_truthful_campaign(argv)
     model = L.CompiledModel()
     t0 = time.perf_counter()
-    for opt in F.OPTIMIZERS:  # warm-up: compiles residuals, Jacobian and the optax step
-        F.fit(traces[:1], starts=[F.physics_start()], model=model, lattice=False, max_iter=1,
+    for opt in O.OPTIMIZERS:  # warm-up: compiles residuals, Jacobian and the optax step
+        F.fit_traces(traces[:1], starts=[physics_start()], model=model, lattice=False, max_iter=1,
               windows_s=(), optimizer=opt)
     print(f"{len(traces)} traces, truth K = {Kt:.4g}, μ = {mt:.4g}; warm-up (compiles) "
           f"{time.perf_counter() - t0:.1f} s")
-    starts = offset_starts(Kt, mt, physics_start=F.physics_start())
+    starts = offset_starts(Kt, mt, physics_start=physics_start())
     print(f"{'start':<23} {'opt':<6} {'K/K_true':>9} {'μ/μ_true':>9} {'K 95% CI / truth':>18} "
           f"{'μ 95% CI / truth':>18} {'loss':>9} {'iters':>5} {'res':>4} {'r+J':>4} {'s':>6}")
-    total = {opt: 0.0 for opt in F.OPTIMIZERS}
+    total = {opt: 0.0 for opt in O.OPTIMIZERS}
     for name, s in starts:
-        for opt in F.OPTIMIZERS:
+        for opt in O.OPTIMIZERS:
             t1 = time.perf_counter()
-            res = F.fit(traces, starts=[s], model=model, optimizer=opt)
+            res = F.fit_traces(traces, starts=[s], model=model, optimizer=opt)
             unc = analyse(res.z, res.jacobian, res.residuals)
             dt = time.perf_counter() - t1
             total[opt] += dt

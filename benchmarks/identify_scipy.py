@@ -17,7 +17,9 @@ from scipy.optimize import least_squares
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-from tbsjax.identify import fit as F
+from tbsjax.identify import fitting as F
+from tbsjax.identify import optimize as O
+from tbsjax.identify.start import physics_start
 from tbsjax.identify import loss as L
 from tbsjax.identify.report import common_truth
 from tbsjax.identify.traces import read_trace
@@ -44,14 +46,14 @@ def main():
 
     def report(name, z, seconds, evals):
         K, mu = (float(v) for v in L.to_physical(z))
-        cost = F._cost(problem.residuals(z))
+        cost = O.cost(problem.residuals(z))
         print(f"{name:<44} {seconds:7.1f} s  {evals:>4}  cost {cost:10.3f}  "
               f"K/K_true−1 {K / Kt - 1:+.5f}  μ/μ_true−1 {mu / mt - 1:+.5f}", flush=True)
         return seconds, cost, abs(K / Kt - 1), abs(mu / mt - 1)
 
     print(f"{'method':<44} {'time':>9}  {'evals':>4}")
     t0 = time.perf_counter()
-    z, r, J, cost, it, conv = F.levenberg_marquardt(problem, z0, max_iter=30)
+    z, r, J, cost, it, conv = O.levenberg_marquardt(problem, z0, max_iter=30)
     ours = report("identify LM + jacfwd (res+Jacobian evals)", z, time.perf_counter() - t0, it + 1)
 
     out = {}

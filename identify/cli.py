@@ -54,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "around each (default: Hertz's K at restitution 0.9)")
     f.add_argument("--optimizer", choices=("lbfgs", "lm"), default="lbfgs",
                    help="lbfgs: optax L-BFGS with a zoom line search (default); lm: "
-                   "Levenberg–Marquardt (docs/identify.md compares them)")
+                   "optimistix Levenberg–Marquardt (docs/identify.md compares them)")
     f.add_argument("--max-iter", type=int, default=30,
                    help="optimizer iterations per stage (default 30)")
     f.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -89,7 +89,8 @@ def expand(patterns) -> list[Path]:
 
 
 def run_fit(args) -> int:
-    from . import fit as F
+    from .fitting import fit_traces
+    from .optimize import text_progress
     from .report import result_dict, table, plot_fit
     from .traces import read_trace
     from .uncertainty import analyse
@@ -100,8 +101,8 @@ def run_fit(args) -> int:
     if not 1 <= args.max_iter <= 1000:
         raise InputError(f"--max-iter: must be in [1, 1000], got {args.max_iter}")
     traces = [read_trace(p) for p in expand(args.traces)]
-    result = F.fit(traces, starts=args.start, max_iter=args.max_iter, optimizer=args.optimizer,
-                   progress=None if args.quiet else F.text_progress())
+    result = fit_traces(traces, starts=args.start, max_iter=args.max_iter,
+                        optimizer=args.optimizer, progress=None if args.quiet else text_progress())
     unc = analyse(result.z, result.jacobian, result.residuals)
     out = result_dict(result, unc, traces)
     print(table(out))

@@ -71,15 +71,27 @@ class ModelConfig:
 
 
 class TraceData:
-    """The arrays of one trace that the compiled residual function takes (traced)."""
+    """The arrays of one record that the compiled residual function takes (traced).
+
+    A channel the record lacks, and a sample that is NaN (a masked sample: a dropout,
+    or a spike rejected by identify.faults), has weight 0: it is not fitted."""
 
     def __init__(self, trace: MeasuredTrace, base: Params, noise_std: dict, chain: SensorChain):
         self.trace = trace
         self.base = base.replace(r0=trace.clearance_mm * tbsjax.MM,
                                  omega=trace.rpm * tbsjax.RPM, theta10=trace.theta10)
         self.t_fine = jnp.asarray(fine_times(trace.t, chain.oversample))
-        self.measured = jnp.asarray(np.stack([trace.channels[c] for c in CHANNELS]))  # (3, N)
-        self.sigma = jnp.asarray([noise_std[c] for c in CHANNELS])  # (3,)
+        n = trace.n
+        raw = np.stack([np.asarray(trace.channels[c], float) if c in trace.channels
+                        else np.full(n, np.nan) for c in CHANNELS])  # (3, N)
+        self.mask = np.isfinite(raw)
+        self.measured = jnp.asarray(np.where(self.mask, raw, 0.0))
+        self.sigma = jnp.asarray([noise_std.get(c, 1.0) for c in CHANNELS])  # (3,)
+
+    def masked_counts(self) -> dict:
+        """{channel: samples not fitted} for the channels the record has."""
+        return {c: int((~self.mask[i]).sum()) for i, c in enumerate(CHANNELS)
+                if c in self.trace.channels}
 
     def args(self, window_s: float | None = None):
         """Arguments of the compiled residuals for the samples with t ≤ window_s (all if
@@ -88,8 +100,8 @@ class TraceData:
         n = self.measured.shape[1]
         used = n if window_s is None else int(np.searchsorted(self.trace.t, window_s, "right"))
         used = max(used, 2)
-        weight = np.zeros(n)
-        weight[:used] = 1.0
+        weight = self.mask.astype(float)
+        weight[:, used:] = 0.0
         m = self.t_fine.shape[0] // n
         t_fine = np.asarray(self.t_fine).copy()
         t_fine[used * m:] = t_fine[used * m - 1]
@@ -110,9 +122,10 @@ def predict(z, base: Params, t_fine, cfg: ModelConfig):
 def weighted_residuals(z, base, t_fine, measured, sigma, weight, cfg: ModelConfig):
     """weight·(measured − model)/σ, flattened (3N,) channel-major; NaN if the solve failed.
 
-    measured (3, N), sigma (3,), weight (N,) of 0/1 (the fitted window)."""
+    measured (3, N), sigma (3,), weight (3, N) of 0/1 (the fitted window, present
+    channels, unmasked samples)."""
     model, ok = predict(z, base, t_fine, cfg)
-    r = weight[None, :] * (measured - model) / sigma[:, None]
+    r = weight * (measured - model) / sigma[:, None]
     return jnp.where(ok, r, jnp.nan).reshape(-1)
 
 
@@ -138,6 +151,16 @@ class CompiledModel:
     def residuals_and_jacobian(self, z, data: TraceData, window_s=None):
         r, J = self._res_jac(jnp.asarray(z), *data.args(window_s))
         return np.asarray(r), np.asarray(J)
+
+
+_COMPILED: dict = {}
+
+
+def compiled_model(cfg: ModelConfig) -> "CompiledModel":
+    """The process's CompiledModel for cfg (one per sensor chain / config)."""
+    if cfg not in _COMPILED:
+        _COMPILED[cfg] = CompiledModel(cfg)
+    return _COMPILED[cfg]
 
 
 def _with_primal(f, z, *args):

@@ -44,8 +44,11 @@ class SensorChain:
 
     oversample: int = 4
     eddy_spacing_m: float = 0.10
-    accel_cutoff_hz: float = 500.0
-    torque_cutoff_hz: float = 25.0
+    #: None: no filter (the channel is the physical quantity)
+    accel_cutoff_hz: float | None = 500.0
+    torque_cutoff_hz: float | None = 25.0
+    #: α read as (d₂ − d₁)/L = sin α by two eddy sensors; False: α itself
+    alpha_from_eddy: bool = True
 
     def __post_init__(self):
         if isinstance(self.oversample, bool) or not isinstance(self.oversample, int) \
@@ -53,19 +56,37 @@ class SensorChain:
             raise InputError(f"oversample: must be an integer in [1, 64], got {self.oversample!r}")
         for name in ("eddy_spacing_m", "accel_cutoff_hz", "torque_cutoff_hz"):
             v = getattr(self, name)
+            if v is None and name != "eddy_spacing_m":
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise InputError(f"{name}: must be a number > 0, got {v!r}")
+                raise InputError(f"{name}: must be a number > 0{'' if name == 'eddy_spacing_m' else ' or null (no filter)'}, got {v!r}")
+        if not isinstance(self.alpha_from_eddy, bool):
+            raise InputError(f"alpha_from_eddy: must be true or false, got {self.alpha_from_eddy!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "SensorChain":
+        """The chain a sidecar's ``sensors`` block declares; keys it omits take the
+        defaults of this class. An unknown key is an InputError (a typo must not pass as
+        the default chain)."""
         if not d:
             return cls()
-        known = {k: d[k] for k in ("oversample", "eddy_spacing_m", "accel_cutoff_hz",
-                                   "torque_cutoff_hz") if k in d}
-        return cls(**known)
+        if not isinstance(d, dict):
+            raise InputError(f"sensors: must be an object, got {d!r}")
+        names = ("oversample", "eddy_spacing_m", "accel_cutoff_hz", "torque_cutoff_hz",
+                 "alpha_from_eddy")
+        unknown = [k for k in d if k not in names]
+        if unknown:
+            raise InputError(f"sensors.{unknown[0]}: unknown key (known: {', '.join(names)})")
+        return cls(**{k: d[k] for k in names if k in d})
+
+
+#: a sidecar without a ``sensors`` block: point samples at t_s of the physical
+#: quantities, no filter
+IDEAL = SensorChain(oversample=1, accel_cutoff_hz=None, torque_cutoff_hz=None,
+                    alpha_from_eddy=False)
 
 
 def fine_times(t_samples, oversample: int):
@@ -103,9 +124,12 @@ def measure(fine: dict, dt_fine, chain: SensorChain) -> dict:
     fine: 'alpha' (rad), 'y3_ddot' (m/s²), 'Md' (N·m), each (N·m,); dt_fine (s).
     Returns the same keys, (N,) each."""
     m = chain.oversample
-    alpha = jnp.sin(fine["alpha"])  # (d2 − d1)/L of two displacement sensors
-    acc = first_order_lowpass(fine["y3_ddot"], dt_fine, chain.accel_cutoff_hz)
-    md = first_order_lowpass(fine["Md"], dt_fine, chain.torque_cutoff_hz)
+    # (d2 − d1)/L of two displacement sensors, or α itself (ideal sensors)
+    alpha = jnp.sin(fine["alpha"]) if chain.alpha_from_eddy else fine["alpha"]
+    acc = fine["y3_ddot"] if chain.accel_cutoff_hz is None else \
+        first_order_lowpass(fine["y3_ddot"], dt_fine, chain.accel_cutoff_hz)
+    md = fine["Md"] if chain.torque_cutoff_hz is None else \
+        first_order_lowpass(fine["Md"], dt_fine, chain.torque_cutoff_hz)
     return {"alpha": block_mean(alpha, m), "y3_ddot": block_mean(acc, m),
             "Md": block_mean(md, m)}
 

@@ -85,6 +85,21 @@ class MeasuredTrace:
             return None
 
     @property
+    def present(self) -> tuple[str, ...]:
+        """The measured channels this record has (at least one), in CHANNELS order."""
+        return tuple(c for c in CHANNELS if c in self.channels)
+
+    @property
+    def chain(self):
+        """The sensor chain the fit applies to this record: the sidecar's ``sensors``
+        block, or ideal sensors (identify.sensors.IDEAL) when there is none."""
+        from .sensors import IDEAL, SensorChain
+
+        if "sensors" not in self.sidecar or self.sidecar["sensors"] is None:
+            return IDEAL
+        return SensorChain.from_dict(self.sidecar["sensors"])
+
+    @property
     def truth(self) -> dict[str, float] | None:
         tr = self.sidecar.get("truth")
         if isinstance(tr, dict) and all(isinstance(tr.get(k), (int, float)) for k in ("K", "mu")):

@@ -45,7 +45,7 @@ def test_optimizer_flag_reaches_fit_and_report(tmp_path, monkeypatch, capsys, ar
     # the command line to fit() and back into the JSON and the table
     import numpy as np
 
-    from tbsjax.identify import fit as F
+    from tbsjax.identify import fitting as F
 
     seen = {}
 
@@ -57,7 +57,7 @@ def test_optimizer_flag_reaches_fit_and_report(tmp_path, monkeypatch, capsys, ar
                            iterations=3, seconds=0.1, jacobian=J, residuals=r,
                            optimizer=kw["optimizer"])
 
-    monkeypatch.setattr(F, "fit", stub)
+    monkeypatch.setattr(F, "fit_traces", stub)
     out = tmp_path / "result.json"
     assert main(["fit", str(DATA / "rig_070um_75rpm.csv"), "--json", str(out), "--quiet"] + argv) == 0
     assert seen["optimizer"] == optimizer

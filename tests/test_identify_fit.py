@@ -13,8 +13,10 @@ import numpy as np
 import pytest
 
 import tbsjax
-from tbsjax.identify import fit as F
+from tbsjax.identify import fitting as F
 from tbsjax.identify import loss as L
+from tbsjax.identify import optimize as O
+from tbsjax.identify import start as S
 from tbsjax.identify import uncertainty as U
 from tbsjax.identify.traces import MeasuredTrace
 
@@ -63,7 +65,7 @@ def truth_trace(model):
 @pytest.mark.parametrize("optimizer", ["lm", "lbfgs"])
 def test_fit_recovers_truth_from_moderate_offset(model, truth_trace, optimizer):
     # start 25% too stiff and with 40% less damping; windows 10, 20 ms, then all 30 ms
-    res = F.fit([truth_trace], starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)], windows_s=(0.01, 0.02),
+    res = F.fit_traces([truth_trace], starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)], windows_s=(0.01, 0.02),
                 model=model, max_iter=25, lattice=False, optimizer=optimizer)
     assert res.optimizer == optimizer
     if optimizer == "lbfgs":
@@ -88,34 +90,30 @@ def test_lbfgs_gradient_is_jacobian_transpose_residual(model, truth_trace):
 
     problem = F.Problem([truth_trace], model=model)
     z = L.from_physical(1.1 * K_TRUE, 0.9 * MU_TRUE)
-    host = F._HostObjective(problem, None)
-    previous, F._HostObjective.active = F._HostObjective.active, host
-    try:
-        value, grad = jax.value_and_grad(F._objective)(jax.numpy.asarray(z))
-    finally:
-        F._HostObjective.active = previous
+    with O.HostObjective(problem, None) as host:
+        value, grad = jax.value_and_grad(O.objective)(jax.numpy.asarray(z), host.handle)
     r, J = problem.evaluate(z)
     assert float(value) == pytest.approx(0.5 * r @ r, rel=1e-12)
     np.testing.assert_allclose(np.asarray(grad), J.T @ r, rtol=1e-12)
     # FD step 0.01 in z: smaller steps see the adaptive solve's step-size jitter (at 1e-3 the
     # quotients scatter by ~10%, at 1e-4 by 15–500%); at 0.01 they agree with Jᵀr to 1.5/5%
     h = 1e-2
-    fd = [(F._cost(problem.residuals(z + h * e)) - F._cost(problem.residuals(z - h * e))) / (2 * h)
+    fd = [(O.cost(problem.residuals(z + h * e)) - O.cost(problem.residuals(z - h * e))) / (2 * h)
           for e in np.eye(2)]
     np.testing.assert_allclose(np.asarray(grad), fd, rtol=0.15)
 
 
 def test_unknown_optimizer_is_input_error(truth_trace, model):
     with pytest.raises(tbsjax.InputError, match="optimizer: must be one of lbfgs, lm"):
-        F.fit([truth_trace], model=model, optimizer="adam", lattice=False)
+        F.fit_traces([truth_trace], model=model, optimizer="adam", lattice=False)
 
 
 def test_covariance_matches_finite_difference_hessian(model, truth_trace):
-    res = F.fit([truth_trace], starts=[(K_TRUE, MU_TRUE)], windows_s=(), model=model, max_iter=20,
+    res = F.fit_traces([truth_trace], starts=[(K_TRUE, MU_TRUE)], windows_s=(), model=model, max_iter=20,
                 lattice=False)
     problem = res.problem
     z0 = res.z
-    cost = lambda z: F._cost(problem.evaluate(z)[0])  # noqa: E731
+    cost = lambda z: O.cost(problem.evaluate(z)[0])  # noqa: E731
     # Hessian of ½Σr² by central differences at ~1 sd of each coordinate
     cov_gn = np.linalg.inv(res.jacobian.T @ res.jacobian)
     h = np.sqrt(np.diag(cov_gn))
@@ -165,14 +163,14 @@ def test_hertz_start_and_restitution_start():
     # K = 4/3 E* sqrt(Re): steel ball 8 mm in an 8.32 mm groove
     e_star = 210e9 / (2 * (1 - 0.3**2))
     re = math.sqrt(1 / (1 / 8e-3 - 1 / 8.32e-3) * 8e-3)
-    assert F.hertz_stiffness() == pytest.approx(4 / 3 * e_star * math.sqrt(re), rel=1e-12)
-    assert 1e10 < F.hertz_stiffness() < 1e11
-    K0, mu0 = F.physics_start()
-    assert K0 == F.hertz_stiffness()
+    assert S.hertz_stiffness() == pytest.approx(4 / 3 * e_star * math.sqrt(re), rel=1e-12)
+    assert 1e10 < S.hertz_stiffness() < 1e11
+    K0, mu0 = S.physics_start()
+    assert K0 == S.hertz_stiffness()
     from tbsjax.restitution import restitution
 
     e = float(restitution(tbsjax.Params(K=K0, mu=mu0)))
-    assert e == pytest.approx(F.START_RESTITUTION, abs=0.02)
+    assert e == pytest.approx(S.START_RESTITUTION, abs=0.02)
 
 
 def test_noise_estimate_from_second_differences():
