@@ -73,7 +73,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="crank speed(s), rpm (default 75, 183, 429); repeat for several")
     s.add_argument("--window-s", type=_positive, default=None, help="recorded window, s (default 0.15)")
     s.add_argument("--sample-rate-hz", type=_positive, default=None, help="DAQ rate, Hz (default 1000)")
-    s.add_argument("--prefix", default="rig", help="file name prefix (default rig)")
+    s.add_argument("--prefix", default=None, help="file name prefix (default rig; qs with --quasi-steady)")
+    s.add_argument("--quasi-steady", action="store_true",
+                   help="write quasi-steady records as a rig records them (settled motion, "
+                   "random crank phase and clock origin, 2-4 cycles; default conditions 0.07 and "
+                   "0.13 mm at 75, 183, 300, 429 rpm) instead of run-ups (data/README.md)")
     s.set_defaults(_run=run_synth)
     return parser
 
@@ -88,6 +92,25 @@ def expand(patterns) -> list[Path]:
     return out
 
 
+def check_writable(path, flag: str) -> None:
+    """Refuse, before any work, an output that cannot be written: a path that is a
+    directory, or whose nearest existing parent is not a writable directory (a file
+    such as ``notadir.csv/r.json``, or a read-only folder). Missing folders below a
+    writable one are fine (they are created)."""
+    import os
+
+    target = Path(path)
+    if target.is_dir():
+        raise InputError(f"{flag}: {str(target)!r} is a directory; give a file path")
+    parent = target.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{flag}: cannot write {str(target)!r}: {str(parent)!r} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{flag}: cannot write {str(target)!r}: {str(parent)!r} is not writable")
+
+
 def run_fit(args) -> int:
     from .fitting import fit_traces
     from .optimize import text_progress
@@ -98,6 +121,8 @@ def run_fit(args) -> int:
     for name, path, suffix in (("--json", args.json_out, ".json"), ("--plot", args.plot, ".png")):
         if path is not None and not str(path).endswith(suffix):
             raise InputError(f"{name}: must be a {suffix} path, got {path!r}")
+        if path is not None:
+            check_writable(path, name)
     if not 1 <= args.max_iter <= 1000:
         raise InputError(f"--max-iter: must be in [1, 1000], got {args.max_iter}")
     traces = [read_trace(p) for p in expand(args.traces)]
@@ -105,6 +130,7 @@ def run_fit(args) -> int:
                         optimizer=args.optimizer, progress=None if args.quiet else text_progress())
     unc = analyse(result.z, result.jacobian, result.residuals)
     out = result_dict(result, unc, traces)
+    out["faults"] = [{"file": str(t.path), **f} for t, f in zip(traces, result.faults)]
     print(table(out))
     from tbsjax.io import atomic_outputs
 
@@ -123,6 +149,23 @@ def run_fit(args) -> int:
 def run_synth(args) -> int:
     from . import synth as S
 
+    command = "identify synth " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["synth"] else None
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise InputError(f"--out: {args.out!r} is a file; give a folder")
+    check_writable(Path(args.out) / "x.csv", "--out")
+    if args.mu is not None and not (math.isfinite(args.mu) and args.mu >= 0):
+        raise InputError(f"--mu: must be a finite number >= 0, got {args.mu}")
+    if args.quasi_steady:
+        if args.window_s is not None:
+            raise InputError("--window-s: not used with --quasi-steady (records span 2-4 cycles)")
+        conditions = [(c, r) for c in (args.clearance_mm or (0.07, 0.13))
+                      for r in (args.rpm or (75.0, 183.0, 300.0, 429.0))]
+        S.make_quasi_steady_files(
+            args.out, seed=args.seed, conditions=conditions, K=args.K or S.TRUE_K,
+            mu=S.TRUE_MU if args.mu is None else args.mu, prefix=args.prefix or "qs",
+            sample_rate_hz=args.sample_rate_hz or S.SAMPLE_RATE_HZ, command=command)
+        return 0
+
     conditions = [(c, r) for c in (args.clearance_mm or (0.07, 0.13))
                   for r in (args.rpm or (75.0, 183.0, 429.0))]
     kw = {}
@@ -130,12 +173,9 @@ def run_synth(args) -> int:
         kw["window_s"] = args.window_s
     if args.sample_rate_hz is not None:
         kw["sample_rate_hz"] = args.sample_rate_hz
-    if args.mu is not None and not (math.isfinite(args.mu) and args.mu >= 0):
-        raise InputError(f"--mu: must be a finite number >= 0, got {args.mu}")
-    command = "identify synth " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["synth"] else None
     S.make_trace_files(args.out, seed=args.seed, conditions=conditions,
                        K=args.K or S.TRUE_K, mu=S.TRUE_MU if args.mu is None else args.mu,
-                       prefix=args.prefix, command=command, **kw)
+                       prefix=args.prefix or "rig", command=command, **kw)
     return 0
 
 

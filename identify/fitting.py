@@ -36,6 +36,7 @@ import numpy as np
 
 from tbsjax import InputError, Params
 
+from . import faults as FA
 from . import loss as L
 from .optimize import (DEFAULT_OPTIMIZER, OPTIMIZERS, cost, minimise)
 from .start import physics_start, start_lattice
@@ -77,6 +78,8 @@ class FitResult:
     evaluations: dict = field(default_factory=dict)
     #: per record: samples masked (NaN cells, rejected spikes) per channel
     masked: list[dict] = field(default_factory=list)
+    #: per record: identify.faults.FaultReport.to_dict() (encoder slips, rejected spikes)
+    faults: list[dict] = field(default_factory=list)
 
 
 class Problem:
@@ -149,7 +152,8 @@ def fit_traces(traces: list[MeasuredTrace], *, starts: list[tuple[float, float]]
                windows_s=DEFAULT_WINDOWS_S, max_iter: int = 30, progress=None,
                lattice: bool = True, model: L.CompiledModel | None = None,
                noise_std: dict | None = None, n_refine: int = 3,
-               optimizer: str | None = None) -> FitResult:
+               optimizer: str | None = None, screen: bool = True,
+               reject_outliers: bool = True, max_rejection_passes: int = 2) -> FitResult:
     """Fit one (K, μ) to all records. starts: list of (K, μ); default [physics_start()].
 
     1. lattice (if `lattice`): the loss over the shortest window at start_lattice() of
@@ -158,12 +162,31 @@ def fit_traces(traces: list[MeasuredTrace], *, starts: list[tuple[float, float]]
     3. the optimizer over each longer window and finally the whole records, each from the
        last optimum (L-BFGS carries its memory along).
 
+    4. (reject_outliers) samples whose residual at the optimum is an outlier
+       (identify.faults.residual_outliers) are masked and step 3's last stage is repeated
+       from the optimum, at most max_rejection_passes times.
+
+    screen: before step 1 each record goes through identify.faults.screen (encoder slips
+    undone, isolated spikes in α and M_d masked). FitResult.faults reports both.
+
     optimizer: "lbfgs" (optax.lbfgs, default) or "lm" (optimistix Levenberg–Marquardt).
     """
     optimizer = DEFAULT_OPTIMIZER if optimizer is None else optimizer
     if optimizer not in OPTIMIZERS:
         raise InputError(f"optimizer: must be one of {', '.join(OPTIMIZERS)}, got {optimizer!r}")
     t0 = time.perf_counter()
+    reports = []
+    if screen:
+        screened = []
+        for tr in traces:
+            std = dict(noise_std or tr.noise_std or {})
+            std = {**estimate_noise(tr), **std}
+            tr, rep = FA.screen(tr, std)
+            screened.append(tr)
+            reports.append(rep)
+        traces = screened
+    else:
+        reports = [FA.FaultReport() for _ in traces]
     problem = Problem(traces, model=model, noise_std=noise_std)
     starts = [physics_start()] if starts is None else list(starts)
     for K, mu in starts:
@@ -216,6 +239,16 @@ def fit_traces(traces: list[MeasuredTrace], *, starts: list[tuple[float, float]]
         if show:
             sys.stderr.write("\n")
         stages.append(StageRecord(w if w else longest, it, c))
+    for _ in range(max_rejection_passes if reject_outliers else 0):
+        if not _reject_outliers(problem, r, reports):
+            break
+        z, r, J, c, it, conv = minimise(
+            optimizer, problem, z, carry=carry, window_s=None, max_iter=max_iter, loss_tol=0.05,
+            history=history, progress=show, tag="after rejection")
+        total_it += it
+        if show:
+            sys.stderr.write("\n")
+        stages.append(StageRecord(longest, it, c))
     used = problem.used()
     K, mu = (float(v) for v in L.to_physical(z))
     return FitResult(
@@ -225,7 +258,26 @@ def fit_traces(traces: list[MeasuredTrace], *, starts: list[tuple[float, float]]
                  "iterations": f["iterations"]} for f in first],
         jacobian=J[used], residuals=r[used], noise_source=problem.noise_source,
         converged=conv, problem=problem, lattice=lattice_info, optimizer=optimizer,
-        evaluations=dict(problem.evaluations), masked=[d.masked_counts() for d in problem.data])
+        evaluations=dict(problem.evaluations), masked=[d.masked_counts() for d in problem.data],
+        faults=[rep.to_dict() for rep in reports])
+
+
+def _reject_outliers(problem: Problem, r, reports) -> bool:
+    """Mask the samples whose residual r (whole records, stacked) is an outlier; True if
+    any was masked (then the caller refits)."""
+    found = False
+    start = 0
+    for d, rep in zip(problem.data, reports):
+        size = d.mask.size
+        flag = FA.residual_outliers(r[start:start + size].reshape(d.mask.shape), d.mask)
+        start += size
+        if flag.any():
+            found = True
+            d.mask &= ~flag
+            for i, ch in enumerate(CHANNELS):
+                if flag[i].any():
+                    rep.outliers_fit[ch] = rep.outliers_fit.get(ch, 0) + int(flag[i].sum())
+    return found
 
 
 def _iter_progress(items, show, tag):

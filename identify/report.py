@@ -65,12 +65,14 @@ def result_dict(result, unc, traces) -> dict:
                    for s in result.stages],
         "starts": result.starts,
         "traces": [{"file": str(t.path), "clearance_mm": t.clearance_mm, "rpm": t.rpm,
-                    "samples": t.n} for t in traces],
+                    "samples": t.n, "channels": list(t.present),
+                    "sensors": "declared" if t.sidecar.get("sensors") else "ideal (no sensors block)"}
+                   for t in traces],
         "units": {"K": "N/m^1.5", "mu": "N*s/m^2 (damping exponent n = 1)"},
     }
 
 
-_OPTIMIZER_NAMES = {"lbfgs": "L-BFGS (optax)", "lm": "LM"}
+_OPTIMIZER_NAMES = {"lbfgs": "L-BFGS (optax)", "lm": "LM"}  # LM: optimistix
 
 
 def table(out: dict) -> str:
@@ -87,6 +89,12 @@ def table(out: dict) -> str:
     for name in ("K", "mu"):
         if out[name].get("reason"):
             lines.append(f"{name} not identifiable: {out[name]['reason']}")
+    for f in out.get("faults", []):
+        if f.get("rejected_samples") or f.get("encoder_slips"):
+            lines.append(f"{f['file']}: {f['rejected_samples']} samples rejected as spikes/outliers "
+                         f"(before fit {sum(f['spikes_before_fit'].values())}, after fit "
+                         f"{sum(f['outliers_after_fit'].values())}); {f['encoder_slips']} encoder "
+                         f"slips undone ({f['encoder_angle_restored_rad']:+.4g} rad)")
     lines.append(f"corr(ln K, ln mu) = {out['correlation_lnK_lnmu']:.3f}; loss {out['loss']:.6g} "
                  f"(reduced chi2 {out['chi2_reduced']:.3f}, {out['n_residuals']} residuals); "
                  f"{out['iterations']} {_OPTIMIZER_NAMES.get(out.get('optimizer'), 'LM')} "
@@ -105,11 +113,16 @@ def plot_fit(result, traces, path):
     for j, d in enumerate(problem.data):
         tr = d.trace
         # model = measured − σ·r over the whole window (reuses the compiled residuals)
-        r, _ = problem.model.residuals_and_jacobian(result.z, d)
-        fitted = np.asarray(d.measured) - np.asarray(d.sigma)[:, None] * r.reshape(3, -1)
+        r, _ = problem.models[j].residuals_and_jacobian(result.z, d)
+        # r is 0 where masked: the model there is unknown from r, so it is not drawn
+        fitted = np.where(d.mask, np.asarray(d.measured) - np.asarray(d.sigma)[:, None]
+                          * r.reshape(3, -1), np.nan)
         for i, c in enumerate(CHANNELS):
             s = 1e3 if c == "alpha" else 1.0
             ax = axes[i, j]
+            if c not in tr.channels:
+                ax.text(0.5, 0.5, "not recorded", ha="center", va="center", transform=ax.transAxes)
+                continue
             ax.plot(tr.t * 1e3, tr.channels[c] * s, ".", ms=2, color="0.5", label="measured")
             ax.plot(tr.t * 1e3, fitted[i] * s, "-", lw=1.0, color="C3", label="fitted")
             if j == 0:

@@ -145,3 +145,164 @@ def make_trace_files(out_dir, *, seed: int = 0, conditions=RIG_CONDITIONS, K=TRU
 
 def _add_noise(clean, std, rng):
     return {c: clean[c] + std[c] * rng.standard_normal(clean[c].shape) for c in CHANNELS}
+
+
+# --- quasi-steady records (what a rig records: settled motion, unknown state) --------------
+
+#: conditions of the quasi-steady stand-ins: clearance (mm) × crank speed (rpm)
+QS_CONDITIONS = tuple((c, r) for c in (0.07, 0.13) for r in (75.0, 183.0, 300.0, 429.0))
+#: crank cycles recorded per speed (2–4: more where the motion rattles)
+QS_RECORD_CYCLES = {75.0: 2.0, 183.0: 3.0, 300.0: 3.0, 429.0: 4.0}
+#: generator of the quasi-steady records: the fused Kvaerno5 at 1e-9, a different method
+#: (implicit ESDIRK) and a 1000× tighter tolerance than the fit's Tsit5 at 1e-6
+QS_SOLVER = SolverConfig(name="Kvaerno5", rtol=1e-9, atol=1e-9, max_steps=4_000_000)
+#: settled when one more cycle changes every channel by less than this fraction of its
+#: noise std (a margin of 100 below the noise), checked on cycle-periodic sample grids
+QS_SETTLE_MARGIN = 0.01
+#: cycles simulated per settling chunk, and the most a record may settle for; a record that
+#: does not settle by then (the rattling 429 rpm motion) is recorded after QS_MAX_CYCLES
+QS_CHUNK_CYCLES = 4
+QS_MAX_CYCLES = 48
+#: the sensor chain's filters run from this long before the first sample (16 torque-filter
+#: time constants: the start-up transient is below 1e-7 of the signal)
+QS_LEAD_S = 0.1
+#: encoder resolution of the θ1 column (counts per revolution; rounded to the nearest count)
+QS_ENCODER_COUNTS = 4096
+
+
+def _qs_solve(p, t_save, y0, solver=QS_SOLVER):
+    key = ("qs", solver, t_save.shape)
+    if key not in _SOLVE:
+        _SOLVE[key] = jax.jit(lambda pp, ts, yy: solve_cycles(
+            pp, 1.0, scene=FIT_SCENE, solver=solver, samples=2, t_save=ts, y0=yy,
+            adjoint="forward"))
+    sol = _SOLVE[key](p, jnp.asarray(t_save), jnp.asarray(y0))
+    if not bool(sol.ok):
+        raise tbsjax.SimulationError(
+            f"synth: quasi-steady solve failed at {float(p.r0) / tbsjax.MM:g} mm, "
+            f"{float(p.omega) / tbsjax.RPM:g} rpm ({tbsjax.solve.status_name(sol.status)} after "
+            f"{int(sol.steps)} steps)")
+    return sol
+
+
+def settle(p, sample_rate_hz, noise_fractions=NOISE_FRACTION, *, margin=QS_SETTLE_MARGIN,
+           chunk=QS_CHUNK_CYCLES, max_cycles=QS_MAX_CYCLES, solver=QS_SOLVER, progress=None):
+    """Simulate whole crank cycles from the paper's §5 start until the motion has settled.
+
+    Each cycle is observed on the same phase grid (j/f_s after its start, j < f_s·T), so
+    cycle k and k − 1 are compared sample by sample: the change Δ_k = max over channels
+    of max |x_k − x_{k−1}| / σ (σ = the noise std the record will get). Settled at the
+    first cycle k with Δ_k < margin. Returns (state at the end of the settled cycle
+    (n_states,), cycles simulated, settled: bool, [Δ_k per cycle]); a motion that has not
+    settled after max_cycles (rattling) returns the state after max_cycles."""
+    T = float(p.period)
+    grid = np.arange(int(T * sample_rate_hz)) / sample_rate_hz  # one cycle's phase grid
+    t_save = (np.arange(chunk)[:, None] * T + np.concatenate([grid, [T]])[None, :]).reshape(-1)
+    y = np.asarray(tbsjax.solve.initial_y(p, FIT_SCENE))
+    changes, prev, std, done = [], None, None, 0
+    while done < max_cycles:
+        # θ1(t) = θ10 + ωt: a solve restarted at a cycle end from its state is the same motion
+        sol = _qs_solve(p, t_save, y, solver)
+        obs = np.stack([np.asarray(sol.observables[c]) for c in CHANNELS]).reshape(3, chunk, -1)
+        y = np.asarray(sol.y)[-1]
+        cycles = obs[:, :, :-1]  # (3, chunk, n_grid): the grid without each cycle's end
+        if std is None:
+            std = np.array([noise_fractions[c] * np.ptp(cycles[i, -1]) for i, c in enumerate(CHANNELS)])
+        for k in range(chunk):
+            cur = cycles[:, k]
+            if prev is not None:
+                changes.append(float(np.max(np.max(np.abs(cur - prev), axis=1) / std)))
+            prev = cur
+        done += chunk
+        if progress:
+            progress(f"  settling {float(p.r0) / tbsjax.MM:g} mm {float(p.omega) / tbsjax.RPM:g} rpm: "
+                     f"{done} cycles, last change {changes[-1]:.2e} of the noise")
+        if changes and changes[-1] < margin:
+            return y, done, True, changes
+        std = np.array([noise_fractions[c] * np.ptp(cycles[i, -1]) for i, c in enumerate(CHANNELS)])
+    return y, done, False, changes
+
+
+def quasi_steady_record(clearance_mm, rpm, *, seed=0, index=0, K=TRUE_K, mu=TRUE_MU,
+                        cycles=None, sample_rate_hz=SAMPLE_RATE_HZ,
+                        chain: SensorChain = SensorChain(), progress=None):
+    """One quasi-steady stand-in: (t_s, θ1, noisy channels, noise std, info).
+
+    Settled by :func:`settle`; then a record of `cycles` crank cycles (default
+    QS_RECORD_CYCLES) starting at a random crank phase, on a rig clock with a random
+    origin, the θ1 column an encoder's unwrapped angle (a random whole number of earlier
+    revolutions, QS_ENCODER_COUNTS counts per revolution), passed through `chain`
+    (filters running since QS_LEAD_S before the first sample), plus white noise of
+    NOISE_FRACTION of each clean channel's range. All randomness from
+    numpy.random.default_rng([seed, index])."""
+    rng = np.random.default_rng([seed, index])
+    p = Params.from_rig(clearance_mm=clearance_mm, rpm=rpm, K=K, mu=mu)
+    T, omega = float(p.period), float(p.omega)
+    cycles = QS_RECORD_CYCLES.get(float(rpm), 3.0) if cycles is None else float(cycles)
+    y, settle_cycles, settled, changes = settle(p, sample_rate_hz, progress=progress)
+    phase = float(rng.uniform(0.0, 1.0))  # crank cycles after the settled cycle's end
+    n = int(round(cycles * T * sample_rate_hz))
+    dt = 1.0 / sample_rate_hz
+    t_first = QS_LEAD_S + phase * T  # model time of the first sample's end (t = 0: settled)
+    # fine grid from QS_LEAD_S before the record (filters' lead-in) to its last sample
+    n_lead = int(round(QS_LEAD_S * sample_rate_hz))
+    t_samples_model = t_first + dt * np.arange(-n_lead, n)
+    t_fine = np.asarray(fine_times(t_samples_model, chain.oversample))
+    sol = _qs_solve(p, t_fine, y)
+    clean = measure(sol.observables, t_fine[1] - t_fine[0], chain)
+    clean = {c: np.asarray(v)[n_lead:] for c, v in clean.items()}
+    std = noise_levels(clean)
+    noisy = _add_noise(clean, std, rng)
+    t_rig0 = float(np.round(rng.uniform(100.0, 5000.0), 3))  # rig clock at the first sample
+    revs = int(rng.integers(50, 5000))  # revolutions the encoder counted before
+    theta_true = float(p.theta10) + omega * (settle_cycles * T + t_first + dt * np.arange(n))
+    theta_true = np.mod(theta_true[0], 2 * np.pi) + (theta_true - theta_true[0]) + 2 * np.pi * revs
+    q = 2 * np.pi / QS_ENCODER_COUNTS
+    theta1 = np.round(theta_true / q) * q
+    info = {"settle_cycles": settle_cycles, "settled": settled,
+            "settle_change_last": changes[-1] if changes else None,
+            "settle_changes": [float(f"{c:.3g}") for c in changes],
+            "record_cycles": cycles, "phase_cycles": phase, "t_rig0_s": t_rig0,
+            "encoder_counts_per_rev": QS_ENCODER_COUNTS, "steps": int(sol.steps)}
+    return t_rig0 + dt * np.arange(n), theta1, noisy, std, info
+
+
+def make_quasi_steady_files(out_dir, *, seed=0, conditions=QS_CONDITIONS, K=TRUE_K, mu=TRUE_MU,
+                            sample_rate_hz=SAMPLE_RATE_HZ, chain: SensorChain = SensorChain(),
+                            prefix="qs", command=None, progress=print) -> list[Path]:
+    """Write one quasi-steady stand-in per (clearance_mm, rpm) into out_dir:
+    {prefix}_{clearance µm:03d}um_{rpm:03d}rpm.csv + .json; record k uses
+    default_rng([seed, k]) (k = its index in `conditions`), so each is reproducible alone."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"seed: must be an integer >= 0, got {seed!r}")
+    out = Path(out_dir)
+    written = []
+    for k, (clearance_mm, rpm) in enumerate(conditions):
+        t, theta1, noisy, std, info = quasi_steady_record(
+            float(clearance_mm), float(rpm), seed=seed, index=k, K=K, mu=mu,
+            sample_rate_hz=sample_rate_hz, chain=chain, progress=progress)
+        p = Params.from_rig(clearance_mm=clearance_mm, rpm=rpm, K=K, mu=mu)
+        sidecar = {
+            "sensors": chain.to_dict(),
+            "noise_std": {REQUIRED[c]: std[c] for c in CHANNELS},
+            "noise_fraction_of_range": {REQUIRED[c]: NOISE_FRACTION[c] for c in CHANNELS},
+            "truth": {"K": float(K), "mu": float(mu), "n": 1.0,
+                      "energy_loss_1cm_s": float(energy_loss(p))},
+            "generator": {
+                "command": command or f"identify synth --quasi-steady --out {out_dir} --seed {seed}",
+                "seed": seed, "index": k,
+                "solver": {"name": QS_SOLVER.name, "newton": QS_SOLVER.newton,
+                           "rtol": QS_SOLVER.rtol, "atol": QS_SOLVER.atol},
+                "start": "paper §5 state at t = 0, then settled (not known to the fit)",
+                "settle_criterion": f"one more cycle changes every channel by < {QS_SETTLE_MARGIN:g} "
+                                    f"of its noise std (or {QS_MAX_CYCLES} cycles)",
+                **info},
+        }
+        name = f"{prefix}_{int(round(clearance_mm * 1000)):03d}um_{int(round(rpm)):03d}rpm.csv"
+        paths = write_trace(out / name, t=t, theta1=theta1, channels=noisy,
+                            clearance_mm=clearance_mm, rpm=rpm, sidecar=sidecar,
+                            digits_time=12)
+        progress(f"wrote {paths[0]} ({len(t)} samples, {info['record_cycles']:g} cycles after "
+                 f"{info['settle_cycles']} settling cycles{'' if info['settled'] else ' (not settled to the margin: recorded after the most cycles)'})")
+        written.append(paths[0])
+    return written

@@ -1,14 +1,25 @@
-"""Measured traces: MODEL.md's CSV + JSON sidecar format, read with validation.
+"""Measured records: MODEL.md's CSV + JSON sidecar format, read with validation.
 
-A trace is a CSV with one row per sample and unit-suffixed headers
-(``t_s, theta1_rad, alpha_rad, y3_ddot_m_s2, Md_Nm`` at least; other ``name_unit``
-columns are kept but not used) plus a JSON sidecar with the same stem that has at
-least the top-level numbers ``clearance_mm`` and ``rpm``. A synthetic stand-in's
-sidecar may add ``noise_std`` (per column, SI), ``sensors`` (the signal chain of
-:mod:`identify.sensors`), ``start`` and ``truth`` ({"K": ..., "mu": ...}).
+A record is a CSV with one row per sample and unit-suffixed headers: ``t_s`` (the
+rig's clock, any origin) and ``theta1_rad`` (the encoder's unwrapped crank angle, any
+starting value, increasing) and at least one of the measured channels ``alpha_rad``,
+``y3_ddot_m_s2``, ``Md_Nm`` (a channel the record lacks is not fitted); other
+``name_unit`` columns are kept but not used. A JSON sidecar with the same stem has at
+least the top-level numbers ``clearance_mm`` and ``rpm``; it may add ``noise_std``
+(per column, SI), ``sensors`` (the signal chain of :mod:`identify.sensors`; **no
+``sensors`` block means ideal sensors**: point samples of the physical quantities),
+``start`` (the record is a run-up from a known state) and ``truth``.
 
-Every problem is a :class:`TraceError` (an :class:`tbsjax.InputError`) whose one-line
-message names the file, and the row (1 = header line) and column where it applies.
+Spreadsheet exports read like numpy's: a UTF-8 byte-order mark and CRLF line ends are
+accepted. A measured cell that is empty or ``nan`` is a **masked sample** (a dropout):
+it is not fitted; a channel that is masked everywhere is an error. ``t_s`` and
+``theta1_rad`` must be complete.
+
+Checks (each a :class:`TraceError`, an :class:`tbsjax.InputError`, whose one-line
+message names the file, and the row (1 = header line) and column where it applies):
+columns and units; numbers; t strictly increasing, evenly sampled, without gaps; θ1
+never decreasing; a record without ``start`` spanning at least one crank cycle; the
+crank speed over each cycle within RPM_DRIFT_RTOL of the sidecar's rpm.
 """
 
 from __future__ import annotations
@@ -26,15 +37,26 @@ import tbsjax
 from tbsjax import InputError
 from tbsjax.io import atomic_outputs
 
-#: the columns a fit needs: observable -> header name (MODEL.md, SI unit suffixes)
+#: observable -> header name (MODEL.md, SI unit suffixes): t and θ1 always, and the
+#: measured channels (at least one)
 REQUIRED = {"t": "t_s", "theta1": "theta1_rad", "alpha": "alpha_rad",
             "y3_ddot": "y3_ddot_m_s2", "Md": "Md_Nm"}
 #: the measured channels that enter the residuals, in this order everywhere
 CHANNELS = ("alpha", "y3_ddot", "Md")
+ALWAYS = ("t_s", "theta1_rad")
 MIN_ROWS = 8
 #: relative tolerance on equal spacing of t and on sidecar/CSV agreement
 SPACING_RTOL = 1e-3
 RPM_RTOL = 0.01
+#: a step in t longer than this many sampling intervals is a gap (missing samples)
+GAP_FACTOR = 1.5
+#: the crank speed over any one cycle (least-squares slope of θ1 over that cycle's rows)
+#: may differ from the sidecar's rpm by at most this fraction: a rig at constant speed
+#: behind a flywheel holds its mean speed per cycle far tighter; a record that drifts
+#: more is not at the quasi-steady condition it claims
+RPM_DRIFT_RTOL = 0.01
+#: cells read as a masked sample in a measured channel
+MASKED_CELLS = ("", "nan", "NaN", "NAN", "#N/A", "NA")
 
 
 class TraceError(InputError):
@@ -48,7 +70,7 @@ class MeasuredTrace:
     path: Path
     t: np.ndarray  # s, strictly increasing, evenly spaced
     theta1: np.ndarray  # rad, unwrapped crank angle
-    channels: dict[str, np.ndarray]  # 'alpha' rad, 'y3_ddot' m/s², 'Md' N·m
+    channels: dict[str, np.ndarray]  # 'alpha' rad, 'y3_ddot' m/s², 'Md' N·m (present ones; NaN = masked)
     clearance_mm: float
     rpm: float
     sidecar: dict = field(repr=False, default_factory=dict)
@@ -69,9 +91,11 @@ class MeasuredTrace:
 
     @property
     def theta10(self) -> float:
-        """Crank angle at t = 0 (rad), from the crank-angle column."""
+        """Crank angle at t = 0 of the record's clock (rad, wrapped to (−π, π]), from the
+        crank-angle column at the sidecar's speed (median: robust to a slipped count)."""
         omega = self.rpm * tbsjax.RPM
-        return float(np.mean(self.theta1 - omega * self.t))
+        x = float(np.median(self.theta1 - omega * self.t))
+        return float(math.atan2(math.sin(x), math.cos(x)))
 
     @property
     def noise_std(self) -> dict[str, float] | None:
@@ -80,7 +104,7 @@ class MeasuredTrace:
         if not isinstance(ns, dict):
             return None
         try:
-            return {c: float(ns[REQUIRED[c]]) for c in CHANNELS}
+            return {c: float(ns[REQUIRED[c]]) for c in CHANNELS if c in self.channels}
         except (KeyError, TypeError, ValueError):
             return None
 
@@ -122,7 +146,7 @@ def _unit_mismatch(name: str, header: list[str]) -> str | None:
 
 def _read_csv(path: Path):
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")  # a spreadsheet's byte-order mark
     except FileNotFoundError:
         raise TraceError(f"{path}: file not found") from None
     except IsADirectoryError:
@@ -143,10 +167,14 @@ def _read_csv(path: Path):
         if right is not None:
             raise TraceError(f"{path}: row 1 (header), column {j + 1} {name!r}: wrong unit, "
                              f"expected {right!r} (SI units)")
-    missing = [h for h in REQUIRED.values() if h not in header]
+    missing = [h for h in ALWAYS if h not in header]
     if missing:
         raise TraceError(f"{path}: row 1 (header): missing column {missing[0]!r} "
                          f"(found: {', '.join(header) or 'nothing'})")
+    if not any(REQUIRED[c] in header for c in CHANNELS):
+        raise TraceError(f"{path}: row 1 (header): no measured channel (needs at least one of "
+                         f"{', '.join(REQUIRED[c] for c in CHANNELS)}; found: {', '.join(header)})")
+    measured = {REQUIRED[c] for c in CHANNELS}
     body = [(i + 1, r) for i, r in enumerate(rows) if i > 0 and any(c.strip() for c in r)]
     if len(body) < MIN_ROWS:
         raise TraceError(f"{path}: has {len(body)} data rows, needs at least {MIN_ROWS}")
@@ -156,6 +184,9 @@ def _read_csv(path: Path):
             raise TraceError(f"{path}: row {row_no}: has {len(cells)} cells, the header has "
                              f"{len(header)}")
         for j, cell in enumerate(cells):
+            if header[j] in measured and cell.strip() in MASKED_CELLS:
+                data[k, j] = math.nan  # a masked sample (dropout): not fitted
+                continue
             try:
                 x = float(cell)
             except ValueError:
@@ -177,11 +208,39 @@ def _check_time(path, t, row_nos):
         raise TraceError(f"{path}: row {row_nos[k]}, column 't_s': {what} ({t[k]:.9g} s after "
                          f"{t[k - 1]:.9g} s); time must be strictly increasing")
     step = float(np.median(dt))  # the rate most samples follow; the odd one is named
+    gaps = np.flatnonzero(dt > GAP_FACTOR * step)
+    if gaps.size:
+        k = gaps[0] + 1
+        raise TraceError(f"{path}: row {row_nos[k]}, column 't_s': gap in time: "
+                         f"{dt[k - 1]:.6g} s after {t[k - 1]:.9g} s (about "
+                         f"{round(dt[k - 1] / step) - 1} samples missing at the usual step "
+                         f"{step:.6g} s); a record must be evenly sampled without gaps")
     uneven = np.flatnonzero(np.abs(dt - step) > SPACING_RTOL * step)
     if uneven.size:
         k = uneven[0] + 1
         raise TraceError(f"{path}: row {row_nos[k]}, column 't_s': uneven sampling (step "
                          f"{dt[k - 1]:.6g} s, usual step {step:.6g} s); one sampling rate is required")
+
+
+def _check_speed(path, t, theta1, rpm, row_nos):
+    """The crank speed over each whole cycle (θ1's least-squares slope over its rows; the
+    last window ends at the last row) within RPM_DRIFT_RTOL of the sidecar's rpm."""
+    step = float(np.median(np.diff(t)))
+    per_cycle = int(round(60.0 / rpm / step))
+    n = len(t)
+    if per_cycle < 4 or n < per_cycle:
+        return  # shorter than a cycle (a run-up): the whole-record slope check applies
+    starts = list(range(0, n - per_cycle + 1, per_cycle))
+    if starts[-1] != n - per_cycle:
+        starts.append(n - per_cycle)
+    for a in starts:
+        sl = slice(a, a + per_cycle)
+        local = np.polyfit(t[sl] - t[a], theta1[sl], 1)[0] / tbsjax.RPM
+        if abs(local / rpm - 1.0) > RPM_DRIFT_RTOL:
+            raise TraceError(f"{path}: rows {row_nos[a]}-{row_nos[a + per_cycle - 1]}, column "
+                             f"'theta1_rad': crank speed {local:.5g} rpm over this cycle drifts "
+                             f"{100 * (local / rpm - 1):+.2f}% from the sidecar's {rpm:g} rpm "
+                             f"(tolerance ±{100 * RPM_DRIFT_RTOL:g}% per cycle)")
 
 
 def _number(path, side, key, lo, hi, unit):
@@ -202,10 +261,14 @@ def read_trace(csv_path) -> MeasuredTrace:
     """Read and validate one trace CSV and its same-stem JSON sidecar.
 
     Raises TraceError naming the file, row and column for: a missing or empty file,
-    missing columns, a wrong unit in the header (e.g. ``alpha_deg``), non-numeric,
-    NaN or infinite cells, time that is not strictly increasing or not evenly
-    spaced, a missing or malformed sidecar, and a sidecar that does not match the
-    CSV (rpm against the slope of θ1, ``samples``, ``sample_rate_hz``).
+    missing t_s/theta1_rad or no measured channel, a wrong unit in the header (e.g.
+    ``alpha_deg``), non-numeric or infinite cells, NaN in t_s or theta1_rad, a channel
+    NaN everywhere, time that is not strictly increasing, not evenly spaced or has gaps,
+    a decreasing θ1, a missing or malformed sidecar (``sensors`` included), a sidecar
+    that does not match the CSV (rpm against the slope of θ1, ``samples``,
+    ``sample_rate_hz``), a record without ``start`` shorter than one crank cycle, and a
+    crank speed over any cycle more than RPM_DRIFT_RTOL off the sidecar's rpm. Single
+    NaN or empty cells of a measured channel are masked samples (not fitted).
     """
     path = Path(csv_path)
     header, data, row_nos = _read_csv(path)
@@ -227,6 +290,13 @@ def read_trace(csv_path) -> MeasuredTrace:
 
     # The crank-angle column must turn at the sidecar's speed (constant-speed drive).
     theta1 = col["theta1_rad"]
+    back = np.flatnonzero(np.diff(theta1) < 0)
+    if back.size:
+        k = back[0] + 1
+        raise TraceError(f"{path}: row {row_nos[k]}, column 'theta1_rad': crank angle decreases "
+                         f"({theta1[k]:.9g} rad after {theta1[k - 1]:.9g} rad); the encoder's "
+                         f"angle must be unwrapped and increasing")
+    _check_speed(path, t, theta1, rpm, row_nos)  # per cycle, when it spans one (names rows)
     slope = np.polyfit(t - t[0], theta1, 1)[0] / tbsjax.RPM
     if not abs(slope - rpm) <= RPM_RTOL * rpm:
         raise TraceError(f"{jpath}: key 'rpm' = {rpm:g} does not match {path.name} column "
@@ -250,18 +320,40 @@ def read_trace(csv_path) -> MeasuredTrace:
                                   or not math.isfinite(v) or v <= 0):
                 raise TraceError(f"{jpath}: key 'noise_std.{REQUIRED[c]}': must be a number > 0, "
                                  f"got {v!r}")
-    channels = {c: col[REQUIRED[c]] for c in CHANNELS}
+    if side.get("sensors") is not None:
+        from .sensors import SensorChain
+
+        try:
+            SensorChain.from_dict(side["sensors"])
+        except InputError as exc:
+            raise TraceError(f"{jpath}: key 'sensors': {exc}") from None
+    step = float(np.median(np.diff(t)))
+    cycles = n * step * rpm / 60.0  # n samples cover n sampling intervals
+    if "start" not in side and cycles < 1.0 - 1e-6:
+        raise TraceError(f"{path}: row {row_nos[-1]}, column 't_s': too short: the record covers "
+                         f"{cycles:.3g} crank cycles ({n} samples at {1 / step:.6g} Hz, {rpm:g} rpm); "
+                         f"a quasi-steady record needs at least one whole cycle (a run-up from a "
+                         f"known state says so with a sidecar 'start')")
+    for c in CHANNELS:
+        name = REQUIRED[c]
+        if name in col and not np.any(np.isfinite(col[name])):
+            raise TraceError(f"{path}: rows {row_nos[0]}-{row_nos[-1]}, column {name!r}: every "
+                             f"sample is NaN or empty (no data in this channel: drop the column)")
+    channels = {c: col[REQUIRED[c]] for c in CHANNELS if REQUIRED[c] in col}
     extra = {h: v for h, v in col.items() if h not in REQUIRED.values()}
     return MeasuredTrace(path, t, theta1, channels, clearance_mm, rpm, side, extra)
 
 
 def write_trace(path, *, t, theta1, channels: dict, clearance_mm: float, rpm: float,
-                sidecar: dict | None = None, digits: int = 7) -> list[Path]:
+                sidecar: dict | None = None, digits: int = 7,
+                digits_time: int | None = None) -> list[Path]:
     """Write a trace CSV and its JSON sidecar atomically (both or neither).
 
     t, theta1 (N,) SI; channels: observable name -> (N,) (at least alpha, y3_ddot, Md);
     sidecar: extra keys merged into {"clearance_mm", "rpm", "samples", "sample_rate_hz"}.
-    `digits` significant digits keep the files small (noise is far above 1e-7).
+    `digits` significant digits keep the files small (noise is far above 1e-7);
+    `digits_time` (default `digits`) for t_s and theta1_rad (a rig clock and an unwrapped
+    encoder angle need more: 1234.567 s, 6283.185 rad).
     """
     path = Path(path)
     if path.suffix != ".csv":
@@ -280,8 +372,9 @@ def write_trace(path, *, t, theta1, channels: dict, clearance_mm: float, rpm: fl
     data = np.column_stack([cols[k] for k in names])
     jpath = sidecar_path(path)
     with atomic_outputs(path, jpath) as (tmp_csv, tmp_json):
+        dt_ = digits if digits_time is None else digits_time
         np.savetxt(tmp_csv, data, delimiter=",", header=",".join(names), comments="",
-                   fmt=f"%.{digits}g")
+                   fmt=[f"%.{dt_}g"] * 2 + [f"%.{digits}g"] * (len(names) - 2))
         tmp_json.write_text(json.dumps(side, indent=2) + "\n")
     for p in (path, jpath):  # temp files are created private; data files are for sharing
         os.chmod(p, 0o644)

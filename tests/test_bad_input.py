@@ -251,7 +251,8 @@ def _write(dir_, header=HEADER, rows=None, sidecar=None, text=None, name="rig.cs
         rows = _good_rows() if rows is None else rows
         text = "\n".join([",".join(header)] + [",".join(r) for r in rows]) + "\n"
     path.write_text(text)
-    side = {"clearance_mm": 0.07, "rpm": RPM} if sidecar is None else sidecar
+    # a run-up (sidecar `start`): 20 ms is shorter than a cycle, which only a run-up may be
+    side = {"clearance_mm": 0.07, "rpm": RPM, "start": "known"} if sidecar is None else sidecar
     if side != "absent":
         path.with_suffix(".json").write_text(side if isinstance(side, str) else json.dumps(side))
     return path
@@ -286,13 +287,18 @@ def _uneven(t):
 CSV_CASES = [
     ("empty file", dict(text=""), ("rig.csv", "empty")),
     ("header only", dict(text=",".join(HEADER) + "\n"), ("rig.csv", "data rows")),
-    ("missing column", dict(header=HEADER[:-1], rows=[r[:-1] for r in _good_rows()]),
-     ("rig.csv", "row 1", "'Md_Nm'")),
+    ("missing column", dict(header=HEADER[:1] + HEADER[2:], rows=[r[:1] + r[2:] for r in _good_rows()]),
+     ("rig.csv", "row 1", "'theta1_rad'")),
+    ("no measured channel", dict(header=HEADER[:2], rows=[r[:2] for r in _good_rows()]),
+     ("rig.csv", "row 1", "no measured channel", "alpha_rad")),
     ("wrong unit in header", dict(header=["t_s", "theta1_rad", "alpha_deg", "y3_ddot_m_s2", "Md_Nm"]),
      ("rig.csv", "row 1", "'alpha_deg'", "'alpha_rad'")),
     ("duplicated column", dict(header=HEADER + ["Md_Nm"], rows=[r + [r[-1]] for r in _good_rows()]),
      ("rig.csv", "row 1", "duplicated")),
-    ("NaN cell", dict(rows=_with(_good_rows(), 3, 2, "nan")), ("rig.csv", "row 5", "'alpha_rad'", "finite")),
+    ("NaN time", dict(rows=_with(_good_rows(), 3, 0, "nan")), ("rig.csv", "row 5", "'t_s'", "finite")),
+    ("empty crank angle", dict(rows=_with(_good_rows(), 3, 1, "")), ("rig.csv", "row 5", "'theta1_rad'", "number")),
+    ("channel all NaN", dict(rows=[r[:3] + ["nan"] + r[4:] for r in _good_rows()]),
+     ("rig.csv", "rows 2-21", "'y3_ddot_m_s2'", "NaN")),
     ("inf cell", dict(rows=_with(_good_rows(), 4, 4, "inf")), ("rig.csv", "row 6", "'Md_Nm'", "finite")),
     ("text cell", dict(rows=_with(_good_rows(), 2, 3, "n/a")), ("rig.csv", "row 4", "'y3_ddot_m_s2'")),
     ("short row", dict(rows=_good_rows()[:5] + [_good_rows()[5][:3]] + _good_rows()[6:]),
@@ -302,15 +308,17 @@ CSV_CASES = [
     ("uneven sampling", dict(rows=_rows_time(_uneven)), ("rig.csv", "'t_s'", "sampling")),
     ("sidecar missing", dict(sidecar="absent"), ("rig.json", "clearance_mm")),
     ("sidecar not JSON", dict(sidecar="{clearance_mm: 0.07"), ("rig.json", "JSON")),
-    ("sidecar without rpm", dict(sidecar={"clearance_mm": 0.07}), ("rig.json", "'rpm'")),
-    ("sidecar clearance a string", dict(sidecar={"clearance_mm": "0.07", "rpm": RPM}),
+    ("sidecar without rpm", dict(sidecar={"clearance_mm": 0.07, "start": "known"}), ("rig.json", "'rpm'")),
+    ("sidecar clearance a string", dict(sidecar={"clearance_mm": "0.07", "rpm": RPM, "start": "known"}),
      ("rig.json", "'clearance_mm'", "number")),
-    ("sidecar rpm != CSV's crank speed", dict(sidecar={"clearance_mm": 0.07, "rpm": 429.0}),
+    ("sidecar rpm != CSV's crank speed", dict(sidecar={"clearance_mm": 0.07, "rpm": 429.0, "start": "known"}),
      ("rig.json", "'rpm'", "'theta1_rad'")),
-    ("sidecar samples != CSV rows", dict(sidecar={"clearance_mm": 0.07, "rpm": RPM, "samples": 21}),
+    ("sidecar samples != CSV rows", dict(sidecar={"clearance_mm": 0.07, "rpm": RPM, "start": "known", "samples": 21}),
      ("rig.json", "'samples'", "20")),
-    ("sidecar sample rate != CSV's", dict(sidecar={"clearance_mm": 0.07, "rpm": RPM, "sample_rate_hz": 500.0}),
+    ("sidecar sample rate != CSV's", dict(sidecar={"clearance_mm": 0.07, "rpm": RPM, "start": "known", "sample_rate_hz": 500.0}),
      ("rig.json", "'sample_rate_hz'", "'t_s'")),
+    ("quasi-steady record shorter than a cycle", dict(sidecar={"clearance_mm": 0.07, "rpm": RPM}),
+     ("rig.csv", "row 21", "'t_s'", "too short", "0.025 crank cycles")),
 ]
 
 

@@ -21,7 +21,7 @@ def _write(tmp_path, name="run.csv", n=50, rpm=RPM, **side):
     theta1 = rpm * tbsjax.RPM * t
     ch = {"alpha": 1e-3 * np.sin(40 * t), "y3_ddot": np.cos(30 * t), "Md": 0.1 + 0 * t}
     sidecar = {"noise_std": {"alpha_rad": 1e-5, "y3_ddot_m_s2": 0.01, "Md_Nm": 0.001},
-               "truth": {"K": 2e9, "mu": 7e7}}
+               "truth": {"K": 2e9, "mu": 7e7}, "start": "known (a run-up: shorter than a cycle)"}
     sidecar.update(side)
     paths = write_trace(tmp_path / name, t=t, theta1=theta1, channels=ch, clearance_mm=0.07,
                         rpm=rpm, sidecar=sidecar)
@@ -48,7 +48,7 @@ def test_round_trip(tmp_path):
 
 def test_sidecar_with_only_required_keys(tmp_path):
     (csv, js), _, _ = _write(tmp_path)
-    js.write_text(json.dumps({"clearance_mm": 0.13, "rpm": RPM}))
+    js.write_text(json.dumps({"clearance_mm": 0.13, "rpm": RPM, "start": "known"}))
     tr = read_trace(csv)
     assert tr.clearance_mm == 0.13 and tr.noise_std is None and tr.truth is None
 
@@ -61,15 +61,16 @@ def test_atomic_write_leaves_nothing_on_error(tmp_path):
 
 
 @pytest.mark.parametrize("edit, pattern", [
-    (lambda L: [L[0].replace("Md_Nm", "torque_Nm")] + L[1:], r"row 1 \(header\): missing column 'Md_Nm'"),
+    (lambda L: [L[0].replace("theta1_rad", "crank_rad")] + L[1:], r"row 1 \(header\): missing column 'theta1_rad'"),
     (lambda L: [L[0].replace("alpha_rad", "alpha_deg")] + L[1:], r"row 1 \(header\), column 3 'alpha_deg': wrong unit, expected 'alpha_rad'"),
     (lambda L: [L[0].replace("t_s", "t_ms")] + L[1:], r"column 1 't_ms': wrong unit, expected 't_s'"),
-    (lambda L: L[:5] + [L[5].replace(L[5].split(",")[2], "nan", 1)] + L[6:], r"row 6, column 'alpha_rad': must be finite, got nan"),
+    (lambda L: L[:5] + ["nan" + L[5][L[5].index(","):]] + L[6:], r"row 6, column 't_s': must be finite, got nan"),
     (lambda L: L[:7] + [L[7].replace(L[7].split(",")[3], "inf", 1)] + L[8:], r"row 8, column 'y3_ddot_m_s2': must be finite"),
     (lambda L: L[:4] + [L[4].replace(L[4].split(",")[4], "abc", 1)] + L[5:], r"row 5, column 'Md_Nm': not a number: 'abc'"),
     (lambda L: L[:10] + [L[9]] + L[11:], r"row 11, column 't_s': duplicated time"),
     (lambda L: L[:10] + [L[11], L[10]] + L[12:], r"row 12, column 't_s': time not increasing \(0.01 s after 0.011 s\)"),
-    (lambda L: L[:20] + L[21:], r"row 21, column 't_s': uneven sampling"),
+    (lambda L: L[:20] + L[21:], r"row 21, column 't_s': gap in time: 0.002 s after 0.019 s \(about 1 samples missing"),
+    (lambda L: L[:20] + [L[20].replace(L[20].split(",")[0], "0.0203", 1)] + L[21:], r"row 21, column 't_s': uneven sampling"),
     (lambda L: L[:3] + [L[3] + ",1"] + L[4:], r"row 4: has 6 cells, the header has 5"),
     (lambda L: L[:4], r"has 3 data rows, needs at least 8"),
     (lambda L: [""], r"empty file"),
@@ -167,3 +168,183 @@ def test_sensor_chain_validation():
         sensors.SensorChain(oversample=0)
     with pytest.raises(tbsjax.InputError, match="torque_cutoff_hz"):
         sensors.SensorChain(torque_cutoff_hz=-1.0)
+
+
+# --- records as a rig writes them ---------------------------------------------------------
+
+def test_spreadsheet_export_bom_and_crlf_reads_like_numpy(tmp_path):
+    (csv, js), t, ch = _write(tmp_path)
+    ref = read_trace(csv)
+    text = csv.read_text()
+    csv.write_bytes(b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode())
+    tr = read_trace(csv)
+    np.testing.assert_array_equal(tr.t, ref.t)
+    for c in ref.channels:
+        np.testing.assert_array_equal(tr.channels[c], ref.channels[c])
+
+
+def test_channel_subset_and_masked_samples(tmp_path):
+    (csv, js), t, ch = _write(tmp_path)
+    lines = csv.read_text().splitlines()
+    rows = [ln.split(",") for ln in lines]
+    # drop the M_d column, blank one α cell and write "nan" in one ÿ3 cell
+    rows = [r[:4] for r in rows]
+    rows[3][2] = ""
+    rows[7][3] = "nan"
+    csv.write_text("\n".join(",".join(r) for r in rows) + "\n")
+    tr = read_trace(csv)
+    assert tr.present == ("alpha", "y3_ddot")
+    assert np.isnan(tr.channels["alpha"][2]) and np.isnan(tr.channels["y3_ddot"][6])
+    assert np.isfinite(tr.channels["alpha"]).sum() == tr.n - 1
+    assert tr.noise_std == {"alpha": 1e-5, "y3_ddot": 0.01}
+    from tbsjax.identify.loss import TraceData
+
+    d = TraceData(tr, tbsjax.Params(), tr.noise_std, tr.chain)
+    assert d.mask.sum() == 2 * tr.n - 2 and not d.mask[2].any()  # M_d row: not fitted
+    assert d.masked_counts() == {"alpha": 1, "y3_ddot": 1}
+    w = np.asarray(d.args(0.02)[-1])
+    assert w.shape == (3, tr.n) and w[:, 20:].sum() == 0 and w[0, 2] == 0 and w[0, 3] == 1
+
+
+QS_RPM, QS_FS = 300.0, 200.0  # 40 samples per cycle
+
+
+def _write_qs(tmp_path, cycles=2.0, theta_fn=None, t_fn=None, name="qs.csv", **side):
+    """A quasi-steady record (no `start`) on a rig clock with an arbitrary origin."""
+    n = int(round(cycles * 60 / QS_RPM * QS_FS))
+    t = 1234.5 + np.arange(n) / QS_FS
+    theta1 = 500.0 + QS_RPM * tbsjax.RPM * (t - t[0])
+    if theta_fn:
+        theta1 = theta_fn(t, theta1)
+    if t_fn:
+        t = t_fn(t)
+    ch = {"alpha": 1e-3 * np.sin(theta1), "y3_ddot": np.cos(theta1), "Md": 0.1 + 0.01 * np.sin(theta1)}
+    write_trace(tmp_path / name, t=t, theta1=theta1, channels=ch, clearance_mm=0.07, rpm=QS_RPM,
+                sidecar=side, digits=10)
+    return tmp_path / name
+
+
+def test_quasi_steady_record_reads(tmp_path):
+    tr = read_trace(_write_qs(tmp_path))
+    assert tr.n == 80 and "start" not in tr.sidecar
+    # crank angle at the record clock's t = 0, wrapped: θ1 − ω t at any sample, mod 2π
+    expect = math.remainder(500.0 - QS_RPM * tbsjax.RPM * 1234.5, 2 * math.pi)
+    assert tr.theta10 == pytest.approx(expect, abs=1e-6)
+    assert tr.chain == sensors.IDEAL  # no sensors block: ideal sensors
+
+
+def _drift(frac):
+    def fn(t, th):
+        # the second cycle turns faster by frac (θ1 continuous)
+        w = QS_RPM * tbsjax.RPM
+        t0 = t[0] + 60 / QS_RPM
+        return th + np.where(t > t0, frac * w * (t - t0), 0.0)
+    return fn
+
+
+@pytest.mark.parametrize("kw, pattern", [
+    (dict(cycles=0.9), r"row 37, column 't_s': too short: the record covers 0.9 crank cycles"),
+    (dict(t_fn=lambda t: np.where(np.arange(t.size) >= 50, t + 3 / QS_FS, t)),
+     r"row 52, column 't_s': gap in time: 0.02 s after .* \(about 3 samples missing"),
+    (dict(theta_fn=lambda t, th: np.where(np.arange(t.size) == 30, th - 0.2, th)),
+     r"row 32, column 'theta1_rad': crank angle decreases"),
+    (dict(theta_fn=_drift(0.03)), r"rows 42-81, column 'theta1_rad': crank speed 309 rpm over "
+     r"this cycle drifts \+[23].\d\d% from the sidecar's 300 rpm \(tolerance ±1% per cycle\)"),
+    (dict(sensors={"oversample": 2, "cutoff_hz": 5}), r"key 'sensors': sensors.cutoff_hz: unknown key"),
+])
+def test_quasi_steady_record_errors(tmp_path, kw, pattern):
+    path = _write_qs(tmp_path, **kw)
+    with pytest.raises(TraceError, match=pattern) as info:
+        read_trace(path)
+    assert "\n" not in str(info.value) and path.stem in str(info.value)
+
+
+def test_speed_within_tolerance_and_one_cycle_are_accepted(tmp_path):
+    read_trace(_write_qs(tmp_path, theta_fn=_drift(0.004), name="a.csv"))
+    read_trace(_write_qs(tmp_path, cycles=1.0, name="b.csv"))
+
+
+def test_declared_chain_is_the_records(tmp_path):
+    declared = {"oversample": 1, "accel_cutoff_hz": 1e6, "torque_cutoff_hz": 1e6}
+    tr = read_trace(_write_qs(tmp_path, sensors=declared))
+    assert tr.chain == sensors.SensorChain(oversample=1, accel_cutoff_hz=1e6, torque_cutoff_hz=1e6)
+
+
+def test_ideal_chain_passes_signals_through():
+    n = 50
+    fine = {"alpha": jnp.linspace(0, 0.3, n), "y3_ddot": jnp.sin(jnp.arange(n) * 1.0),
+            "Md": jnp.cos(jnp.arange(n) * 0.7)}
+    out = sensors.measure(fine, 1e-3, sensors.IDEAL)
+    for k in fine:
+        np.testing.assert_array_equal(np.asarray(out[k]), np.asarray(fine[k]))
+    # the default chain does not (a 25 Hz lag on M_d, sin on α)
+    lag = sensors.measure(fine, 1e-3, sensors.SensorChain(oversample=1))
+    assert np.max(np.abs(np.asarray(lag["Md"]) - np.asarray(fine["Md"]))) > 0.1
+
+
+# --- rig faults (identify.faults) ---------------------------------------------------------
+
+def _encoder(n=2000, rpm=183.0, fs=1000.0, counts=4096, seed=0):
+    q = 2 * np.pi / counts
+    t = np.arange(n) / fs
+    th = 7.3 + rpm * tbsjax.RPM * t
+    return t, np.round(th / q) * q, q
+
+
+def test_encoder_slips_found_and_undone():
+    from tbsjax.identify import faults
+
+    t, th, q = _encoder()
+    assert faults.encoder_quantum(th) == pytest.approx(q, rel=1e-6)
+    assert faults.encoder_slips(th) == []  # quantisation alone is no slip
+    bad = th.copy()
+    for k, m in ((300, 3), (1100, 5), (1700, 4)):
+        bad[k:] -= m * q  # the encoder dropped m counts before sample k
+    slips = faults.encoder_slips(bad)
+    assert [k for k, _ in slips] == [300, 1100, 1700]
+    np.testing.assert_allclose([a for _, a in slips], [3 * q, 5 * q, 4 * q], rtol=1e-6)
+    one = th.copy()
+    one[500:] -= q  # one count: within the encoder's own resolution, left alone
+    assert faults.encoder_slips(one) == []
+    from pathlib import Path
+
+    from tbsjax.identify.traces import MeasuredTrace
+
+    tr = MeasuredTrace(Path("enc.csv"), t, bad, {"alpha": np.zeros_like(t)}, 0.07, 183.0)
+    fixed, _ = faults.correct_encoder(tr)
+    np.testing.assert_allclose(fixed.theta1, th, atol=1e-9)
+    # a broken encoder (slips at > 1% of samples) is refused, naming row and column
+    broken = th - q * 3 * np.cumsum(np.arange(th.size) % 50 == 0)
+    with pytest.raises(TraceError, match=r"enc.csv: row \d+, column 'theta1_rad': the encoder slips"):
+        faults.correct_encoder(MeasuredTrace(Path("enc.csv"), t, broken, {}, 0.07, 183.0))
+
+
+def test_data_spikes_in_smooth_channels():
+    from tbsjax.identify import faults
+
+    rng = np.random.default_rng(4)
+    n = 2000
+    t = np.arange(n) * 1e-3
+    clean = 1e-3 * np.sin(2 * np.pi * 3 * t) + 4e-4 * np.sign(np.sin(2 * np.pi * 7 * t))  # steps too
+    sigma = 2e-5
+    x = clean + sigma * rng.standard_normal(n)
+    assert not faults.data_spikes(x, sigma).any()
+    idx = rng.choice(np.arange(1, n - 1), 10, replace=False)  # 0.5% of the samples
+    x[idx] += 50 * sigma * rng.choice([-1.0, 1.0], 10)
+    found = faults.data_spikes(x, sigma)
+    assert set(np.flatnonzero(found)) == set(idx)
+
+
+def test_residual_outliers_against_robust_scale():
+    from tbsjax.identify import faults
+
+    rng = np.random.default_rng(1)
+    r = rng.standard_normal((3, 500))
+    mask = np.ones((3, 500), bool)
+    mask[2, :] = False  # a channel not fitted is never flagged
+    r[0, 17] = 50.0
+    r[1, 300] = -50.0
+    r[2, 5] = 80.0
+    assert set(zip(*np.nonzero(faults.residual_outliers(r, mask)))) == {(0, 17), (1, 300)}
+    # a poor fit (residuals 20× the noise everywhere) does not reject its bulk
+    assert faults.residual_outliers(20 * r, mask).sum() <= 2
