@@ -34,6 +34,9 @@ from .traces import MeasuredTrace, TraceError
 
 ENCODER_SLIP_COUNTS = 1.5
 ENCODER_SLIP_SIGMA = 8.0
+#: a slip smaller than this is left alone (0.006°: a phase error far below anything a fit
+#: sees; also above the printing noise of a θ1 column written with 7 digits)
+ENCODER_SLIP_MIN_RAD = 1e-4
 MAX_SLIP_FRACTION = 0.01
 SPIKE_SIGMA_DATA = 20.0
 OUTLIER_SIGMA = 8.0
@@ -92,7 +95,7 @@ def encoder_slips(theta1) -> list[tuple[int, float]]:
     dev = _running_median(d) - d
     q = encoder_quantum(th)
     s = 1.4826 * float(np.median(np.abs(dev - np.median(dev))))
-    thr = max(ENCODER_SLIP_COUNTS * q, ENCODER_SLIP_SIGMA * s, 1e-9 * float(np.median(d)))
+    thr = max(ENCODER_SLIP_COUNTS * q, ENCODER_SLIP_SIGMA * s, ENCODER_SLIP_MIN_RAD)
     ks = [int(i) + 1 for i in np.flatnonzero(np.abs(dev) > thr)]
     # the angle lost at each slip: the step of φ = θ1 − (mean increment)·k between the
     # samples before and after it (means over up to 20 samples average the quantisation

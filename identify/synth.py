@@ -10,6 +10,7 @@ clean range. The truth and the noise levels are written into the sidecar.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -271,13 +272,18 @@ def make_quasi_steady_files(out_dir, *, seed=0, conditions=QS_CONDITIONS, K=TRUE
                             sample_rate_hz=SAMPLE_RATE_HZ, chain: SensorChain = SensorChain(),
                             prefix="qs", command=None, progress=print) -> list[Path]:
     """Write one quasi-steady stand-in per (clearance_mm, rpm) into out_dir:
-    {prefix}_{clearance µm:03d}um_{rpm:03d}rpm.csv + .json; record k uses
-    default_rng([seed, k]) (k = its index in `conditions`), so each is reproducible alone."""
+    {prefix}_{clearance µm:03d}um_{rpm:03d}rpm.csv + .json. A record draws from
+    default_rng([seed, k]), k = its condition's index in QS_CONDITIONS (others: 8, 9, …
+    in order), so each record regenerates alone with the same bytes:
+    ``identify synth --quasi-steady --out DIR --clearance-mm 0.13 --rpm 300``."""
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InputError(f"seed: must be an integer >= 0, got {seed!r}")
     out = Path(out_dir)
     written = []
-    for k, (clearance_mm, rpm) in enumerate(conditions):
+    extra = itertools.count(len(QS_CONDITIONS))
+    for clearance_mm, rpm in conditions:
+        cond = (float(clearance_mm), float(rpm))
+        k = QS_CONDITIONS.index(cond) if cond in QS_CONDITIONS else next(extra)
         t, theta1, noisy, std, info = quasi_steady_record(
             float(clearance_mm), float(rpm), seed=seed, index=k, K=K, mu=mu,
             sample_rate_hz=sample_rate_hz, chain=chain, progress=progress)

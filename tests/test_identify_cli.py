@@ -108,3 +108,135 @@ def test_readme_command_recovers_truth(tmp_path, capsys, optimizer):
     assert png.stat().st_size > 10_000
     table = capsys.readouterr().out
     assert "95% interval" in table and "truth" in table
+
+
+def _no_fit(monkeypatch):
+    from tbsjax.identify import fitting
+
+    def boom(*a, **k):
+        raise AssertionError("the fit ran before the output path was checked")
+
+    monkeypatch.setattr(fitting, "fit_traces", boom)
+
+
+@pytest.mark.parametrize("flag, make, needle", [
+    ("--json", lambda d: d / "notadir.csv" / "r.json", "is not a directory"),
+    ("--json", lambda d: d / "adir.json", "is a directory"),
+    ("--plot", lambda d: d / "notadir.csv" / "deeper" / "fit.png", "is not a directory"),
+])
+def test_unwritable_output_refused_before_any_work(tmp_path, monkeypatch, capsys, flag, make, needle):
+    # `identify fit rig.csv --json notadir.csv/r.json` used to fit for 36 s, then traceback
+    _no_fit(monkeypatch)
+    (tmp_path / "notadir.csv").write_text("x\n")
+    (tmp_path / "adir.json").mkdir()
+    before = sorted(p.name for p in tmp_path.iterdir())
+    rc = main(["fit", str(DATA / "rig_070um_75rpm.csv"), flag, str(make(tmp_path)), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith(f"identify: error: {flag}: ")
+    assert needle in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_readonly_folder_refused(tmp_path, monkeypatch, capsys):
+    import os
+
+    if os.geteuid() == 0:
+        pytest.skip("root writes into read-only folders")
+    _no_fit(monkeypatch)
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    rc = main(["fit", str(DATA / "rig_070um_75rpm.csv"), "--json", str(ro / "r.json"), "--quiet"])
+    assert rc == 2 and "is not writable" in capsys.readouterr().err
+
+
+def _qs_record(tmp_path, edit=None, name="rig.csv"):
+    """A 2-cycle quasi-steady record at 300 rpm, 200 Hz, ideal sensors (no sensors block)."""
+    import numpy as np
+
+    import tbsjax
+    from tbsjax.identify.traces import write_trace
+
+    t = 4.0 + np.arange(80) / 200.0
+    th = 1.0 + 300 * tbsjax.RPM * (t - 4.0)
+    ch = {"alpha": 1e-3 * np.sin(th), "y3_ddot": np.cos(th), "Md": 0.1 + 0 * th}
+    write_trace(tmp_path / name, t=t, theta1=th, channels=ch, clearance_mm=0.07, rpm=300.0,
+                digits=10)
+    if edit:
+        lines = (tmp_path / name).read_text().splitlines()
+        (tmp_path / name).write_text("\n".join(edit(lines)) + "\n")
+        (tmp_path / name).with_suffix(".json").write_text('{"clearance_mm": 0.07, "rpm": 300}')
+    return tmp_path / name
+
+
+def _drop_theta(lines):
+    cells = lines[31].split(",")
+    cells[1] = str(float(cells[1]) - 0.5)
+    return lines[:31] + [",".join(cells)] + lines[32:]
+
+
+def _all_nan_md(lines):
+    return [lines[0]] + [",".join(ln.split(",")[:4] + ["nan"]) for ln in lines[1:]]
+
+
+@pytest.mark.parametrize("edit, needles", [
+    (lambda L: L[:31], ("rig.csv", "row 31", "'t_s'", "too short", "0.75 crank cycles")),
+    (lambda L: L[:40] + L[43:], ("rig.csv", "row 41", "'t_s'", "gap in time", "3 samples missing")),
+    (_drop_theta, ("rig.csv", "row 32", "'theta1_rad'", "decreases")),
+    (_all_nan_md, ("rig.csv", "rows 2-81", "'Md_Nm'", "NaN")),
+])
+def test_bad_records_exit_2_one_line_no_outputs(tmp_path, monkeypatch, capsys, edit, needles):
+    _no_fit(monkeypatch)
+    path = _qs_record(tmp_path, edit)
+    out = tmp_path / "out" / "r.json"
+    before = sorted(p.name for p in tmp_path.iterdir())
+    rc = main(["fit", str(path), "--json", str(out), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("identify: error: "), err
+    for n in needles:
+        assert n in err[0], err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_quasi_steady_stand_ins_shipped():
+    """data/qs_*: 8 records, 2–4 cycles, no `start`, rig clock and encoder angle with an
+    arbitrary origin, the stated truth, and a settling record in the generator block."""
+    import math
+
+    from tbsjax.identify.traces import read_trace
+
+    files = sorted(DATA.glob("qs_*.csv"))
+    conds = set()
+    for f in files:
+        tr = read_trace(f)
+        conds.add((tr.clearance_mm, tr.rpm))
+        side = tr.sidecar
+        assert "start" not in side and tr.truth == {"K": 2.0e9, "mu": 7.83e7}
+        cycles = tr.n * tr.dt * tr.rpm / 60
+        assert 2 - 1e-6 <= cycles <= 4 + 1e-6
+        assert tr.t[0] > 10 and tr.theta1[0] > 100  # not the simulation's origins
+        gen = side["generator"]
+        assert gen["solver"]["name"] == "Kvaerno5" and gen["solver"]["rtol"] <= 1e-9
+        assert gen["settle_cycles"] >= 8 and len(gen["settle_changes"]) == gen["settle_cycles"] - 1
+        assert set(side) >= {"clearance_mm", "rpm", "sample_rate_hz", "noise_std", "sensors",
+                             "truth", "generator"}
+        assert all(math.isfinite(v) and v > 0 for v in tr.noise_std.values())
+    assert conds == {(c, r) for c in (0.07, 0.13) for r in (75.0, 183.0, 300.0, 429.0)}
+
+
+@pytest.mark.stress
+def test_quasi_steady_record_regenerates_byte_for_byte(tmp_path):
+    """`identify synth --quasi-steady` reproduces a shipped record exactly (the cheapest:
+    0.13 mm at 300 rpm; ~1–2 min). Byte equality holds on the same CPU family / XLA build;
+    another CPU may round the 1e-9 solve differently in the 7th digit."""
+    import json
+
+    from tbsjax.identify import synth as S
+
+    name = "qs_130um_300rpm"
+    side = json.loads((DATA / f"{name}.json").read_text())
+    assert S.QS_CONDITIONS[side["generator"]["index"]] == (0.13, 300.0)
+    S.make_quasi_steady_files(tmp_path, seed=side["generator"]["seed"], conditions=[(0.13, 300.0)],
+                              command=side["generator"]["command"], progress=lambda *_: None)
+    assert (tmp_path / f"{name}.csv").read_bytes() == (DATA / f"{name}.csv").read_bytes()
+    assert (tmp_path / f"{name}.json").read_bytes() == (DATA / f"{name}.json").read_bytes()
