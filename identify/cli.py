@@ -16,6 +16,12 @@ from tbsjax import InputError
 from tbsjax.cli import run_cli
 
 
+#: the quasi-steady model's fit entry point once identify.steady is wired in (issue 12); until
+#: then `identify fit` refuses records without `start` rather than model their unknown
+#: state as a run-up from t = 0 of the rig's clock
+STEADY_MODEL = None
+
+
 def _positive(text):
     try:
         x = float(text)
@@ -126,6 +132,11 @@ def run_fit(args) -> int:
     if not 1 <= args.max_iter <= 1000:
         raise InputError(f"--max-iter: must be in [1, 1000], got {args.max_iter}")
     traces = [read_trace(p) for p in expand(args.traces)]
+    for tr in traces:
+        if "start" not in tr.sidecar and STEADY_MODEL is None:
+            raise InputError(f"{tr.path}: a quasi-steady record (its sidecar has no 'start'): "
+                             f"this build fits run-ups only (the quasi-steady model, "
+                             f"identify.steady, is not wired in yet)")
     result = fit_traces(traces, starts=args.start, max_iter=args.max_iter,
                         optimizer=args.optimizer, progress=None if args.quiet else text_progress())
     unc = analyse(result.z, result.jacobian, result.residuals)

@@ -240,3 +240,12 @@ def test_quasi_steady_record_regenerates_byte_for_byte(tmp_path):
                               command=side["generator"]["command"], progress=lambda *_: None)
     assert (tmp_path / f"{name}.csv").read_bytes() == (DATA / f"{name}.csv").read_bytes()
     assert (tmp_path / f"{name}.json").read_bytes() == (DATA / f"{name}.json").read_bytes()
+
+
+def test_quasi_steady_record_not_fitted_as_a_run_up(monkeypatch, capsys):
+    # until the quasi-steady model is wired in, a record without `start` is refused, not
+    # simulated as a run-up from t = 0 of the rig's clock (issue 12: no answer in 30 min)
+    _no_fit(monkeypatch)
+    rc = main(["fit", str(DATA / "qs_130um_300rpm.csv"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "qs_130um_300rpm.csv" in err and "no 'start'" in err

@@ -1,0 +1,103 @@
+"""identify.optimize on closed-form problems (no ODE solves): optimistix LM and optax
+L-BFGS reach the least-squares solution numpy computes, and two fits at once (threads)
+each reach their own objective."""
+
+import threading
+
+import numpy as np
+import pytest
+
+from tbsjax.identify import optimize as O
+
+
+class Quadratic:
+    """r(z) = A z − b (weighted residuals of a linear model), J = A."""
+
+    def __init__(self, seed, n=60):
+        rng = np.random.default_rng(seed)
+        self.A = rng.standard_normal((n, 2)) * [3.0, 1.0]
+        self.z_true = rng.uniform(-1, 1, 2)
+        self.b = self.A @ self.z_true + 0.1 * rng.standard_normal(n)
+        self.calls = 0
+
+    def evaluate(self, z, window_s=None):
+        self.calls += 1
+        return self.A @ np.asarray(z) - self.b, self.A.copy()
+
+    @property
+    def solution(self):
+        return np.linalg.lstsq(self.A, self.b, rcond=None)[0]
+
+
+class Rosenbrock:
+    """r = (10 (z1 − z0²), 1 − z0): minimum 0 at (1, 1); curved valley."""
+
+    def evaluate(self, z, window_s=None):
+        z0, z1 = z
+        return np.array([10 * (z1 - z0**2), 1 - z0]), np.array([[-20 * z0, 10.0], [-1.0, 0.0]])
+
+
+@pytest.mark.parametrize("optimizer", O.OPTIMIZERS)
+def test_linear_least_squares_solution(optimizer):
+    p = Quadratic(0)
+    z, r, J, c, it, conv = O.minimise(optimizer, p, np.array([2.0, -2.0]), carry={},
+                                      max_iter=50, loss_tol=1e-10)
+    np.testing.assert_allclose(z, p.solution, atol=1e-5)
+    assert c == pytest.approx(0.5 * np.sum((p.A @ p.solution - p.b) ** 2), rel=1e-8)
+    np.testing.assert_allclose(J, p.A)
+
+
+def test_lm_follows_a_curved_valley():
+    z, r, J, c, it, conv = O.levenberg_marquardt(Rosenbrock(), np.array([-1.2, 1.0]),
+                                                 max_iter=100, loss_tol=1e-14, xtol=1e-12)
+    np.testing.assert_allclose(z, [1.0, 1.0], atol=1e-6)
+
+
+def test_outside_the_box_is_rejected_not_evaluated():
+    # a start near the box edge whose full Gauss–Newton step leaves the box: the step is
+    # rejected (no evaluation outside), the trust region shrinks, the fit stays inside
+    from tbsjax.identify import loss as L
+
+    p = Quadratic(1)
+    p.b = p.A @ (L.Z_UPPER + 5.0)  # optimum far outside the box
+    seen = []
+    orig = p.evaluate
+
+    def spy(z, w=None):
+        seen.append(np.asarray(z).copy())
+        return orig(z, w)
+
+    p.evaluate = spy
+    z, *_ = O.levenberg_marquardt(p, L.Z_UPPER - 0.5, max_iter=20)
+    assert all(np.all(s <= L.Z_UPPER) and np.all(s >= L.Z_LOWER) for s in seen)
+    assert np.all(z <= L.Z_UPPER)
+
+
+@pytest.mark.parametrize("optimizer", O.OPTIMIZERS)
+def test_two_fits_in_threads_do_not_share_an_objective(optimizer):
+    problems = [Quadratic(s) for s in (2, 3, 4, 5)]
+    out = {}
+
+    def run(k):
+        out[k] = O.minimise(optimizer, problems[k], np.zeros(2), carry={}, max_iter=50,
+                            loss_tol=1e-10)[0]
+
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(len(problems))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for k, p in enumerate(problems):
+        np.testing.assert_allclose(out[k], p.solution, atol=1e-5)
+    assert O._OBJECTIVES == {}  # every objective closed its handle
+
+
+def test_closed_objective_is_an_error():
+    import jax.numpy as jnp
+
+    with O.HostObjective(Quadratic(0), None) as host:
+        h = host.handle
+        v = float(O.objective(jnp.zeros(2), h))
+    assert v == pytest.approx(0.5 * np.sum(Quadratic(0).b ** 2))
+    with pytest.raises(Exception, match="not open"):
+        float(O.objective(jnp.zeros(2), h))
