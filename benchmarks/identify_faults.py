@@ -3,7 +3,7 @@ electrical spikes, and one record whose θ1 encoder drops counts; `identify fit`
 still recover K and μ (K within 5 %, μ within 20 %, 95 % intervals containing the truth),
 and report how many samples it rejected. A clean fit runs first, side by side.
 
-Usage: python benchmarks/identify_faults.py [--seed N]   (~2-4 min on a loaded 2-core machine)
+Usage: python benchmarks/identify_faults.py [--seed N] [--faulty-only]   (~2-4 min on a loaded 2-core machine)
 """
 
 import glob
@@ -67,7 +67,8 @@ def main():
     truth = common_truth(traces)
     Kt, mt = truth["K"], truth["mu"]
     print("loaded 2-core machine; shipped run-ups data/rig_*.csv, 6 records x 150 samples x 3 channels")
-    run("clean", traces, Kt, mt)
+    if "--faulty-only" not in sys.argv:
+        run("clean", traces, Kt, mt)
     bad, injected = with_faults(traces, seed)
     print(f"injected {injected} spikes (+-{SPIKE_SIGMA:g} sigma, {100 * SPIKE_FRACTION:g}% of samples) "
           f"and 2 encoder slips (3 and 4 counts of 4096) into record 1")

@@ -9,8 +9,9 @@ loop calls on each record; the quasi-steady fit calls them too).
   for a quantised θ1 column; for an unquantised one, ENCODER_SLIP_SIGMA robust sd): a
   slip of ≥ 3 counts is always found, of 2 counts about half the time (the increments
   themselves differ by one count), of 1 count never (it is within the encoder's own
-  resolution, 0.09° at 4096 counts/rev). The lost angle is added back to every later sample; more than MAX_SLIP_FRACTION of the
-  increments slipping is an error (the encoder is broken, the record is not usable).
+  resolution, 0.09° at 4096 counts/rev). The lost angle is added back to every later
+  sample; more than MAX_SLIPS_ANY slips and more than MAX_SLIP_FRACTION of the increments
+  is an error (the encoder is broken, the record is not usable).
 * **Electrical spikes** in a measured channel: single samples far off the signal.
   Before the fit (:func:`data_spikes`, α and M_d only): a sample whose distance from the
   mean of its two neighbours exceeds SPIKE_SIGMA_DATA noise sd while the neighbours agree
@@ -38,6 +39,7 @@ ENCODER_SLIP_SIGMA = 8.0
 #: sees; also above the printing noise of a θ1 column written with 7 digits)
 ENCODER_SLIP_MIN_RAD = 1e-4
 MAX_SLIP_FRACTION = 0.01
+MAX_SLIPS_ANY = 5  # a few slips are fine in any record, however short
 SPIKE_SIGMA_DATA = 20.0
 OUTLIER_SIGMA = 8.0
 #: channels screened from the data alone (smooth by physics or by their filter)
@@ -117,15 +119,16 @@ def encoder_slips(theta1) -> list[tuple[int, float]]:
 
 def correct_encoder(trace: MeasuredTrace) -> tuple[MeasuredTrace, list[tuple[int, float]]]:
     """The record with its encoder slips undone (θ1 restored), and the slips. Raises
-    TraceError (naming file, row, column) when more than MAX_SLIP_FRACTION slip."""
+    TraceError (naming file, row, column) when more than MAX_SLIPS_ANY and more than
+    MAX_SLIP_FRACTION of the increments slip."""
     slips = encoder_slips(trace.theta1)
     if not slips:
         return trace, []
-    if len(slips) > MAX_SLIP_FRACTION * (trace.n - 1):
+    if len(slips) > max(MAX_SLIPS_ANY, MAX_SLIP_FRACTION * (trace.n - 1)):
         k = slips[0][0]
         raise TraceError(f"{trace.path}: row {k + 2}, column 'theta1_rad': the encoder slips at "
                          f"{len(slips)} of {trace.n - 1} samples (more than "
-                         f"{100 * MAX_SLIP_FRACTION:g}%): the crank angle is not usable")
+                         f"{MAX_SLIPS_ANY} and {100 * MAX_SLIP_FRACTION:g}%): the crank angle is not usable")
     th = np.array(trace.theta1, float)
     for k, angle in slips:
         th[k:] += angle

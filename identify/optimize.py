@@ -309,17 +309,23 @@ def _lm_init(z, args):
 
 
 def levenberg_marquardt(problem, z0, *, window_s=None, max_iter=30, xtol=1e-4, ftol=0.0,
-                        loss_tol=0.05, max_rejections=3, history=None, progress=None, tag="",
+                        loss_tol=0.05, max_rejections=6, history=None, progress=None, tag="",
                         n_residuals: int | None = None, **_ignored):
     """Minimise ½‖r(z)‖² from z0 with optimistix.LevenbergMarquardt; every step (trial)
     costs one residual-and-Jacobian evaluation.
 
-    Stopping rule (ours, checked on the host after each step): an accepted step that
-    lowers the cost by less than loss_tol (0.05: a tenth of the Δ(½χ²) = 0.5 of one
-    standard deviation, i.e. statistically nothing) or by less than ftol relative, or
-    moves |Δz|∞ < xtol; or max_rejections rejected steps in a row (the adaptive solve
-    makes the cost jitter at the 1e-5 relative level, below which no step can descend);
-    or max_iter steps after the start's evaluation."""
+    Stopping rule (ours, checked on the host after each step), as L-BFGS's: the
+    Gauss–Newton estimate of the remaining decrease ½gᵀ(JᵀJ)⁻¹g at the accepted point is
+    below loss_tol (0.05: a tenth of the Δ(½χ²) = 0.5 of one standard deviation, i.e.
+    statistically nothing left), checked also at the start; or max_rejections rejected
+    steps in a row (the adaptive solve makes the cost jitter at the 1e-5 relative level,
+    below which no step can descend; 6: the trust region shrinks its radius 4× per
+    rejection, so 6 in a row is a step 4096× shorter); or max_iter steps. (The
+    hand-written LM stopped on "the last accepted step lowered the cost by < loss_tol";
+    a trust region's short steps meet that early: from K×0.85, μ×1.25 it stopped 0.5 in
+    ½χ² above the optimum, benchmarks/identify_lm.py.) xtol, ftol: also stop when an
+    accepted step moves |Δz|∞ < xtol *and* the decrement is below 10·loss_tol, or
+    lowers the cost by less than ftol relative (0: off)."""
     z = np.clip(np.asarray(z0, float), L.Z_LOWER, L.Z_UPPER)
     with HostObjective(problem, window_s) as host:
         r, J, c = host.evaluate(z)
@@ -331,9 +337,9 @@ def levenberg_marquardt(problem, z0, *, window_s=None, max_iter=30, xtol=1e-4, f
         zj, state = _lm_step(zj, state, args)  # first step: evaluates z0 (cached), accepted
         it = 0
         rejected_in_row = 0
-        converged = False
+        converged = gauss_newton_decrement(r, J) < loss_tol
         n_acc = int(state.num_accepted_steps)
-        while it < max_iter:
+        while it < max_iter and not converged:
             z_prev = np.asarray(zj)
             zj, state = _lm_step(zj, state, args)
             it += 1
@@ -342,9 +348,9 @@ def levenberg_marquardt(problem, z0, *, window_s=None, max_iter=30, xtol=1e-4, f
             if accepted:
                 z_new = np.asarray(zj)
                 r, J, c_new = host.evaluate(z_new)  # cached
-                decrease = c - c_new
-                rel = decrease / max(c, 1e-300)
+                rel = (c - c_new) / max(c, 1e-300)
                 dz = float(np.max(np.abs(z_new - z_prev)))
+                predicted = gauss_newton_decrement(r, J)
                 c = c_new
                 rejected_in_row = 0
             else:
@@ -352,10 +358,12 @@ def levenberg_marquardt(problem, z0, *, window_s=None, max_iter=30, xtol=1e-4, f
             K, mu = (float(v) for v in L.to_physical(np.asarray(zj)))
             if history is not None:
                 history.append({"stage": tag, "iteration": it, "loss": c, "K": K, "mu": mu,
-                                "accepted": bool(accepted), "evaluations": host.evaluations})
+                                "accepted": bool(accepted), "evaluations": host.evaluations,
+                                "gn_decrement": predicted if accepted else None})
             if progress is not None:
                 progress(tag, it, max_iter, c, K, mu)
-            if accepted and (dz < xtol or rel < ftol or decrease < loss_tol):
+            if accepted and (predicted < loss_tol or rel < ftol
+                             or (dz < xtol and predicted < 10 * loss_tol)):
                 converged = True
                 break
             if rejected_in_row >= max_rejections:

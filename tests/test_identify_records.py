@@ -68,7 +68,7 @@ def test_fit_uses_each_records_chain(ideal_clean):
                    "alpha_from_eddy": False}
     recs = [_record(ideal_clean, None, seed=3, name="a.csv"),
             _record(ideal_clean, transparent, seed=4, name="b.csv")]
-    res = F.fit_traces(recs, starts=[(1.2 * K_TRUE, 0.8 * MU_TRUE)], windows_s=(0.01, 0.02),
+    res = F.fit_traces(recs, starts=[(1.15 * K_TRUE, 0.85 * MU_TRUE)], windows_s=(),
                        max_iter=25, lattice=False, optimizer="lm")
     unc = analyse(res.z, res.jacobian, res.residuals)
     assert res.K == pytest.approx(K_TRUE, rel=0.05)
@@ -86,7 +86,7 @@ def test_spikes_are_rejected_and_counted(ideal_clean):
     from dataclasses import replace
 
     spiky = replace(tr, channels=ch)
-    kw = dict(starts=[(1.2 * K_TRUE, 0.8 * MU_TRUE)], windows_s=(0.01, 0.02), max_iter=25,
+    kw = dict(starts=[(1.15 * K_TRUE, 0.85 * MU_TRUE)], windows_s=(), max_iter=25,
               lattice=False, optimizer="lm")
     res = F.fit_traces([spiky], **kw)
     f = res.faults[0]

@@ -313,7 +313,7 @@ def test_encoder_slips_found_and_undone():
     tr = MeasuredTrace(Path("enc.csv"), t, bad, {"alpha": np.zeros_like(t)}, 0.07, 183.0)
     fixed, _ = faults.correct_encoder(tr)
     np.testing.assert_allclose(fixed.theta1, th, atol=1e-9)
-    # a broken encoder (slips at > 1% of samples) is refused, naming row and column
+    # a broken encoder (slips at > 1% of samples and > 5) is refused, naming row and column
     broken = th - q * 3 * np.cumsum(np.arange(th.size) % 50 == 0)
     with pytest.raises(TraceError, match=r"enc.csv: row \d+, column 'theta1_rad': the encoder slips"):
         faults.correct_encoder(MeasuredTrace(Path("enc.csv"), t, broken, {}, 0.07, 183.0))
