@@ -309,8 +309,7 @@ def _lm_init(z, args):
 
 
 def levenberg_marquardt(problem, z0, *, window_s=None, max_iter=30, xtol=1e-4, ftol=0.0,
-                        loss_tol=0.05, max_rejections=6, history=None, progress=None, tag="",
-                        n_residuals: int | None = None, **_ignored):
+                        loss_tol=0.05, max_rejections=6, history=None, progress=None, tag=""):
     """Minimise ½‖r(z)‖² from z0 with optimistix.LevenbergMarquardt; every step (trial)
     costs one residual-and-Jacobian evaluation.
 
