@@ -175,16 +175,8 @@ def fit_traces(traces: list[MeasuredTrace], *, starts: list[tuple[float, float]]
     if optimizer not in OPTIMIZERS:
         raise InputError(f"optimizer: must be one of {', '.join(OPTIMIZERS)}, got {optimizer!r}")
     t0 = time.perf_counter()
-    reports = []
     if screen:
-        screened = []
-        for tr in traces:
-            std = dict(noise_std or tr.noise_std or {})
-            std = {**estimate_noise(tr), **std}
-            tr, rep = FA.screen(tr, std)
-            screened.append(tr)
-            reports.append(rep)
-        traces = screened
+        traces, reports = screen_records(traces, noise_std)
     else:
         reports = [FA.FaultReport() for _ in traces]
     problem = Problem(traces, model=model, noise_std=noise_std)
@@ -262,12 +254,34 @@ def fit_traces(traces: list[MeasuredTrace], *, starts: list[tuple[float, float]]
         faults=[rep.to_dict() for rep in reports])
 
 
+def screen_records(traces, noise_std: dict | None = None):
+    """identify.faults.screen on every record, with its noise std (the sidecar's, else
+    estimated): ([screened records], [FaultReport]). For any fit of records."""
+    out, reports = [], []
+    for tr in traces:
+        std = {**estimate_noise(tr), **dict(noise_std or tr.noise_std or {})}
+        tr, rep = FA.screen(tr, std)
+        out.append(tr)
+        reports.append(rep)
+    return out, reports
+
+
+def reject_outliers(data, r, reports) -> bool:
+    """Mask (in each record's ``mask``, (3, N) bool) the samples whose weighted residual
+    in r (all records' (3, N) residuals flattened and stacked, as Problem.evaluate
+    returns them) is an outlier (identify.faults.residual_outliers); count them in the
+    records' FaultReport. True if any was masked (then the caller refits)."""
+    return _reject_outliers_data(data, r, reports)
+
+
 def _reject_outliers(problem: Problem, r, reports) -> bool:
-    """Mask the samples whose residual r (whole records, stacked) is an outlier; True if
-    any was masked (then the caller refits)."""
+    return _reject_outliers_data(problem.data, r, reports)
+
+
+def _reject_outliers_data(data, r, reports) -> bool:
     found = False
     start = 0
-    for d, rep in zip(problem.data, reports):
+    for d, rep in zip(data, reports):
         size = d.mask.size
         flag = FA.residual_outliers(r[start:start + size].reshape(d.mask.shape), d.mask)
         start += size
