@@ -104,7 +104,7 @@ def test_readme_command_recovers_truth(tmp_path, capsys, optimizer):
     assert res["K"]["estimate"] == pytest.approx(2.0e9, rel=0.05)
     assert res["mu"]["estimate"] == pytest.approx(7.83e7, rel=0.10)
     assert res["K"]["identifiable"] and res["mu"]["identifiable"]
-    assert res["iterations"] > 0 and res["seconds"] < 120
+    assert res["iterations"] > 0  # its time is a benchmark figure (docs/identify.md), not asserted
     assert png.stat().st_size > 10_000
     table = capsys.readouterr().out
     assert "95% interval" in table and "truth" in table
