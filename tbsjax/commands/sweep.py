@@ -63,7 +63,18 @@ def add_parser(sub):
     r.add_argument("--out", default="sweep.csv", help="output CSV (a JSON sidecar takes its stem)")
     r.add_argument("--plots", action="store_true",
                    help="also write <stem>_merit.png (Fig. 15 style) and <stem>_eta_map.png")
-    r.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    r.add_argument("--quiet", action="store_true", help="no progress bar or lines on stderr")
+    k = p.add_argument_group("nothing lost, many machines")
+    k.add_argument("--resume", action="store_true",
+                   help="finish an interrupted sweep: keep the finished chunks of <stem>.store "
+                        "(written as chunks finish; removed once the outputs are written) and "
+                        "compute only the rest")
+    k.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="run chunks as tasks on a local Dask cluster of N worker processes "
+                        "(needs pip install 'tbsjax[cluster]'; default: this process only)")
+    k.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run chunks on an existing Dask cluster, e.g. tcp://10.0.0.1:8786 "
+                        "(see docs/sweeps.md: dask scheduler / dask worker, dask-jobqueue)")
     return p
 
 
@@ -102,6 +113,7 @@ def grid_from_args(args) -> tuple[dict, dict]:
 
 def run(args) -> int:
     from ..io import atomic_outputs
+    from ..sweep_store import check_writable, default_store_path
     from ..sweeps import sweep, write_columns
 
     if not str(args.out).endswith(".csv"):
@@ -112,10 +124,6 @@ def run(args) -> int:
     rig = {k: fixed.pop(k) for k in ("clearance_mm", "rpm") if k in fixed}
     base = Params.from_rig(**rig, **fixed)
     wrt = tuple(s.strip() for s in args.grad.split(",") if s.strip()) if args.grad else ()
-    result = sweep(base, grid=grid, scene=Scene(), solver=solver_from_args(args),
-                   cycles=args.cycles, samples=args.samples, chunk_size=args.chunk_size,
-                   order=args.order, wrt=wrt, progress=not args.quiet,
-                   schedule=args.schedule, slots=args.slots)
     paths = [Path(args.out), Path(args.out).with_suffix(".json")]
     plots = []
     if args.plots:
@@ -124,6 +132,15 @@ def run(args) -> int:
         out = Path(args.out)
         plots = [(out.with_name(out.stem + "_merit.png"), plot_merit_vs_speed),
                  (out.with_name(out.stem + "_eta_map.png"), plot_eta_map)]
+    # refuse an output that cannot be written before the first member runs
+    for target in paths + [p for p, _ in plots]:
+        check_writable(target, "--out")
+    store = default_store_path(args.out)
+    result = sweep(base, grid=grid, scene=Scene(), solver=solver_from_args(args),
+                   cycles=args.cycles, samples=args.samples, chunk_size=args.chunk_size,
+                   order=args.order, wrt=wrt, progress=not args.quiet,
+                   schedule=args.schedule, slots=args.slots, store=store, resume=args.resume,
+                   workers=args.workers, scheduler=args.scheduler)
     # CSV, sidecar and figures appear together or not at all
     with atomic_outputs(*paths, *(p for p, _ in plots)) as tmp:
         write_columns(tmp[0], result.columns())
@@ -131,12 +148,17 @@ def run(args) -> int:
         for target, (_, fn) in zip(tmp[2:], plots):
             fn(result, target)
     paths += [p for p, _ in plots]
+    from ..sweep_store import remove_store
+
+    remove_store(store)  # its results are in the outputs now
     t = result.timing
     print(f"{len(result)} members ({result.n_failed} failed) on {t['devices']} device(s), "
           f"{t['chunks']} chunk(s) of {t['chunk_size']}, "
           + (f"pool of {t['slots']} slots" if t["schedule"] == "pool" else "lockstep")
           + f": compile {t['compile_s']:.1f} s, run {t['run_s']:.1f} s, "
-          f"slot efficiency {t['lockstep_efficiency']:.2f}")
+          f"slot efficiency {t['lockstep_efficiency']:.2f}"
+          + (f"; {t['chunks_resumed']} chunk(s) from the store" if t["chunks_resumed"] else "")
+          + (f"; {t['workers']} Dask worker(s)" if t["engine"] == "dask" else ""))
     if result.n_failed:
         names = sorted(set(n for n, ok in zip(result.status_names, result.ok) if not ok))
         print(f"failed members: {result.n_failed} ({', '.join(names)}); see the status column",
