@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import uuid
+import warnings
 
 from .errors import InputError
 
@@ -70,10 +71,14 @@ class DaskEngine:
         self.cache_dir = jax.config.jax_compilation_cache_dir
         self.cluster = None
         if workers is not None:
-            # loopback only, no dashboard (no port to collide with), one thread per worker
-            self.cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1,
-                                        processes=True, host="127.0.0.1", scheduler_port=0,
-                                        dashboard_address=None, silence_logs=logging.ERROR)
+            # loopback only, no dashboard, one thread per worker. The scheduler's small
+            # HTTP server (health, metrics) still binds 127.0.0.1, on 8787 or, when that is
+            # taken (another cluster), on a free port with a UserWarning we silence.
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message="Port .* is already in use")
+                self.cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1,
+                                            processes=True, host="127.0.0.1", scheduler_port=0,
+                                            dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
             self.client.wait_for_workers(int(workers), timeout=timeout_s)
         else:
