@@ -1,0 +1,453 @@
+"""Periodic steady states: the stroboscopic map, its fixed point by Newton, Floquet
+multipliers, and forward sensitivities integrated with the primal.
+
+At constant crank speed the vector field is periodic in time with the crank period
+T = 2π/ω (θ1 = θ10 + ωt enters only through sin and cos). The stroboscopic map
+
+    P(y; θ) = y(T)  of the solve from y(0) = y at t = 0 (crank angle θ10)
+
+has the settled motion as a fixed point y* = P(y*) when that motion is periodic; a
+period-N orbit (N revolutions) is a fixed point of P^N. Three layers:
+
+* :func:`flow_with_sensitivities` — the state and its forward sensitivities
+  S = ∂y(t)/∂(y0, θ) from one diffeqsolve of the augmented ODE
+  dS/dt = J S + ∂f/∂θ (CVODES's simultaneous corrector idea for explicit solvers):
+  the step-size controller measures the error of the primal states only, so the
+  primal's steps are exactly those of a plain solve, and S costs a batched JVP of
+  :func:`tbsjax.equations.vector_field` per stage instead of ``jax.jacfwd`` through an
+  adaptive solve (docs/periodic.md measures both).
+* :func:`revolution_map` — P^N, wrapped in :func:`jax.custom_jvp` whose rule uses those
+  sensitivities for exactly the inputs that carry a tangent (symbolic zeros tell
+  which), so optimistix's Newton Jacobian and the implicit-function-theorem adjoint
+  both take the cheap path, and S stays unbatched under ``jax.jacfwd``'s vmap.
+* :func:`periodic_orbit_fixed` — pure, jit/vmap-able, never raises: Newton on P^N for a
+  static N (``optimistix.root_find`` with ``ImplicitAdjoint``, so ``jax.jacfwd`` of any
+  function of the orbit with respect to Params is dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ), with the
+  multipliers, residual and a status code (:data:`ORBIT_STATUS`).
+* :func:`periodic_orbit` — the user's entry point: validates, settles a few cycles,
+  tries N = 1 and then N = 2..max_period from further settled states, returns a
+  :class:`PeriodicOrbit`.
+
+States use the layout of :mod:`tbsjax.equations`; "scaled" means divided by
+:func:`tbsjax.equations.state_scale` (0.1 mm at each lever arm, ×100/s for rates).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from ._compat import traced_without_callbacks
+from .equations import n_states, state_scale, vector_field
+from .errors import InputError
+from .params import Params
+from .scene import Scene, SolverConfig
+from .solve import initial_y, make_solver
+
+#: status codes of :class:`PeriodicOrbit` (``orbit.status``); 0 is the only ok one
+ORBIT_STATUS = {"periodic": 0, "not_converged": 1, "unstable": 2, "solver_failed": 3}
+ORBIT_STATUS_NAMES = {v: k for k, v in ORBIT_STATUS.items()}
+
+#: the solver used when none is given: the quasi-steady fit's (tbsjax.identify.loss.FIT_SOLVER)
+DEFAULT_SOLVER = SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=200_000)
+
+
+def default_tol(solver: SolverConfig) -> float:
+    """Newton's default tolerance on the scaled step and residual (max norm): 0.1 ×
+    the solver's tolerance. The map computed by an adaptive solve is smooth only down to
+    ~1e-2 of the solver's tolerance (accept/reject decisions move with y): at Tsit5 1e-6
+    Newton's residual stalls at ~1e-8 and settling by simulation at ~3e-7
+    (docs/periodic.md), so a tighter Newton tolerance is noise."""
+    return 0.1 * max(solver.rtol, solver.atol)
+
+
+class PeriodicOrbit(eqx.Module):
+    """A periodic steady state (arrays; batched by vmap; ``np.asarray`` works on fields).
+
+    y0           (n_states,) state at t = 0 (crank angle params.theta10), equations.py layout
+    period       () int: revolutions N of the orbit (1, 2, ...); 0 when none was found
+    multipliers  (n_states,) complex: Floquet multipliers, eigenvalues of ∂P^N/∂y at y0,
+                 sorted by decreasing modulus (NaN when no orbit was found)
+    status       () int code, names in ORBIT_STATUS
+    ok           () bool: status == periodic (a stable orbit, |m| < 1)
+    residual     () ‖P^N(y0) − y0‖∞ in units of the state scales
+    newton_iterations  () int
+    """
+
+    y0: jnp.ndarray
+    period: jnp.ndarray
+    multipliers: jnp.ndarray
+    status: jnp.ndarray
+    ok: jnp.ndarray
+    residual: jnp.ndarray
+    newton_iterations: jnp.ndarray
+
+    @property
+    def status_name(self) -> str:
+        """The status as a word (unbatched orbits only)."""
+        return ORBIT_STATUS_NAMES.get(int(self.status), f"unknown({int(self.status)})")
+
+    @property
+    def max_multiplier(self):
+        """|m|max, the contraction factor per N revolutions of a stable orbit."""
+        return jnp.max(jnp.abs(self.multipliers), axis=-1)
+
+
+def check_scene(scene: Scene, solver: SolverConfig) -> None:
+    """InputError unless a periodic orbit of `scene` is defined (constant crank speed,
+    clearance joint, no accumulating audit states)."""
+    if not isinstance(scene, Scene):
+        raise InputError(f"scene: must be a tbsjax.Scene, got {type(scene).__name__}")
+    if not isinstance(solver, SolverConfig):
+        raise InputError(f"solver: must be a tbsjax.SolverConfig, got {type(solver).__name__}")
+    if scene.joint != "clearance":
+        raise InputError("joint: a periodic orbit needs joint = 'clearance' (the ideal joint "
+                         "has no state; its motion is periodic in closed form)")
+    if scene.drive != "constant_speed":
+        raise InputError("drive: a periodic orbit needs drive = 'constant_speed' (with the "
+                         "motor the period is not known in advance)")
+    if scene.energy_audit:
+        raise InputError("energy_audit: must be false for a periodic orbit (the audit's work "
+                         "and dissipation grow every cycle, they are not periodic)")
+
+
+def _primal_norm(err):
+    """Error norm of an augmented state (y, S): the primal's only (RMS, as diffrax's)."""
+    return optx.rms_norm(err[0]) if isinstance(err, tuple) else optx.rms_norm(err)
+
+
+def _controller(p: Params, scene: Scene, solver: SolverConfig):
+    atol = solver.atol * state_scale(scene, p)
+    ctrl = diffrax.PIDController(rtol=solver.rtol, atol=atol, pcoeff=solver.pcoeff,
+                                 icoeff=solver.icoeff, dcoeff=solver.dcoeff, norm=_primal_norm)
+    return ctrl, atol
+
+
+def _solve(p: Params, y0, saveat, t1, *, scene, solver, terms_and_state=None):
+    """One diffeqsolve from t = 0 (throw=False, forward-mode adjoint)."""
+    ctrl, atol = _controller(p, scene, solver)
+    stepper = make_solver(solver, solver.rtol, atol, reverse=False)
+    term, state = terms_and_state if terms_and_state is not None else \
+        (diffrax.ODETerm(vector_field), y0)
+    return diffrax.diffeqsolve(term, stepper, t0=0.0, t1=t1, dt0=solver.dt0, y0=state,
+                               args=(p, scene), saveat=saveat, stepsize_controller=ctrl,
+                               max_steps=solver.max_steps, throw=False,
+                               adjoint=diffrax.ForwardMode())
+
+
+def _augmented_term(names: tuple[str, ...], scene: Scene):
+    """ODETerm of (y, S) with S (n + len(names), n): S[j] = ∂y/∂input_j for the inputs
+    (y0_0..y0_{n-1}, θ_names...); dS[j]/dt = J S[j] + ∂f/∂θ_j as one batched JVP."""
+    n = n_states(scene)
+    m = n + len(names)
+    # one-hot tangents of the parameters: rows n.. carry θ_j, rows < n carry none
+    onehot = {k: jnp.zeros(m).at[n + j].set(1.0) for j, k in enumerate(names)}
+
+    def field(t, state, args):
+        p, _ = args
+        y, S = state
+        theta = {k: getattr(p, k) for k in names}
+
+        def f(yy, th):
+            pp = p.replace(**th) if th else p
+            return vector_field(t, yy, (pp, scene))
+
+        fy, f_lin = jax.linearize(f, y, theta)
+        dS = jax.vmap(f_lin)(S, onehot)
+        return fy, dS
+
+    return diffrax.ODETerm(field)
+
+
+def _check_sensitivity_solver(solver: SolverConfig):
+    if solver.implicit:
+        raise InputError(f"solver: forward sensitivities need an explicit solver (e.g. "
+                         f"'Tsit5'), got {solver.name!r}")
+
+
+def _sensitivity_solve(p, y0, saveat, t1, names, *, scene, solver):
+    n = n_states(scene)
+    S0 = jnp.concatenate([jnp.eye(n), jnp.zeros((len(names), n))])
+    return _solve(p, y0, saveat, t1, scene=scene, solver=solver,
+                  terms_and_state=(_augmented_term(tuple(names), scene), (y0, S0)))
+
+
+def _check_wrt(wrt):
+    wrt = (wrt,) if isinstance(wrt, str) else tuple(wrt)
+    names = set(Params.__dataclass_fields__)
+    for k in wrt:
+        if k not in names:
+            raise InputError(f"wrt: unknown parameter {k!r}; allowed: {', '.join(sorted(names))}")
+    if len(set(wrt)) != len(wrt):
+        raise InputError(f"wrt: names a parameter twice: {wrt!r}")
+    return wrt
+
+
+@traced_without_callbacks
+def flow_with_sensitivities(params: Params, y0, t_save, *, scene: Scene = Scene(),
+                            solver: SolverConfig = DEFAULT_SOLVER, wrt=("K", "mu")):
+    """States and forward sensitivities at `t_save` from y(0) = y0, one diffeqsolve
+    (pure; jit/vmap-able; never raises).
+
+    params  Params (traced); y0 (n,) state at t = 0; t_save (N,) increasing times > 0, s
+    wrt     static tuple of Params field names
+    Returns (ys (N, n), dys_dy0 (N, n, n) with [i, a, b] = ∂y_a(t_i)/∂y0_b,
+    dys_dparams {name: (N, n)} at fixed t_save, status () diffrax RESULTS code, 0 = ok).
+    Error control is on the primal states only (PIDController's ``norm=``), so the steps
+    and ys are those of a plain solve of the same solver and tolerances. Outputs are NaN
+    where status != 0.
+    """
+    check_scene(scene, solver)
+    _check_sensitivity_solver(solver)
+    wrt = _check_wrt(wrt)
+    n = n_states(scene)
+    ts = jnp.asarray(t_save, jnp.float64)
+    y0 = jnp.asarray(y0, jnp.float64)
+    sol = _sensitivity_solve(params, y0, diffrax.SaveAt(ts=ts), ts[-1], wrt, scene=scene,
+                             solver=solver)
+    ok = sol.result == diffrax.RESULTS.successful
+    ys, S = sol.ys
+    ys = jnp.where(ok, ys, jnp.nan)
+    S = jnp.where(ok, S, jnp.nan)
+    dys_dy0 = jnp.swapaxes(S[:, :n, :], 1, 2)
+    dys_dp = {k: S[:, n + j, :] for j, k in enumerate(wrt)}
+    return ys, dys_dy0, dys_dp, jnp.asarray(sol.result._value, jnp.int32)
+
+
+# --- the stroboscopic map -------------------------------------------------------------
+
+def _is_zero(t):
+    return isinstance(t, jax.custom_derivatives.SymbolicZero)
+
+
+@functools.lru_cache(maxsize=None)
+def _map_fn(scene: Scene, solver: SolverConfig, period: int):
+    """(params, y0) -> (P^N(y0), failed) for static (scene, solver, N); failed is 0.0 or
+    1.0 (a float so the custom JVP can give it a zero tangent). The JVP rule integrates
+    the sensitivities of the inputs that have tangents, with the primal, once."""
+
+    def primal(p, y0):
+        t1 = period * p.period
+        sol = _solve(p, y0, diffrax.SaveAt(t1=True), t1, scene=scene, solver=solver)
+        failed = sol.result != diffrax.RESULTS.successful
+        return jnp.where(failed, jnp.nan, sol.ys[-1]), failed.astype(jnp.float64)
+
+    if solver.implicit:  # no sensitivity solve: forward mode through diffrax
+        return primal
+
+    mapped = jax.custom_jvp(primal)
+
+    @functools.partial(mapped.defjvp, symbolic_zeros=True)
+    def _jvp(primals, tangents):
+        p, y0 = primals
+        dp, dy0 = tangents
+        names = tuple(k for k in Params.__dataclass_fields__ if not _is_zero(getattr(dp, k)))
+        n = n_states(scene)
+        t1 = period * p.period
+        sol = _sensitivity_solve(p, y0, diffrax.SaveAt(t1=True), t1, names, scene=scene,
+                                 solver=solver)
+        failed = sol.result != diffrax.RESULTS.successful
+        y1, S = sol.ys[0][-1], sol.ys[1][-1]
+        dy1 = jnp.zeros(n) if _is_zero(dy0) else S[:n].T @ dy0
+        for j, k in enumerate(names):
+            dy1 = dy1 + S[n + j] * getattr(dp, k)
+        if "omega" in names:  # t1 = N·2π/ω moves with ω: + f(t1, y1) dt1/dω
+            dy1 = dy1 + vector_field(t1, y1, (p, scene)) * (-t1 / p.omega) * dp.omega
+        y1 = jnp.where(failed, jnp.nan, y1)
+        dy1 = jnp.where(failed, jnp.nan, dy1)
+        return (y1, failed.astype(jnp.float64)), (dy1, jnp.zeros(()))
+
+    return mapped
+
+
+@traced_without_callbacks
+def revolution_map(params: Params, y0, *, period: int = 1, scene: Scene = Scene(),
+                   solver: SolverConfig = DEFAULT_SOLVER):
+    """P^N(y0): the state after `period` crank revolutions from y0 at t = 0 (pure;
+    jit/vmap/jacfwd-able). Returns (y1 (n,), failed () float 0/1); y1 is NaN if failed.
+    ``jax.jacfwd`` uses forward sensitivities (explicit solvers) integrated with the
+    primal, for the inputs that carry tangents only."""
+    return _map_fn(scene, solver, int(period))(params, jnp.asarray(y0, jnp.float64))
+
+
+@traced_without_callbacks
+def settle(params: Params, y0, cycles, *, scene: Scene = Scene(),
+           solver: SolverConfig = DEFAULT_SOLVER, save_each: bool = False):
+    """Integrate `cycles` revolutions from y0 (pure). Returns (y (n,), status) or, with
+    save_each (static; cycles then static too), ((cycles, n) states after each revolution,
+    status)."""
+    y0 = jnp.asarray(y0, jnp.float64)
+    if save_each:
+        ts = params.period * jnp.arange(1, int(cycles) + 1)
+        sol = _solve(params, y0, diffrax.SaveAt(ts=ts), ts[-1], scene=scene, solver=solver)
+        ys = sol.ys
+    else:
+        t1 = jnp.asarray(cycles, jnp.float64) * params.period
+        sol = _solve(params, y0, diffrax.SaveAt(t1=True), t1, scene=scene, solver=solver)
+        ys = sol.ys[-1]
+    ok = sol.result == diffrax.RESULTS.successful
+    return jnp.where(ok, ys, jnp.nan), jnp.asarray(sol.result._value, jnp.int32)
+
+
+def _multipliers(p, y0, period, scene, solver):
+    """(P^N(y0), eigenvalues of ∂P^N/∂y at y0 sorted by |m| descending, failed)."""
+    p, y0 = jax.lax.stop_gradient((p, y0))
+    if solver.implicit:
+        fn = _map_fn(scene, solver, period)
+        y1, failed = fn(p, y0)
+        J = jax.jacfwd(lambda y: fn(p, y)[0])(y0)
+    else:
+        t1 = period * p.period
+        sol = _sensitivity_solve(p, y0, diffrax.SaveAt(t1=True), t1, (), scene=scene,
+                                 solver=solver)
+        y1, J = sol.ys[0][-1], sol.ys[1][-1].T
+        failed = (sol.result != diffrax.RESULTS.successful).astype(jnp.float64)
+    J = jnp.where(jnp.isfinite(J), J, 0.0)
+    m = jnp.linalg.eigvals(J)
+    m = m[jnp.argsort(-jnp.abs(m))]
+    return y1, m, failed
+
+
+@traced_without_callbacks
+def periodic_orbit_fixed(params: Params, y_guess, *, period: int = 1, scene: Scene = Scene(),
+                         solver: SolverConfig = DEFAULT_SOLVER, tol: float | None = None,
+                         max_newton: int = 10) -> PeriodicOrbit:
+    """Newton on P^N(y) = y from y_guess for a static period N (pure; jit/vmap-able;
+    never raises: the status says what happened).
+
+    The unknown is the scaled offset z = (y − y_guess)/state_scale; Newton stops when
+    both its step and the residual (P^N(y) − y)/state_scale are ≤ tol in the max norm
+    (default :func:`default_tol`, 0.1 × the solver's tolerance).
+    y0 is differentiable by the implicit function theorem (optimistix ImplicitAdjoint):
+    ``jax.jacfwd`` of any function of ``orbit.y0`` with respect to Params is cheap.
+    A warm start (the previous optimizer iterate's or a sweep neighbour's y0) usually
+    converges in one or two iterations.
+    """
+    check_scene(scene, solver)
+    period = int(period)
+    if period < 1:
+        raise InputError(f"period: must be an integer >= 1, got {period!r}")
+    tol = default_tol(solver) if tol is None else float(tol)
+    y_guess = jnp.asarray(y_guess, jnp.float64)
+    fn_map = _map_fn(scene, solver, period)
+
+    def residual(z, args):
+        p, yg = args
+        scale = state_scale(scene, p)
+        y = yg + scale * z
+        y1, failed = fn_map(p, y)
+        return (y1 - y) / scale, failed
+
+    newton = optx.Newton(rtol=tol, atol=tol, norm=optx.max_norm)
+    z0 = jnp.zeros_like(y_guess)
+    sol = optx.root_find(residual, newton, z0, args=(params, y_guess), has_aux=True,
+                         max_steps=max_newton, throw=False)
+    y_star = y_guess + state_scale(scene, params) * sol.value
+    y1, mult, failed = _multipliers(params, y_star, period, scene, solver)
+    scale = jax.lax.stop_gradient(state_scale(scene, params))
+    res = jnp.max(jnp.abs((y1 - jax.lax.stop_gradient(y_star)) / scale))
+    converged = (sol.result == optx.RESULTS.successful) & jnp.isfinite(res) & (res <= 10 * tol)
+    solver_failed = (failed > 0) | (sol.aux > 0)
+    stable = jnp.max(jnp.abs(mult)) < 1.0
+    status = jnp.where(solver_failed, ORBIT_STATUS["solver_failed"],
+                       jnp.where(~converged, ORBIT_STATUS["not_converged"],
+                                 jnp.where(stable, ORBIT_STATUS["periodic"],
+                                           ORBIT_STATUS["unstable"]))).astype(jnp.int32)
+    found = (status == ORBIT_STATUS["periodic"]) | (status == ORBIT_STATUS["unstable"])
+    mult = jnp.where(converged & ~solver_failed, mult, jnp.nan + 0j)
+    return PeriodicOrbit(y0=y_star, period=jnp.where(found, period, 0).astype(jnp.int32),
+                         multipliers=mult, status=status,
+                         ok=status == ORBIT_STATUS["periodic"], residual=res,
+                         newton_iterations=jnp.asarray(sol.stats["num_steps"], jnp.int32))
+
+
+# --- the user-facing entry point -----------------------------------------------------------
+
+@functools.lru_cache(maxsize=None)
+def _compiled_fixed(scene, solver, period, tol, max_newton):
+    return jax.jit(functools.partial(periodic_orbit_fixed, period=period, scene=scene,
+                                     solver=solver, tol=tol, max_newton=max_newton))
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled_settle(scene, solver):
+    return jax.jit(functools.partial(settle, scene=scene, solver=solver))
+
+
+def _check_count(name, v, lo, hi):
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+        raise InputError(f"{name}: must be an integer in [{lo}, {hi}], got {v!r}")
+
+
+def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConfig = DEFAULT_SOLVER,
+                   y_guess=None, settle_cycles: int = 5, max_period: int = 4,
+                   tol: float | None = None, max_newton: int = 10) -> PeriodicOrbit:
+    """The settled periodic motion of the mechanism at constant crank speed.
+
+    params         Params (concrete; validated)
+    y_guess        (n,) start (default: the paper's centred start, tbsjax.solve.initial_y);
+                   a warm start (a neighbour's or the previous iterate's orbit.y0) with
+                   settle_cycles=0 skips the settling
+    settle_cycles  revolutions simulated from y_guess before Newton (Newton from 2 settling
+                   cycles can diverge, from 5 it converges in 2–3 iterations: issue 12)
+    max_period     if N = 1 fails (Newton diverges or |m| > 1), N = 2..max_period are tried,
+                   each from settle_cycles further settled revolutions
+    tol            Newton's tolerance on the scaled step and residual (max norm); default
+                   0.1 × the solver's tolerance (see default_tol)
+    Returns a PeriodicOrbit (unbatched). The first stable orbit found is returned;
+    otherwise the first unstable one (status 'unstable'); otherwise status
+    'not_converged' (or 'solver_failed') with period 0 and y0 the last settled state.
+    Never raises for a motion that is not periodic; raises InputError for bad input.
+    Differentiate with :func:`periodic_orbit_fixed` at the found period, warm-started
+    from orbit.y0.
+    """
+    if not isinstance(params, Params):
+        raise InputError(f"params: must be a tbsjax.Params, got {type(params).__name__}")
+    check_scene(scene, solver)
+    params.validate()
+    _check_count("settle_cycles", settle_cycles, 0, 10_000)
+    _check_count("max_period", max_period, 1, 64)
+    _check_count("max_newton", max_newton, 1, 1000)
+    tol = default_tol(solver) if tol is None else tol
+    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 1e-15 <= tol <= 1e-2:
+        raise InputError(f"tol: must be a number in [1e-15, 0.01], got {tol!r}")
+    n = n_states(scene)
+    y = initial_y(params, scene) if y_guess is None else jnp.asarray(y_guess, jnp.float64)
+    if y.shape != (n,) or not bool(jnp.all(jnp.isfinite(y))):
+        raise InputError(f"y_guess: must be {n} finite numbers (state layout of "
+                         f"tbsjax.equations), got shape {tuple(y.shape)}")
+    settle_fn = _compiled_settle(scene, solver)
+    first_bad = None
+    for N in range(1, max_period + 1):
+        if settle_cycles > 0:
+            y, st = settle_fn(params, y, float(settle_cycles))
+            if int(st) != 0:
+                return _failed(n, y, "solver_failed")
+        orbit = _compiled_fixed(scene, solver, N, float(tol), int(max_newton))(params, y)
+        orbit = jax.tree_util.tree_map(np.asarray, orbit)
+        if bool(orbit.ok):
+            return orbit
+        if first_bad is None or (int(first_bad.status) != ORBIT_STATUS["unstable"]
+                                 and int(orbit.status) == ORBIT_STATUS["unstable"]):
+            first_bad = orbit
+        if int(orbit.status) == ORBIT_STATUS["solver_failed"]:
+            break
+    if int(first_bad.status) == ORBIT_STATUS["unstable"]:
+        return first_bad
+    return _failed(n, y, ORBIT_STATUS_NAMES[int(first_bad.status)], first_bad)
+
+
+def _failed(n, y, status, orbit=None):
+    code = ORBIT_STATUS[status]
+    return PeriodicOrbit(y0=np.asarray(y), period=np.asarray(0, np.int32),
+                         multipliers=np.full(n, np.nan + 0j),
+                         status=np.asarray(code, np.int32), ok=np.asarray(False),
+                         residual=np.asarray(np.nan if orbit is None else orbit.residual),
+                         newton_iterations=np.asarray(0 if orbit is None else
+                                                      orbit.newton_iterations, np.int32))
