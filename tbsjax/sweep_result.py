@@ -52,6 +52,7 @@ class SweepResult:
     traces: dict = field(default_factory=dict)
     t: np.ndarray | None = None
     timing: dict = field(default_factory=dict)
+    steady: dict = field(default_factory=dict)
 
     def __len__(self):
         return len(self.steps)
@@ -90,6 +91,17 @@ class SweepResult:
             cols[f"contact_fraction_{i + 1}"] = self.contact_fraction[:, i]
         for (fig, wrt), g in self.gradients.items():
             cols[gradient_column(fig, wrt)] = g
+        if self.steady:  # steady="periodic" (tbsjax.sweep_steady)
+            st = self.steady
+            cols["steady"] = st["label"]
+            cols["period_rev"] = st["period"]
+            cols["max_abs_multiplier"] = st["max_multiplier"]
+            cols["delta_alpha_spread_rad"] = st["delta_alpha_spread"]
+            cols["eta_Md_spread_Nm"] = st["eta_Md_spread"]
+            for k in range(st["strobe_alpha"].shape[1]):
+                cols[f"alpha_strobe_{k + 1}_rad"] = st["strobe_alpha"][:, k]
+            for k in range(st["strobe_Md_dev"].shape[1]):
+                cols[f"Md_dev_strobe_{k + 1}_Nm"] = st["strobe_Md_dev"][:, k]
         cols["steps"] = self.steps
         cols["rejected_steps"] = self.rejected_steps
         cols["status"] = np.asarray(self.status_names, dtype=object)

@@ -90,6 +90,7 @@ from .sweep_grid import (ORDERS, RIG_UNITS, check_members, check_name,  # noqa: 
 from .sweep_progress import Progress
 from .sweep_result import (COLUMNS, SweepResult, gradient_column, swept_column,  # noqa: F401
                            write_columns)
+from .sweep_steady import STEADY, steady_sweep
 from .sweep_store import ChunkStore, digest
 
 DEFAULT_SLOTS = 32
@@ -302,7 +303,8 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
           chunk_size: int | None = None, order: str = "cost", devices=None, keep_traces=(),
           wrt=(), of=("delta_alpha", "eta_Md"), progress=False, schedule: str | None = None,
           slots: int | None = None, store=None, resume: bool = False, workers: int | None = None,
-          scheduler: str | None = None) -> SweepResult:
+          scheduler: str | None = None, steady: str = "settle", last: int = 4,
+          along: str | None = None, max_period: int = 4) -> SweepResult:
     """Run the Cartesian grid of parameters as vmapped, chunked, sharded solves.
 
     base         Params every member starts from (default: the paper's, Params.paper())
@@ -339,12 +341,30 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
                  processes (tbsjax.cluster; needs the `cluster` extra). Default: none,
                  every chunk in this process
     scheduler    address of an existing Dask scheduler ('tcp://host:8786') to run on
+    steady       'settle' (default): simulate `cycles` revolutions from the centred start
+                 and observe the last; 'periodic': each member's settled motion by
+                 shooting (tbsjax.periodic_orbit) warm-started from its neighbour along
+                 `along` (default the grid's last key), with Floquet multipliers, period
+                 and a `steady` label (periodic / period-N / not periodic; the latter
+                 settled by simulation), figures as mean and spread over the `last`
+                 revolutions; orbits of up to `max_period` revolutions are looked for
+                 (tbsjax.sweep_steady). Needs an explicit solver; no wrt/store/Dask
 
     Raises InputError for a bad grid or bad values; never raises for a member that
     fails to solve (see SweepResult.status / ok).
     """
     kw = _validate(base, scene, solver, cycles, samples, chunk_size, order, schedule, slots,
                    keep_traces, wrt, of, workers, scheduler, devices)
+    if steady not in STEADY:
+        raise InputError(f"steady: must be one of {', '.join(map(repr, STEADY))}, got {steady!r}")
+    if steady == "periodic":
+        for name, v in (("wrt", kw["wrt"]), ("store", store), ("workers", workers),
+                        ("scheduler", scheduler), ("keep_traces", kw["keep"])):
+            if v:
+                raise InputError(f"{name}: not available with steady='periodic'")
+        return steady_sweep(kw["base"], grid, scene=kw["scene"], solver=kw["solver"],
+                            samples=samples, last=last, along=along, max_period=max_period,
+                            progress=progress)
     dask = workers is not None or scheduler is not None
     engine = mesh = None
     try:

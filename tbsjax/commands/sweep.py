@@ -64,6 +64,19 @@ def add_parser(sub):
     r.add_argument("--plots", action="store_true",
                    help="also write <stem>_merit.png (Fig. 15 style) and <stem>_eta_map.png")
     r.add_argument("--quiet", action="store_true", help="no progress bar or lines on stderr")
+    st = p.add_argument_group("settled behaviour")
+    st.add_argument("--steady", choices=("settle", "periodic"), default="settle",
+                    help="'settle' (default): --cycles revolutions from the centred start; "
+                         "'periodic': each member's periodic orbit by shooting, warm-started from "
+                         "its neighbour along --along, with period, Floquet multipliers and a "
+                         "'steady' column (periodic / period-N / not periodic); explicit solvers only")
+    st.add_argument("--last", type=int, default=4,
+                    help="--steady periodic: revolutions observed after the orbit (or settling): "
+                         "figures are their mean, with the spread (default 4)")
+    st.add_argument("--along", default=None, metavar="NAME",
+                    help="--steady periodic: continuation axis (default: the last swept parameter)")
+    st.add_argument("--max-period", type=int, default=4,
+                    help="--steady periodic: longest orbit looked for, in revolutions (default 4)")
     k = p.add_argument_group("nothing lost, many machines")
     k.add_argument("--resume", action="store_true",
                    help="finish an interrupted sweep: keep the finished chunks of <stem>.store "
@@ -135,12 +148,17 @@ def run(args) -> int:
     # refuse an output that cannot be written before the first member runs
     for target in paths + [p for p, _ in plots]:
         check_writable(target, "--out")
-    store = default_store_path(args.out)
+    periodic = args.steady == "periodic"
+    if periodic and args.resume:
+        raise InputError("--resume: not available with --steady periodic (no chunk store)")
+    store = None if periodic else default_store_path(args.out)
+    steady = dict(steady="periodic", last=args.last, along=args.along,
+                  max_period=args.max_period) if periodic else {}
     result = sweep(base, grid=grid, scene=Scene(), solver=solver_from_args(args),
                    cycles=args.cycles, samples=args.samples, chunk_size=args.chunk_size,
                    order=args.order, wrt=wrt, progress=not args.quiet,
                    schedule=args.schedule, slots=args.slots, store=store, resume=args.resume,
-                   workers=args.workers, scheduler=args.scheduler)
+                   workers=args.workers, scheduler=args.scheduler, **steady)
     # CSV, sidecar and figures appear together or not at all
     with atomic_outputs(*paths, *(p for p, _ in plots)) as tmp:
         write_columns(tmp[0], result.columns())
@@ -150,8 +168,16 @@ def run(args) -> int:
     paths += [p for p, _ in plots]
     from ..sweep_store import remove_store
 
-    remove_store(store)  # its results are in the outputs now
+    if store is not None:
+        remove_store(store)  # its results are in the outputs now
     t = result.timing
+    if periodic:
+        labels = list(result.steady["label"])
+        kinds = ", ".join(f"{labels.count(k)} {k}" for k in dict.fromkeys(labels))
+        print(f"{len(result)} members ({result.n_failed} failed) by shooting along "
+              f"{t['along']}: {kinds}; {t['warm_starts']} warm starts; run {t['run_s']:.1f} s")
+        print("wrote " + ", ".join(map(str, paths)))
+        return 0
     print(f"{len(result)} members ({result.n_failed} failed) on {t['devices']} device(s), "
           f"{t['chunks']} chunk(s) of {t['chunk_size']}, "
           + (f"pool of {t['slots']} slots" if t["schedule"] == "pool" else "lockstep")

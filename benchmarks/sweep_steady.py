@@ -1,0 +1,144 @@
+"""Settled behaviour by shooting (sweep steady='periodic') against settling by
+simulation, and the bifurcation diagram (docs/sweeps.md, issue 14 §1).
+
+    python benchmarks/sweep_steady.py diagram --mu 3.5e7 --out /tmp/bif_damped.npz
+    python benchmarks/sweep_steady.py diagram --mu 2 --out /tmp/bif_paper.npz
+    python benchmarks/sweep_steady.py plot /tmp/bif_damped.npz /tmp/bif_paper.npz \
+        --png docs/figures/bifurcation.png
+    python benchmarks/sweep_steady.py compare      # shooting vs settling, equal accuracy
+
+diagram: steady='periodic' over 0.07 and 0.13 mm x --rpm (log-spaced), continuation
+along rpm, --last revolutions observed; saves the result's columns (npz).
+compare: on --rpm at 0.07 mm, mu = 3.5e7: a tight settled reference (Tsit5 1e-9, 40
+revolutions), then the shooting sweep and settling sweeps of increasing revolutions
+(Tsit5 1e-6, the pool), timing each and the error of delta_alpha and eta_Md on the
+members shooting found periodic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def _args(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    d = sub.add_parser("diagram")
+    d.add_argument("--mu", type=float, default=3.5e7)
+    d.add_argument("--clearance-mm", default="0.07,0.13")
+    d.add_argument("--rpm", default="60:1500:12:log")
+    d.add_argument("--last", type=int, default=8)
+    d.add_argument("--max-period", type=int, default=2)
+    d.add_argument("--samples", type=int, default=90)
+    d.add_argument("--out", required=True)
+    p = sub.add_parser("plot")
+    p.add_argument("npz", nargs="+")
+    p.add_argument("--png", required=True)
+    c = sub.add_parser("compare")
+    c.add_argument("--rpm", default="240:360:7")
+    c.add_argument("--samples", type=int, default=90)
+    return ap.parse_args(argv)
+
+
+def diagram(a):
+    import tbsjax
+    from tbsjax.periodic import DEFAULT_SOLVER
+
+    base = tbsjax.Params.paper(mu=a.mu)
+    t0 = time.perf_counter()
+    r = tbsjax.sweep(base, grid={"clearance_mm": a.clearance_mm, "rpm": a.rpm},
+                     solver=DEFAULT_SOLVER, samples=a.samples, steady="periodic",
+                     last=a.last, max_period=a.max_period, progress=True)
+    print(f"mu={a.mu:g}: {len(r)} members in {time.perf_counter() - t0:.1f} s; "
+          f"warm starts {r.timing['warm_starts']}", flush=True)
+    cols = {k: np.asarray(v) for k, v in r.columns().items()}
+    cols["steady"] = cols["steady"].astype(str)
+    cols["mu"] = np.full(len(r), a.mu)
+    np.savez(a.out, **cols)
+    for i in range(len(r)):
+        print(f"  {r.swept['clearance_mm'][i]:.2f} mm {r.swept['rpm'][i]:7.1f} rpm  "
+              f"{r.steady['label'][i]:13s} |m| {r.steady['max_multiplier'][i]:.3f}  "
+              f"d_alpha {r.delta_alpha[i]:.3e} ± {r.steady['delta_alpha_spread'][i]:.1e}  "
+              f"eta {r.eta_Md[i]:.3e} ± {r.steady['eta_Md_spread'][i]:.1e}")
+
+
+def plot(a):
+    from matplotlib.figure import Figure
+
+    data = [dict(np.load(p, allow_pickle=False)) for p in a.npz]
+    fig = Figure(figsize=(5.2 * len(data), 6.4), layout="constrained")
+    axes = fig.subplots(2, len(data), squeeze=False, sharex=True)
+    paper_rpm = (60, 75, 183, 429, 1500)
+    for j, d in enumerate(data):
+        n = sum(1 for k in d if k.startswith("alpha_strobe_"))
+        for c, col in zip(sorted(set(d["clearance_mm"].tolist())), ("tab:blue", "tab:red")):
+            s = d["clearance_mm"] == c
+            x = np.repeat(d["rpm"][s], n)
+            per = np.repeat(d["steady"][s] != "not periodic", n)
+            for row, stem, scale in ((0, "alpha_strobe_{}_rad", 1e3), (1, "Md_dev_strobe_{}_Nm", 1.0)):
+                y = np.stack([d[stem.format(k + 1)][s] for k in range(n)], 1).reshape(-1) * scale
+                ax = axes[row, j]
+                ax.scatter(x[per], y[per], s=10, color=col, label=f"{c:g} mm: orbit" if row == 0 else None)
+                ax.scatter(x[~per], y[~per], s=10, color=col, marker="x", alpha=0.6,
+                           label=f"{c:g} mm: not periodic" if row == 0 else None)
+        axes[0, j].set_title(f"μ = {d['mu'][0]:g} N·s/m^(1+n)")
+        axes[0, j].set_ylabel("α at θ10, once per revolution (mrad)")
+        axes[1, j].set_ylabel("Md − Md0 at θ10, once per revolution (N·m)")
+        axes[1, j].set_xlabel("crank speed (rpm)")
+        for ax in axes[:, j]:
+            ax.set_xscale("log")
+            for r in paper_rpm:
+                ax.axvline(r, color="0.6", lw=0.8, ls=":")
+        axes[0, j].legend(fontsize=7)
+    fig.suptitle(f"Bifurcation diagram (last {n} revolutions per member; dotted: the paper's "
+                 "speeds; clearances 0.07 and 0.13 mm are the paper's)", fontsize=9)
+    fig.savefig(a.png, dpi=110)
+    print("wrote", a.png)
+
+
+def compare(a):
+    import tbsjax
+    from tbsjax.periodic import DEFAULT_SOLVER
+
+    base = tbsjax.Params.paper(mu=3.5e7)
+    grid = {"clearance_mm": [0.07], "rpm": a.rpm}
+    tight = tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=400_000)
+    ref = tbsjax.sweep(base, grid=grid, solver=tight, samples=a.samples, cycles=40)
+    tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, steady="periodic",
+                 last=1, max_period=1)  # compiles
+    t0 = time.process_time()
+    w0 = time.perf_counter()
+    sh = tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples,
+                      steady="periodic", last=1, max_period=1)
+    sh_cpu, sh_wall = time.process_time() - t0, time.perf_counter() - w0
+    per = sh.steady["label"] == "periodic"
+
+    def err(r):
+        return max(np.max(np.abs(r.delta_alpha[per] / ref.delta_alpha[per] - 1)),
+                   np.max(np.abs(r.eta_Md[per] / ref.eta_Md[per] - 1)))
+
+    print(f"{len(sh)} members, {per.sum()} periodic; shooting: CPU {sh_cpu:.2f} s, wall "
+          f"{sh_wall:.2f} s, max rel. error of d_alpha, eta_Md on periodic members {err(sh):.2e}")
+    for cycles in (3, 6, 9, 12, 16, 20):
+        tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, cycles=cycles)
+        t0, w0 = time.process_time(), time.perf_counter()
+        st = tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, cycles=cycles)
+        cpu, wall = time.process_time() - t0, time.perf_counter() - w0
+        print(f"settling {cycles:2d} revolutions: CPU {cpu:.2f} s, wall {wall:.2f} s, "
+              f"error {err(st):.2e}; shooting/settling CPU {sh_cpu / cpu:.2f}", flush=True)
+
+
+def main(argv=None):
+    a = _args(argv)
+    import tbsjax
+
+    tbsjax.configure()
+    {"diagram": diagram, "plot": plot, "compare": compare}[a.cmd](a)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,215 @@
+"""Settled behaviour by shooting: ``sweep(..., steady="periodic")`` (issue 14 §1).
+
+Each member's settled motion comes from the periodic-orbit solver
+(:func:`tbsjax.periodic_orbit`: Newton on the N-revolution map P^N(y) = y, Floquet
+multipliers from its Jacobian), warm-started from the orbit of its neighbour along the
+continuation axis (natural-parameter continuation: speed, clearance or any swept
+field; default the grid's last key). A warm start that fails is retried from the
+paper's centred start with settling. Where no stable orbit exists (rattling, chaos,
+an unstable orbit) the member is settled by simulation instead.
+
+Either way the figures are then observed over the `last` revolutions that follow
+(one compiled solve from the orbit's, or the settled, state): δ_α and η_Md per
+revolution, reported as their mean with the spread (max − min) over those
+revolutions (zero for a period-1 orbit, up to rounding), and the stroboscopic samples
+α and Md − Md0 at the start of each revolution (crank angle θ10) for the bifurcation
+diagram. The CSV column ``steady`` says which: ``periodic``, ``period-N`` or
+``not periodic``.
+
+Members of one continuation line run one after another (each warm start needs the
+previous orbit); the Dask engine and the chunk store do not apply to this mode.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import InputError
+from .params import Params
+from .periodic import periodic_orbit, settle
+from .scene import OBSERVABLES, Scene, SolverConfig
+from .solve import solve_cycles
+from .sweep_chunk import SWEEP_OUTPUTS
+from .sweep_grid import RIG_UNITS, check_members, expand_grid, member_fields
+from .sweep_progress import Progress
+from .sweep_result import SweepResult
+
+STEADY = ("settle", "periodic")
+#: revolutions settled from the neighbour's orbit before Newton (the warm start)
+WARM_SETTLE = 2
+
+
+@functools.lru_cache(maxsize=None)
+def _observe_fn(scene: Scene, solver: SolverConfig, samples: int, last: int):
+    """jit: (params, y0) -> per-revolution figures over `last` revolutions from y0."""
+
+    def run(p, y0):
+        ts = p.period * jnp.arange(last * samples) / samples
+        raw = solve_cycles(p, float(last), scene=scene, solver=solver, samples=samples,
+                           t_save=ts, y0=y0, adjoint="forward")
+        obs = {k: v.reshape(last, samples) for k, v in raw.observables.items()}
+        alpha, dev = obs["alpha"], obs["Md"] - obs["Md0"]
+        force = jnp.stack([obs[f"Fa_{i}"] for i in (1, 2, 3)])  # (3, last, samples)
+        lam = jnp.stack([obs[f"lam_{i}"] for i in (1, 2, 3)])
+        return {
+            "delta_alpha": jnp.max(alpha, -1) - jnp.min(alpha, -1),  # (last,)
+            "eta_Md": jnp.max(jnp.abs(dev), -1),
+            "strobe_alpha": alpha[:, 0], "strobe_Md_dev": dev[:, 0],
+            "max_abs_y3_ddot": jnp.max(jnp.abs(obs["y3_ddot"])),
+            "max_contact_force": jnp.max(force),
+            "contact_fraction": jnp.mean(lam, axis=(1, 2)),
+            "steps": raw.steps, "rejected_steps": raw.rejected_steps, "status": raw.status,
+            "ok": raw.ok,
+        }
+
+    return jax.jit(run)
+
+
+@functools.lru_cache(maxsize=None)
+def _settle_fn(scene: Scene, solver: SolverConfig):
+    return jax.jit(lambda p, y, c: settle(p, y, c, scene=scene, solver=solver))
+
+
+def continuation_lines(shape: tuple, axis: int) -> list[np.ndarray]:
+    """Member indices (grid order, C layout) of every line along `axis` of the grid."""
+    idx = np.arange(int(np.prod(shape))).reshape(shape)
+    idx = np.moveaxis(idx, axis, -1)
+    return [row for row in idx.reshape(-1, shape[axis])]
+
+
+def steady_sweep(base: Params, grid: dict, *, scene: Scene, solver: SolverConfig, samples: int,
+                 last: int = 4, along: str | None = None, max_period: int = 4,
+                 settle_cycles: int = 5, progress=False) -> SweepResult:
+    """The settled behaviour of every member by shooting with continuation (see the
+    module docstring). scene must already list SWEEP_OUTPUTS among its outputs."""
+    if isinstance(last, bool) or not isinstance(last, (int, np.integer)) or not 1 <= last <= 1000:
+        raise InputError(f"last: must be an integer in [1, 1000], got {last!r}")
+    if solver.implicit:
+        raise InputError("solver: steady='periodic' needs an explicit solver (e.g. Tsit5): "
+                         "the orbit's Jacobian comes from forward sensitivities")
+    names, values, shape = expand_grid(grid)
+    fields_si = member_fields(base, names, values)
+    check_members(names, values, fields_si)
+    if along is None:
+        along = names[-1]
+    if along not in names:
+        raise InputError(f"along: must be one of the swept names ({', '.join(names)}), "
+                         f"got {along!r}")
+    m = values.shape[0]
+    observe = _observe_fn(scene, solver, int(samples), int(last))
+    # the orbit search computes no observables: with the default outputs its compiled
+    # Newton is the one tbsjax.periodic_orbit(p) uses (one cache entry, not two)
+    scene_orbit = scene.replace(outputs=OBSERVABLES)
+    settle_fn = _settle_fn(scene_orbit, solver)
+    rows: list = [None] * m
+    orbit_info = {"period": np.zeros(m, np.int64), "max_multiplier": np.full(m, np.nan),
+                  "orbit_status": np.empty(m, object), "warm": np.zeros(m, bool)}
+    bar = Progress(progress, total=m, chunks=int(np.prod(shape) // shape[names.index(along)]))
+    t0 = time.perf_counter()
+    for line in continuation_lines(shape, names.index(along)):
+        prev = None
+        for i in line:
+            p = Params(**{k: float(v[i]) for k, v in fields_si.items()})
+            orbit = None
+            if prev is not None:  # natural-parameter continuation from the neighbour
+                # Newton straight from the neighbour's orbit diverged in every case tried
+                # (0.07 mm, 300 -> 310 and 330 rpm); WARM_SETTLE revolutions from it first
+                # converged at 310 rpm (docs/sweeps.md)
+                orbit = periodic_orbit(p, scene=scene_orbit, solver=solver, y_guess=prev,
+                                       settle_cycles=WARM_SETTLE, max_period=max_period)
+                orbit_info["warm"][i] = bool(orbit.ok)
+            if orbit is None or not bool(orbit.ok):
+                orbit = periodic_orbit(p, scene=scene_orbit, solver=solver,
+                                       settle_cycles=settle_cycles, max_period=max_period)
+            orbit_info["orbit_status"][i] = orbit.status_name
+            if bool(orbit.ok):
+                y0 = orbit.y0
+                orbit_info["period"][i] = int(orbit.period)
+                orbit_info["max_multiplier"][i] = float(np.max(np.abs(orbit.multipliers)))
+                prev = np.asarray(orbit.y0)
+            else:  # no stable orbit: settle by simulation from where the search ended
+                y0, _ = settle_fn(p, jnp.asarray(orbit.y0), float(settle_cycles))
+                prev = None
+            rows[i] = jax.tree.map(np.asarray, observe(p, jnp.asarray(y0)))
+        bar.update(len(line))
+    bar.close()
+    run_s = time.perf_counter() - t0
+    out = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+    period = orbit_info["period"]
+    label = np.array(["periodic" if n == 1 else (f"period-{n}" if n > 1 else "not periodic")
+                      for n in period], dtype=object)
+    swept = {n: values[:, j].copy() for j, n in enumerate(names)}
+    res = SweepResult(
+        swept=swept, grid_shape=shape,
+        delta_alpha=out["delta_alpha"].mean(-1), eta_Md=out["eta_Md"].mean(-1),
+        max_abs_y3_ddot=out["max_abs_y3_ddot"], max_contact_force=out["max_contact_force"],
+        contact_fraction=out["contact_fraction"], steps=out["steps"].astype(np.int64),
+        rejected_steps=out["rejected_steps"].astype(np.int64),
+        status=out["status"].astype(np.int64), ok=out["ok"].astype(bool), base=base,
+        scene=scene, solver=solver, cycles=int(last), samples=int(samples),
+        timing={"compile_s": None, "run_s": round(run_s, 3), "members": m, "engine": "local",
+                "steady": "periodic", "along": along, "last": int(last),
+                "max_period": int(max_period), "settle_cycles": int(settle_cycles),
+                "warm_starts": int(orbit_info["warm"].sum())},
+        steady={"label": label, "period": period,
+                "max_multiplier": orbit_info["max_multiplier"],
+                "orbit_status": orbit_info["orbit_status"],
+                "delta_alpha_spread": np.ptp(out["delta_alpha"], axis=-1),
+                "eta_Md_spread": np.ptp(out["eta_Md"], axis=-1),
+                "strobe_alpha": out["strobe_alpha"], "strobe_Md_dev": out["strobe_Md_dev"]})
+    return res
+
+
+def plot_bifurcation(result: SweepResult, path, *, paper_rpm=(60, 75, 183, 429, 1500),
+                     paper_clearance_mm=(0.06, 0.07, 0.13, 0.5, 1.5)):
+    """Bifurcation diagram of a steady='periodic' sweep over rpm: the stroboscopic α and
+    Md − Md0 (once per revolution at θ10, over the `last` revolutions) against speed,
+    one colour per clearance, one column per other swept value (e.g. μ). Paper speeds
+    are marked by dotted lines."""
+    from matplotlib.figure import Figure
+
+    if not result.steady or "rpm" not in result.swept:
+        raise InputError("plot_bifurcation: needs a steady='periodic' sweep over rpm")
+    rpm = result.swept["rpm"]
+    others = [n for n in result.swept if n not in ("rpm", "clearance_mm")]
+    keys = [tuple(result.swept[n][i] for n in others) for i in range(len(rpm))]
+    panels = sorted(set(keys))
+    clear = result.swept.get("clearance_mm", np.full(len(rpm), np.nan))
+    fig = Figure(figsize=(5.2 * len(panels), 6.4), layout="constrained")
+    axes = fig.subplots(2, len(panels), squeeze=False, sharex=True)
+    colours = dict(zip(sorted(set(clear.tolist())), ("tab:blue", "tab:red", "tab:green",
+                                                     "tab:purple", "tab:orange")))
+    for j, key in enumerate(panels):
+        sel = np.array([k == key for k in keys])
+        for c, col in colours.items():
+            s = sel & ((clear == c) | (np.isnan(c) & np.isnan(clear)))
+            n = result.steady["strobe_alpha"].shape[1]
+            x = np.repeat(rpm[s], n)
+            periodic = np.repeat(result.steady["period"][s] > 0, n)
+            for row, name, scale in ((0, "strobe_alpha", 1e3), (1, "strobe_Md_dev", 1.0)):
+                y = result.steady[name][s].reshape(-1) * scale
+                ax = axes[row, j]
+                ax.scatter(x[periodic], y[periodic], s=9, color=col,
+                           label=f"{c:g} mm" if row == 0 else None)
+                ax.scatter(x[~periodic], y[~periodic], s=9, color=col, marker="x", alpha=0.6,
+                           label=f"{c:g} mm, not periodic" if row == 0 and (~periodic).any() else None)
+        title = ", ".join(f"{n} = {v:g}" for n, v in zip(others, key)) or "sweep"
+        axes[0, j].set_title(title)
+        axes[0, j].set_ylabel("α at θ10 per revolution (mrad)")
+        axes[1, j].set_ylabel("Md − Md0 at θ10 per revolution (N·m)")
+        axes[1, j].set_xlabel("crank speed (rpm)")
+        for ax in axes[:, j]:
+            ax.set_xscale("log")
+            for r in paper_rpm:
+                ax.axvline(r, color="0.7", lw=0.7, ls=":")
+        axes[0, j].legend(fontsize=7)
+    fig.suptitle(f"Bifurcation diagram: last {result.steady['strobe_alpha'].shape[1]} "
+                 "revolutions of each member (dots: stable orbit, crosses: settled, not periodic)",
+                 fontsize=9)
+    fig.savefig(path, dpi=110)
+    return path
