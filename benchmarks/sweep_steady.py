@@ -39,7 +39,7 @@ def _args(argv=None):
     p.add_argument("npz", nargs="+")
     p.add_argument("--png", required=True)
     c = sub.add_parser("compare")
-    c.add_argument("--rpm", default="240:360:7")
+    c.add_argument("--rpm", default="270:330:7")
     c.add_argument("--samples", type=int, default=90)
     return ap.parse_args(argv)
 
@@ -123,13 +123,24 @@ def compare(a):
 
     print(f"{len(sh)} members, {per.sum()} periodic; shooting: CPU {sh_cpu:.2f} s, wall "
           f"{sh_wall:.2f} s, max rel. error of d_alpha, eta_Md on periodic members {err(sh):.2e}")
-    for cycles in (3, 6, 9, 12, 16, 20):
+    # errors of settling after C revolutions: the lockstep takes C as an argument (one
+    # compile for every C); its figures equal the pool's (tests/test_sweep.py)
+    need = None
+    for cycles in (3, 6, 9, 12, 16, 20, 25, 30):
+        st = tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples,
+                          cycles=cycles, schedule="lockstep")
+        e = err(st)
+        print(f"settling {cycles:2d} revolutions: error {e:.2e}", flush=True)
+        if need is None and e <= err(sh):
+            need = cycles
+    for cycles in sorted({6, need or 30}):
         tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, cycles=cycles)
         t0, w0 = time.process_time(), time.perf_counter()
         st = tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, cycles=cycles)
         cpu, wall = time.process_time() - t0, time.perf_counter() - w0
-        print(f"settling {cycles:2d} revolutions: CPU {cpu:.2f} s, wall {wall:.2f} s, "
-              f"error {err(st):.2e}; shooting/settling CPU {sh_cpu / cpu:.2f}", flush=True)
+        print(f"settling (pool) {cycles} revolutions: CPU {cpu:.2f} s, wall {wall:.2f} s, "
+              f"error {err(st):.2e}; shooting CPU / settling CPU = {sh_cpu / cpu:.2f}"
+              + (" (equal accuracy)" if cycles == need else ""), flush=True)
 
 
 def main(argv=None):

@@ -95,6 +95,7 @@ class SweepResult:
             st = self.steady
             cols["steady"] = st["label"]
             cols["period_rev"] = st["period"]
+            cols["steady_source"] = st["source"]
             cols["max_abs_multiplier"] = st["max_multiplier"]
             cols["delta_alpha_spread_rad"] = st["delta_alpha_spread"]
             cols["eta_Md_spread_Nm"] = st["eta_Md_spread"]

@@ -44,6 +44,35 @@ STEADY = ("settle", "periodic")
 WARM_SETTLE = 2
 
 
+#: strobe samples of a shot orbit repeat to this (relative to their largest magnitude)
+SHOT_RTOL = 1e-6
+#: ... and of a member settled by simulation, to call it periodic
+SETTLED_RTOL = 1e-4
+
+
+def period_label(n: int) -> str:
+    return "periodic" if n == 1 else (f"period-{n}" if n > 1 else "not periodic")
+
+
+def minimal_period(strobe_alpha, strobe_dev, max_period: int, rtol: float, found: int = 0) -> int:
+    """The smallest p ≤ max_period (a divisor of `found` when an orbit of `found`
+    revolutions was shot) with x[j + p] = x[j] for every observed revolution j, for α and
+    Md − Md0 at the strobe angle, to rtol of their largest magnitude; 0 when none
+    (or when fewer than 2p revolutions were observed to tell)."""
+    xs = [np.asarray(strobe_alpha, float), np.asarray(strobe_dev, float)]
+    if not all(np.all(np.isfinite(x)) for x in xs):
+        return 0
+    n = len(xs[0])
+    candidates = [p for p in range(1, max_period + 1) if not found or found % p == 0]
+    for p in candidates:
+        if 2 * p > n:  # a period p is believed only over p comparisons at least
+            break
+        if all(np.max(np.abs(x[p:] - x[:-p])) <= rtol * max(np.max(np.abs(x)), 1e-300)
+               for x in xs):
+            return p
+    return found  # a shot orbit observed too briefly keeps its own period
+
+
 @functools.lru_cache(maxsize=None)
 def _observe_fn(scene: Scene, solver: SolverConfig, samples: int, last: int):
     """jit: (params, y0) -> per-revolution figures over `last` revolutions from y0."""
@@ -140,9 +169,16 @@ def steady_sweep(base: Params, grid: dict, *, scene: Scene, solver: SolverConfig
     bar.close()
     run_s = time.perf_counter() - t0
     out = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
-    period = orbit_info["period"]
-    label = np.array(["periodic" if n == 1 else (f"period-{n}" if n > 1 else "not periodic")
-                      for n in period], dtype=object)
+    # the period the observed revolutions show: a period-2 orbit whose two revolutions
+    # are the same is period 1 (found when Newton on P failed but on P² converged), and a
+    # member settled by simulation whose revolutions repeat is periodic too (its source
+    # column says 'settling': no multipliers)
+    period = np.array([minimal_period(out["strobe_alpha"][i], out["strobe_Md_dev"][i],
+                                      max_period, SHOT_RTOL if orbit_info["period"][i] else
+                                      SETTLED_RTOL, orbit_info["period"][i])
+                       for i in range(m)], np.int64)
+    source = np.where(orbit_info["period"] > 0, "shooting", "settling").astype(object)
+    label = np.array([period_label(n) for n in period], dtype=object)
     swept = {n: values[:, j].copy() for j, n in enumerate(names)}
     res = SweepResult(
         swept=swept, grid_shape=shape,
@@ -156,7 +192,7 @@ def steady_sweep(base: Params, grid: dict, *, scene: Scene, solver: SolverConfig
                 "steady": "periodic", "along": along, "last": int(last),
                 "max_period": int(max_period), "settle_cycles": int(settle_cycles),
                 "warm_starts": int(orbit_info["warm"].sum())},
-        steady={"label": label, "period": period,
+        steady={"label": label, "period": period, "source": source,
                 "max_multiplier": orbit_info["max_multiplier"],
                 "orbit_status": orbit_info["orbit_status"],
                 "delta_alpha_spread": np.ptp(out["delta_alpha"], axis=-1),

@@ -51,8 +51,8 @@ def test_periodic_members_equal_the_settled_reference(shooting, settled):
     np.testing.assert_allclose(shooting.eta_Md[per], settled.eta_Md[per], rtol=2e-5)
     # a stable period-1 orbit: contracting, and every observed revolution the same
     assert np.all((st["max_multiplier"][per] > 0.05) & (st["max_multiplier"][per] < 0.9))
-    assert np.all(st["delta_alpha_spread"][per] < 1e-8 * shooting.delta_alpha[per])
-    np.testing.assert_allclose(st["strobe_alpha"][per, 0], st["strobe_alpha"][per, 1], rtol=1e-7)
+    assert np.all(st["delta_alpha_spread"][per] < 1e-6 * shooting.delta_alpha[per])
+    np.testing.assert_allclose(st["strobe_alpha"][per, 0], st["strobe_alpha"][per, 1], rtol=1e-6)
     # the rattling member: settled by simulation, its revolutions differ
     assert np.isnan(st["max_multiplier"][2]) and shooting.ok[2]
     assert st["delta_alpha_spread"][2] > 0.01 * shooting.delta_alpha[2]
@@ -90,3 +90,21 @@ def test_steady_arguments_are_checked(base, tmp_path, capsys):
                  "--out", str(tmp_path / "x.csv")]) == 2
     assert "--resume: not available with --steady periodic" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_minimal_period_of_strobe_samples():
+    """The label's period from the revolutions observed: a shot period-2 orbit whose
+    revolutions coincide is period 1; a settled member whose samples repeat is periodic;
+    a drifting one is not; too few revolutions keep the shot period."""
+    from tbsjax.sweep_steady import minimal_period, period_label
+
+    a, b = 5e-3, 4e-3
+    d = np.array([0.1, -0.2, 0.1, -0.2])
+    assert minimal_period([a, b, a, b], d, 4, 1e-6, found=2) == 2
+    assert minimal_period([a, a, a, a], [0.1] * 4, 4, 1e-6, found=2) == 1
+    assert minimal_period([a, a * (1 + 1e-5), a, a], [0.1] * 4, 4, 1e-4) == 1  # settled
+    assert minimal_period([a, a * (1 + 1e-3), a, a], [0.1] * 4, 4, 1e-4) == 0  # rattling
+    assert minimal_period([a, b, a * 0.9, b * 1.1], d, 4, 1e-4) == 0
+    assert minimal_period([a, b], d[:2], 4, 1e-6, found=3) == 3
+    assert minimal_period([np.nan, a], d[:2], 4, 1e-6) == 0
+    assert [period_label(n) for n in (0, 1, 2)] == ["not periodic", "periodic", "period-2"]
