@@ -56,7 +56,7 @@ def diagram(a):
     print(f"mu={a.mu:g}: {len(r)} members in {time.perf_counter() - t0:.1f} s; "
           f"warm starts {r.timing['warm_starts']}", flush=True)
     cols = {k: np.asarray(v) for k, v in r.columns().items()}
-    cols["steady"] = cols["steady"].astype(str)
+    cols = {k: (v.astype(str) if v.dtype == object else v) for k, v in cols.items()}
     cols["mu"] = np.full(len(r), a.mu)
     np.savez(a.out, **cols)
     for i in range(len(r)):
@@ -66,10 +66,28 @@ def diagram(a):
               f"eta {r.eta_Md[i]:.3e} ± {r.steady['eta_Md_spread'][i]:.1e}")
 
 
+def _labels(d, n):
+    """The steady labels, recomputed from the strobe samples with the library's rule
+    (tbsjax.sweep_steady.minimal_period), so files written before that rule agree."""
+    from tbsjax.sweep_steady import SETTLED_RTOL, SHOT_RTOL, minimal_period, period_label
+
+    out = []
+    for i in range(len(d["rpm"])):
+        sa = [d[f"alpha_strobe_{k + 1}_rad"][i] for k in range(n)]
+        sd = [d[f"Md_dev_strobe_{k + 1}_Nm"][i] for k in range(n)]
+        shot = int(d["period_rev"][i]) if str(d.get("steady_source", ["shooting"] * len(d["rpm"]))[i]) \
+            == "shooting" else 0
+        if "steady_source" not in d and not np.isfinite(d["max_abs_multiplier"][i]):
+            shot = 0
+        out.append(period_label(minimal_period(sa, sd, 4, SHOT_RTOL if shot else SETTLED_RTOL, shot)))
+    return np.array(out)
+
+
 def plot(a):
     from matplotlib.figure import Figure
 
-    data = [dict(np.load(p, allow_pickle=False)) for p in a.npz]
+    # files of this script's own `diagram` (trusted); older ones hold object columns
+    data = [dict(np.load(p, allow_pickle=True)) for p in a.npz]
     fig = Figure(figsize=(5.2 * len(data), 6.4), layout="constrained")
     axes = fig.subplots(2, len(data), squeeze=False, sharex=True)
     paper_rpm = (60, 75, 183, 429, 1500)
@@ -78,13 +96,16 @@ def plot(a):
         for c, col in zip(sorted(set(d["clearance_mm"].tolist())), ("tab:blue", "tab:red")):
             s = d["clearance_mm"] == c
             x = np.repeat(d["rpm"][s], n)
-            per = np.repeat(d["steady"][s] != "not periodic", n)
+            per = np.repeat(_labels(d, n)[s] != "not periodic", n)
             for row, stem, scale in ((0, "alpha_strobe_{}_rad", 1e3), (1, "Md_dev_strobe_{}_Nm", 1.0)):
                 y = np.stack([d[stem.format(k + 1)][s] for k in range(n)], 1).reshape(-1) * scale
                 ax = axes[row, j]
                 ax.scatter(x[per], y[per], s=10, color=col, label=f"{c:g} mm: orbit" if row == 0 else None)
                 ax.scatter(x[~per], y[~per], s=10, color=col, marker="x", alpha=0.6,
                            label=f"{c:g} mm: not periodic" if row == 0 else None)
+        labels = _labels(d, n)
+        print(f"mu = {d['mu'][0]:g}: " + ", ".join(
+            f"{c:g} mm {r:.0f} rpm {lab}" for c, r, lab in zip(d["clearance_mm"], d["rpm"], labels)))
         axes[0, j].set_title(f"μ = {d['mu'][0]:g} N·s/m^(1+n)")
         axes[0, j].set_ylabel("α at θ10, once per revolution (mrad)")
         axes[1, j].set_ylabel("Md − Md0 at θ10, once per revolution (N·m)")
@@ -94,8 +115,8 @@ def plot(a):
             for r in paper_rpm:
                 ax.axvline(r, color="0.6", lw=0.8, ls=":")
         axes[0, j].legend(fontsize=7)
-    fig.suptitle(f"Bifurcation diagram (last {n} revolutions per member; dotted: the paper's "
-                 "speeds; clearances 0.07 and 0.13 mm are the paper's)", fontsize=9)
+    fig.suptitle(f"Bifurcation diagram: last {n} revolutions per member, sampled at θ10\n"
+                 "dots: periodic, crosses: not periodic; dotted: the paper's speeds", fontsize=9)
     fig.savefig(a.png, dpi=110)
     print("wrote", a.png)
 
