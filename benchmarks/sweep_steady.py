@@ -9,7 +9,7 @@ simulation, and the bifurcation diagram (docs/sweeps.md, issue 14 §1).
 
 diagram: steady='periodic' over 0.07 and 0.13 mm x --rpm (log-spaced), continuation
 along rpm, --last revolutions observed; saves the result's columns (npz).
-compare: on --rpm at 0.07 mm, mu = 3.5e7: a tight settled reference (Tsit5 1e-9, 40
+compare: on --rpm at 0.07 mm, mu = 3.5e7: a tight settled reference (Tsit5 1e-9, 25
 revolutions), then the shooting sweep and settling sweeps of increasing revolutions
 (Tsit5 1e-6, the pool), timing each and the error of delta_alpha and eta_Md on the
 members shooting found periodic.
@@ -34,6 +34,8 @@ def _args(argv=None):
     d.add_argument("--last", type=int, default=8)
     d.add_argument("--max-period", type=int, default=2)
     d.add_argument("--samples", type=int, default=90)
+    d.add_argument("--max-newton", type=int, default=10,
+                   help="Newton iterations per try (from 5 settled revolutions it converges in 3-4)")
     d.add_argument("--out", required=True)
     p = sub.add_parser("plot")
     p.add_argument("npz", nargs="+")
@@ -50,9 +52,13 @@ def diagram(a):
 
     base = tbsjax.Params.paper(mu=a.mu)
     t0 = time.perf_counter()
-    r = tbsjax.sweep(base, grid={"clearance_mm": a.clearance_mm, "rpm": a.rpm},
-                     solver=DEFAULT_SOLVER, samples=a.samples, steady="periodic",
-                     last=a.last, max_period=a.max_period, progress=True)
+    from tbsjax.sweep_chunk import SWEEP_OUTPUTS
+    from tbsjax.sweep_steady import steady_sweep
+
+    r = steady_sweep(base, {"clearance_mm": a.clearance_mm, "rpm": a.rpm},
+                     scene=tbsjax.Scene(outputs=SWEEP_OUTPUTS), solver=DEFAULT_SOLVER,
+                     samples=a.samples, last=a.last, max_period=a.max_period,
+                     max_newton=a.max_newton, progress=True)
     print(f"mu={a.mu:g}: {len(r)} members in {time.perf_counter() - t0:.1f} s; "
           f"warm starts {r.timing['warm_starts']}", flush=True)
     cols = {k: np.asarray(v) for k, v in r.columns().items()}
@@ -127,8 +133,10 @@ def compare(a):
 
     base = tbsjax.Params.paper(mu=3.5e7)
     grid = {"clearance_mm": [0.07], "rpm": a.rpm}
-    tight = tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=400_000)
-    ref = tbsjax.sweep(base, grid=grid, solver=tight, samples=a.samples, cycles=40)
+    # the reference: settled 25 revolutions at 1e-9 (|m| <= 0.3: 0.3^25 ~ 1e-13 left)
+    tight = tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000)
+    ref = tbsjax.sweep(base, grid=grid, solver=tight, samples=a.samples, cycles=25)
+    assert ref.ok.all(), ref.status_names
     tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, steady="periodic",
                  last=1, max_period=1)  # compiles
     t0 = time.process_time()

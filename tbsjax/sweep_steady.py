@@ -113,7 +113,7 @@ def continuation_lines(shape: tuple, axis: int) -> list[np.ndarray]:
 
 def steady_sweep(base: Params, grid: dict, *, scene: Scene, solver: SolverConfig, samples: int,
                  last: int = 4, along: str | None = None, max_period: int = 4,
-                 settle_cycles: int = 5, progress=False) -> SweepResult:
+                 settle_cycles: int = 5, max_newton: int = 10, progress=False) -> SweepResult:
     """The settled behaviour of every member by shooting with continuation (see the
     module docstring). scene must already list SWEEP_OUTPUTS among its outputs."""
     if isinstance(last, bool) or not isinstance(last, (int, np.integer)) or not 1 <= last <= 1000:
@@ -150,11 +150,13 @@ def steady_sweep(base: Params, grid: dict, *, scene: Scene, solver: SolverConfig
                 # (0.07 mm, 300 -> 310 and 330 rpm); WARM_SETTLE revolutions from it first
                 # converged at 310 rpm (docs/sweeps.md)
                 orbit = periodic_orbit(p, scene=scene_orbit, solver=solver, y_guess=prev,
-                                       settle_cycles=WARM_SETTLE, max_period=max_period)
+                                       settle_cycles=WARM_SETTLE, max_period=max_period,
+                                       max_newton=max_newton)
                 orbit_info["warm"][i] = bool(orbit.ok)
             if orbit is None or not bool(orbit.ok):
                 orbit = periodic_orbit(p, scene=scene_orbit, solver=solver,
-                                       settle_cycles=settle_cycles, max_period=max_period)
+                                       settle_cycles=settle_cycles, max_period=max_period,
+                                       max_newton=max_newton)
             orbit_info["orbit_status"][i] = orbit.status_name
             if bool(orbit.ok):
                 y0 = orbit.y0
@@ -191,6 +193,7 @@ def steady_sweep(base: Params, grid: dict, *, scene: Scene, solver: SolverConfig
         timing={"compile_s": None, "run_s": round(run_s, 3), "members": m, "engine": "local",
                 "steady": "periodic", "along": along, "last": int(last),
                 "max_period": int(max_period), "settle_cycles": int(settle_cycles),
+                "max_newton": int(max_newton),
                 "warm_starts": int(orbit_info["warm"].sum())},
         steady={"label": label, "period": period, "source": source,
                 "max_multiplier": orbit_info["max_multiplier"],
