@@ -60,7 +60,7 @@ class DaskEngine:
     """A Dask client (and, with `workers`, the LocalCluster it owns) for one sweep."""
 
     def __init__(self, *, workers: int | None = None, scheduler: str | None = None,
-                 timeout_s: float = 60.0):
+                 timeout_s: float = 20.0):
         try:
             from distributed import Client, LocalCluster
         except ImportError:

@@ -148,3 +148,14 @@ def test_interrupted_cluster_sweep_resumes_only_the_rest(base, reference, tmp_pa
     a, b = (json.loads(p.with_suffix(".json").read_text()) for p in (full, cut))
     a.pop("timing"), b.pop("timing")
     assert a == b
+
+
+def test_engine_arguments_are_checked(base):
+    import jax
+
+    for kwargs, msg in [(dict(workers=0), "^workers: must be an integer in"),
+                        (dict(workers=True), "^workers: must be an integer in"),
+                        (dict(workers=2, scheduler="tcp://127.0.0.1:8786"), "^workers: give either"),
+                        (dict(workers=2, devices=jax.devices()), "^devices: with Dask")]:
+        with pytest.raises(tbsjax.InputError, match=msg):
+            tbsjax.sweep(base, grid={"rpm": [300, 310]}, **kwargs)
