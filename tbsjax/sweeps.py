@@ -72,6 +72,7 @@ chunk), :mod:`tbsjax.cluster` (Dask), :mod:`tbsjax.sweep_store` (the store),
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -205,12 +206,19 @@ def _validate(base, scene, solver, cycles, samples, chunk_size, order, schedule,
 
 # --- 2. plan -------------------------------------------------------------------------------
 
-def plan_sweep(base, grid, *, scene, solver, cycles, samples, chunk_size, order, schedule,
-               slots, keep, wrt, of, wrt_field, wrt_si, n_dev) -> SweepPlan:
-    """Members of the grid (validated), cost-ordered into chunks of a multiple of n_dev."""
+def grid_members(base, grid) -> tuple:
+    """(names, values (M, k), grid shape, SI fields {name: (M,)}) of the grid, every
+    member validated (InputError names the field and the first bad value)."""
     names, values, shape = expand_grid(grid)
     fields_si = member_fields(base, names, values)
     check_members(names, values, fields_si)
+    return names, values, shape, fields_si
+
+
+def plan_sweep(base, members, *, scene, solver, cycles, samples, chunk_size, order, schedule,
+               slots, keep, wrt, of, wrt_field, wrt_si, n_dev) -> SweepPlan:
+    """The members (grid_members) cost-ordered into chunks of a multiple of n_dev."""
+    names, values, shape, fields_si = members
     m = values.shape[0]
     chunk = min(int(chunk_size), m)
     chunk = -(-chunk // n_dev) * n_dev
@@ -232,10 +240,70 @@ def plan_sweep(base, grid, *, scene, solver, cycles, samples, chunk_size, order,
 
 # --- 3. run --------------------------------------------------------------------------------
 
-def run_local(plan: SweepPlan, todo, on_result, *, mesh) -> None:
-    """Run the chunks `todo` one after another in this process, on `mesh`'s devices."""
-    for c in todo:
-        on_result(c, run_chunk(plan.spec, mesh, plan.chunk_fields(c), plan.valid[c]))
+class LocalEngine:
+    """Every chunk in this process, one after another, on a mesh over `devices`."""
+
+    def __init__(self, devices=None):
+        self.mesh = make_mesh(devices)
+        self.devices_per_worker = self.mesh.devices.size
+
+    def run(self, plan: SweepPlan, todo, on_result) -> None:
+        for c in todo:
+            on_result(c, run_chunk(plan.spec, self.mesh, plan.chunk_fields(c), plan.valid[c]))
+
+    def close(self) -> None:
+        pass
+
+
+@contextlib.contextmanager
+def _engine(workers, scheduler, devices):
+    """LocalEngine, or with workers/scheduler a tbsjax.cluster.DaskEngine (closed after)."""
+    if workers is None and scheduler is None:
+        engine = LocalEngine(devices)
+    else:
+        from .cluster import DaskEngine
+
+        engine = DaskEngine(workers=workers, scheduler=scheduler)
+    try:
+        yield engine
+    finally:
+        engine.close()
+
+
+def run_sweep(plan: SweepPlan, engine, *, store=None, resume=False, progress=False):
+    """Solve every chunk the store lacks on `engine`, each result into the store as it
+    lands: ({chunk: result}, timing)."""
+    n_chunks = len(plan.plan)
+    box = ChunkStore(store, plan.store_parts(), n_chunks, resume=resume) if store else None
+    results = box.load() if (box is not None and resume) else {}
+    todo = [c for c in range(n_chunks) if c not in results]
+    bar = Progress(progress, total=plan.members, chunks=n_chunks,
+                   initial=sum(plan.chunk_members(c) for c in results),
+                   initial_chunks=len(results))
+    compile_s = []
+
+    def on_result(c, res):
+        if box is not None:
+            box.put(c, res)
+        results[c] = res
+        compile_s.append(float(res["_compile_s"]))
+        bar.update(plan.chunk_members(c))
+
+    t_run = time.perf_counter()
+    try:
+        engine.run(plan, todo, on_result)
+    finally:
+        bar.close()
+    elapsed = time.perf_counter() - t_run
+    local = isinstance(engine, LocalEngine)
+    timing = {"compile_s": round(sum(compile_s), 3),  # summed over workers with Dask
+              "run_s": round(max(0.0, elapsed - (sum(compile_s) if local else 0.0)), 3),
+              "chunks_run": len(todo), "chunks_resumed": n_chunks - len(todo),
+              "corrupt_chunks": list(box.corrupt) if box is not None else [],
+              "engine": "local" if local else "dask"}
+    if not local:
+        timing["workers"] = engine.n_workers
+    return results, timing
 
 
 # --- 4. assemble ---------------------------------------------------------------------------
@@ -365,54 +433,12 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
         return steady_sweep(kw["base"], grid, scene=kw["scene"], solver=kw["solver"],
                             samples=samples, last=last, along=along, max_period=max_period,
                             progress=progress)
-    dask = workers is not None or scheduler is not None
-    engine = mesh = None
-    try:
-        if dask:
-            from .cluster import DaskEngine
-
-            engine = DaskEngine(workers=workers, scheduler=scheduler)
-            n_dev = engine.devices_per_worker
-        else:
-            mesh = make_mesh(devices)
-            n_dev = mesh.devices.size
-        plan = plan_sweep(kw["base"], grid, scene=kw["scene"], solver=kw["solver"], cycles=cycles,
-                          samples=samples, chunk_size=kw["chunk_size"], order=order,
+    members = grid_members(kw["base"], grid)  # every member valid before an engine starts
+    with _engine(workers, scheduler, devices) as engine:
+        plan = plan_sweep(kw["base"], members, scene=kw["scene"], solver=kw["solver"],
+                          cycles=cycles, samples=samples, chunk_size=kw["chunk_size"], order=order,
                           schedule=kw["schedule"], slots=slots, keep=kw["keep"], wrt=kw["wrt"],
-                          of=kw["of"], wrt_field=kw["wrt_field"], wrt_si=kw["wrt_si"], n_dev=n_dev)
-        n_chunks = len(plan.plan)
-        box = ChunkStore(store, plan.store_parts(), n_chunks, resume=resume) if store else None
-        results = box.load() if (box is not None and resume) else {}
-        todo = [c for c in range(n_chunks) if c not in results]
-        bar = Progress(progress, total=plan.members, chunks=n_chunks,
-                       initial=sum(plan.chunk_members(c) for c in results),
-                       initial_chunks=len(results))
-        compile_s = []
-
-        def on_result(c, res):
-            if box is not None:
-                box.put(c, res)
-            results[c] = res
-            compile_s.append(float(res["_compile_s"]))
-            bar.update(plan.chunk_members(c))
-
-        t_run = time.perf_counter()
-        try:
-            if engine is not None:
-                engine.run(plan, todo, on_result)
-            else:
-                run_local(plan, todo, on_result, mesh=mesh)
-        finally:
-            bar.close()
-        elapsed = time.perf_counter() - t_run
-    finally:
-        if engine is not None:
-            engine.close()
-    timing = {"compile_s": round(sum(compile_s), 3),
-              "run_s": round(max(0.0, elapsed - (0 if dask else sum(compile_s))), 3),
-              "chunks_run": len(todo), "chunks_resumed": n_chunks - len(todo),
-              "corrupt_chunks": list(box.corrupt) if box is not None else [],
-              "engine": ("dask" if dask else "local")}
-    if dask:
-        timing["workers"] = engine.n_workers
+                          of=kw["of"], wrt_field=kw["wrt_field"], wrt_si=kw["wrt_si"],
+                          n_dev=engine.devices_per_worker)
+        results, timing = run_sweep(plan, engine, store=store, resume=resume, progress=progress)
     return assemble(plan, results, timing)
