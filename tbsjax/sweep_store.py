@@ -200,29 +200,28 @@ class ChunkStore:
             raise
 
     def _clear(self) -> None:
-        for p in self.path.iterdir():
-            if _CHUNK_RE.match(p.name) or p.name == MANIFEST or p.name.endswith(".tmp"):
-                with contextlib.suppress(OSError):
-                    p.unlink()
+        _clear_files(self.path)
 
     def remove(self) -> None:
         """Delete the store (after its results are safely in the final files)."""
-        if self.path.is_dir():
-            self._clear()
-            with contextlib.suppress(OSError):
-                self.path.rmdir()
+        remove_store(self.path)
 
 
 def remove_store(path) -> None:
     """Delete a store folder's files (chunks, manifest, leftovers) and the folder."""
     path = Path(path)
     if path.is_dir():
-        for p in path.iterdir():
-            if _CHUNK_RE.match(p.name) or p.name == MANIFEST or p.name.endswith(".tmp"):
-                with contextlib.suppress(OSError):
-                    p.unlink()
+        _clear_files(path)
         with contextlib.suppress(OSError):
-            path.rmdir()
+            path.rmdir()  # only if nothing else was put there
+
+
+def _clear_files(path: Path) -> None:
+    """Delete a store's own files (chunks, manifest, temporary leftovers), nothing else."""
+    for p in path.iterdir():
+        if _CHUNK_RE.match(p.name) or p.name == MANIFEST or p.name.endswith(".tmp"):
+            with contextlib.suppress(OSError):
+                p.unlink()
 
 
 def flatten(tree: dict, prefix: str = "") -> dict[str, np.ndarray]:
