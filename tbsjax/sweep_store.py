@@ -76,6 +76,18 @@ def check_writable(path, what: str) -> None:
         raise InputError(f"{what}: cannot write {path}: {parent} is not writable")
 
 
+def refuse_unfinished(path, resume: bool) -> None:
+    """Without resume, refuse a store that holds finished chunks (before any engine
+    starts; ChunkStore checks the same, and the hashes, once the plan is known)."""
+    path = Path(path)
+    if resume or not (path / MANIFEST).exists():
+        return
+    n = sum(1 for p in path.iterdir() if _CHUNK_RE.match(p.name))
+    if n:
+        raise InputError(f"store: {path} holds {n} finished chunks of an earlier sweep; "
+                         "add --resume (resume=True) to finish it, or delete it")
+
+
 class ChunkStore:
     """One sweep's finished chunks on disk (see the module docstring).
 

@@ -92,7 +92,7 @@ from .sweep_progress import Progress
 from .sweep_result import (COLUMNS, SweepResult, gradient_column, swept_column,  # noqa: F401
                            write_columns)
 from .sweep_steady import STEADY, steady_sweep
-from .sweep_store import ChunkStore, digest
+from .sweep_store import ChunkStore, digest, refuse_unfinished
 
 DEFAULT_SLOTS = 32
 
@@ -434,6 +434,8 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
                             samples=samples, last=last, along=along, max_period=max_period,
                             progress=progress)
     members = grid_members(kw["base"], grid)  # every member valid before an engine starts
+    if store:
+        refuse_unfinished(store, resume)
     with _engine(workers, scheduler, devices) as engine:
         plan = plan_sweep(kw["base"], members, scene=kw["scene"], solver=kw["solver"],
                           cycles=cycles, samples=samples, chunk_size=kw["chunk_size"], order=order,
