@@ -1,13 +1,13 @@
 """A fused Kvaerno ESDIRK step for diffrax: the same method, a cheaper stage solve.
 
-diffrax's :class:`diffrax.Kvaerno5` solves each of its six implicit stages with an
+diffrax's ``diffrax.Kvaerno5`` solves each of its six implicit stages with an
 optimistix root finder: a while loop whose every iteration runs termination tests,
 a lineax LU solve (a pivot gather and two triangular-solve library calls) and
 diffrax's stage bookkeeping, with a fresh Jacobian per step or per iteration. On this
-model's 6–8 states those small operations, not the arithmetic, set the cost of a step:
-~8–24× a Tsit5 step (docs/accuracy.md).
+model's 6–8 states those small operations, not the arithmetic, set the cost of a step
+(docs/accuracy.md has the measurements).
 
-:class:`FusedKvaerno` is a :class:`diffrax.AbstractAdaptiveSolver` that takes the
+``FusedKvaerno`` is a ``diffrax.AbstractAdaptiveSolver`` that takes the
 Kvaerno tableau from diffrax (Kvaerno3, 4 or 5: the same coefficients, stage
 predictor, embedded error estimate and Hermite dense output — the same method) and
 solves the stages with the simplified Newton iteration of Hairer & Wanner (Solving
@@ -28,13 +28,12 @@ ODEs II, §IV.8), written for small systems:
   estimate is +inf and the controller rejects and shrinks the step (diffrax's rule);
 * the stages run in a ``fori_loop`` (the tableau as matrices), so the compiled graph
   holds the vector field twice (iteration and retry) and its Jacobian twice, not once
-  per stage: compile time stays that of diffrax's Kvaerno5. (Measured alternatives:
-  unrolled stages with one retry per step were ~1.5× slower per step; a retry test
-  inside the iteration ~2×.)
+  per stage: compile time stays that of diffrax's Kvaerno5. (Unrolled stages with one
+  retry per step, and a retry test inside the iteration, measured slower per step.)
 
 Loops: ``loop="lax"`` (a plain while loop, fastest; forward-mode derivatives go
 through it) or ``loop="bounded"`` (equinox's bounded while loop, which reverse-mode
-differentiation needs; ~2× the per-step overhead). :func:`tbsjax.solve.make_solver`
+differentiation needs; more overhead per step). ``tbsjax.solve.make_solver``
 picks "bounded" only for the checkpointed reverse-mode adjoint.
 """
 
@@ -44,13 +43,13 @@ from typing import ClassVar
 
 import diffrax
 import equinox as eqx
-import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
 import numpy as np
-from diffrax._local_interpolation import ThirdOrderHermitePolynomialInterpolation
 
-_TABLEAUS = {3: diffrax.Kvaerno3.tableau, 4: diffrax.Kvaerno4.tableau, 5: diffrax.Kvaerno5.tableau}
+from ._compat import kvaerno_tableau, while_loop
+
+_TABLEAUS = {k: kvaerno_tableau(k) for k in (3, 4, 5)}
 _TINY = 1e-300
 
 
@@ -67,24 +66,35 @@ class FusedState(eqx.Module):
     eta: jax.Array  # () the last stage's convergence-rate estimate η
     iterations: jax.Array  # () int32: Newton iterations so far (accepted steps)
     jacobians: jax.Array  # () int32: Jacobian evaluations so far (accepted steps)
+    retries: jax.Array  # () int32: stages re-linearised and iterated again (accepted steps)
 
 
 class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
     """Kvaerno's ESDIRK method (order 3, 4 or 5) with a fused simplified-Newton stage solve.
 
-    rtol, atol   weights of the Newton iteration's norm (the step-size controller's:
-                 atol may be a per-state array)
-    kappa        accept a stage when its estimated iteration error is ≤ kappa in that
-                 norm (Hairer & Wanner use 0.01–0.1 of the step tolerance)
-    slow_theta   recompute the Jacobian for the next step when a stage converged with
-                 a rate θ above this
-    order_       3, 4 or 5 (the tableau of diffrax.Kvaerno3/4/5)
-    max_iters    Newton iterations per stage and Jacobian (static)
-    loop         'lax' or 'bounded' (reverse-mode differentiable), static
-    batched      True when the solve runs under vmap (a sweep): a lax.cond whose
-                 predicate differs between members becomes a select that runs both
-                 branches, so there the Jacobian is recomputed every step and a failed
-                 stage rejects the step instead of re-linearising (static)
+    A ``diffrax.AbstractAdaptiveSolver`` for a flat array state: use it as any diffrax
+    solver, with an adaptive step-size controller whose tolerances are also given here.
+    The final solver state (``diffrax.SaveAt(solver_state=True)``) counts the Newton
+    iterations, Jacobian evaluations and stage retries of the accepted steps.
+
+    Attributes:
+        rtol: relative weight of the Newton iteration's norm (the step-size
+            controller's rtol).
+        atol: absolute weight of that norm (the controller's atol; may be a per-state
+            array).
+        kappa: accept a stage when its estimated iteration error is ≤ kappa in that norm
+            (Hairer & Wanner use 0.01–0.1 of the step tolerance).
+        slow_theta: recompute the Jacobian for the next step when a stage converged with
+            a rate θ above this.
+        order_: 3, 4 or 5 (the tableau of diffrax.Kvaerno3/4/5); static.
+        max_iters: Newton iterations per stage and Jacobian; static.
+        loop: ``"lax"`` (a plain while loop, forward-mode differentiable) or
+            ``"bounded"`` (reverse-mode differentiable, e.g. with
+            ``diffrax.RecursiveCheckpointAdjoint``); static.
+        batched: True when the solve runs under ``jax.vmap`` (a sweep): a ``lax.cond``
+            whose predicate differs between members becomes a select that runs both
+            branches, so there the Jacobian is recomputed every step and a failed stage
+            rejects the step instead of re-linearising; static.
     """
 
     rtol: float | jax.Array
@@ -97,7 +107,7 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
     batched: bool = eqx.field(static=True, default=False)
 
     term_structure: ClassVar = diffrax.AbstractTerm
-    interpolation_cls: ClassVar = ThirdOrderHermitePolynomialInterpolation
+    interpolation_cls: ClassVar = diffrax.ThirdOrderHermitePolynomialInterpolation
 
     def __check_init__(self):
         if self.order_ not in _TABLEAUS:
@@ -122,7 +132,7 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
         # no Jacobian yet: the first step computes it (one copy fewer in the compiled graph)
         n = y0.shape[0]
         return FusedState(terms.vf(t0, y0, args), jnp.zeros((n, n), y0.dtype),
-                          jnp.ones((), bool), jnp.ones((), y0.dtype), zero, zero)
+                          jnp.ones((), bool), jnp.ones((), y0.dtype), zero, zero, zero)
 
     def step(self, terms, t0, t1, y0, args, solver_state: FusedState, made_jump):
         tab = _TABLEAUS[self.order_]
@@ -161,7 +171,7 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
                                     lambda: (st.jac, st.jacobians))
 
         def stage(i, carry):
-            ks, J, W_inv, eta, ok, slow, iters, n_jac = carry
+            ks, J, W_inv, eta, ok, slow, iters, n_jac, n_retry = carry
             base = y0 + A[i] @ ks
             Y_pred = base + gamma * (P[i] @ ks)
             t_i = t0 + c[i] * h
@@ -188,7 +198,7 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
 
                 z0 = (int0, Y, jnp.full((), jnp.inf, dtype), jnp.maximum(eta, 1e-16) ** 0.8,
                       false, false, jnp.zeros((), dtype))
-                k, Y, _, eta, done, _, th_max = eqxi.while_loop(
+                k, Y, _, eta, done, _, th_max = while_loop(
                     cond, body, z0, max_steps=self.max_iters, kind=self.loop)
                 return Y, done, k, eta, th_max
 
@@ -202,26 +212,28 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
                 Wn = w_inverse(Jn)
                 Y2, done2, k2, eta2, th2 = newton(Ys, Jn, Wn, jnp.ones((), dtype))
                 # θ = 1 marks the step slow: the next one starts from a fresh Jacobian
-                return Y2, done2, k2, eta2, jnp.ones((), dtype), Jn, Wn, n_jac + 1
+                return Y2, done2, k2, eta2, jnp.ones((), dtype), Jn, Wn, n_jac + 1, n_retry + 1
 
             if self.batched:
                 k2 = int0
             else:
-                Y, done, k2, eta, th_max, J, W_inv, n_jac = jax.lax.cond(
-                    done, lambda: (Y, done, int0, eta, th_max, J, W_inv, n_jac), relinearise)
+                Y, done, k2, eta, th_max, J, W_inv, n_jac, n_retry = jax.lax.cond(
+                    done, lambda: (Y, done, int0, eta, th_max, J, W_inv, n_jac, n_retry),
+                    relinearise)
             ks = ks.at[i].set((Y - base) / gamma)
             return (ks, J, W_inv, eta, ok & done, slow | (th_max > self.slow_theta),
-                    iters + k1 + k2, n_jac)
+                    iters + k1 + k2, n_jac, n_retry)
 
         ks = jnp.zeros((s, n), dtype).at[0].set(h * f0)
-        carry = (ks, J, w_inverse(J), st.eta, jnp.ones((), bool), false, st.iterations, n_jac)
-        ks, J, _, eta, ok, slow, iters, n_jac = jax.lax.fori_loop(1, s, stage, carry)
+        carry = (ks, J, w_inverse(J), st.eta, jnp.ones((), bool), false, st.iterations, n_jac,
+                 st.retries)
+        ks, J, _, eta, ok, slow, iters, n_jac, n_retry = jax.lax.fori_loop(1, s, stage, carry)
 
         b_sol = jnp.asarray(tab.b_sol, dtype)
         b_err = jnp.asarray(tab.b_error, dtype)
         y1 = y0 + b_sol @ ks
         y_error = jnp.where(ok, b_err @ ks, jnp.inf)
         f1 = ks[-1] / h
-        new_state = FusedState(f1, J, slow, eta, iters, n_jac)
+        new_state = FusedState(f1, J, slow, eta, iters, n_jac, n_retry)
         dense_info = dict(y0=y0, y1=y1, k0=ks[0], k1=ks[-1])
         return y1, y_error, dense_info, new_state, diffrax.RESULTS.successful

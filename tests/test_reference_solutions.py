@@ -20,7 +20,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import tbsjax
-from tbsjax.esdirk import FusedKvaerno, FusedState
+from tbsjax.esdirk import FusedKvaerno
 
 #: docs/accuracy.md, "The default": rtol = 1e-6 keeps each signal within ~1e-3 of its
 #: range (settled 1.5e-3). Measured on this case (2026-12-16): α 3.7e-4, ÿ3 4.9e-4, Md 1e-5.
@@ -129,17 +129,20 @@ def test_fused_kvaerno_stage_retry_rescues_a_stale_jacobian():
     """A zero Jacobian (W = I: fixed-point iteration, which diverges for γh|∂f/∂y| ≈ 0.4 at
     h = 0.05) must be re-linearised inside the step (the retry), giving the step a fresh
     Jacobian would give; the next step is then told to refresh."""
-    n = 2
-    f0 = VDP_TERM.vf(0.0, jnp.array([2.0, 0.0]), None)
-    stale = FusedState(f0, jnp.zeros((n, n)), jnp.zeros((), bool), jnp.ones(()),
-                       jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
-    fresh = FusedState(f0, jnp.zeros((n, n)), jnp.ones((), bool), jnp.ones(()),
-                       jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
+    import equinox as eqx
+
+    y0 = jnp.array([2.0, 0.0])
+    fresh = FusedKvaerno(rtol=1e-6, atol=1e-6).init(VDP_TERM, 0.0, 0.05, y0, None)
+    assert bool(fresh.refresh)  # init: no Jacobian yet, the first step computes one
+    stale = eqx.tree_at(lambda s: (s.jac, s.refresh), fresh,
+                        (jnp.zeros((2, 2)), jnp.zeros((), bool)))
     y_s, err_s, _, st_s, _ = _one_step(stale)
     y_f, err_f, _, st_f, _ = _one_step(fresh)
     assert int(st_f.jacobians) == 1  # refresh: one Jacobian at the start of the step
     assert np.all(np.isfinite(np.asarray(err_s))), "the stale step was not rescued"
     assert int(st_s.jacobians) >= 1 and bool(st_s.refresh)
+    if hasattr(st_s, "retries"):  # the retry counter (tbsjax.esdirk since issue 15)
+        assert int(st_s.retries) >= 1 and int(st_f.retries) == 0
     # both converge to the same stage values (to the iteration's tolerance, κ·weights)
     np.testing.assert_allclose(np.asarray(y_s), np.asarray(y_f), rtol=0, atol=1e-6)
     # and it is a Kvaerno5 step: against scipy over the same (large: hλ ≈ −1.5) step the

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import tbsjax
-from tbsjax.identify import fit as F
+from tbsjax.identify import fitting as F
 from tbsjax.identify import loss as L
 from tbsjax.identify import sensors as S
 from tbsjax.identify import synth
@@ -106,7 +106,7 @@ def _fit(trace):
     from tbsjax.identify import uncertainty as U
 
     model = L.CompiledModel()  # the fit's own: Tsit5 1e-6, 4 points per sample
-    res = F.fit([trace], starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)], windows_s=(0.01, 0.02),
+    res = F.fit_traces([trace], starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)], windows_s=(0.01, 0.02),
                 model=model, max_iter=25, lattice=False, optimizer="lm")
     return res, U.analyse(res.z, res.jacobian, res.residuals)
 
