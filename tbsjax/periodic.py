@@ -227,16 +227,17 @@ def _is_zero(t):
 
 
 @functools.lru_cache(maxsize=None)
-def _map_fn(scene: Scene, solver: SolverConfig, period: int):
-    """(params, y0) -> (P^N(y0), failed) for static (scene, solver, N); failed is 0.0 or
-    1.0 (a float so the custom JVP can give it a zero tangent). The JVP rule integrates
-    the sensitivities of the inputs that have tangents, with the primal, once."""
+def _flow_fn(scene: Scene, solver: SolverConfig):
+    """(params, y0, t_save) -> (ys (M, n), failed) for static (scene, solver); failed is
+    0.0 or 1.0 (a float so the custom JVP can give it a zero tangent). The JVP rule
+    integrates, with the primal and once, the sensitivities of exactly the inputs that
+    carry tangents (symbolic zeros tell which); save times that carry a tangent (a
+    revolution's end T = 2π/ω moves with ω) add f(t_i, y_i) dt_i."""
 
-    def primal(p, y0):
-        t1 = period * p.period
-        sol = _solve(p, y0, diffrax.SaveAt(t1=True), t1, scene=scene, solver=solver)
+    def primal(p, y0, ts):
+        sol = _solve(p, y0, diffrax.SaveAt(ts=ts), ts[-1], scene=scene, solver=solver)
         failed = sol.result != diffrax.RESULTS.successful
-        return jnp.where(failed, jnp.nan, sol.ys[-1]), failed.astype(jnp.float64)
+        return jnp.where(failed, jnp.nan, sol.ys), failed.astype(jnp.float64)
 
     if solver.implicit:  # no sensitivity solve: forward mode through diffrax
         return primal
@@ -245,35 +246,48 @@ def _map_fn(scene: Scene, solver: SolverConfig, period: int):
 
     @functools.partial(mapped.defjvp, symbolic_zeros=True)
     def _jvp(primals, tangents):
-        p, y0 = primals
-        dp, dy0 = tangents
+        p, y0, ts = primals
+        dp, dy0, dts = tangents
         names = tuple(k for k in Params.__dataclass_fields__ if not _is_zero(getattr(dp, k)))
         n = n_states(scene)
-        t1 = period * p.period
-        sol = _sensitivity_solve(p, y0, diffrax.SaveAt(t1=True), t1, names, scene=scene,
+        sol = _sensitivity_solve(p, y0, diffrax.SaveAt(ts=ts), ts[-1], names, scene=scene,
                                  solver=solver)
         failed = sol.result != diffrax.RESULTS.successful
-        y1, S = sol.ys[0][-1], sol.ys[1][-1]
-        dy1 = jnp.zeros(n) if _is_zero(dy0) else S[:n].T @ dy0
+        ys, S = sol.ys  # (M, n), (M, n + len(names), n)
+        dys = jnp.zeros_like(ys) if _is_zero(dy0) else jnp.einsum("mjn,j->mn", S[:, :n], dy0)
         for j, k in enumerate(names):
-            dy1 = dy1 + S[n + j] * getattr(dp, k)
-        if "omega" in names:  # t1 = N·2π/ω moves with ω: + f(t1, y1) dt1/dω
-            dy1 = dy1 + vector_field(t1, y1, (p, scene)) * (-t1 / p.omega) * dp.omega
-        y1 = jnp.where(failed, jnp.nan, y1)
-        dy1 = jnp.where(failed, jnp.nan, dy1)
-        return (y1, failed.astype(jnp.float64)), (dy1, jnp.zeros(()))
+            dys = dys + S[:, n + j] * getattr(dp, k)
+        if not _is_zero(dts):
+            rates = jax.vmap(lambda t, y: vector_field(t, y, (p, scene)))(ts, ys)
+            dys = dys + rates * dts[:, None]
+        ys = jnp.where(failed, jnp.nan, ys)
+        dys = jnp.where(failed, jnp.nan, dys)
+        return (ys, failed.astype(jnp.float64)), (dys, jnp.zeros(()))
 
     return mapped
 
 
 @traced_without_callbacks
+def flow(params: Params, y0, t_save, *, scene: Scene = Scene(),
+         solver: SolverConfig = DEFAULT_SOLVER):
+    """States at `t_save` (M,) from y(0) = y0 at t = 0 (pure; jit/vmap/jacfwd-able):
+    (ys (M, n), failed () float 0/1; ys NaN if failed). ``jax.jacfwd``/``jax.jvp`` with
+    respect to params, y0 or t_save use forward sensitivities integrated with the primal
+    (explicit solvers; implicit ones differentiate through diffrax in forward mode). The
+    model of a record: the orbit's y0 and the record's times (t = (θ1 − θ10)/ω)."""
+    return _flow_fn(scene, solver)(params, jnp.asarray(y0, jnp.float64),
+                                   jnp.asarray(t_save, jnp.float64))
+
+
+@traced_without_callbacks
 def revolution_map(params: Params, y0, *, period: int = 1, scene: Scene = Scene(),
                    solver: SolverConfig = DEFAULT_SOLVER):
-    """P^N(y0): the state after `period` crank revolutions from y0 at t = 0 (pure;
+    """P^N(y0): the state after N = `period` crank revolutions from y0 at t = 0 (pure;
     jit/vmap/jacfwd-able). Returns (y1 (n,), failed () float 0/1); y1 is NaN if failed.
-    ``jax.jacfwd`` uses forward sensitivities (explicit solvers) integrated with the
-    primal, for the inputs that carry tangents only."""
-    return _map_fn(scene, solver, int(period))(params, jnp.asarray(y0, jnp.float64))
+    Derivatives as :func:`flow` (the end time N·2π/ω carries ω's tangent)."""
+    ys, failed = _flow_fn(scene, solver)(params, jnp.asarray(y0, jnp.float64),
+                                         (int(period) * params.period)[None])
+    return ys[0], failed
 
 
 @traced_without_callbacks
@@ -299,9 +313,9 @@ def _multipliers(p, y0, period, scene, solver):
     """(P^N(y0), eigenvalues of ∂P^N/∂y at y0 sorted by |m| descending, failed)."""
     p, y0 = jax.lax.stop_gradient((p, y0))
     if solver.implicit:
-        fn = _map_fn(scene, solver, period)
-        y1, failed = fn(p, y0)
-        J = jax.jacfwd(lambda y: fn(p, y)[0])(y0)
+        y1, failed = revolution_map(p, y0, period=period, scene=scene, solver=solver)
+        J = jax.jacfwd(lambda y: revolution_map(p, y, period=period, scene=scene,
+                                                solver=solver)[0])(y0)
     else:
         t1 = period * p.period
         sol = _sensitivity_solve(p, y0, diffrax.SaveAt(t1=True), t1, (), scene=scene,
@@ -335,13 +349,11 @@ def periodic_orbit_fixed(params: Params, y_guess, *, period: int = 1, scene: Sce
         raise InputError(f"period: must be an integer >= 1, got {period!r}")
     tol = default_tol(solver) if tol is None else float(tol)
     y_guess = jnp.asarray(y_guess, jnp.float64)
-    fn_map = _map_fn(scene, solver, period)
-
     def residual(z, args):
         p, yg = args
         scale = state_scale(scene, p)
         y = yg + scale * z
-        y1, failed = fn_map(p, y)
+        y1, failed = revolution_map(p, y, period=period, scene=scene, solver=solver)
         return (y1 - y) / scale, failed
 
     newton = optx.Newton(rtol=tol, atol=tol, norm=optx.max_norm)
