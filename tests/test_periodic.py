@@ -148,31 +148,27 @@ def test_sensitivities_match_finite_differences(p300, orbit300):
         assert err < 1e-4 * np.max(np.abs(fd / s)), (name, err)
 
 
-def test_orbit_gradient_matches_finite_differences(p300, orbit300):
-    """d/d(log K, log μ) of a periodic-orbit residual (α's spread about its mean over
-    the orbit) by the implicit function theorem, against central differences of the
-    whole computation (each a fresh Newton from the same warm start). At Tsit5 1e-9:
-    at 1e-6 the orbit is smooth in μ only to ~1e-3 of this loss's μ-dependence."""
-    ts = p300.period * jnp.arange(36) / 36
-    y_guess = orbit300.y0
+def test_orbit_derivative_matches_finite_differences(p300, orbit300):
+    """dy*/d(log K, log μ) by the implicit function theorem (optimistix ImplicitAdjoint
+    over the custom-JVP map) against central differences of fresh Newton solves from
+    the same warm start (the compiled solve periodic_orbit itself uses)."""
+    fixed = per._compiled_fixed(SCENE, SOLVER, 1, per.default_tol(SOLVER), 10)
+    y_guess = jnp.asarray(orbit300.y0)
 
-    def loss(log_k, log_mu):
+    def y_star(log_k, log_mu):
         p = p300.replace(K=p300.K * jnp.exp(log_k), mu=p300.mu * jnp.exp(log_mu))
-        orbit = per.periodic_orbit_fixed(p, y_guess, scene=SCENE, solver=TIGHT)
-        alpha = per.flow(p, orbit.y0, ts, scene=SCENE, solver=TIGHT)[0][:, 1]
-        value = jnp.sum((alpha - jnp.mean(alpha)) ** 2) / (1e-4 / float(p300.l3)) ** 2
-        return value, (value, orbit.ok)
+        return per.periodic_orbit_fixed(p, y_guess, scene=SCENE, solver=SOLVER).y0
 
-    # one compiled function gives the value (for the differences) and the gradient
-    f = jax.jit(jax.jacfwd(loss, argnums=(0, 1), has_aux=True))
-    g, (value, ok) = f(0.0, 0.0)
-    assert bool(ok)
-    for i, h in ((0, 1e-4), (1, 1e-3)):
-        args_p, args_m = [0.0, 0.0], [0.0, 0.0]
-        args_p[i], args_m[i] = h, -h
-        fd = (float(f(*args_p)[1][0]) - float(f(*args_m)[1][0])) / (2 * h)
-        assert abs(float(g[i]) - fd) <= 1e-3 * abs(fd), (i, float(g[i]), fd)
-        assert abs(fd) > 1e-6 * float(value)  # the loss does depend on it
+    dk, dmu = jax.jit(jax.jacfwd(y_star, argnums=(0, 1)))(0.0, 0.0)
+    s = np.asarray(state_scale(SCENE, p300))
+    for d, name, h in ((dk, "K", 1e-3), (dmu, "mu", 1e-2)):
+        v = float(getattr(p300, name))
+        plus, minus = (fixed(p300.replace(**{name: v * np.exp(sign * h)}), y_guess)
+                       for sign in (1, -1))
+        assert bool(plus.ok) and bool(minus.ok)
+        fd = (np.asarray(plus.y0) - np.asarray(minus.y0)) / (2 * h) / s
+        err = np.max(np.abs(np.asarray(d) / s - fd))
+        assert err <= 1e-3 * np.max(np.abs(fd)), (name, err, np.max(np.abs(fd)))
 
 
 def test_not_periodic_gets_a_status_not_an_exception():
@@ -199,13 +195,14 @@ def test_vmap_two_parameter_sets(p300, p183, orbit300, orbit183):
         np.testing.assert_allclose(np.abs(out.multipliers[i]), np.abs(o.multipliers), atol=1e-5)
 
 
-def test_changing_parameters_does_not_recompile(p300, orbit300, p183):
+def test_changing_parameters_does_not_recompile(p300, orbit300):
     fixed = per._compiled_fixed(SCENE, SOLVER, 1, per.default_tol(SOLVER), 10)
-    before = fixed._cache_size()
-    o = tbsjax.periodic_orbit(p300.replace(K=2e9), y_guess=orbit300.y0, settle_cycles=2)
-    o2 = tbsjax.periodic_orbit(p183, y_guess=orbit300.y0, settle_cycles=0)  # continuation
-    assert fixed._cache_size() == before
-    assert o.ok and o2.ok
+    settle = per._compiled_settle(SCENE, SOLVER)
+    before = fixed._cache_size(), settle._cache_size()
+    o = tbsjax.periodic_orbit(p300.replace(K=1.5e9, mu=3e7, r0=0.071e-3), y_guess=orbit300.y0,
+                              settle_cycles=1)
+    assert (fixed._cache_size(), settle._cache_size()) == before
+    assert o.ok
     # a stiffer contact moves the orbit (the parameter is really used)
     assert np.max(np.abs(scaled(p300, o.y0 - orbit300.y0))) > 1e-3
 
@@ -233,6 +230,35 @@ def test_sensitivities_refuse_implicit_solver_and_unknown_names(p300):
 
 
 # --- stress: tight tolerances, other solvers, period detection -----------------------------
+
+@pytest.mark.stress
+def test_orbit_gradient_matches_finite_differences(p300, orbit300):
+    """d/d(log K, log μ) of a periodic-orbit residual (α's spread about its mean over
+    the orbit) by the implicit function theorem, against central differences of the
+    whole computation (each a fresh Newton from the same warm start). At Tsit5 1e-9:
+    at 1e-6 the orbit is smooth in μ only to ~1e-3 of this loss's μ-dependence."""
+    ts = p300.period * jnp.arange(36) / 36
+    y_guess = orbit300.y0
+
+    def loss(log_k, log_mu):
+        p = p300.replace(K=p300.K * jnp.exp(log_k), mu=p300.mu * jnp.exp(log_mu))
+        orbit = per.periodic_orbit_fixed(p, y_guess, scene=SCENE, solver=TIGHT)
+        alpha = per.flow(p, orbit.y0, ts, scene=SCENE, solver=TIGHT)[0][:, 1]
+        value = jnp.sum((alpha - jnp.mean(alpha)) ** 2) / (1e-4 / float(p300.l3)) ** 2
+        return value, (value, orbit.ok)
+
+    # one compiled function gives the value (for the differences) and the gradient
+    f = jax.jit(jax.jacfwd(loss, argnums=(0, 1), has_aux=True))
+    g, (value, ok) = f(0.0, 0.0)
+    assert bool(ok)
+    for i, h in ((0, 1e-4), (1, 1e-3)):
+        args_p, args_m = [0.0, 0.0], [0.0, 0.0]
+        args_p[i], args_m[i] = h, -h
+        fd = (float(f(*args_p)[1][0]) - float(f(*args_m)[1][0])) / (2 * h)
+        assert abs(float(g[i]) - fd) <= 1e-3 * abs(fd), (i, float(g[i]), fd)
+        assert abs(fd) > 1e-6 * float(value)  # the loss does depend on it
+
+
 
 @pytest.mark.stress
 def test_orbit_equals_long_tight_settling(p300, orbit300):

@@ -1,0 +1,164 @@
+"""Periodic orbit by Newton vs settling by simulation, and the cost of the map's Jacobian.
+
+    python benchmarks/periodic.py            # ~3-5 min on a loaded 2-core CPU
+
+Prints, for 0.07 mm at 300 rpm and 0.13 mm at 183 rpm (damped, μ = 3.5e7):
+
+1. the cost of one revolution (plain solve), of the revolution map's Jacobian by the
+   forward sensitivities of tbsjax.periodic (one augmented solve, error control on the
+   primal) and by ``jax.jacfwd`` through a plain adaptive diffrax solve (forward mode),
+   at the quasi-steady fit's solver (Tsit5 1e-6); the same for a 36-sample record's
+   Jacobian with respect to (y0, K, μ);
+2. the time to reach ‖y* − y_ref‖∞ ≤ 1e-7 of the state scales by settling and by Newton
+   (cold: from the paper's centred start; warm: from the orbit of a neighbour 5 %
+   slower), at Tsit5 1e-8, with y_ref from 50 revolutions of settling at Tsit5 1e-10.
+
+Times are medians of repeated runs, compiled beforehand, measured side by side in one
+run; the machine is shared (loaded), so ratios mean more than seconds.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import tbsjax
+from tbsjax import periodic as per
+from tbsjax.equations import state_scale, vector_field
+from tbsjax.solve import initial_y
+
+SCENE = tbsjax.Scene()
+FIT = per.DEFAULT_SOLVER  # Tsit5 1e-6
+CMP = tbsjax.SolverConfig(name="Tsit5", rtol=1e-8, atol=1e-8)
+REF = tbsjax.SolverConfig(name="Tsit5", rtol=1e-10, atol=1e-10)
+EPS = 1e-7
+CASES = (("0.07 mm, 300 rpm", 0.07, 300.0), ("0.13 mm, 183 rpm", 0.13, 183.0))
+
+
+def timed(fn, *args, reps=5):
+    jax.block_until_ready(fn(*args))  # compile / warm up
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(fn(*args))
+        ts.append(time.perf_counter() - t0)
+    return out, statistics.median(ts)
+
+
+def plain_map(solver):
+    """One revolution by a plain diffrax solve (forward mode, no custom JVP)."""
+    def fn(p, y0):
+        ctrl, atol = per._controller(p, SCENE, solver)
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), diffrax.Tsit5(), 0.0, p.period,
+                                  solver.dt0, y0, args=(p, SCENE),
+                                  saveat=diffrax.SaveAt(t1=True), stepsize_controller=ctrl,
+                                  max_steps=solver.max_steps, adjoint=diffrax.ForwardMode(),
+                                  throw=False)
+        return sol.ys[-1]
+    return fn
+
+
+def plain_flow(solver, ts):
+    def fn(p, y0):
+        ctrl, atol = per._controller(p, SCENE, solver)
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), diffrax.Tsit5(), 0.0, ts[-1],
+                                  solver.dt0, y0, args=(p, SCENE), saveat=diffrax.SaveAt(ts=ts),
+                                  stepsize_controller=ctrl, max_steps=solver.max_steps,
+                                  adjoint=diffrax.ForwardMode(), throw=False)
+        return sol.ys
+    return fn
+
+
+def jacobian_costs(p, y0):
+    rev = jax.jit(plain_map(FIT))
+    _, t_rev = timed(rev, p, y0)
+    J_sens = jax.jit(jax.jacfwd(lambda y: per.revolution_map(p, y, solver=FIT)[0]))
+    Js, t_sens = timed(J_sens, y0)
+    J_ad = jax.jit(jax.jacfwd(lambda y: plain_map(FIT)(p, y)))
+    Ja, t_ad = timed(J_ad, y0)
+    s = np.asarray(state_scale(SCENE, p))
+    diff = np.max(np.abs((np.asarray(Js) - np.asarray(Ja)) * s[None, :] / s[:, None]))
+    print(f"  one revolution (plain solve)                {t_rev * 1e3:8.1f} ms   1.0×")
+    print(f"  ∂P/∂y by forward sensitivities              {t_sens * 1e3:8.1f} ms  "
+          f"{t_sens / t_rev:4.1f}×")
+    print(f"  ∂P/∂y by jax.jacfwd through the solve       {t_ad * 1e3:8.1f} ms  "
+          f"{t_ad / t_rev:4.1f}×   (max scaled difference {diff:.1e})")
+    ts = p.period * jnp.arange(1, 37) / 36
+    fl = jax.jit(plain_flow(FIT, ts))
+    _, t_fl = timed(fl, p, y0)
+    sens = jax.jit(lambda p, y: per.flow_with_sensitivities(p, y, ts, solver=FIT,
+                                                            wrt=("K", "mu")))
+    _, t_s = timed(sens, p, y0)
+
+    def record(y, k, mu):
+        return plain_flow(FIT, ts)(p.replace(K=k, mu=mu), y)
+    jf = jax.jit(jax.jacfwd(record, argnums=(0, 1, 2)))
+    _, t_jf = timed(jf, y0, p.K, p.mu)
+    print(f"  36-sample record, plain solve               {t_fl * 1e3:8.1f} ms   1.0×")
+    print(f"  ... and ∂/∂(y0, K, μ) by sensitivities      {t_s * 1e3:8.1f} ms  "
+          f"{t_s / t_fl:4.1f}×")
+    print(f"  ... and ∂/∂(y0, K, μ) by jax.jacfwd          {t_jf * 1e3:8.1f} ms  "
+          f"{t_jf / t_fl:4.1f}×")
+    return t_sens / t_rev, t_ad / t_rev
+
+
+def settle_vs_newton(p, y_neighbour):
+    s = np.asarray(state_scale(SCENE, p))
+    y_ref, st = jax.jit(lambda p, y: per.settle(p, y, 50.0, solver=REF))(p, initial_y(p, SCENE))
+    assert int(st) == 0
+    y_ref = np.asarray(y_ref)
+    rev = jax.jit(lambda p, y: per.settle(p, y, 1.0, solver=CMP)[0])
+    _, t_rev = timed(rev, p, initial_y(p, SCENE))
+    hist = jax.jit(lambda p, y: per.settle(p, y, 40, solver=CMP, save_each=True)[0])
+    settle_fn = per._compiled_settle(SCENE, CMP)
+    fixed = per._compiled_fixed(SCENE, CMP, 1, per.default_tol(CMP), 10)
+    rows = []
+    for label, y_start in (("cold (centred start)", initial_y(p, SCENE)),
+                           ("warm (neighbour's orbit)", jnp.asarray(y_neighbour))):
+        d = np.max(np.abs((np.asarray(hist(p, y_start)) - y_ref) / s), axis=1)
+        above = np.nonzero(d > EPS)[0]
+        k = int(above[-1]) + 2 if above.size else 1  # first cycle after which d stays ≤ EPS
+        k_txt = f"{k:3d}" if k <= 40 else "> 40"
+        t_settle = k * t_rev
+        cycles = 5 if label.startswith("cold") else 0
+
+        def newton(p, y):
+            if cycles:
+                y = settle_fn(p, y, float(cycles))[0]
+            return fixed(p, y)
+        o, t_newton = timed(newton, p, y_start, reps=3)
+        err = float(np.max(np.abs((np.asarray(o.y0) - y_ref) / s)))
+        rows.append((label, k_txt, t_settle, cycles, int(o.newton_iterations), t_newton, err,
+                     o.status_name if hasattr(o, "status_name") else ""))
+    print(f"  one revolution at Tsit5 1e-8: {t_rev * 1e3:.1f} ms; y_ref: 50 revolutions at 1e-10")
+    print(f"  {'start':26s} {'settling':>22s}   {'Newton':>34s}   ratio")
+    for label, k_txt, t_settle, cycles, iters, t_newton, err, _ in rows:
+        print(f"  {label:26s} {k_txt} rev {t_settle * 1e3:8.1f} ms   "
+              f"{cycles} rev + {iters} it {t_newton * 1e3:8.1f} ms ({err:.0e})  "
+              f"{t_settle / t_newton:5.1f}×")
+    return y_ref
+
+
+def main():
+    tbsjax.configure()
+    print("benchmarks/periodic.py (loaded shared 2-core machine; medians of repeated runs)")
+    for label, c_mm, rpm in CASES:
+        p = tbsjax.Params.paper(clearance_mm=c_mm, rpm=rpm, mu=3.5e7)
+        orbit = tbsjax.periodic_orbit(p)
+        m = np.sort(np.abs(np.asarray(orbit.multipliers)))[::-1]
+        print(f"\n{label}: orbit {orbit.status_name}, period {int(orbit.period)}, |m| "
+              + ", ".join(f"{v:.3f}" for v in m[:4]) + f", residual {float(orbit.residual):.1e}")
+        print(" Jacobian of the revolution map at Tsit5 1e-6 (the fit's solver):")
+        jacobian_costs(p, jnp.asarray(orbit.y0))
+        neighbour = tbsjax.periodic_orbit(p.replace(omega=p.omega * 0.95))
+        print(f" time to ‖y* − y_ref‖∞ ≤ {EPS:g} of the state scales:")
+        settle_vs_newton(p, neighbour.y0)
+
+
+if __name__ == "__main__":
+    main()
