@@ -13,13 +13,12 @@ Prints, for 0.07 mm at 300 rpm and 0.13 mm at 183 rpm (damped, μ = 3.5e7):
    (cold: from the paper's centred start; warm: from the orbit of a neighbour 5 %
    slower), at Tsit5 1e-8, with y_ref from 50 revolutions of settling at Tsit5 1e-10.
 
-Times are medians of repeated runs, compiled beforehand, measured side by side in one
-run; the machine is shared (loaded), so ratios mean more than seconds.
+Times are the fastest of repeated runs, compiled beforehand, measured side by side in
+one run; the machine is shared (loaded), so ratios mean more than seconds.
 """
 
 from __future__ import annotations
 
-import statistics
 import time
 
 import diffrax
@@ -34,20 +33,22 @@ from tbsjax.solve import initial_y
 
 SCENE = tbsjax.Scene()
 FIT = per.DEFAULT_SOLVER  # Tsit5 1e-6
-CMP = tbsjax.SolverConfig(name="Tsit5", rtol=1e-8, atol=1e-8)
-REF = tbsjax.SolverConfig(name="Tsit5", rtol=1e-10, atol=1e-10)
+CMP = tbsjax.SolverConfig(name="Tsit5", rtol=1e-8, atol=1e-8, max_steps=2_000_000)
+REF = tbsjax.SolverConfig(name="Tsit5", rtol=1e-10, atol=1e-10, max_steps=4_000_000)
 EPS = 1e-7
 CASES = (("0.07 mm, 300 rpm", 0.07, 300.0), ("0.13 mm, 183 rpm", 0.13, 183.0))
 
 
-def timed(fn, *args, reps=5):
+def timed(fn, *args, reps=7):
+    """(output, fastest of `reps` runs): on a machine shared by other jobs the minimum
+    is the stable statistic (the median moves by 3× between runs)."""
     jax.block_until_ready(fn(*args))  # compile / warm up
     ts = []
     for _ in range(reps):
         t0 = time.perf_counter()
         out = jax.block_until_ready(fn(*args))
         ts.append(time.perf_counter() - t0)
-    return out, statistics.median(ts)
+    return out, min(ts)
 
 
 def plain_map(solver):
@@ -110,43 +111,42 @@ def jacobian_costs(p, y0):
 def settle_vs_newton(p, y_neighbour):
     s = np.asarray(state_scale(SCENE, p))
     y_ref, st = jax.jit(lambda p, y: per.settle(p, y, 50.0, solver=REF))(p, initial_y(p, SCENE))
-    assert int(st) == 0
+    assert int(st) == 0, st
     y_ref = np.asarray(y_ref)
     rev = jax.jit(lambda p, y: per.settle(p, y, 1.0, solver=CMP)[0])
     _, t_rev = timed(rev, p, initial_y(p, SCENE))
     hist = jax.jit(lambda p, y: per.settle(p, y, 40, solver=CMP, save_each=True)[0])
     settle_fn = per._compiled_settle(SCENE, CMP)
-    fixed = per._compiled_fixed(SCENE, CMP, 1, per.default_tol(CMP), 10)
-    rows = []
+    print(f"  one revolution at Tsit5 1e-8: {t_rev * 1e3:.1f} ms; y_ref: 50 revolutions at 1e-10")
+    print(f"  {'start':26s} {'settling':>20s}   {'method':7s} {'Newton':>36s}   ratio")
     for label, y_start in (("cold (centred start)", initial_y(p, SCENE)),
                            ("warm (neighbour's orbit)", jnp.asarray(y_neighbour))):
         d = np.max(np.abs((np.asarray(hist(p, y_start)) - y_ref) / s), axis=1)
+        assert np.all(np.isfinite(d)), "settling failed"
         above = np.nonzero(d > EPS)[0]
         k = int(above[-1]) + 2 if above.size else 1  # first cycle after which d stays ≤ EPS
         k_txt = f"{k:3d}" if k <= 40 else "> 40"
         t_settle = k * t_rev
         cycles = 5 if label.startswith("cold") else 0
+        for method in ("newton", "chord"):
+            fixed = per._compiled_fixed(SCENE, CMP, 1, per.default_tol(CMP), 10, method)
 
-        def newton(p, y):
-            if cycles:
-                y = settle_fn(p, y, float(cycles))[0]
-            return fixed(p, y)
-        o, t_newton = timed(newton, p, y_start, reps=3)
-        err = float(np.max(np.abs((np.asarray(o.y0) - y_ref) / s)))
-        rows.append((label, k_txt, t_settle, cycles, int(o.newton_iterations), t_newton, err,
-                     o.status_name if hasattr(o, "status_name") else ""))
-    print(f"  one revolution at Tsit5 1e-8: {t_rev * 1e3:.1f} ms; y_ref: 50 revolutions at 1e-10")
-    print(f"  {'start':26s} {'settling':>22s}   {'Newton':>34s}   ratio")
-    for label, k_txt, t_settle, cycles, iters, t_newton, err, _ in rows:
-        print(f"  {label:26s} {k_txt} rev {t_settle * 1e3:8.1f} ms   "
-              f"{cycles} rev + {iters} it {t_newton * 1e3:8.1f} ms ({err:.0e})  "
-              f"{t_settle / t_newton:5.1f}×")
-    return y_ref
+            def newton(p, y):
+                if cycles:
+                    y = settle_fn(p, y, float(cycles))[0]
+                return fixed(p, y)
+            o, t_newton = timed(newton, p, y_start, reps=3)
+            err = float(np.max(np.abs((np.asarray(o.y0) - y_ref) / s)))
+            ok = "" if bool(o.ok) else f" status {int(o.status)}"
+            print(f"  {label:26s} {k_txt} rev {t_settle * 1e3:7.1f} ms   {method:7s} "
+                  f"{cycles} rev + {int(o.newton_iterations):2d} it {t_newton * 1e3:7.1f} ms "
+                  f"(err {err:.0e}){ok}  {t_settle / t_newton:5.2f}×")
+            label, k_txt, t_txt = "", "   ", ""
 
 
 def main():
     tbsjax.configure()
-    print("benchmarks/periodic.py (loaded shared 2-core machine; medians of repeated runs)")
+    print("benchmarks/periodic.py (loaded shared 2-core machine; fastest of repeated runs)")
     for label, c_mm, rpm in CASES:
         p = tbsjax.Params.paper(clearance_mm=c_mm, rpm=rpm, mu=3.5e7)
         orbit = tbsjax.periodic_orbit(p)

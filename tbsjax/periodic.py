@@ -22,8 +22,8 @@ period-N orbit (N revolutions) is a fixed point of P^N. Three layers:
   both take the cheap path, and S stays unbatched under ``jax.jacfwd``'s vmap.
 * :func:`periodic_orbit_fixed` — pure, jit/vmap-able, never raises: Newton on P^N for a
   static N (``optimistix.root_find`` with ``ImplicitAdjoint``, so ``jax.jacfwd`` of any
-  function of the orbit with respect to Params is dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ), with the
-  multipliers, residual and a status code (:data:`ORBIT_STATUS`).
+  function of the orbit with respect to Params is dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ), with
+  the multipliers, residual and a status code (:data:`ORBIT_STATUS`).
 * :func:`periodic_orbit` — the user's entry point: validates, settles a few cycles,
   tries N = 1 and then N = 2..max_period from further settled states, returns a
   :class:`PeriodicOrbit`.
@@ -331,7 +331,8 @@ def _multipliers(p, y0, period, scene, solver):
 @traced_without_callbacks
 def periodic_orbit_fixed(params: Params, y_guess, *, period: int = 1, scene: Scene = Scene(),
                          solver: SolverConfig = DEFAULT_SOLVER, tol: float | None = None,
-                         max_newton: int = 10) -> PeriodicOrbit:
+                         max_newton: int = 10, method: str = "newton",
+                         multipliers: bool = True) -> PeriodicOrbit:
     """Newton on P^N(y) = y from y_guess for a static period N (pure; jit/vmap-able;
     never raises: the status says what happened).
 
@@ -342,8 +343,19 @@ def periodic_orbit_fixed(params: Params, y_guess, *, period: int = 1, scene: Sce
     ``jax.jacfwd`` of any function of ``orbit.y0`` with respect to Params is cheap.
     A warm start (the previous optimizer iterate's or a sweep neighbour's y0) usually
     converges in one or two iterations.
+
+    method       static: 'newton' (optimistix Newton: the map's Jacobian, n + 1
+                 sensitivity directions, at every iteration) or 'chord' (optimistix
+                 Chord: the Jacobian once, at y_guess, then one plain revolution per
+                 iteration; converges linearly at a rate ~ the change of the Jacobian
+                 between y_guess and y*, cheaper from a good warm start)
+    multipliers  static: False skips the Floquet multipliers (one more sensitivity solve
+                 at y*); they are then NaN and a converged orbit counts as 'periodic'
+                 without a stability check
     """
     check_scene(scene, solver)
+    if method not in ("newton", "chord"):
+        raise InputError(f"method: must be 'newton' or 'chord', got {method!r}")
     period = int(period)
     if period < 1:
         raise InputError(f"period: must be an integer >= 1, got {period!r}")
@@ -356,17 +368,23 @@ def periodic_orbit_fixed(params: Params, y_guess, *, period: int = 1, scene: Sce
         y1, failed = revolution_map(p, y, period=period, scene=scene, solver=solver)
         return (y1 - y) / scale, failed
 
-    newton = optx.Newton(rtol=tol, atol=tol, norm=optx.max_norm)
+    root_finder = optx.Newton if method == "newton" else optx.Chord
+    newton = root_finder(rtol=tol, atol=tol, norm=optx.max_norm)
     z0 = jnp.zeros_like(y_guess)
     sol = optx.root_find(residual, newton, z0, args=(params, y_guess), has_aux=True,
                          max_steps=max_newton, throw=False)
     y_star = y_guess + state_scale(scene, params) * sol.value
-    y1, mult, failed = _multipliers(params, y_star, period, scene, solver)
+    if multipliers:
+        y1, mult, failed = _multipliers(params, y_star, period, scene, solver)
+    else:
+        y1, failed = revolution_map(*jax.lax.stop_gradient((params, y_star)), period=period,
+                                    scene=scene, solver=solver)
+        mult = jnp.full(y_star.shape, jnp.nan + 0j)
     scale = jax.lax.stop_gradient(state_scale(scene, params))
     res = jnp.max(jnp.abs((y1 - jax.lax.stop_gradient(y_star)) / scale))
     converged = (sol.result == optx.RESULTS.successful) & jnp.isfinite(res) & (res <= 10 * tol)
     solver_failed = (failed > 0) | (sol.aux > 0)
-    stable = jnp.max(jnp.abs(mult)) < 1.0
+    stable = (jnp.max(jnp.abs(mult)) < 1.0) if multipliers else jnp.asarray(True)
     status = jnp.where(solver_failed, ORBIT_STATUS["solver_failed"],
                        jnp.where(~converged, ORBIT_STATUS["not_converged"],
                                  jnp.where(stable, ORBIT_STATUS["periodic"],
@@ -382,9 +400,10 @@ def periodic_orbit_fixed(params: Params, y_guess, *, period: int = 1, scene: Sce
 # --- the user-facing entry point -----------------------------------------------------------
 
 @functools.lru_cache(maxsize=None)
-def _compiled_fixed(scene, solver, period, tol, max_newton):
+def _compiled_fixed(scene, solver, period, tol, max_newton, method="newton"):
     return jax.jit(functools.partial(periodic_orbit_fixed, period=period, scene=scene,
-                                     solver=solver, tol=tol, max_newton=max_newton))
+                                     solver=solver, tol=tol, max_newton=max_newton,
+                                     method=method))
 
 
 @functools.lru_cache(maxsize=None)
@@ -399,7 +418,8 @@ def _check_count(name, v, lo, hi):
 
 def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConfig = DEFAULT_SOLVER,
                    y_guess=None, settle_cycles: int = 5, max_period: int = 4,
-                   tol: float | None = None, max_newton: int = 10) -> PeriodicOrbit:
+                   tol: float | None = None, max_newton: int = 10,
+                   method: str = "newton") -> PeriodicOrbit:
     """The settled periodic motion of the mechanism at constant crank speed.
 
     params         Params (concrete; validated)
@@ -412,6 +432,7 @@ def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConf
                    each from settle_cycles further settled revolutions
     tol            Newton's tolerance on the scaled step and residual (max norm); default
                    0.1 × the solver's tolerance (see default_tol)
+    method         'newton' or 'chord' (see periodic_orbit_fixed)
     Returns a PeriodicOrbit (unbatched). The first stable orbit found is returned;
     otherwise the first unstable one (status 'unstable'); otherwise status
     'not_converged' (or 'solver_failed') with period 0 and y0 the last settled state.
@@ -429,6 +450,8 @@ def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConf
     tol = default_tol(solver) if tol is None else tol
     if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 1e-15 <= tol <= 1e-2:
         raise InputError(f"tol: must be a number in [1e-15, 0.01], got {tol!r}")
+    if method not in ("newton", "chord"):
+        raise InputError(f"method: must be 'newton' or 'chord', got {method!r}")
     n = n_states(scene)
     y = initial_y(params, scene) if y_guess is None else jnp.asarray(y_guess, jnp.float64)
     if y.shape != (n,) or not bool(jnp.all(jnp.isfinite(y))):
@@ -441,7 +464,7 @@ def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConf
             y, st = settle_fn(params, y, float(settle_cycles))
             if int(st) != 0:
                 return _failed(n, y, "solver_failed")
-        orbit = _compiled_fixed(scene, solver, N, float(tol), int(max_newton))(params, y)
+        orbit = _compiled_fixed(scene, solver, N, float(tol), int(max_newton), method)(params, y)
         orbit = jax.tree_util.tree_map(np.asarray, orbit)
         if bool(orbit.ok):
             return orbit
