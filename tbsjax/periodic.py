@@ -16,10 +16,11 @@ period-N orbit (N revolutions) is a fixed point of P^N. Three layers:
   primal's steps are exactly those of a plain solve, and S costs a batched JVP of
   :func:`tbsjax.equations.vector_field` per stage instead of ``jax.jacfwd`` through an
   adaptive solve (docs/periodic.md measures both).
-* :func:`revolution_map` — P^N, wrapped in :func:`jax.custom_jvp` whose rule uses those
-  sensitivities for exactly the inputs that carry a tangent (symbolic zeros tell
-  which), so optimistix's Newton Jacobian and the implicit-function-theorem adjoint
-  both take the cheap path, and S stays unbatched under ``jax.jacfwd``'s vmap.
+* :func:`flow` and :func:`revolution_map` (P^N) — wrapped in :func:`jax.custom_jvp`
+  whose rule integrates the tangent with the primal under the primal's step-size
+  control, for exactly the inputs that carry a tangent (symbolic zeros tell which), so
+  optimistix's Newton Jacobian and the implicit-function-theorem adjoint use it and
+  only the tangents are batched under ``jax.jacfwd``'s vmap.
 * :func:`periodic_orbit_fixed` — pure, jit/vmap-able, never raises: Newton on P^N for a
   static N (``optimistix.root_find`` with ``ImplicitAdjoint``, so ``jax.jacfwd`` of any
   function of the orbit with respect to Params is dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ), with
@@ -129,14 +130,15 @@ def _controller(p: Params, scene: Scene, solver: SolverConfig):
     return ctrl, atol
 
 
-def _solve(p: Params, y0, saveat, t1, *, scene, solver, terms_and_state=None):
+def _solve(p: Params, y0, saveat, t1, *, scene, solver, terms_and_state=None, args=None):
     """One diffeqsolve from t = 0 (throw=False, forward-mode adjoint)."""
     ctrl, atol = _controller(p, scene, solver)
     stepper = make_solver(solver, solver.rtol, atol, reverse=False)
     term, state = terms_and_state if terms_and_state is not None else \
         (diffrax.ODETerm(vector_field), y0)
     return diffrax.diffeqsolve(term, stepper, t0=0.0, t1=t1, dt0=solver.dt0, y0=state,
-                               args=(p, scene), saveat=saveat, stepsize_controller=ctrl,
+                               args=(p, scene) if args is None else args, saveat=saveat,
+                               stepsize_controller=ctrl,
                                max_steps=solver.max_steps, throw=False,
                                adjoint=diffrax.ForwardMode())
 
@@ -161,6 +163,26 @@ def _augmented_term(names: tuple[str, ...], scene: Scene):
         fy, f_lin = jax.linearize(f, y, theta)
         dS = jax.vmap(f_lin)(S, onehot)
         return fy, dS
+
+    return diffrax.ODETerm(field)
+
+
+def _tangent_term(names: tuple[str, ...], scene: Scene):
+    """ODETerm of (y, s): one tangent s = ∂y/∂(inputs)·(dy0, dθ) integrated with the
+    primal, ds/dt = J s + (∂f/∂θ) dθ (a JVP of the vector field). args = (params, scene,
+    dθ {name: ()}). Under jax.jacfwd's vmap only s and dθ are batched: the primal, its
+    error control and the step sequence stay unbatched (one solve for all directions)."""
+
+    def field(t, state, args):
+        p, _, dtheta = args
+        y, s = state
+        theta = {k: getattr(p, k) for k in names}
+
+        def f(yy, th):
+            pp = p.replace(**th) if th else p
+            return vector_field(t, yy, (pp, scene))
+
+        return jax.jvp(f, (y, theta), (s, dtheta))
 
     return diffrax.ODETerm(field)
 
@@ -230,9 +252,11 @@ def _is_zero(t):
 def _flow_fn(scene: Scene, solver: SolverConfig):
     """(params, y0, t_save) -> (ys (M, n), failed) for static (scene, solver); failed is
     0.0 or 1.0 (a float so the custom JVP can give it a zero tangent). The JVP rule
-    integrates, with the primal and once, the sensitivities of exactly the inputs that
-    carry tangents (symbolic zeros tell which); save times that carry a tangent (a
-    revolution's end T = 2π/ω moves with ω) add f(t_i, y_i) dt_i."""
+    integrates the tangent with the primal in one solve whose error control is on the
+    primal only, differentiating f with respect to exactly the Params fields that carry
+    tangents (symbolic zeros tell which); under jax.jacfwd's vmap only the tangents are
+    batched. Save times that carry a tangent (a revolution's end T = 2π/ω moves with ω)
+    add f(t_i, y_i) dt_i."""
 
     def primal(p, y0, ts):
         sol = _solve(p, y0, diffrax.SaveAt(ts=ts), ts[-1], scene=scene, solver=solver)
@@ -249,14 +273,13 @@ def _flow_fn(scene: Scene, solver: SolverConfig):
         p, y0, ts = primals
         dp, dy0, dts = tangents
         names = tuple(k for k in Params.__dataclass_fields__ if not _is_zero(getattr(dp, k)))
-        n = n_states(scene)
-        sol = _sensitivity_solve(p, y0, diffrax.SaveAt(ts=ts), ts[-1], names, scene=scene,
-                                 solver=solver)
+        dtheta = {k: getattr(dp, k) for k in names}
+        s0 = jnp.zeros_like(y0) if _is_zero(dy0) else dy0
+        sol = _solve(p, y0, diffrax.SaveAt(ts=ts), ts[-1], scene=scene, solver=solver,
+                     terms_and_state=(_tangent_term(names, scene), (y0, s0)),
+                     args=(p, scene, dtheta))
         failed = sol.result != diffrax.RESULTS.successful
-        ys, S = sol.ys  # (M, n), (M, n + len(names), n)
-        dys = jnp.zeros_like(ys) if _is_zero(dy0) else jnp.einsum("mjn,j->mn", S[:, :n], dy0)
-        for j, k in enumerate(names):
-            dys = dys + S[:, n + j] * getattr(dp, k)
+        ys, dys = sol.ys  # (M, n), (M, n)
         if not _is_zero(dts):
             rates = jax.vmap(lambda t, y: vector_field(t, y, (p, scene)))(ts, ys)
             dys = dys + rates * dts[:, None]
@@ -429,7 +452,7 @@ def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConf
     settle_cycles  revolutions simulated from y_guess before Newton (Newton from 2 settling
                    cycles can diverge, from 5 it converges in 2–3 iterations: issue 12)
     max_period     if N = 1 fails (Newton diverges or |m| > 1), N = 2..max_period are tried,
-                   each from settle_cycles further settled revolutions
+                   each from max(settle_cycles, 5) further settled revolutions
     tol            Newton's tolerance on the scaled step and residual (max norm); default
                    0.1 × the solver's tolerance (see default_tol)
     method         'newton' or 'chord' (see periodic_orbit_fixed)
@@ -460,8 +483,10 @@ def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConf
     settle_fn = _compiled_settle(scene, solver)
     first_bad = None
     for N in range(1, max_period + 1):
-        if settle_cycles > 0:
-            y, st = settle_fn(params, y, float(settle_cycles))
+        # a failed warm start (settle_cycles = 0) is retried from 5 settled revolutions
+        cycles = settle_cycles if N == 1 else max(settle_cycles, 5)
+        if cycles > 0:
+            y, st = settle_fn(params, y, float(cycles))
             if int(st) != 0:
                 return _failed(n, y, "solver_failed")
         orbit = _compiled_fixed(scene, solver, N, float(tol), int(max_newton), method)(params, y)
