@@ -10,7 +10,7 @@ Prints, for 0.07 mm at 300 rpm and 0.13 mm at 183 rpm (damped, μ = 3.5e7):
    at the quasi-steady fit's solver (Tsit5 1e-6); the same for a 36-sample record's
    Jacobian with respect to (y0, K, μ);
 2. the time to reach ‖y* − y_ref‖∞ ≤ 1e-7 of the state scales by settling and by Newton
-   (cold: from the paper's centred start; warm: from the orbit of a neighbour 5 %
+   (cold: from the paper's centred start; warm: from the orbit of a neighbour 1 %
    slower), at Tsit5 1e-8, with y_ref from 50 revolutions of settling at Tsit5 1e-10.
 
 Times are the fastest of repeated runs, compiled beforehand, measured side by side in
@@ -75,37 +75,62 @@ def plain_flow(solver, ts):
     return fn
 
 
+def interleaved(fns, reps=9):
+    """Fastest of `reps` rounds, each round running every function once: load on a
+    shared machine changes over seconds, so functions compared are timed side by side."""
+    for fn, args in fns.values():
+        jax.block_until_ready(fn(*args))  # compile / warm up
+    ts = {k: [] for k in fns}
+    for _ in range(reps):
+        for k, (fn, args) in fns.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(*args))
+            ts[k].append(time.perf_counter() - t0)
+    return {k: min(v) for k, v in ts.items()}
+
+
 def jacobian_costs(p, y0):
-    rev = jax.jit(plain_map(FIT))
-    _, t_rev = timed(rev, p, y0)
-    J_sens = jax.jit(jax.jacfwd(lambda y: per.revolution_map(p, y, solver=FIT)[0]))
-    Js, t_sens = timed(J_sens, y0)
-    J_ad = jax.jit(jax.jacfwd(lambda y: plain_map(FIT)(p, y)))
-    Ja, t_ad = timed(J_ad, y0)
-    s = np.asarray(state_scale(SCENE, p))
-    diff = np.max(np.abs((np.asarray(Js) - np.asarray(Ja)) * s[None, :] / s[:, None]))
-    print(f"  one revolution (plain solve)                {t_rev * 1e3:8.1f} ms   1.0×")
-    print(f"  ∂P/∂y by forward sensitivities              {t_sens * 1e3:8.1f} ms  "
-          f"{t_sens / t_rev:4.1f}×")
-    print(f"  ∂P/∂y by jax.jacfwd through the solve       {t_ad * 1e3:8.1f} ms  "
-          f"{t_ad / t_rev:4.1f}×   (max scaled difference {diff:.1e})")
     ts = p.period * jnp.arange(1, 37) / 36
-    fl = jax.jit(plain_flow(FIT, ts))
-    _, t_fl = timed(fl, p, y0)
-    sens = jax.jit(lambda p, y: per.flow_with_sensitivities(p, y, ts, solver=FIT,
-                                                            wrt=("K", "mu")))
-    _, t_s = timed(sens, p, y0)
 
     def record(y, k, mu):
         return plain_flow(FIT, ts)(p.replace(K=k, mu=mu), y)
-    jf = jax.jit(jax.jacfwd(record, argnums=(0, 1, 2)))
-    _, t_jf = timed(jf, y0, p.K, p.mu)
-    print(f"  36-sample record, plain solve               {t_fl * 1e3:8.1f} ms   1.0×")
-    print(f"  ... and ∂/∂(y0, K, μ) by sensitivities      {t_s * 1e3:8.1f} ms  "
-          f"{t_s / t_fl:4.1f}×")
-    print(f"  ... and ∂/∂(y0, K, μ) by jax.jacfwd          {t_jf * 1e3:8.1f} ms  "
-          f"{t_jf / t_fl:4.1f}×")
-    return t_sens / t_rev, t_ad / t_rev
+
+    def model(k, mu):  # the quasi-steady fit's model: the orbit (warm start), sampled
+        q = p.replace(K=k, mu=mu)
+        orbit = per.periodic_orbit_fixed(q, y0, solver=FIT, multipliers=False)
+        return per.flow(q, orbit.y0, ts, solver=FIT)[0]
+
+    fns = {
+        "rev": (jax.jit(plain_map(FIT)), (p, y0)),
+        "J_sens": (jax.jit(jax.jacfwd(lambda y: per.revolution_map(p, y, solver=FIT)[0])), (y0,)),
+        "J_ad": (jax.jit(jax.jacfwd(lambda y: plain_map(FIT)(p, y))), (y0,)),
+        "rec": (jax.jit(plain_flow(FIT, ts)), (p, y0)),
+        "rec_full": (jax.jit(lambda p, y: per.flow_with_sensitivities(p, y, ts, solver=FIT,
+                                                                      wrt=("K", "mu"))), (p, y0)),
+        "rec_ad": (jax.jit(jax.jacfwd(record, argnums=(0, 1, 2))), (y0, p.K, p.mu)),
+        "rec_dir": (jax.jit(jax.jacfwd(lambda k, mu: per.flow(p.replace(K=k, mu=mu), y0, ts,
+                                                              solver=FIT)[0], argnums=(0, 1))),
+                    (p.K, p.mu)),
+        "model": (jax.jit(model), (p.K, p.mu)),
+        "model_jac": (jax.jit(jax.jacfwd(model, argnums=(0, 1))), (p.K, p.mu)),
+    }
+    t = interleaved(fns)
+    Js = fns["J_sens"][0](y0)
+    Ja = fns["J_ad"][0](y0)
+    s = np.asarray(state_scale(SCENE, p))
+    diff = np.max(np.abs((np.asarray(Js) - np.asarray(Ja)) * s[None, :] / s[:, None]))
+    rows = (("one revolution (plain solve)", "rev", "rev"),
+            ("∂P/∂y, custom-JVP sensitivities", "J_sens", "rev"),
+            ("∂P/∂y, jax.jacfwd through diffrax", "J_ad", "rev"),
+            ("36-sample record (plain solve)", "rec", "rec"),
+            ("  + ∂/∂(y0, K, μ), flow_with_sensitivities", "rec_full", "rec"),
+            ("  + ∂/∂(y0, K, μ), jax.jacfwd through diffrax", "rec_ad", "rec"),
+            ("  + ∂/∂(K, μ) at fixed y0, jacfwd of flow", "rec_dir", "rec"),
+            ("orbit (warm Newton) + record", "model", "rec"),
+            ("  + ∂/∂(K, μ) through the orbit (IFT)", "model_jac", "rec"))
+    for label, k, ref in rows:
+        print(f"  {label:48s} {t[k] * 1e3:8.1f} ms  {t[k] / t[ref]:5.1f}× {ref}")
+    print(f"  (the two ∂P/∂y agree to {diff:.1e} of the state scales)")
 
 
 def settle_vs_newton(p, y_neighbour):
@@ -155,7 +180,7 @@ def main():
               + ", ".join(f"{v:.3f}" for v in m[:4]) + f", residual {float(orbit.residual):.1e}")
         print(" Jacobian of the revolution map at Tsit5 1e-6 (the fit's solver):")
         jacobian_costs(p, jnp.asarray(orbit.y0))
-        neighbour = tbsjax.periodic_orbit(p.replace(omega=p.omega * 0.95))
+        neighbour = tbsjax.periodic_orbit(p.replace(omega=p.omega * 0.99))
         print(f" time to ‖y* − y_ref‖∞ ≤ {EPS:g} of the state scales:")
         settle_vs_newton(p, neighbour.y0)
 
