@@ -264,7 +264,7 @@ def test_orbit_gradient_matches_finite_differences(p300, orbit300):
 def test_orbit_equals_long_tight_settling(p300, orbit300):
     """Newton at Tsit5 1e-9 vs 40 revolutions of settling at Tsit5 1e-10."""
     tight = TIGHT
-    ref_solver = tbsjax.SolverConfig(name="Tsit5", rtol=1e-10, atol=1e-10)
+    ref_solver = tbsjax.SolverConfig(name="Tsit5", rtol=1e-10, atol=1e-10, max_steps=4_000_000)
     y_ref, st = jax.jit(lambda p, y: per.settle(p, y, 40.0, scene=SCENE,
                                                 solver=ref_solver))(p300, initial_y(p300, SCENE))
     assert int(st) == 0
