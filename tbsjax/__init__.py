@@ -13,13 +13,13 @@ from .params import MM, RPM, Params
 from .scene import OBSERVABLES, UNITS, Scene, SolverConfig
 from .solve import RawSolution, Trace, simulate, solve_cycles
 from . import nominal
-from .periodic import (ORBIT_STATUS, PeriodicOrbit, flow, flow_with_sensitivities, periodic_orbit,
-                       periodic_orbit_fixed, revolution_map)
+from .periodic import (ORBIT_STATUS, PeriodicOrbit, flow, flow_with_sensitivities,
+                       orbit_sensitivities, periodic_orbit, periodic_orbit_fixed, revolution_map)
 from .sweeps import SweepResult, sweep
 
 __all__ = ["InputError", "MM", "OBSERVABLES", "Params", "RPM", "RawSolution", "Scene",
            "SimulationError", "SolverConfig", "Trace", "UNITS", "configure", "nominal",
            "simulate", "solve_cycles", "SweepResult", "sweep",
-           "ORBIT_STATUS", "PeriodicOrbit", "flow", "flow_with_sensitivities", "periodic_orbit",
-           "periodic_orbit_fixed", "revolution_map"]
+           "ORBIT_STATUS", "PeriodicOrbit", "flow", "flow_with_sensitivities",
+           "orbit_sensitivities", "periodic_orbit", "periodic_orbit_fixed", "revolution_map"]
 __version__ = "0.1.0"

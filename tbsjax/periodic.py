@@ -242,6 +242,35 @@ def flow_with_sensitivities(params: Params, y0, t_save, *, scene: Scene = Scene(
     return ys, dys_dy0, dys_dp, jnp.asarray(sol.result._value, jnp.int32)
 
 
+@traced_without_callbacks
+def orbit_sensitivities(params: Params, y0, *, period: int = 1, scene: Scene = Scene(),
+                        solver: SolverConfig = DEFAULT_SOLVER, wrt=("K", "mu")):
+    """dy*/dθ at a fixed point y0 of P^N (an orbit's y0) by the implicit function
+    theorem, dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ, both factors from one
+    flow_with_sensitivities solve over the N revolutions (pure; jit/vmap-able; never
+    raises).
+
+    Returns ({name: (n,)}, jac (n, n) = ∂P^N/∂y at y0 (its eigenvalues are the Floquet
+    multipliers), status () diffrax RESULTS code). With the record's own sensitivities
+    from y0 (flow_with_sensitivities over the record's times) the model's Jacobian is
+    dys/dθ = dys_dy0 @ dy*/dθ + dys_dparams[θ]: two sensitivity solves in all, the
+    Gauss–Newton Jacobian of the quasi-steady fit without differentiating Newton.
+    """
+    wrt = _check_wrt(wrt)
+    t1 = int(period) * params.period
+    ys, dy0, dp, status = flow_with_sensitivities(params, y0, t1[None], scene=scene,
+                                                  solver=solver, wrt=wrt)
+    jac = dy0[0]
+    A = jnp.eye(jac.shape[0]) - jac
+    out = {}
+    for k in wrt:
+        rhs = dp[k][0]
+        if k == "omega":  # the N revolutions' end moves with ω
+            rhs = rhs + vector_field(t1, ys[0], (params, scene)) * (-t1 / params.omega)
+        out[k] = jnp.linalg.solve(A, rhs)
+    return out, jac, status
+
+
 # --- the stroboscopic map -------------------------------------------------------------
 
 def _is_zero(t):

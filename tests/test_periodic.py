@@ -169,6 +169,14 @@ def test_orbit_derivative_matches_finite_differences(p300, orbit300):
         fd = (np.asarray(plus.y0) - np.asarray(minus.y0)) / (2 * h) / s
         err = np.max(np.abs(np.asarray(d) / s - fd))
         assert err <= 1e-3 * np.max(np.abs(fd)), (name, err, np.max(np.abs(fd)))
+        # the same by one sensitivity solve at the orbit (no differentiation of Newton)
+        sens, jac, status = jax.jit(lambda p, y: per.orbit_sensitivities(
+            p, y, scene=SCENE, solver=SOLVER, wrt=("K", "mu")))(p300, y_guess)
+        assert int(status) == 0
+        err = np.max(np.abs(np.asarray(sens[name]) * v / s - fd))
+        assert err <= 1e-3 * np.max(np.abs(fd)), (name, err, np.max(np.abs(fd)))
+        m = np.sort(np.abs(np.linalg.eigvals(np.asarray(jac))))[::-1]
+        np.testing.assert_allclose(m[:2], np.abs(orbit300.multipliers[:2]), atol=1e-6)
 
 
 def test_not_periodic_gets_a_status_not_an_exception():
