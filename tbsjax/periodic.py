@@ -143,30 +143,6 @@ def _solve(p: Params, y0, saveat, t1, *, scene, solver, terms_and_state=None, ar
                                adjoint=diffrax.ForwardMode())
 
 
-def _augmented_term(names: tuple[str, ...], scene: Scene):
-    """ODETerm of (y, S) with S (n + len(names), n): S[j] = ∂y/∂input_j for the inputs
-    (y0_0..y0_{n-1}, θ_names...); dS[j]/dt = J S[j] + ∂f/∂θ_j as one batched JVP."""
-    n = n_states(scene)
-    m = n + len(names)
-    # one-hot tangents of the parameters: rows n.. carry θ_j, rows < n carry none
-    onehot = {k: jnp.zeros(m).at[n + j].set(1.0) for j, k in enumerate(names)}
-
-    def field(t, state, args):
-        p, _ = args
-        y, S = state
-        theta = {k: getattr(p, k) for k in names}
-
-        def f(yy, th):
-            pp = p.replace(**th) if th else p
-            return vector_field(t, yy, (pp, scene))
-
-        fy, f_lin = jax.linearize(f, y, theta)
-        dS = jax.vmap(f_lin)(S, onehot)
-        return fy, dS
-
-    return diffrax.ODETerm(field)
-
-
 def _tangent_term(names: tuple[str, ...], scene: Scene):
     """ODETerm of (y, s): one tangent s = ∂y/∂(inputs)·(dy0, dθ) integrated with the
     primal, ds/dt = J s + (∂f/∂θ) dθ (a JVP of the vector field). args = (params, scene,
@@ -191,13 +167,6 @@ def _check_sensitivity_solver(solver: SolverConfig):
     if solver.implicit:
         raise InputError(f"solver: forward sensitivities need an explicit solver (e.g. "
                          f"'Tsit5'), got {solver.name!r}")
-
-
-def _sensitivity_solve(p, y0, saveat, t1, names, *, scene, solver):
-    n = n_states(scene)
-    S0 = jnp.concatenate([jnp.eye(n), jnp.zeros((len(names), n))])
-    return _solve(p, y0, saveat, t1, scene=scene, solver=solver,
-                  terms_and_state=(_augmented_term(tuple(names), scene), (y0, S0)))
 
 
 def _check_wrt(wrt):
@@ -228,18 +197,20 @@ def flow_with_sensitivities(params: Params, y0, t_save, *, scene: Scene = Scene(
     check_scene(scene, solver)
     _check_sensitivity_solver(solver)
     wrt = _check_wrt(wrt)
-    n = n_states(scene)
     ts = jnp.asarray(t_save, jnp.float64)
     y0 = jnp.asarray(y0, jnp.float64)
-    sol = _sensitivity_solve(params, y0, diffrax.SaveAt(ts=ts), ts[-1], wrt, scene=scene,
-                             solver=solver)
-    ok = sol.result == diffrax.RESULTS.successful
-    ys, S = sol.ys
-    ys = jnp.where(ok, ys, jnp.nan)
-    S = jnp.where(ok, S, jnp.nan)
-    dys_dy0 = jnp.swapaxes(S[:, :n, :], 1, 2)
-    dys_dp = {k: S[:, n + j, :] for j, k in enumerate(wrt)}
-    return ys, dys_dy0, dys_dp, jnp.asarray(sol.result._value, jnp.int32)
+    fn = _flow_fn(scene, solver)
+
+    def states(y, theta):
+        ys, code = fn(params.replace(**theta) if theta else params, y, ts)
+        return ys, (ys, code)
+
+    # jacfwd of the custom-JVP flow: n + len(wrt) tangents batched over one solve whose
+    # primal and steps stay unbatched (a batched JVP is ~2× cheaper than linearize +
+    # vmap of one-hot parameter tangents, measured: docs/notes/issue-12.md)
+    (dys_dy0, dys_dp), (ys, code) = jax.jacfwd(states, argnums=(0, 1), has_aux=True)(
+        y0, {k: getattr(params, k) for k in wrt})
+    return ys, dys_dy0, dys_dp, code.astype(jnp.int32)
 
 
 @traced_without_callbacks
@@ -279,8 +250,9 @@ def _is_zero(t):
 
 @functools.lru_cache(maxsize=None)
 def _flow_fn(scene: Scene, solver: SolverConfig):
-    """(params, y0, t_save) -> (ys (M, n), failed) for static (scene, solver); failed is
-    0.0 or 1.0 (a float so the custom JVP can give it a zero tangent). The JVP rule
+    """(params, y0, t_save) -> (ys (M, n), code) for static (scene, solver); code is the
+    diffrax RESULTS code as a float, 0 = success (a float so the custom JVP can give it a
+    zero tangent). The JVP rule
     integrates the tangent with the primal in one solve whose error control is on the
     primal only, differentiating f with respect to exactly the Params fields that carry
     tangents (symbolic zeros tell which); under jax.jacfwd's vmap only the tangents are
@@ -290,7 +262,7 @@ def _flow_fn(scene: Scene, solver: SolverConfig):
     def primal(p, y0, ts):
         sol = _solve(p, y0, diffrax.SaveAt(ts=ts), ts[-1], scene=scene, solver=solver)
         failed = sol.result != diffrax.RESULTS.successful
-        return jnp.where(failed, jnp.nan, sol.ys), failed.astype(jnp.float64)
+        return jnp.where(failed, jnp.nan, sol.ys), sol.result._value.astype(jnp.float64)
 
     if solver.implicit:  # no sensitivity solve: forward mode through diffrax
         return primal
@@ -314,7 +286,7 @@ def _flow_fn(scene: Scene, solver: SolverConfig):
             dys = dys + rates * dts[:, None]
         ys = jnp.where(failed, jnp.nan, ys)
         dys = jnp.where(failed, jnp.nan, dys)
-        return (ys, failed.astype(jnp.float64)), (dys, jnp.zeros(()))
+        return (ys, sol.result._value.astype(jnp.float64)), (dys, jnp.zeros(()))
 
     return mapped
 
@@ -323,7 +295,8 @@ def _flow_fn(scene: Scene, solver: SolverConfig):
 def flow(params: Params, y0, t_save, *, scene: Scene = Scene(),
          solver: SolverConfig = DEFAULT_SOLVER):
     """States at `t_save` (M,) from y(0) = y0 at t = 0 (pure; jit/vmap/jacfwd-able):
-    (ys (M, n), failed () float 0/1; ys NaN if failed). ``jax.jacfwd``/``jax.jvp`` with
+    (ys (M, n), failed () float: the diffrax RESULTS code, 0 = success; ys NaN if
+    not). ``jax.jacfwd``/``jax.jvp`` with
     respect to params, y0 or t_save use forward sensitivities integrated with the primal
     (explicit solvers; implicit ones differentiate through diffrax in forward mode). The
     model of a record: the orbit's y0 and the record's times (t = (θ1 − θ10)/ω)."""
@@ -335,7 +308,8 @@ def flow(params: Params, y0, t_save, *, scene: Scene = Scene(),
 def revolution_map(params: Params, y0, *, period: int = 1, scene: Scene = Scene(),
                    solver: SolverConfig = DEFAULT_SOLVER):
     """P^N(y0): the state after N = `period` crank revolutions from y0 at t = 0 (pure;
-    jit/vmap/jacfwd-able). Returns (y1 (n,), failed () float 0/1); y1 is NaN if failed.
+    jit/vmap/jacfwd-able). Returns (y1 (n,), failed () float: diffrax RESULTS code, 0 =
+    success); y1 is NaN if failed.
     Derivatives as :func:`flow` (the end time N·2π/ω carries ω's tangent)."""
     ys, failed = _flow_fn(scene, solver)(params, jnp.asarray(y0, jnp.float64),
                                          (int(period) * params.period)[None])
@@ -364,16 +338,11 @@ def settle(params: Params, y0, cycles, *, scene: Scene = Scene(),
 def _multipliers(p, y0, period, scene, solver):
     """(P^N(y0), eigenvalues of ∂P^N/∂y at y0 sorted by |m| descending, failed)."""
     p, y0 = jax.lax.stop_gradient((p, y0))
-    if solver.implicit:
-        y1, failed = revolution_map(p, y0, period=period, scene=scene, solver=solver)
-        J = jax.jacfwd(lambda y: revolution_map(p, y, period=period, scene=scene,
-                                                solver=solver)[0])(y0)
-    else:
-        t1 = period * p.period
-        sol = _sensitivity_solve(p, y0, diffrax.SaveAt(t1=True), t1, (), scene=scene,
-                                 solver=solver)
-        y1, J = sol.ys[0][-1], sol.ys[1][-1].T
-        failed = (sol.result != diffrax.RESULTS.successful).astype(jnp.float64)
+
+    def step(y):
+        y1, code = revolution_map(p, y, period=period, scene=scene, solver=solver)
+        return y1, (y1, code)
+    J, (y1, failed) = jax.jacfwd(step, has_aux=True)(y0)
     J = jnp.where(jnp.isfinite(J), J, 0.0)
     m = jnp.linalg.eigvals(J)
     m = m[jnp.argsort(-jnp.abs(m))]
