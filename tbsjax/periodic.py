@@ -16,14 +16,15 @@ period-N orbit (N revolutions) is a fixed point of P^N. Three layers:
   primal's steps are exactly those of a plain solve, and S costs a batched JVP of
   :func:`tbsjax.equations.vector_field` per stage instead of ``jax.jacfwd`` through an
   adaptive solve (docs/periodic.md measures both).
-* :func:`revolution_map` — P^N, wrapped in :func:`jax.custom_jvp` whose rule uses those
-  sensitivities for exactly the inputs that carry a tangent (symbolic zeros tell
-  which), so optimistix's Newton Jacobian and the implicit-function-theorem adjoint
-  both take the cheap path, and S stays unbatched under ``jax.jacfwd``'s vmap.
+* :func:`flow` and :func:`revolution_map` (P^N) — wrapped in :func:`jax.custom_jvp`
+  whose rule integrates the tangent with the primal under the primal's step-size
+  control, for exactly the inputs that carry a tangent (symbolic zeros tell which), so
+  optimistix's Newton Jacobian and the implicit-function-theorem adjoint use it and
+  only the tangents are batched under ``jax.jacfwd``'s vmap.
 * :func:`periodic_orbit_fixed` — pure, jit/vmap-able, never raises: Newton on P^N for a
   static N (``optimistix.root_find`` with ``ImplicitAdjoint``, so ``jax.jacfwd`` of any
-  function of the orbit with respect to Params is dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ), with the
-  multipliers, residual and a status code (:data:`ORBIT_STATUS`).
+  function of the orbit with respect to Params is dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ), with
+  the multipliers, residual and a status code (:data:`ORBIT_STATUS`).
 * :func:`periodic_orbit` — the user's entry point: validates, settles a few cycles,
   tries N = 1 and then N = 2..max_period from further settled states, returns a
   :class:`PeriodicOrbit`.
@@ -129,38 +130,35 @@ def _controller(p: Params, scene: Scene, solver: SolverConfig):
     return ctrl, atol
 
 
-def _solve(p: Params, y0, saveat, t1, *, scene, solver, terms_and_state=None):
+def _solve(p: Params, y0, saveat, t1, *, scene, solver, terms_and_state=None, args=None):
     """One diffeqsolve from t = 0 (throw=False, forward-mode adjoint)."""
     ctrl, atol = _controller(p, scene, solver)
     stepper = make_solver(solver, solver.rtol, atol, reverse=False)
     term, state = terms_and_state if terms_and_state is not None else \
         (diffrax.ODETerm(vector_field), y0)
     return diffrax.diffeqsolve(term, stepper, t0=0.0, t1=t1, dt0=solver.dt0, y0=state,
-                               args=(p, scene), saveat=saveat, stepsize_controller=ctrl,
+                               args=(p, scene) if args is None else args, saveat=saveat,
+                               stepsize_controller=ctrl,
                                max_steps=solver.max_steps, throw=False,
                                adjoint=diffrax.ForwardMode())
 
 
-def _augmented_term(names: tuple[str, ...], scene: Scene):
-    """ODETerm of (y, S) with S (n + len(names), n): S[j] = ∂y/∂input_j for the inputs
-    (y0_0..y0_{n-1}, θ_names...); dS[j]/dt = J S[j] + ∂f/∂θ_j as one batched JVP."""
-    n = n_states(scene)
-    m = n + len(names)
-    # one-hot tangents of the parameters: rows n.. carry θ_j, rows < n carry none
-    onehot = {k: jnp.zeros(m).at[n + j].set(1.0) for j, k in enumerate(names)}
+def _tangent_term(names: tuple[str, ...], scene: Scene):
+    """ODETerm of (y, s): one tangent s = ∂y/∂(inputs)·(dy0, dθ) integrated with the
+    primal, ds/dt = J s + (∂f/∂θ) dθ (a JVP of the vector field). args = (params, scene,
+    dθ {name: ()}). Under jax.jacfwd's vmap only s and dθ are batched: the primal, its
+    error control and the step sequence stay unbatched (one solve for all directions)."""
 
     def field(t, state, args):
-        p, _ = args
-        y, S = state
+        p, _, dtheta = args
+        y, s = state
         theta = {k: getattr(p, k) for k in names}
 
         def f(yy, th):
             pp = p.replace(**th) if th else p
             return vector_field(t, yy, (pp, scene))
 
-        fy, f_lin = jax.linearize(f, y, theta)
-        dS = jax.vmap(f_lin)(S, onehot)
-        return fy, dS
+        return jax.jvp(f, (y, theta), (s, dtheta))
 
     return diffrax.ODETerm(field)
 
@@ -169,13 +167,6 @@ def _check_sensitivity_solver(solver: SolverConfig):
     if solver.implicit:
         raise InputError(f"solver: forward sensitivities need an explicit solver (e.g. "
                          f"'Tsit5'), got {solver.name!r}")
-
-
-def _sensitivity_solve(p, y0, saveat, t1, names, *, scene, solver):
-    n = n_states(scene)
-    S0 = jnp.concatenate([jnp.eye(n), jnp.zeros((len(names), n))])
-    return _solve(p, y0, saveat, t1, scene=scene, solver=solver,
-                  terms_and_state=(_augmented_term(tuple(names), scene), (y0, S0)))
 
 
 def _check_wrt(wrt):
@@ -206,18 +197,49 @@ def flow_with_sensitivities(params: Params, y0, t_save, *, scene: Scene = Scene(
     check_scene(scene, solver)
     _check_sensitivity_solver(solver)
     wrt = _check_wrt(wrt)
-    n = n_states(scene)
     ts = jnp.asarray(t_save, jnp.float64)
     y0 = jnp.asarray(y0, jnp.float64)
-    sol = _sensitivity_solve(params, y0, diffrax.SaveAt(ts=ts), ts[-1], wrt, scene=scene,
-                             solver=solver)
-    ok = sol.result == diffrax.RESULTS.successful
-    ys, S = sol.ys
-    ys = jnp.where(ok, ys, jnp.nan)
-    S = jnp.where(ok, S, jnp.nan)
-    dys_dy0 = jnp.swapaxes(S[:, :n, :], 1, 2)
-    dys_dp = {k: S[:, n + j, :] for j, k in enumerate(wrt)}
-    return ys, dys_dy0, dys_dp, jnp.asarray(sol.result._value, jnp.int32)
+    fn = _flow_fn(scene, solver)
+
+    def states(y, theta):
+        ys, code = fn(params.replace(**theta) if theta else params, y, ts)
+        return ys, (ys, code)
+
+    # jacfwd of the custom-JVP flow: n + len(wrt) tangents batched over one solve whose
+    # primal and steps stay unbatched (a batched JVP is ~2× cheaper than linearize +
+    # vmap of one-hot parameter tangents, measured: docs/notes/issue-12.md)
+    (dys_dy0, dys_dp), (ys, code) = jax.jacfwd(states, argnums=(0, 1), has_aux=True)(
+        y0, {k: getattr(params, k) for k in wrt})
+    return ys, dys_dy0, dys_dp, code.astype(jnp.int32)
+
+
+@traced_without_callbacks
+def orbit_sensitivities(params: Params, y0, *, period: int = 1, scene: Scene = Scene(),
+                        solver: SolverConfig = DEFAULT_SOLVER, wrt=("K", "mu")):
+    """dy*/dθ at a fixed point y0 of P^N (an orbit's y0) by the implicit function
+    theorem, dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ, both factors from one
+    flow_with_sensitivities solve over the N revolutions (pure; jit/vmap-able; never
+    raises).
+
+    Returns ({name: (n,)}, jac (n, n) = ∂P^N/∂y at y0 (its eigenvalues are the Floquet
+    multipliers), status () diffrax RESULTS code). With the record's own sensitivities
+    from y0 (flow_with_sensitivities over the record's times) the model's Jacobian is
+    dys/dθ = dys_dy0 @ dy*/dθ + dys_dparams[θ]: two sensitivity solves in all, the
+    Gauss–Newton Jacobian of the quasi-steady fit without differentiating Newton.
+    """
+    wrt = _check_wrt(wrt)
+    t1 = int(period) * params.period
+    ys, dy0, dp, status = flow_with_sensitivities(params, y0, t1[None], scene=scene,
+                                                  solver=solver, wrt=wrt)
+    jac = dy0[0]
+    A = jnp.eye(jac.shape[0]) - jac
+    out = {}
+    for k in wrt:
+        rhs = dp[k][0]
+        if k == "omega":  # the N revolutions' end moves with ω
+            rhs = rhs + vector_field(t1, ys[0], (params, scene)) * (-t1 / params.omega)
+        out[k] = jnp.linalg.solve(A, rhs)
+    return out, jac, status
 
 
 # --- the stroboscopic map -------------------------------------------------------------
@@ -227,16 +249,20 @@ def _is_zero(t):
 
 
 @functools.lru_cache(maxsize=None)
-def _map_fn(scene: Scene, solver: SolverConfig, period: int):
-    """(params, y0) -> (P^N(y0), failed) for static (scene, solver, N); failed is 0.0 or
-    1.0 (a float so the custom JVP can give it a zero tangent). The JVP rule integrates
-    the sensitivities of the inputs that have tangents, with the primal, once."""
+def _flow_fn(scene: Scene, solver: SolverConfig):
+    """(params, y0, t_save) -> (ys (M, n), code) for static (scene, solver); code is the
+    diffrax RESULTS code as a float, 0 = success (a float so the custom JVP can give it a
+    zero tangent). The JVP rule
+    integrates the tangent with the primal in one solve whose error control is on the
+    primal only, differentiating f with respect to exactly the Params fields that carry
+    tangents (symbolic zeros tell which); under jax.jacfwd's vmap only the tangents are
+    batched. Save times that carry a tangent (a revolution's end T = 2π/ω moves with ω)
+    add f(t_i, y_i) dt_i."""
 
-    def primal(p, y0):
-        t1 = period * p.period
-        sol = _solve(p, y0, diffrax.SaveAt(t1=True), t1, scene=scene, solver=solver)
+    def primal(p, y0, ts):
+        sol = _solve(p, y0, diffrax.SaveAt(ts=ts), ts[-1], scene=scene, solver=solver)
         failed = sol.result != diffrax.RESULTS.successful
-        return jnp.where(failed, jnp.nan, sol.ys[-1]), failed.astype(jnp.float64)
+        return jnp.where(failed, jnp.nan, sol.ys), sol.result._value.astype(jnp.float64)
 
     if solver.implicit:  # no sensitivity solve: forward mode through diffrax
         return primal
@@ -245,35 +271,49 @@ def _map_fn(scene: Scene, solver: SolverConfig, period: int):
 
     @functools.partial(mapped.defjvp, symbolic_zeros=True)
     def _jvp(primals, tangents):
-        p, y0 = primals
-        dp, dy0 = tangents
+        p, y0, ts = primals
+        dp, dy0, dts = tangents
         names = tuple(k for k in Params.__dataclass_fields__ if not _is_zero(getattr(dp, k)))
-        n = n_states(scene)
-        t1 = period * p.period
-        sol = _sensitivity_solve(p, y0, diffrax.SaveAt(t1=True), t1, names, scene=scene,
-                                 solver=solver)
+        dtheta = {k: getattr(dp, k) for k in names}
+        s0 = jnp.zeros_like(y0) if _is_zero(dy0) else dy0
+        sol = _solve(p, y0, diffrax.SaveAt(ts=ts), ts[-1], scene=scene, solver=solver,
+                     terms_and_state=(_tangent_term(names, scene), (y0, s0)),
+                     args=(p, scene, dtheta))
         failed = sol.result != diffrax.RESULTS.successful
-        y1, S = sol.ys[0][-1], sol.ys[1][-1]
-        dy1 = jnp.zeros(n) if _is_zero(dy0) else S[:n].T @ dy0
-        for j, k in enumerate(names):
-            dy1 = dy1 + S[n + j] * getattr(dp, k)
-        if "omega" in names:  # t1 = N·2π/ω moves with ω: + f(t1, y1) dt1/dω
-            dy1 = dy1 + vector_field(t1, y1, (p, scene)) * (-t1 / p.omega) * dp.omega
-        y1 = jnp.where(failed, jnp.nan, y1)
-        dy1 = jnp.where(failed, jnp.nan, dy1)
-        return (y1, failed.astype(jnp.float64)), (dy1, jnp.zeros(()))
+        ys, dys = sol.ys  # (M, n), (M, n)
+        if not _is_zero(dts):
+            rates = jax.vmap(lambda t, y: vector_field(t, y, (p, scene)))(ts, ys)
+            dys = dys + rates * dts[:, None]
+        ys = jnp.where(failed, jnp.nan, ys)
+        dys = jnp.where(failed, jnp.nan, dys)
+        return (ys, sol.result._value.astype(jnp.float64)), (dys, jnp.zeros(()))
 
     return mapped
 
 
 @traced_without_callbacks
+def flow(params: Params, y0, t_save, *, scene: Scene = Scene(),
+         solver: SolverConfig = DEFAULT_SOLVER):
+    """States at `t_save` (M,) from y(0) = y0 at t = 0 (pure; jit/vmap/jacfwd-able):
+    (ys (M, n), failed () float: the diffrax RESULTS code, 0 = success; ys NaN if
+    not). ``jax.jacfwd``/``jax.jvp`` with
+    respect to params, y0 or t_save use forward sensitivities integrated with the primal
+    (explicit solvers; implicit ones differentiate through diffrax in forward mode). The
+    model of a record: the orbit's y0 and the record's times (t = (θ1 − θ10)/ω)."""
+    return _flow_fn(scene, solver)(params, jnp.asarray(y0, jnp.float64),
+                                   jnp.asarray(t_save, jnp.float64))
+
+
+@traced_without_callbacks
 def revolution_map(params: Params, y0, *, period: int = 1, scene: Scene = Scene(),
                    solver: SolverConfig = DEFAULT_SOLVER):
-    """P^N(y0): the state after `period` crank revolutions from y0 at t = 0 (pure;
-    jit/vmap/jacfwd-able). Returns (y1 (n,), failed () float 0/1); y1 is NaN if failed.
-    ``jax.jacfwd`` uses forward sensitivities (explicit solvers) integrated with the
-    primal, for the inputs that carry tangents only."""
-    return _map_fn(scene, solver, int(period))(params, jnp.asarray(y0, jnp.float64))
+    """P^N(y0): the state after N = `period` crank revolutions from y0 at t = 0 (pure;
+    jit/vmap/jacfwd-able). Returns (y1 (n,), failed () float: diffrax RESULTS code, 0 =
+    success); y1 is NaN if failed.
+    Derivatives as :func:`flow` (the end time N·2π/ω carries ω's tangent)."""
+    ys, failed = _flow_fn(scene, solver)(params, jnp.asarray(y0, jnp.float64),
+                                         (int(period) * params.period)[None])
+    return ys[0], failed
 
 
 @traced_without_callbacks
@@ -298,16 +338,11 @@ def settle(params: Params, y0, cycles, *, scene: Scene = Scene(),
 def _multipliers(p, y0, period, scene, solver):
     """(P^N(y0), eigenvalues of ∂P^N/∂y at y0 sorted by |m| descending, failed)."""
     p, y0 = jax.lax.stop_gradient((p, y0))
-    if solver.implicit:
-        fn = _map_fn(scene, solver, period)
-        y1, failed = fn(p, y0)
-        J = jax.jacfwd(lambda y: fn(p, y)[0])(y0)
-    else:
-        t1 = period * p.period
-        sol = _sensitivity_solve(p, y0, diffrax.SaveAt(t1=True), t1, (), scene=scene,
-                                 solver=solver)
-        y1, J = sol.ys[0][-1], sol.ys[1][-1].T
-        failed = (sol.result != diffrax.RESULTS.successful).astype(jnp.float64)
+
+    def step(y):
+        y1, code = revolution_map(p, y, period=period, scene=scene, solver=solver)
+        return y1, (y1, code)
+    J, (y1, failed) = jax.jacfwd(step, has_aux=True)(y0)
     J = jnp.where(jnp.isfinite(J), J, 0.0)
     m = jnp.linalg.eigvals(J)
     m = m[jnp.argsort(-jnp.abs(m))]
@@ -317,7 +352,8 @@ def _multipliers(p, y0, period, scene, solver):
 @traced_without_callbacks
 def periodic_orbit_fixed(params: Params, y_guess, *, period: int = 1, scene: Scene = Scene(),
                          solver: SolverConfig = DEFAULT_SOLVER, tol: float | None = None,
-                         max_newton: int = 10) -> PeriodicOrbit:
+                         max_newton: int = 10, method: str = "newton",
+                         multipliers: bool = True) -> PeriodicOrbit:
     """Newton on P^N(y) = y from y_guess for a static period N (pure; jit/vmap-able;
     never raises: the status says what happened).
 
@@ -328,33 +364,48 @@ def periodic_orbit_fixed(params: Params, y_guess, *, period: int = 1, scene: Sce
     ``jax.jacfwd`` of any function of ``orbit.y0`` with respect to Params is cheap.
     A warm start (the previous optimizer iterate's or a sweep neighbour's y0) usually
     converges in one or two iterations.
+
+    method       static: 'newton' (optimistix Newton: the map's Jacobian, n + 1
+                 sensitivity directions, at every iteration) or 'chord' (optimistix
+                 Chord: the Jacobian once, at y_guess, then one plain revolution per
+                 iteration; converges linearly at a rate ~ the change of the Jacobian
+                 between y_guess and y*, cheaper from a good warm start)
+    multipliers  static: False skips the Floquet multipliers (one more sensitivity solve
+                 at y*); they are then NaN and a converged orbit counts as 'periodic'
+                 without a stability check
     """
     check_scene(scene, solver)
+    if method not in ("newton", "chord"):
+        raise InputError(f"method: must be 'newton' or 'chord', got {method!r}")
     period = int(period)
     if period < 1:
         raise InputError(f"period: must be an integer >= 1, got {period!r}")
     tol = default_tol(solver) if tol is None else float(tol)
     y_guess = jnp.asarray(y_guess, jnp.float64)
-    fn_map = _map_fn(scene, solver, period)
-
     def residual(z, args):
         p, yg = args
         scale = state_scale(scene, p)
         y = yg + scale * z
-        y1, failed = fn_map(p, y)
+        y1, failed = revolution_map(p, y, period=period, scene=scene, solver=solver)
         return (y1 - y) / scale, failed
 
-    newton = optx.Newton(rtol=tol, atol=tol, norm=optx.max_norm)
+    root_finder = optx.Newton if method == "newton" else optx.Chord
+    newton = root_finder(rtol=tol, atol=tol, norm=optx.max_norm)
     z0 = jnp.zeros_like(y_guess)
     sol = optx.root_find(residual, newton, z0, args=(params, y_guess), has_aux=True,
                          max_steps=max_newton, throw=False)
     y_star = y_guess + state_scale(scene, params) * sol.value
-    y1, mult, failed = _multipliers(params, y_star, period, scene, solver)
+    if multipliers:
+        y1, mult, failed = _multipliers(params, y_star, period, scene, solver)
+    else:
+        y1, failed = revolution_map(*jax.lax.stop_gradient((params, y_star)), period=period,
+                                    scene=scene, solver=solver)
+        mult = jnp.full(y_star.shape, jnp.nan + 0j)
     scale = jax.lax.stop_gradient(state_scale(scene, params))
     res = jnp.max(jnp.abs((y1 - jax.lax.stop_gradient(y_star)) / scale))
     converged = (sol.result == optx.RESULTS.successful) & jnp.isfinite(res) & (res <= 10 * tol)
     solver_failed = (failed > 0) | (sol.aux > 0)
-    stable = jnp.max(jnp.abs(mult)) < 1.0
+    stable = (jnp.max(jnp.abs(mult)) < 1.0) if multipliers else jnp.asarray(True)
     status = jnp.where(solver_failed, ORBIT_STATUS["solver_failed"],
                        jnp.where(~converged, ORBIT_STATUS["not_converged"],
                                  jnp.where(stable, ORBIT_STATUS["periodic"],
@@ -370,9 +421,10 @@ def periodic_orbit_fixed(params: Params, y_guess, *, period: int = 1, scene: Sce
 # --- the user-facing entry point -----------------------------------------------------------
 
 @functools.lru_cache(maxsize=None)
-def _compiled_fixed(scene, solver, period, tol, max_newton):
+def _compiled_fixed(scene, solver, period, tol, max_newton, method="newton"):
     return jax.jit(functools.partial(periodic_orbit_fixed, period=period, scene=scene,
-                                     solver=solver, tol=tol, max_newton=max_newton))
+                                     solver=solver, tol=tol, max_newton=max_newton,
+                                     method=method))
 
 
 @functools.lru_cache(maxsize=None)
@@ -387,7 +439,8 @@ def _check_count(name, v, lo, hi):
 
 def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConfig = DEFAULT_SOLVER,
                    y_guess=None, settle_cycles: int = 5, max_period: int = 4,
-                   tol: float | None = None, max_newton: int = 10) -> PeriodicOrbit:
+                   tol: float | None = None, max_newton: int = 10,
+                   method: str = "newton") -> PeriodicOrbit:
     """The settled periodic motion of the mechanism at constant crank speed.
 
     params         Params (concrete; validated)
@@ -397,9 +450,10 @@ def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConf
     settle_cycles  revolutions simulated from y_guess before Newton (Newton from 2 settling
                    cycles can diverge, from 5 it converges in 2–3 iterations: issue 12)
     max_period     if N = 1 fails (Newton diverges or |m| > 1), N = 2..max_period are tried,
-                   each from settle_cycles further settled revolutions
+                   each from max(settle_cycles, 5) further settled revolutions
     tol            Newton's tolerance on the scaled step and residual (max norm); default
                    0.1 × the solver's tolerance (see default_tol)
+    method         'newton' or 'chord' (see periodic_orbit_fixed)
     Returns a PeriodicOrbit (unbatched). The first stable orbit found is returned;
     otherwise the first unstable one (status 'unstable'); otherwise status
     'not_converged' (or 'solver_failed') with period 0 and y0 the last settled state.
@@ -417,6 +471,8 @@ def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConf
     tol = default_tol(solver) if tol is None else tol
     if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 1e-15 <= tol <= 1e-2:
         raise InputError(f"tol: must be a number in [1e-15, 0.01], got {tol!r}")
+    if method not in ("newton", "chord"):
+        raise InputError(f"method: must be 'newton' or 'chord', got {method!r}")
     n = n_states(scene)
     y = initial_y(params, scene) if y_guess is None else jnp.asarray(y_guess, jnp.float64)
     if y.shape != (n,) or not bool(jnp.all(jnp.isfinite(y))):
@@ -425,11 +481,13 @@ def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConf
     settle_fn = _compiled_settle(scene, solver)
     first_bad = None
     for N in range(1, max_period + 1):
-        if settle_cycles > 0:
-            y, st = settle_fn(params, y, float(settle_cycles))
+        # a failed warm start (settle_cycles = 0) is retried from 5 settled revolutions
+        cycles = settle_cycles if N == 1 else max(settle_cycles, 5)
+        if cycles > 0:
+            y, st = settle_fn(params, y, float(cycles))
             if int(st) != 0:
                 return _failed(n, y, "solver_failed")
-        orbit = _compiled_fixed(scene, solver, N, float(tol), int(max_newton))(params, y)
+        orbit = _compiled_fixed(scene, solver, N, float(tol), int(max_newton), method)(params, y)
         orbit = jax.tree_util.tree_map(np.asarray, orbit)
         if bool(orbit.ok):
             return orbit
