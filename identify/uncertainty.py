@@ -131,8 +131,9 @@ def analyse(z, J, r) -> Uncertainty:
             reasons.append(f"95% interval spans a factor {ratio:.3g} (> {MAX_RATIO:g})")
         if cond > MAX_CONDITION and weak[i] > 0.3:
             reasons.append(f"Fisher information near-singular (condition {cond:.2g})")
-        # the z coordinate that moves this parameter most
-        if at_bound[i] or (i == 1 and at_bound[1]):
+        # K = K_REF e^{z_K} moves with z_K only; μ = μ_REF e^{z_D + 0.8 z_K} with both, so a
+        # z_K pinned on the box pins μ's estimate too (issue 16: this read at_bound[1] twice)
+        if at_bound[i] or (i == 1 and at_bound[0]):
             reasons.append("estimate on the search box edge")
         if chi2_red > MAX_CHI2_REDUCED:
             reasons.append(f"poor fit: reduced chi2 {chi2_red:.3g} > {MAX_CHI2_REDUCED:g}, the "
@@ -165,3 +166,25 @@ def secant_jacobian(residuals, z, J, *, scale: float = 1.0):
         e[i] = sd[i]
         cols.append((residuals(z + e) - residuals(z - e)) / (2 * sd[i]))
     return np.stack(cols, axis=1)
+
+
+def profiled_information(J_theta: np.ndarray, J_states: np.ndarray) -> np.ndarray:
+    """Fisher information of the parameters with nuisance states profiled out.
+
+    J_theta (R, p): ∂r/∂θ; J_states (R, q): ∂r/∂s of nuisance unknowns (segment initial
+    states of multiple shooting, or an orbit's initial state fitted freely). With
+    F = [[A, B], [Bᵀ, C]] = [J_θ J_s]ᵀ[J_θ J_s], the information on θ after
+    minimising over s is the Schur complement A − B C⁻¹ Bᵀ (its inverse is the θ block
+    of F⁻¹). Computed from a QR of J_s (no normal equations on s): the part of J_θ
+    orthogonal to the columns of J_s. A periodic orbit's initial state needs none of
+    this: the orbit condition y* = P(y*; θ) fixes it, and dy*/dθ by the implicit function
+    theorem is already in J_θ (identify.steady)."""
+    J_theta = np.asarray(J_theta, float)
+    J_states = np.asarray(J_states, float)
+    if J_states.size == 0:
+        return J_theta.T @ J_theta
+    Q, R = np.linalg.qr(J_states)
+    keep = np.abs(np.diag(R)) > 1e-12 * max(np.max(np.abs(np.diag(R))), 1e-300)
+    Q = Q[:, keep]
+    P = J_theta - Q @ (Q.T @ J_theta)
+    return P.T @ P
