@@ -16,10 +16,17 @@ from tbsjax import InputError
 from tbsjax.cli import run_cli
 
 
-#: the quasi-steady model's fit entry point once identify.steady is wired in (issue 12); until
-#: then `identify fit` refuses records without `start` rather than model their unknown
-#: state as a run-up from t = 0 of the rig's clock
-STEADY_MODEL = None
+#: the quasi-steady model (issue 12): records whose sidecar has no `start` are fitted by
+#: identify.steady (periodic orbit or cycle statistics), never as a run-up from t = 0 of
+#: the rig's clock. Imported lazily (module, not function: tests may swap it).
+class _LazySteady:
+    def __getattr__(self, name):
+        from . import steady
+
+        return getattr(steady, name)
+
+
+STEADY_MODEL = _LazySteady()
 
 
 def _positive(text):
@@ -132,17 +139,31 @@ def run_fit(args) -> int:
     if not 1 <= args.max_iter <= 1000:
         raise InputError(f"--max-iter: must be in [1, 1000], got {args.max_iter}")
     traces = [read_trace(p) for p in expand(args.traces)]
-    for tr in traces:
-        if "start" not in tr.sidecar and STEADY_MODEL is None:
-            raise InputError(f"{tr.path}: a quasi-steady record (its sidecar has no 'start'): "
-                             f"this build fits run-ups only (the quasi-steady model, "
-                             f"identify.steady, is not wired in yet)")
-    result = fit_traces(traces, starts=args.start, max_iter=args.max_iter,
-                        optimizer=args.optimizer, progress=None if args.quiet else text_progress())
+    steady = [STEADY_MODEL.is_quasi_steady(tr) for tr in traces]
+    if any(steady) and not all(steady):
+        tr = traces[steady.index(False)]
+        raise InputError(f"{tr.path}: a run-up record (its sidecar has 'start') among quasi-steady "
+                         f"ones; fit the two kinds separately")
+    progress = None if args.quiet else text_progress()
+    if all(steady):
+        result, problem = STEADY_MODEL.fit_steady(traces, starts=args.start, max_iter=args.max_iter,
+                                                  progress=progress)
+    else:
+        result = fit_traces(traces, starts=args.start, max_iter=args.max_iter,
+                            optimizer=args.optimizer, progress=progress)
     unc = analyse(result.z, result.jacobian, result.residuals)
+    if all(steady):
+        words = STEADY_MODEL.insensitivity_reasons(problem, result.jacobian, unc)
+        for name, est in (("K", unc.K), ("mu", unc.mu)):
+            if name in words:
+                est.reason = f"{est.reason}; {words[name]}" if est.reason else words[name]
     out = result_dict(result, unc, traces)
     out["faults"] = [{"file": str(t.path), **f} for t, f in zip(traces, result.faults)]
+    if all(steady):
+        out["methods"] = problem.report_methods()
     print(table(out))
+    for m in out.get("methods", []):
+        print(f"{m['record']}: {m['method']} ({m['reason']})")
     from tbsjax.io import atomic_outputs
 
     paths = [p for p in (args.json_out, args.plot) if p]

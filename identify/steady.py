@@ -622,25 +622,12 @@ class SteadyProblem:
                 self.methods.append(RecordMethod(tr.label if hasattr(tr, "label") else str(tr.path),
                                                  "periodic", why, spread))
 
-    def _switch_to_statistics(self, k, why):
-        rec = self.records[k]
-        self.parts[k] = StatisticsRecordModel(rec, self.model.cfg)
-        self.methods[k].method = "statistics"
-        self.methods[k].reason += "; " + why + ": fitted by the statistics of its cycles"
-
     def _each(self, z, jac: bool, exact=False):
+        """Per-record residuals (and Jacobians). A periodic record whose model has no stable
+        period-1 orbit at z gives NaN (the optimizer rejects that step)."""
         rs, Js = [], []
-        for k, part in enumerate(self.parts):
+        for part in self.parts:
             out = part.residuals_and_jacobian(z, exact=exact) if jac else (part.residuals(z), None)
-            r = out[0]
-            if isinstance(part, PeriodicRecordModel) and not np.all(np.isfinite(r[r != 0])):
-                st = part.state
-                self._switch_to_statistics(k, "the model has no stable period-1 orbit at K = "
-                                              f"{float(L.to_physical(z)[0]):.3g}, μ = "
-                                              f"{float(L.to_physical(z)[1]):.3g} (Newton failed or "
-                                              f"|multiplier| ≥ 1)")
-                part = self.parts[k]
-                out = part.residuals_and_jacobian(z) if jac else (part.residuals(z), None)
             rs.append(out[0])
             Js.append(out[1])
         return rs, Js
@@ -690,7 +677,8 @@ def is_quasi_steady(trace: MeasuredTrace) -> bool:
 
 def fit_steady(traces: list[MeasuredTrace], *, starts=None, max_iter: int = 30, progress=None,
                noise_std: dict | None = None, model: SteadyModel | None = None,
-               force_method: str | None = None, problem: SteadyProblem | None = None):
+               force_method: str | None = None, problem: SteadyProblem | None = None,
+               scan_start: bool = True, screen: bool = True):
     """Fit one (K, μ) to quasi-steady records: Levenberg–Marquardt (identify.optimize) on
     the stacked residuals of every record's model (periodic orbit or cycle statistics),
     from the first of `starts` (default: the physics start), each orbit warm-started
@@ -700,7 +688,20 @@ def fit_steady(traces: list[MeasuredTrace], *, starts=None, max_iter: int = 30, 
     from .optimize import levenberg_marquardt
     from .start import physics_start
 
+    from . import faults as FA
+    from .fitting import estimate_noise
+
     t0 = time.perf_counter()
+    reports = []
+    if screen and problem is None:
+        screened = []
+        for tr in traces:
+            std = dict(noise_std or tr.noise_std or {})
+            std = {**estimate_noise(tr), **std}
+            tr, rep = FA.screen(tr, std)
+            screened.append(tr)
+            reports.append(rep.to_dict())
+        traces = screened
     problem = problem or SteadyProblem(traces, model=model, noise_std=noise_std,
                                        force_method=force_method)
     starts = [physics_start()] if starts is None else list(starts)
@@ -708,6 +709,9 @@ def fit_steady(traces: list[MeasuredTrace], *, starts=None, max_iter: int = 30, 
         Params.from_rig(K=K, mu=mu)
     z0 = L.from_physical(*starts[0])
     history: list[dict] = []
+    scan = []
+    if scan_start:
+        z0, scan = start_scan(problem, z0, progress=progress)
     z, r, J, c, it, conv = levenberg_marquardt(problem, z0, max_iter=max_iter, history=history,
                                                progress=progress, tag="quasi-steady")
     if progress:
@@ -722,11 +726,50 @@ def fit_steady(traces: list[MeasuredTrace], *, starts=None, max_iter: int = 30, 
     res = FitResult(z=np.asarray(z), K=K, mu=mu, loss=c, n_residuals=int(used.sum()),
                     iterations=it, seconds=time.perf_counter() - t0, history=history,
                     stages=[StageRecord(window_s=float("nan"), iterations=it, loss=c)],
-                    starts=[{"K0": starts[0][0], "mu0": starts[0][1]}],
+                    starts=[{"K0": starts[0][0], "mu0": starts[0][1], "scan": scan}],
                     jacobian=J[used], residuals=r[used], noise_source=problem.noise_source,
                     converged=conv, problem=None, optimizer="lm",
-                    evaluations=dict(problem.evaluations))
+                    evaluations=dict(problem.evaluations), faults=reports)
     return res, problem
+
+
+#: the start scan: offsets in z_K (factors e in K) from the start, walked in this order so
+#: each orbit continues from its neighbour's, then offsets in z_D at the best z_K
+SCAN_ZK = (0.0, -1.0, -2.0, -3.0, -4.0, -5.0, -6.0)
+SCAN_ZD = (-2.0, -1.0, 1.0, 2.0)
+
+
+def start_scan(problem: SteadyProblem, z0, *, progress=None):
+    """Residual-only costs along z_K from the start (physics' Hertz K is an upper bound:
+    pins and bearings add compliance), then along z_D at the best z_K; returns the best
+    point and the scan [(z_K, z_D, cost)]. Every orbit is continued from the previous
+    point's (warm start), so the scan costs a few revolutions per point and record."""
+    from .optimize import cost
+
+    z0 = np.asarray(z0, float)
+    pts = []
+    best = (math.inf, z0)
+
+    def visit(z):
+        nonlocal best
+        c = cost(problem.residuals(z))
+        pts.append((float(z[0]), float(z[1]), c))
+        if progress:
+            K, mu = (float(v) for v in L.to_physical(z))
+            progress("start scan", len(pts), len(SCAN_ZK) + len(SCAN_ZD), c, K, mu)
+        if c < best[0]:
+            best = (c, np.asarray(z, float))
+
+    for d in SCAN_ZK:
+        visit(np.clip(z0 + np.array([d, 0.0]), L.Z_LOWER, L.Z_UPPER))
+    zk = best[1]
+    for d in SCAN_ZD:
+        visit(np.clip(zk + np.array([0.0, d]), L.Z_LOWER, L.Z_UPPER))
+    if progress:
+        import sys
+
+        sys.stderr.write("\n")
+    return best[1], pts
 
 
 def insensitivity_reasons(problem: SteadyProblem, J: np.ndarray, unc) -> dict:

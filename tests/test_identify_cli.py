@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+import tbsjax
 from tbsjax.identify.cli import main
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -243,9 +244,22 @@ def test_quasi_steady_record_regenerates_byte_for_byte(tmp_path):
 
 
 def test_quasi_steady_record_not_fitted_as_a_run_up(monkeypatch, capsys):
-    # until the quasi-steady model is wired in, a record without `start` is refused, not
-    # simulated as a run-up from t = 0 of the rig's clock (issue 12: no answer in 30 min)
+    # a record without `start` goes to the quasi-steady model (identify.steady), never to
+    # the run-up fit from t = 0 of the rig's clock (issue 12: no answer in 30 min)
+    from tbsjax.identify import steady
+
     _no_fit(monkeypatch)
+    called = []
+
+    def sentinel(traces, **kw):
+        called.append([t.path.name for t in traces])
+        raise tbsjax.InputError("sentinel: quasi-steady fit reached")
+
+    monkeypatch.setattr(steady, "fit_steady", sentinel)
     rc = main(["fit", str(DATA / "qs_130um_300rpm.csv"), "--quiet"])
     err = capsys.readouterr().err
-    assert rc == 2 and "qs_130um_300rpm.csv" in err and "no 'start'" in err
+    assert rc == 2 and "sentinel" in err and called == [["qs_130um_300rpm.csv"]]
+    # a run-up among quasi-steady records is refused with both kinds named
+    rc = main(["fit", str(DATA / "qs_130um_300rpm.csv"), str(DATA / "rig_070um_75rpm.csv"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "rig_070um_75rpm.csv" in err and "separately" in err

@@ -1,0 +1,183 @@
+"""The quasi-steady model and fit (identify.steady, issue 12).
+
+Independent references: the shipped stand-ins data/qs_* (made by identify.synth with the
+fused Kvaerno5 at 1e-9, not by this code), the jnp sensor chain of identify.sensors
+(the model's chain is a numpy re-implementation with a periodic warm-up), closed-form
+linear algebra, finite differences.
+"""
+
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tbsjax
+from tbsjax.identify import loss as L
+from tbsjax.identify import steady as S
+from tbsjax.identify import uncertainty as U
+from tbsjax.identify.sensors import SensorChain, measure
+from tbsjax.identify.traces import MeasuredTrace, read_trace
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+TRUE_K, TRUE_MU = 2.0e9, 7.83e7
+
+
+# --- fast: no solves ----------------------------------------------------------------------
+
+def test_box_edge_of_zK_flags_mu_too():
+    """issue 16: `at_bound[i] or (i == 1 and at_bound[1])` never flagged μ for a z_K on
+    the box, although μ = μ_ref e^{z_D + 0.8 z_K} moves with z_K."""
+    z = np.array([L.Z_LOWER[0], 0.0])  # K on its lower edge, z_D inside
+    J = np.array([[1.0, 0.2], [0.1, 1.0], [0.3, 0.4]]) * 100.0
+    r = np.ones(3) * 0.1
+    unc = U.analyse(z, J, r)
+    assert not unc.K.identifiable and "box edge" in unc.K.reason
+    assert not unc.mu.identifiable and "box edge" in unc.mu.reason
+    z = np.array([0.5, L.Z_UPPER[1]])  # z_D on the edge: μ only
+    unc = U.analyse(z, J, r)
+    assert "box edge" not in unc.K.reason and "box edge" in unc.mu.reason
+
+
+def test_profiled_information_is_the_schur_complement():
+    """Profiling nuisance states out: the θ block of F⁻¹ inverted (direct inverse)."""
+    rng = np.random.default_rng(1)
+    Jt, Js = rng.standard_normal((50, 2)), rng.standard_normal((50, 7))
+    F = np.concatenate([Jt, Js], 1).T @ np.concatenate([Jt, Js], 1)
+    want = np.linalg.inv(np.linalg.inv(F)[:2, :2])
+    got = U.profiled_information(Jt, Js)
+    np.testing.assert_allclose(got, want, rtol=1e-10)
+    # states that do not see θ's directions change nothing; no states: JᵀJ
+    np.testing.assert_allclose(U.profiled_information(Jt, np.zeros((50, 0))), Jt.T @ Jt)
+
+
+def _trace(t, channels, rpm=300.0, noise=None):
+    side = {"clearance_mm": 0.07, "rpm": rpm}
+    if noise:
+        side["noise_std"] = {tbsjax.io.column_name(c): s for c, s in noise.items()}
+    th = 0.3 + rpm * tbsjax.RPM * t
+    return MeasuredTrace(Path("mem.csv"), t, th, channels, 0.07, rpm, side)
+
+
+def test_cycle_spread_separates_repeating_from_rattling():
+    """A periodic signal plus white noise has spread ≈ 1 (noise only); cycles that differ
+    by more than the noise have spread ≫ 1."""
+    rng = np.random.default_rng(0)
+    rpm = 300.0
+    w = rpm * tbsjax.RPM
+    t = 4.0 + np.arange(600) / 1000.0  # 3 cycles at 1 kHz
+    clean = np.sin(w * t) + 0.3 * np.sin(3 * w * t)
+    sd = 0.02
+    rep = S.cycle_spread(_trace(t, {"alpha": clean + sd * rng.standard_normal(t.size)}),
+                         {"alpha": sd})
+    assert 0.85 < rep["alpha"] < 1.25
+    rattle = clean + 0.2 * np.sin(2.3 * w * t)  # not T-periodic
+    rat = S.cycle_spread(_trace(t, {"alpha": rattle + sd * rng.standard_normal(t.size)}),
+                         {"alpha": sd})
+    assert rat["alpha"] > 3 * S.REPEAT_SPREAD_MAX
+
+
+def test_record_chain_matches_the_sensor_chain_on_a_periodic_signal():
+    """SteadyRecord.chain_apply (numpy, a filter warmed over one preceding revolution)
+    against identify.sensors.measure (jnp) run over 8 revolutions of the same periodic
+    signal: the filters' periodic state agrees once the start-up transient is gone."""
+    rpm = 183.0
+    w = rpm * tbsjax.RPM
+    T = 2 * np.pi / w
+    chain = SensorChain()
+    dt = 1e-3
+    t = 4.0 + dt * np.arange(int(2.5 * T / dt))  # the record: 2.5 cycles
+    tr = _trace(t, {"alpha": 0 * t, "y3_ddot": 0 * t, "Md": 0 * t}, rpm=rpm,
+                noise={"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0})
+    tr.sidecar["sensors"] = chain.to_dict()
+    rec = S.SteadyRecord(tr, tr.noise_std)
+
+    def signal(tau):  # a T-periodic signal with sharp features, phase tau (s)
+        ph = w * tau
+        return np.stack([0.01 * np.sin(ph), np.exp(3 * np.cos(ph)), np.sign(np.sin(2 * ph))])
+
+    ts = np.asarray(rec.save_ts)
+    model, _ = rec.chain_apply(signal(ts))
+    # reference: 8 revolutions before the record's first sample, same ADC grid
+    m = chain.oversample
+    n_pre = int(np.ceil(8 * T / dt))
+    t_rel = dt * np.arange(-n_pre, t.size)
+    offs = -dt * (m - 1 - np.arange(m)) / m
+    fine = (t_rel[:, None] + offs[None, :]).reshape(-1)
+    x = signal(fine)
+    ref = measure({"alpha": jnp.asarray(x[0]), "y3_ddot": jnp.asarray(x[1]),
+                   "Md": jnp.asarray(x[2])}, dt / m, chain)
+    for i, c in enumerate(("alpha", "y3_ddot", "Md")):
+        want = np.asarray(ref[c])[n_pre:]
+        np.testing.assert_allclose(model[i], want, atol=1e-9 * np.ptp(want) + 1e-15)
+
+
+def test_record_shorter_than_a_cycle_is_refused():
+    t = 4.0 + np.arange(100) / 1000.0  # 0.1 s < 0.2 s at 300 rpm
+    tr = _trace(t, {"alpha": 0 * t}, noise={"alpha": 1.0})
+    with pytest.raises(tbsjax.InputError, match="less than one crank cycle"):
+        S.SteadyRecord(tr, tr.noise_std)
+
+
+# --- solves: on the shipped stand-ins (made by identify.synth, another solver) ------------
+
+@pytest.fixture(scope="module")
+def model():
+    return S.steady_model(S.SteadyConfig())
+
+
+@pytest.mark.stress
+def test_periodic_model_reproduces_a_record_it_did_not_make(model):
+    """At the truth the periodic orbit through the chain leaves residuals of the stated
+    noise (χ²_red ≈ 1) on data/qs_070um_183rpm (Kvaerno5 at 1e-9, 20 settling cycles);
+    at K × 1.05 it does not. Its Jacobian agrees with central differences over ±0.01 in
+    z on α (ÿ3's differences are dominated by the adaptive solver's jitter)."""
+    tr = read_trace(DATA / "qs_070um_183rpm.csv")
+    rec = S.SteadyRecord(tr, tr.noise_std)
+    part = S.PeriodicRecordModel(rec, model)
+    z = L.from_physical(TRUE_K, TRUE_MU)
+    r, J = part.residuals_and_jacobian(z, exact=True)
+    n_used = rec.mask.sum()
+    assert 0.85 < r @ r / n_used < 1.2
+    r5 = part.residuals(z + np.array([np.log(1.05), 0.0]))
+    assert r5 @ r5 / n_used > 1.5
+    h = 1e-2
+    n = tr.n
+    for k in range(2):
+        e = np.zeros(2)
+        e[k] = h
+        fd = (part.residuals(z + e) - part.residuals(z - e)) / (2 * h)
+        a = J[:n, k]
+        assert np.linalg.norm(fd[:n] - a) <= 0.02 * np.linalg.norm(a)
+    mult = np.abs(part.state.multipliers)
+    assert mult.max() < 1.0
+
+
+@pytest.mark.stress
+def test_fit_75_183_300_rpm_finds_the_truth():
+    """The must-show: jointly on the 0.07 mm stand-ins at 75, 183, 300 rpm K within 5 %,
+    its 95 % interval covering the truth; μ within 20 % (interval covering) or flagged
+    with a reason."""
+    trs = [read_trace(DATA / f"qs_070um_{r:03d}rpm.csv") for r in (75, 183, 300)]
+    res, prob = S.fit_steady(trs)
+    unc = U.analyse(res.z, res.jacobian, res.residuals)
+    assert abs(res.K / TRUE_K - 1) < 0.05
+    assert unc.K.ci95[0] <= TRUE_K <= unc.K.ci95[1]
+    if unc.mu.identifiable:
+        assert abs(res.mu / TRUE_MU - 1) < 0.20
+        assert unc.mu.ci95[0] <= TRUE_MU <= unc.mu.ci95[1]
+    else:
+        assert unc.mu.reason
+    assert all(m["method"] == "periodic" for m in prob.report_methods())
+
+
+@pytest.mark.stress
+def test_rattling_record_is_fitted_by_statistics():
+    """data/qs_130um_429rpm never settles (its own sidecar: settled false): the record's
+    cycle-to-cycle spread says so, and the method is statistics, with the reason."""
+    tr = read_trace(DATA / "qs_130um_429rpm.csv")
+    prob = S.SteadyProblem([tr])
+    m = prob.report_methods()[0]
+    assert m["method"] == "statistics" and "does not repeat" in m["reason"]
+    r = prob.residuals(L.from_physical(TRUE_K, TRUE_MU))
+    assert r.shape == (3,) and np.all(np.abs(r) < 4.0)
