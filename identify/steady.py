@@ -760,8 +760,13 @@ def start_scan(problem: SteadyProblem, z0, *, progress=None):
         if c < best[0]:
             best = (c, np.asarray(z, float))
 
-    for d in SCAN_ZK:
+    rising = 0
+    for d in SCAN_ZK:  # downhill from the start; stop two points past the minimum
+        before = best[0]
         visit(np.clip(z0 + np.array([d, 0.0]), L.Z_LOWER, L.Z_UPPER))
+        rising = rising + 1 if best[0] >= before else 0
+        if rising >= 2 or (rising >= 1 and not math.isfinite(pts[-1][2])):
+            break
     zk = best[1]
     for d in SCAN_ZD:
         visit(np.clip(zk + np.array([0.0, d]), L.Z_LOWER, L.Z_UPPER))
