@@ -55,12 +55,20 @@ MAX_NEWTON = 10
 SETTLE_CYCLES = 5
 
 
+#: Tsit5 at 1e-7, tighter than the run-up fit's 1e-6: at 75 rpm the settled slider's
+#: lateral acceleration ÿ3 spans only ~4e-4 m/s² (noise 7e-6), and at 1e-6 the solver's
+#: error alone raised that channel's χ²/n at the truth to 1.29 on data/qs_070um_075rpm
+#: (1.03 at 1e-9) and biased μ by +42 % with an interval that missed the truth
+#: (docs/notes/issue-12.md). The global error scales ~ tol, its χ² excess ~ tol².
+STEADY_SOLVER = SolverConfig(name="Tsit5", rtol=1e-7, atol=1e-7, max_steps=400_000)
+
+
 @dataclass(frozen=True)
 class SteadyConfig:
     """Static part of a quasi-steady fit (hashable)."""
 
     scene: Scene = L.FIT_SCENE
-    solver: SolverConfig = L.FIT_SOLVER
+    solver: SolverConfig = STEADY_SOLVER
 
 
 def _params(base: Params, z):
