@@ -745,6 +745,7 @@ def fit_steady(traces: list[MeasuredTrace], *, starts=None, max_iter: int = 30, 
 #: each orbit continues from its neighbour's, then offsets in z_D at the best z_K
 SCAN_ZK = (0.0, -1.0, -2.0, -3.0, -4.0, -5.0, -6.0)
 SCAN_ZD = (-2.0, -1.0, 1.0, 2.0)
+SCAN_MAX_RPM = 350.0
 
 
 def start_scan(problem: SteadyProblem, z0, *, progress=None):
@@ -758,9 +759,16 @@ def start_scan(problem: SteadyProblem, z0, *, progress=None):
     pts = []
     best = (math.inf, z0)
 
+    # the scan uses the records whose orbits exist over a wide range of K: the periodic
+    # ones below SCAN_MAX_RPM if there are any (at 429 rpm the orbit at a K far from the
+    # truth may be unstable: NaN there would make every scan point infinite)
+    low = [k for k, (rec, p) in enumerate(zip(problem.records, problem.parts))
+           if isinstance(p, PeriodicRecordModel) and rec.trace.rpm <= SCAN_MAX_RPM]
+    use = low or list(range(len(problem.parts)))
+
     def visit(z):
         nonlocal best
-        c = cost(problem.residuals(z))
+        c = cost(np.concatenate([problem.parts[k].residuals(z) for k in use]))
         pts.append((float(z[0]), float(z[1]), c))
         if progress:
             K, mu = (float(v) for v in L.to_physical(z))
