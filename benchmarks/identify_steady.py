@@ -4,6 +4,7 @@ by side in one run.
 
     python benchmarks/identify_steady.py compare [records...]      # default: qs_070um 75/183/300
     python benchmarks/identify_steady.py coverage N [records...]   # N noise seeds
+    python benchmarks/identify_steady.py coverage-linear N [records...]  # one GN step per seed
     python benchmarks/identify_steady.py ratio [records...]        # J vs residual evaluation
 
 compare: the same SteadyProblem (records, residuals, warm-started orbits) minimised from
@@ -173,6 +174,50 @@ def coverage(n_seeds, paths):
     print("methods:", [m["method"] for m in prob.report_methods()])
 
 
+def coverage_linear(n_seeds, paths):
+    """Linearised coverage (cheap): clean channels from the periodic model at the truth at
+    Tsit5 1e-9; the fit's model (Tsit5 1e-7) and its Jacobian J at the truth once; per seed
+    fresh noise e and one Gauss–Newton step from the truth, ẑ = z_true − (JᵀJ)⁻¹Jᵀ r with
+    r = (clean + e − model)/σ. The fit solver's error (the bias that spoiled μ at 1e-6)
+    is in r; the nonlinearity of the loss over ~1 sd is not (the full refit per seed is
+    `coverage`)."""
+    from tbsjax.identify import loss as L, steady as S, uncertainty as U
+
+    trs = _records(paths)
+    z_true = L.from_physical(TRUE_K, TRUE_MU)
+    tight = S.SteadyModel(S.SteadyConfig(solver=tbsjax.SolverConfig(
+        name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000)))
+    fitm = S.steady_model(S.SteadyConfig())
+    t = time.perf_counter()
+    bias, Js, sig = [], [], []
+    for tr in trs:
+        rec = S.SteadyRecord(tr, tr.noise_std)
+        r_tight = S.PeriodicRecordModel(rec, tight).residuals(z_true)  # (data − clean)/σ
+        r_fit, J = S.PeriodicRecordModel(rec, fitm).residuals_and_jacobian(z_true, exact=True)
+        used = rec.mask.reshape(-1)
+        bias.append((r_fit - r_tight)[used])  # (clean − model_fit)/σ
+        Js.append(J[used])
+        print(f"{tr.path.name}: solver bias rms {np.sqrt(np.mean(bias[-1] ** 2)):.3f} σ "
+              f"({time.perf_counter() - t:.0f} s)", flush=True)
+    b, J = np.concatenate(bias), np.concatenate(Js)
+    H = J.T @ J
+    cover = {"K": [], "mu": []}
+    pulls = {"K": [], "mu": []}
+    rng = np.random.default_rng(7)
+    for seed in range(n_seeds):
+        r = b + rng.standard_normal(b.size)
+        z = z_true - np.linalg.solve(H, J.T @ r)
+        r1 = r + J @ (z - z_true)
+        unc = U.analyse(z, J, r1)
+        for name, est, truth in (("K", unc.K, TRUE_K), ("mu", unc.mu, TRUE_MU)):
+            cover[name].append(est.ci95[0] <= truth <= est.ci95[1])
+            pulls[name].append((np.log(est.estimate) - np.log(truth)) / est.sd_log)
+    print(f"{n_seeds} seeds (linearised): coverage K {100 * np.mean(cover['K']):.0f}%, "
+          f"μ {100 * np.mean(cover['mu']):.0f}%; pulls K mean {np.mean(pulls['K']):+.2f} std "
+          f"{np.std(pulls['K']):.2f}, μ mean {np.mean(pulls['mu']):+.2f} std {np.std(pulls['mu']):.2f}; "
+          f"sd ln K {unc.K.sd_log:.2e}, sd ln μ {unc.mu.sd_log:.2e}")
+
+
 def main(argv):
     tbsjax.configure()
     cmd = argv[0] if argv else "compare"
@@ -182,6 +227,8 @@ def main(argv):
         compare(argv[1:])
     elif cmd == "coverage":
         coverage(int(argv[1]), argv[2:])
+    elif cmd == "coverage-linear":
+        coverage_linear(int(argv[1]), argv[2:])
     else:
         raise SystemExit(f"unknown command {cmd!r}")
 
