@@ -744,7 +744,11 @@ def fit_steady(traces: list[MeasuredTrace], *, starts=None, max_iter: int = 30, 
 #: the start scan: offsets in z_K (factors e in K) from the start, walked in this order so
 #: each orbit continues from its neighbour's, then offsets in z_D at the best z_K
 SCAN_ZK = (0.0, -1.0, -2.0, -3.0, -4.0, -5.0, -6.0)
-SCAN_ZD = (-2.0, -1.0, 1.0, 2.0)
+#: offsets in z_D at the best z_K: none. Measured: at the scan's best z_K (0.26 off in
+#: z_K) the loss along z_D varied by 2e-5 relative (K's misfit dominates), its "best"
+#: z_D sent LM to μ = 3.9 × the truth, where it stopped 131 above the optimum that LM
+#: from the physics z_D reaches (docs/notes/issue-12.md)
+SCAN_ZD: tuple = ()
 SCAN_MAX_RPM = 350.0
 
 
