@@ -359,6 +359,8 @@ class PeriodicRecordModel:
                 return y
             if not math.isfinite(err) or err > 0.5 * prev:  # chord stalls: a fresh Newton
                 orb = self._newton(z, y if math.isfinite(err) else st.y0)
+                if not bool(orb.ok):  # last resort: settle from the nominal start
+                    orb = self._first_orbit(z)
                 if not bool(orb.ok):
                     return None
                 y = np.asarray(orb.y0)
@@ -762,6 +764,7 @@ def start_scan(problem: SteadyProblem, z0, *, progress=None):
     z0 = np.asarray(z0, float)
     pts = []
     best = (math.inf, z0)
+    saved: dict = {}
 
     # the scan uses the records whose orbits exist over a wide range of K: the periodic
     # ones below SCAN_MAX_RPM if there are any (at 429 rpm the orbit at a K far from the
@@ -779,6 +782,9 @@ def start_scan(problem: SteadyProblem, z0, *, progress=None):
             progress("start scan", len(pts), len(SCAN_ZK) + len(SCAN_ZD), c, K, mu)
         if c < best[0]:
             best = (c, np.asarray(z, float))
+            saved.clear()
+            saved.update({k: _copy_state(p.state) for k, p in enumerate(problem.parts)
+                          if isinstance(p, PeriodicRecordModel)})
 
     rising = 0
     for d in SCAN_ZK:  # downhill from the start; stop two points past the minimum
@@ -790,11 +796,20 @@ def start_scan(problem: SteadyProblem, z0, *, progress=None):
     zk = best[1]
     for d in SCAN_ZD:
         visit(np.clip(zk + np.array([0.0, d]), L.Z_LOWER, L.Z_UPPER))
+    for k, st in saved.items():  # the optimizer starts from the best point's orbits
+        problem.parts[k].state = st
     if progress:
         import sys
 
         sys.stderr.write("\n")
     return best[1], pts
+
+
+def _copy_state(st):
+    if st is None:
+        return None
+    return OrbitState(**{k: (v.copy() if isinstance(v, np.ndarray) else v)
+                         for k, v in st.__dict__.items()})
 
 
 def insensitivity_reasons(problem: SteadyProblem, J: np.ndarray, unc) -> dict:
