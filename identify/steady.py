@@ -651,6 +651,17 @@ class SteadyProblem:
         rs, Js = self._each(z, True, exact)
         return np.concatenate(rs), np.concatenate(Js)
 
+    def subset(self, idx) -> "SteadyProblem":
+        """A view on some records (same record models and orbit states, shared counts)."""
+        import copy
+
+        sub = copy.copy(self)
+        sub.parts = [self.parts[k] for k in idx]
+        sub.records = [self.records[k] for k in idx]
+        sub.methods = [self.methods[k] for k in idx]
+        sub.traces = [self.traces[k] for k in idx]
+        return sub
+
     def blocks(self):
         """(start, stop) of each record's rows in the stacked residuals."""
         out, k = [], 0
@@ -722,6 +733,16 @@ def fit_steady(traces: list[MeasuredTrace], *, starts=None, max_iter: int = 30, 
     scan = []
     if scan_start:
         z0, scan = start_scan(problem, z0, progress=progress)
+        if not np.all(np.isfinite(problem.residuals(z0))):
+            # a record's model fails at the scan's best point (at 429 rpm the orbit may not
+            # exist 25 % off in K): fit the scanned records first, then all from there
+            sub = problem.subset(scan_records(problem))
+            z0 = levenberg_marquardt(sub, z0, max_iter=max_iter, loss_tol=0.5,
+                                     progress=progress, tag="scanned records")[0]
+            if progress:
+                import sys
+
+                sys.stderr.write("\n")
     z, r, J, c, it, conv = levenberg_marquardt(problem, z0, max_iter=max_iter, history=history,
                                                progress=progress, tag="quasi-steady")
     if progress:
@@ -754,6 +775,15 @@ SCAN_ZD: tuple = ()
 SCAN_MAX_RPM = 350.0
 
 
+def scan_records(problem: SteadyProblem) -> list[int]:
+    """The records the start scan uses: the periodic ones below SCAN_MAX_RPM if any (at
+    429 rpm the orbit far from the truth may be unstable: NaN there would make every scan
+    point infinite), else all."""
+    low = [k for k, (rec, p) in enumerate(zip(problem.records, problem.parts))
+           if isinstance(p, PeriodicRecordModel) and rec.trace.rpm <= SCAN_MAX_RPM]
+    return low or list(range(len(problem.parts)))
+
+
 def start_scan(problem: SteadyProblem, z0, *, progress=None):
     """Residual-only costs along z_K from the start (physics' Hertz K is an upper bound:
     pins and bearings add compliance), then along z_D at the best z_K; returns the best
@@ -769,9 +799,7 @@ def start_scan(problem: SteadyProblem, z0, *, progress=None):
     # the scan uses the records whose orbits exist over a wide range of K: the periodic
     # ones below SCAN_MAX_RPM if there are any (at 429 rpm the orbit at a K far from the
     # truth may be unstable: NaN there would make every scan point infinite)
-    low = [k for k, (rec, p) in enumerate(zip(problem.records, problem.parts))
-           if isinstance(p, PeriodicRecordModel) and rec.trace.rpm <= SCAN_MAX_RPM]
-    use = low or list(range(len(problem.parts)))
+    use = scan_records(problem)
 
     def visit(z):
         nonlocal best
