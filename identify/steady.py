@@ -53,6 +53,7 @@ SAVE_BUCKET = 2048
 NEWTON_TOL = 1e-8  # ‖P(y) − y‖∞ in units of the state scales (equations.state_scale)
 MAX_NEWTON = 10
 SETTLE_CYCLES = 5
+SETTLE_MORE = 25  # a second try after SETTLE_CYCLES + this
 
 
 #: Tsit5 at 1e-7, tighter than the run-up fit's 1e-6: at 75 rpm the settled slider's
@@ -325,6 +326,12 @@ class PeriodicRecordModel:
         orbit = tbsjax.periodic_orbit(p, scene=self.m.cfg.scene, solver=self.m.cfg.solver,
                                       settle_cycles=SETTLE_CYCLES, max_period=1)
         self.stats["newton"] += 1
+        if not bool(orbit.ok) and np.all(np.isfinite(np.asarray(orbit.y0))):
+            # slow settling (e.g. 429 rpm): Newton from 5 cycles may diverge; settle longer
+            orbit = tbsjax.periodic_orbit(p, scene=self.m.cfg.scene, solver=self.m.cfg.solver,
+                                          y_guess=orbit.y0, settle_cycles=SETTLE_MORE,
+                                          max_period=1)
+            self.stats["newton"] += 1
         return orbit
 
     def _monodromy(self, z, y0):
@@ -743,6 +750,16 @@ def fit_steady(traces: list[MeasuredTrace], *, starts=None, max_iter: int = 30, 
                 import sys
 
                 sys.stderr.write("\n")
+            for k, part in enumerate(problem.parts):
+                if isinstance(part, PeriodicRecordModel) and \
+                        not np.all(np.isfinite(part.residuals(z0))):
+                    K_, mu_ = (float(v) for v in L.to_physical(z0))
+                    problem.parts[k] = StatisticsRecordModel(problem.records[k], problem.model.cfg)
+                    problem.methods[k].method = "statistics"
+                    problem.methods[k].reason += (
+                        f"; but the model has no stable period-1 orbit at the other records' "
+                        f"optimum (K = {K_:.3g}, μ = {mu_:.3g}: Newton failed or |multiplier| ≥ 1), "
+                        f"so it is fitted by the statistics of its cycles")
     z, r, J, c, it, conv = levenberg_marquardt(problem, z0, max_iter=max_iter, history=history,
                                                progress=progress, tag="quasi-steady")
     if progress:
