@@ -173,7 +173,8 @@ def run_fit(args) -> int:
             if args.json_out:
                 tmp_map[args.json_out].write_text(json.dumps(out, indent=2) + "\n")
             if args.plot:
-                plot_fit(result, traces, tmp_map[args.plot])
+                plot_fit(result, traces, tmp_map[args.plot],
+                         problem=problem if all(steady) else None)
         print("wrote " + ", ".join(paths))
     return 0
 

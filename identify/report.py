@@ -102,42 +102,69 @@ def table(out: dict) -> str:
     return "\n".join(lines)
 
 
-def plot_fit(result, traces, path):
-    """Measured vs fitted α, ÿ3, M_d per trace (columns) and the loss history."""
+def fitted_channels(result, problem=None):
+    """[(trace, fitted (3, N) or None)] at the optimum: the model = measured − r/w from the
+    residuals r = w·(measured − model) of each record's model (one revolution each for a
+    quasi-steady record, warm-started from the fit's last orbit). A record fitted
+    by its cycle statistics (a quasi-steady record that does not repeat) has no pointwise
+    model: None. Masked samples are NaN."""
+    problem = problem if problem is not None else result.problem
+    if hasattr(problem, "data"):  # run-ups: fitting.Problem, one compiled model per chain
+        out = []
+        for j, d in enumerate(problem.data):
+            r, _ = problem.models[j].residuals_and_jacobian(result.z, d)
+            fitted = np.where(d.mask, np.asarray(d.measured) - np.asarray(d.sigma)[:, None]
+                              * r.reshape(3, -1), np.nan)
+            out.append((d.trace, fitted))
+        return out
+    out = []  # quasi-steady: steady.SteadyProblem, one model per record
+    for rec, part, (a, b) in zip(problem.records, problem.parts, problem.blocks()):
+        if b - a != 3 * rec.trace.n:  # cycle statistics: no pointwise model
+            out.append((rec.trace, None))
+            continue
+        r = np.asarray(part.residuals(np.asarray(result.z))).reshape(3, -1)
+        w = rec.weight
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fitted = np.where(w > 0, rec.measured - r / w, np.nan)
+        out.append((rec.trace, fitted))
+    return out
+
+
+def plot_fit(result, traces, path, problem=None):
+    """Measured vs fitted α, ÿ3, M_d per record (columns) and the loss history."""
     from tbsjax.plots import subplots
 
-    problem = result.problem
-    n = len(traces)
+    pairs = fitted_channels(result, problem)
+    n = len(pairs)
     fig, axes = subplots(4, n, figsize=(2.6 * n + 1, 8.5), squeeze=False)
     labels = {"alpha": "α (mrad)", "y3_ddot": "ÿ3 (m/s²)", "Md": "M_d (N·m)"}
-    for j, d in enumerate(problem.data):
-        tr = d.trace
-        # model = measured − σ·r over the whole window (reuses the compiled residuals)
-        r, _ = problem.models[j].residuals_and_jacobian(result.z, d)
-        # r is 0 where masked: the model there is unknown from r, so it is not drawn
-        fitted = np.where(d.mask, np.asarray(d.measured) - np.asarray(d.sigma)[:, None]
-                          * r.reshape(3, -1), np.nan)
+    for j, (tr, fitted) in enumerate(pairs):
+        t_ms = (tr.t - tr.t[0]) * 1e3
         for i, c in enumerate(CHANNELS):
             s = 1e3 if c == "alpha" else 1.0
             ax = axes[i, j]
             if c not in tr.channels:
                 ax.text(0.5, 0.5, "not recorded", ha="center", va="center", transform=ax.transAxes)
                 continue
-            ax.plot(tr.t * 1e3, tr.channels[c] * s, ".", ms=2, color="0.5", label="measured")
-            ax.plot(tr.t * 1e3, fitted[i] * s, "-", lw=1.0, color="C3", label="fitted")
+            ax.plot(t_ms, tr.channels[c] * s, ".", ms=2, color="0.5", label="measured")
+            if fitted is not None:
+                ax.plot(t_ms, fitted[i] * s, "-", lw=1.0, color="C3", label="fitted")
+            elif i == 0:
+                ax.text(0.02, 0.95, "fitted by cycle statistics", fontsize=7, va="top",
+                        transform=ax.transAxes)
             if j == 0:
                 ax.set_ylabel(labels[c])
             ax.grid(alpha=0.3)
             ax.tick_params(labelsize=7)
         axes[0, j].set_title(f"{tr.clearance_mm:g} mm, {tr.rpm:g} rpm", fontsize=9)
-        axes[2, j].set_xlabel("t (ms)", fontsize=8)
+        axes[2, j].set_xlabel("t − t_first (ms)", fontsize=8)
     axes[0, 0].legend(fontsize=7, loc="best")
     gs = axes[3, 0].get_gridspec()
     for ax in axes[3, :]:
         ax.remove()
     axh = fig.add_subplot(gs[3, :])
-    loss = np.array([h["loss"] for h in result.history if h["accepted"]])
-    stage = [h["stage"] for h in result.history if h["accepted"]]
+    loss = np.array([h["loss"] for h in result.history if h.get("accepted", True)])
+    stage = [h.get("stage") for h in result.history if h.get("accepted", True)]
     axh.semilogy(np.arange(1, len(loss) + 1), loss, "o-", ms=3)
     for k in range(1, len(stage)):
         if stage[k] != stage[k - 1]:
