@@ -57,3 +57,19 @@ def damped_reference(damped_params):
                                                   samples=360, adjoint="forward"))(damped_params)
     assert bool(raw.ok)
     return raw
+
+
+#: Small Tsit5 sweeps of the store and cluster tests (one compile shared by both files)
+SWEEP_SOLVER = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=5000)
+SWEEP_KW = dict(solver=SWEEP_SOLVER, cycles=1, samples=36, chunk_size=4, slots=2)
+#: every per-member figure of a SweepResult
+SWEEP_FIGURES = ("delta_alpha", "eta_Md", "max_abs_y3_ddot", "max_contact_force",
+                 "contact_fraction", "steps", "rejected_steps", "status", "ok")
+
+
+def assert_same_sweep(a, b):
+    """Two SweepResults equal member by member, bit for bit, in every figure."""
+    import numpy as np
+
+    for name in SWEEP_FIGURES:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)

@@ -19,23 +19,21 @@ import pytest
 
 import tbsjax
 from tbsjax.sweep_store import ChunkStore
+from conftest import SWEEP_KW, SWEEP_SOLVER, assert_same_sweep
 
 distributed = pytest.importorskip("distributed")
 
 pytestmark = pytest.mark.cluster
 
-MU_DAMPED = 3.5e7
-SOLVER = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=5000)
+SOLVER = SWEEP_SOLVER
 #: 24 members, 6 chunks of 4 (60 rpm runs out of budget: NaN figures travel too)
 GRID = {"clearance_mm": "0.07,0.1,0.13,0.16,0.2,0.25", "rpm": [60, 429, 900, 1500]}
-KW = dict(solver=SOLVER, cycles=1, samples=36, chunk_size=4, slots=2)
-FIGURES = ("delta_alpha", "eta_Md", "max_abs_y3_ddot", "max_contact_force", "contact_fraction",
-           "steps", "rejected_steps", "status", "ok")
+KW = SWEEP_KW
 
 
 @pytest.fixture(scope="module")
-def base():
-    return tbsjax.Params.paper(mu=MU_DAMPED)
+def base(damped_params):
+    return damped_params
 
 
 @pytest.fixture(scope="module")
@@ -57,9 +55,7 @@ def cluster():
     c.close()
 
 
-def assert_same(a, b):
-    for name in FIGURES:
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+assert_same = assert_same_sweep
 
 
 def _compiled_count():

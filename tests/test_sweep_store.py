@@ -18,22 +18,20 @@ import tbsjax
 import tbsjax.sweeps as sweeps_mod
 from tbsjax.cli import main
 from tbsjax.sweep_store import ChunkStore, default_store_path
+from conftest import SWEEP_KW, SWEEP_SOLVER, assert_same_sweep
 
-MU_DAMPED = 3.5e7
-SOLVER = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=5000)
+SOLVER = SWEEP_SOLVER
 #: 12 members, 3 chunks of 4; 60 rpm runs out of budget (NaN figures must survive the store)
 GRID = {"clearance_mm": "0.07,0.1,0.13", "rpm": [60, 429, 900, 1500]}
-KW = dict(solver=SOLVER, cycles=1, samples=36, chunk_size=4, slots=2)
+KW = SWEEP_KW
 ARGV = ["sweep", "--clearance-mm", "0.07,0.1,0.13", "--rpm", "60,429,900,1500", "--mu", "3.5e7",
         "--solver", "Tsit5", "--rtol", "1e-6", "--atol", "1e-6", "--max-steps", "5000",
         "--cycles", "1", "--samples", "36", "--chunk-size", "4", "--slots", "2", "--quiet"]
-FIGURES = ("delta_alpha", "eta_Md", "max_abs_y3_ddot", "max_contact_force", "contact_fraction",
-           "steps", "rejected_steps", "status", "ok")
 
 
 @pytest.fixture(scope="module")
-def base():
-    return tbsjax.Params.paper(mu=MU_DAMPED)
+def base(damped_params):
+    return damped_params
 
 
 @pytest.fixture(scope="module")
@@ -63,9 +61,7 @@ class Interrupt:
         monkeypatch.setattr(sweeps_mod, "run_chunk", counting_run)
 
 
-def assert_same(a, b):
-    for name in FIGURES:
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+assert_same = assert_same_sweep
 
 
 def test_resume_after_interrupt_is_byte_identical(tmp_path, monkeypatch, capsys, reference):
