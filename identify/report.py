@@ -75,13 +75,25 @@ def result_dict(result, unc, traces) -> dict:
 _OPTIMIZER_NAMES = {"lbfgs": "L-BFGS (optax)", "lm": "LM"}  # LM: optimistix
 
 
+def _digits(estimate, ci95) -> int:
+    """Significant digits that tell the interval's ends apart (4 at least, 10 at most)."""
+    import math
+
+    lo, hi = ci95
+    rel = abs(hi - lo) / max(abs(estimate), 1e-300)
+    if not (math.isfinite(rel) and rel > 0):
+        return 4
+    return int(min(10, max(4, math.ceil(-math.log10(rel)) + 2)))
+
+
 def table(out: dict) -> str:
     rows = [("parameter", "estimate", "95% interval", "truth", "identifiable")]
     for name, unit in (("K", "N/m^1.5"), ("mu", "N·s/m²")):
         d = out[name]
-        rows.append((f"{name} ({unit})", f"{d['estimate']:.4g}",
-                     f"[{d['ci95'][0]:.4g}, {d['ci95'][1]:.4g}]",
-                     f"{d['truth']:.4g}" if "truth" in d else "-",
+        g = _digits(d["estimate"], d["ci95"])
+        rows.append((f"{name} ({unit})", f"{d['estimate']:.{g}g}",
+                     f"[{d['ci95'][0]:.{g}g}, {d['ci95'][1]:.{g}g}]",
+                     f"{d['truth']:.{g}g}" if "truth" in d else "-",
                      "yes" if d["identifiable"] else "NO"))
     widths = [max(len(r[i]) for r in rows) for i in range(5)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]

@@ -268,3 +268,17 @@ def test_quasi_steady_record_not_fitted_as_a_run_up(monkeypatch, capsys):
     rc = main(["fit", str(DATA / "qs_130um_300rpm.csv"), str(DATA / "rig_070um_75rpm.csv"), "--quiet"])
     err = capsys.readouterr().err
     assert rc == 2 and "rig_070um_75rpm.csv" in err and "separately" in err
+
+
+def test_table_shows_narrow_intervals_with_enough_digits():
+    """A 1e-4-wide interval must not print as [2e+09, 2e+09] (it did with 4 digits)."""
+    from tbsjax.identify.report import table
+
+    est = {"estimate": 2.000044e9, "ci95": [1.99988e9, 2.00021e9], "identifiable": True}
+    wide = {"estimate": 8.238e7, "ci95": [7.22e7, 9.401e7], "identifiable": True}
+    out = {"K": est, "mu": wide, "correlation_lnK_lnmu": 0.0, "loss": 1.0, "chi2_reduced": 1.0,
+           "n_residuals": 10, "iterations": 1, "seconds": 1.0}
+    row_K = table(out).splitlines()[2]
+    lo, hi = row_K.split("[")[1].split("]")[0].split(", ")
+    assert float(lo) == pytest.approx(1.99988e9, rel=1e-6) and lo != hi
+    assert "[7.22e+07, 9.401e+07]" in table(out)
