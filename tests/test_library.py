@@ -9,6 +9,7 @@ The import checks run in fresh subprocesses (this process's conftest has configu
 import os
 import subprocess
 import sys
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -22,9 +23,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _python(code: str, timeout: int = 600) -> str:
+    """Run `code` in a fresh interpreter, as a user's program would run: outside the source
+    tree (run from the repository root, `import tbsjax` would find the source folder, where
+    `tbsjax.identify` exists only through the installed package mapping)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith(("EQX_", "JAX_", "MPL"))}
     res = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
-                         text=True, timeout=timeout, env=env, cwd=ROOT)
+                         text=True, timeout=timeout, env=env, cwd=tempfile.gettempdir())
     assert res.returncode == 0, res.stdout + res.stderr
     return res.stdout
 
