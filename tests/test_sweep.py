@@ -276,6 +276,7 @@ def test_gradient_through_sweep_matches_finite_differences(base, tmp_path):
 TWO_DEVICES = textwrap.dedent("""
     import os, json, numpy as np
     import jax, tbsjax
+    tbsjax.configure()  # a program of its own: the entry point configures the process
     assert jax.device_count() == 2, jax.devices()
     base = tbsjax.Params.paper(mu=3.5e7)
     solver = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=5000)
@@ -307,6 +308,7 @@ def test_two_devices_equal_one(tmp_path):
 
 TWO_DEVICES_DEFAULT = textwrap.dedent("""
     import json, jax, tbsjax
+    tbsjax.configure()  # a program of its own: the entry point configures the process
     assert jax.device_count() == 2, jax.devices()
     kw = dict(grid={"clearance_mm": "0.07,0.13", "rpm": "75,429"}, cycles=1, samples=30,
               chunk_size=4)
