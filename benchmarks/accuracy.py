@@ -11,7 +11,7 @@ solver over a grid of tolerances (rtol = atol) and reports
 Solvers: diffrax Kvaerno3/4/5 (implicit), Tsit5, Dopri5 and Dopri8 (explicit), all with
 the project's SolverConfig defaults apart from name and tolerances, and scipy's
 solve_ivp Radau, BDF and LSODA on the same jitted right-hand side
-(tbsjax.equations.vector_field) with a jitted jacfwd Jacobian: what a user would pick
+(tbsjax.model.vector_field) with a jitted jacfwd Jacobian: what a user would pick
 instead. Each scipy run is capped by --time-limit and reported as "timed out".
 
 Tolerances are traced (solve_cycles(tolerances=...)), so each diffrax solver compiles
@@ -47,13 +47,12 @@ import numpy as np
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-import tbsjax
 import jax
 import jax.numpy as jnp
 from scipy.integrate import solve_ivp
 
-from tbsjax.equations import state_scale, vector_field
-from tbsjax.observe import observe
+import tbsjax
+from tbsjax.model import observe, state_scale, vector_field
 from tbsjax.solve import initial_y, solve_cycles, status_name
 
 MU_DAMPED = 3.5e7  # impacts at 1 cm/s lose ~20% of their energy (docs/model.md)
@@ -417,7 +416,7 @@ def replot(paths, out_dir):
               + ", ".join(f"{k} {v:.1e}" for k, v in ag.items()))
         if "window_deg" in refs[case]:
             print(f"error window: first {refs[case]['window_deg']:.0f}° of crank angle")
-        print(f"| solver | rtol | err α | err ÿ3 | err Md | err δα | err ηMd | run s | steps | rejected | status |")
+        print("| solver | rtol | err α | err ÿ3 | err Md | err δα | err ηMd | run s | steps | rejected | status |")
         print("|---|---|---|---|---|---|---|---|---|---|---|")
         for r in runs:
             if r["case"] != case:
@@ -515,11 +514,12 @@ def gradient_cost(case="settled", rtol=1e-6, repeats=3, solver=DEFAULT):
 
 def per_evaluation_cost(n_loop=2000, repeats=5):
     """µs per vector-field evaluation and per jacfwd, with the mass-matrix solve by
-    LAPACK (jnp.linalg.solve) and by the unrolled Cholesky (tbsjax.linalg.solve_spd),
+    LAPACK (jnp.linalg.solve) and by the unrolled Cholesky (tbsjax.model._linalg.solve_spd),
     and of the 6×6 LU solve a Newton/Chord iteration makes; timed inside one jitted
     fori_loop each (no dispatch), interleaved, min of `repeats`."""
     import lineax as lx
-    from tbsjax import equations
+
+    from tbsjax.model import _equations as equations
 
     scene = tbsjax.Scene()
     p = case_params("settled")
@@ -553,7 +553,7 @@ def per_evaluation_cost(n_loop=2000, repeats=5):
             t0 = time.perf_counter()
             c(y0).block_until_ready()
             times[k].append(1e6 * (time.perf_counter() - t0) / n_loop)
-    print("## per-evaluation cost (µs, min of %d, interleaved)" % repeats)
+    print(f"## per-evaluation cost (µs, min of {repeats}, interleaved)")
     for k, v in times.items():
         print(f"{k:34s} {min(v):8.2f}")
     return 0

@@ -1,8 +1,8 @@
 """Each contact damping law's parameter against the coefficient of restitution it gives.
 
 One roller impact (m_eff = 1.05 kg, the slider) at approach speed v, solved exactly by
-tbsjax.restitution.restitution for each law, next to the closed-form calibrations
-(tbsjax.effects.damping_factor). Prints the tables of docs/effects.md.
+tbsjax.model.restitution for each law, next to the closed-form calibrations
+(tbsjax.model.damping_factor). Prints the tables of docs/effects.md.
 
     python benchmarks/damping_laws.py
 """
@@ -14,8 +14,7 @@ import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 from tbsjax import Params
-from tbsjax.effects import damping_factor
-from tbsjax.restitution import restitution
+from tbsjax.model import damping_factor, restitution
 
 SPEEDS = (1e-3, 1e-2, 1e-1)  # m/s
 

@@ -92,8 +92,8 @@ def main(argv=None):
         rows.append((label, tr.solver.steps, runs[label], firsts[label], changes))
 
     base_run = rows[0][2]
-    head = (f"| case | steps | run (s) | run / default | Δα / range | Δÿ3 / range | ΔMd / range |\n"
-            f"|---|---:|---:|---:|---:|---:|---:|")
+    head = ("| case | steps | run (s) | run / default | Δα / range | Δÿ3 / range | ΔMd / range |\n"
+            "|---|---:|---:|---:|---:|---:|---:|")
     print()
     print(head)
     for label, steps, run_s, _, ch in rows:

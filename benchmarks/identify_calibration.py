@@ -22,12 +22,11 @@ import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 from tbsjax.identify import fitting as F
-from tbsjax.identify import optimize as O
 from tbsjax.identify import loss as L
+from tbsjax.identify import optimize as O
 from tbsjax.identify import synth as S
 from tbsjax.identify.traces import CHANNELS, REQUIRED, MeasuredTrace
 from tbsjax.identify.uncertainty import analyse, secant_jacobian
-
 
 
 def noisy_traces(cleans, seed):
@@ -53,7 +52,7 @@ def main(argv):
         cleans.append((spec, clean, theta1, S.noise_levels(clean)))
     print(f"clean channels of {len(cleans)} conditions: {time.perf_counter() - t0:.1f} s")
     Kt, mt = S.TRUE_K, S.TRUE_MU
-    z_true = L.from_physical(Kt, mt)
+    L.from_physical(Kt, mt)
     model = L.CompiledModel()
     t0 = time.perf_counter()
     first = F.fit_traces(noisy_traces(cleans, 0), model=model)

@@ -11,7 +11,6 @@ errors per method and the time ratio. Usage: python benchmarks/identify_lm.py [-
 """
 
 import glob
-import math
 import sys
 import time
 

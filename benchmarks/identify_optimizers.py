@@ -15,10 +15,10 @@ import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 from tbsjax.identify import fitting as F
-from tbsjax.identify import optimize as O
-from tbsjax.identify.start import physics_start
 from tbsjax.identify import loss as L
+from tbsjax.identify import optimize as O
 from tbsjax.identify.report import load_truthful_campaign, offset_starts
+from tbsjax.identify.start import physics_start
 from tbsjax.identify.uncertainty import analyse
 
 

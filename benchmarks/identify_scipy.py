@@ -18,8 +18,8 @@ import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 from tbsjax.identify import fitting as F
-from tbsjax.identify import optimize as O
 from tbsjax.identify import loss as L
+from tbsjax.identify import optimize as O
 from tbsjax.identify.report import common_truth
 from tbsjax.identify.traces import read_trace
 

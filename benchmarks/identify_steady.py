@@ -43,7 +43,8 @@ def _records(args):
 
 
 def ratio(paths):
-    from tbsjax.identify import loss as L, steady as S
+    from tbsjax.identify import loss as L
+    from tbsjax.identify import steady as S
 
     trs = _records(paths)
     prob = S.SteadyProblem(trs)
@@ -70,7 +71,9 @@ def ratio(paths):
 def compare(paths):
     from scipy.optimize import least_squares
 
-    from tbsjax.identify import loss as L, optimize as O, steady as S
+    from tbsjax.identify import loss as L
+    from tbsjax.identify import optimize as O
+    from tbsjax.identify import steady as S
 
     trs = _records(paths)
     z_true = L.from_physical(TRUE_K, TRUE_MU)
@@ -115,7 +118,10 @@ def compare(paths):
 
 
 def coverage(n_seeds, paths):
-    from tbsjax.identify import loss as L, optimize as O, steady as S, uncertainty as U
+    from tbsjax.identify import loss as L
+    from tbsjax.identify import optimize as O
+    from tbsjax.identify import steady as S
+    from tbsjax.identify import uncertainty as U
 
     trs = _records(paths)
     z_true = L.from_physical(TRUE_K, TRUE_MU)
@@ -181,7 +187,9 @@ def coverage_linear(n_seeds, paths):
     r = (clean + e − model)/σ. The fit solver's error (the bias that spoiled μ at 1e-6)
     is in r; the nonlinearity of the loss over ~1 sd is not (the full refit per seed is
     `coverage`)."""
-    from tbsjax.identify import loss as L, steady as S, uncertainty as U
+    from tbsjax.identify import loss as L
+    from tbsjax.identify import steady as S
+    from tbsjax.identify import uncertainty as U
 
     trs = _records(paths)
     z_true = L.from_physical(TRUE_K, TRUE_MU)
@@ -189,7 +197,7 @@ def coverage_linear(n_seeds, paths):
         name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000)))
     fitm = S.steady_model(S.SteadyConfig())
     t = time.perf_counter()
-    bias, Js, sig = [], [], []
+    bias, Js, _sig = [], [], []
     for tr in trs:
         rec = S.SteadyRecord(tr, tr.noise_std)
         r_tight = S.PeriodicRecordModel(rec, tight).residuals(z_true)  # (data − clean)/σ

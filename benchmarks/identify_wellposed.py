@@ -20,7 +20,6 @@ import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 from tbsjax import Params, SolverConfig, solve_cycles
-
 from tbsjax.identify import loss as L
 from tbsjax.identify import synth as S
 

@@ -19,6 +19,7 @@ one run; the machine is shared (loaded), so ratios mean more than seconds.
 
 from __future__ import annotations
 
+import functools
 import time
 
 import diffrax
@@ -28,7 +29,7 @@ import numpy as np
 
 import tbsjax
 from tbsjax import periodic as per
-from tbsjax.equations import state_scale, vector_field
+from tbsjax.model import state_scale, vector_field
 from tbsjax.solve import initial_y
 
 SCENE = tbsjax.Scene()
@@ -54,8 +55,8 @@ def timed(fn, *args, reps=7):
 def plain_map(solver):
     """One revolution by a plain diffrax solve (forward mode, no custom JVP)."""
     def fn(p, y0):
-        ctrl, atol = per._controller(p, SCENE, solver)
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), diffrax.Tsit5(), 0.0, p.period,
+        ctrl, stepper = tbsjax.solve.stepping(p, SCENE, solver)
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), stepper, 0.0, p.period,
                                   solver.dt0, y0, args=(p, SCENE),
                                   saveat=diffrax.SaveAt(t1=True), stepsize_controller=ctrl,
                                   max_steps=solver.max_steps, adjoint=diffrax.ForwardMode(),
@@ -66,8 +67,8 @@ def plain_map(solver):
 
 def plain_flow(solver, ts):
     def fn(p, y0):
-        ctrl, atol = per._controller(p, SCENE, solver)
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), diffrax.Tsit5(), 0.0, ts[-1],
+        ctrl, stepper = tbsjax.solve.stepping(p, SCENE, solver)
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), stepper, 0.0, ts[-1],
                                   solver.dt0, y0, args=(p, SCENE), saveat=diffrax.SaveAt(ts=ts),
                                   stepsize_controller=ctrl, max_steps=solver.max_steps,
                                   adjoint=diffrax.ForwardMode(), throw=False)
@@ -141,7 +142,7 @@ def settle_vs_newton(p, y_neighbour):
     rev = jax.jit(lambda p, y: per.settle(p, y, 1.0, solver=CMP)[0])
     _, t_rev = timed(rev, p, initial_y(p, SCENE))
     hist = jax.jit(lambda p, y: per.settle(p, y, 40, solver=CMP, save_each=True)[0])
-    settle_fn = per._compiled_settle(SCENE, CMP)
+    settle_fn = jax.jit(functools.partial(per.settle, scene=SCENE, solver=CMP))
     print(f"  one revolution at Tsit5 1e-8: {t_rev * 1e3:.1f} ms; y_ref: 50 revolutions at 1e-10")
     print(f"  {'start':26s} {'settling':>20s}   {'method':7s} {'Newton':>36s}   ratio")
     for label, y_start in (("cold (centred start)", initial_y(p, SCENE)),
@@ -154,7 +155,9 @@ def settle_vs_newton(p, y_neighbour):
         t_settle = k * t_rev
         cycles = 5 if label.startswith("cold") else 0
         for method in ("newton", "chord"):
-            fixed = per._compiled_fixed(SCENE, CMP, 1, per.default_tol(CMP), 10, method)
+            fixed = jax.jit(functools.partial(per.periodic_orbit_fixed, period=1, scene=SCENE,
+                                              solver=CMP, tol=per.default_tol(CMP),
+                                              max_newton=10, method=method))
 
             def newton(p, y):
                 if cycles:
@@ -166,7 +169,7 @@ def settle_vs_newton(p, y_neighbour):
             print(f"  {label:26s} {k_txt} rev {t_settle * 1e3:7.1f} ms   {method:7s} "
                   f"{cycles} rev + {int(o.newton_iterations):2d} it {t_newton * 1e3:7.1f} ms "
                   f"(err {err:.0e}){ok}  {t_settle / t_newton:5.2f}×")
-            label, k_txt, t_txt = "", "   ", ""
+            label, k_txt, _t_txt = "", "   ", ""
 
 
 def main():

@@ -13,7 +13,7 @@ the grooves. For every case it records
 
 * steps, wall and CPU seconds of the solve and its diffrax status,
 * whether every saved state and observable is finite,
-* δ_max, the deepest station penetration over the saved states (tbsjax.equations
+* δ_max, the deepest station penetration over the saved states (tbsjax.model
   .evaluate(...).contact.delta), against the energy bound δ_E below,
 * the energy residual W − E − [E_mech(t) − E_mech(0)] relative to the work scale,
 * a forward-mode directional derivative of a trace loss w.r.t. (K, μ, r0) along a
@@ -49,7 +49,7 @@ import tbsjax  # noqa: E402
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 import tbsjax
 from tbsjax import Params, Scene, SolverConfig, solve_cycles
-from tbsjax.equations import evaluate, mechanical_energy
+from tbsjax.model import evaluate, mechanical_energy
 from tbsjax.solve import initial_y, status_name
 
 K_VALUES = (1e8, 1e9, 1e10, 1e11)  # N/m^1.5

@@ -4,7 +4,7 @@
     python benchmarks/stage_solve.py --cases settled --rtol 1e-7
 
 For each case, one crank cycle from the nominal start with the default fused Kvaerno5
-(tbsjax.esdirk.FusedKvaerno), diffrax's own Kvaerno5 with the optimistix Newton root
+(tbsjax.solve.FusedKvaerno), diffrax's own Kvaerno5 with the optimistix Newton root
 finder (newton="newton") and Tsit5, all with the project's PID controller and the
 forward-mode adjoint (primal runs, as simulate uses): wall time (best of --repeats,
 interleaved), steps, µs per step, and for the fused solver the Newton iterations and
@@ -22,11 +22,11 @@ import jax
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-import tbsjax
-from tbsjax.equations import state_scale, vector_field
-from tbsjax.solve import initial_y, make_solver
-
 from accuracy import CASES, case_params  # the study's cases (benchmarks/accuracy.py)
+
+import tbsjax
+from tbsjax.model import state_scale, vector_field
+from tbsjax.solve import initial_y, make_solver
 
 SOLVERS = {"Kvaerno5 (fused)": dict(), "Kvaerno5 (diffrax Newton)": dict(newton="newton"),
            "Tsit5": dict(name="Tsit5")}

@@ -9,7 +9,7 @@ Problems (Hairer & Wanner, Solving ODEs II, §IV.10, and the Bari/CWI test set):
 
 Each problem is solved by
 
-* ``fused``   tbsjax.esdirk.FusedKvaerno (order 5; diffrax's Kvaerno5 tableau),
+* ``fused``   tbsjax.solve.FusedKvaerno (order 5; diffrax's Kvaerno5 tableau),
 * ``kvaerno5`` diffrax.Kvaerno5() as shipped (its default VeryChord root finder),
 * ``radau``   scipy.integrate.solve_ivp(method="Radau") with a jitted jacfwd Jacobian,
 
@@ -175,7 +175,7 @@ def make_solve(problem: Problem, solver: str, ts: np.ndarray, *, max_steps: int 
     import jax
     import jax.numpy as jnp
 
-    from tbsjax.esdirk import FusedKvaerno
+    from tbsjax.solve import FusedKvaerno
 
     y0 = jnp.asarray(problem.y0, jnp.float64)
     term = diffrax.ODETerm(problem.f)

@@ -52,8 +52,8 @@ def diagram(a):
 
     base = tbsjax.Params.paper(mu=a.mu)
     t0 = time.perf_counter()
-    from tbsjax.sweep_chunk import SWEEP_OUTPUTS
-    from tbsjax.sweep_steady import steady_sweep
+    from tbsjax.sweeps import SWEEP_OUTPUTS
+    from tbsjax.sweeps._steady import steady_sweep
 
     r = steady_sweep(base, {"clearance_mm": a.clearance_mm, "rpm": a.rpm},
                      scene=tbsjax.Scene(outputs=SWEEP_OUTPUTS), solver=DEFAULT_SOLVER,
@@ -74,8 +74,8 @@ def diagram(a):
 
 def _labels(d, n):
     """The steady labels, recomputed from the strobe samples with the library's rule
-    (tbsjax.sweep_steady.minimal_period), so files written before that rule agree."""
-    from tbsjax.sweep_steady import SETTLED_RTOL, SHOT_RTOL, minimal_period, period_label
+    (tbsjax.sweeps._steady.minimal_period), so files written before that rule agree."""
+    from tbsjax.sweeps._steady import SETTLED_RTOL, SHOT_RTOL, minimal_period, period_label
 
     out = []
     for i in range(len(d["rpm"])):

@@ -127,7 +127,7 @@ def check_writable(path, flag: str) -> None:
 def run_fit(args) -> int:
     from .fitting import fit_traces
     from .optimize import text_progress
-    from .report import result_dict, table, plot_fit
+    from .report import plot_fit, result_dict, table
     from .traces import read_trace
     from .uncertainty import analyse
 

@@ -38,7 +38,7 @@ from tbsjax import InputError, Params
 
 from . import faults as FA
 from . import loss as L
-from .optimize import (DEFAULT_OPTIMIZER, OPTIMIZERS, cost, minimise)
+from .optimize import DEFAULT_OPTIMIZER, OPTIMIZERS, cost, minimise
 from .start import physics_start, start_lattice
 from .traces import CHANNELS, MeasuredTrace
 
@@ -71,7 +71,7 @@ class FitResult:
     residuals: np.ndarray | None = None  # (n_residuals,)
     noise_source: str = "sidecar"
     converged: bool = True
-    problem: "Problem | None" = field(default=None, repr=False)
+    problem: Problem | None = field(default=None, repr=False)
     lattice: dict | None = None  # {"points", "best_loss"} of the start lattice
     optimizer: str = "lm"  # "lbfgs" (optax) or "lm" (optimistix)
     #: evaluations over all records: {"residuals": n (no Jacobian), "jacobian": n (r and J)}

@@ -156,7 +156,7 @@ class CompiledModel:
 _COMPILED: dict = {}
 
 
-def compiled_model(cfg: ModelConfig) -> "CompiledModel":
+def compiled_model(cfg: ModelConfig) -> CompiledModel:
     """The process's CompiledModel for cfg (one per sensor chain / config)."""
     if cfg not in _COMPILED:
         _COMPILED[cfg] = CompiledModel(cfg)

@@ -73,7 +73,7 @@ def gauss_newton_decrement(r, J) -> float:
 
 # --- the objective a compiled step reaches through its handle -----------------------------
 
-_OBJECTIVES: dict[int, "HostObjective"] = {}
+_OBJECTIVES: dict[int, HostObjective] = {}
 _LOCK = threading.Lock()
 _HANDLES = itertools.count(1)
 

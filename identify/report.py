@@ -144,7 +144,7 @@ def fitted_channels(result, problem=None):
 
 def plot_fit(result, traces, path, problem=None):
     """Measured vs fitted α, ÿ3, M_d per record (columns) and the loss history."""
-    from tbsjax.plots import subplots
+    from tbsjax.io import subplots
 
     pairs = fitted_channels(result, problem)
     n = len(pairs)

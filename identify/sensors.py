@@ -67,7 +67,7 @@ class SensorChain:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "SensorChain":
+    def from_dict(cls, d: dict | None) -> SensorChain:
         """The chain a sidecar's ``sensors`` block declares; keys it omits take the
         defaults of this class. An unknown key is an InputError (a typo must not pass as
         the default chain)."""

@@ -43,8 +43,8 @@ def hertz_stiffness(ball_radius_m=BALL_RADIUS_M, groove_radius_m=GROOVE_RADIUS_M
 
 
 def mu_for_start(K, restitution=START_RESTITUTION):
-    """μ giving the target restitution at stiffness K (tbsjax.restitution, 1.05 kg, 1 cm/s)."""
-    from tbsjax.restitution import mu_for_restitution
+    """μ giving the target restitution at stiffness K (tbsjax.model (restitution), 1.05 kg, 1 cm/s)."""
+    from tbsjax.model import mu_for_restitution
 
     return float(mu_for_restitution(restitution, Params(K=K)))
 

@@ -40,11 +40,10 @@ import optimistix as optx
 import tbsjax
 from tbsjax import InputError, Params, Scene, SolverConfig
 from tbsjax._compat import traced_without_callbacks
-from tbsjax.equations import n_states, state_scale, vector_field
-from tbsjax.observe import observe
+from tbsjax.model import n_states, observe, state_scale, vector_field
 
 from . import loss as L
-from .sensors import IDEAL, SensorChain
+from .sensors import SensorChain
 from .traces import CHANNELS, MeasuredTrace
 
 #: saved phases are padded to a multiple of this, so records of similar length share
@@ -415,7 +414,7 @@ class PeriodicRecordModel:
         return self.rec.residuals(model), self.rec.jacobian(dmodel)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _fixed_orbit(cfg: SteadyConfig):
     from tbsjax.periodic import default_tol, periodic_orbit_fixed
 
@@ -562,7 +561,7 @@ class StatisticsRecordModel:
         return r, J
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _stat_solver(cfg: SteadyConfig):
     from tbsjax.solve import initial_y
 
@@ -658,7 +657,7 @@ class SteadyProblem:
         rs, Js = self._each(z, True, exact)
         return np.concatenate(rs), np.concatenate(Js)
 
-    def subset(self, idx) -> "SteadyProblem":
+    def subset(self, idx) -> SteadyProblem:
         """A view on some records (same record models and orbit states, shared counts)."""
         import copy
 
@@ -712,12 +711,10 @@ def fit_steady(traces: list[MeasuredTrace], *, starts=None, max_iter: int = 30, 
     from the first of `starts` (default: the physics start), each orbit warm-started
     from the previous iterate's. Returns (FitResult, SteadyProblem); the Jacobian at the
     optimum is recomputed with the tangent D = dy*/dz converged (exact=True)."""
-    from .fitting import FitResult, StageRecord
+    from . import faults as FA
+    from .fitting import FitResult, StageRecord, estimate_noise
     from .optimize import levenberg_marquardt
     from .start import physics_start
-
-    from . import faults as FA
-    from .fitting import estimate_noise
 
     t0 = time.perf_counter()
     reports = []

@@ -20,7 +20,7 @@ import numpy as np
 
 import tbsjax
 from tbsjax import InputError, Params, SolverConfig, solve_cycles
-from tbsjax.restitution import energy_loss
+from tbsjax.model import energy_loss
 
 from .loss import FIT_SCENE
 from .sensors import SensorChain, fine_times, measure
@@ -29,7 +29,7 @@ from .traces import CHANNELS, REQUIRED, write_trace
 #: the rig's conditions (paper §6): clearance (mm) × crank speed (rpm)
 RIG_CONDITIONS = tuple((c, r) for c in (0.07, 0.13) for r in (75.0, 183.0, 429.0))
 #: true contact law of the stand-ins: K (N/m^1.5) and μ that makes a 1 cm/s impact
-#: of the 1.05 kg slider lose 25% of its energy (tbsjax.restitution.mu_for_restitution)
+#: of the 1.05 kg slider lose 25% of its energy (tbsjax.model.mu_for_restitution)
 TRUE_K = 2.0e9
 TRUE_MU = 7.83e7
 #: noise std as a fraction of each clean channel's range (M_d from motor power is noisier)

@@ -16,7 +16,7 @@ traces, so its local curvature says nothing about the uncertainty); μ also when
 impact at the estimate loses < MIN_ENERGY_LOSS of its energy. The reason is given.
 For μ the reason also quotes the damping force of one impact, μ·δ·v with the
 Hertz deflection δ = (m g / K)^{2/3} of the slider's weight and v = 1 cm/s, and the
-energy that impact loses (tbsjax.restitution.energy_loss).
+energy that impact loses (tbsjax.model.energy_loss).
 """
 
 from __future__ import annotations
@@ -83,7 +83,7 @@ def damping_force(K, mu, n=1.0):
 
 
 def energy_loss_of(K, mu):
-    from tbsjax.restitution import energy_loss
+    from tbsjax.model import energy_loss
 
     return float(energy_loss(Params(K=K, mu=mu)))
 

@@ -38,19 +38,16 @@ import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field
-from functools import lru_cache, partial
+from functools import cache, partial
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tbsjax import kane, nominal
-from tbsjax.equations import evaluate
-from tbsjax.kinematics import bodies as body_kinematics
-from tbsjax.params import Params
-from tbsjax.scene import Scene, SolverConfig
-from tbsjax.solve import solve_cycles
+from tbsjax.model import Params, Scene, evaluate, kane, nominal
+from tbsjax.model import bodies as body_kinematics
+from tbsjax.solve import SolverConfig, solve_cycles
 
 PAPER_CHANGE_ANGLE_DEG = 113.0
 MU_PAPER = 2.0
@@ -108,7 +105,7 @@ def _one_cycle(p, cycles, scene, solver, samples):
     return raw, extra, nom
 
 
-@lru_cache(maxsize=None)
+@cache
 def _compiled(scene: Scene, solver: SolverConfig, samples: int, batched: bool):
     fn = lambda p, c: _one_cycle(p, c, scene, solver, samples)  # noqa: E731
     return jax.jit(jax.vmap(fn) if batched else fn)
@@ -665,7 +662,7 @@ FIGURE_RUNS = (("model/damped", "MODEL.md geometry, damped (μ = 3.5e7)", "C0"),
 
 
 def draw_figures(rep: Report, out: Path) -> list[Path]:
-    from tbsjax import plots
+    from . import figures as plots
 
     runs = rep.runs
     base = "0.07mm/75rpm"

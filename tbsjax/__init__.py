@@ -5,21 +5,43 @@ Importing tbsjax changes nothing global. Call :func:`tbsjax.configure` once at t
 start of a program (64-bit mode, persistent compilation cache); without 64-bit mode
 tbsjax raises :class:`InputError`. The identification toolkit is
 :mod:`tbsjax.identify` (``import tbsjax.identify``; command ``identify``).
+
+The layers, each a subpackage with its public names in its ``__init__``
+(docs/architecture.md): :mod:`tbsjax.model` (parameters, scene, equations, observables),
+:mod:`tbsjax.solve` (solver settings, the controller-and-solver factory, the fused
+Kvaerno, ``simulate``), :mod:`tbsjax.periodic` (orbits and sensitivities),
+:mod:`tbsjax.sweeps` (sweeps), :mod:`tbsjax.io` (files and figures), :mod:`tbsjax.cli`.
 """
 
-from .config import configure
-from .errors import InputError, SimulationError
-from .params import MM, RPM, Params
-from .scene import OBSERVABLES, UNITS, Scene, SolverConfig
-from .solve import RawSolution, Trace, simulate, solve_cycles
-from . import nominal
-from .periodic import (ORBIT_STATUS, PeriodicOrbit, flow, flow_with_sensitivities,
-                       orbit_sensitivities, periodic_orbit, periodic_orbit_fixed, revolution_map)
-from .sweeps import SweepResult, sweep
+from ._config import configure as configure
+from ._errors import InputError as InputError
+from ._errors import SimulationError as SimulationError
+from .model import MM as MM
+from .model import OBSERVABLES as OBSERVABLES
+from .model import RPM as RPM
+from .model import UNITS as UNITS
+from .model import Params as Params
+from .model import Scene as Scene
+from .model import nominal as nominal
+from .periodic import ORBIT_STATUS as ORBIT_STATUS
+from .periodic import PeriodicOrbit as PeriodicOrbit
+from .periodic import flow as flow
+from .periodic import flow_with_sensitivities as flow_with_sensitivities
+from .periodic import orbit_sensitivities as orbit_sensitivities
+from .periodic import periodic_orbit as periodic_orbit
+from .periodic import periodic_orbit_fixed as periodic_orbit_fixed
+from .periodic import revolution_map as revolution_map
+from .solve import RawSolution as RawSolution
+from .solve import SolverConfig as SolverConfig
+from .solve import Trace as Trace
+from .solve import simulate as simulate
+from .solve import solve_cycles as solve_cycles
+from .sweeps import SweepResult as SweepResult
+from .sweeps import sweep as sweep
 
-__all__ = ["InputError", "MM", "OBSERVABLES", "Params", "RPM", "RawSolution", "Scene",
-           "SimulationError", "SolverConfig", "Trace", "UNITS", "configure", "nominal",
-           "simulate", "solve_cycles", "SweepResult", "sweep",
-           "ORBIT_STATUS", "PeriodicOrbit", "flow", "flow_with_sensitivities",
-           "orbit_sensitivities", "periodic_orbit", "periodic_orbit_fixed", "revolution_map"]
+__all__ = ["InputError", "MM", "OBSERVABLES", "ORBIT_STATUS", "Params", "PeriodicOrbit", "RPM",
+           "RawSolution", "Scene", "SimulationError", "SolverConfig", "SweepResult", "Trace",
+           "UNITS", "configure", "flow", "flow_with_sensitivities", "nominal",
+           "orbit_sensitivities", "periodic_orbit", "periodic_orbit_fixed", "revolution_map",
+           "simulate", "solve_cycles", "sweep"]
 __version__ = "0.1.0"

@@ -16,14 +16,14 @@ The assumptions:
   :data:`RESULT_NAMES`); diffrax has no public integer code, and a vmapped batch of
   statuses is best kept as plain int32 arrays;
 * diffrax's integration loop (``diffrax._integrate.loop``), restated by
-  :mod:`tbsjax.pool`: ``t1`` minus 100 ULP is the threshold above which a proposed
+  :mod:`tbsjax.solve` (the pool): ``t1`` minus 100 ULP is the threshold above which a proposed
   ``tnext`` is rounded to ``t1`` (:func:`t1_clip_floor`, :func:`clip_to_end`); a NaN
   error estimate is +inf; the first unsuccessful result is kept, the solver's (of a
   kept step) before the controller's (:func:`merge_results`); the loop runs while
   ``tprev < t1`` and the result is successful;
 * the Butcher tableaus of diffrax's Kvaerno3/4/5 (class attribute ``tableau``: the
   fields ``c``, ``a_lower``, ``a_diagonal``, ``a_predictor``, ``b_sol``, ``b_error``),
-  which :class:`tbsjax.esdirk.FusedKvaerno` steps with (:func:`kvaerno_tableau`);
+  which :class:`tbsjax.solve.FusedKvaerno` steps with (:func:`kvaerno_tableau`);
 * ``equinox.internal.while_loop`` with ``kind="lax"`` (forward-mode differentiable) or
   ``kind="bounded"`` (reverse-mode differentiable) and ``equinox.internal.prevbefore``
   (re-exported as :func:`while_loop`, :func:`prevbefore`).
@@ -83,7 +83,7 @@ def equinox_checks_as_nan():
     (A cache one level up is shared all the same: a *jitted* library call with no
     function of ours among its arguments, e.g. ``lineax.linear_solve`` on a matrix of
     the same shape, traced first by us, is re-used by a user's identical call. The
-    default solver, :class:`tbsjax.esdirk.FusedKvaerno`, makes no such call.)
+    default solver, :class:`tbsjax.solve.FusedKvaerno`, makes no such call.)
     """
     old = _eqx_errors.branched_error_if_impl_jit
     _eqx_errors.branched_error_if_impl_jit = _nan_mode_impl_jit
@@ -117,7 +117,7 @@ def result_code(result):
     return jnp.asarray(result._value, jnp.int32)
 
 
-# --- diffrax's integration loop, restated by tbsjax.pool ----------------------------------
+# --- diffrax's integration loop, restated by tbsjax.solve (the pool) ----------------------------------
 
 #: How far below t1 a proposed step end is rounded to t1, in ULP
 #: (``diffrax._integrate.loop``: "so we don't end up with too-small intervals").
@@ -145,7 +145,7 @@ def merge_results(previous, solver_result, controller_result, keep):
     return jnp.where(out == SUCCESSFUL, result_code(controller_result), out).astype(jnp.int32)
 
 
-# --- the Kvaerno tableaus, stepped by tbsjax.esdirk ---------------------------------------
+# --- the Kvaerno tableaus, stepped by tbsjax.solve (fused Kvaerno) ---------------------------------------
 
 def kvaerno_tableau(order: int) -> diffrax.ButcherTableau:
     """diffrax's Butcher tableau of Kvaerno3, 4 or 5 (an ESDIRK with an explicit first

@@ -165,7 +165,7 @@ def outdir(tmp_path):
 @pytest.mark.parametrize("label,argv,needles", CLI_CASES, ids=[c[0] for c in CLI_CASES])
 def test_cli_bad_input(label, argv, needles, outdir, capsys, monkeypatch):
     # Any compile would mean validation came too late: make the solve itself a failure.
-    monkeypatch.setattr(tbsjax.solve, "_compiled_solver",
+    monkeypatch.setattr(tbsjax.solve._simulate, "_compiled_solver",
                         lambda *a, **k: pytest.fail("validation must precede the solve"))
     before = _listing(outdir)
     argv = [a.replace("{d}", str(outdir)) for a in argv]
@@ -196,8 +196,8 @@ def _stand_in_trace():
 def test_cli_failure_after_the_solve_leaves_no_file(tmp_path, capsys, monkeypatch):
     """The disk fills while the PNG is written (after CSV and JSON temporaries exist):
     exit 2 with one line, and neither outputs nor temporaries remain."""
-    monkeypatch.setattr(tbsjax.solve, "simulate", lambda *a, **k: _stand_in_trace())
-    from tbsjax import plots
+    monkeypatch.setattr(tbsjax.solve._simulate, "simulate", lambda *a, **k: _stand_in_trace())
+    from tbsjax.io import _plots as plots
 
     def full_disk(trace, path, **kw):
         open(path, "wb").write(b"\x89PNG partial")
@@ -215,7 +215,7 @@ def test_cli_failure_after_the_solve_leaves_no_file(tmp_path, capsys, monkeypatc
 
 def test_cli_stand_in_trace_is_written(tmp_path, capsys, monkeypatch):
     """Control for the test above: the same stand-in, a healthy disk, three files."""
-    monkeypatch.setattr(tbsjax.solve, "simulate", lambda *a, **k: _stand_in_trace())
+    monkeypatch.setattr(tbsjax.solve._simulate, "simulate", lambda *a, **k: _stand_in_trace())
     rc, err = _cli(["simulate", "--no-plot", "--out", str(tmp_path / "run.csv")], capsys)
     assert rc == 0, err
     assert _listing(tmp_path) == ["run.csv", "run.json"]

@@ -7,16 +7,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-import tbsjax
-from tbsjax import Params, Scene, SolverConfig, nominal
-from tbsjax.effects.tbs_contact import eccentricity, tbs_contact
-from tbsjax.equations import evaluate, mechanical_energy, vector_field
-from tbsjax.kinematics import partial_velocity_matrix
-from tbsjax.solve import initial_y, solve_cycles
-
 from conftest import FAST, MU_DAMPED
 
+import tbsjax
+from tbsjax import Params, Scene, SolverConfig
+from tbsjax.model import _nominal as nominal
+from tbsjax.model import evaluate, mechanical_energy, vector_field
+from tbsjax.model._effects.tbs_contact import eccentricity, tbs_contact
+from tbsjax.model._kinematics import partial_velocity_matrix
+from tbsjax.solve import initial_y, solve_cycles
 
 # --- kinematics ------------------------------------------------------------------------
 
@@ -43,7 +42,7 @@ def test_partial_velocities_match_appendix_a():
 def _nominal_energy_numpy(th1, omega, gravity=True):
     """T + V of the ideal mechanism written out by hand (independent of tbsjax)."""
     m1, m2, m3 = 0.2, 0.2, 1.05
-    l1, l2, r1, r2, r3 = 0.03, 0.15, 0.017, 0.046, 0.105
+    l1, l2, r1, r2, _r3 = 0.03, 0.15, 0.017, 0.046, 0.105
     J1, J2 = 1.43e-4, 6.6e-4
     th2 = np.arcsin(l1 * np.sin(th1) / l2)
     dth2 = l1 * np.cos(th1) / (l2 * np.cos(th2)) * omega
@@ -124,7 +123,7 @@ def test_damping_never_pulls():
     p = Params.paper(mu=1e12)
     d = jnp.array([1e-6, 1e-6, -1e-6])
     v = jnp.array([-1.0, 1.0, -1.0])
-    f, _, lam = tbsjax.effects.contact_force(d, v, p, "paper")
+    f, _, lam = tbsjax.model.contact_force(d, v, p, "paper")
     np.testing.assert_array_equal(np.asarray(lam), [1, 1, 0])
     assert float(f[0]) == 0.0 and float(f[1]) > 0 and float(f[2]) == 0.0
 

@@ -1,4 +1,4 @@
-"""tbsjax.esdirk.FusedKvaerno as a general diffrax solver, held to diffrax's own tests.
+"""tbsjax.solve.FusedKvaerno as a general diffrax solver, held to diffrax's own tests.
 
 Against things it did not make: scipy's Radau at rtol 1e-12 and diffrax's Kvaerno5 on
 classic stiff problems (benchmarks/stiff.py holds the problems and the reference),
@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tbsjax.esdirk import FusedKvaerno
+from tbsjax.solve import FusedKvaerno
 
 _PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "stiff.py"
 _spec = importlib.util.spec_from_file_location("stiff_benchmark", _PATH)

@@ -168,7 +168,7 @@ def test_hertz_start_and_restitution_start():
     assert 1e10 < S.hertz_stiffness() < 1e11
     K0, mu0 = S.physics_start()
     assert K0 == S.hertz_stiffness()
-    from tbsjax.restitution import restitution
+    from tbsjax.model import restitution
 
     e = float(restitution(tbsjax.Params(K=K0, mu=mu0)))
     assert e == pytest.approx(S.START_RESTITUTION, abs=0.02)

@@ -16,7 +16,6 @@ from pathlib import Path
 import jax
 import pytest
 
-import tbsjax
 from tbsjax.solve import solve_cycles
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,7 +43,7 @@ def test_import_changes_no_global_state():
                 "jax_persistent_cache_min_compile_time_secs")
         before = {k: getattr(jax.config, k) for k in keys}
         env = dict(os.environ)
-        import tbsjax, tbsjax.plots, tbsjax.identify, tbsjax.studies.paper, tbsjax.sweeps
+        import tbsjax, tbsjax.io, tbsjax.identify, tbsjax.studies.paper, tbsjax.sweeps
         import equinox._errors as e
         after = {k: getattr(jax.config, k) for k in keys}
         assert after == before, (before, after)

@@ -14,7 +14,8 @@ import pytest
 
 import tbsjax
 from tbsjax import periodic as per
-from tbsjax.equations import state_scale
+from tbsjax.model import state_scale
+from tbsjax.periodic import _orbit
 from tbsjax.solve import initial_y
 
 MU_DAMPED = 3.5e7  # tests/conftest.py: impacts at 1 cm/s lose ~20% of their energy
@@ -152,7 +153,7 @@ def test_orbit_derivative_matches_finite_differences(p300, orbit300):
     """dy*/d(log K, log μ) by the implicit function theorem (optimistix ImplicitAdjoint
     over the custom-JVP map) against central differences of fresh Newton solves from
     the same warm start (the compiled solve periodic_orbit itself uses)."""
-    fixed = per._compiled_fixed(SCENE, SOLVER, 1, per.default_tol(SOLVER), 10)
+    fixed = _orbit._compiled_fixed(SCENE, SOLVER, 1, per.default_tol(SOLVER), 10)
     y_guess = jnp.asarray(orbit300.y0)
 
     def y_star(log_k, log_mu):
@@ -204,8 +205,8 @@ def test_vmap_two_parameter_sets(p300, p183, orbit300, orbit183):
 
 
 def test_changing_parameters_does_not_recompile(p300, orbit300):
-    fixed = per._compiled_fixed(SCENE, SOLVER, 1, per.default_tol(SOLVER), 10)
-    settle = per._compiled_settle(SCENE, SOLVER)
+    fixed = _orbit._compiled_fixed(SCENE, SOLVER, 1, per.default_tol(SOLVER), 10)
+    settle = _orbit._compiled_settle(SCENE, SOLVER)
     before = fixed._cache_size(), settle._cache_size()
     o = tbsjax.periodic_orbit(p300.replace(K=1.5e9, mu=3e7, r0=0.071e-3), y_guess=orbit300.y0,
                               settle_cycles=1)

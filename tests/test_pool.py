@@ -1,4 +1,4 @@
-"""The pool (tbsjax.pool.run_pool) against single solves of the same members.
+"""The pool (tbsjax.solve.run_pool) against single solves of the same members.
 
 The pool restates diffrax's integration loop (tbsjax/_compat.py holds the rules), so a
 member must take exactly the steps of its own ``solve_cycles`` and give the same figures
@@ -16,8 +16,7 @@ import numpy as np
 import pytest
 
 import tbsjax
-from tbsjax.pool import run_pool
-from tbsjax.solve import solve_cycles, status_name
+from tbsjax.solve import run_pool, solve_cycles, status_name
 
 MU_DAMPED = 3.5e7
 #: 60 rpm needs ≈8.5k Tsit5 steps per cycle: out of this budget; the others finish

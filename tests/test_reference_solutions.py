@@ -20,7 +20,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import tbsjax
-from tbsjax.esdirk import FusedKvaerno
+from tbsjax.solve import FusedKvaerno
 
 #: docs/accuracy.md, "The default": rtol = 1e-6 keeps each signal within ~1e-3 of its
 #: range (settled 1.5e-3). Measured on this case (2026-12-16): α 3.7e-4, ÿ3 4.9e-4, Md 1e-5.
@@ -53,8 +53,7 @@ def test_default_simulate_matches_a_tight_dopri8_reference(damped_trace, damped_
 def test_reference_and_default_against_scipy_dop853(damped_params, damped_trace, damped_reference):
     """scipy's DOP853 at 1e-10 on tbsjax's jitted vector field (~80 s on a loaded CPU):
     confirms the Dopri8 reference (measured 2.6e-7 of the range) and the default."""
-    from tbsjax.equations import state_scale, vector_field
-    from tbsjax.observe import observe
+    from tbsjax.model import observe, state_scale, vector_field
     from tbsjax.solve import initial_y
 
     p, sc = damped_params, tbsjax.Scene()
@@ -141,7 +140,7 @@ def test_fused_kvaerno_stage_retry_rescues_a_stale_jacobian():
     assert int(st_f.jacobians) == 1  # refresh: one Jacobian at the start of the step
     assert np.all(np.isfinite(np.asarray(err_s))), "the stale step was not rescued"
     assert int(st_s.jacobians) >= 1 and bool(st_s.refresh)
-    if hasattr(st_s, "retries"):  # the retry counter (tbsjax.esdirk since issue 15)
+    if hasattr(st_s, "retries"):  # the retry counter (tbsjax.solve (fused Kvaerno) since issue 15)
         assert int(st_s.retries) >= 1 and int(st_f.retries) == 0
     # both converge to the same stage values (to the iteration's tolerance, κ·weights)
     np.testing.assert_allclose(np.asarray(y_s), np.asarray(y_f), rtol=0, atol=1e-6)
@@ -160,7 +159,7 @@ def test_fused_kvaerno_stage_retry_rescues_a_stale_jacobian():
 def test_restitution_against_scipy_of_the_hertz_damped_impact(mu):
     """m δ̈ = −K δ^1.5 − μ δ δ̇ (paper law, n = 1, MODEL.md) from δ = 0, δ̇ = v, until the
     force vanishes (scipy event); e = −δ̇_exit/v."""
-    from tbsjax.restitution import restitution
+    from tbsjax.model import restitution
 
     K, m, v = 2.0e9, 1.05, 0.01
 

@@ -14,18 +14,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import FAST, MU_DAMPED
 from jax._src.interpreters import partial_eval as pe  # dce_jaxpr: inputs a graph depends on
 
 import tbsjax
-from tbsjax import Params, Scene, equations, solve_cycles
+from tbsjax import Params, Scene, solve_cycles
 from tbsjax.cli import build_parser, run_cli
-from tbsjax.effects import contact_force, damping_factor
-from tbsjax.observe import observe
-from tbsjax.restitution import restitution
-from tbsjax.scene_file import load_scene, parse_scene
+from tbsjax.io import load_scene, parse_scene
+from tbsjax.model import _equations as equations
+from tbsjax.model import contact_force, damping_factor, observe, restitution
 from tbsjax.solve import initial_y
-
-from conftest import FAST, MU_DAMPED
 
 NAMES = [f.name for f in dataclasses.fields(Params)]
 SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
@@ -83,7 +81,7 @@ def test_vector_field_graph_holds_only_the_scene_effects(scene, size, present, a
 
 
 def test_ideal_joint_graph_has_no_solve_and_no_contact(monkeypatch):
-    import tbsjax.solve as solve_mod
+    import tbsjax.solve._simulate as solve_mod
 
     def no_ode(*a, **k):
         raise AssertionError("diffeqsolve called for an ideal joint")
@@ -273,7 +271,7 @@ def test_groove_friction_is_a_bearing_moment_on_beta(law, moment):
     y = jnp.concatenate([full_state(on, q, u), jnp.zeros(2)])
     e_on, e_off = (equations.evaluate(0.0, y, p, s) for s in (on, off))
     bs = e_on.bodies
-    M = tbsjax.kane.mass_matrix(bs)[1:, 1:]
+    M = tbsjax.model.kane.mass_matrix(bs)[1:, 1:]
     # M Δu̇ = Q_friction: a moment about the groove axis only, of the law's value
     dQ = np.asarray(M @ (e_on.u_dot - e_off.u_dot)[1:])
     mf = moment(beta_dot)

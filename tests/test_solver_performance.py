@@ -12,12 +12,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import MU_DAMPED
 
 import tbsjax
-from tbsjax.linalg import solve_spd
+from tbsjax.model._linalg import solve_spd
 from tbsjax.solve import solve_cycles
-
-from conftest import MU_DAMPED
 
 SHORT = 0.25  # crank cycles: the shaft falls from the centre into contact and settles
 
@@ -189,8 +188,12 @@ def test_gradient_cost_against_forward_solve():
     t_f, t_g = [], []
     for _ in range(3):  # interleaved, so both see the same load
         # CPU time of this process: other jobs on the machine do not count
-        t0 = time.process_time(); jax.block_until_ready(fwd(theta)); t_f.append(time.process_time() - t0)
-        t0 = time.process_time(); g = jax.block_until_ready(jac(theta)); t_g.append(time.process_time() - t0)
+        t0 = time.process_time()
+        jax.block_until_ready(fwd(theta))
+        t_f.append(time.process_time() - t0)
+        t0 = time.process_time()
+        g = jax.block_until_ready(jac(theta))
+        t_g.append(time.process_time() - t0)
     g_rev = np.asarray(rev(theta))
     g = np.asarray(g)
     assert np.all(np.isfinite(g)) and np.all(np.isfinite(g_rev))
@@ -207,7 +210,7 @@ def _linear_stiff(order, lam, rtol):
     stepped by FusedKvaerno and by Tsit5; returns (error, steps) of each."""
     import diffrax
 
-    from tbsjax.esdirk import FusedKvaerno
+    from tbsjax.solve import FusedKvaerno
 
     term = diffrax.ODETerm(lambda t, y, args: args * (y - jnp.cos(t)) - jnp.sin(t))
     out = {}
@@ -225,8 +228,7 @@ def test_make_solver_picks_the_stage_solver():
     reverse mode, no branches under vmap); other implicit solvers keep optimistix Newton."""
     import diffrax
 
-    from tbsjax.esdirk import FusedKvaerno
-    from tbsjax.solve import make_solver
+    from tbsjax.solve import FusedKvaerno, make_solver
 
     s = make_solver(tbsjax.SolverConfig(name="Kvaerno4"), reverse=False)
     assert isinstance(s, FusedKvaerno) and s.order_ == 4 and s.loop == "lax" and not s.batched

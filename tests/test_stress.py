@@ -96,8 +96,8 @@ def test_cli_real_solve_failures_leave_nothing(tmp_path, capsys, monkeypatch):
     """One compile (same scene, solver, samples) serves three runs: over the step budget
     (SimulationError, exit 2), a write that fails after a successful solve (exit 2), and
     the control that writes its three files."""
-    from tbsjax import plots
     from tbsjax.cli import main
+    from tbsjax.io import _plots as plots
 
     base = ["simulate", "--solver", "Tsit5", "--max-steps", "4000", "--rpm", "1500",
             "--samples", "16", "--out", str(tmp_path / "run.csv")]

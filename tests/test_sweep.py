@@ -18,7 +18,8 @@ import pytest
 
 import tbsjax
 from tbsjax.cli import main
-from tbsjax.sweeps import execution_plan, expand_grid, parse_values
+from tbsjax.sweeps import expand_grid, parse_values
+from tbsjax.sweeps._grid import execution_plan
 
 MU_DAMPED = 3.5e7  # tests/conftest.py: impacts at 1 cm/s lose ~20% of their energy
 
@@ -47,8 +48,12 @@ def lockstep(base):
 
 
 def test_sweep_is_the_public_function():
-    # tbsjax.sweep is the function (the module is tbsjax.sweeps, so nothing shadows it)
-    assert callable(tbsjax.sweep) and tbsjax.sweep.__module__ == "tbsjax.sweeps"
+    # tbsjax.sweep is the function (the family is the subpackage tbsjax.sweeps, so nothing
+    # shadows it), the same object the subpackage's face exports
+    import tbsjax.sweeps
+
+    assert callable(tbsjax.sweep) and tbsjax.sweep is tbsjax.sweeps.sweep
+    assert tbsjax.sweep.__module__ == "tbsjax.sweeps._sweep"
 
 
 def test_grid_order_and_shape(result):
@@ -126,8 +131,9 @@ def test_pool_figures_of_a_failed_member_and_padding():
     import jax
     import jax.numpy as jnp
 
-    from tbsjax.pool import run_pool
-    from tbsjax.sweeps import SWEEP_OUTPUTS, kept_figures
+    from tbsjax.solve import run_pool
+    from tbsjax.sweeps import SWEEP_OUTPUTS
+    from tbsjax.sweeps._chunk import kept_figures
 
     scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
     rpm = np.array([1500.0, 60.0, 429.0, 1500.0, 1500.0])  # the last one is padding
@@ -338,7 +344,8 @@ def test_default_solver_on_two_devices(tmp_path):
 
 
 def test_plots_of_a_sweep(result, tmp_path):
-    from tbsjax.plots import _sweep_plane, plot_eta_map, plot_merit_vs_speed
+    from tbsjax.io import plot_eta_map, plot_merit_vs_speed
+    from tbsjax.io._plots import _sweep_plane
 
     cl, rpm, table = _sweep_plane(result)
     assert cl.tolist() == [0.07, 0.13] and rpm.tolist() == [60, 429, 1500]
@@ -350,7 +357,7 @@ def test_plots_of_a_sweep(result, tmp_path):
         path = fn(result, tmp_path / f"{fn.__name__}.png")
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(tbsjax.InputError, match="keep_traces"):
-        from tbsjax.plots import plot_clearance_traces
+        from tbsjax.io import plot_clearance_traces
 
         plot_clearance_traces(result, tmp_path / "x.png")
 

@@ -14,12 +14,11 @@ import signal
 import threading
 import time
 
-import numpy as np
 import pytest
+from conftest import SWEEP_KW, SWEEP_SOLVER, assert_same_sweep
 
 import tbsjax
-from tbsjax.sweep_store import ChunkStore
-from conftest import SWEEP_KW, SWEEP_SOLVER, assert_same_sweep
+from tbsjax.sweeps._store import ChunkStore
 
 distributed = pytest.importorskip("distributed")
 
@@ -59,7 +58,7 @@ assert_same = assert_same_sweep
 
 
 def _compiled_count():
-    from tbsjax import sweep_chunk
+    from tbsjax.sweeps import _chunk as sweep_chunk
 
     return len(sweep_chunk._COMPILED)
 

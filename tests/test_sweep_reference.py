@@ -1,7 +1,7 @@
 """A sweep with the project's default solver against independent solves (issue 16, finding 4).
 
-The default sweep path is the pool (tbsjax.pool) stepping the *batched* fused Kvaerno5
-(a fresh Jacobian every step, no in-step retry: tbsjax.esdirk), a different code path
+The default sweep path is the pool (tbsjax.solve (the pool)) stepping the *batched* fused Kvaerno5
+(a fresh Jacobian every step, no in-step retry: tbsjax.solve (fused Kvaerno)), a different code path
 from `simulate`'s single fused solve. Its members are compared with single `simulate`
 runs and with the tight Dopri8 reference of conftest (another method at 1e-10).
 
@@ -30,9 +30,9 @@ def default_sweep(damped_params):
 def reference(damped_params):
     """Dopri8 at 1e-10 (conftest.REFERENCE) of member 0, the sweep's observables."""
     import jax
-
     from conftest import REFERENCE
-    from tbsjax.sweeps import SWEEP_OUTPUTS
+
+    from tbsjax.sweeps._sweep import SWEEP_OUTPUTS
 
     scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
     raw = jax.jit(lambda pp: tbsjax.solve_cycles(pp, 1.0, scene=scene, solver=REFERENCE,

@@ -96,7 +96,7 @@ def test_minimal_period_of_strobe_samples():
     """The label's period from the revolutions observed: a shot period-2 orbit whose
     revolutions coincide is period 1; a settled member whose samples repeat is periodic;
     a drifting one is not; too few revolutions keep the shot period."""
-    from tbsjax.sweep_steady import minimal_period, period_label
+    from tbsjax.sweeps._steady import minimal_period, period_label
 
     a, b = 5e-3, 4e-3
     d = np.array([0.1, -0.2, 0.1, -0.2])

@@ -11,14 +11,14 @@ max_steps 5000, 1 cycle, 36 samples, chunks of 4, 2 slots)."""
 import io
 import json
 
-import numpy as np
 import pytest
+from conftest import SWEEP_KW, SWEEP_SOLVER, assert_same_sweep
 
 import tbsjax
-import tbsjax.sweeps as sweeps_mod
+import tbsjax.sweeps._sweep as sweeps_mod
 from tbsjax.cli import main
-from tbsjax.sweep_store import ChunkStore, default_store_path
-from conftest import SWEEP_KW, SWEEP_SOLVER, assert_same_sweep
+from tbsjax.sweeps import default_store_path
+from tbsjax.sweeps._store import ChunkStore
 
 SOLVER = SWEEP_SOLVER
 #: 12 members, 3 chunks of 4; 60 rpm runs out of budget (NaN figures must survive the store)

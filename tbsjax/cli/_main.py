@@ -1,0 +1,53 @@
+"""The `tbsjax` command line. Each subcommand lives in tbsjax/commands/<name>.py and
+provides ``add_parser(subparsers)`` and ``run(args) -> int``.
+
+Errors in user input or a failed solve print one line ``tbsjax: error: ...`` to
+stderr and exit with status 2 (no traceback)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .._errors import InputError, SimulationError
+
+COMMANDS = ["simulate", "sweep", "report"]
+
+
+def build_parser(commands=COMMANDS) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tbsjax", description="Crank–slider with a clearance tripod-ball sliding joint: "
+        "simulate, sweep and report (SI units inside; mm and rpm at the edges).")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in commands:
+        mod = importlib.import_module(f"tbsjax.cli._{name}")
+        p = mod.add_parser(sub)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def run_cli(parser: argparse.ArgumentParser, argv=None, prog="tbsjax") -> int:
+    """Parse, configure the process (tbsjax.configure: 64-bit mode, compilation cache)
+    and run the subcommand; user errors become one line and exit status 2."""
+    args = parser.parse_args(argv)
+    from .._config import configure
+
+    configure()
+    try:
+        return int(args._run(args) or 0)
+    except (InputError, SimulationError, FileNotFoundError, IsADirectoryError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"{prog}: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+
+
+def main(argv=None) -> int:
+    return run_cli(build_parser(), argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,1 +1,0 @@
-"""Subcommands of the `tbsjax` command line (one module each)."""

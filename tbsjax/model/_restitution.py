@@ -1,0 +1,65 @@
+"""Coefficient of restitution of one roller impact under a contact law.
+
+A roller of effective mass m hitting its groove at normal speed v obeys
+m δ̈ = −p(δ, δ̇) with p from :func:`tbsjax.model.contact_force`. After separation
+the force is zero, so δ̇ at a time well past the Hertz contact duration
+t_H = 2.87 (m² / (K² v))^{1/5} is the exit speed, and e = −δ̇_exit / v.
+
+This is how damping parameters are related to the energy an impact loses
+(1 − e²) throughout the project: to choose a μ for synthetic data, to start the
+fit from a physical guess, and to document each damping law (docs/effects.md).
+Differentiable in every argument.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import jax
+import jax.numpy as jnp
+
+from .._compat import traced_without_callbacks
+from ._effects.tbs_contact import contact_force
+from ._params import Params
+
+
+def hertz_duration(K, m, v):
+    """Contact duration of an undamped Hertz impact (s)."""
+    return 2.87 * (m**2 / (K**2 * v)) ** 0.2
+
+
+@traced_without_callbacks
+def restitution(p: Params, *, m_eff=1.05, v_impact=0.01, damping: str = "paper"):
+    """Coefficient of restitution e ∈ (0, 1] of one impact (m_eff kg at v_impact m/s)."""
+    v = jnp.asarray(v_impact, jnp.float64)
+    tH = hertz_duration(p.K, m_eff, v)
+
+    def field(t, y, args):
+        d, dd = y[0], y[1]
+        force, _, _ = contact_force(d[None], dd[None], p, damping)
+        return jnp.stack([dd, -force[0] / m_eff])
+
+    y0 = jnp.stack([jnp.zeros_like(v) + 1e-30, v])  # just inside contact
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field), diffrax.Tsit5(), 0.0, 4.0 * tH, tH / 200, y0,
+        stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-14 + 0.0 * v),
+        max_steps=20_000, throw=False)
+    return -sol.ys[-1, 1] / v
+
+
+def energy_loss(p: Params, **kw):
+    """Fraction of the impact's kinetic energy lost, 1 − e²."""
+    return 1.0 - restitution(p, **kw) ** 2
+
+
+def mu_for_restitution(e_target, p: Params, *, m_eff=1.05, v_impact=0.01, iterations=40):
+    """The paper-law μ that gives restitution e_target at (m_eff, v_impact): bisection in log μ."""
+    lo, hi = jnp.log(1e-3), jnp.log(1e12)
+
+    def body(_, bounds):
+        a, b = bounds
+        mid = 0.5 * (a + b)
+        e = restitution(p.replace(mu=jnp.exp(mid)), m_eff=m_eff, v_impact=v_impact)
+        return jax.lax.cond(e > e_target, lambda: (mid, b), lambda: (a, mid))
+
+    a, b = jax.lax.fori_loop(0, iterations, body, (lo, hi))
+    return jnp.exp(0.5 * (a + b))

@@ -1,0 +1,217 @@
+"""The compiled chunk of a sweep (the *run* phase's unit of work): one
+jit(shard_map(pool or vmap(solve))) executable per static set-up, run on one chunk of
+members at a time. Everything a chunk needs travels in a :class:`ChunkSpec` (static,
+hashable, picklable) plus the chunk's SI field arrays, so the same function runs a
+chunk in this process or as a task on a Dask worker (:mod:`tbsjax.sweeps` (Dask))."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from .._errors import InputError
+from ..model._params import Params
+from ..model._scene import Scene
+from ..solve._config import SolverConfig
+from ..solve._pool import run_pool
+from ..solve._simulate import solve_cycles
+
+#: observables every sweep needs to compute its per-member figures
+SWEEP_OUTPUTS = ("alpha", "y3_ddot", "Md", "Md0", "Fa_1", "Fa_2", "Fa_3",
+                 "lam_1", "lam_2", "lam_3")
+#: per-member figures that have a gradient (contact fractions are piecewise constant)
+DIFFERENTIABLE = ("delta_alpha", "eta_Md", "max_abs_y3_ddot", "max_contact_force")
+MESH_AXIS = "members"
+SCHEDULES = ("pool", "lockstep")
+
+
+@dataclass(frozen=True)
+class ChunkSpec:
+    """The static set-up of every chunk of one sweep (one compiled executable per spec
+    and device set). `wrt` are SI fields; `of` is empty without `wrt`; `slots` is None
+    for the lockstep."""
+
+    scene: Scene
+    solver: SolverConfig
+    samples: int
+    cycles: int
+    chunk: int
+    schedule: str
+    slots: int | None
+    keep: tuple = ()
+    wrt: tuple = ()
+    of: tuple = ()
+
+    @property
+    def pool(self) -> bool:
+        return self.schedule == "pool"
+
+
+def member_figures(raw) -> dict[str, jnp.ndarray]:
+    """Per-member figures from one RawSolution (scalars; NaN for a failed member)."""
+    obs = raw.observables
+    force = jnp.stack([obs[f"Fa_{i}"] for i in (1, 2, 3)])  # (3, N)
+    lam = jnp.stack([obs[f"lam_{i}"] for i in (1, 2, 3)])
+    return {
+        "delta_alpha": raw.merit["delta_alpha"],
+        "eta_Md": raw.merit["eta_Md"],
+        "max_abs_y3_ddot": jnp.max(jnp.abs(obs["y3_ddot"])),
+        "max_contact_force": jnp.max(force),
+        "contact_fraction": jnp.mean(lam, axis=-1),  # (3,)
+        "steps": raw.steps,
+        "rejected_steps": raw.rejected_steps,
+        "status": raw.status,
+        "ok": raw.ok,
+    }
+
+
+def kept_figures(raw, keep: tuple = ()) -> dict:
+    """member_figures plus the kept traces (and their times when any are kept)."""
+    figs = member_figures(raw)
+    figs["traces"] = {k: raw.observables[k] for k in keep}
+    if keep:
+        figs["t"] = raw.t
+    return figs
+
+
+def member_solve(p: Params, cycles, *, scene: Scene, solver: SolverConfig, samples: int,
+                 keep: tuple = (), wrt: tuple = (), of: tuple = ()):
+    """One member: figures (and kept traces, and d figures/d wrt) — pure, vmap-able.
+
+    wrt: SI Params fields; the derivatives (len(of), len(wrt)) come from forward-mode
+    differentiation through the solve (diffrax ForwardMode: one JVP per field)."""
+    def run(theta):
+        pp = p.replace(**dict(zip(wrt, theta))) if wrt else p
+        raw = solve_cycles(pp, cycles, scene=scene, solver=solver, samples=samples,
+                           adjoint="forward",  # no reverse mode here: the fast loops
+                           batched=True)  # always run under vmap
+        figs = kept_figures(raw, keep)
+        return jnp.stack([figs[k] for k in of]) if of else jnp.zeros(0), figs
+
+    theta0 = jnp.stack([getattr(p, k) for k in wrt]) if wrt else jnp.zeros(0)
+    if not wrt:
+        return run(theta0)[1]
+    jac, figs = jax.jacfwd(run, has_aux=True)(theta0)
+    figs["jacobian"] = jac  # (len(of), len(wrt))
+    return figs
+
+
+_COMPILED: dict = {}
+
+
+def make_mesh(devices=None) -> Mesh:
+    """1-D mesh over `devices` (default all visible devices, every host's)."""
+    devs = list(jax.devices() if devices is None else devices)
+    if not devs:
+        raise InputError("devices: need at least one device")
+    return Mesh(np.array(devs), (MESH_AXIS,))
+
+
+def _chunk_function(mesh: Mesh, *, scene, solver, samples, keep, wrt, of):
+    """jit(shard_map(vmap(member_solve))) over the mesh's member axis."""
+    batched = jax.vmap(lambda p, c: member_solve(p, c, scene=scene, solver=solver,
+                                                 samples=samples, keep=keep, wrt=wrt, of=of),
+                       in_axes=(0, None))
+    if mesh.devices.size == 1:
+        return jax.jit(batched)
+    if solver.implicit and solver.newton != "fused":
+        # diffrax's own implicit stages (lineax) fail inside shard_map ("pytree does not
+        # match out_structure"), so they are partitioned by XLA from the sharded member
+        # axis instead: correct, but the devices' loops then advance in lockstep. The
+        # fused Kvaerno (the default) has no lineax call and takes the shard_map path.
+        member = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
+        return jax.jit(batched, in_shardings=(member, NamedSharding(mesh, PartitionSpec())),
+                       out_shardings=member)
+    # Each device runs its own while-loop over its own members (no per-step collective);
+    # check_vma is off because diffrax's internals carry unannotated loop state.
+    sharded = jax.shard_map(batched, mesh=mesh, in_specs=(PartitionSpec(MESH_AXIS), PartitionSpec()),
+                            out_specs=PartitionSpec(MESH_AXIS), check_vma=False)
+    return jax.jit(sharded)
+
+
+def _pool_function(mesh: Mesh, *, scene, solver, samples, keep, slots, cycles):
+    """jit(shard_map(run_pool)): each device re-batches its own share of the queue.
+
+    `cycles` is compiled in (a constant): measured 15-20% faster per sweep than passing
+    it as an argument, for a recompile when it changes."""
+    def run(p, valid):
+        out, stats = run_pool(p, valid, float(cycles), scene=scene, solver=solver,
+                              samples=samples, slots=slots,
+                              figures=lambda raw: kept_figures(raw, keep))
+        return out, jax.tree.map(lambda x: x[None], stats)  # (1,) per device
+
+    if mesh.devices.size == 1:
+        return jax.jit(run)
+    if solver.implicit and solver.newton != "fused":  # see _chunk_function
+        member = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
+        return jax.jit(run, in_shardings=(member, member),
+                       out_shardings=(member, NamedSharding(mesh, PartitionSpec())))
+    spec = PartitionSpec(MESH_AXIS)
+    return jax.jit(jax.shard_map(run, mesh=mesh, in_specs=(spec, spec),
+                                 out_specs=(spec, spec), check_vma=False))
+
+
+def _put(tree, sharding):
+    """Place a host pytree (leading member axis) on the mesh; every process passes the
+    same full arrays and contributes its addressable shards (multi-host safe)."""
+    def one(x):
+        x = np.asarray(x)
+        return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
+    return jax.tree.map(one, tree)
+
+
+def _to_host(tree):
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        return multihost_utils.process_allgather(tree, tiled=True)
+    return jax.tree.map(np.asarray, tree)
+
+
+
+def compiled_chunk(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid) -> tuple:
+    """(executable, compile seconds) for `spec` on `mesh`; 0 s when already compiled in
+    this process. The chunk's arrays only give the shapes (every chunk has the same)."""
+    # the lockstep takes the cycles as an argument: one executable serves any count
+    key = (spec if spec.pool else replace(spec, cycles=0), tuple(mesh.devices.flat))
+    fn = _COMPILED.get(key)
+    if fn is not None:
+        return fn, 0.0
+    t0 = time.perf_counter()
+    if spec.pool:
+        jitted = _pool_function(mesh, scene=spec.scene, solver=spec.solver, samples=spec.samples,
+                                keep=spec.keep, slots=spec.slots, cycles=spec.cycles)
+    else:
+        jitted = _chunk_function(mesh, scene=spec.scene, solver=spec.solver, samples=spec.samples,
+                                 keep=spec.keep, wrt=spec.wrt, of=spec.of)
+    fn = jitted.lower(*_call_args(spec, mesh, fields_chunk, valid)).compile()
+    _COMPILED[key] = fn
+    return fn, time.perf_counter() - t0
+
+
+def _call_args(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid):
+    sharding = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
+    p = _put(Params(**fields_chunk), sharding)
+    if spec.pool:
+        return p, _put(np.asarray(valid), sharding)
+    return p, jnp.asarray(float(spec.cycles))
+
+
+def run_chunk(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid) -> dict:
+    """Solve one chunk: {figure: (chunk, ...) numpy} in the chunk's slot order, plus
+    "_capacity" (the pool's slot-steps; 0 for the lockstep) and "_compile_s"."""
+    fn, compile_s = compiled_chunk(spec, mesh, fields_chunk, valid)
+    res = _to_host(jax.block_until_ready(fn(*_call_args(spec, mesh, fields_chunk, valid))))
+    capacity = 0
+    if spec.pool:
+        res, stats = res
+        capacity = int(np.sum(stats["iterations"])) * int(spec.slots)
+    res = dict(res)
+    res["_capacity"] = np.asarray(capacity, np.int64)
+    res["_compile_s"] = np.asarray(compile_s)
+    return res
