@@ -230,12 +230,39 @@ def test_quasi_steady_stand_ins_shipped():
     assert conds == {(c, r) for c in (0.07, 0.13) for r in (75.0, 183.0, 300.0, 429.0)}
 
 
+def _assert_close_json(a, b, path="", *, rtol=1e-6, loose=()):
+    """Two sidecars equal: same keys, strings, ints and bools; floats to rtol; the numbers
+    under the keys in `loose` (step counts, and changes measured at the noise floor) to 5 %
+    or 1e-3 absolute."""
+    assert type(a) is type(b) or {type(a), type(b)} <= {int, float}, path
+    if isinstance(a, dict):
+        assert sorted(a) == sorted(b), path
+        for k in a:
+            _assert_close_json(a[k], b[k], f"{path}.{k}", rtol=rtol, loose=loose)
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _assert_close_json(x, y, f"{path}[{i}]", rtol=rtol, loose=loose)
+    elif any(path.endswith(f".{k}") or f".{k}[" in path for k in loose) \
+            and not isinstance(a, (bool, str)):
+        assert b == pytest.approx(a, rel=0.05, abs=1e-3), path
+    elif isinstance(a, float) or isinstance(b, float):
+        assert b == pytest.approx(a, rel=rtol), path
+    else:
+        assert a == b, path
+
+
 @pytest.mark.stress
-def test_quasi_steady_record_regenerates_byte_for_byte(tmp_path):
-    """`identify synth --quasi-steady` reproduces a shipped record exactly (the cheapest:
-    0.13 mm at 300 rpm; ~1–2 min). Byte equality holds on the same CPU family / XLA build;
-    another CPU may round the 1e-9 solve differently in the 7th digit."""
+def test_quasi_steady_record_regenerates(tmp_path):
+    """`identify synth --quasi-steady` reproduces a shipped record (the cheapest: 0.13 mm at
+    300 rpm; ~1-2 min) to a stated tolerance, not byte for byte: another CPU rounds the
+    1e-9 solve differently in the 7th printed digit (seen: 0.05649253 vs 0.05649259 in
+    y3_ddot, 1.5e-5 of its noise). Each column must agree to 1e-3 of its noise std: a
+    different seed, noise draw, sensor chain or sample grid moves it by ~1 std, a solver
+    or settling change by far more than rounding."""
     import json
+
+    import numpy as np
 
     from tbsjax.identify import synth as S
 
@@ -244,8 +271,20 @@ def test_quasi_steady_record_regenerates_byte_for_byte(tmp_path):
     assert S.QS_CONDITIONS[side["generator"]["index"]] == (0.13, 300.0)
     S.make_quasi_steady_files(tmp_path, seed=side["generator"]["seed"], conditions=[(0.13, 300.0)],
                               command=side["generator"]["command"], progress=lambda *_: None)
-    assert (tmp_path / f"{name}.csv").read_bytes() == (DATA / f"{name}.csv").read_bytes()
-    assert (tmp_path / f"{name}.json").read_bytes() == (DATA / f"{name}.json").read_bytes()
+    new_text = (tmp_path / f"{name}.csv").read_text().splitlines()
+    old_text = (DATA / f"{name}.csv").read_text().splitlines()
+    assert new_text[0] == old_text[0] and len(new_text) == len(old_text)
+    header = old_text[0].split(",")
+    new = np.loadtxt(new_text[1:], delimiter=",")
+    old = np.loadtxt(old_text[1:], delimiter=",")
+    # the clock and the encoder are not solved: exact to the printed digits
+    np.testing.assert_array_equal(new[:, :2], old[:, :2])
+    for j, col in enumerate(header[2:], start=2):
+        tol = 1e-3 * side["noise_std"][col]
+        err = np.max(np.abs(new[:, j] - old[:, j]))
+        assert err <= tol, f"{col}: differs by {err:.3g} > {tol:.3g} (1e-3 of its noise std)"
+    _assert_close_json(side, json.loads((tmp_path / f"{name}.json").read_text()), rtol=1e-5,
+                       loose=("settle_changes", "settle_change_last", "steps"))
 
 
 def test_quasi_steady_record_not_fitted_as_a_run_up(monkeypatch, capsys):
