@@ -324,8 +324,12 @@ TWO_DEVICES_DEFAULT = textwrap.dedent("""
 @pytest.mark.stress
 def test_default_solver_on_two_devices(tmp_path):
     """The default fused Kvaerno5 runs under shard_map (each device its own loop); its
-    members agree with one device's to the tolerance (a batched solve rounds differently,
-    which moves the adaptive steps: measured ≤ 1.4% in steps, ≤ 1.3e-3 in η_Md)."""
+    members agree with one device's to what rounding can move them. A batched solve rounds
+    differently, and the adaptive steps drift with it: `python benchmarks/rounding_spread.py`
+    perturbs K in the 13th digit and measures, on these members, steps moving by up to 7.1 %
+    (the 429 rpm members) and η_Md by up to 0.48 %. The bounds are ~3x those: a real fault
+    (another tolerance or cycle count on one device, members swapped between devices) moves
+    steps by > 50 % or η by far more. One machine measured 5.6 % in steps (1410 vs 1335)."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
                JAX_PLATFORMS="cpu")
     proc = subprocess.run([sys.executable, "-c", TWO_DEVICES_DEFAULT], env=env,
@@ -333,8 +337,8 @@ def test_default_solver_on_two_devices(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     assert res["status"][0] == res["status"][1] == ["successful"] * 4
-    np.testing.assert_allclose(res["steps"][0], res["steps"][1], rtol=0.05)
-    np.testing.assert_allclose(res["eta"][0], res["eta"][1], rtol=1e-2)
+    np.testing.assert_allclose(res["steps"][0], res["steps"][1], rtol=0.2)
+    np.testing.assert_allclose(res["eta"][0], res["eta"][1], rtol=1.5e-2)
 
 
 def test_plots_of_a_sweep(result, tmp_path):
