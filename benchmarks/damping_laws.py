@@ -20,8 +20,7 @@ SPEEDS = (1e-3, 1e-2, 1e-1)  # m/s
 
 
 def table(label, law, p, field, values):
-    e_of = jax.jit(jax.vmap(lambda x, v: restitution(p.replace(**{field: x}), v_impact=v,
-                                                     damping=law)))
+    e_of = jax.jit(jax.vmap(lambda x, v: restitution(p.replace(**{field: x}), v_impact=v, damping=law)))
     print(f"\n{label}")
     print(f"| {field} | " + " | ".join(f"e at v = {v:g} m/s" for v in SPEEDS) + " |")
     print("|---:|" + "---:|" * len(SPEEDS))
@@ -32,15 +31,24 @@ def table(label, law, p, field, values):
 
 def main():
     p = Params.paper()
-    table("paper law K δ^1.5 + μ δ^n δ̇, n = 1 (MODEL.md)", "paper", p, "mu",
-          [2.0, 1e6, 1e7, 3.5e7, 1e8])
+    table("paper law K δ^1.5 + μ δ^n δ̇, n = 1 (MODEL.md)", "paper", p, "mu", [2.0, 1e6, 1e7, 3.5e7, 1e8])
     chi_hc = float(damping_factor(0.9, 0.01, "hunt_crossley"))
     chi_ln = float(damping_factor(0.9, 0.01, "lankarani_nikravesh"))
-    table(f"K δ^1.5 (1 + χ δ̇): χ for e = 0.9 at 1 cm/s by Hunt–Crossley ({chi_hc:.4g} s/m) and "
-          f"by Lankarani–Nikravesh ({chi_ln:.4g} s/m)", "hunt_crossley", p, "chi",
-          [chi_hc, chi_ln, 1.0, 30.0])
-    table("paper law with n = 1/4: e does not depend on the impact speed", "paper",
-          p.replace(n=0.25), "mu", [3e3, 1e4, 3e4])
+    table(
+        f"K δ^1.5 (1 + χ δ̇): χ for e = 0.9 at 1 cm/s by Hunt–Crossley ({chi_hc:.4g} s/m) and "
+        f"by Lankarani–Nikravesh ({chi_ln:.4g} s/m)",
+        "hunt_crossley",
+        p,
+        "chi",
+        [chi_hc, chi_ln, 1.0, 30.0],
+    )
+    table(
+        "paper law with n = 1/4: e does not depend on the impact speed",
+        "paper",
+        p.replace(n=0.25),
+        "mu",
+        [3e3, 1e4, 3e4],
+    )
 
 
 if __name__ == "__main__":

@@ -46,12 +46,16 @@ def cases(solver):
         ("contact damping off (elastic Hertz)", base.replace(damping="none"), {}),
         ("joint ideal (no clearance, closed form)", base.replace(joint="ideal"), {}),
         ("outputs: alpha, y3_ddot, Md only", base.replace(outputs=COMPARED), {}),
-        ("+ viscous groove friction 0.01 N·m·s", base.replace(groove_friction="viscous"),
-         {"friction_viscous": 0.01}),
+        (
+            "+ viscous groove friction 0.01 N·m·s",
+            base.replace(groove_friction="viscous"),
+            {"friction_viscous": 0.01},
+        ),
         ("+ motor drive (5 N·m·s, 0.05 kg·m²)", base.replace(drive="motor"), {}),
     ]
-    return [(label, scene, tight if "noise floor" in label else solver, extra)
-            for label, scene, extra in rows]
+    return [
+        (label, scene, tight if "noise floor" in label else solver, extra) for label, scene, extra in rows
+    ]
 
 
 def relative_change(x, ref):
@@ -68,9 +72,11 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=2, help="interleaved timing rounds (best kept)")
     args = ap.parse_args(argv)
     solver = SolverConfig()
-    print(f"tbsjax effects benchmark: {args.clearance_mm} mm, {args.rpm:g} rpm, μ = {MU_DAMPED:g}, "
-          f"{args.cycles} cycles, {args.samples} samples, solver {solver.name}/{solver.newton} "
-          f"rtol={solver.rtol:g}")
+    print(
+        f"tbsjax effects benchmark: {args.clearance_mm} mm, {args.rpm:g} rpm, μ = {MU_DAMPED:g}, "
+        f"{args.cycles} cycles, {args.samples} samples, solver {solver.name}/{solver.newton} "
+        f"rtol={solver.rtol:g}"
+    )
     todo = cases(solver)
     traces, runs, firsts = {}, {}, {}
     # Rounds interleave the cases so a load change on the shared machine hits all rows;
@@ -92,19 +98,26 @@ def main(argv=None):
         rows.append((label, tr.solver.steps, runs[label], firsts[label], changes))
 
     base_run = rows[0][2]
-    head = ("| case | steps | run (s) | run / default | Δα / range | Δÿ3 / range | ΔMd / range |\n"
-            "|---|---:|---:|---:|---:|---:|---:|")
+    head = (
+        "| case | steps | run (s) | run / default | Δα / range | Δÿ3 / range | ΔMd / range |\n"
+        "|---|---:|---:|---:|---:|---:|---:|"
+    )
     print()
     print(head)
     for label, steps, run_s, _, ch in rows:
         ratio = run_s / base_run if base_run > 0 else float("nan")
-        print(f"| {label} | {steps} | {run_s:.3f} | {ratio:.3f} | "
-              + " | ".join(f"{c:.3g}" for c in ch) + " |")
+        print(
+            f"| {label} | {steps} | {run_s:.3f} | {ratio:.3f} | " + " | ".join(f"{c:.3g}" for c in ch) + " |"
+        )
     print()
-    print("compile + first-call overhead (s): "
-          + ", ".join(f"{label.split(' (')[0]}: {c:.1f}" for label, _, _, c, _ in rows))
-    print(f"default case ranges: α {np.ptp(ref['alpha']):.3g} rad, ÿ3 {np.ptp(ref['y3_ddot']):.3g} "
-          f"m/s², Md {np.ptp(ref['Md']):.3g} N·m")
+    print(
+        "compile + first-call overhead (s): "
+        + ", ".join(f"{label.split(' (')[0]}: {c:.1f}" for label, _, _, c, _ in rows)
+    )
+    print(
+        f"default case ranges: α {np.ptp(ref['alpha']):.3g} rad, ÿ3 {np.ptp(ref['y3_ddot']):.3g} "
+        f"m/s², Md {np.ptp(ref['Md']):.3g} N·m"
+    )
 
 
 if __name__ == "__main__":

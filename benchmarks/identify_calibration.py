@@ -34,11 +34,23 @@ def noisy_traces(cleans, seed):
     for k, (spec, clean, theta1, std) in enumerate(cleans):
         rng = np.random.default_rng([1000 + seed, k])
         ch = {c: clean[c] + std[c] * rng.standard_normal(clean[c].shape) for c in CHANNELS}
-        side = {"clearance_mm": spec.clearance_mm, "rpm": spec.rpm,
-                "noise_std": {REQUIRED[c]: std[c] for c in CHANNELS},
-                "truth": {"K": spec.K, "mu": spec.mu}}
-        out.append(MeasuredTrace(Path(f"seed{seed}_{k}.csv"), S.sample_times(spec), theta1, ch,
-                                 spec.clearance_mm, spec.rpm, side))
+        side = {
+            "clearance_mm": spec.clearance_mm,
+            "rpm": spec.rpm,
+            "noise_std": {REQUIRED[c]: std[c] for c in CHANNELS},
+            "truth": {"K": spec.K, "mu": spec.mu},
+        }
+        out.append(
+            MeasuredTrace(
+                Path(f"seed{seed}_{k}.csv"),
+                S.sample_times(spec),
+                theta1,
+                ch,
+                spec.clearance_mm,
+                spec.rpm,
+                side,
+            )
+        )
     return out
 
 
@@ -56,8 +68,10 @@ def main(argv):
     model = L.CompiledModel()
     t0 = time.perf_counter()
     first = F.fit_traces(noisy_traces(cleans, 0), model=model)
-    print(f"seed 0 full pipeline: K/K_true = {first.K / Kt:.4f}, μ/μ_true = {first.mu / mt:.4f}, "
-          f"{first.iterations} iterations, {time.perf_counter() - t0:.1f} s")
+    print(
+        f"seed 0 full pipeline: K/K_true = {first.K / Kt:.4f}, μ/μ_true = {first.mu / mt:.4f}, "
+        f"{first.iterations} iterations, {time.perf_counter() - t0:.1f} s"
+    )
     rows = []
     t0 = time.perf_counter()
     for seed in range(n_seeds):
@@ -72,21 +86,32 @@ def main(argv):
         sd_s = np.sqrt(np.diag(us.cov_log))
         cover_s = (us.K.ci95[0] <= Kt <= us.K.ci95[1], us.mu.ci95[0] <= mt <= us.mu.ci95[1])
         rows.append((seed, *d, *(d / sd), *cover, u.chi2_reduced, it, *(d / sd_s), *cover_s))
-        print(f"seed {seed:2d}: K/K_true−1 = {u.K.estimate / Kt - 1:+.5f} (sd {sd[0]:.5f})  "
-              f"μ/μ_true−1 = {u.mu.estimate / mt - 1:+.5f} (sd {sd[1]:.5f})  covers K {cover[0]!s:5} "
-              f"μ {cover[1]!s:5}  χ²_red {u.chi2_reduced:.3f}  {it} it | secant sd "
-              f"{sd_s[0]:.5f} {sd_s[1]:.5f} covers {cover_s[0]!s:5} {cover_s[1]!s:5}", flush=True)
+        print(
+            f"seed {seed:2d}: K/K_true−1 = {u.K.estimate / Kt - 1:+.5f} (sd {sd[0]:.5f})  "
+            f"μ/μ_true−1 = {u.mu.estimate / mt - 1:+.5f} (sd {sd[1]:.5f})  covers K {cover[0]!s:5} "
+            f"μ {cover[1]!s:5}  χ²_red {u.chi2_reduced:.3f}  {it} it | secant sd "
+            f"{sd_s[0]:.5f} {sd_s[1]:.5f} covers {cover_s[0]!s:5} {cover_s[1]!s:5}",
+            flush=True,
+        )
     a = np.array(rows, dtype=float)
     print(f"\n{n_seeds} refits in {time.perf_counter() - t0:.1f} s")
-    print(f"coverage of the 95% intervals: K {a[:, 5].mean() * 100:.0f}%, μ {a[:, 6].mean() * 100:.0f}%, "
-          f"both {(a[:, 5] * a[:, 6]).mean() * 100:.0f}%")
-    print(f"pulls (ln est − ln true)/sd: K mean {a[:, 3].mean():+.2f} std {a[:, 3].std(ddof=1):.2f}; "
-          f"μ mean {a[:, 4].mean():+.2f} std {a[:, 4].std(ddof=1):.2f} (ideal 0, 1)")
-    print(f"secant (±1 sd) covariance: coverage K {a[:, 11].mean() * 100:.0f}%, μ "
-          f"{a[:, 12].mean() * 100:.0f}%, both {(a[:, 11] * a[:, 12]).mean() * 100:.0f}%; pulls std K "
-          f"{a[:, 9].std(ddof=1):.2f}, μ {a[:, 10].std(ddof=1):.2f}")
-    print(f"mean reduced χ² {a[:, 7].mean():.3f}; scatter of ln K {a[:, 1].std(ddof=1):.5f}, "
-          f"of ln μ {a[:, 2].std(ddof=1):.5f}")
+    print(
+        f"coverage of the 95% intervals: K {a[:, 5].mean() * 100:.0f}%, μ {a[:, 6].mean() * 100:.0f}%, "
+        f"both {(a[:, 5] * a[:, 6]).mean() * 100:.0f}%"
+    )
+    print(
+        f"pulls (ln est − ln true)/sd: K mean {a[:, 3].mean():+.2f} std {a[:, 3].std(ddof=1):.2f}; "
+        f"μ mean {a[:, 4].mean():+.2f} std {a[:, 4].std(ddof=1):.2f} (ideal 0, 1)"
+    )
+    print(
+        f"secant (±1 sd) covariance: coverage K {a[:, 11].mean() * 100:.0f}%, μ "
+        f"{a[:, 12].mean() * 100:.0f}%, both {(a[:, 11] * a[:, 12]).mean() * 100:.0f}%; pulls std K "
+        f"{a[:, 9].std(ddof=1):.2f}, μ {a[:, 10].std(ddof=1):.2f}"
+    )
+    print(
+        f"mean reduced χ² {a[:, 7].mean():.3f}; scatter of ln K {a[:, 1].std(ddof=1):.5f}, "
+        f"of ln μ {a[:, 2].std(ddof=1):.5f}"
+    )
 
 
 if __name__ == "__main__":

@@ -53,11 +53,13 @@ def run(label, traces, Kt, mt, **kw):
     dt = time.perf_counter() - t0
     rejected = sum(f["rejected_samples"] for f in res.faults)
     slips = sum(f["encoder_slips"] for f in res.faults)
-    print(f"{label:<34} {dt:6.1f} s  K {res.K / Kt - 1:+.4f} [{unc.K.ci95[0] / Kt:.3f}, "
-          f"{unc.K.ci95[1] / Kt:.3f}]  mu {res.mu / mt - 1:+.4f} [{unc.mu.ci95[0] / mt:.3f}, "
-          f"{unc.mu.ci95[1] / mt:.3f}]  chi2_red {unc.chi2_reduced:.3f}  rejected {rejected}  "
-          f"encoder slips {slips}  identifiable K {unc.K.identifiable} mu {unc.mu.identifiable}",
-          flush=True)
+    print(
+        f"{label:<34} {dt:6.1f} s  K {res.K / Kt - 1:+.4f} [{unc.K.ci95[0] / Kt:.3f}, "
+        f"{unc.K.ci95[1] / Kt:.3f}]  mu {res.mu / mt - 1:+.4f} [{unc.mu.ci95[0] / mt:.3f}, "
+        f"{unc.mu.ci95[1] / mt:.3f}]  chi2_red {unc.chi2_reduced:.3f}  rejected {rejected}  "
+        f"encoder slips {slips}  identifiable K {unc.K.identifiable} mu {unc.mu.identifiable}",
+        flush=True,
+    )
     return res, unc
 
 
@@ -70,8 +72,10 @@ def main():
     if "--faulty-only" not in sys.argv:
         run("clean", traces, Kt, mt)
     bad, injected = with_faults(traces, seed)
-    print(f"injected {injected} spikes (+-{SPIKE_SIGMA:g} sigma, {100 * SPIKE_FRACTION:g}% of samples) "
-          f"and 2 encoder slips (3 and 4 counts of 4096) into record 1")
+    print(
+        f"injected {injected} spikes (+-{SPIKE_SIGMA:g} sigma, {100 * SPIKE_FRACTION:g}% of samples) "
+        f"and 2 encoder slips (3 and 4 counts of 4096) into record 1"
+    )
     run("spikes + slips, no screening", bad, Kt, mt, screen=False, reject_outliers=False)
     run("spikes + slips, default (screened)", bad, Kt, mt)
 

@@ -26,8 +26,9 @@ from tbsjax.identify.report import common_truth  # noqa: E402
 from tbsjax.identify.traces import read_trace  # noqa: E402
 
 
-def handwritten_lm(problem, z0, *, window_s=None, max_iter=30, xtol=1e-4, loss_tol=0.05,
-                   max_step=1.0, max_rejections=3):
+def handwritten_lm(
+    problem, z0, *, window_s=None, max_iter=30, xtol=1e-4, loss_tol=0.05, max_step=1.0, max_rejections=3
+):
     """identify's former numpy LM (identify/fit.py before the split): Marquardt scaling,
     trust bound |Δz|∞ ≤ max_step, residual-only trial steps, r + J on acceptance."""
     z = np.clip(np.asarray(z0, float), L.Z_LOWER, L.Z_UPPER)
@@ -75,8 +76,10 @@ def main():
     handwritten_lm(problem, z_w, window_s=window, max_iter=1)
     O.levenberg_marquardt(problem, z_w, window_s=window, max_iter=1)
     print(f"loaded 2-core machine; {len(traces)} records, window {window or 'whole'}")
-    print(f"{'method':<28} {'start':>12} {'time s':>7} {'r+J':>4} {'r':>4} {'cost':>11} "
-          f"{'K err':>9} {'mu err':>9}")
+    print(
+        f"{'method':<28} {'start':>12} {'time s':>7} {'r+J':>4} {'r':>4} {'cost':>11} "
+        f"{'K err':>9} {'mu err':>9}"
+    )
     tot = {"optimistix": 0.0, "hand-written": 0.0}
     for fk, fm in starts:
         z0 = L.from_physical(fk * Kt, fm * mt)
@@ -89,10 +92,15 @@ def main():
             K, mu = (float(v) for v in L.to_physical(z))
             nj = problem.evaluations["jacobian"] - before["jacobian"]
             nr = problem.evaluations["residuals"] - before["residuals"]
-            print(f"{name + ' LM':<28} {f'K×{fk:g} μ×{fm:g}':>12} {dt:7.2f} {nj:>4} {nr:>4} "
-                  f"{c:11.4f} {K / Kt - 1:+9.5f} {mu / mt - 1:+9.5f}", flush=True)
-    print(f"total time: optimistix {tot['optimistix']:.2f} s, hand-written {tot['hand-written']:.2f} s; "
-          f"ratio optimistix/hand-written {tot['optimistix'] / tot['hand-written']:.2f}")
+            print(
+                f"{name + ' LM':<28} {f'K×{fk:g} μ×{fm:g}':>12} {dt:7.2f} {nj:>4} {nr:>4} "
+                f"{c:11.4f} {K / Kt - 1:+9.5f} {mu / mt - 1:+9.5f}",
+                flush=True,
+            )
+    print(
+        f"total time: optimistix {tot['optimistix']:.2f} s, hand-written {tot['hand-written']:.2f} s; "
+        f"ratio optimistix/hand-written {tot['optimistix'] / tot['hand-written']:.2f}"
+    )
 
 
 if __name__ == "__main__":

@@ -27,13 +27,24 @@ def main(argv):
     model = L.CompiledModel()
     t0 = time.perf_counter()
     for opt in O.OPTIMIZERS:  # warm-up: compiles residuals, Jacobian and the optax step
-        F.fit_traces(traces[:1], starts=[physics_start()], model=model, lattice=False, max_iter=1,
-              windows_s=(), optimizer=opt)
-    print(f"{len(traces)} traces, truth K = {Kt:.4g}, μ = {mt:.4g}; warm-up (compiles) "
-          f"{time.perf_counter() - t0:.1f} s")
+        F.fit_traces(
+            traces[:1],
+            starts=[physics_start()],
+            model=model,
+            lattice=False,
+            max_iter=1,
+            windows_s=(),
+            optimizer=opt,
+        )
+    print(
+        f"{len(traces)} traces, truth K = {Kt:.4g}, μ = {mt:.4g}; warm-up (compiles) "
+        f"{time.perf_counter() - t0:.1f} s"
+    )
     starts = offset_starts(Kt, mt, physics_start=physics_start())
-    print(f"{'start':<23} {'opt':<6} {'K/K_true':>9} {'μ/μ_true':>9} {'K 95% CI / truth':>18} "
-          f"{'μ 95% CI / truth':>18} {'loss':>9} {'iters':>5} {'res':>4} {'r+J':>4} {'s':>6}")
+    print(
+        f"{'start':<23} {'opt':<6} {'K/K_true':>9} {'μ/μ_true':>9} {'K 95% CI / truth':>18} "
+        f"{'μ 95% CI / truth':>18} {'loss':>9} {'iters':>5} {'res':>4} {'r+J':>4} {'s':>6}"
+    )
     total = {opt: 0.0 for opt in O.OPTIMIZERS}
     for name, s in starts:
         for opt in O.OPTIMIZERS:
@@ -46,13 +57,18 @@ def main(argv):
             mci = f"[{unc.mu.ci95[0] / mt:.4f}, {unc.mu.ci95[1] / mt:.4f}]"
             ev = res.evaluations
             ok = "" if (unc.K.identifiable and unc.mu.identifiable) else "  NOT IDENTIFIABLE"
-            print(f"{name:<23} {opt:<6} {res.K / Kt:9.4f} {res.mu / mt:9.4f} {kci:>18} {mci:>18} "
-                  f"{res.loss:9.2f} {res.iterations:5d} {ev['residuals']:4d} {ev['jacobian']:4d} "
-                  f"{dt:6.1f}{ok}", flush=True)
+            print(
+                f"{name:<23} {opt:<6} {res.K / Kt:9.4f} {res.mu / mt:9.4f} {kci:>18} {mci:>18} "
+                f"{res.loss:9.2f} {res.iterations:5d} {ev['residuals']:4d} {ev['jacobian']:4d} "
+                f"{dt:6.1f}{ok}",
+                flush=True,
+            )
     n = len(starts)
-    print(f"mean seconds per fit: lbfgs {total['lbfgs'] / n:.1f}, lm {total['lm'] / n:.1f}; "
-          f"ratio lbfgs/lm {total['lbfgs'] / total['lm']:.2f}× "
-          f"(res = residual-only solves incl. the 81-point lattice, r+J = residual+Jacobian)")
+    print(
+        f"mean seconds per fit: lbfgs {total['lbfgs'] / n:.1f}, lm {total['lm'] / n:.1f}; "
+        f"ratio lbfgs/lm {total['lbfgs'] / total['lm']:.2f}× "
+        f"(res = residual-only solves incl. the 81-point lattice, r+J = residual+Jacobian)"
+    )
 
 
 if __name__ == "__main__":

@@ -40,14 +40,19 @@ def main():
     for _ in range(3):
         problem.residuals(z0)
     t_res = (time.perf_counter() - t0) / 3
-    print(f"one evaluation over all traces: residuals {t_res:.3f} s, residuals + jacfwd "
-          f"{t_jac:.3f} s ({t_jac / t_res:.1f}×)")
+    print(
+        f"one evaluation over all traces: residuals {t_res:.3f} s, residuals + jacfwd "
+        f"{t_jac:.3f} s ({t_jac / t_res:.1f}×)"
+    )
 
     def report(name, z, seconds, evals):
         K, mu = (float(v) for v in L.to_physical(z))
         cost = O.cost(problem.residuals(z))
-        print(f"{name:<44} {seconds:7.1f} s  {evals:>4}  cost {cost:10.3f}  "
-              f"K/K_true−1 {K / Kt - 1:+.5f}  μ/μ_true−1 {mu / mt - 1:+.5f}", flush=True)
+        print(
+            f"{name:<44} {seconds:7.1f} s  {evals:>4}  cost {cost:10.3f}  "
+            f"K/K_true−1 {K / Kt - 1:+.5f}  μ/μ_true−1 {mu / mt - 1:+.5f}",
+            flush=True,
+        )
         return seconds, cost, abs(K / Kt - 1), abs(mu / mt - 1)
 
     print(f"{'method':<44} {'time':>9}  {'evals':>4}")
@@ -56,8 +61,10 @@ def main():
     ours = report("identify LM + jacfwd (res+Jacobian evals)", z, time.perf_counter() - t0, it + 1)
 
     out = {}
-    for label, step in (("scipy least_squares trf, 2-point, diff_step 1e-3", 1e-3),
-                        ("scipy least_squares trf, 2-point, default step", None)):
+    for label, step in (
+        ("scipy least_squares trf, 2-point, diff_step 1e-3", 1e-3),
+        ("scipy least_squares trf, 2-point, default step", None),
+    ):
         calls = [0]
 
         def fun(zz):
@@ -66,13 +73,14 @@ def main():
             return np.where(np.isfinite(rr), rr, 1e6)
 
         t0 = time.perf_counter()
-        sol = least_squares(fun, z0, jac="2-point", diff_step=step, method="trf", x_scale=1.0,
-                            max_nfev=60)
+        sol = least_squares(fun, z0, jac="2-point", diff_step=step, method="trf", x_scale=1.0, max_nfev=60)
         out[label] = report(label, sol.x, time.perf_counter() - t0, calls[0])
     s = out["scipy least_squares trf, 2-point, diff_step 1e-3"]
-    print(f"\nratio scipy(diff_step 1e-3)/identify: time {s[0] / ours[0]:.2f}×, "
-          f"cost excess {s[1] - ours[1]:+.3f}, |K error| {s[2] / max(ours[2], 1e-12):.2f}×, "
-          f"|μ error| {s[3] / max(ours[3], 1e-12):.2f}×")
+    print(
+        f"\nratio scipy(diff_step 1e-3)/identify: time {s[0] / ours[0]:.2f}×, "
+        f"cost excess {s[1] - ours[1]:+.3f}, |K error| {s[2] / max(ours[2], 1e-12):.2f}×, "
+        f"|μ error| {s[3] / max(ours[3], 1e-12):.2f}×"
+    )
 
 
 if __name__ == "__main__":

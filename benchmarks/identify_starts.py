@@ -24,8 +24,10 @@ def main(argv):
     model = L.CompiledModel()
     starts = offset_starts(Kt, mt, physics_start=physics_start())
     print(f"{len(traces)} traces, truth K = {Kt:.4g}, μ = {mt:.4g}")
-    print(f"{'start':<24} {'K/K_true':>9} {'μ/μ_true':>9} {'K 95% CI / truth':>18} "
-          f"{'μ 95% CI / truth':>18} {'iters':>5} {'s':>6}")
+    print(
+        f"{'start':<24} {'K/K_true':>9} {'μ/μ_true':>9} {'K 95% CI / truth':>18} "
+        f"{'μ 95% CI / truth':>18} {'iters':>5} {'s':>6}"
+    )
     for name, s in starts:
         t0 = time.perf_counter()
         res = F.fit_traces(traces, starts=[s], model=model)
@@ -33,8 +35,11 @@ def main(argv):
         dt = time.perf_counter() - t0
         kci = f"[{unc.K.ci95[0] / Kt:.4f}, {unc.K.ci95[1] / Kt:.4f}]"
         mci = f"[{unc.mu.ci95[0] / mt:.4f}, {unc.mu.ci95[1] / mt:.4f}]"
-        print(f"{name:<24} {res.K / Kt:9.4f} {res.mu / mt:9.4f} {kci:>18} {mci:>18} "
-              f"{res.iterations:5d} {dt:6.1f}", flush=True)
+        print(
+            f"{name:<24} {res.K / Kt:9.4f} {res.mu / mt:9.4f} {kci:>18} {mci:>18} "
+            f"{res.iterations:5d} {dt:6.1f}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -87,8 +87,10 @@ def compare(paths):
         for p in prob.parts:
             if isinstance(p, S.PeriodicRecordModel):
                 p.state = S.OrbitState(**{**saved[id(p)].__dict__})
-    saved = {id(p): S.OrbitState(**p.state.__dict__) for p in prob.parts
-             if isinstance(p, S.PeriodicRecordModel)}
+
+    saved = {
+        id(p): S.OrbitState(**p.state.__dict__) for p in prob.parts if isinstance(p, S.PeriodicRecordModel)
+    }
     rows = []
     reset()
     n0 = dict(prob.evaluations)
@@ -101,20 +103,29 @@ def compare(paths):
         reset()
         n0 = dict(prob.evaluations)
         t = time.perf_counter()
-        sol = least_squares(lambda zz: np.nan_to_num(prob.residuals(zz), nan=1e6), z0,
-                            method="trf", jac="2-point", diff_step=step, x_scale=1.0)
+        sol = least_squares(
+            lambda zz: np.nan_to_num(prob.residuals(zz), nan=1e6),
+            z0,
+            method="trf",
+            jac="2-point",
+            diff_step=step,
+            x_scale=1.0,
+        )
         dt = time.perf_counter() - t
         ev = prob.evaluations["residuals"] - n0["residuals"]
-        rows.append((f"scipy least_squares trf, 2-point, {name}", dt, ev, 0.5 * float(sol.fun @ sol.fun),
-                     sol.x))
+        rows.append(
+            (f"scipy least_squares trf, 2-point, {name}", dt, ev, 0.5 * float(sol.fun @ sol.fun), sol.x)
+        )
     print(f"{'method':<48}{'time':>8}{'evals':>7}{'cost':>13}  K/K_true−1  μ/μ_true−1")
     for name, dt, ev, c, z in rows:
         K, mu = (float(v) for v in L.to_physical(z))
         print(f"{name:<48}{dt:7.1f}s{ev:7d}{c:13.3f}  {K / TRUE_K - 1:+.5f}   {mu / TRUE_MU - 1:+.5f}")
     ours = rows[0]
     for row in rows[1:]:
-        print(f"ratio {row[0][34:]} / identify: time {row[1] / ours[1]:.2f}×, cost excess "
-              f"{row[3] - ours[3]:+.3f}")
+        print(
+            f"ratio {row[0][34:]} / identify: time {row[1] / ours[1]:.2f}×, cost excess "
+            f"{row[3] - ours[3]:+.3f}"
+        )
 
 
 def coverage(n_seeds, paths):
@@ -125,8 +136,9 @@ def coverage(n_seeds, paths):
 
     trs = _records(paths)
     z_true = L.from_physical(TRUE_K, TRUE_MU)
-    tight = S.SteadyModel(S.SteadyConfig(solver=tbsjax.SolverConfig(
-        name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000)))
+    tight = S.SteadyModel(
+        S.SteadyConfig(solver=tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000))
+    )
     t = time.perf_counter()
     clean = []
     for tr in trs:
@@ -149,8 +161,11 @@ def coverage(n_seeds, paths):
         rng = np.random.default_rng(1000 + seed)
         noisy = []
         for tr, cl in zip(trs, clean):
-            ch = {c: cl[i] + tr.noise_std[c] * rng.standard_normal(cl.shape[1])
-                  for i, c in enumerate(CHANNELS) if c in tr.channels}
+            ch = {
+                c: cl[i] + tr.noise_std[c] * rng.standard_normal(cl.shape[1])
+                for i, c in enumerate(CHANNELS)
+                if c in tr.channels
+            }
             noisy.append(replace(tr, channels=ch))
         prob = S.SteadyProblem(noisy, model=model)
         if warm is not None:  # orbits of the previous seed (same z neighbourhood)
@@ -171,9 +186,11 @@ def coverage(n_seeds, paths):
             line += f"  {name}/true−1 {est.estimate / truth - 1:+.5f} (sd {est.sd_log:.5f}) covers {ok!s:5}"
         print(f"{line}  χ²_red {unc.chi2_reduced:.3f}  {it} it  {time.perf_counter() - t:.1f} s", flush=True)
     print(f"\n{n_seeds} refits in {time.perf_counter() - t_all:.1f} s")
-    print(f"coverage of the 95% intervals: K {100 * np.mean(cover['K']):.0f}%, "
-          f"μ {100 * np.mean(cover['mu']):.0f}%, both "
-          f"{100 * np.mean(np.array(cover['K']) & np.array(cover['mu'])):.0f}%")
+    print(
+        f"coverage of the 95% intervals: K {100 * np.mean(cover['K']):.0f}%, "
+        f"μ {100 * np.mean(cover['mu']):.0f}%, both "
+        f"{100 * np.mean(np.array(cover['K']) & np.array(cover['mu'])):.0f}%"
+    )
     for name in ("K", "mu"):
         p = np.array(pulls[name])
         print(f"pulls {name}: mean {p.mean():+.2f} std {p.std():.2f} (ideal 0, 1)")
@@ -193,8 +210,9 @@ def coverage_linear(n_seeds, paths):
 
     trs = _records(paths)
     z_true = L.from_physical(TRUE_K, TRUE_MU)
-    tight = S.SteadyModel(S.SteadyConfig(solver=tbsjax.SolverConfig(
-        name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000)))
+    tight = S.SteadyModel(
+        S.SteadyConfig(solver=tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000))
+    )
     fitm = S.steady_model(S.SteadyConfig())
     t = time.perf_counter()
     bias, Js, _sig = [], [], []
@@ -205,8 +223,11 @@ def coverage_linear(n_seeds, paths):
         used = rec.mask.reshape(-1)
         bias.append((r_fit - r_tight)[used])  # (clean − model_fit)/σ
         Js.append(J[used])
-        print(f"{tr.path.name}: solver bias rms {np.sqrt(np.mean(bias[-1] ** 2)):.3f} σ "
-              f"({time.perf_counter() - t:.0f} s)", flush=True)
+        print(
+            f"{tr.path.name}: solver bias rms {np.sqrt(np.mean(bias[-1] ** 2)):.3f} σ "
+            f"({time.perf_counter() - t:.0f} s)",
+            flush=True,
+        )
     b, J = np.concatenate(bias), np.concatenate(Js)
     H = J.T @ J
     cover = {"K": [], "mu": []}
@@ -220,10 +241,12 @@ def coverage_linear(n_seeds, paths):
         for name, est, truth in (("K", unc.K, TRUE_K), ("mu", unc.mu, TRUE_MU)):
             cover[name].append(est.ci95[0] <= truth <= est.ci95[1])
             pulls[name].append((np.log(est.estimate) - np.log(truth)) / est.sd_log)
-    print(f"{n_seeds} seeds (linearised): coverage K {100 * np.mean(cover['K']):.0f}%, "
-          f"μ {100 * np.mean(cover['mu']):.0f}%; pulls K mean {np.mean(pulls['K']):+.2f} std "
-          f"{np.std(pulls['K']):.2f}, μ mean {np.mean(pulls['mu']):+.2f} std {np.std(pulls['mu']):.2f}; "
-          f"sd ln K {unc.K.sd_log:.2e}, sd ln μ {unc.mu.sd_log:.2e}")
+    print(
+        f"{n_seeds} seeds (linearised): coverage K {100 * np.mean(cover['K']):.0f}%, "
+        f"μ {100 * np.mean(cover['mu']):.0f}%; pulls K mean {np.mean(pulls['K']):+.2f} std "
+        f"{np.std(pulls['K']):.2f}, μ mean {np.mean(pulls['mu']):+.2f} std {np.std(pulls['mu']):.2f}; "
+        f"sd ln K {unc.K.sd_log:.2e}, sd ln μ {unc.mu.sd_log:.2e}"
+    )
 
 
 def main(argv):

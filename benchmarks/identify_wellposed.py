@@ -29,8 +29,7 @@ TIGHT = SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=1_000_000)
 
 def channels(lnK, base, ts, solver):
     p = base.replace(K=jnp.exp(lnK))
-    s = solve_cycles(p, 1.0, scene=L.FIT_SCENE, solver=solver, samples=2, t_save=ts,
-                     adjoint="forward")
+    s = solve_cycles(p, 1.0, scene=L.FIT_SCENE, solver=solver, samples=2, t_save=ts, adjoint="forward")
     return jnp.stack([s.observables[c] for c in ("alpha", "y3_ddot", "Md")])
 
 
@@ -40,34 +39,52 @@ def main():
     f = jax.jit(channels, static_argnums=3)
     jac = jax.jit(jax.jacfwd(channels), static_argnums=3)
     lnK = jnp.log(S.TRUE_K)
-    print(f"{'window':<22} {'solver spread / range':>30} {'max|dy/dlnK| / range':>30} "
-          f"{'|FD − fwd| / |fwd|':>26}")
-    print(f"{'':<22} {'α':>9} {'ÿ3':>9} {'M_d':>9}  {'α':>9} {'ÿ3':>9} {'M_d':>9}  "
-          f"{'α':>7} {'ÿ3':>7} {'M_d':>7}")
-    for label, t_start, t_end in [("cycle 1 (run-up)", 0.0, 1.0), ("cycles 1–2 (run-up)", 0.0, 2.0),
-                                  ("cycles 1–3 (run-up)", 0.0, 3.0), ("cycle 3 of 3 (settled?)", 2.0, 3.0),
-                                  ("cycle 5 of 5 (settled?)", 4.0, 5.0)]:
+    print(
+        f"{'window':<22} {'solver spread / range':>30} {'max|dy/dlnK| / range':>30} "
+        f"{'|FD − fwd| / |fwd|':>26}"
+    )
+    print(
+        f"{'':<22} {'α':>9} {'ÿ3':>9} {'M_d':>9}  {'α':>9} {'ÿ3':>9} {'M_d':>9}  "
+        f"{'α':>7} {'ÿ3':>7} {'M_d':>7}"
+    )
+    for label, t_start, t_end in [
+        ("cycle 1 (run-up)", 0.0, 1.0),
+        ("cycles 1–2 (run-up)", 0.0, 2.0),
+        ("cycles 1–3 (run-up)", 0.0, 3.0),
+        ("cycle 3 of 3 (settled?)", 2.0, 3.0),
+        ("cycle 5 of 5 (settled?)", 4.0, 5.0),
+    ]:
         ts = jnp.asarray(T * (t_start + (t_end - t_start) * np.arange(1, N + 1) / N))
         y = np.asarray(f(lnK, base, ts, L.FIT_SOLVER))
         yr = np.asarray(f(lnK, base, ts, TIGHT))
         rng = np.ptp(yr, axis=1)
         J = np.asarray(jac(lnK, base, ts, L.FIT_SOLVER))
         h = 1e-3
-        fd = (np.asarray(f(lnK + h, base, ts, L.FIT_SOLVER)) - np.asarray(f(lnK - h, base, ts, L.FIT_SOLVER))) / (2 * h)
+        fd = (
+            np.asarray(f(lnK + h, base, ts, L.FIT_SOLVER)) - np.asarray(f(lnK - h, base, ts, L.FIT_SOLVER))
+        ) / (2 * h)
         spread = np.max(np.abs(y - yr), axis=1) / rng
         sens = np.max(np.abs(J), axis=1) / rng
         agree = np.linalg.norm(fd - J, axis=1) / np.linalg.norm(J, axis=1)
-        print(f"{label:<22} " + " ".join(f"{v:9.2e}" for v in spread) + "  "
-              + " ".join(f"{v:9.3g}" for v in sens) + "  " + " ".join(f"{v:7.2f}" for v in agree),
-              flush=True)
+        print(
+            f"{label:<22} "
+            + " ".join(f"{v:9.2e}" for v in spread)
+            + "  "
+            + " ".join(f"{v:9.3g}" for v in sens)
+            + "  "
+            + " ".join(f"{v:7.2f}" for v in agree),
+            flush=True,
+        )
     # the settled-cycle alternative: does cycle 3 equal cycle 5 (a unique quasi-steady cycle)?
     ts3 = jnp.asarray(T * (2.0 + np.arange(1, N + 1) / N))
     ts5 = jnp.asarray(T * (4.0 + np.arange(1, N + 1) / N))
     a3 = np.asarray(f(lnK, base, ts3, TIGHT))
     a5 = np.asarray(f(lnK, base, ts5, TIGHT))
     d = np.max(np.abs(a3 - a5), axis=1) / np.ptp(a5, axis=1)
-    print("cycle 3 vs cycle 5 (same crank angles, tight solver): max |Δ| / range = "
-          + ", ".join(f"{n} {v:.2f}" for n, v in zip(("α", "ÿ3", "M_d"), d)))
+    print(
+        "cycle 3 vs cycle 5 (same crank angles, tight solver): max |Δ| / range = "
+        + ", ".join(f"{n} {v:.2f}" for n, v in zip(("α", "ÿ3", "M_d"), d))
+    )
 
 
 if __name__ == "__main__":

@@ -30,8 +30,10 @@ def main():
     a = ap.parse_args()
     params = [R.paper_params(d, clearance_mm=r0) for d in ("damped", "elastic") for r0 in (0.07, 0.13)]
     labels = [f"{d}/{r0}" for d in ("damped", "elastic") for r0 in (0.07, 0.13)]
-    print(f"{len(params)} members ({', '.join(labels)}), {a.cycles:g} cycles, {a.samples} samples, "
-          f"{R.REPORT_SOLVER.name} rtol={R.REPORT_SOLVER.rtol:g}; {jax.devices()[0].platform}")
+    print(
+        f"{len(params)} members ({', '.join(labels)}), {a.cycles:g} cycles, {a.samples} samples, "
+        f"{R.REPORT_SOLVER.name} rtol={R.REPORT_SOLVER.rtol:g}; {jax.devices()[0].platform}"
+    )
     out = {}
     for batched in (False, True):
         # compile (and warm) first, then time a second call
@@ -42,10 +44,15 @@ def main():
     (t_loop, steps, loop_res), (t_vmap, _, vmap_res) = out[False], out[True]
     print(f"steps per member: {steps}  (sum {sum(steps)}, B x max {len(steps) * max(steps)})")
     print(f"loop  {t_loop:7.2f} s  ({1e6 * t_loop / sum(steps):.1f} us per member-step)")
-    print(f"vmap  {t_vmap:7.2f} s  ({1e6 * t_vmap / (len(steps) * max(steps)):.1f} us per lockstep member-step)")
+    print(
+        f"vmap  {t_vmap:7.2f} s  ({1e6 * t_vmap / (len(steps) * max(steps)):.1f} us per lockstep member-step)"
+    )
     print(f"vmap / loop = {t_vmap / t_loop:.2f}")
-    same = all(abs(x.obs["alpha"] - y.obs["alpha"]).max() < 1e-9 for x, y in zip(loop_res, vmap_res)
-               if "damped" in x.label)
+    same = all(
+        abs(x.obs["alpha"] - y.obs["alpha"]).max() < 1e-9
+        for x, y in zip(loop_res, vmap_res)
+        if "damped" in x.label
+    )
     print(f"damped members agree between loop and vmap to 1e-9 rad: {same}")
 
 

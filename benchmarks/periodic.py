@@ -54,25 +54,47 @@ def timed(fn, *args, reps=7):
 
 def plain_map(solver):
     """One revolution by a plain diffrax solve (forward mode, no custom JVP)."""
+
     def fn(p, y0):
         ctrl, stepper = tbsjax.solve.stepping(p, SCENE, solver)
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), stepper, 0.0, p.period,
-                                  solver.dt0, y0, args=(p, SCENE),
-                                  saveat=diffrax.SaveAt(t1=True), stepsize_controller=ctrl,
-                                  max_steps=solver.max_steps, adjoint=diffrax.ForwardMode(),
-                                  throw=False)
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(vector_field),
+            stepper,
+            0.0,
+            p.period,
+            solver.dt0,
+            y0,
+            args=(p, SCENE),
+            saveat=diffrax.SaveAt(t1=True),
+            stepsize_controller=ctrl,
+            max_steps=solver.max_steps,
+            adjoint=diffrax.ForwardMode(),
+            throw=False,
+        )
         return sol.ys[-1]
+
     return fn
 
 
 def plain_flow(solver, ts):
     def fn(p, y0):
         ctrl, stepper = tbsjax.solve.stepping(p, SCENE, solver)
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), stepper, 0.0, ts[-1],
-                                  solver.dt0, y0, args=(p, SCENE), saveat=diffrax.SaveAt(ts=ts),
-                                  stepsize_controller=ctrl, max_steps=solver.max_steps,
-                                  adjoint=diffrax.ForwardMode(), throw=False)
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(vector_field),
+            stepper,
+            0.0,
+            ts[-1],
+            solver.dt0,
+            y0,
+            args=(p, SCENE),
+            saveat=diffrax.SaveAt(ts=ts),
+            stepsize_controller=ctrl,
+            max_steps=solver.max_steps,
+            adjoint=diffrax.ForwardMode(),
+            throw=False,
+        )
         return sol.ys
+
     return fn
 
 
@@ -106,12 +128,19 @@ def jacobian_costs(p, y0):
         "J_sens": (jax.jit(jax.jacfwd(lambda y: per.revolution_map(p, y, solver=FIT)[0])), (y0,)),
         "J_ad": (jax.jit(jax.jacfwd(lambda y: plain_map(FIT)(p, y))), (y0,)),
         "rec": (jax.jit(plain_flow(FIT, ts)), (p, y0)),
-        "rec_full": (jax.jit(lambda p, y: per.flow_with_sensitivities(p, y, ts, solver=FIT,
-                                                                      wrt=("K", "mu"))), (p, y0)),
+        "rec_full": (
+            jax.jit(lambda p, y: per.flow_with_sensitivities(p, y, ts, solver=FIT, wrt=("K", "mu"))),
+            (p, y0),
+        ),
         "rec_ad": (jax.jit(jax.jacfwd(record, argnums=(0, 1, 2))), (y0, p.K, p.mu)),
-        "rec_dir": (jax.jit(jax.jacfwd(lambda k, mu: per.flow(p.replace(K=k, mu=mu), y0, ts,
-                                                              solver=FIT)[0], argnums=(0, 1))),
-                    (p.K, p.mu)),
+        "rec_dir": (
+            jax.jit(
+                jax.jacfwd(
+                    lambda k, mu: per.flow(p.replace(K=k, mu=mu), y0, ts, solver=FIT)[0], argnums=(0, 1)
+                )
+            ),
+            (p.K, p.mu),
+        ),
         "model": (jax.jit(model), (p.K, p.mu)),
         "model_jac": (jax.jit(jax.jacfwd(model, argnums=(0, 1))), (p.K, p.mu)),
     }
@@ -120,15 +149,17 @@ def jacobian_costs(p, y0):
     Ja = fns["J_ad"][0](y0)
     s = np.asarray(state_scale(SCENE, p))
     diff = np.max(np.abs((np.asarray(Js) - np.asarray(Ja)) * s[None, :] / s[:, None]))
-    rows = (("one revolution (plain solve)", "rev", "rev"),
-            ("∂P/∂y, custom-JVP sensitivities", "J_sens", "rev"),
-            ("∂P/∂y, jax.jacfwd through diffrax", "J_ad", "rev"),
-            ("36-sample record (plain solve)", "rec", "rec"),
-            ("  + ∂/∂(y0, K, μ), flow_with_sensitivities", "rec_full", "rec"),
-            ("  + ∂/∂(y0, K, μ), jax.jacfwd through diffrax", "rec_ad", "rec"),
-            ("  + ∂/∂(K, μ) at fixed y0, jacfwd of flow", "rec_dir", "rec"),
-            ("orbit (warm Newton) + record", "model", "rec"),
-            ("  + ∂/∂(K, μ) through the orbit (IFT)", "model_jac", "rec"))
+    rows = (
+        ("one revolution (plain solve)", "rev", "rev"),
+        ("∂P/∂y, custom-JVP sensitivities", "J_sens", "rev"),
+        ("∂P/∂y, jax.jacfwd through diffrax", "J_ad", "rev"),
+        ("36-sample record (plain solve)", "rec", "rec"),
+        ("  + ∂/∂(y0, K, μ), flow_with_sensitivities", "rec_full", "rec"),
+        ("  + ∂/∂(y0, K, μ), jax.jacfwd through diffrax", "rec_ad", "rec"),
+        ("  + ∂/∂(K, μ) at fixed y0, jacfwd of flow", "rec_dir", "rec"),
+        ("orbit (warm Newton) + record", "model", "rec"),
+        ("  + ∂/∂(K, μ) through the orbit (IFT)", "model_jac", "rec"),
+    )
     for label, k, ref in rows:
         print(f"  {label:48s} {t[k] * 1e3:8.1f} ms  {t[k] / t[ref]:5.1f}× {ref}")
     print(f"  (the two ∂P/∂y agree to {diff:.1e} of the state scales)")
@@ -145,8 +176,10 @@ def settle_vs_newton(p, y_neighbour):
     settle_fn = jax.jit(functools.partial(per.settle, scene=SCENE, solver=CMP))
     print(f"  one revolution at Tsit5 1e-8: {t_rev * 1e3:.1f} ms; y_ref: 50 revolutions at 1e-10")
     print(f"  {'start':26s} {'settling':>20s}   {'method':7s} {'Newton':>36s}   ratio")
-    for label, y_start in (("cold (centred start)", initial_y(p, SCENE)),
-                           ("warm (neighbour's orbit)", jnp.asarray(y_neighbour))):
+    for label, y_start in (
+        ("cold (centred start)", initial_y(p, SCENE)),
+        ("warm (neighbour's orbit)", jnp.asarray(y_neighbour)),
+    ):
         d = np.max(np.abs((np.asarray(hist(p, y_start)) - y_ref) / s), axis=1)
         assert np.all(np.isfinite(d)), "settling failed"
         above = np.nonzero(d > EPS)[0]
@@ -155,20 +188,31 @@ def settle_vs_newton(p, y_neighbour):
         t_settle = k * t_rev
         cycles = 5 if label.startswith("cold") else 0
         for method in ("newton", "chord"):
-            fixed = jax.jit(functools.partial(per.periodic_orbit_fixed, period=1, scene=SCENE,
-                                              solver=CMP, tol=per.default_tol(CMP),
-                                              max_newton=10, method=method))
+            fixed = jax.jit(
+                functools.partial(
+                    per.periodic_orbit_fixed,
+                    period=1,
+                    scene=SCENE,
+                    solver=CMP,
+                    tol=per.default_tol(CMP),
+                    max_newton=10,
+                    method=method,
+                )
+            )
 
             def newton(p, y):
                 if cycles:
                     y = settle_fn(p, y, float(cycles))[0]
                 return fixed(p, y)
+
             o, t_newton = timed(newton, p, y_start, reps=3)
             err = float(np.max(np.abs((np.asarray(o.y0) - y_ref) / s)))
             ok = "" if bool(o.ok) else f" status {int(o.status)}"
-            print(f"  {label:26s} {k_txt} rev {t_settle * 1e3:7.1f} ms   {method:7s} "
-                  f"{cycles} rev + {int(o.newton_iterations):2d} it {t_newton * 1e3:7.1f} ms "
-                  f"(err {err:.0e}){ok}  {t_settle / t_newton:5.2f}×")
+            print(
+                f"  {label:26s} {k_txt} rev {t_settle * 1e3:7.1f} ms   {method:7s} "
+                f"{cycles} rev + {int(o.newton_iterations):2d} it {t_newton * 1e3:7.1f} ms "
+                f"(err {err:.0e}){ok}  {t_settle / t_newton:5.2f}×"
+            )
             label, k_txt, _t_txt = "", "   ", ""
 
 
@@ -179,8 +223,11 @@ def main():
         p = tbsjax.Params.paper(clearance_mm=c_mm, rpm=rpm, mu=3.5e7)
         orbit = tbsjax.periodic_orbit(p)
         m = np.sort(np.abs(np.asarray(orbit.multipliers)))[::-1]
-        print(f"\n{label}: orbit {orbit.status_name}, period {int(orbit.period)}, |m| "
-              + ", ".join(f"{v:.3f}" for v in m[:4]) + f", residual {float(orbit.residual):.1e}")
+        print(
+            f"\n{label}: orbit {orbit.status_name}, period {int(orbit.period)}, |m| "
+            + ", ".join(f"{v:.3f}" for v in m[:4])
+            + f", residual {float(orbit.residual):.1e}"
+        )
         print(" Jacobian of the revolution map at Tsit5 1e-6 (the fit's solver):")
         jacobian_costs(p, jnp.asarray(orbit.y0))
         neighbour = tbsjax.periodic_orbit(p.replace(omega=p.omega * 0.99))

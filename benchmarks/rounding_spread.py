@@ -38,10 +38,18 @@ def main(argv=None):
     steps, eta = np.array(steps), np.array(eta)
     spread_steps = (steps.max(0) - steps.min(0)) / steps.min(0)
     spread_eta = (eta.max(0) - eta.min(0)) / np.abs(eta).min(0)
-    print(json.dumps({"members": [f"{c} mm, {n} rpm" for c in (0.07, 0.13) for n in (75, 429)],
-                      "steps_min": steps.min(0).tolist(), "steps_max": steps.max(0).tolist(),
-                      "steps_spread_rel": spread_steps.round(4).tolist(),
-                      "eta_spread_rel": spread_eta.tolist()}, indent=1))
+    print(
+        json.dumps(
+            {
+                "members": [f"{c} mm, {n} rpm" for c in (0.07, 0.13) for n in (75, 429)],
+                "steps_min": steps.min(0).tolist(),
+                "steps_max": steps.max(0).tolist(),
+                "steps_spread_rel": spread_steps.round(4).tolist(),
+                "eta_spread_rel": spread_eta.tolist(),
+            },
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -85,6 +85,8 @@ def energy_bound(case) -> float:
     if case.mu >= 1e7:
         return 1e-4
     return ENERGY_RTOL
+
+
 #: finite-difference agreement on the smooth cases (relative, per parameter)
 FD_RTOL = 2e-2
 FD_STEP = 1e-3  # relative central-difference step
@@ -114,8 +116,12 @@ class Case:
         the measured penetration (≥ 2.8 µm) exceed r0. Gradients there are smooth
         functions of (K, μ, r0) and finite differences must agree with them. (At K = 1e11
         and r0 = 1 µm the shaft, 0.9 µm deep, bounces: not smooth.)"""
-        return (self.family == "matrix" and self.mu >= 1e7 and self.rpm == 60.0
-                and (self.r0 == 0.0 or (self.r0 <= 1e-6 and self.K <= 1e10)))
+        return (
+            self.family == "matrix"
+            and self.mu >= 1e7
+            and self.rpm == 60.0
+            and (self.r0 == 0.0 or (self.r0 <= 1e-6 and self.K <= 1e10))
+        )
 
     @property
     def name(self) -> str:
@@ -130,8 +136,10 @@ class Case:
 
 
 def matrix_cases(k_values=K_VALUES) -> list[Case]:
-    return [Case(K, r0, rpm, mu) for K, r0, rpm, mu in
-            itertools.product(k_values, R0_VALUES, RPM_VALUES, MU_VALUES)]
+    return [
+        Case(K, r0, rpm, mu)
+        for K, r0, rpm, mu in itertools.product(k_values, R0_VALUES, RPM_VALUES, MU_VALUES)
+    ]
 
 
 def extra_cases() -> list[Case]:
@@ -150,6 +158,7 @@ def all_cases(k_values=K_VALUES) -> list[Case]:
 
 
 # --- the solve, shared by every case --------------------------------------------------------
+
 
 def start_state(p: Params, press):
     """Initial state: the paper's centred start (press = 0), or the shaft lowered so that
@@ -170,18 +179,28 @@ def save_times(p: Params, cycles):
 
 
 def _solve(p, cycles, press, adjoint="recursive"):
-    return solve_cycles(p, 1.0, scene=SCENE, solver=SOLVER, samples=N_SAVE,
-                        t_save=save_times(p, cycles), y0=start_state(p, press), adjoint=adjoint)
+    return solve_cycles(
+        p,
+        1.0,
+        scene=SCENE,
+        solver=SOLVER,
+        samples=N_SAVE,
+        t_save=save_times(p, cycles),
+        y0=start_state(p, press),
+        adjoint=adjoint,
+    )
 
 
 def trace_loss(sol):
     """A trace loss of the kind identify/ minimises: mean squared α and y3 (scaled)."""
-    return (jnp.mean((sol.observables["alpha"] / ALPHA_SCALE) ** 2)
-            + jnp.mean((sol.observables["y3"] / Y3_SCALE) ** 2))
+    return jnp.mean((sol.observables["alpha"] / ALPHA_SCALE) ** 2) + jnp.mean(
+        (sol.observables["y3"] / Y3_SCALE) ** 2
+    )
 
 
 def _diagnostics(sol, p):
     """δ_max (m), energy residual (J), work scale (J), all-finite flag of one solution."""
+
     def at(t, y):
         ev = evaluate(t, y, p, SCENE)
         return jnp.max(ev.contact.delta), mechanical_energy(ev, p, SCENE)
@@ -190,15 +209,26 @@ def _diagnostics(sol, p):
     W, E = sol.y[:, -2], sol.y[:, -1]
     residual = W - E - (e_mech - e_mech[0])
     scale = jnp.max(jnp.abs(W)) + jnp.max(jnp.abs(E))
-    finite = (jnp.all(jnp.isfinite(sol.y)) & jnp.all(jnp.isfinite(sol.t))
-              & jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in sol.observables.values()])))
-    any_inf = (jnp.any(jnp.isinf(sol.y))
-               | jnp.any(jnp.stack([jnp.any(jnp.isinf(v)) for v in sol.observables.values()])))
+    finite = (
+        jnp.all(jnp.isfinite(sol.y))
+        & jnp.all(jnp.isfinite(sol.t))
+        & jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in sol.observables.values()]))
+    )
+    any_inf = jnp.any(jnp.isinf(sol.y)) | jnp.any(
+        jnp.stack([jnp.any(jnp.isinf(v)) for v in sol.observables.values()])
+    )
     # safe_norm maps a NaN eccentricity to r = 0: report NaN, not −r0, for a failed solve
     delta_max = jnp.where(jnp.all(jnp.isfinite(sol.y)), jnp.max(delta), jnp.nan)
-    return {"delta_max": delta_max, "delta_start": delta[0], "any_inf": any_inf,
-            "energy_residual": jnp.max(jnp.abs(residual)), "work_scale": scale, "e_mech_swing": jnp.max(e_mech) - jnp.min(e_mech),
-            "finite": finite, "loss": trace_loss(sol)}
+    return {
+        "delta_max": delta_max,
+        "delta_start": delta[0],
+        "any_inf": any_inf,
+        "energy_residual": jnp.max(jnp.abs(residual)),
+        "work_scale": scale,
+        "e_mech_swing": jnp.max(e_mech) - jnp.min(e_mech),
+        "finite": finite,
+        "loss": trace_loss(sol),
+    }
 
 
 @jax.jit
@@ -215,6 +245,7 @@ def loss_and_jvp(theta, direction, p, cycles, press):
     direction with every component non-zero, a NaN or inf in any component of ∂L/∂θ
     makes the directional derivative NaN or inf, so one JVP proves the whole gradient
     finite; the smooth cases add the three coordinate directions for the FD check."""
+
     def loss(th):
         q = p.replace(K=th[0], mu=th[1], r0=th[2])
         return trace_loss(_solve(q, cycles, press, adjoint="forward"))
@@ -226,7 +257,7 @@ def energy_depth_bound(case: Case, work_scale, e_mech_swing):
     """δ_E: the penetration at which ONE station would store all the energy in play,
     0.4·K·δ_E^2.5 = max|W| + max|E| + (E_mech swing) + 6·0.4·K·press^2.5 (MODEL.md's
     elastic energy). No physical motion can press a station deeper."""
-    stored0 = 6 * 0.4 * case.K * case.press ** 2.5
+    stored0 = 6 * 0.4 * case.K * case.press**2.5
     energy = work_scale + e_mech_swing + stored0
     return (energy / (0.4 * case.K)) ** 0.4
 
@@ -268,10 +299,16 @@ class Record:
 
     @property
     def ok(self) -> bool:
-        return (self.status == "successful" and self.start_ok and self.finite and not self.any_inf
-                and self.delta_max <= self.delta_bound
-                and self.energy_rel <= energy_bound(self.case) and self.grad_finite is not False
-                and (self.fd_rel is None or bool(np.all(self.fd_rel <= FD_RTOL))))
+        return (
+            self.status == "successful"
+            and self.start_ok
+            and self.finite
+            and not self.any_inf
+            and self.delta_max <= self.delta_bound
+            and self.energy_rel <= energy_bound(self.case)
+            and self.grad_finite is not False
+            and (self.fd_rel is None or bool(np.all(self.fd_rel <= FD_RTOL)))
+        )
 
 
 def log_scale(case: Case):
@@ -331,11 +368,26 @@ def run_case(case: Case, *, gradients: bool = True) -> Record:
             fd_rel = fd_check(case)[2]
         gsec = time.perf_counter() - t0
     work = max(d["work_scale"], 1e-12)
-    return Record(case, int(steps), int(rejected), status_name(status), seconds, cpu,
-                  bool(d["finite"]), bool(d["any_inf"]), d["delta_max"], d["delta_start"],
-                  energy_depth_bound(case, d["work_scale"], d["e_mech_swing"]),
-                  d["energy_residual"] / work, d["work_scale"], d["loss"], djvp, grad_finite,
-                  fd_rel, gsec)
+    return Record(
+        case,
+        int(steps),
+        int(rejected),
+        status_name(status),
+        seconds,
+        cpu,
+        bool(d["finite"]),
+        bool(d["any_inf"]),
+        d["delta_max"],
+        d["delta_start"],
+        energy_depth_bound(case, d["work_scale"], d["e_mech_swing"]),
+        d["energy_residual"] / work,
+        d["work_scale"],
+        d["loss"],
+        djvp,
+        grad_finite,
+        fd_rel,
+        gsec,
+    )
 
 
 def compile_all(case: Case):
@@ -351,21 +403,26 @@ def compile_all(case: Case):
 
 
 def format_table(records: list[Record]) -> str:
-    lines = ["| case | steps (rej.) | wall s | CPU s | δ_max µm | δ_E µm | energy resid. / work | gradient check |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| case | steps (rej.) | wall s | CPU s | δ_max µm | δ_E µm | energy resid. / work | gradient check |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in records:
         if r.grad_finite is None:
             g = "not checked"
         elif not r.grad_finite:
             g = "NOT finite"
         elif r.fd_rel is not None:
-            g = (f"finite (\\|∂L·v\\|/L = {r.sensitivity:.1e}), FD agrees to "
-                 + "/".join(f"{x:.0e}" for x in r.fd_rel))
+            g = f"finite (\\|∂L·v\\|/L = {r.sensitivity:.1e}), FD agrees to " + "/".join(
+                f"{x:.0e}" for x in r.fd_rel
+            )
         else:
             g = f"finite (\\|∂L·v\\|/L = {r.sensitivity:.1e})"
         flag = "" if r.ok else " **FAIL**"
-        lines.append(f"| {r.case.name}{flag} | {r.steps} ({r.rejected}) | {r.seconds:.3f} | {r.cpu_seconds:.3f} | "
-                     f"{r.delta_max * 1e6:.3g} | {r.delta_bound * 1e6:.3g} | {r.energy_rel:.1e} | {g} |")
+        lines.append(
+            f"| {r.case.name}{flag} | {r.steps} ({r.rejected}) | {r.seconds:.3f} | {r.cpu_seconds:.3f} | "
+            f"{r.delta_max * 1e6:.3g} | {r.delta_bound * 1e6:.3g} | {r.energy_rel:.1e} | {g} |"
+        )
     return "\n".join(lines)
 
 
@@ -441,8 +498,9 @@ def bad_input_table() -> str:
                     except SystemExit as exc:
                         rc = exc.code
                 line = next((ln for ln in err.getvalue().splitlines() if "error:" in ln), "")
-                rows.append(f"| `identify fit` (exit {rc}) | {label} | "
-                            f"`{line.replace(str(sub) + '/', '')}` |")
+                rows.append(
+                    f"| `identify fit` (exit {rc}) | {label} | `{line.replace(str(sub) + '/', '')}` |"
+                )
     return "\n".join(rows)
 
 
@@ -464,19 +522,27 @@ def compare_vmap(k_values=(1e9,)) -> str:
     steps_s = [int(jax.block_until_ready(primal(p, *_horizon(c)))[0]) for p, c in zip(ps, cases)]
     t_seq = time.perf_counter() - t0
     same = int(np.sum(steps_b == np.asarray(steps_s)))
-    return (f"{len(cases)} cases (K in {k_values}), {sum(steps_s)} steps in all, the slowest "
-            f"{max(steps_s)}: vmapped batch {t_batch:.2f} s, one after the other {t_seq:.2f} s, "
-            f"ratio {t_batch / t_seq:.2f} (step counts identical in {same} of {len(cases)})")
+    return (
+        f"{len(cases)} cases (K in {k_values}), {sum(steps_s)} steps in all, the slowest "
+        f"{max(steps_s)}: vmapped batch {t_batch:.2f} s, one after the other {t_seq:.2f} s, "
+        f"ratio {t_batch / t_seq:.2f} (step counts identical in {same} of {len(cases)})"
+    )
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="K = 1e9 only")
     ap.add_argument("--no-gradients", action="store_true")
-    ap.add_argument("--bad-input", action="store_true",
-                    help="print the bad-input corpus and the message each gets, then exit")
-    ap.add_argument("--compare-vmap", action="store_true",
-                    help="time the K = 1e9 cases vmapped against sequential, then exit")
+    ap.add_argument(
+        "--bad-input",
+        action="store_true",
+        help="print the bad-input corpus and the message each gets, then exit",
+    )
+    ap.add_argument(
+        "--compare-vmap",
+        action="store_true",
+        help="time the K = 1e9 cases vmapped against sequential, then exit",
+    )
     args = ap.parse_args(argv)
     if args.compare_vmap:
         print(compare_vmap())
@@ -492,21 +558,29 @@ def main(argv=None) -> int:
     print(format_table(records))
     n_ok = sum(r.ok for r in records)
     smooth = [r for r in records if r.fd_rel is not None]
-    print(f"\n{n_ok} of {len(records)} cases pass; solver {SOLVER.name} rtol={SOLVER.rtol:g} "
-          f"atol={SOLVER.atol:g} max_steps={SOLVER.max_steps}; {N_SAVE} saved states per case")
-    print(f"compile: primal {c_primal:.1f} s, gradient {c_grad:.1f} s; total wall {total:.1f} s, "
-          f"CPU {cpu_total:.1f} s "
-          f"(solves {sum(r.seconds for r in records):.1f} s, gradients+FD "
-          f"{sum(r.grad_seconds for r in records):.1f} s); {len(smooth)} smooth cases FD-checked")
+    print(
+        f"\n{n_ok} of {len(records)} cases pass; solver {SOLVER.name} rtol={SOLVER.rtol:g} "
+        f"atol={SOLVER.atol:g} max_steps={SOLVER.max_steps}; {N_SAVE} saved states per case"
+    )
+    print(
+        f"compile: primal {c_primal:.1f} s, gradient {c_grad:.1f} s; total wall {total:.1f} s, "
+        f"CPU {cpu_total:.1f} s "
+        f"(solves {sum(r.seconds for r in records):.1f} s, gradients+FD "
+        f"{sum(r.grad_seconds for r in records):.1f} s); {len(smooth)} smooth cases FD-checked"
+    )
     wild = [r for r in records if r.sensitivity > 1e3]
-    print(f"{len(wild)} cases have a finite but exploding derivative, |∂L·v|/L > 1e3 "
-          f"(largest {max(r.sensitivity for r in records):.1e}): "
-          + f"{sum(r.case.smooth for r in wild)} of them smooth; by K: "
-          + ", ".join(f"{k:.0e}: {sum(r.case.K == k for r in wild)}" for k in K_VALUES))
+    print(
+        f"{len(wild)} cases have a finite but exploding derivative, |∂L·v|/L > 1e3 "
+        f"(largest {max(r.sensitivity for r in records):.1e}): "
+        + f"{sum(r.case.smooth for r in wild)} of them smooth; by K: "
+        + ", ".join(f"{k:.0e}: {sum(r.case.K == k for r in wild)}" for k in K_VALUES)
+    )
     worst = max(records, key=lambda r: r.energy_rel)
-    print(f"worst energy residual {worst.energy_rel:.2e} of the work scale ({worst.case.name}); "
-          f"deepest penetration {max(r.delta_max for r in records) * 1e6:.3g} µm; "
-          f"most steps {max(r.steps for r in records)}")
+    print(
+        f"worst energy residual {worst.energy_rel:.2e} of the work scale ({worst.case.name}); "
+        f"deepest penetration {max(r.delta_max for r in records) * 1e6:.3g} µm; "
+        f"most steps {max(r.steps for r in records)}"
+    )
     return 0 if n_ok == len(records) else 1
 
 

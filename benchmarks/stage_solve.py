@@ -28,8 +28,11 @@ import tbsjax
 from tbsjax.model import state_scale, vector_field
 from tbsjax.solve import initial_y, make_solver
 
-SOLVERS = {"Kvaerno5 (fused)": dict(), "Kvaerno5 (diffrax Newton)": dict(newton="newton"),
-           "Tsit5": dict(name="Tsit5")}
+SOLVERS = {
+    "Kvaerno5 (fused)": dict(),
+    "Kvaerno5 (diffrax Newton)": dict(newton="newton"),
+    "Tsit5": dict(name="Tsit5"),
+}
 
 
 def compiled_solve(cfg, p, scene, rtol):
@@ -39,10 +42,19 @@ def compiled_solve(cfg, p, scene, rtol):
 
     def solve(pp):
         return diffrax.diffeqsolve(
-            diffrax.ODETerm(vector_field), solver, 0.0, pp.period, cfg.dt0, initial_y(pp, scene),
-            (pp, scene), saveat=diffrax.SaveAt(t1=True, solver_state=True),
-            stepsize_controller=controller, max_steps=1_000_000, adjoint=diffrax.ForwardMode(),
-            throw=False)
+            diffrax.ODETerm(vector_field),
+            solver,
+            0.0,
+            pp.period,
+            cfg.dt0,
+            initial_y(pp, scene),
+            (pp, scene),
+            saveat=diffrax.SaveAt(t1=True, solver_state=True),
+            stepsize_controller=controller,
+            max_steps=1_000_000,
+            adjoint=diffrax.ForwardMode(),
+            throw=False,
+        )
 
     return jax.jit(solve).lower(p).compile()
 
@@ -55,14 +67,18 @@ def main(argv=None):
     args = ap.parse_args(argv)
     scene = tbsjax.Scene()
     print(f"jax {jax.__version__}; rtol = atol = {args.rtol:g}; best of {args.repeats} interleaved")
-    print(f"{'case':8s} {'solver':26s} {'wall s':>8s} {'steps':>7s} {'rejected':>8s} {'us/step':>8s} "
-          f"{'iters/acc':>9s} {'jac/acc':>8s}")
+    print(
+        f"{'case':8s} {'solver':26s} {'wall s':>8s} {'steps':>7s} {'rejected':>8s} {'us/step':>8s} "
+        f"{'iters/acc':>9s} {'jac/acc':>8s}"
+    )
     for case in args.cases.split(","):
         if case not in CASES:
             ap.error(f"unknown case {case!r}; one of {', '.join(CASES)}")
         p = case_params(case)
-        runs = {label: compiled_solve(tbsjax.SolverConfig(**kw), p, scene, args.rtol)
-                for label, kw in SOLVERS.items()}
+        runs = {
+            label: compiled_solve(tbsjax.SolverConfig(**kw), p, scene, args.rtol)
+            for label, kw in SOLVERS.items()
+        }
         best = {label: float("inf") for label in runs}
         sols = {}
         for label, fn in runs.items():
@@ -79,11 +95,16 @@ def main(argv=None):
             extra = ""
             if hasattr(st, "iterations"):
                 extra = f"{int(st.iterations) / acc:9.2f} {int(st.jacobians) / acc:8.3f}"
-            print(f"{case:8s} {label:26s} {best[label]:8.3f} {n:7d} {n - acc:8d} "
-                  f"{1e6 * best[label] / n:8.1f} {extra}", flush=True)
+            print(
+                f"{case:8s} {label:26s} {best[label]:8.3f} {n:7d} {n - acc:8d} "
+                f"{1e6 * best[label] / n:8.1f} {extra}",
+                flush=True,
+            )
         f, d = best["Kvaerno5 (fused)"], best["Kvaerno5 (diffrax Newton)"]
-        print(f"{case:8s} fused vs diffrax Kvaerno5: {d / f:.2f}x faster; vs Tsit5: "
-              f"{f / best['Tsit5']:.2f}x its time")
+        print(
+            f"{case:8s} fused vs diffrax Kvaerno5: {d / f:.2f}x faster; vs Tsit5: "
+            f"{f / best['Tsit5']:.2f}x its time"
+        )
 
 
 if __name__ == "__main__":

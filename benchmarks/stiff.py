@@ -76,24 +76,30 @@ def _hires(t, y):
 
     y1, y2, y3, y4, y5, y6, y7, y8 = (y[i] for i in range(8))
     f7 = 280.0 * y6 * y8 - 1.81 * y7
-    return jnp.stack([
-        -1.71 * y1 + 0.43 * y2 + 8.32 * y3 + 0.0007,
-        1.71 * y1 - 8.75 * y2,
-        -10.03 * y3 + 0.43 * y4 + 0.035 * y5,
-        8.32 * y2 + 1.71 * y3 - 1.12 * y4,
-        -1.745 * y5 + 0.43 * y6 + 0.43 * y7,
-        -280.0 * y6 * y8 + 0.69 * y4 + 1.71 * y5 - 0.43 * y6 + 0.69 * y7,
-        f7,
-        -f7,
-    ])
+    return jnp.stack(
+        [
+            -1.71 * y1 + 0.43 * y2 + 8.32 * y3 + 0.0007,
+            1.71 * y1 - 8.75 * y2,
+            -10.03 * y3 + 0.43 * y4 + 0.035 * y5,
+            8.32 * y2 + 1.71 * y3 - 1.12 * y4,
+            -1.745 * y5 + 0.43 * y6 + 0.43 * y7,
+            -280.0 * y6 * y8 + 0.69 * y4 + 1.71 * y5 - 0.43 * y6 + 0.69 * y7,
+            f7,
+            -f7,
+        ]
+    )
 
 
 def _orego(t, y):
     import jax.numpy as jnp
 
-    return jnp.stack([77.27 * (y[1] + y[0] * (1.0 - 8.375e-6 * y[0] - y[1])),
-                      (y[2] - (1.0 + y[0]) * y[1]) / 77.27,
-                      0.161 * (y[0] - y[2])])
+    return jnp.stack(
+        [
+            77.27 * (y[1] + y[0] * (1.0 - 8.375e-6 * y[0] - y[1])),
+            (y[2] - (1.0 + y[0]) * y[1]) / 77.27,
+            0.161 * (y[0] - y[2]),
+        ]
+    )
 
 
 _FIELDS = {"VDPOL": _vdpol, "ROBER": _rober, "HIRES": _hires, "OREGO": _orego}
@@ -128,8 +134,16 @@ def radau(problem: Problem, rtol: float, ts: np.ndarray):
 
     f, jac = _scipy_field(problem)
     t0 = time.process_time()
-    sol = solve_ivp(f, (0.0, problem.t1), np.asarray(problem.y0, float), method="Radau",
-                    dense_output=True, rtol=rtol, atol=rtol * problem.atol_scale, jac=jac)
+    sol = solve_ivp(
+        f,
+        (0.0, problem.t1),
+        np.asarray(problem.y0, float),
+        method="Radau",
+        dense_output=True,
+        rtol=rtol,
+        atol=rtol * problem.atol_scale,
+        jac=jac,
+    )
     ys = sol.sol(ts).T
     cpu = time.process_time() - t0
     assert sol.success, sol.message
@@ -151,8 +165,9 @@ def reference(problem: Problem, ts: np.ndarray | None = None) -> np.ndarray:
         y = np.asarray(problem.y0, float)
         out = [y]
         for a, b in zip(ts[:-1], ts[1:]):
-            sol = solve_ivp(f, (a, b), y, method="Radau", rtol=REF_RTOL,
-                            atol=REF_RTOL * problem.atol_scale, jac=jac)
+            sol = solve_ivp(
+                f, (a, b), y, method="Radau", rtol=REF_RTOL, atol=REF_RTOL * problem.atol_scale, jac=jac
+            )
             assert sol.success, sol.message
             y = sol.y[:, -1]
             out.append(y)
@@ -168,8 +183,9 @@ def error(ys, ref, *, end: bool = False) -> float:
     return float(np.max(e[-1] if end else e))
 
 
-def make_solve(problem: Problem, solver: str, ts: np.ndarray, *, max_steps: int = 200_000,
-               saveat_state: bool = False):
+def make_solve(
+    problem: Problem, solver: str, ts: np.ndarray, *, max_steps: int = 200_000, saveat_state: bool = False
+):
     """A jitted rtol -> diffrax Solution of `problem` with `solver` ('fused' or 'kvaerno5')."""
     import diffrax
     import jax
@@ -184,10 +200,17 @@ def make_solve(problem: Problem, solver: str, ts: np.ndarray, *, max_steps: int 
         atol = rtol * problem.atol_scale
         stepper = FusedKvaerno(rtol=rtol, atol=atol) if solver == "fused" else diffrax.Kvaerno5()
         return diffrax.diffeqsolve(
-            term, stepper, 0.0, problem.t1, 1e-6, y0,
+            term,
+            stepper,
+            0.0,
+            problem.t1,
+            1e-6,
+            y0,
             saveat=diffrax.SaveAt(ts=jnp.asarray(ts), solver_state=saveat_state),
             stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
-            max_steps=max_steps, throw=False)
+            max_steps=max_steps,
+            throw=False,
+        )
 
     return jax.jit(run)
 
@@ -196,8 +219,7 @@ def solve(problem: Problem, solver: str, rtol: float, ts: np.ndarray | None = No
     """(ys, steps, rejected, ok) of one solve (compiles on first use per problem/solver)."""
     ts = save_times(problem) if ts is None else ts
     sol = make_solve(problem, solver, ts)(rtol)
-    return (np.asarray(sol.ys), int(sol.stats["num_steps"]), int(sol.stats["num_rejected_steps"]),
-            _ok(sol))
+    return (np.asarray(sol.ys), int(sol.stats["num_steps"]), int(sol.stats["num_rejected_steps"]), _ok(sol))
 
 
 def _ok(sol) -> bool:
@@ -231,25 +253,46 @@ def run_benchmark(problems, rtols, rounds: int) -> list[dict]:
                     wall[s].append(time.perf_counter() - w0)
             for s in SOLVERS:
                 sol = out[s]
-                rows.append(dict(problem=name, solver=s, rtol=rtol,
-                                 ok=_ok(sol),
-                                 steps=int(sol.stats["num_steps"]),
-                                 rejected=int(sol.stats["num_rejected_steps"]),
-                                 error=error(sol.ys, ref), error_end=error(sol.ys, ref, end=True),
-                                 cpu_s=min(cpu[s]), wall_s=min(wall[s]),
-                                 compile_s=compile_s[s]))
+                rows.append(
+                    dict(
+                        problem=name,
+                        solver=s,
+                        rtol=rtol,
+                        ok=_ok(sol),
+                        steps=int(sol.stats["num_steps"]),
+                        rejected=int(sol.stats["num_rejected_steps"]),
+                        error=error(sol.ys, ref),
+                        error_end=error(sol.ys, ref, end=True),
+                        cpu_s=min(cpu[s]),
+                        wall_s=min(wall[s]),
+                        compile_s=compile_s[s],
+                    )
+                )
             ys, steps, cpu_r = radau(prob, rtol, ts)
-            rows.append(dict(problem=name, solver="radau", rtol=rtol, ok=True, steps=steps,
-                             rejected=None, error=error(ys, ref),
-                             error_end=error(ys, ref, end=True), cpu_s=cpu_r, wall_s=None,
-                             compile_s=None))
+            rows.append(
+                dict(
+                    problem=name,
+                    solver="radau",
+                    rtol=rtol,
+                    ok=True,
+                    steps=steps,
+                    rejected=None,
+                    error=error(ys, ref),
+                    error_end=error(ys, ref, end=True),
+                    cpu_s=cpu_r,
+                    wall_s=None,
+                    compile_s=None,
+                )
+            )
     return rows
 
 
 def table(rows) -> str:
-    lines = ["| problem | rtol | solver | steps (rej.) | error at t1 | error, dense | CPU s "
-             "| vs fused: steps | error at t1 | CPU |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| problem | rtol | solver | steps (rej.) | error at t1 | error, dense | CPU s "
+        "| vs fused: steps | error at t1 | CPU |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     by = {(r["problem"], r["rtol"], r["solver"]): r for r in rows}
     for r in rows:
         f = by[(r["problem"], r["rtol"], "fused")]
@@ -259,7 +302,8 @@ def table(rows) -> str:
             f"| {r['problem']} | {r['rtol']:.0e} | {r['solver']}{ok} | {r['steps']}{rej} | "
             f"{r['error_end']:.1e} | {r['error']:.1e} | {r['cpu_s']:.4f} | "
             f"{r['steps'] / f['steps']:.1f}× | {r['error_end'] / max(f['error_end'], 1e-300):.2g}× | "
-            f"{r['cpu_s'] / f['cpu_s']:.1f}× |")
+            f"{r['cpu_s'] / f['cpu_s']:.1f}× |"
+        )
     return "\n".join(lines)
 
 
@@ -275,8 +319,10 @@ def main(argv=None):
     tbsjax.configure()
     rows = run_benchmark(a.problems.split(","), [float(x) for x in a.rtols.split(",")], a.rounds)
     print(table(rows))
-    print("(steps: diffrax num_steps incl. rejected, Radau accepted steps; CPU: best of "
-          "rounds, this process; ratios are per row against fused.)")
+    print(
+        "(steps: diffrax num_steps incl. rejected, Radau accepted steps; CPU: best of "
+        "rounds, this process; ratios are per row against fused.)"
+    )
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(rows, fh, indent=1)

@@ -24,8 +24,7 @@ import numpy as np
 
 
 def _args(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
     d = sub.add_parser("diagram")
     d.add_argument("--mu", type=float, default=3.5e7)
@@ -34,8 +33,12 @@ def _args(argv=None):
     d.add_argument("--last", type=int, default=8)
     d.add_argument("--max-period", type=int, default=2)
     d.add_argument("--samples", type=int, default=90)
-    d.add_argument("--max-newton", type=int, default=10,
-                   help="Newton iterations per try (from 5 settled revolutions it converges in 3-4)")
+    d.add_argument(
+        "--max-newton",
+        type=int,
+        default=10,
+        help="Newton iterations per try (from 5 settled revolutions it converges in 3-4)",
+    )
     d.add_argument("--out", required=True)
     p = sub.add_parser("plot")
     p.add_argument("npz", nargs="+")
@@ -55,21 +58,33 @@ def diagram(a):
     from tbsjax.sweeps import SWEEP_OUTPUTS
     from tbsjax.sweeps._steady import steady_sweep
 
-    r = steady_sweep(base, {"clearance_mm": a.clearance_mm, "rpm": a.rpm},
-                     scene=tbsjax.Scene(outputs=SWEEP_OUTPUTS), solver=DEFAULT_SOLVER,
-                     samples=a.samples, last=a.last, max_period=a.max_period,
-                     max_newton=a.max_newton, progress=True)
-    print(f"mu={a.mu:g}: {len(r)} members in {time.perf_counter() - t0:.1f} s; "
-          f"warm starts {r.timing['warm_starts']}", flush=True)
+    r = steady_sweep(
+        base,
+        {"clearance_mm": a.clearance_mm, "rpm": a.rpm},
+        scene=tbsjax.Scene(outputs=SWEEP_OUTPUTS),
+        solver=DEFAULT_SOLVER,
+        samples=a.samples,
+        last=a.last,
+        max_period=a.max_period,
+        max_newton=a.max_newton,
+        progress=True,
+    )
+    print(
+        f"mu={a.mu:g}: {len(r)} members in {time.perf_counter() - t0:.1f} s; "
+        f"warm starts {r.timing['warm_starts']}",
+        flush=True,
+    )
     cols = {k: np.asarray(v) for k, v in r.columns().items()}
     cols = {k: (v.astype(str) if v.dtype == object else v) for k, v in cols.items()}
     cols["mu"] = np.full(len(r), a.mu)
     np.savez(a.out, **cols)
     for i in range(len(r)):
-        print(f"  {r.swept['clearance_mm'][i]:.2f} mm {r.swept['rpm'][i]:7.1f} rpm  "
-              f"{r.steady['label'][i]:13s} |m| {r.steady['max_multiplier'][i]:.3f}  "
-              f"d_alpha {r.delta_alpha[i]:.3e} ± {r.steady['delta_alpha_spread'][i]:.1e}  "
-              f"eta {r.eta_Md[i]:.3e} ± {r.steady['eta_Md_spread'][i]:.1e}")
+        print(
+            f"  {r.swept['clearance_mm'][i]:.2f} mm {r.swept['rpm'][i]:7.1f} rpm  "
+            f"{r.steady['label'][i]:13s} |m| {r.steady['max_multiplier'][i]:.3f}  "
+            f"d_alpha {r.delta_alpha[i]:.3e} ± {r.steady['delta_alpha_spread'][i]:.1e}  "
+            f"eta {r.eta_Md[i]:.3e} ± {r.steady['eta_Md_spread'][i]:.1e}"
+        )
 
 
 def _labels(d, n):
@@ -81,8 +96,11 @@ def _labels(d, n):
     for i in range(len(d["rpm"])):
         sa = [d[f"alpha_strobe_{k + 1}_rad"][i] for k in range(n)]
         sd = [d[f"Md_dev_strobe_{k + 1}_Nm"][i] for k in range(n)]
-        shot = int(d["period_rev"][i]) if str(d.get("steady_source", ["shooting"] * len(d["rpm"]))[i]) \
-            == "shooting" else 0
+        shot = (
+            int(d["period_rev"][i])
+            if str(d.get("steady_source", ["shooting"] * len(d["rpm"]))[i]) == "shooting"
+            else 0
+        )
         if "steady_source" not in d and not np.isfinite(d["max_abs_multiplier"][i]):
             shot = 0
         out.append(period_label(minimal_period(sa, sd, 4, SHOT_RTOL if shot else SETTLED_RTOL, shot)))
@@ -107,11 +125,22 @@ def plot(a):
                 y = np.stack([d[stem.format(k + 1)][s] for k in range(n)], 1).reshape(-1) * scale
                 ax = axes[row, j]
                 ax.scatter(x[per], y[per], s=10, color=col, label=f"{c:g} mm: orbit" if row == 0 else None)
-                ax.scatter(x[~per], y[~per], s=10, color=col, marker="x", alpha=0.6,
-                           label=f"{c:g} mm: not periodic" if row == 0 else None)
+                ax.scatter(
+                    x[~per],
+                    y[~per],
+                    s=10,
+                    color=col,
+                    marker="x",
+                    alpha=0.6,
+                    label=f"{c:g} mm: not periodic" if row == 0 else None,
+                )
         labels = _labels(d, n)
-        print(f"mu = {d['mu'][0]:g}: " + ", ".join(
-            f"{c:g} mm {r:.0f} rpm {lab}" for c, r, lab in zip(d["clearance_mm"], d["rpm"], labels)))
+        print(
+            f"mu = {d['mu'][0]:g}: "
+            + ", ".join(
+                f"{c:g} mm {r:.0f} rpm {lab}" for c, r, lab in zip(d["clearance_mm"], d["rpm"], labels)
+            )
+        )
         axes[0, j].set_title(f"μ = {d['mu'][0]:g} N·s/m^(1+n)")
         axes[0, j].set_ylabel("α at θ10, once per revolution (mrad)")
         axes[1, j].set_ylabel("Md − Md0 at θ10, once per revolution (N·m)")
@@ -121,8 +150,11 @@ def plot(a):
             for r in paper_rpm:
                 ax.axvline(r, color="0.6", lw=0.8, ls=":")
         axes[0, j].legend(fontsize=7)
-    fig.suptitle(f"Bifurcation diagram: last {n} revolutions per member, sampled at θ10\n"
-                 "dots: periodic, crosses: not periodic; dotted: the paper's speeds", fontsize=9)
+    fig.suptitle(
+        f"Bifurcation diagram: last {n} revolutions per member, sampled at θ10\n"
+        "dots: periodic, crosses: not periodic; dotted: the paper's speeds",
+        fontsize=9,
+    )
     fig.savefig(a.png, dpi=110)
     print("wrote", a.png)
 
@@ -137,27 +169,34 @@ def compare(a):
     tight = tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000)
     ref = tbsjax.sweep(base, grid=grid, solver=tight, samples=a.samples, cycles=25)
     assert ref.ok.all(), ref.status_names
-    tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, steady="periodic",
-                 last=1, max_period=1)  # compiles
+    tbsjax.sweep(
+        base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, steady="periodic", last=1, max_period=1
+    )  # compiles
     t0 = time.process_time()
     w0 = time.perf_counter()
-    sh = tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples,
-                      steady="periodic", last=1, max_period=1)
+    sh = tbsjax.sweep(
+        base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, steady="periodic", last=1, max_period=1
+    )
     sh_cpu, sh_wall = time.process_time() - t0, time.perf_counter() - w0
     per = sh.steady["label"] == "periodic"
 
     def err(r):
-        return max(np.max(np.abs(r.delta_alpha[per] / ref.delta_alpha[per] - 1)),
-                   np.max(np.abs(r.eta_Md[per] / ref.eta_Md[per] - 1)))
+        return max(
+            np.max(np.abs(r.delta_alpha[per] / ref.delta_alpha[per] - 1)),
+            np.max(np.abs(r.eta_Md[per] / ref.eta_Md[per] - 1)),
+        )
 
-    print(f"{len(sh)} members, {per.sum()} periodic; shooting: CPU {sh_cpu:.2f} s, wall "
-          f"{sh_wall:.2f} s, max rel. error of d_alpha, eta_Md on periodic members {err(sh):.2e}")
+    print(
+        f"{len(sh)} members, {per.sum()} periodic; shooting: CPU {sh_cpu:.2f} s, wall "
+        f"{sh_wall:.2f} s, max rel. error of d_alpha, eta_Md on periodic members {err(sh):.2e}"
+    )
     # errors of settling after C revolutions: the lockstep takes C as an argument (one
     # compile for every C); its figures equal the pool's (tests/test_sweep.py)
     need = None
     for cycles in (3, 6, 9, 12, 16, 20, 25, 30):
-        st = tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples,
-                          cycles=cycles, schedule="lockstep")
+        st = tbsjax.sweep(
+            base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, cycles=cycles, schedule="lockstep"
+        )
         e = err(st)
         print(f"settling {cycles:2d} revolutions: error {e:.2e}", flush=True)
         if need is None and e <= err(sh):
@@ -167,9 +206,12 @@ def compare(a):
         t0, w0 = time.process_time(), time.perf_counter()
         st = tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, cycles=cycles)
         cpu, wall = time.process_time() - t0, time.perf_counter() - w0
-        print(f"settling (pool) {cycles} revolutions: CPU {cpu:.2f} s, wall {wall:.2f} s, "
-              f"error {err(st):.2e}; shooting CPU / settling CPU = {sh_cpu / cpu:.2f}"
-              + (" (equal accuracy)" if cycles == need else ""), flush=True)
+        print(
+            f"settling (pool) {cycles} revolutions: CPU {cpu:.2f} s, wall {wall:.2f} s, "
+            f"error {err(st):.2e}; shooting CPU / settling CPU = {sh_cpu / cpu:.2f}"
+            + (" (equal accuracy)" if cycles == need else ""),
+            flush=True,
+        )
 
 
 def main(argv=None):

@@ -18,5 +18,15 @@ from .start import physics_start  # noqa: F401
 from .traces import MeasuredTrace, TraceError, read_trace, write_trace  # noqa: F401
 from .uncertainty import Uncertainty, analyse  # noqa: F401
 
-__all__ = ["FitResult", "MeasuredTrace", "Problem", "TraceError", "Uncertainty", "analyse",
-           "fit_traces", "physics_start", "read_trace", "write_trace"]
+__all__ = [
+    "FitResult",
+    "MeasuredTrace",
+    "Problem",
+    "TraceError",
+    "Uncertainty",
+    "analyse",
+    "fit_traces",
+    "physics_start",
+    "read_trace",
+    "write_trace",
+]

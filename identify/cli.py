@@ -51,46 +51,84 @@ def _start(text):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="identify", description="Fit the TBS joint's contact stiffness K and damping μ to "
-        "measured α, ÿ3 and M_d traces (MODEL.md's CSV + JSON sidecar), with 95% intervals.")
+        prog="identify",
+        description="Fit the TBS joint's contact stiffness K and damping μ to "
+        "measured α, ÿ3 and M_d traces (MODEL.md's CSV + JSON sidecar), with 95% intervals.",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    f = sub.add_parser("fit", help="fit K and μ to one or more traces (one K, μ shared)",
-                       description="Fit one K and μ jointly to all traces (clearance and speed of "
-                       "each from its sidecar). Prints a table and optionally writes JSON and a plot.")
-    f.add_argument("traces", nargs="+", help="trace CSV files (globs are expanded), each with a "
-                   "same-stem .json sidecar holding at least clearance_mm and rpm")
+    f = sub.add_parser(
+        "fit",
+        help="fit K and μ to one or more traces (one K, μ shared)",
+        description="Fit one K and μ jointly to all traces (clearance and speed of "
+        "each from its sidecar). Prints a table and optionally writes JSON and a plot.",
+    )
+    f.add_argument(
+        "traces",
+        nargs="+",
+        help="trace CSV files (globs are expanded), each with a "
+        "same-stem .json sidecar holding at least clearance_mm and rpm",
+    )
     f.add_argument("--json", dest="json_out", default=None, help="write the result as JSON here")
-    f.add_argument("--plot", default=None, help="write a PNG: measured vs fitted α, ÿ3, M_d and the loss history")
-    f.add_argument("--start", type=_start, action="append", default=None, metavar="K,MU",
-                   help="a start (N/m^1.5, N·s/m²); repeat for several; a 9×9 lattice is scored "
-                   "around each (default: Hertz's K at restitution 0.9)")
-    f.add_argument("--optimizer", choices=("lbfgs", "lm"), default="lbfgs",
-                   help="lbfgs: optax L-BFGS with a zoom line search (default); lm: "
-                   "optimistix Levenberg–Marquardt (docs/identify.md compares them)")
-    f.add_argument("--max-iter", type=int, default=30,
-                   help="optimizer iterations per stage (default 30)")
+    f.add_argument(
+        "--plot", default=None, help="write a PNG: measured vs fitted α, ÿ3, M_d and the loss history"
+    )
+    f.add_argument(
+        "--start",
+        type=_start,
+        action="append",
+        default=None,
+        metavar="K,MU",
+        help="a start (N/m^1.5, N·s/m²); repeat for several; a 9×9 lattice is scored "
+        "around each (default: Hertz's K at restitution 0.9)",
+    )
+    f.add_argument(
+        "--optimizer",
+        choices=("lbfgs", "lm"),
+        default="lbfgs",
+        help="lbfgs: optax L-BFGS with a zoom line search (default); lm: "
+        "optimistix Levenberg–Marquardt (docs/identify.md compares them)",
+    )
+    f.add_argument("--max-iter", type=int, default=30, help="optimizer iterations per stage (default 30)")
     f.add_argument("--quiet", action="store_true", help="no progress bar")
     f.set_defaults(_run=run_fit)
 
-    s = sub.add_parser("synth", help="write synthetic rig stand-ins (seeded, reproducible)",
-                       description="Simulate the rig's conditions, pass them through the sensor "
-                       "chain, add noise and write CSV + JSON sidecars with the truth.")
+    s = sub.add_parser(
+        "synth",
+        help="write synthetic rig stand-ins (seeded, reproducible)",
+        description="Simulate the rig's conditions, pass them through the sensor "
+        "chain, add noise and write CSV + JSON sidecars with the truth.",
+    )
     s.add_argument("--out", default="data", help="output folder (default data/)")
     s.add_argument("--seed", type=int, default=0, help="noise seed (trace k uses rng([seed, k]))")
     s.add_argument("--K", type=_positive, default=None, help="true K, N/m^1.5 (default 2e9)")
-    s.add_argument("--mu", type=float, default=None, help="true μ, N·s/m² (default 7.83e7: a 1 cm/s impact loses 25%%)")
-    s.add_argument("--clearance-mm", type=_positive, action="append", default=None,
-                   help="clearance(s), mm (default 0.07 and 0.13); repeat for several")
-    s.add_argument("--rpm", type=_positive, action="append", default=None,
-                   help="crank speed(s), rpm (default 75, 183, 429); repeat for several")
+    s.add_argument(
+        "--mu", type=float, default=None, help="true μ, N·s/m² (default 7.83e7: a 1 cm/s impact loses 25%%)"
+    )
+    s.add_argument(
+        "--clearance-mm",
+        type=_positive,
+        action="append",
+        default=None,
+        help="clearance(s), mm (default 0.07 and 0.13); repeat for several",
+    )
+    s.add_argument(
+        "--rpm",
+        type=_positive,
+        action="append",
+        default=None,
+        help="crank speed(s), rpm (default 75, 183, 429); repeat for several",
+    )
     s.add_argument("--window-s", type=_positive, default=None, help="recorded window, s (default 0.15)")
     s.add_argument("--sample-rate-hz", type=_positive, default=None, help="DAQ rate, Hz (default 1000)")
     s.add_argument("--prefix", default=None, help="file name prefix (default rig; qs with --quasi-steady)")
-    s.add_argument("--quasi-steady", action="store_true",
-                   help="write quasi-steady records as a rig records them (settled motion, "
-                   "random crank phase and clock origin, 2-4 cycles; default conditions 0.07 and "
-                   "0.13 mm at 75, 183, 300, 429 rpm) instead of run-ups (data/README.md)")
+    s.add_argument(
+        "--quasi-steady",
+        action="store_true",
+        help="write quasi-steady records as a rig records them (settled motion, "
+        "random crank phase and clock origin, 2-4 cycles; default conditions 0.07 and "
+        "0.13 mm at 75, 183, 300, 429 rpm) instead of run-ups (data/README.md)",
+    )
     s.set_defaults(_run=run_synth)
     return parser
 
@@ -142,15 +180,19 @@ def run_fit(args) -> int:
     steady = [STEADY_MODEL.is_quasi_steady(tr) for tr in traces]
     if any(steady) and not all(steady):
         tr = traces[steady.index(False)]
-        raise InputError(f"{tr.path}: a run-up record (its sidecar has 'start') among quasi-steady "
-                         f"ones; fit the two kinds separately")
+        raise InputError(
+            f"{tr.path}: a run-up record (its sidecar has 'start') among quasi-steady "
+            f"ones; fit the two kinds separately"
+        )
     progress = None if args.quiet else text_progress()
     if all(steady):
-        result, problem = STEADY_MODEL.fit_steady(traces, starts=args.start, max_iter=args.max_iter,
-                                                  progress=progress)
+        result, problem = STEADY_MODEL.fit_steady(
+            traces, starts=args.start, max_iter=args.max_iter, progress=progress
+        )
     else:
-        result = fit_traces(traces, starts=args.start, max_iter=args.max_iter,
-                            optimizer=args.optimizer, progress=progress)
+        result = fit_traces(
+            traces, starts=args.start, max_iter=args.max_iter, optimizer=args.optimizer, progress=progress
+        )
     unc = analyse(result.z, result.jacobian, result.residuals)
     if all(steady):
         words = STEADY_MODEL.insensitivity_reasons(problem, result.jacobian, unc)
@@ -173,8 +215,7 @@ def run_fit(args) -> int:
             if args.json_out:
                 tmp_map[args.json_out].write_text(json.dumps(out, indent=2) + "\n")
             if args.plot:
-                plot_fit(result, traces, tmp_map[args.plot],
-                         problem=problem if all(steady) else None)
+                plot_fit(result, traces, tmp_map[args.plot], problem=problem if all(steady) else None)
         print("wrote " + ", ".join(paths))
     return 0
 
@@ -191,24 +232,41 @@ def run_synth(args) -> int:
     if args.quasi_steady:
         if args.window_s is not None:
             raise InputError("--window-s: not used with --quasi-steady (records span 2-4 cycles)")
-        conditions = [(c, r) for c in (args.clearance_mm or (0.07, 0.13))
-                      for r in (args.rpm or (75.0, 183.0, 300.0, 429.0))]
+        conditions = [
+            (c, r)
+            for c in (args.clearance_mm or (0.07, 0.13))
+            for r in (args.rpm or (75.0, 183.0, 300.0, 429.0))
+        ]
         S.make_quasi_steady_files(
-            args.out, seed=args.seed, conditions=conditions, K=args.K or S.TRUE_K,
-            mu=S.TRUE_MU if args.mu is None else args.mu, prefix=args.prefix or "qs",
-            sample_rate_hz=args.sample_rate_hz or S.SAMPLE_RATE_HZ, command=command)
+            args.out,
+            seed=args.seed,
+            conditions=conditions,
+            K=args.K or S.TRUE_K,
+            mu=S.TRUE_MU if args.mu is None else args.mu,
+            prefix=args.prefix or "qs",
+            sample_rate_hz=args.sample_rate_hz or S.SAMPLE_RATE_HZ,
+            command=command,
+        )
         return 0
 
-    conditions = [(c, r) for c in (args.clearance_mm or (0.07, 0.13))
-                  for r in (args.rpm or (75.0, 183.0, 429.0))]
+    conditions = [
+        (c, r) for c in (args.clearance_mm or (0.07, 0.13)) for r in (args.rpm or (75.0, 183.0, 429.0))
+    ]
     kw = {}
     if args.window_s is not None:
         kw["window_s"] = args.window_s
     if args.sample_rate_hz is not None:
         kw["sample_rate_hz"] = args.sample_rate_hz
-    S.make_trace_files(args.out, seed=args.seed, conditions=conditions,
-                       K=args.K or S.TRUE_K, mu=S.TRUE_MU if args.mu is None else args.mu,
-                       prefix=args.prefix or "rig", command=command, **kw)
+    S.make_trace_files(
+        args.out,
+        seed=args.seed,
+        conditions=conditions,
+        K=args.K or S.TRUE_K,
+        mu=S.TRUE_MU if args.mu is None else args.mu,
+        prefix=args.prefix or "rig",
+        command=command,
+        **kw,
+    )
     return 0
 
 

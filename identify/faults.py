@@ -59,10 +59,13 @@ class FaultReport:
         return sum(self.spikes_data.values()) + sum(self.outliers_fit.values())
 
     def to_dict(self) -> dict:
-        return {"encoder_slips": len(self.encoder_slips),
-                "encoder_angle_restored_rad": float(sum(a for _, a in self.encoder_slips)),
-                "spikes_before_fit": dict(self.spikes_data),
-                "outliers_after_fit": dict(self.outliers_fit), "rejected_samples": self.rejected}
+        return {
+            "encoder_slips": len(self.encoder_slips),
+            "encoder_angle_restored_rad": float(sum(a for _, a in self.encoder_slips)),
+            "spikes_before_fit": dict(self.spikes_data),
+            "outliers_after_fit": dict(self.outliers_fit),
+            "rejected_samples": self.rejected,
+        }
 
 
 def _running_median(x, half=4):
@@ -110,7 +113,7 @@ def encoder_slips(theta1) -> list[tuple[int, float]]:
     for j, k in enumerate(ks):
         w_before = min(20, k - edges[j])
         w_after = min(20, edges[j + 2] - k)
-        step = float(np.mean(phi[k - w_before:k]) - np.mean(phi[k:k + w_after]))
+        step = float(np.mean(phi[k - w_before : k]) - np.mean(phi[k : k + w_after]))
         angle = float(np.round(step / q) * q) if q > 0 else step
         if angle != 0.0:
             out.append((k, angle))
@@ -126,9 +129,11 @@ def correct_encoder(trace: MeasuredTrace) -> tuple[MeasuredTrace, list[tuple[int
         return trace, []
     if len(slips) > max(MAX_SLIPS_ANY, MAX_SLIP_FRACTION * (trace.n - 1)):
         k = slips[0][0]
-        raise TraceError(f"{trace.path}: row {k + 2}, column 'theta1_rad': the encoder slips at "
-                         f"{len(slips)} of {trace.n - 1} samples (more than "
-                         f"{MAX_SLIPS_ANY} and {100 * MAX_SLIP_FRACTION:g}%): the crank angle is not usable")
+        raise TraceError(
+            f"{trace.path}: row {k + 2}, column 'theta1_rad': the encoder slips at "
+            f"{len(slips)} of {trace.n - 1} samples (more than "
+            f"{MAX_SLIPS_ANY} and {100 * MAX_SLIP_FRACTION:g}%): the crank angle is not usable"
+        )
     th = np.array(trace.theta1, float)
     for k, angle in slips:
         th[k:] += angle
@@ -183,5 +188,12 @@ def residual_outliers(r, mask, threshold=OUTLIER_SIGMA) -> np.ndarray:
     return used & (np.abs(r) > lim)
 
 
-__all__ = ["FaultReport", "correct_encoder", "data_spikes", "encoder_quantum", "encoder_slips",
-           "residual_outliers", "screen"]
+__all__ = [
+    "FaultReport",
+    "correct_encoder",
+    "data_spikes",
+    "encoder_quantum",
+    "encoder_slips",
+    "residual_outliers",
+    "screen",
+]

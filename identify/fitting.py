@@ -90,8 +90,14 @@ class Problem:
     records' own: for tests and benchmarks that share one compiled function). By
     default each record gets the compiled model of its own chain (cached per chain)."""
 
-    def __init__(self, traces: list[MeasuredTrace], *, model: L.CompiledModel | None = None,
-                 base: Params | None = None, noise_std: dict | None = None):
+    def __init__(
+        self,
+        traces: list[MeasuredTrace],
+        *,
+        model: L.CompiledModel | None = None,
+        base: Params | None = None,
+        noise_std: dict | None = None,
+    ):
         if not traces:
             raise InputError("traces: need at least one trace to fit")
         self.traces = traces
@@ -114,8 +120,7 @@ class Problem:
     def residuals(self, z, window_s: float | None = None):
         """Stacked weighted residuals (R,) only (no Jacobian: ~6× cheaper)."""
         self.evaluations["residuals"] += 1
-        return np.concatenate([m.residuals(z, d, window_s=window_s)
-                               for m, d in zip(self.models, self.data)])
+        return np.concatenate([m.residuals(z, d, window_s=window_s) for m, d in zip(self.models, self.data)])
 
     def evaluate(self, z, window_s: float | None = None):
         """Stacked weighted residuals (R,) and Jacobian (R, 2) over the window."""
@@ -148,12 +153,22 @@ def estimate_noise(trace: MeasuredTrace) -> dict:
     return out
 
 
-def fit_traces(traces: list[MeasuredTrace], *, starts: list[tuple[float, float]] | None = None,
-               windows_s=DEFAULT_WINDOWS_S, max_iter: int = 30, progress=None,
-               lattice: bool = True, model: L.CompiledModel | None = None,
-               noise_std: dict | None = None, n_refine: int = 3,
-               optimizer: str | None = None, screen: bool = True,
-               reject_outliers: bool = True, max_rejection_passes: int = 2) -> FitResult:
+def fit_traces(
+    traces: list[MeasuredTrace],
+    *,
+    starts: list[tuple[float, float]] | None = None,
+    windows_s=DEFAULT_WINDOWS_S,
+    max_iter: int = 30,
+    progress=None,
+    lattice: bool = True,
+    model: L.CompiledModel | None = None,
+    noise_std: dict | None = None,
+    n_refine: int = 3,
+    optimizer: str | None = None,
+    screen: bool = True,
+    reject_outliers: bool = True,
+    max_rejection_passes: int = 2,
+) -> FitResult:
     """Fit one (K, μ) to all records. starts: list of (K, μ); default [physics_start()].
 
     1. lattice (if `lattice`): the loss over the shortest window at start_lattice() of
@@ -195,8 +210,12 @@ def fit_traces(traces: list[MeasuredTrace], *, starts: list[tuple[float, float]]
     lattice_info = None
     if lattice:
         pts = np.concatenate([start_lattice(z) for z in z_starts])
-        costs = np.array([cost(problem.residuals(z, windows[0])) for z in _iter_progress(
-            pts, show, f"lattice {tag_of(windows[0])}")])
+        costs = np.array(
+            [
+                cost(problem.residuals(z, windows[0]))
+                for z in _iter_progress(pts, show, f"lattice {tag_of(windows[0])}")
+            ]
+        )
         if show:
             sys.stderr.write("\n")
         order = np.argsort(costs)
@@ -208,25 +227,45 @@ def fit_traces(traces: list[MeasuredTrace], *, starts: list[tuple[float, float]]
     for k, z0 in enumerate(z_starts):
         carry = {}  # the optax state of this start (unused by LM)
         z, r, J, c, it, conv = minimise(
-            optimizer, problem, z0, carry=carry, window_s=windows[0], max_iter=max_iter,
-            loss_tol=0.5, history=history, progress=show, tag=f"start {k + 1} {tag_of(windows[0])}")
+            optimizer,
+            problem,
+            z0,
+            carry=carry,
+            window_s=windows[0],
+            max_iter=max_iter,
+            loss_tol=0.5,
+            history=history,
+            progress=show,
+            tag=f"start {k + 1} {tag_of(windows[0])}",
+        )
         total_it += it
         if show:
             sys.stderr.write("\n")
         K0, mu0 = (float(v) for v in L.to_physical(z0))
-        first.append({"K0": K0, "mu0": mu0, "z": z, "loss": c, "iterations": it, "r": r, "J": J,
-                      "carry": carry})
+        first.append(
+            {"K0": K0, "mu0": mu0, "z": z, "loss": c, "iterations": it, "r": r, "J": J, "carry": carry}
+        )
     best = min(first, key=lambda s: s["loss"])
     z, carry = best["z"], best["carry"]
     r, J, c = best["r"], best["J"], best["loss"]
-    stages = [StageRecord(windows[0] if windows[0] else longest,
-                          sum(f["iterations"] for f in first), best["loss"])]
+    stages = [
+        StageRecord(windows[0] if windows[0] else longest, sum(f["iterations"] for f in first), best["loss"])
+    ]
     conv = True
     for w in windows[1:]:
         final = w is None
         z, r, J, c, it, conv = minimise(
-            optimizer, problem, z, carry=carry, window_s=w, max_iter=max_iter,
-            loss_tol=0.05 if final else 0.5, history=history, progress=show, tag=tag_of(w))
+            optimizer,
+            problem,
+            z,
+            carry=carry,
+            window_s=w,
+            max_iter=max_iter,
+            loss_tol=0.05 if final else 0.5,
+            history=history,
+            progress=show,
+            tag=tag_of(w),
+        )
         total_it += it
         if show:
             sys.stderr.write("\n")
@@ -235,8 +274,17 @@ def fit_traces(traces: list[MeasuredTrace], *, starts: list[tuple[float, float]]
         if not _reject_outliers(problem, r, reports):
             break
         z, r, J, c, it, conv = minimise(
-            optimizer, problem, z, carry=carry, window_s=None, max_iter=max_iter, loss_tol=0.05,
-            history=history, progress=show, tag="after rejection")
+            optimizer,
+            problem,
+            z,
+            carry=carry,
+            window_s=None,
+            max_iter=max_iter,
+            loss_tol=0.05,
+            history=history,
+            progress=show,
+            tag="after rejection",
+        )
         total_it += it
         if show:
             sys.stderr.write("\n")
@@ -244,14 +292,30 @@ def fit_traces(traces: list[MeasuredTrace], *, starts: list[tuple[float, float]]
     used = problem.used()
     K, mu = (float(v) for v in L.to_physical(z))
     return FitResult(
-        z=z, K=K, mu=mu, loss=c, n_residuals=int(used.sum()), iterations=total_it,
-        seconds=time.perf_counter() - t0, history=history, stages=stages,
-        starts=[{"K0": f["K0"], "mu0": f["mu0"], "loss_stage1": f["loss"],
-                 "iterations": f["iterations"]} for f in first],
-        jacobian=J[used], residuals=r[used], noise_source=problem.noise_source,
-        converged=conv, problem=problem, lattice=lattice_info, optimizer=optimizer,
-        evaluations=dict(problem.evaluations), masked=[d.masked_counts() for d in problem.data],
-        faults=[rep.to_dict() for rep in reports])
+        z=z,
+        K=K,
+        mu=mu,
+        loss=c,
+        n_residuals=int(used.sum()),
+        iterations=total_it,
+        seconds=time.perf_counter() - t0,
+        history=history,
+        stages=stages,
+        starts=[
+            {"K0": f["K0"], "mu0": f["mu0"], "loss_stage1": f["loss"], "iterations": f["iterations"]}
+            for f in first
+        ],
+        jacobian=J[used],
+        residuals=r[used],
+        noise_source=problem.noise_source,
+        converged=conv,
+        problem=problem,
+        lattice=lattice_info,
+        optimizer=optimizer,
+        evaluations=dict(problem.evaluations),
+        masked=[d.masked_counts() for d in problem.data],
+        faults=[rep.to_dict() for rep in reports],
+    )
 
 
 def screen_records(traces, noise_std: dict | None = None):
@@ -283,7 +347,7 @@ def _reject_outliers_data(data, r, reports) -> bool:
     start = 0
     for d, rep in zip(data, reports):
         size = d.mask.size
-        flag = FA.residual_outliers(r[start:start + size].reshape(d.mask.shape), d.mask)
+        flag = FA.residual_outliers(r[start : start + size].reshape(d.mask.shape), d.mask)
         start += size
         if flag.any():
             found = True

@@ -78,20 +78,24 @@ class TraceData:
 
     def __init__(self, trace: MeasuredTrace, base: Params, noise_std: dict, chain: SensorChain):
         self.trace = trace
-        self.base = base.replace(r0=trace.clearance_mm * tbsjax.MM,
-                                 omega=trace.rpm * tbsjax.RPM, theta10=trace.theta10)
+        self.base = base.replace(
+            r0=trace.clearance_mm * tbsjax.MM, omega=trace.rpm * tbsjax.RPM, theta10=trace.theta10
+        )
         self.t_fine = jnp.asarray(fine_times(trace.t, chain.oversample))
         n = trace.n
-        raw = np.stack([np.asarray(trace.channels[c], float) if c in trace.channels
-                        else np.full(n, np.nan) for c in CHANNELS])  # (3, N)
+        raw = np.stack(
+            [
+                np.asarray(trace.channels[c], float) if c in trace.channels else np.full(n, np.nan)
+                for c in CHANNELS
+            ]
+        )  # (3, N)
         self.mask = np.isfinite(raw)
         self.measured = jnp.asarray(np.where(self.mask, raw, 0.0))
         self.sigma = jnp.asarray([noise_std.get(c, 1.0) for c in CHANNELS])  # (3,)
 
     def masked_counts(self) -> dict:
         """{channel: samples not fitted} for the channels the record has."""
-        return {c: int((~self.mask[i]).sum()) for i, c in enumerate(CHANNELS)
-                if c in self.trace.channels}
+        return {c: int((~self.mask[i]).sum()) for i, c in enumerate(CHANNELS) if c in self.trace.channels}
 
     def args(self, window_s: float | None = None):
         """Arguments of the compiled residuals for the samples with t ≤ window_s (all if
@@ -104,7 +108,7 @@ class TraceData:
         weight[:, used:] = 0.0
         m = self.t_fine.shape[0] // n
         t_fine = np.asarray(self.t_fine).copy()
-        t_fine[used * m:] = t_fine[used * m - 1]
+        t_fine[used * m :] = t_fine[used * m - 1]
         return (self.base, jnp.asarray(t_fine), self.measured, self.sigma, jnp.asarray(weight))
 
 
@@ -112,8 +116,9 @@ def predict(z, base: Params, t_fine, cfg: ModelConfig):
     """Model channels (3, N) through the sensor chain, and the solver's ok flag."""
     K, mu = to_physical(z)
     p = base.replace(K=K, mu=mu)
-    sol = solve_cycles(p, 1.0, scene=cfg.scene, solver=cfg.solver, samples=2, t_save=t_fine,
-                       adjoint="forward")
+    sol = solve_cycles(
+        p, 1.0, scene=cfg.scene, solver=cfg.solver, samples=2, t_save=t_fine, adjoint="forward"
+    )
     dt_fine = t_fine[1] - t_fine[0]
     meas = measure(sol.observables, dt_fine, cfg.chain)
     return jnp.stack([meas[c] for c in CHANNELS]), sol.ok
@@ -165,6 +170,7 @@ def compiled_model(cfg: ModelConfig) -> CompiledModel:
 
 def _with_primal(f, z, *args):
     """(f(z), ∂f/∂z) in one forward-mode pass (jacfwd with the primal as aux)."""
+
     def both(zz):
         r = f(zz, *args)
         return r, r

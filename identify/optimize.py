@@ -147,6 +147,7 @@ def _lookup(handle) -> HostObjective:
 
 # --- optax L-BFGS --------------------------------------------------------------------------
 
+
 def _value_and_grad_callback(z, handle):
     shapes = (jax.ShapeDtypeStruct((), jnp.float64), jax.ShapeDtypeStruct((2,), jnp.float64))
     return jax.pure_callback(lambda zz, h: _lookup(h).value_and_grad(zz), shapes, z, handle)
@@ -171,8 +172,12 @@ objective.defvjp(_objective_fwd, _objective_bwd)
 
 
 def _lbfgs_optimizer():
-    return optax.lbfgs(memory_size=LBFGS_MEMORY, linesearch=optax.scale_by_zoom_linesearch(
-        max_linesearch_steps=LBFGS_LINESEARCH_STEPS, initial_guess_strategy="one"))
+    return optax.lbfgs(
+        memory_size=LBFGS_MEMORY,
+        linesearch=optax.scale_by_zoom_linesearch(
+            max_linesearch_steps=LBFGS_LINESEARCH_STEPS, initial_guess_strategy="one"
+        ),
+    )
 
 
 @jax.jit
@@ -185,12 +190,27 @@ def _lbfgs_step(z, state, handle):
     updates, state = opt.update(grad, state, z, value=value, grad=grad, value_fn=value_fn)
     z_new = optax.apply_updates(z, updates)
     info = optax.tree.get(state, "info")
-    return z_new, state, optax.tree.get(state, "value"), optax.tree.get(state, "grad"), \
-        info.num_linesearch_steps
+    return (
+        z_new,
+        state,
+        optax.tree.get(state, "value"),
+        optax.tree.get(state, "grad"),
+        info.num_linesearch_steps,
+    )
 
 
-def lbfgs(problem, z0, *, window_s=None, max_iter=30, loss_tol=0.05, history=None,
-          progress=None, tag="", carry: dict | None = None):
+def lbfgs(
+    problem,
+    z0,
+    *,
+    window_s=None,
+    max_iter=30,
+    loss_tol=0.05,
+    history=None,
+    progress=None,
+    tag="",
+    carry: dict | None = None,
+):
     """Minimise ½‖r(z)‖² from z0 with optax.lbfgs (zoom line search, strong Wolfe).
 
     Returns (z, r, J, cost, iterations, converged) with r, J at the returned z.
@@ -241,10 +261,20 @@ def lbfgs(problem, z0, *, window_s=None, max_iter=30, loss_tol=0.05, history=Non
                 fresh = restart = True
             K, mu = (float(v) for v in L.to_physical(np.asarray(zj)))
             if history is not None:
-                history.append({"stage": tag, "iteration": it, "loss": c, "K": K, "mu": mu,
-                                "linesearch_steps": int(n_ls), "evaluations": host.evaluations,
-                                "gn_decrement": predicted if accepted else None,
-                                "restart": restart, "accepted": bool(accepted)})
+                history.append(
+                    {
+                        "stage": tag,
+                        "iteration": it,
+                        "loss": c,
+                        "K": K,
+                        "mu": mu,
+                        "linesearch_steps": int(n_ls),
+                        "evaluations": host.evaluations,
+                        "gn_decrement": predicted if accepted else None,
+                        "restart": restart,
+                        "accepted": bool(accepted),
+                    }
+                )
             if progress is not None:
                 progress(tag, it, max_iter, c, K, mu)
             if (not accepted and not restart) or (accepted and predicted < loss_tol):
@@ -257,6 +287,7 @@ def lbfgs(problem, z0, *, window_s=None, max_iter=30, loss_tol=0.05, history=Non
 
 
 # --- optimistix Levenberg–Marquardt --------------------------------------------------------
+
 
 def _rj_callback(z, args):
     handle, template = args
@@ -308,8 +339,20 @@ def _lm_init(z, args):
     return eqx.tree_at(lambda s: s.y_eval, _LM_INIT[n], z)
 
 
-def levenberg_marquardt(problem, z0, *, window_s=None, max_iter=30, xtol=1e-4, ftol=0.0,
-                        loss_tol=0.05, max_rejections=6, history=None, progress=None, tag=""):
+def levenberg_marquardt(
+    problem,
+    z0,
+    *,
+    window_s=None,
+    max_iter=30,
+    xtol=1e-4,
+    ftol=0.0,
+    loss_tol=0.05,
+    max_rejections=6,
+    history=None,
+    progress=None,
+    tag="",
+):
     """Minimise ½‖r(z)‖² from z0 with optimistix.LevenbergMarquardt; every step (trial)
     costs one residual-and-Jacobian evaluation.
 
@@ -356,13 +399,21 @@ def levenberg_marquardt(problem, z0, *, window_s=None, max_iter=30, xtol=1e-4, f
                 rejected_in_row += 1
             K, mu = (float(v) for v in L.to_physical(np.asarray(zj)))
             if history is not None:
-                history.append({"stage": tag, "iteration": it, "loss": c, "K": K, "mu": mu,
-                                "accepted": bool(accepted), "evaluations": host.evaluations,
-                                "gn_decrement": predicted if accepted else None})
+                history.append(
+                    {
+                        "stage": tag,
+                        "iteration": it,
+                        "loss": c,
+                        "K": K,
+                        "mu": mu,
+                        "accepted": bool(accepted),
+                        "evaluations": host.evaluations,
+                        "gn_decrement": predicted if accepted else None,
+                    }
+                )
             if progress is not None:
                 progress(tag, it, max_iter, c, K, mu)
-            if accepted and (predicted < loss_tol or rel < ftol
-                             or (dz < xtol and predicted < 10 * loss_tol)):
+            if accepted and (predicted < loss_tol or rel < ftol or (dz < xtol and predicted < 10 * loss_tol)):
                 converged = True
                 break
             if rejected_in_row >= max_rejections:
@@ -384,9 +435,11 @@ def minimise(optimizer, problem, z0, carry=None, **kw):
 
 def text_progress(stream=sys.stderr, width=24):
     """A one-line progress bar with the loss, redrawn in place."""
+
     def show(tag, it, total, c, K, mu):
         n = int(width * it / max(total, 1))
         tail = "" if math.isnan(c) else f" loss {c:12.6g}  K {K:9.3e}  mu {mu:9.3e}"
         stream.write(f"\r{tag:<22} [{'#' * n}{'.' * (width - n)}] {it:>3}/{total}{tail}")
         stream.flush()
+
     return show

@@ -13,8 +13,10 @@ def common_truth(traces):
     if not truths or any(t is None for t in truths):
         return None
     first = truths[0]
-    if all(abs(t["K"] / first["K"] - 1) < 1e-9 and abs(t["mu"] - first["mu"]) <= 1e-9 * max(first["mu"], 1)
-           for t in truths):
+    if all(
+        abs(t["K"] / first["K"] - 1) < 1e-9 and abs(t["mu"] - first["mu"]) <= 1e-9 * max(first["mu"], 1)
+        for t in truths
+    ):
         return first
     return None
 
@@ -61,13 +63,21 @@ def result_dict(result, unc, traces) -> dict:
         "converged": result.converged,
         "noise": result.noise_source,
         "covariance_lnK_lnmu": unc.cov_log.tolist(),
-        "stages": [{"window_s": s.window_s, "iterations": s.iterations, "loss": s.loss}
-                   for s in result.stages],
+        "stages": [
+            {"window_s": s.window_s, "iterations": s.iterations, "loss": s.loss} for s in result.stages
+        ],
         "starts": result.starts,
-        "traces": [{"file": str(t.path), "clearance_mm": t.clearance_mm, "rpm": t.rpm,
-                    "samples": t.n, "channels": list(t.present),
-                    "sensors": "declared" if t.sidecar.get("sensors") else "ideal (no sensors block)"}
-                   for t in traces],
+        "traces": [
+            {
+                "file": str(t.path),
+                "clearance_mm": t.clearance_mm,
+                "rpm": t.rpm,
+                "samples": t.n,
+                "channels": list(t.present),
+                "sensors": "declared" if t.sidecar.get("sensors") else "ideal (no sensors block)",
+            }
+            for t in traces
+        ],
         "units": {"K": "N/m^1.5", "mu": "N*s/m^2 (damping exponent n = 1)"},
     }
 
@@ -91,10 +101,15 @@ def table(out: dict) -> str:
     for name, unit in (("K", "N/m^1.5"), ("mu", "N·s/m²")):
         d = out[name]
         g = _digits(d["estimate"], d["ci95"])
-        rows.append((f"{name} ({unit})", f"{d['estimate']:.{g}g}",
-                     f"[{d['ci95'][0]:.{g}g}, {d['ci95'][1]:.{g}g}]",
-                     f"{d['truth']:.{g}g}" if "truth" in d else "-",
-                     "yes" if d["identifiable"] else "NO"))
+        rows.append(
+            (
+                f"{name} ({unit})",
+                f"{d['estimate']:.{g}g}",
+                f"[{d['ci95'][0]:.{g}g}, {d['ci95'][1]:.{g}g}]",
+                f"{d['truth']:.{g}g}" if "truth" in d else "-",
+                "yes" if d["identifiable"] else "NO",
+            )
+        )
     widths = [max(len(r[i]) for r in rows) for i in range(5)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
@@ -103,14 +118,18 @@ def table(out: dict) -> str:
             lines.append(f"{name} not identifiable: {out[name]['reason']}")
     for f in out.get("faults", []):
         if f.get("rejected_samples") or f.get("encoder_slips"):
-            lines.append(f"{f['file']}: {f['rejected_samples']} samples rejected as spikes/outliers "
-                         f"(before fit {sum(f['spikes_before_fit'].values())}, after fit "
-                         f"{sum(f['outliers_after_fit'].values())}); {f['encoder_slips']} encoder "
-                         f"slips undone ({f['encoder_angle_restored_rad']:+.4g} rad)")
-    lines.append(f"corr(ln K, ln mu) = {out['correlation_lnK_lnmu']:.3f}; loss {out['loss']:.6g} "
-                 f"(reduced chi2 {out['chi2_reduced']:.3f}, {out['n_residuals']} residuals); "
-                 f"{out['iterations']} {_OPTIMIZER_NAMES.get(out.get('optimizer'), 'LM')} "
-                 f"iterations in {out['seconds']:.1f} s")
+            lines.append(
+                f"{f['file']}: {f['rejected_samples']} samples rejected as spikes/outliers "
+                f"(before fit {sum(f['spikes_before_fit'].values())}, after fit "
+                f"{sum(f['outliers_after_fit'].values())}); {f['encoder_slips']} encoder "
+                f"slips undone ({f['encoder_angle_restored_rad']:+.4g} rad)"
+            )
+    lines.append(
+        f"corr(ln K, ln mu) = {out['correlation_lnK_lnmu']:.3f}; loss {out['loss']:.6g} "
+        f"(reduced chi2 {out['chi2_reduced']:.3f}, {out['n_residuals']} residuals); "
+        f"{out['iterations']} {_OPTIMIZER_NAMES.get(out.get('optimizer'), 'LM')} "
+        f"iterations in {out['seconds']:.1f} s"
+    )
     return "\n".join(lines)
 
 
@@ -125,8 +144,9 @@ def fitted_channels(result, problem=None):
         out = []
         for j, d in enumerate(problem.data):
             r, _ = problem.models[j].residuals_and_jacobian(result.z, d)
-            fitted = np.where(d.mask, np.asarray(d.measured) - np.asarray(d.sigma)[:, None]
-                              * r.reshape(3, -1), np.nan)
+            fitted = np.where(
+                d.mask, np.asarray(d.measured) - np.asarray(d.sigma)[:, None] * r.reshape(3, -1), np.nan
+            )
             out.append((d.trace, fitted))
         return out
     out = []  # quasi-steady: steady.SteadyProblem, one model per record
@@ -162,8 +182,9 @@ def plot_fit(result, traces, path, problem=None):
             if fitted is not None:
                 ax.plot(t_ms, fitted[i] * s, "-", lw=1.0, color="C3", label="fitted")
             elif i == 0:
-                ax.text(0.02, 0.95, "fitted by cycle statistics", fontsize=7, va="top",
-                        transform=ax.transAxes)
+                ax.text(
+                    0.02, 0.95, "fitted by cycle statistics", fontsize=7, va="top", transform=ax.transAxes
+                )
             if j == 0:
                 ax.set_ylabel(labels[c])
             ax.grid(alpha=0.3)
@@ -181,8 +202,9 @@ def plot_fit(result, traces, path, problem=None):
     for k in range(1, len(stage)):
         if stage[k] != stage[k - 1]:
             axh.axvline(k + 0.5, color="0.7", lw=0.8)
-    axh.set_xlabel(f"accepted {_OPTIMIZER_NAMES.get(result.optimizer, 'LM')} step "
-                   "(vertical lines: next start or window)")
+    axh.set_xlabel(
+        f"accepted {_OPTIMIZER_NAMES.get(result.optimizer, 'LM')} step (vertical lines: next start or window)"
+    )
     axh.set_ylabel("loss ½Σr²")
     axh.grid(alpha=0.3)
     fig.suptitle(f"K = {result.K:.4g} N/m^1.5, μ = {result.mu:.4g} N·s/m²", fontsize=10)

@@ -51,15 +51,20 @@ class SensorChain:
     alpha_from_eddy: bool = True
 
     def __post_init__(self):
-        if isinstance(self.oversample, bool) or not isinstance(self.oversample, int) \
-                or not 1 <= self.oversample <= 64:
+        if (
+            isinstance(self.oversample, bool)
+            or not isinstance(self.oversample, int)
+            or not 1 <= self.oversample <= 64
+        ):
             raise InputError(f"oversample: must be an integer in [1, 64], got {self.oversample!r}")
         for name in ("eddy_spacing_m", "accel_cutoff_hz", "torque_cutoff_hz"):
             v = getattr(self, name)
             if v is None and name != "eddy_spacing_m":
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise InputError(f"{name}: must be a number > 0{'' if name == 'eddy_spacing_m' else ' or null (no filter)'}, got {v!r}")
+                raise InputError(
+                    f"{name}: must be a number > 0{'' if name == 'eddy_spacing_m' else ' or null (no filter)'}, got {v!r}"
+                )
         if not isinstance(self.alpha_from_eddy, bool):
             raise InputError(f"alpha_from_eddy: must be true or false, got {self.alpha_from_eddy!r}")
 
@@ -75,8 +80,7 @@ class SensorChain:
             return cls()
         if not isinstance(d, dict):
             raise InputError(f"sensors: must be an object, got {d!r}")
-        names = ("oversample", "eddy_spacing_m", "accel_cutoff_hz", "torque_cutoff_hz",
-                 "alpha_from_eddy")
+        names = ("oversample", "eddy_spacing_m", "accel_cutoff_hz", "torque_cutoff_hz", "alpha_from_eddy")
         unknown = [k for k in d if k not in names]
         if unknown:
             raise InputError(f"sensors.{unknown[0]}: unknown key (known: {', '.join(names)})")
@@ -85,8 +89,7 @@ class SensorChain:
 
 #: a sidecar without a ``sensors`` block: point samples at t_s of the physical
 #: quantities, no filter
-IDEAL = SensorChain(oversample=1, accel_cutoff_hz=None, torque_cutoff_hz=None,
-                    alpha_from_eddy=False)
+IDEAL = SensorChain(oversample=1, accel_cutoff_hz=None, torque_cutoff_hz=None, alpha_from_eddy=False)
 
 
 def fine_times(t_samples, oversample: int):
@@ -126,12 +129,17 @@ def measure(fine: dict, dt_fine, chain: SensorChain) -> dict:
     m = chain.oversample
     # (d2 − d1)/L of two displacement sensors, or α itself (ideal sensors)
     alpha = jnp.sin(fine["alpha"]) if chain.alpha_from_eddy else fine["alpha"]
-    acc = fine["y3_ddot"] if chain.accel_cutoff_hz is None else \
-        first_order_lowpass(fine["y3_ddot"], dt_fine, chain.accel_cutoff_hz)
-    md = fine["Md"] if chain.torque_cutoff_hz is None else \
-        first_order_lowpass(fine["Md"], dt_fine, chain.torque_cutoff_hz)
-    return {"alpha": block_mean(alpha, m), "y3_ddot": block_mean(acc, m),
-            "Md": block_mean(md, m)}
+    acc = (
+        fine["y3_ddot"]
+        if chain.accel_cutoff_hz is None
+        else first_order_lowpass(fine["y3_ddot"], dt_fine, chain.accel_cutoff_hz)
+    )
+    md = (
+        fine["Md"]
+        if chain.torque_cutoff_hz is None
+        else first_order_lowpass(fine["Md"], dt_fine, chain.torque_cutoff_hz)
+    )
+    return {"alpha": block_mean(alpha, m), "y3_ddot": block_mean(acc, m), "Md": block_mean(md, m)}
 
 
 def alpha_noise_from_eddy(sigma_displacement_m, chain: SensorChain):
@@ -141,8 +149,7 @@ def alpha_noise_from_eddy(sigma_displacement_m, chain: SensorChain):
 
 def add_noise(clean: dict, noise_std: dict, rng: np.random.Generator) -> dict:
     """Clean sampled channels plus independent Gaussian noise of the given std (SI)."""
-    return {k: np.asarray(v) + noise_std[k] * rng.standard_normal(np.shape(v))
-            for k, v in clean.items()}
+    return {k: np.asarray(v) + noise_std[k] * rng.standard_normal(np.shape(v)) for k, v in clean.items()}
 
 
 def smooth_for_display(x, dt, cutoff_hz=40.0):

@@ -27,8 +27,9 @@ YOUNG_PA = 210e9
 POISSON = 0.3
 
 
-def hertz_stiffness(ball_radius_m=BALL_RADIUS_M, groove_radius_m=GROOVE_RADIUS_M,
-                    young_pa=YOUNG_PA, poisson=POISSON):
+def hertz_stiffness(
+    ball_radius_m=BALL_RADIUS_M, groove_radius_m=GROOVE_RADIUS_M, young_pa=YOUNG_PA, poisson=POISSON
+):
     """K (N/m^1.5) of F = K δ^{3/2} for a ball in a conforming cylindrical groove.
 
     Principal relative radii R' = (1/R_b − 1/R_g)⁻¹ across the groove and R'' = R_b along
@@ -56,8 +57,9 @@ def physics_start() -> tuple[float, float]:
     return K, mu_for_start(K)
 
 
-def start_lattice(z_start, *, k_decades=LATTICE_K_DECADES, d_span=LATTICE_D_SPAN,
-                  shape=LATTICE_SHAPE) -> np.ndarray:
+def start_lattice(
+    z_start, *, k_decades=LATTICE_K_DECADES, d_span=LATTICE_D_SPAN, shape=LATTICE_SHAPE
+) -> np.ndarray:
     """(M, 2) lattice of fit coordinates around a start: K from 10^k_decades[0] to
     10^k_decades[1] times the start's, z_D (restitution coordinate) ± d_span."""
     a = np.linspace(k_decades[0] * math.log(10.0), k_decades[1] * math.log(10.0), shape[0])

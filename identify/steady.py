@@ -83,8 +83,14 @@ def _controller(p, cfg: SteadyConfig, augmented: bool = False):
     solver = cfg.solver
     atol = solver.atol * state_scale(cfg.scene, p)  # (n,): broadcasts over S (m, n) too
     norm = (lambda err: optx.rms_norm(err[0])) if augmented else optx.rms_norm
-    return diffrax.PIDController(rtol=solver.rtol, atol=atol, pcoeff=solver.pcoeff,
-                                 icoeff=solver.icoeff, dcoeff=solver.dcoeff, norm=norm)
+    return diffrax.PIDController(
+        rtol=solver.rtol,
+        atol=atol,
+        pcoeff=solver.pcoeff,
+        icoeff=solver.icoeff,
+        dcoeff=solver.dcoeff,
+        norm=norm,
+    )
 
 
 def _augmented_field(scene: Scene):
@@ -116,10 +122,19 @@ def _solve(base, z, y0, ts, cfg: SteadyConfig, S0=None, E=None):
     else:
         term, Y0, args = diffrax.ODETerm(_augmented_field(cfg.scene)), (y0, S0), (base, z, E)
     sol = diffrax.diffeqsolve(
-        term, getattr(diffrax, cfg.solver.name)(), t0=0.0, t1=ts[-1], dt0=cfg.solver.dt0,
-        y0=Y0, args=args, saveat=diffrax.SaveAt(ts=ts),
+        term,
+        getattr(diffrax, cfg.solver.name)(),
+        t0=0.0,
+        t1=ts[-1],
+        dt0=cfg.solver.dt0,
+        y0=Y0,
+        args=args,
+        saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=_controller(p, cfg, S0 is not None),
-        max_steps=cfg.solver.max_steps, throw=False, adjoint=diffrax.ForwardMode())
+        max_steps=cfg.solver.max_steps,
+        throw=False,
+        adjoint=diffrax.ForwardMode(),
+    )
     ok = sol.result._value == 0
     if S0 is None:
         return sol.ys, None, ok
@@ -180,8 +195,9 @@ class SteadyModel:
                 return _observe_many(base, zz, save_ts, yy, cfg)
 
             obs = obs_of(ys[:-1], z)
-            dobs = jax.vmap(lambda dy, e: jax.jvp(obs_of, (ys[:-1], z), (dy, e))[1],
-                            in_axes=(1, 0), out_axes=-1)(Ss[:-1], jnp.eye(2))
+            dobs = jax.vmap(
+                lambda dy, e: jax.jvp(obs_of, (ys[:-1], z), (dy, e))[1], in_axes=(1, 0), out_axes=-1
+            )(Ss[:-1], jnp.eye(2))
             return obs, dobs, ys[-1], Ss[-1].T, ok
 
         self.advance = advance
@@ -191,6 +207,7 @@ class SteadyModel:
 
 
 # --- the record ---------------------------------------------------------------------------
+
 
 def _lowpass_periodic(x, dt, cutoff_hz):
     """The first-order low-pass of identify.sensors (y' = (x − y)/τ, exact for a
@@ -213,8 +230,13 @@ class SteadyRecord:
     periodic state) is a phase in [0, T) of the orbit; the distinct phases, sorted and
     padded to SAVE_BUCKET, are the save times of one solve over one revolution."""
 
-    def __init__(self, trace: MeasuredTrace, noise_std: dict, chain: SensorChain | None = None,
-                 base: Params | None = None):
+    def __init__(
+        self,
+        trace: MeasuredTrace,
+        noise_std: dict,
+        chain: SensorChain | None = None,
+        base: Params | None = None,
+    ):
         self.trace = trace
         self.chain = trace.chain if chain is None else chain
         ch = self.chain
@@ -222,14 +244,17 @@ class SteadyRecord:
         T = 2.0 * math.pi / omega
         self.period_s = T
         if trace.t[-1] - trace.t[0] < T * (1.0 - 1e-9):
-            raise InputError(f"{trace.path}: the record spans {trace.t[-1] - trace.t[0]:.4g} s, "
-                             f"less than one crank cycle ({T:.4g} s at {trace.rpm:g} rpm)")
+            raise InputError(
+                f"{trace.path}: the record spans {trace.t[-1] - trace.t[0]:.4g} s, "
+                f"less than one crank cycle ({T:.4g} s at {trace.rpm:g} rpm)"
+            )
         # crank angle at the first sample, from the encoder (robust to its own noise)
         theta_first = float(np.median(trace.theta1 - omega * (trace.t - trace.t[0])))
         self.theta_first = theta_first
         base = base or Params()
-        self.base = base.replace(r0=trace.clearance_mm * tbsjax.MM, omega=omega,
-                                 theta10=math.remainder(theta_first, 2.0 * math.pi))
+        self.base = base.replace(
+            r0=trace.clearance_mm * tbsjax.MM, omega=omega, theta10=math.remainder(theta_first, 2.0 * math.pi)
+        )
         n, m = trace.n, ch.oversample
         dt = trace.dt
         self.dt_fine = dt / m
@@ -249,8 +274,12 @@ class SteadyRecord:
         self.n_phases = len(ts)
         self.save_ts = jnp.asarray(np.concatenate([ts, np.full(n_pad - len(ts), ts[-1])]))
         self.inverse = inverse
-        raw = np.stack([np.asarray(trace.channels[c], float) if c in trace.channels
-                        else np.full(n, np.nan) for c in CHANNELS])
+        raw = np.stack(
+            [
+                np.asarray(trace.channels[c], float) if c in trace.channels else np.full(n, np.nan)
+                for c in CHANNELS
+            ]
+        )
         self.mask = np.isfinite(raw)
         self.measured = np.where(self.mask, raw, 0.0)
         self.sigma = np.array([noise_std.get(c, 1.0) for c in CHANNELS])
@@ -322,14 +351,20 @@ class PeriodicRecordModel:
 
     def _first_orbit(self, z):
         p = _params(self.rec.base, jnp.asarray(z))
-        orbit = tbsjax.periodic_orbit(p, scene=self.m.cfg.scene, solver=self.m.cfg.solver,
-                                      settle_cycles=SETTLE_CYCLES, max_period=1)
+        orbit = tbsjax.periodic_orbit(
+            p, scene=self.m.cfg.scene, solver=self.m.cfg.solver, settle_cycles=SETTLE_CYCLES, max_period=1
+        )
         self.stats["newton"] += 1
         if not bool(orbit.ok) and np.all(np.isfinite(np.asarray(orbit.y0))):
             # slow settling (e.g. 429 rpm): Newton from 5 cycles may diverge; settle longer
-            orbit = tbsjax.periodic_orbit(p, scene=self.m.cfg.scene, solver=self.m.cfg.solver,
-                                          y_guess=orbit.y0, settle_cycles=SETTLE_MORE,
-                                          max_period=1)
+            orbit = tbsjax.periodic_orbit(
+                p,
+                scene=self.m.cfg.scene,
+                solver=self.m.cfg.solver,
+                y_guess=orbit.y0,
+                settle_cycles=SETTLE_MORE,
+                max_period=1,
+            )
             self.stats["newton"] += 1
         return orbit
 
@@ -349,8 +384,9 @@ class PeriodicRecordModel:
                 return None
             y = np.asarray(orb.y0)
             _, Phi, Sz, ok = self._monodromy(z, y)
-            self.state = OrbitState(z, y, np.linalg.solve(np.eye(len(y)) - Phi, Sz), Phi,
-                                    np.asarray(orb.multipliers))
+            self.state = OrbitState(
+                z, y, np.linalg.solve(np.eye(len(y)) - Phi, Sz), Phi, np.asarray(orb.multipliers)
+            )
             return y
         y = st.y0 + (st.dy0_dz @ (z - st.z) if st.dy0_dz is not None else 0.0)
         A = np.eye(len(y)) - st.monodromy
@@ -358,7 +394,7 @@ class PeriodicRecordModel:
         for it in range(MAX_NEWTON):
             yT, ok = self.m.advance(self.rec.base, jnp.asarray(z), jnp.asarray(y), 1.0)
             self.stats["revolutions"] += 1
-            g = (np.asarray(yT) - y)
+            g = np.asarray(yT) - y
             err = float(np.max(np.abs(g / self.scale))) if bool(ok) else math.inf
             if err <= 10 * self.tol:
                 self.state = OrbitState(z, y, st.dy0_dz, st.monodromy, st.multipliers, it + 1)
@@ -371,8 +407,9 @@ class PeriodicRecordModel:
                     return None
                 y = np.asarray(orb.y0)
                 _, Phi, Sz, _ = self._monodromy(z, y)
-                self.state = OrbitState(z, y, np.linalg.solve(np.eye(len(y)) - Phi, Sz), Phi,
-                                        np.asarray(orb.multipliers), it + 1)
+                self.state = OrbitState(
+                    z, y, np.linalg.solve(np.eye(len(y)) - Phi, Sz), Phi, np.asarray(orb.multipliers), it + 1
+                )
                 return y
             prev = err
             y = y + np.linalg.solve(A, g)
@@ -401,9 +438,9 @@ class PeriodicRecordModel:
         D = st.dy0_dz
         A = np.eye(len(y)) - st.monodromy
         for _ in range(3):
-            obs, dobs, yT, DT, ok = self.m.sample_tangent(self.rec.base, jnp.asarray(z),
-                                                          jnp.asarray(y), jnp.asarray(D),
-                                                          self.rec.save_ts)
+            obs, dobs, yT, DT, ok = self.m.sample_tangent(
+                self.rec.base, jnp.asarray(z), jnp.asarray(y), jnp.asarray(D), self.rec.save_ts
+            )
             self.stats["tangent_solves"] += 1
             corr = np.linalg.solve(A, np.asarray(DT) - D)  # chord on (I − Φ) D = ∂P/∂z
             D = D + corr
@@ -418,8 +455,11 @@ class PeriodicRecordModel:
 def _fixed_orbit(cfg: SteadyConfig):
     from tbsjax.periodic import default_tol, periodic_orbit_fixed
 
-    return jax.jit(functools.partial(periodic_orbit_fixed, period=1, scene=cfg.scene,
-                                     solver=cfg.solver, tol=default_tol(cfg.solver)))
+    return jax.jit(
+        functools.partial(
+            periodic_orbit_fixed, period=1, scene=cfg.scene, solver=cfg.solver, tol=default_tol(cfg.solver)
+        )
+    )
 
 
 # --- which method: does the record repeat? -------------------------------------------------
@@ -578,6 +618,7 @@ def _stat_solver(cfg: SteadyConfig):
 
 # --- the joint problem ------------------------------------------------------------------------
 
+
 @dataclass
 class RecordMethod:
     """Which model fits one record, and why (reported in the output)."""
@@ -589,8 +630,12 @@ class RecordMethod:
     multipliers_abs: list | None = None
 
     def to_dict(self):
-        d = {"record": self.record, "method": self.method, "reason": self.reason,
-             "cycle_spread_over_noise": self.spread}
+        d = {
+            "record": self.record,
+            "method": self.method,
+            "reason": self.reason,
+            "cycle_spread_over_noise": self.spread,
+        }
         if self.multipliers_abs is not None:
             d["floquet_multipliers_abs"] = self.multipliers_abs
         return d
@@ -601,9 +646,16 @@ class SteadyProblem:
     identify.optimize: residuals(z, window_s) and evaluate(z, window_s); windows are not
     used: every record is fitted whole)."""
 
-    def __init__(self, traces: list[MeasuredTrace], *, model: SteadyModel | None = None,
-                 base: Params | None = None, noise_std: dict | None = None,
-                 z_probe=None, force_method: str | None = None):
+    def __init__(
+        self,
+        traces: list[MeasuredTrace],
+        *,
+        model: SteadyModel | None = None,
+        base: Params | None = None,
+        noise_std: dict | None = None,
+        z_probe=None,
+        force_method: str | None = None,
+    ):
         from .fitting import estimate_noise
 
         if not traces:
@@ -623,20 +675,30 @@ class SteadyProblem:
             spread = cycle_spread(tr, std)
             worst = max(spread.values()) if spread else math.nan
             if force_method == "statistics" or (force_method is None and worst > REPEAT_SPREAD_MAX):
-                why = (f"the record does not repeat: its cycle-to-cycle spread is {worst:.3g}× what "
-                       f"its noise explains (> {REPEAT_SPREAD_MAX:g}); fitted by the statistics of "
-                       f"its {cycle_statistics(tr.t, tr.channels, rec.period_s).shape[0]} cycles"
-                       if force_method is None else "statistics requested")
+                why = (
+                    f"the record does not repeat: its cycle-to-cycle spread is {worst:.3g}× what "
+                    f"its noise explains (> {REPEAT_SPREAD_MAX:g}); fitted by the statistics of "
+                    f"its {cycle_statistics(tr.t, tr.channels, rec.period_s).shape[0]} cycles"
+                    if force_method is None
+                    else "statistics requested"
+                )
                 self.parts.append(StatisticsRecordModel(rec, self.model.cfg))
-                self.methods.append(RecordMethod(tr.label if hasattr(tr, "label") else str(tr.path),
-                                                 "statistics", why, spread))
+                self.methods.append(
+                    RecordMethod(
+                        tr.label if hasattr(tr, "label") else str(tr.path), "statistics", why, spread
+                    )
+                )
             else:
-                why = (f"the record repeats (cycle-to-cycle spread {worst:.3g}× its noise, "
-                       f"≤ {REPEAT_SPREAD_MAX:g})" if spread else
-                       "one cycle only: its repetition cannot be checked")
+                why = (
+                    f"the record repeats (cycle-to-cycle spread {worst:.3g}× its noise, "
+                    f"≤ {REPEAT_SPREAD_MAX:g})"
+                    if spread
+                    else "one cycle only: its repetition cannot be checked"
+                )
                 self.parts.append(PeriodicRecordModel(rec, self.model))
-                self.methods.append(RecordMethod(tr.label if hasattr(tr, "label") else str(tr.path),
-                                                 "periodic", why, spread))
+                self.methods.append(
+                    RecordMethod(tr.label if hasattr(tr, "label") else str(tr.path), "periodic", why, spread)
+                )
 
     def _each(self, z, jac: bool, exact=False):
         """Per-record residuals (and Jacobians). A periodic record whose model has no stable
@@ -679,10 +741,14 @@ class SteadyProblem:
 
     def report_methods(self):
         for k, part in enumerate(self.parts):
-            if isinstance(part, PeriodicRecordModel) and part.state is not None \
-                    and part.state.multipliers is not None:
-                self.methods[k].multipliers_abs = [round(float(abs(v)), 4)
-                                                   for v in part.state.multipliers[:4]]
+            if (
+                isinstance(part, PeriodicRecordModel)
+                and part.state is not None
+                and part.state.multipliers is not None
+            ):
+                self.methods[k].multipliers_abs = [
+                    round(float(abs(v)), 4) for v in part.state.multipliers[:4]
+                ]
         return [m.to_dict() for m in self.methods]
 
 
@@ -697,15 +763,25 @@ def steady_model(cfg: SteadyConfig) -> SteadyModel:
 
 # --- the fit -------------------------------------------------------------------------------
 
+
 def is_quasi_steady(trace: MeasuredTrace) -> bool:
     """A record without a known start (no sidecar ``start``) is quasi-steady."""
     return "start" not in trace.sidecar
 
 
-def fit_steady(traces: list[MeasuredTrace], *, starts=None, max_iter: int = 30, progress=None,
-               noise_std: dict | None = None, model: SteadyModel | None = None,
-               force_method: str | None = None, problem: SteadyProblem | None = None,
-               scan_start: bool = True, screen: bool = True):
+def fit_steady(
+    traces: list[MeasuredTrace],
+    *,
+    starts=None,
+    max_iter: int = 30,
+    progress=None,
+    noise_std: dict | None = None,
+    model: SteadyModel | None = None,
+    force_method: str | None = None,
+    problem: SteadyProblem | None = None,
+    scan_start: bool = True,
+    screen: bool = True,
+):
     """Fit one (K, μ) to quasi-steady records: Levenberg–Marquardt (identify.optimize) on
     the stacked residuals of every record's model (periodic orbit or cycle statistics),
     from the first of `starts` (default: the physics start), each orbit warm-started
@@ -727,8 +803,7 @@ def fit_steady(traces: list[MeasuredTrace], *, starts=None, max_iter: int = 30, 
             screened.append(tr)
             reports.append(rep.to_dict())
         traces = screened
-    problem = problem or SteadyProblem(traces, model=model, noise_std=noise_std,
-                                       force_method=force_method)
+    problem = problem or SteadyProblem(traces, model=model, noise_std=noise_std, force_method=force_method)
     starts = [physics_start()] if starts is None else list(starts)
     for K, mu in starts:
         Params.from_rig(K=K, mu=mu)
@@ -741,40 +816,59 @@ def fit_steady(traces: list[MeasuredTrace], *, starts=None, max_iter: int = 30, 
             # a record's model fails at the scan's best point (at 429 rpm the orbit may not
             # exist 25 % off in K): fit the scanned records first, then all from there
             sub = problem.subset(scan_records(problem))
-            z0 = levenberg_marquardt(sub, z0, max_iter=max_iter, loss_tol=0.5,
-                                     progress=progress, tag="scanned records")[0]
+            z0 = levenberg_marquardt(
+                sub, z0, max_iter=max_iter, loss_tol=0.5, progress=progress, tag="scanned records"
+            )[0]
             if progress:
                 import sys
 
                 sys.stderr.write("\n")
             for k, part in enumerate(problem.parts):
-                if isinstance(part, PeriodicRecordModel) and \
-                        not np.all(np.isfinite(part.residuals(z0))):
+                if isinstance(part, PeriodicRecordModel) and not np.all(np.isfinite(part.residuals(z0))):
                     K_, mu_ = (float(v) for v in L.to_physical(z0))
                     problem.parts[k] = StatisticsRecordModel(problem.records[k], problem.model.cfg)
                     problem.methods[k].method = "statistics"
                     problem.methods[k].reason += (
                         f"; but the model has no stable period-1 orbit at the other records' "
                         f"optimum (K = {K_:.3g}, μ = {mu_:.3g}: Newton failed or |multiplier| ≥ 1), "
-                        f"so it is fitted by the statistics of its cycles")
-    z, r, J, c, it, conv = levenberg_marquardt(problem, z0, max_iter=max_iter, history=history,
-                                               progress=progress, tag="quasi-steady")
+                        f"so it is fitted by the statistics of its cycles"
+                    )
+    z, r, J, c, it, conv = levenberg_marquardt(
+        problem, z0, max_iter=max_iter, history=history, progress=progress, tag="quasi-steady"
+    )
     if progress:
         import sys
 
         sys.stderr.write("\n")
     r, J = problem.evaluate(z, exact=True)
     c = 0.5 * float(r @ r)
-    used = np.concatenate([np.asarray(rec.mask).reshape(-1) if isinstance(p, PeriodicRecordModel)
-                           else p.present for rec, p in zip(problem.records, problem.parts)])
+    used = np.concatenate(
+        [
+            np.asarray(rec.mask).reshape(-1) if isinstance(p, PeriodicRecordModel) else p.present
+            for rec, p in zip(problem.records, problem.parts)
+        ]
+    )
     K, mu = (float(v) for v in L.to_physical(z))
-    res = FitResult(z=np.asarray(z), K=K, mu=mu, loss=c, n_residuals=int(used.sum()),
-                    iterations=it, seconds=time.perf_counter() - t0, history=history,
-                    stages=[StageRecord(window_s=float("nan"), iterations=it, loss=c)],
-                    starts=[{"K0": starts[0][0], "mu0": starts[0][1], "scan": scan}],
-                    jacobian=J[used], residuals=r[used], noise_source=problem.noise_source,
-                    converged=conv, problem=None, optimizer="lm",
-                    evaluations=dict(problem.evaluations), faults=reports)
+    res = FitResult(
+        z=np.asarray(z),
+        K=K,
+        mu=mu,
+        loss=c,
+        n_residuals=int(used.sum()),
+        iterations=it,
+        seconds=time.perf_counter() - t0,
+        history=history,
+        stages=[StageRecord(window_s=float("nan"), iterations=it, loss=c)],
+        starts=[{"K0": starts[0][0], "mu0": starts[0][1], "scan": scan}],
+        jacobian=J[used],
+        residuals=r[used],
+        noise_source=problem.noise_source,
+        converged=conv,
+        problem=None,
+        optimizer="lm",
+        evaluations=dict(problem.evaluations),
+        faults=reports,
+    )
     return res, problem
 
 
@@ -793,8 +887,11 @@ def scan_records(problem: SteadyProblem) -> list[int]:
     """The records the start scan uses: the periodic ones below SCAN_MAX_RPM if any (at
     429 rpm the orbit far from the truth may be unstable: NaN there would make every scan
     point infinite), else all."""
-    low = [k for k, (rec, p) in enumerate(zip(problem.records, problem.parts))
-           if isinstance(p, PeriodicRecordModel) and rec.trace.rpm <= SCAN_MAX_RPM]
+    low = [
+        k
+        for k, (rec, p) in enumerate(zip(problem.records, problem.parts))
+        if isinstance(p, PeriodicRecordModel) and rec.trace.rpm <= SCAN_MAX_RPM
+    ]
     return low or list(range(len(problem.parts)))
 
 
@@ -825,8 +922,13 @@ def start_scan(problem: SteadyProblem, z0, *, progress=None):
         if c < best[0]:
             best = (c, np.asarray(z, float))
             saved.clear()
-            saved.update({k: _copy_state(p.state) for k, p in enumerate(problem.parts)
-                          if isinstance(p, PeriodicRecordModel)})
+            saved.update(
+                {
+                    k: _copy_state(p.state)
+                    for k, p in enumerate(problem.parts)
+                    if isinstance(p, PeriodicRecordModel)
+                }
+            )
 
     rising = 0
     for d in SCAN_ZK:  # downhill from the start; stop two points past the minimum
@@ -850,8 +952,7 @@ def start_scan(problem: SteadyProblem, z0, *, progress=None):
 def _copy_state(st):
     if st is None:
         return None
-    return OrbitState(**{k: (v.copy() if isinstance(v, np.ndarray) else v)
-                         for k, v in st.__dict__.items()})
+    return OrbitState(**{k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in st.__dict__.items()})
 
 
 def insensitivity_reasons(problem: SteadyProblem, J: np.ndarray, unc) -> dict:
@@ -861,8 +962,9 @@ def insensitivity_reasons(problem: SteadyProblem, J: np.ndarray, unc) -> dict:
     J_log = J @ np.linalg.inv(A)  # columns: ∂r/∂ln K, ∂r/∂ln μ
     used_rows = []
     for rec, p in zip(problem.records, problem.parts):
-        used_rows.append(np.asarray(rec.mask).reshape(-1) if isinstance(p, PeriodicRecordModel)
-                         else p.present)
+        used_rows.append(
+            np.asarray(rec.mask).reshape(-1) if isinstance(p, PeriodicRecordModel) else p.present
+        )
     out = {}
     for i, (name, est, word) in enumerate((("K", unc.K, "stiffness"), ("mu", unc.mu, "damping"))):
         if est.identifiable:
@@ -871,13 +973,15 @@ def insensitivity_reasons(problem: SteadyProblem, J: np.ndarray, unc) -> dict:
         parts = []
         for (rec, p), u in zip(zip(problem.records, problem.parts), used_rows):
             n = int(u.sum())
-            info = float(np.sum(J_log[k:k + n, i] ** 2))
+            info = float(np.sum(J_log[k : k + n, i] ** 2))
             k += n
             sd = 1.0 / math.sqrt(info) if info > 0 else math.inf
             kind = "settled orbit" if isinstance(p, PeriodicRecordModel) else "cycle statistics"
             if sd > 0.5 * math.log(MAX_RATIO_FOR_WORDS) / 1.96:
-                parts.append(f"the {kind} at {rec.trace.rpm:g} rpm ({rec.trace.clearance_mm:g} mm) "
-                             f"is insensitive to {word} (alone: sd of ln {name} {sd:.2g})")
+                parts.append(
+                    f"the {kind} at {rec.trace.rpm:g} rpm ({rec.trace.clearance_mm:g} mm) "
+                    f"is insensitive to {word} (alone: sd of ln {name} {sd:.2g})"
+                )
         if parts:
             out[name] = f"{'μ' if name == 'mu' else name}: " + "; ".join(parts)
     return out

@@ -74,7 +74,8 @@ def clean_channels(spec: SynthSpec, *, solver: SolverConfig = SYNTH_SOLVER):
     if not bool(sol.ok):
         raise tbsjax.SimulationError(
             f"synth: solve failed at {spec.clearance_mm} mm, {spec.rpm} rpm "
-            f"({tbsjax.solve.status_name(sol.status)} after {int(sol.steps)} steps)")
+            f"({tbsjax.solve.status_name(sol.status)} after {int(sol.steps)} steps)"
+        )
     clean = measure(sol.observables, t_fine[1] - t_fine[0], spec.chain)
     theta1 = float(p.theta10) + float(p.omega) * t
     return {k: np.asarray(v) for k, v in clean.items()}, theta1
@@ -86,8 +87,9 @@ _SOLVE = {}
 def _solve(p, t_fine, solver):
     key = (solver, t_fine.shape)
     if key not in _SOLVE:
-        _SOLVE[key] = jax.jit(lambda pp, ts: solve_cycles(pp, 1.0, scene=FIT_SCENE, solver=solver,
-                                                          samples=2, t_save=ts))
+        _SOLVE[key] = jax.jit(
+            lambda pp, ts: solve_cycles(pp, 1.0, scene=FIT_SCENE, solver=solver, samples=2, t_save=ts)
+        )
     return _SOLVE[key](p, jnp.asarray(t_fine))
 
 
@@ -96,10 +98,20 @@ def noise_levels(clean: dict, fractions: dict = NOISE_FRACTION) -> dict:
     return {c: float(fractions[c] * np.ptp(clean[c])) for c in CHANNELS}
 
 
-def make_trace_files(out_dir, *, seed: int = 0, conditions=RIG_CONDITIONS, K=TRUE_K, mu=TRUE_MU,
-                     window_s: float = WINDOW_S, sample_rate_hz: float = SAMPLE_RATE_HZ,
-                     chain: SensorChain = SensorChain(), prefix: str = "rig",
-                     command: str | None = None, progress=print) -> list[Path]:
+def make_trace_files(
+    out_dir,
+    *,
+    seed: int = 0,
+    conditions=RIG_CONDITIONS,
+    K=TRUE_K,
+    mu=TRUE_MU,
+    window_s: float = WINDOW_S,
+    sample_rate_hz: float = SAMPLE_RATE_HZ,
+    chain: SensorChain = SensorChain(),
+    prefix: str = "rig",
+    command: str | None = None,
+    progress=print,
+) -> list[Path]:
     """Write one stand-in per (clearance_mm, rpm) condition into out_dir.
 
     File names: {prefix}_{clearance µm}um_{rpm}rpm.csv (+ .json). Seeds: trace k uses
@@ -115,8 +127,15 @@ def make_trace_files(out_dir, *, seed: int = 0, conditions=RIG_CONDITIONS, K=TRU
     out = Path(out_dir)
     written = []
     for k, (clearance_mm, rpm) in enumerate(conditions):
-        spec = SynthSpec(float(clearance_mm), float(rpm), float(K), float(mu), float(window_s),
-                         float(sample_rate_hz), chain)
+        spec = SynthSpec(
+            float(clearance_mm),
+            float(rpm),
+            float(K),
+            float(mu),
+            float(window_s),
+            float(sample_rate_hz),
+            chain,
+        )
         clean, theta1 = clean_channels(spec)
         std = noise_levels(clean)
         noisy = _add_noise(clean, std, np.random.default_rng([seed, k]))
@@ -130,16 +149,28 @@ def make_trace_files(out_dir, *, seed: int = 0, conditions=RIG_CONDITIONS, K=TRU
             "noise_std": {REQUIRED[c]: std[c] for c in CHANNELS},
             "noise_fraction_of_range": {REQUIRED[c]: NOISE_FRACTION[c] for c in CHANNELS},
             "truth": {"K": spec.K, "mu": spec.mu, "n": 1.0, "energy_loss_1cm_s": loss},
-            "generator": {"command": command or f"identify synth --out {out_dir} --seed {seed}",
-                          "seed": seed, "index": k, "solver": {
-                              "name": SYNTH_SOLVER.name, "rtol": SYNTH_SOLVER.rtol,
-                              "atol": SYNTH_SOLVER.atol}},
+            "generator": {
+                "command": command or f"identify synth --out {out_dir} --seed {seed}",
+                "seed": seed,
+                "index": k,
+                "solver": {"name": SYNTH_SOLVER.name, "rtol": SYNTH_SOLVER.rtol, "atol": SYNTH_SOLVER.atol},
+            },
         }
         name = f"{prefix}_{int(round(spec.clearance_mm * 1000)):03d}um_{int(round(spec.rpm))}rpm.csv"
-        paths = write_trace(out / name, t=sample_times(spec), theta1=theta1, channels=noisy,
-                            clearance_mm=spec.clearance_mm, rpm=spec.rpm, sidecar=sidecar)
-        progress(f"wrote {paths[0]} ({spec.n_samples} samples, noise "
-                 + ", ".join(f"{c} {std[c]:.3g}" for c in CHANNELS) + ")")
+        paths = write_trace(
+            out / name,
+            t=sample_times(spec),
+            theta1=theta1,
+            channels=noisy,
+            clearance_mm=spec.clearance_mm,
+            rpm=spec.rpm,
+            sidecar=sidecar,
+        )
+        progress(
+            f"wrote {paths[0]} ({spec.n_samples} samples, noise "
+            + ", ".join(f"{c} {std[c]:.3g}" for c in CHANNELS)
+            + ")"
+        )
         written.append(paths[0])
     return written
 
@@ -174,20 +205,32 @@ QS_ENCODER_COUNTS = 4096
 def _qs_solve(p, t_save, y0, solver=QS_SOLVER):
     key = ("qs", solver, t_save.shape)
     if key not in _SOLVE:
-        _SOLVE[key] = jax.jit(lambda pp, ts, yy: solve_cycles(
-            pp, 1.0, scene=FIT_SCENE, solver=solver, samples=2, t_save=ts, y0=yy,
-            adjoint="forward"))
+        _SOLVE[key] = jax.jit(
+            lambda pp, ts, yy: solve_cycles(
+                pp, 1.0, scene=FIT_SCENE, solver=solver, samples=2, t_save=ts, y0=yy, adjoint="forward"
+            )
+        )
     sol = _SOLVE[key](p, jnp.asarray(t_save), jnp.asarray(y0))
     if not bool(sol.ok):
         raise tbsjax.SimulationError(
             f"synth: quasi-steady solve failed at {float(p.r0) / tbsjax.MM:g} mm, "
             f"{float(p.omega) / tbsjax.RPM:g} rpm ({tbsjax.solve.status_name(sol.status)} after "
-            f"{int(sol.steps)} steps)")
+            f"{int(sol.steps)} steps)"
+        )
     return sol
 
 
-def settle(p, sample_rate_hz, noise_fractions=NOISE_FRACTION, *, margin=QS_SETTLE_MARGIN,
-           chunk=QS_CHUNK_CYCLES, max_cycles=QS_MAX_CYCLES, solver=QS_SOLVER, progress=None):
+def settle(
+    p,
+    sample_rate_hz,
+    noise_fractions=NOISE_FRACTION,
+    *,
+    margin=QS_SETTLE_MARGIN,
+    chunk=QS_CHUNK_CYCLES,
+    max_cycles=QS_MAX_CYCLES,
+    solver=QS_SOLVER,
+    progress=None,
+):
     """Simulate whole crank cycles from the paper's §5 start until the motion has settled.
 
     Each cycle is observed on the same phase grid (j/f_s after its start, j < f_s·T), so
@@ -216,17 +259,29 @@ def settle(p, sample_rate_hz, noise_fractions=NOISE_FRACTION, *, margin=QS_SETTL
             prev = cur
         done += chunk
         if progress:
-            progress(f"  settling {float(p.r0) / tbsjax.MM:g} mm {float(p.omega) / tbsjax.RPM:g} rpm: "
-                     f"{done} cycles, last change {changes[-1]:.2e} of the noise")
+            progress(
+                f"  settling {float(p.r0) / tbsjax.MM:g} mm {float(p.omega) / tbsjax.RPM:g} rpm: "
+                f"{done} cycles, last change {changes[-1]:.2e} of the noise"
+            )
         if changes and changes[-1] < margin:
             return y, done, True, changes
         std = np.array([noise_fractions[c] * np.ptp(cycles[i, -1]) for i, c in enumerate(CHANNELS)])
     return y, done, False, changes
 
 
-def quasi_steady_record(clearance_mm, rpm, *, seed=0, index=0, K=TRUE_K, mu=TRUE_MU,
-                        cycles=None, sample_rate_hz=SAMPLE_RATE_HZ,
-                        chain: SensorChain = SensorChain(), progress=None):
+def quasi_steady_record(
+    clearance_mm,
+    rpm,
+    *,
+    seed=0,
+    index=0,
+    K=TRUE_K,
+    mu=TRUE_MU,
+    cycles=None,
+    sample_rate_hz=SAMPLE_RATE_HZ,
+    chain: SensorChain = SensorChain(),
+    progress=None,
+):
     """One quasi-steady stand-in: (t_s, θ1, noisy channels, noise std, info).
 
     Settled by :func:`settle`; then a record of `cycles` crank cycles (default
@@ -260,17 +315,33 @@ def quasi_steady_record(clearance_mm, rpm, *, seed=0, index=0, K=TRUE_K, mu=TRUE
     theta_true = np.mod(theta_true[0], 2 * np.pi) + (theta_true - theta_true[0]) + 2 * np.pi * revs
     q = 2 * np.pi / QS_ENCODER_COUNTS
     theta1 = np.round(theta_true / q) * q
-    info = {"settle_cycles": settle_cycles, "settled": settled,
-            "settle_change_last": changes[-1] if changes else None,
-            "settle_changes": [float(f"{c:.3g}") for c in changes],
-            "record_cycles": cycles, "phase_cycles": phase, "t_rig0_s": t_rig0,
-            "encoder_counts_per_rev": QS_ENCODER_COUNTS, "steps": int(sol.steps)}
+    info = {
+        "settle_cycles": settle_cycles,
+        "settled": settled,
+        "settle_change_last": changes[-1] if changes else None,
+        "settle_changes": [float(f"{c:.3g}") for c in changes],
+        "record_cycles": cycles,
+        "phase_cycles": phase,
+        "t_rig0_s": t_rig0,
+        "encoder_counts_per_rev": QS_ENCODER_COUNTS,
+        "steps": int(sol.steps),
+    }
     return t_rig0 + dt * np.arange(n), theta1, noisy, std, info
 
 
-def make_quasi_steady_files(out_dir, *, seed=0, conditions=QS_CONDITIONS, K=TRUE_K, mu=TRUE_MU,
-                            sample_rate_hz=SAMPLE_RATE_HZ, chain: SensorChain = SensorChain(),
-                            prefix="qs", command=None, progress=print) -> list[Path]:
+def make_quasi_steady_files(
+    out_dir,
+    *,
+    seed=0,
+    conditions=QS_CONDITIONS,
+    K=TRUE_K,
+    mu=TRUE_MU,
+    sample_rate_hz=SAMPLE_RATE_HZ,
+    chain: SensorChain = SensorChain(),
+    prefix="qs",
+    command=None,
+    progress=print,
+) -> list[Path]:
     """Write one quasi-steady stand-in per (clearance_mm, rpm) into out_dir:
     {prefix}_{clearance µm:03d}um_{rpm:03d}rpm.csv + .json. A record draws from
     default_rng([seed, k]), k = its condition's index in QS_CONDITIONS (others: 8, 9, …
@@ -285,30 +356,52 @@ def make_quasi_steady_files(out_dir, *, seed=0, conditions=QS_CONDITIONS, K=TRUE
         cond = (float(clearance_mm), float(rpm))
         k = QS_CONDITIONS.index(cond) if cond in QS_CONDITIONS else next(extra)
         t, theta1, noisy, std, info = quasi_steady_record(
-            float(clearance_mm), float(rpm), seed=seed, index=k, K=K, mu=mu,
-            sample_rate_hz=sample_rate_hz, chain=chain, progress=progress)
+            float(clearance_mm),
+            float(rpm),
+            seed=seed,
+            index=k,
+            K=K,
+            mu=mu,
+            sample_rate_hz=sample_rate_hz,
+            chain=chain,
+            progress=progress,
+        )
         p = Params.from_rig(clearance_mm=clearance_mm, rpm=rpm, K=K, mu=mu)
         sidecar = {
             "sensors": chain.to_dict(),
             "noise_std": {REQUIRED[c]: std[c] for c in CHANNELS},
             "noise_fraction_of_range": {REQUIRED[c]: NOISE_FRACTION[c] for c in CHANNELS},
-            "truth": {"K": float(K), "mu": float(mu), "n": 1.0,
-                      "energy_loss_1cm_s": float(energy_loss(p))},
+            "truth": {"K": float(K), "mu": float(mu), "n": 1.0, "energy_loss_1cm_s": float(energy_loss(p))},
             "generator": {
                 "command": command or f"identify synth --quasi-steady --out {out_dir} --seed {seed}",
-                "seed": seed, "index": k,
-                "solver": {"name": QS_SOLVER.name, "newton": QS_SOLVER.newton,
-                           "rtol": QS_SOLVER.rtol, "atol": QS_SOLVER.atol},
+                "seed": seed,
+                "index": k,
+                "solver": {
+                    "name": QS_SOLVER.name,
+                    "newton": QS_SOLVER.newton,
+                    "rtol": QS_SOLVER.rtol,
+                    "atol": QS_SOLVER.atol,
+                },
                 "start": "paper §5 state at t = 0, then settled (not known to the fit)",
                 "settle_criterion": f"one more cycle changes every channel by < {QS_SETTLE_MARGIN:g} "
-                                    f"of its noise std (or {QS_MAX_CYCLES} cycles)",
-                **info},
+                f"of its noise std (or {QS_MAX_CYCLES} cycles)",
+                **info,
+            },
         }
         name = f"{prefix}_{int(round(clearance_mm * 1000)):03d}um_{int(round(rpm)):03d}rpm.csv"
-        paths = write_trace(out / name, t=t, theta1=theta1, channels=noisy,
-                            clearance_mm=clearance_mm, rpm=rpm, sidecar=sidecar,
-                            digits_time=12)
-        progress(f"wrote {paths[0]} ({len(t)} samples, {info['record_cycles']:g} cycles after "
-                 f"{info['settle_cycles']} settling cycles{'' if info['settled'] else ' (not settled to the margin: recorded after the most cycles)'})")
+        paths = write_trace(
+            out / name,
+            t=t,
+            theta1=theta1,
+            channels=noisy,
+            clearance_mm=clearance_mm,
+            rpm=rpm,
+            sidecar=sidecar,
+            digits_time=12,
+        )
+        progress(
+            f"wrote {paths[0]} ({len(t)} samples, {info['record_cycles']:g} cycles after "
+            f"{info['settle_cycles']} settling cycles{'' if info['settled'] else ' (not settled to the margin: recorded after the most cycles)'})"
+        )
         written.append(paths[0])
     return written

@@ -39,8 +39,13 @@ from tbsjax.io import atomic_outputs
 
 #: observable -> header name (MODEL.md, SI unit suffixes): t and θ1 always, and the
 #: measured channels (at least one)
-REQUIRED = {"t": "t_s", "theta1": "theta1_rad", "alpha": "alpha_rad",
-            "y3_ddot": "y3_ddot_m_s2", "Md": "Md_Nm"}
+REQUIRED = {
+    "t": "t_s",
+    "theta1": "theta1_rad",
+    "alpha": "alpha_rad",
+    "y3_ddot": "y3_ddot_m_s2",
+    "Md": "Md_Nm",
+}
 #: the measured channels that enter the residuals, in this order everywhere
 CHANNELS = ("alpha", "y3_ddot", "Md")
 ALWAYS = ("t_s", "theta1_rad")
@@ -160,20 +165,23 @@ def _read_csv(path: Path):
     header = [h.strip() for h in rows[0]]
     if len(set(header)) != len(header):
         j = next(j for j, h in enumerate(header) if h in header[:j])
-        raise TraceError(f"{path}: row 1 (header), column {j + 1} {header[j]!r}: "
-                         f"duplicated column name")
+        raise TraceError(f"{path}: row 1 (header), column {j + 1} {header[j]!r}: duplicated column name")
     for j, name in enumerate(header):
         right = _unit_mismatch(name, header)
         if right is not None:
-            raise TraceError(f"{path}: row 1 (header), column {j + 1} {name!r}: wrong unit, "
-                             f"expected {right!r} (SI units)")
+            raise TraceError(
+                f"{path}: row 1 (header), column {j + 1} {name!r}: wrong unit, expected {right!r} (SI units)"
+            )
     missing = [h for h in ALWAYS if h not in header]
     if missing:
-        raise TraceError(f"{path}: row 1 (header): missing column {missing[0]!r} "
-                         f"(found: {', '.join(header) or 'nothing'})")
+        raise TraceError(
+            f"{path}: row 1 (header): missing column {missing[0]!r} (found: {', '.join(header) or 'nothing'})"
+        )
     if not any(REQUIRED[c] in header for c in CHANNELS):
-        raise TraceError(f"{path}: row 1 (header): no measured channel (needs at least one of "
-                         f"{', '.join(REQUIRED[c] for c in CHANNELS)}; found: {', '.join(header)})")
+        raise TraceError(
+            f"{path}: row 1 (header): no measured channel (needs at least one of "
+            f"{', '.join(REQUIRED[c] for c in CHANNELS)}; found: {', '.join(header)})"
+        )
     measured = {REQUIRED[c] for c in CHANNELS}
     body = [(i + 1, r) for i, r in enumerate(rows) if i > 0 and any(c.strip() for c in r)]
     if len(body) < MIN_ROWS:
@@ -181,8 +189,7 @@ def _read_csv(path: Path):
     data = np.empty((len(body), len(header)))
     for k, (row_no, cells) in enumerate(body):
         if len(cells) != len(header):
-            raise TraceError(f"{path}: row {row_no}: has {len(cells)} cells, the header has "
-                             f"{len(header)}")
+            raise TraceError(f"{path}: row {row_no}: has {len(cells)} cells, the header has {len(header)}")
         for j, cell in enumerate(cells):
             if header[j] in measured and cell.strip() in MASKED_CELLS:
                 data[k, j] = math.nan  # a masked sample (dropout): not fitted
@@ -190,11 +197,13 @@ def _read_csv(path: Path):
             try:
                 x = float(cell)
             except ValueError:
-                raise TraceError(f"{path}: row {row_no}, column {header[j]!r}: not a number: "
-                                 f"{cell.strip()!r}") from None
+                raise TraceError(
+                    f"{path}: row {row_no}, column {header[j]!r}: not a number: {cell.strip()!r}"
+                ) from None
             if not math.isfinite(x):
-                raise TraceError(f"{path}: row {row_no}, column {header[j]!r}: must be finite, "
-                                 f"got {cell.strip()}")
+                raise TraceError(
+                    f"{path}: row {row_no}, column {header[j]!r}: must be finite, got {cell.strip()}"
+                )
             data[k, j] = x
     return header, data, [r for r, _ in body]
 
@@ -205,21 +214,27 @@ def _check_time(path, t, row_nos):
     if bad.size:
         k = bad[0] + 1
         what = "duplicated time" if dt[bad[0]] == 0 else "time not increasing"
-        raise TraceError(f"{path}: row {row_nos[k]}, column 't_s': {what} ({t[k]:.9g} s after "
-                         f"{t[k - 1]:.9g} s); time must be strictly increasing")
+        raise TraceError(
+            f"{path}: row {row_nos[k]}, column 't_s': {what} ({t[k]:.9g} s after "
+            f"{t[k - 1]:.9g} s); time must be strictly increasing"
+        )
     step = float(np.median(dt))  # the rate most samples follow; the odd one is named
     gaps = np.flatnonzero(dt > GAP_FACTOR * step)
     if gaps.size:
         k = gaps[0] + 1
-        raise TraceError(f"{path}: row {row_nos[k]}, column 't_s': gap in time: "
-                         f"{dt[k - 1]:.6g} s after {t[k - 1]:.9g} s (about "
-                         f"{round(dt[k - 1] / step) - 1} samples missing at the usual step "
-                         f"{step:.6g} s); a record must be evenly sampled without gaps")
+        raise TraceError(
+            f"{path}: row {row_nos[k]}, column 't_s': gap in time: "
+            f"{dt[k - 1]:.6g} s after {t[k - 1]:.9g} s (about "
+            f"{round(dt[k - 1] / step) - 1} samples missing at the usual step "
+            f"{step:.6g} s); a record must be evenly sampled without gaps"
+        )
     uneven = np.flatnonzero(np.abs(dt - step) > SPACING_RTOL * step)
     if uneven.size:
         k = uneven[0] + 1
-        raise TraceError(f"{path}: row {row_nos[k]}, column 't_s': uneven sampling (step "
-                         f"{dt[k - 1]:.6g} s, usual step {step:.6g} s); one sampling rate is required")
+        raise TraceError(
+            f"{path}: row {row_nos[k]}, column 't_s': uneven sampling (step "
+            f"{dt[k - 1]:.6g} s, usual step {step:.6g} s); one sampling rate is required"
+        )
 
 
 def _check_speed(path, t, theta1, rpm, row_nos):
@@ -237,17 +252,20 @@ def _check_speed(path, t, theta1, rpm, row_nos):
         sl = slice(a, a + per_cycle)
         local = np.polyfit(t[sl] - t[a], theta1[sl], 1)[0] / tbsjax.RPM
         if abs(local / rpm - 1.0) > RPM_DRIFT_RTOL:
-            raise TraceError(f"{path}: rows {row_nos[a]}-{row_nos[a + per_cycle - 1]}, column "
-                             f"'theta1_rad': crank speed {local:.5g} rpm over this cycle drifts "
-                             f"{100 * (local / rpm - 1):+.2f}% from the sidecar's {rpm:g} rpm "
-                             f"(tolerance ±{100 * RPM_DRIFT_RTOL:g}% per cycle)")
+            raise TraceError(
+                f"{path}: rows {row_nos[a]}-{row_nos[a + per_cycle - 1]}, column "
+                f"'theta1_rad': crank speed {local:.5g} rpm over this cycle drifts "
+                f"{100 * (local / rpm - 1):+.2f}% from the sidecar's {rpm:g} rpm "
+                f"(tolerance ±{100 * RPM_DRIFT_RTOL:g}% per cycle)"
+            )
 
 
 def _number(path, side, key, lo, hi, unit):
     v = side.get(key)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise TraceError(f"{path}: key {key!r}: must be a finite number in ({lo:g}, {hi:g}] "
-                         f"{unit}, got {v!r}")
+        raise TraceError(
+            f"{path}: key {key!r}: must be a finite number in ({lo:g}, {hi:g}] {unit}, got {v!r}"
+        )
     if not (lo < v <= hi):
         raise TraceError(f"{path}: key {key!r}: must be in ({lo:g}, {hi:g}] {unit}, got {v:g}")
     return float(v)
@@ -293,33 +311,41 @@ def read_trace(csv_path) -> MeasuredTrace:
     back = np.flatnonzero(np.diff(theta1) < 0)
     if back.size:
         k = back[0] + 1
-        raise TraceError(f"{path}: row {row_nos[k]}, column 'theta1_rad': crank angle decreases "
-                         f"({theta1[k]:.9g} rad after {theta1[k - 1]:.9g} rad); the encoder's "
-                         f"angle must be unwrapped and increasing")
+        raise TraceError(
+            f"{path}: row {row_nos[k]}, column 'theta1_rad': crank angle decreases "
+            f"({theta1[k]:.9g} rad after {theta1[k - 1]:.9g} rad); the encoder's "
+            f"angle must be unwrapped and increasing"
+        )
     _check_speed(path, t, theta1, rpm, row_nos)  # per cycle, when it spans one (names rows)
     slope = np.polyfit(t - t[0], theta1, 1)[0] / tbsjax.RPM
     if not abs(slope - rpm) <= RPM_RTOL * rpm:
-        raise TraceError(f"{jpath}: key 'rpm' = {rpm:g} does not match {path.name} column "
-                         f"'theta1_rad', whose slope gives {slope:.6g} rpm")
+        raise TraceError(
+            f"{jpath}: key 'rpm' = {rpm:g} does not match {path.name} column "
+            f"'theta1_rad', whose slope gives {slope:.6g} rpm"
+        )
     n = len(t)
     if "samples" in side and side["samples"] != n:
-        raise TraceError(f"{jpath}: key 'samples' = {side['samples']!r} does not match "
-                         f"{path.name}, which has {n} data rows")
+        raise TraceError(
+            f"{jpath}: key 'samples' = {side['samples']!r} does not match "
+            f"{path.name}, which has {n} data rows"
+        )
     fs = (n - 1) / (t[-1] - t[0])
     rate = side.get("sample_rate_hz")
     if rate is not None and not (isinstance(rate, (int, float)) and abs(rate - fs) <= RPM_RTOL * fs):
-        raise TraceError(f"{jpath}: key 'sample_rate_hz' = {rate!r} does not match {path.name} "
-                         f"column 't_s', whose spacing gives {fs:.6g} Hz")
+        raise TraceError(
+            f"{jpath}: key 'sample_rate_hz' = {rate!r} does not match {path.name} "
+            f"column 't_s', whose spacing gives {fs:.6g} Hz"
+        )
     ns = side.get("noise_std")
     if ns is not None:
         if not isinstance(ns, dict):
             raise TraceError(f"{jpath}: key 'noise_std': must be an object column -> std")
         for c in CHANNELS:
             v = ns.get(REQUIRED[c])
-            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
-                                  or not math.isfinite(v) or v <= 0):
-                raise TraceError(f"{jpath}: key 'noise_std.{REQUIRED[c]}': must be a number > 0, "
-                                 f"got {v!r}")
+            if v is not None and (
+                isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0
+            ):
+                raise TraceError(f"{jpath}: key 'noise_std.{REQUIRED[c]}': must be a number > 0, got {v!r}")
     if side.get("sensors") is not None:
         from .sensors import SensorChain
 
@@ -330,23 +356,36 @@ def read_trace(csv_path) -> MeasuredTrace:
     step = float(np.median(np.diff(t)))
     cycles = n * step * rpm / 60.0  # n samples cover n sampling intervals
     if "start" not in side and cycles < 1.0 - 1e-6:
-        raise TraceError(f"{path}: row {row_nos[-1]}, column 't_s': too short: the record covers "
-                         f"{cycles:.3g} crank cycles ({n} samples at {1 / step:.6g} Hz, {rpm:g} rpm); "
-                         f"a quasi-steady record needs at least one whole cycle (a run-up from a "
-                         f"known state says so with a sidecar 'start')")
+        raise TraceError(
+            f"{path}: row {row_nos[-1]}, column 't_s': too short: the record covers "
+            f"{cycles:.3g} crank cycles ({n} samples at {1 / step:.6g} Hz, {rpm:g} rpm); "
+            f"a quasi-steady record needs at least one whole cycle (a run-up from a "
+            f"known state says so with a sidecar 'start')"
+        )
     for c in CHANNELS:
         name = REQUIRED[c]
         if name in col and not np.any(np.isfinite(col[name])):
-            raise TraceError(f"{path}: rows {row_nos[0]}-{row_nos[-1]}, column {name!r}: every "
-                             f"sample is NaN or empty (no data in this channel: drop the column)")
+            raise TraceError(
+                f"{path}: rows {row_nos[0]}-{row_nos[-1]}, column {name!r}: every "
+                f"sample is NaN or empty (no data in this channel: drop the column)"
+            )
     channels = {c: col[REQUIRED[c]] for c in CHANNELS if REQUIRED[c] in col}
     extra = {h: v for h, v in col.items() if h not in REQUIRED.values()}
     return MeasuredTrace(path, t, theta1, channels, clearance_mm, rpm, side, extra)
 
 
-def write_trace(path, *, t, theta1, channels: dict, clearance_mm: float, rpm: float,
-                sidecar: dict | None = None, digits: int = 7,
-                digits_time: int | None = None) -> list[Path]:
+def write_trace(
+    path,
+    *,
+    t,
+    theta1,
+    channels: dict,
+    clearance_mm: float,
+    rpm: float,
+    sidecar: dict | None = None,
+    digits: int = 7,
+    digits_time: int | None = None,
+) -> list[Path]:
     """Write a trace CSV and its JSON sidecar atomically (both or neither).
 
     t, theta1 (N,) SI; channels: observable name -> (N,) (at least alpha, y3_ddot, Md);
@@ -365,16 +404,26 @@ def write_trace(path, *, t, theta1, channels: dict, clearance_mm: float, rpm: fl
         if h not in cols:
             raise InputError(f"channels: missing {h!r}")
     n = len(cols["t_s"])
-    side = {"clearance_mm": float(clearance_mm), "rpm": float(rpm), "samples": n,
-            "sample_rate_hz": float((n - 1) / (cols["t_s"][-1] - cols["t_s"][0]))}
+    side = {
+        "clearance_mm": float(clearance_mm),
+        "rpm": float(rpm),
+        "samples": n,
+        "sample_rate_hz": float((n - 1) / (cols["t_s"][-1] - cols["t_s"][0])),
+    }
     side.update(sidecar or {})
     names = list(cols)
     data = np.column_stack([cols[k] for k in names])
     jpath = sidecar_path(path)
     with atomic_outputs(path, jpath) as (tmp_csv, tmp_json):
         dt_ = digits if digits_time is None else digits_time
-        np.savetxt(tmp_csv, data, delimiter=",", header=",".join(names), comments="",
-                   fmt=[f"%.{dt_}g"] * 2 + [f"%.{digits}g"] * (len(names) - 2))
+        np.savetxt(
+            tmp_csv,
+            data,
+            delimiter=",",
+            header=",".join(names),
+            comments="",
+            fmt=[f"%.{dt_}g"] * 2 + [f"%.{digits}g"] * (len(names) - 2),
+        )
         tmp_json.write_text(json.dumps(side, indent=2) + "\n")
     for p in (path, jpath):  # temp files are created private; data files are for sharing
         os.chmod(p, 0o644)

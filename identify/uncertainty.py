@@ -52,8 +52,12 @@ class ParameterEstimate:
     sd_log: float  # standard deviation of ln(parameter)
 
     def to_dict(self, truth: float | None = None):
-        d = {"estimate": self.estimate, "ci95": list(self.ci95), "identifiable": self.identifiable,
-             "sd_log": self.sd_log}
+        d = {
+            "estimate": self.estimate,
+            "ci95": list(self.ci95),
+            "identifiable": self.identifiable,
+            "sd_log": self.sd_log,
+        }
         if self.reason:
             d["reason"] = self.reason
         if truth is not None:
@@ -117,8 +121,11 @@ def analyse(z, J, r) -> Uncertainty:
     cov_log = A @ cov_z @ A.T
     K, mu = (float(v) for v in L.to_physical(np.asarray(z)))
     sd = np.sqrt(np.maximum(np.diag(cov_log), 0.0))
-    corr = float(cov_log[0, 1] / (sd[0] * sd[1])) if sd[0] > 0 and sd[1] > 0 and np.isfinite(sd).all() \
+    corr = (
+        float(cov_log[0, 1] / (sd[0] * sd[1]))
+        if sd[0] > 0 and sd[1] > 0 and np.isfinite(sd).all()
         else float("nan")
+    )
     at_bound = (np.asarray(z) <= L.Z_LOWER + 1e-6) | (np.asarray(z) >= L.Z_UPPER - 1e-6)
     loss_1cm = energy_loss_of(K, mu)
     ests = []
@@ -136,14 +143,18 @@ def analyse(z, J, r) -> Uncertainty:
         if at_bound[i] or (i == 1 and at_bound[0]):
             reasons.append("estimate on the search box edge")
         if chi2_red > MAX_CHI2_REDUCED:
-            reasons.append(f"poor fit: reduced chi2 {chi2_red:.3g} > {MAX_CHI2_REDUCED:g}, the "
-                           f"model does not reproduce the traces at this optimum (a local minimum "
-                           f"or a wrong model), so its interval cannot be trusted")
+            reasons.append(
+                f"poor fit: reduced chi2 {chi2_red:.3g} > {MAX_CHI2_REDUCED:g}, the "
+                f"model does not reproduce the traces at this optimum (a local minimum "
+                f"or a wrong model), so its interval cannot be trusted"
+            )
         if name == "mu" and abs(loss_1cm) < MIN_ENERGY_LOSS:
             reasons.append(f"damping too weak to see (< {MIN_ENERGY_LOSS:g} energy loss per impact)")
         if reasons and name == "mu":
-            reasons.append(f"damping force of a 1 cm/s impact ~{damping_force(K, mu):.1g} N; it "
-                           f"loses {abs(loss_1cm):.1g} of its energy: the traces cannot see it")
+            reasons.append(
+                f"damping force of a 1 cm/s impact ~{damping_force(K, mu):.1g} N; it "
+                f"loses {abs(loss_1cm):.1g} of its energy: the traces cannot see it"
+            )
         ests.append(ParameterEstimate(name, value, (lo, hi), not reasons, "; ".join(reasons), s))
     return Uncertainty(ests[0], ests[1], corr, cov_log, cov_z, chi2_red, scale, cond, loss_1cm)
 

@@ -13,8 +13,7 @@ def paper_crank_panels(path, panels, *, title: str, marks=(), dpi: int = 100):
     panels  list of (ylabel, curves); a curve is a dict with 'x' (deg), 'y', 'label' and
             optional matplotlib keywords ('color', 'lw', 'ls', 'alpha')
     marks   list of (angle_deg, label): dashed vertical lines (e.g. the change angle)"""
-    fig, axes = subplots(len(panels), 1, figsize=(7, 2.3 * len(panels) + 0.6), sharex=True,
-                             squeeze=False)
+    fig, axes = subplots(len(panels), 1, figsize=(7, 2.3 * len(panels) + 0.6), sharex=True, squeeze=False)
     for ax, (ylabel, curves) in zip(axes[:, 0], panels):
         for c in curves:
             kw = {k: c[k] for k in ("color", "lw", "ls", "alpha") if k in c}
@@ -27,8 +26,15 @@ def paper_crank_panels(path, panels, *, title: str, marks=(), dpi: int = 100):
         if any(c.get("label") for c in curves):
             ax.legend(loc="best", fontsize=7)
     for ang, lab in marks:
-        axes[0, 0].annotate(lab, (ang, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
-                            ha="left", va="bottom", color="0.3")
+        axes[0, 0].annotate(
+            lab,
+            (ang, 1.0),
+            xycoords=("data", "axes fraction"),
+            fontsize=7,
+            ha="left",
+            va="bottom",
+            color="0.3",
+        )
     axes[-1, 0].set_xlabel("crank angle θ1 (deg)")
     axes[-1, 0].set_xlim(0, 360)
     axes[-1, 0].set_xticks(range(0, 361, 45))
@@ -38,8 +44,9 @@ def paper_crank_panels(path, panels, *, title: str, marks=(), dpi: int = 100):
 def paper_polar_figure(path, runs, *, title: str, dpi: int = 100):
     """The paper's Fig. 12: each roller group's contact force (radius, N) against its
     direction φ_i (angle from +z toward +y). runs: list of (subtitle, [(phi, Fa, label)])."""
-    fig, axes = subplots(1, len(runs), figsize=(4.2 * len(runs), 4.4),
-                             subplot_kw={"projection": "polar"}, squeeze=False)
+    fig, axes = subplots(
+        1, len(runs), figsize=(4.2 * len(runs), 4.4), subplot_kw={"projection": "polar"}, squeeze=False
+    )
     for ax, (sub, groups) in zip(axes[0], runs):
         for phi, fa, lab in groups:
             sel = np.asarray(fa) > 0
@@ -53,16 +60,13 @@ def paper_polar_figure(path, runs, *, title: str, dpi: int = 100):
 def paper_contact_state_figure(path, runs, *, title: str, dpi: int = 100):
     """The paper's Fig. 13: contact state λ_i of each roller group over one cycle; shaded
     = separated. runs: list of (subtitle, angle_deg (N,), [lam_1, lam_2, lam_3])."""
-    fig, axes = subplots(len(runs), 1, figsize=(7, 1.5 * len(runs) + 0.8), squeeze=False,
-                             sharex=True)
+    fig, axes = subplots(len(runs), 1, figsize=(7, 1.5 * len(runs) + 0.8), squeeze=False, sharex=True)
     for ax, (sub, ang, lams) in zip(axes[:, 0], runs):
         ang = np.asarray(ang)
         for i, lam in enumerate(lams):
             free = np.asarray(lam) < 0.5
-            ax.fill_between(ang, i + 0.6, i + 1.4, where=free, step="mid", color="C3",
-                            alpha=0.7, lw=0)
-            ax.fill_between(ang, i + 0.6, i + 1.4, where=~free, step="mid", color="C0",
-                            alpha=0.25, lw=0)
+            ax.fill_between(ang, i + 0.6, i + 1.4, where=free, step="mid", color="C3", alpha=0.7, lw=0)
+            ax.fill_between(ang, i + 0.6, i + 1.4, where=~free, step="mid", color="C0", alpha=0.25, lw=0)
         ax.set_yticks([1, 2, 3])
         ax.set_yticklabels(["group 1", "group 2", "group 3"], fontsize=7)
         ax.set_title(sub + "   (red: separated, blue: contact)", fontsize=8)

@@ -39,9 +39,31 @@ from .solve import solve_cycles as solve_cycles
 from .sweeps import SweepResult as SweepResult
 from .sweeps import sweep as sweep
 
-__all__ = ["InputError", "MM", "OBSERVABLES", "ORBIT_STATUS", "Params", "PeriodicOrbit", "RPM",
-           "RawSolution", "Scene", "SimulationError", "SolverConfig", "SweepResult", "Trace",
-           "UNITS", "configure", "flow", "flow_with_sensitivities", "nominal",
-           "orbit_sensitivities", "periodic_orbit", "periodic_orbit_fixed", "revolution_map",
-           "simulate", "solve_cycles", "sweep"]
+__all__ = [
+    "InputError",
+    "MM",
+    "OBSERVABLES",
+    "ORBIT_STATUS",
+    "Params",
+    "PeriodicOrbit",
+    "RPM",
+    "RawSolution",
+    "Scene",
+    "SimulationError",
+    "SolverConfig",
+    "SweepResult",
+    "Trace",
+    "UNITS",
+    "configure",
+    "flow",
+    "flow_with_sensitivities",
+    "nominal",
+    "orbit_sensitivities",
+    "periodic_orbit",
+    "periodic_orbit_fixed",
+    "revolution_map",
+    "simulate",
+    "solve_cycles",
+    "sweep",
+]
 __version__ = "0.1.0"

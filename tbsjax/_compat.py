@@ -50,6 +50,7 @@ prevbefore = _eqxi.prevbefore
 
 # --- equinox's runtime checks -----------------------------------------------------------
 
+
 def _nan_mode_impl(x, pred, index, msgs, *, on_error):
     if on_error == "default":
         on_error = "nan"
@@ -95,10 +96,12 @@ def equinox_checks_as_nan():
 
 def traced_without_callbacks(fn):
     """Decorator: trace `fn` under :func:`equinox_checks_as_nan`."""
+
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         with equinox_checks_as_nan():
             return fn(*args, **kwargs)
+
     return wrapper
 
 
@@ -146,6 +149,7 @@ def merge_results(previous, solver_result, controller_result, keep):
 
 
 # --- the Kvaerno tableaus, stepped by tbsjax.solve (fused Kvaerno) ---------------------------------------
+
 
 def kvaerno_tableau(order: int) -> diffrax.ButcherTableau:
     """diffrax's Butcher tableau of Kvaerno3, 4 or 5 (an ESDIRK with an explicit first

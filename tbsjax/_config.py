@@ -19,8 +19,7 @@ from ._errors import InputError
 DEFAULT_CACHE_DIR = os.path.join(os.path.expanduser("~"), ".cache", "tbsjax", "jax")
 
 
-def configure(*, x64: bool = True, cache_dir: str | None = None,
-              persistent_cache: bool = True) -> dict:
+def configure(*, x64: bool = True, cache_dir: str | None = None, persistent_cache: bool = True) -> dict:
     """Configure JAX for tbsjax in this process and return what was set.
 
     Args:
@@ -41,8 +40,12 @@ def configure(*, x64: bool = True, cache_dir: str | None = None,
         jax.config.update("jax_enable_x64", True)
         applied["jax_enable_x64"] = True
     if persistent_cache:
-        path = cache_dir or os.environ.get("TBSJAX_CACHE_DIR") \
-            or jax.config.jax_compilation_cache_dir or DEFAULT_CACHE_DIR
+        path = (
+            cache_dir
+            or os.environ.get("TBSJAX_CACHE_DIR")
+            or jax.config.jax_compilation_cache_dir
+            or DEFAULT_CACHE_DIR
+        )
         jax.config.update("jax_compilation_cache_dir", str(path))
         # small executables too: a solve's compile is long even when its binary is small
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
@@ -55,6 +58,8 @@ def require_x64() -> None:
     """Raise InputError unless JAX's 64-bit mode is on (float32 would silently give
     wrong contact forces: a 1e-7 m deflection is below float32's resolution of r0)."""
     if not jax.config.jax_enable_x64:
-        raise InputError("jax_enable_x64: tbsjax needs JAX's 64-bit mode (it computes in "
-                         "float64); call tbsjax.configure() or "
-                         "jax.config.update('jax_enable_x64', True) first")
+        raise InputError(
+            "jax_enable_x64: tbsjax needs JAX's 64-bit mode (it computes in "
+            "float64); call tbsjax.configure() or "
+            "jax.config.update('jax_enable_x64', True) first"
+        )

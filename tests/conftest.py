@@ -12,8 +12,10 @@ import tbsjax
 # The entry point configures the process (importing tbsjax changes nothing global):
 # 64-bit mode and the persistent compilation cache (TBSJAX_CACHE_DIR, else the repo's
 # .jax_cache, shared by every test session).
-tbsjax.configure(cache_dir=os.environ.get("TBSJAX_CACHE_DIR")
-                 or os.path.join(os.path.dirname(__file__), "..", ".jax_cache"))
+tbsjax.configure(
+    cache_dir=os.environ.get("TBSJAX_CACHE_DIR")
+    or os.path.join(os.path.dirname(__file__), "..", ".jax_cache")
+)
 
 #: Damping that makes impacts lose ~20% of their energy at 1 cm/s (docs/model.md).
 MU_DAMPED = 3.5e7
@@ -53,8 +55,11 @@ def damped_reference(damped_params):
     stress)."""
     import jax
 
-    raw = jax.jit(lambda pp: tbsjax.solve_cycles(pp, 2.0, scene=tbsjax.Scene(), solver=REFERENCE,
-                                                  samples=360, adjoint="forward"))(damped_params)
+    raw = jax.jit(
+        lambda pp: tbsjax.solve_cycles(
+            pp, 2.0, scene=tbsjax.Scene(), solver=REFERENCE, samples=360, adjoint="forward"
+        )
+    )(damped_params)
     assert bool(raw.ok)
     return raw
 
@@ -63,8 +68,17 @@ def damped_reference(damped_params):
 SWEEP_SOLVER = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=5000)
 SWEEP_KW = dict(solver=SWEEP_SOLVER, cycles=1, samples=36, chunk_size=4, slots=2)
 #: every per-member figure of a SweepResult
-SWEEP_FIGURES = ("delta_alpha", "eta_Md", "max_abs_y3_ddot", "max_contact_force",
-                 "contact_fraction", "steps", "rejected_steps", "status", "ok")
+SWEEP_FIGURES = (
+    "delta_alpha",
+    "eta_Md",
+    "max_abs_y3_ddot",
+    "max_contact_force",
+    "contact_fraction",
+    "steps",
+    "rejected_steps",
+    "status",
+    "ok",
+)
 
 
 def assert_same_sweep(a, b):

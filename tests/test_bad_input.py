@@ -53,7 +53,11 @@ API_CASES = [
     ("mass 0", lambda: Params.from_rig(m3=0.0), ("m3:", "> 0 kg")),
     ("unknown parameter", lambda: Params.from_rig(stiffness=1e9), ("'stiffness'", "allowed:")),
     ("rpm and omega both", lambda: Params.from_rig(rpm=60.0, omega=6.0), ("omega:", "rpm or omega")),
-    ("clearance_mm and r0 both", lambda: Params.paper(clearance_mm=0.07, r0=1e-4), ("r0:", "clearance_mm or r0")),
+    (
+        "clearance_mm and r0 both",
+        lambda: Params.paper(clearance_mm=0.07, r0=1e-4),
+        ("r0:", "clearance_mm or r0"),
+    ),
     ("cycles = 0", lambda: simulate(cycles=0), ("cycles:", ">= 1")),
     ("cycles < 0", lambda: simulate(cycles=-3), ("cycles:", ">= 1")),
     ("cycles not integer", lambda: simulate(cycles=2.5), ("cycles:", "integer")),
@@ -79,12 +83,22 @@ API_CASES = [
     ("unknown observable", lambda: Scene(outputs=("alpha", "gamma")), ("outputs:", "'gamma'", "allowed:")),
     ("no observable", lambda: Scene(outputs=()), ("outputs:", "at least one")),
     ("gravity not a bool", lambda: Scene(gravity="yes"), ("gravity:", "true or false")),
-    ("ideal joint + friction", lambda: Scene(joint="ideal", groove_friction="viscous"),
-     ("groove_friction:", "'off'")),
+    (
+        "ideal joint + friction",
+        lambda: Scene(joint="ideal", groove_friction="viscous"),
+        ("groove_friction:", "'off'"),
+    ),
     ("ideal joint + motor", lambda: Scene(joint="ideal", drive="motor"), ("drive:", "constant_speed")),
-    ("ideal joint + contact output", lambda: Scene(joint="ideal", outputs=("Fy",)), ("outputs:", "clearance")),
-    ("fixed sleeve + friction", lambda: Scene(groove_rotation=False, groove_friction="coulomb"),
-     ("groove_friction:", "groove_rotation = true")),
+    (
+        "ideal joint + contact output",
+        lambda: Scene(joint="ideal", outputs=("Fy",)),
+        ("outputs:", "clearance"),
+    ),
+    (
+        "fixed sleeve + friction",
+        lambda: Scene(groove_rotation=False, groove_friction="coulomb"),
+        ("groove_friction:", "groove_rotation = true"),
+    ),
     ("unknown scene key", lambda: Scene().replace(dampin="none"), ("'dampin'", "allowed:")),
 ]
 
@@ -108,6 +122,7 @@ def test_good_input_is_accepted():
 
 
 # --- the tbsjax command line ---------------------------------------------------------------
+
 
 def _cli(argv, capsys):
     """Run `tbsjax ARGV` in-process; (exit status, stderr)."""
@@ -144,7 +159,11 @@ CLI_CASES = [
     ("damping exponent", ["--damping-exponent", "7"], ("n:", "[0, 3]")),
     ("unknown damping law", ["--damping", "viscous"], ("--damping", "'hunt_crossley'")),
     ("unknown observable", ["--outputs", "alpha,gamma"], ("outputs:", "'gamma'")),
-    ("contradictory scene", ["--joint", "ideal", "--groove-friction", "viscous"], ("groove_friction:", "'off'")),
+    (
+        "contradictory scene",
+        ["--joint", "ideal", "--groove-friction", "viscous"],
+        ("groove_friction:", "'off'"),
+    ),
     ("flag the scene ignores", ["--damping", "hunt_crossley", "--mu", "1e7"], ("--mu", "not used")),
     ("missing scene file", ["--scene", "no_such_scene.toml"], ("--scene", "no such file")),
     ("output not .csv", ["--out", "{d}/run.txt"], ("--out", ".csv")),
@@ -165,8 +184,11 @@ def outdir(tmp_path):
 @pytest.mark.parametrize("label,argv,needles", CLI_CASES, ids=[c[0] for c in CLI_CASES])
 def test_cli_bad_input(label, argv, needles, outdir, capsys, monkeypatch):
     # Any compile would mean validation came too late: make the solve itself a failure.
-    monkeypatch.setattr(tbsjax.solve._simulate, "_compiled_solver",
-                        lambda *a, **k: pytest.fail("validation must precede the solve"))
+    monkeypatch.setattr(
+        tbsjax.solve._simulate,
+        "_compiled_solver",
+        lambda *a, **k: pytest.fail("validation must precede the solve"),
+    )
     before = _listing(outdir)
     argv = [a.replace("{d}", str(outdir)) for a in argv]
     if "--out" not in argv:
@@ -208,8 +230,9 @@ def test_cli_failure_after_the_solve_leaves_no_file(tmp_path, capsys, monkeypatc
     before = _listing(tmp_path)
     rc, err = _cli(["simulate", "--out", str(tmp_path / "run.csv")], capsys)
     assert rc == 2 and "Traceback" not in err
-    assert err.strip().splitlines() == [f"tbsjax: error: --out: cannot write "
-                                        f"'{tmp_path / 'run.csv'}': No space left on device"]
+    assert err.strip().splitlines() == [
+        f"tbsjax: error: --out: cannot write '{tmp_path / 'run.csv'}': No space left on device"
+    ]
     assert _listing(tmp_path) == before
 
 
@@ -224,6 +247,7 @@ def test_cli_stand_in_trace_is_written(tmp_path, capsys, monkeypatch):
 
 
 # --- trace files (identify.traces.read_trace) ----------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def traces():
@@ -241,8 +265,9 @@ RPM = 75.0
 def _good_rows():
     t = np.arange(N_ROWS) * 1e-3
     th = RPM * tbsjax.RPM * t
-    return [[f"{a:.9g}" for a in row] for row in
-            zip(t, th, 1e-4 * np.sin(th), 0.5 * np.cos(th), 0.1 + 0.01 * th)]
+    return [
+        [f"{a:.9g}" for a in row] for row in zip(t, th, 1e-4 * np.sin(th), 0.5 * np.cos(th), 0.1 + 0.01 * th)
+    ]
 
 
 def _write(dir_, header=HEADER, rows=None, sidecar=None, text=None, name="rig.csv"):
@@ -287,38 +312,75 @@ def _uneven(t):
 CSV_CASES = [
     ("empty file", dict(text=""), ("rig.csv", "empty")),
     ("header only", dict(text=",".join(HEADER) + "\n"), ("rig.csv", "data rows")),
-    ("missing column", dict(header=HEADER[:1] + HEADER[2:], rows=[r[:1] + r[2:] for r in _good_rows()]),
-     ("rig.csv", "row 1", "'theta1_rad'")),
-    ("no measured channel", dict(header=HEADER[:2], rows=[r[:2] for r in _good_rows()]),
-     ("rig.csv", "row 1", "no measured channel", "alpha_rad")),
-    ("wrong unit in header", dict(header=["t_s", "theta1_rad", "alpha_deg", "y3_ddot_m_s2", "Md_Nm"]),
-     ("rig.csv", "row 1", "'alpha_deg'", "'alpha_rad'")),
-    ("duplicated column", dict(header=HEADER + ["Md_Nm"], rows=[r + [r[-1]] for r in _good_rows()]),
-     ("rig.csv", "row 1", "duplicated")),
+    (
+        "missing column",
+        dict(header=HEADER[:1] + HEADER[2:], rows=[r[:1] + r[2:] for r in _good_rows()]),
+        ("rig.csv", "row 1", "'theta1_rad'"),
+    ),
+    (
+        "no measured channel",
+        dict(header=HEADER[:2], rows=[r[:2] for r in _good_rows()]),
+        ("rig.csv", "row 1", "no measured channel", "alpha_rad"),
+    ),
+    (
+        "wrong unit in header",
+        dict(header=["t_s", "theta1_rad", "alpha_deg", "y3_ddot_m_s2", "Md_Nm"]),
+        ("rig.csv", "row 1", "'alpha_deg'", "'alpha_rad'"),
+    ),
+    (
+        "duplicated column",
+        dict(header=HEADER + ["Md_Nm"], rows=[r + [r[-1]] for r in _good_rows()]),
+        ("rig.csv", "row 1", "duplicated"),
+    ),
     ("NaN time", dict(rows=_with(_good_rows(), 3, 0, "nan")), ("rig.csv", "row 5", "'t_s'", "finite")),
-    ("empty crank angle", dict(rows=_with(_good_rows(), 3, 1, "")), ("rig.csv", "row 5", "'theta1_rad'", "number")),
-    ("channel all NaN", dict(rows=[r[:3] + ["nan"] + r[4:] for r in _good_rows()]),
-     ("rig.csv", "rows 2-21", "'y3_ddot_m_s2'", "NaN")),
+    (
+        "empty crank angle",
+        dict(rows=_with(_good_rows(), 3, 1, "")),
+        ("rig.csv", "row 5", "'theta1_rad'", "number"),
+    ),
+    (
+        "channel all NaN",
+        dict(rows=[r[:3] + ["nan"] + r[4:] for r in _good_rows()]),
+        ("rig.csv", "rows 2-21", "'y3_ddot_m_s2'", "NaN"),
+    ),
     ("inf cell", dict(rows=_with(_good_rows(), 4, 4, "inf")), ("rig.csv", "row 6", "'Md_Nm'", "finite")),
     ("text cell", dict(rows=_with(_good_rows(), 2, 3, "n/a")), ("rig.csv", "row 4", "'y3_ddot_m_s2'")),
-    ("short row", dict(rows=_good_rows()[:5] + [_good_rows()[5][:3]] + _good_rows()[6:]),
-     ("rig.csv", "row 7", "cells")),
+    (
+        "short row",
+        dict(rows=_good_rows()[:5] + [_good_rows()[5][:3]] + _good_rows()[6:]),
+        ("rig.csv", "row 7", "cells"),
+    ),
     ("time not increasing", dict(rows=_rows_time(_swap)), ("rig.csv", "'t_s'", "increasing")),
     ("duplicated time", dict(rows=_rows_time(_dup)), ("rig.csv", "row 9", "'t_s'", "duplicated")),
     ("uneven sampling", dict(rows=_rows_time(_uneven)), ("rig.csv", "'t_s'", "sampling")),
     ("sidecar missing", dict(sidecar="absent"), ("rig.json", "clearance_mm")),
     ("sidecar not JSON", dict(sidecar="{clearance_mm: 0.07"), ("rig.json", "JSON")),
     ("sidecar without rpm", dict(sidecar={"clearance_mm": 0.07, "start": "known"}), ("rig.json", "'rpm'")),
-    ("sidecar clearance a string", dict(sidecar={"clearance_mm": "0.07", "rpm": RPM, "start": "known"}),
-     ("rig.json", "'clearance_mm'", "number")),
-    ("sidecar rpm != CSV's crank speed", dict(sidecar={"clearance_mm": 0.07, "rpm": 429.0, "start": "known"}),
-     ("rig.json", "'rpm'", "'theta1_rad'")),
-    ("sidecar samples != CSV rows", dict(sidecar={"clearance_mm": 0.07, "rpm": RPM, "start": "known", "samples": 21}),
-     ("rig.json", "'samples'", "20")),
-    ("sidecar sample rate != CSV's", dict(sidecar={"clearance_mm": 0.07, "rpm": RPM, "start": "known", "sample_rate_hz": 500.0}),
-     ("rig.json", "'sample_rate_hz'", "'t_s'")),
-    ("quasi-steady record shorter than a cycle", dict(sidecar={"clearance_mm": 0.07, "rpm": RPM}),
-     ("rig.csv", "row 21", "'t_s'", "too short", "0.025 crank cycles")),
+    (
+        "sidecar clearance a string",
+        dict(sidecar={"clearance_mm": "0.07", "rpm": RPM, "start": "known"}),
+        ("rig.json", "'clearance_mm'", "number"),
+    ),
+    (
+        "sidecar rpm != CSV's crank speed",
+        dict(sidecar={"clearance_mm": 0.07, "rpm": 429.0, "start": "known"}),
+        ("rig.json", "'rpm'", "'theta1_rad'"),
+    ),
+    (
+        "sidecar samples != CSV rows",
+        dict(sidecar={"clearance_mm": 0.07, "rpm": RPM, "start": "known", "samples": 21}),
+        ("rig.json", "'samples'", "20"),
+    ),
+    (
+        "sidecar sample rate != CSV's",
+        dict(sidecar={"clearance_mm": 0.07, "rpm": RPM, "start": "known", "sample_rate_hz": 500.0}),
+        ("rig.json", "'sample_rate_hz'", "'t_s'"),
+    ),
+    (
+        "quasi-steady record shorter than a cycle",
+        dict(sidecar={"clearance_mm": 0.07, "rpm": RPM}),
+        ("rig.csv", "row 21", "'t_s'", "too short", "0.025 crank cycles"),
+    ),
 ]
 
 
@@ -344,8 +406,9 @@ def _identify_main():
     return cli.main
 
 
-@pytest.mark.parametrize("label,kw,needles", CSV_CASES[:4] + CSV_CASES[-3:],
-                         ids=[c[0] for c in CSV_CASES[:4] + CSV_CASES[-3:]])
+@pytest.mark.parametrize(
+    "label,kw,needles", CSV_CASES[:4] + CSV_CASES[-3:], ids=[c[0] for c in CSV_CASES[:4] + CSV_CASES[-3:]]
+)
 def test_identify_fit_bad_trace(label, kw, needles, tmp_path, capsys):
     """`identify fit BAD.csv --json out.json`: exit 2, one error line, no result file."""
     main = _identify_main()

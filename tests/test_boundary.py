@@ -19,20 +19,30 @@ FOLDERS = ("identify", "studies", "benchmarks")
 OWN = ("tbsjax.identify", "tbsjax.studies")
 #: uses that remain, each with its reason; the test fails when one is no longer needed
 KNOWN = {
-    ("identify/steady.py", "private module tbsjax._compat"):
-        "the quasi-steady model still runs its own solves (to move onto tbsjax.periodic)",
-    ("benchmarks/accuracy.py", "private name tbsjax.model._equations"):
-        "times the vector field with its 3x3 mass-matrix solve swapped at trace time",
-    ("benchmarks/sweep_steady.py", "private module tbsjax.sweeps._steady"):
-        "drives the steady sweep with options sweep() does not take yet (max_newton)",
+    (
+        "identify/steady.py",
+        "private module tbsjax._compat",
+    ): "the quasi-steady model still runs its own solves (to move onto tbsjax.periodic)",
+    (
+        "benchmarks/accuracy.py",
+        "private name tbsjax.model._equations",
+    ): "times the vector field with its 3x3 mass-matrix solve swapped at trace time",
+    (
+        "benchmarks/sweep_steady.py",
+        "private module tbsjax.sweeps._steady",
+    ): "drives the steady sweep with options sweep() does not take yet (max_newton)",
 }
 
 
 def _uses(tree):
     """(lineno, module, name or None) of every tbsjax reference in a module's tree."""
     for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module \
-                and node.module.split(".")[0] == "tbsjax":
+        if (
+            isinstance(node, ast.ImportFrom)
+            and node.level == 0
+            and node.module
+            and node.module.split(".")[0] == "tbsjax"
+        ):
             for a in node.names:
                 yield node.lineno, node.module, a.name
         elif isinstance(node, ast.Import):
@@ -45,8 +55,11 @@ def _uses(tree):
             while isinstance(cur, ast.Attribute):
                 chain.append(cur.attr)
                 cur = cur.value
-            if isinstance(cur, ast.Name) and cur.id == "tbsjax" and not isinstance(
-                    getattr(node, "ctx", None), ast.Store):
+            if (
+                isinstance(cur, ast.Name)
+                and cur.id == "tbsjax"
+                and not isinstance(getattr(node, "ctx", None), ast.Store)
+            ):
                 chain.reverse()
                 yield node.lineno, "tbsjax", ".".join(chain)
 
@@ -62,15 +75,14 @@ def _violation(module: str, name: str | None) -> str | None:
     parts = name.split(".")
     for depth, part in enumerate(parts):
         if part.startswith("_") and part != "__version__":
-            return f"private name {module}.{'.'.join(parts[:depth + 1])}"
+            return f"private name {module}.{'.'.join(parts[: depth + 1])}"
         exported = getattr(mod, "__all__", None)
         sub = f"{mod.__name__}.{part}"
         if sub.startswith(OWN):
             return None
         child = getattr(mod, part, None)
         is_subpackage = getattr(child, "__name__", None) == sub and hasattr(child, "__path__")
-        if exported is not None and part not in exported and not is_subpackage \
-                and part != "__version__":
+        if exported is not None and part not in exported and not is_subpackage and part != "__version__":
             return f"{sub} is not in {mod.__name__}.__all__"
         if child is None:
             try:

@@ -26,11 +26,20 @@ def _user_solve(throw, max_steps=4):
     """A user's solve. Its vector field is a new function each call: diffeqsolve is an
     eqx.filter_jit whose trace cache would otherwise hand back the first trace (and the
     error mode it was traced with) to every later identical call."""
+
     def field(t, y, args):
         return _decay(t, y, args)
 
-    return diffrax.diffeqsolve(diffrax.ODETerm(field), diffrax.Tsit5(), 0.0, 10.0, 0.01,
-                               jnp.ones(2), max_steps=max_steps, throw=throw)
+    return diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        diffrax.Tsit5(),
+        0.0,
+        10.0,
+        0.01,
+        jnp.ones(2),
+        max_steps=max_steps,
+        throw=throw,
+    )
 
 
 def _has_callback(lowered_text: str) -> bool:
@@ -38,6 +47,7 @@ def _has_callback(lowered_text: str) -> bool:
 
 
 # --- equinox_checks_as_nan ------------------------------------------------------------------
+
 
 def test_equinox_checks_are_nan_only_inside_the_context():
     """Traced inside the context a throw=True solve has no host callback; outside it has
@@ -60,9 +70,11 @@ def test_equinox_checks_are_nan_only_inside_the_context():
 def test_same_check_raises_outside_after_nan_inside():
     """The same check (same shapes, same message) traced first inside the context, then
     by a user: the user's still raises at run time, ours gives NaN."""
+
     def make_check():  # two functions (ours, the user's): jax.jit caches by function
         def check(x):
             return eqx.error_if(x, x[0] > 0, "tbsjax test: x[0] > 0")
+
         return check
 
     x = jnp.asarray([1.0, 2.0])
@@ -88,6 +100,7 @@ def test_traced_without_callbacks_restores_the_mode_on_error():
 
 # --- RESULTS codes ---------------------------------------------------------------------------
 
+
 def test_result_codes_and_names():
     names = _compat.RESULT_NAMES
     assert names[_compat.SUCCESSFUL] == "successful" and _compat.SUCCESSFUL == 0
@@ -106,13 +119,25 @@ def test_result_code_of_a_solve_traced_and_batched():
     assert int(code) == _compat.MAX_STEPS_REACHED
     sol = _user_solve(False)
     assert bool(sol.result == diffrax.RESULTS.max_steps_reached)
-    codes = jax.vmap(lambda m: _compat.result_code(
-        diffrax.diffeqsolve(diffrax.ODETerm(_decay), diffrax.Tsit5(), 0.0, 1.0, 0.01,
-                            jnp.ones(2) * m, max_steps=128, throw=False).result))(jnp.ones(3))
+    codes = jax.vmap(
+        lambda m: _compat.result_code(
+            diffrax.diffeqsolve(
+                diffrax.ODETerm(_decay),
+                diffrax.Tsit5(),
+                0.0,
+                1.0,
+                0.01,
+                jnp.ones(2) * m,
+                max_steps=128,
+                throw=False,
+            ).result
+        )
+    )(jnp.ones(3))
     assert codes.dtype == jnp.int32 and codes.tolist() == [0, 0, 0]
 
 
 # --- diffrax's loop rules (restated by tbsjax.solve (the pool)) -------------------------------------------
+
 
 def test_clip_rule_is_diffraxs():
     """diffrax's loop clips at t1 − 100 ULP with _clip_to_end; ours equals it."""
@@ -128,7 +153,8 @@ def test_clip_rule_is_diffraxs():
         keep = jnp.asarray(keep)
         np.testing.assert_array_equal(
             _compat.clip_to_end(tprev, tnext, t1, floor, keep),
-            diffrax._integrate._clip_to_end(tprev, tnext, t1, floor, keep))
+            diffrax._integrate._clip_to_end(tprev, tnext, t1, floor, keep),
+        )
 
 
 def test_merge_rule_is_diffraxs():
@@ -141,8 +167,13 @@ def test_merge_rule_is_diffraxs():
     R, code = diffrax.RESULTS, _compat.result_code
     ok, div, dtmin, sing = R.successful, R.nonlinear_divergence, R.dt_min_reached, R.singular
     cases = [  # previous, solver, controller, keep -> expected
-        (ok, div, ok, True, div), (ok, div, ok, False, ok), (ok, div, dtmin, True, div),
-        (ok, ok, dtmin, False, dtmin), (sing, div, dtmin, True, sing), (ok, ok, ok, True, ok)]
+        (ok, div, ok, True, div),
+        (ok, div, ok, False, ok),
+        (ok, div, dtmin, True, div),
+        (ok, ok, dtmin, False, dtmin),
+        (sing, div, dtmin, True, sing),
+        (ok, ok, ok, True, ok),
+    ]
     for prev, s, c, keep, want in cases:
         got = _compat.merge_results(code(prev), s, c, jnp.asarray(keep))
         assert int(got) == int(code(want))
@@ -178,8 +209,16 @@ def _hand_loop(t1, max_steps):
         tp = jnp.minimum(tp, t1)
         tn = _compat.clip_to_end(tp, tn, t1, floor, keep)
         ss = jax.tree.map(lambda a, b: jnp.where(keep, a, b), ss1, ss)
-        return (tp, tn, jnp.where(keep, y1, y), ss, cs, steps + 1,
-                acc + keep.astype(jnp.int32), _compat.merge_results(result, sres, cres, keep))
+        return (
+            tp,
+            tn,
+            jnp.where(keep, y1, y),
+            ss,
+            cs,
+            steps + 1,
+            acc + keep.astype(jnp.int32),
+            _compat.merge_results(result, sres, cres, keep),
+        )
 
     zero = jnp.zeros((), jnp.int32)
     return jax.lax.while_loop(cond, body, (t0, tnext, y0, sstate, cstate, zero, zero, zero))
@@ -193,9 +232,17 @@ def test_restated_loop_takes_diffraxs_steps(max_steps):
     t1 = jnp.asarray(20.0 / 3.0)
     tprev, _, y, _, _, steps, acc, _ = jax.jit(_hand_loop, static_argnums=1)(t1, max_steps)
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(_oscillator), diffrax.Tsit5(), 0.0, t1, 0.01, jnp.ones(2),
+        diffrax.ODETerm(_oscillator),
+        diffrax.Tsit5(),
+        0.0,
+        t1,
+        0.01,
+        jnp.ones(2),
         stepsize_controller=diffrax.PIDController(**_PID),
-        max_steps=max_steps, throw=False, saveat=diffrax.SaveAt(t1=True))
+        max_steps=max_steps,
+        throw=False,
+        saveat=diffrax.SaveAt(t1=True),
+    )
     assert int(steps) == int(sol.stats["num_steps"])
     assert int(acc) == int(sol.stats["num_accepted_steps"])
     if max_steps > 100:
@@ -209,15 +256,17 @@ def test_restated_loop_takes_diffraxs_steps(max_steps):
 
 # --- equinox.internal loops ---------------------------------------------------------------
 
+
 def test_while_loop_kinds_and_prevbefore():
     """kind='bounded' is reverse-mode differentiable, kind='lax' forward-mode only;
     max_steps bounds the iterations; prevbefore is one ULP down."""
+
     def halve_until(x, kind, max_steps=50):
         def body(z):
             k, v = z
             return k + 1, 0.5 * v
-        return _compat.while_loop(lambda z: z[1] > 1.0, body, (0, x), max_steps=max_steps,
-                                  kind=kind)
+
+        return _compat.while_loop(lambda z: z[1] > 1.0, body, (0, x), max_steps=max_steps, kind=kind)
 
     x = jnp.asarray(10.0)  # 10 -> 5 -> 2.5 -> 1.25 -> 0.625: four halvings, v = x/16
     k, v = halve_until(x, "bounded")
@@ -232,6 +281,7 @@ def test_while_loop_kinds_and_prevbefore():
 
 # --- Kvaerno tableaus and the public Hermite interpolation ---------------------------------
 
+
 @pytest.mark.parametrize("order", [3, 4, 5])
 def test_kvaerno_tableau_fields(order):
     """The fields FusedKvaerno reads, and the structure it assumes: explicit first stage,
@@ -245,16 +295,15 @@ def test_kvaerno_tableau_fields(order):
         row = np.concatenate([tab.a_lower[i - 1], [tab.a_diagonal[i]]])
         assert row.sum() == pytest.approx(tab.c[i - 1], abs=1e-12)
         assert np.sum(tab.a_predictor[i - 1]) == pytest.approx(1.0, abs=1e-12)
-    np.testing.assert_allclose(np.concatenate([tab.a_lower[-1], [tab.a_diagonal[-1]]]),
-                               tab.b_sol, atol=1e-14)
+    np.testing.assert_allclose(np.concatenate([tab.a_lower[-1], [tab.a_diagonal[-1]]]), tab.b_sol, atol=1e-14)
     assert np.sum(tab.b_sol) == pytest.approx(1.0) and np.sum(tab.b_error) == pytest.approx(0, abs=1e-12)
 
 
 def test_hermite_interpolation_is_public_and_exact_on_cubics():
     interp_cls = diffrax.ThirdOrderHermitePolynomialInterpolation
     assert issubclass(interp_cls, diffrax.AbstractLocalInterpolation)
-    f = lambda t: jnp.stack([t ** 3 - 2 * t, 1.0 + t ** 2])  # noqa: E731
-    df = lambda t: jnp.stack([3 * t ** 2 - 2, 2 * t])  # noqa: E731
+    f = lambda t: jnp.stack([t**3 - 2 * t, 1.0 + t**2])  # noqa: E731
+    df = lambda t: jnp.stack([3 * t**2 - 2, 2 * t])  # noqa: E731
     t0, t1 = 0.3, 1.1
     h = t1 - t0
     it = interp_cls(t0=t0, t1=t1, y0=f(t0), y1=f(t1), k0=h * df(t0), k1=h * df(t1))

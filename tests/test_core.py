@@ -19,6 +19,7 @@ from tbsjax.solve import initial_y, solve_cycles
 
 # --- kinematics ------------------------------------------------------------------------
 
+
 def test_partial_velocities_match_appendix_a():
     """The paper's Appendix A matrix v (ζg = 0), typed in from the paper."""
     p = Params.paper()
@@ -38,6 +39,7 @@ def test_partial_velocities_match_appendix_a():
 
 
 # --- nominal mechanism -----------------------------------------------------------------
+
 
 def _nominal_energy_numpy(th1, omega, gravity=True):
     """T + V of the ideal mechanism written out by hand (independent of tbsjax)."""
@@ -89,6 +91,7 @@ def test_nominal_joint_forces_balance():
 
 
 # --- contact law -----------------------------------------------------------------------
+
 
 def test_initial_state_is_centred_and_gradients_finite():
     p = Params.paper(mu=MU_DAMPED)
@@ -143,6 +146,7 @@ def energy_solve():
 def _energies(ts, ys, p):
     def energy(t, y):
         return mechanical_energy(evaluate(t, y, p, ENERGY_SCENE), p, ENERGY_SCENE)
+
     return jax.vmap(energy)(ts, ys), energy(0.0, initial_y(p, ENERGY_SCENE))
 
 
@@ -236,6 +240,7 @@ def test_md_is_power_balance(dense_damped):
         def one(t, y):
             ev = evaluate(t, y, pp, sc)
             return mechanical_energy(ev, pp, sc), ev.contact.dissipation
+
         return jax.vmap(one)(ts, ys)
 
     E, diss = map(np.asarray, energy_and_dissipation(raw.t, raw.y, p))
@@ -252,8 +257,7 @@ def test_results_independent_of_sample_count(dense_damped):
     assert int(coarse.steps) == int(raw.steps)
     for k in ("alpha", "Md", "y3_ddot"):
         fine = np.asarray(raw.observables[k])[::10]
-        np.testing.assert_allclose(np.asarray(coarse.observables[k]), fine,
-                                   atol=1e-9 * np.ptp(fine) + 1e-15)
+        np.testing.assert_allclose(np.asarray(coarse.observables[k]), fine, atol=1e-9 * np.ptp(fine) + 1e-15)
 
 
 def test_converges_to_nominal_as_clearance_closes():
@@ -286,12 +290,28 @@ def test_ideal_joint_is_nominal_closed_form():
 
 # --- command line ----------------------------------------------------------------------
 
+
 def test_cli_simulate_writes_trace_sidecar_plot(tmp_path, damped_trace, capsys):
     from tbsjax.cli import main
 
     out = tmp_path / "run.csv"
-    rc = main(["simulate", "--clearance-mm", "0.07", "--rpm", "75", "--mu", str(MU_DAMPED),
-               "--cycles", "2", "--samples", "360", "--out", str(out)])
+    rc = main(
+        [
+            "simulate",
+            "--clearance-mm",
+            "0.07",
+            "--rpm",
+            "75",
+            "--mu",
+            str(MU_DAMPED),
+            "--cycles",
+            "2",
+            "--samples",
+            "360",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     header = out.read_text().splitlines()[0].split(",")
     assert header[:3] == ["t_s", "theta1_rad", "alpha_rad"]
@@ -302,12 +322,21 @@ def test_cli_simulate_writes_trace_sidecar_plot(tmp_path, damped_trace, capsys):
     np.testing.assert_allclose(data[:, header.index("alpha_rad")], damped_trace["alpha"], rtol=1e-12)
     side = json.loads(out.with_suffix(".json").read_text())
     assert side["clearance_mm"] == pytest.approx(0.07) and side["rpm"] == pytest.approx(75)
-    assert set(side["solver"]) == {"name", "rtol", "atol", "steps", "rejected_steps", "compile_s",
-                                   "run_s", "status"}
+    assert set(side["solver"]) == {
+        "name",
+        "rtol",
+        "atol",
+        "steps",
+        "rejected_steps",
+        "compile_s",
+        "run_s",
+        "status",
+    }
     assert side["solver"]["status"] == "successful"
     assert out.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # written under temporary names, then renamed: the usual file mode, no leftovers
     import os
+
     umask = os.umask(0)
     os.umask(umask)
     assert (out.stat().st_mode & 0o777) == (0o666 & ~umask)

@@ -40,6 +40,7 @@ def vdpol():
 
 # --- stiff problems no one here wrote ------------------------------------------------------
 
+
 def test_van_der_pol_against_radau_and_kvaerno5(vdpol):
     """ε = 1e-3 on [0, 2]: the error at t1 follows rtol (measured 2.6e-6 at 1e-6), the
     dense output holds to 1e-3 across the fast transitions (measured 6.4e-4, at
@@ -98,6 +99,7 @@ def test_stiff_set_against_radau_and_kvaerno5(name):
 
 # --- convergence order and dense output (fixed steps, closed form) --------------------------
 
+
 def _logistic(t, y, args):
     return y * (1.0 - y)
 
@@ -107,8 +109,9 @@ def _logistic_exact(t):
 
 
 #: save times inside steps at varying positions (no step size of the fit hits them), and t1
-_TS = jnp.concatenate([jnp.sort(jnp.asarray(np.random.default_rng(1).uniform(0.05, 1.95, 24))),
-                       jnp.asarray([2.0])])
+_TS = jnp.concatenate(
+    [jnp.sort(jnp.asarray(np.random.default_rng(1).uniform(0.05, 1.95, 24))), jnp.asarray([2.0])]
+)
 
 
 @pytest.mark.parametrize("order", [3, 4, 5])
@@ -120,9 +123,17 @@ def test_convergence_order_of_step_and_dense_output(order):
 
     @jax.jit
     def run(dt):
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(_logistic), solver, 0.0, 2.0, dt,
-                                  jnp.asarray([0.1]), saveat=diffrax.SaveAt(ts=_TS),
-                                  stepsize_controller=diffrax.ConstantStepSize(), max_steps=256)
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(_logistic),
+            solver,
+            0.0,
+            2.0,
+            dt,
+            jnp.asarray([0.1]),
+            saveat=diffrax.SaveAt(ts=_TS),
+            stepsize_controller=diffrax.ConstantStepSize(),
+            max_steps=256,
+        )
         return sol.ys[:, 0]
 
     ns = np.array([8, 16, 32, 64])
@@ -147,9 +158,16 @@ def test_dense_output_between_adaptive_steps():
     up to 1.6e-7."""
     solver = FusedKvaerno(rtol=1e-9, atol=1e-9)
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(_logistic), solver, 0.0, 2.0, 0.01, jnp.asarray([0.1]),
-        saveat=diffrax.SaveAt(ts=_TS), max_steps=4096,
-        stepsize_controller=diffrax.PIDController(rtol=1e-9, atol=1e-9))
+        diffrax.ODETerm(_logistic),
+        solver,
+        0.0,
+        2.0,
+        0.01,
+        jnp.asarray([0.1]),
+        saveat=diffrax.SaveAt(ts=_TS),
+        max_steps=4096,
+        stepsize_controller=diffrax.PIDController(rtol=1e-9, atol=1e-9),
+    )
     err = np.abs(np.asarray(sol.ys[:, 0]) - np.asarray(_logistic_exact(_TS)))
     assert int(sol.stats["num_steps"]) < 100
     assert err[-1] < 2e-8 and np.max(err[:-1]) < 5e-7
@@ -157,17 +175,28 @@ def test_dense_output_between_adaptive_steps():
 
 # --- adjoints ----------------------------------------------------------------------------
 
+
 def _relaxation(lam, adjoint, loop):
     """y' = λ(y − cos t) − sin t, y(0) = 2: y = cos t + e^{λt}, stiff for λ ≪ 0;
     the loss is y(1) + y(0.5) (a dense-output save time and t1)."""
+
     def f(t, y, args):
         return args * (y - jnp.cos(t)) - jnp.sin(t)
 
     solver = FusedKvaerno(rtol=1e-9, atol=1e-9, loop=loop)
-    sol = diffrax.diffeqsolve(diffrax.ODETerm(f), solver, 0.0, 1.0, 1e-3, jnp.asarray([2.0]),
-                              args=lam, saveat=diffrax.SaveAt(ts=jnp.asarray([0.5, 1.0])),
-                              stepsize_controller=diffrax.PIDController(rtol=1e-9, atol=1e-9),
-                              max_steps=4096, adjoint=adjoint)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(f),
+        solver,
+        0.0,
+        1.0,
+        1e-3,
+        jnp.asarray([2.0]),
+        args=lam,
+        saveat=diffrax.SaveAt(ts=jnp.asarray([0.5, 1.0])),
+        stepsize_controller=diffrax.PIDController(rtol=1e-9, atol=1e-9),
+        max_steps=4096,
+        adjoint=adjoint,
+    )
     return jnp.sum(sol.ys)
 
 
@@ -180,8 +209,7 @@ def test_adjoints_agree_with_closed_form_and_finite_differences():
     differences (through the adaptive steps) 5.8e-5."""
     lam = jnp.asarray(-8.0)
     exact = 0.5 * np.exp(0.5 * float(lam)) + np.exp(float(lam))
-    g_rev = jax.jit(jax.grad(lambda a: _relaxation(
-        a, diffrax.RecursiveCheckpointAdjoint(), "bounded")))(lam)
+    g_rev = jax.jit(jax.grad(lambda a: _relaxation(a, diffrax.RecursiveCheckpointAdjoint(), "bounded")))(lam)
     g_fwd = jax.jit(jax.jacfwd(lambda a: _relaxation(a, diffrax.ForwardMode(), "lax")))(lam)
     primal = jax.jit(lambda a: _relaxation(a, diffrax.ForwardMode(), "lax"))
     h = 1e-4

@@ -25,22 +25,28 @@ def test_bad_trace_exits_2_with_one_line_and_no_outputs(tmp_path, capsys):
     assert not out_json.exists()
 
 
-@pytest.mark.parametrize("argv, pattern", [
-    (["fit", "nothing_matches_*.csv"], "no file matches"),
-    (["fit", "x.csv", "--json", "out.txt"], "--json: must be a .json path"),
-    (["fit", "x.csv", "--max-iter", "0"], "--max-iter: must be in"),
-])
+@pytest.mark.parametrize(
+    "argv, pattern",
+    [
+        (["fit", "nothing_matches_*.csv"], "no file matches"),
+        (["fit", "x.csv", "--json", "out.txt"], "--json: must be a .json path"),
+        (["fit", "x.csv", "--max-iter", "0"], "--max-iter: must be in"),
+    ],
+)
 def test_argument_errors(tmp_path, monkeypatch, capsys, argv, pattern):
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 2
     assert pattern in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("argv, optimizer, label", [
-    ([], "lbfgs", "L-BFGS (optax) iterations"),
-    (["--optimizer", "lbfgs"], "lbfgs", "L-BFGS (optax) iterations"),
-    (["--optimizer", "lm"], "lm", "LM iterations"),
-])
+@pytest.mark.parametrize(
+    "argv, optimizer, label",
+    [
+        ([], "lbfgs", "L-BFGS (optax) iterations"),
+        (["--optimizer", "lbfgs"], "lbfgs", "L-BFGS (optax) iterations"),
+        (["--optimizer", "lm"], "lm", "LM iterations"),
+    ],
+)
 def test_optimizer_flag_reaches_fit_and_report(tmp_path, monkeypatch, capsys, argv, optimizer, label):
     # the fit itself is replaced by a stub (no solve): this checks the flag's plumbing from
     # the command line to fit() and back into the JSON and the table
@@ -54,9 +60,18 @@ def test_optimizer_flag_reaches_fit_and_report(tmp_path, monkeypatch, capsys, ar
         seen.update(kw)
         rng = np.random.default_rng(0)
         J, r = rng.standard_normal((40, 2)), rng.standard_normal(40)
-        return F.FitResult(z=np.zeros(2), K=1e9, mu=1e7, loss=0.5 * r @ r, n_residuals=40,
-                           iterations=3, seconds=0.1, jacobian=J, residuals=r,
-                           optimizer=kw["optimizer"])
+        return F.FitResult(
+            z=np.zeros(2),
+            K=1e9,
+            mu=1e7,
+            loss=0.5 * r @ r,
+            n_residuals=40,
+            iterations=3,
+            seconds=0.1,
+            jacobian=J,
+            residuals=r,
+            optimizer=kw["optimizer"],
+        )
 
     monkeypatch.setattr(F, "fit_traces", stub)
     out = tmp_path / "result.json"
@@ -97,8 +112,7 @@ def test_readme_command_recovers_truth(tmp_path, capsys, optimizer):
         shutil.copy(f, tmp_path / f.name)
     out, png = tmp_path / "result.json", tmp_path / "fit.png"
     extra = [] if optimizer == "lbfgs" else ["--optimizer", optimizer]
-    rc = main(["fit", str(tmp_path / "rig_*.csv"), "--json", str(out), "--plot", str(png),
-               "--quiet"] + extra)
+    rc = main(["fit", str(tmp_path / "rig_*.csv"), "--json", str(out), "--plot", str(png), "--quiet"] + extra)
     assert rc == 0
     res = json.loads(out.read_text())
     assert res["optimizer"] == optimizer
@@ -125,11 +139,14 @@ def _no_fit(monkeypatch):
     monkeypatch.setattr(fitting, "fit_traces", boom)
 
 
-@pytest.mark.parametrize("flag, make, needle", [
-    ("--json", lambda d: d / "notadir.csv" / "r.json", "is not a directory"),
-    ("--json", lambda d: d / "adir.json", "is a directory"),
-    ("--plot", lambda d: d / "notadir.csv" / "deeper" / "fit.png", "is not a directory"),
-])
+@pytest.mark.parametrize(
+    "flag, make, needle",
+    [
+        ("--json", lambda d: d / "notadir.csv" / "r.json", "is not a directory"),
+        ("--json", lambda d: d / "adir.json", "is a directory"),
+        ("--plot", lambda d: d / "notadir.csv" / "deeper" / "fit.png", "is not a directory"),
+    ],
+)
 def test_unwritable_output_refused_before_any_work(tmp_path, monkeypatch, capsys, flag, make, needle):
     # `identify fit rig.csv --json notadir.csv/r.json` used to fit for 36 s, then traceback
     _no_fit(monkeypatch)
@@ -166,8 +183,7 @@ def _qs_record(tmp_path, edit=None, name="rig.csv"):
     t = 4.0 + np.arange(80) / 200.0
     th = 1.0 + 300 * tbsjax.RPM * (t - 4.0)
     ch = {"alpha": 1e-3 * np.sin(th), "y3_ddot": np.cos(th), "Md": 0.1 + 0 * th}
-    write_trace(tmp_path / name, t=t, theta1=th, channels=ch, clearance_mm=0.07, rpm=300.0,
-                digits=10)
+    write_trace(tmp_path / name, t=t, theta1=th, channels=ch, clearance_mm=0.07, rpm=300.0, digits=10)
     if edit:
         lines = (tmp_path / name).read_text().splitlines()
         (tmp_path / name).write_text("\n".join(edit(lines)) + "\n")
@@ -185,12 +201,15 @@ def _all_nan_md(lines):
     return [lines[0]] + [",".join(ln.split(",")[:4] + ["nan"]) for ln in lines[1:]]
 
 
-@pytest.mark.parametrize("edit, needles", [
-    (lambda L: L[:31], ("rig.csv", "row 31", "'t_s'", "too short", "0.75 crank cycles")),
-    (lambda L: L[:40] + L[43:], ("rig.csv", "row 41", "'t_s'", "gap in time", "3 samples missing")),
-    (_drop_theta, ("rig.csv", "row 32", "'theta1_rad'", "decreases")),
-    (_all_nan_md, ("rig.csv", "rows 2-81", "'Md_Nm'", "NaN")),
-])
+@pytest.mark.parametrize(
+    "edit, needles",
+    [
+        (lambda L: L[:31], ("rig.csv", "row 31", "'t_s'", "too short", "0.75 crank cycles")),
+        (lambda L: L[:40] + L[43:], ("rig.csv", "row 41", "'t_s'", "gap in time", "3 samples missing")),
+        (_drop_theta, ("rig.csv", "row 32", "'theta1_rad'", "decreases")),
+        (_all_nan_md, ("rig.csv", "rows 2-81", "'Md_Nm'", "NaN")),
+    ],
+)
 def test_bad_records_exit_2_one_line_no_outputs(tmp_path, monkeypatch, capsys, edit, needles):
     _no_fit(monkeypatch)
     path = _qs_record(tmp_path, edit)
@@ -224,8 +243,15 @@ def test_quasi_steady_stand_ins_shipped():
         gen = side["generator"]
         assert gen["solver"]["name"] == "Kvaerno5" and gen["solver"]["rtol"] <= 1e-9
         assert gen["settle_cycles"] >= 8 and len(gen["settle_changes"]) == gen["settle_cycles"] - 1
-        assert set(side) >= {"clearance_mm", "rpm", "sample_rate_hz", "noise_std", "sensors",
-                             "truth", "generator"}
+        assert set(side) >= {
+            "clearance_mm",
+            "rpm",
+            "sample_rate_hz",
+            "noise_std",
+            "sensors",
+            "truth",
+            "generator",
+        }
         assert all(math.isfinite(v) and v > 0 for v in tr.noise_std.values())
     assert conds == {(c, r) for c in (0.07, 0.13) for r in (75.0, 183.0, 300.0, 429.0)}
 
@@ -243,8 +269,7 @@ def _assert_close_json(a, b, path="", *, rtol=1e-6, loose=()):
         assert len(a) == len(b), path
         for i, (x, y) in enumerate(zip(a, b)):
             _assert_close_json(x, y, f"{path}[{i}]", rtol=rtol, loose=loose)
-    elif any(path.endswith(f".{k}") or f".{k}[" in path for k in loose) \
-            and not isinstance(a, (bool, str)):
+    elif any(path.endswith(f".{k}") or f".{k}[" in path for k in loose) and not isinstance(a, (bool, str)):
         assert b == pytest.approx(a, rel=0.05, abs=1e-3), path
     elif isinstance(a, float) or isinstance(b, float):
         assert b == pytest.approx(a, rel=rtol), path
@@ -269,8 +294,13 @@ def test_quasi_steady_record_regenerates(tmp_path):
     name = "qs_130um_300rpm"
     side = json.loads((DATA / f"{name}.json").read_text())
     assert S.QS_CONDITIONS[side["generator"]["index"]] == (0.13, 300.0)
-    S.make_quasi_steady_files(tmp_path, seed=side["generator"]["seed"], conditions=[(0.13, 300.0)],
-                              command=side["generator"]["command"], progress=lambda *_: None)
+    S.make_quasi_steady_files(
+        tmp_path,
+        seed=side["generator"]["seed"],
+        conditions=[(0.13, 300.0)],
+        command=side["generator"]["command"],
+        progress=lambda *_: None,
+    )
     new_text = (tmp_path / f"{name}.csv").read_text().splitlines()
     old_text = (DATA / f"{name}.csv").read_text().splitlines()
     assert new_text[0] == old_text[0] and len(new_text) == len(old_text)
@@ -283,8 +313,12 @@ def test_quasi_steady_record_regenerates(tmp_path):
         tol = 1e-3 * side["noise_std"][col]
         err = np.max(np.abs(new[:, j] - old[:, j]))
         assert err <= tol, f"{col}: differs by {err:.3g} > {tol:.3g} (1e-3 of its noise std)"
-    _assert_close_json(side, json.loads((tmp_path / f"{name}.json").read_text()), rtol=1e-5,
-                       loose=("settle_changes", "settle_change_last", "steps"))
+    _assert_close_json(
+        side,
+        json.loads((tmp_path / f"{name}.json").read_text()),
+        rtol=1e-5,
+        loose=("settle_changes", "settle_change_last", "steps"),
+    )
 
 
 def test_quasi_steady_record_not_fitted_as_a_run_up(monkeypatch, capsys):
@@ -315,8 +349,16 @@ def test_table_shows_narrow_intervals_with_enough_digits():
 
     est = {"estimate": 2.000044e9, "ci95": [1.99988e9, 2.00021e9], "identifiable": True}
     wide = {"estimate": 8.238e7, "ci95": [7.22e7, 9.401e7], "identifiable": True}
-    out = {"K": est, "mu": wide, "correlation_lnK_lnmu": 0.0, "loss": 1.0, "chi2_reduced": 1.0,
-           "n_residuals": 10, "iterations": 1, "seconds": 1.0}
+    out = {
+        "K": est,
+        "mu": wide,
+        "correlation_lnK_lnmu": 0.0,
+        "loss": 1.0,
+        "chi2_reduced": 1.0,
+        "n_residuals": 10,
+        "iterations": 1,
+        "seconds": 1.0,
+    }
     row_K = table(out).splitlines()[2]
     lo, hi = row_K.split("[")[1].split("]")[0].split(", ")
     assert float(lo) == pytest.approx(1.99988e9, rel=1e-6) and lo != hi

@@ -27,11 +27,17 @@ RPM = 183.0
 
 def _trace(channels, std, clearance_mm=0.07):
     t = np.arange(1, N + 1) * 1e-3
-    return MeasuredTrace(path=Path(f"synthetic_{clearance_mm}.csv"), t=t,
-                         theta1=RPM * tbsjax.RPM * t, channels=channels, clearance_mm=clearance_mm,
-                         rpm=RPM, sidecar={"noise_std": {"alpha_rad": std["alpha"],
-                                                         "y3_ddot_m_s2": std["y3_ddot"],
-                                                         "Md_Nm": std["Md"]}})
+    return MeasuredTrace(
+        path=Path(f"synthetic_{clearance_mm}.csv"),
+        t=t,
+        theta1=RPM * tbsjax.RPM * t,
+        channels=channels,
+        clearance_mm=clearance_mm,
+        rpm=RPM,
+        sidecar={
+            "noise_std": {"alpha_rad": std["alpha"], "y3_ddot_m_s2": std["y3_ddot"], "Md_Nm": std["Md"]}
+        },
+    )
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +71,15 @@ def truth_trace(model):
 @pytest.mark.parametrize("optimizer", ["lm", "lbfgs"])
 def test_fit_recovers_truth_from_moderate_offset(model, truth_trace, optimizer):
     # start 25% too stiff and with 40% less damping; windows 10, 20 ms, then all 30 ms
-    res = F.fit_traces([truth_trace], starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)], windows_s=(0.01, 0.02),
-                model=model, max_iter=25, lattice=False, optimizer=optimizer)
+    res = F.fit_traces(
+        [truth_trace],
+        starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)],
+        windows_s=(0.01, 0.02),
+        model=model,
+        max_iter=25,
+        lattice=False,
+        optimizer=optimizer,
+    )
     assert res.optimizer == optimizer
     if optimizer == "lbfgs":
         # optax's zoom line search asks for value and gradient at every trial: r+J solves only
@@ -99,8 +112,10 @@ def test_lbfgs_gradient_is_jacobian_transpose_residual(model, truth_trace):
     # FD step 0.01 in z: smaller steps see the adaptive solve's step-size jitter (at 1e-3 the
     # quotients scatter by ~10%, at 1e-4 by 15–500%); at 0.01 they agree with Jᵀr to 1.5/5%
     h = 1e-2
-    fd = [(O.cost(problem.residuals(z + h * e)) - O.cost(problem.residuals(z - h * e))) / (2 * h)
-          for e in np.eye(2)]
+    fd = [
+        (O.cost(problem.residuals(z + h * e)) - O.cost(problem.residuals(z - h * e))) / (2 * h)
+        for e in np.eye(2)
+    ]
     np.testing.assert_allclose(np.asarray(grad), fd, rtol=0.15)
 
 
@@ -110,8 +125,9 @@ def test_unknown_optimizer_is_input_error(truth_trace, model):
 
 
 def test_covariance_matches_finite_difference_hessian(model, truth_trace):
-    res = F.fit_traces([truth_trace], starts=[(K_TRUE, MU_TRUE)], windows_s=(), model=model, max_iter=20,
-                lattice=False)
+    res = F.fit_traces(
+        [truth_trace], starts=[(K_TRUE, MU_TRUE)], windows_s=(), model=model, max_iter=20, lattice=False
+    )
     problem = res.problem
     z0 = res.z
     cost = lambda z: O.cost(problem.evaluate(z)[0])  # noqa: E731
@@ -122,8 +138,9 @@ def test_covariance_matches_finite_difference_hessian(model, truth_trace):
     for i in range(2):
         for j in range(2):
             ei, ej = np.eye(2)[i] * h[i], np.eye(2)[j] * h[j]
-            H[i, j] = (cost(z0 + ei + ej) - cost(z0 + ei - ej) - cost(z0 - ei + ej)
-                       + cost(z0 - ei - ej)) / (4 * h[i] * h[j])
+            H[i, j] = (cost(z0 + ei + ej) - cost(z0 + ei - ej) - cost(z0 - ei + ej) + cost(z0 - ei - ej)) / (
+                4 * h[i] * h[j]
+            )
     cov_fd = np.linalg.inv(H)
     # Gauss–Newton drops Σ r ∇²r (small at a noise-level optimum): agree to 25%
     np.testing.assert_allclose(np.sqrt(np.diag(cov_fd)), np.sqrt(np.diag(cov_gn)), rtol=0.25)
@@ -178,11 +195,12 @@ def test_noise_estimate_from_second_differences():
     # smooth signal + white noise of known std: the MAD of Δ² recovers σ (√6 σ for Δ²)
     t = np.linspace(0, 1, 4000)
     rng = np.random.default_rng(7)
-    ch = {"alpha": 1e-3 * np.sin(6 * t) + 2e-5 * rng.standard_normal(t.size),
-          "y3_ddot": 5 * np.cos(4 * t) + 0.3 * rng.standard_normal(t.size),
-          "Md": 0.2 * t + 0.01 * rng.standard_normal(t.size)}
-    tr = MeasuredTrace(path=Path("x.csv"), t=t, theta1=t, channels=ch,
-                       clearance_mm=0.07, rpm=75.0)
+    ch = {
+        "alpha": 1e-3 * np.sin(6 * t) + 2e-5 * rng.standard_normal(t.size),
+        "y3_ddot": 5 * np.cos(4 * t) + 0.3 * rng.standard_normal(t.size),
+        "Md": 0.2 * t + 0.01 * rng.standard_normal(t.size),
+    }
+    tr = MeasuredTrace(path=Path("x.csv"), t=t, theta1=t, channels=ch, clearance_mm=0.07, rpm=75.0)
     est = F.estimate_noise(tr)
     assert est["alpha"] == pytest.approx(2e-5, rel=0.05)
     assert est["y3_ddot"] == pytest.approx(0.3, rel=0.05)

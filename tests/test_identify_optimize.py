@@ -40,16 +40,18 @@ class Rosenbrock:
 @pytest.mark.parametrize("optimizer", O.OPTIMIZERS)
 def test_linear_least_squares_solution(optimizer):
     p = Quadratic(0)
-    z, r, J, c, it, conv = O.minimise(optimizer, p, np.array([2.0, -2.0]), carry={},
-                                      max_iter=50, loss_tol=1e-10)
+    z, r, J, c, it, conv = O.minimise(
+        optimizer, p, np.array([2.0, -2.0]), carry={}, max_iter=50, loss_tol=1e-10
+    )
     np.testing.assert_allclose(z, p.solution, atol=1e-5)
     assert c == pytest.approx(0.5 * np.sum((p.A @ p.solution - p.b) ** 2), rel=1e-8)
     np.testing.assert_allclose(J, p.A)
 
 
 def test_lm_follows_a_curved_valley():
-    z, r, J, c, it, conv = O.levenberg_marquardt(Rosenbrock(), np.array([-1.2, 1.0]),
-                                                 max_iter=100, loss_tol=1e-14, xtol=1e-12)
+    z, r, J, c, it, conv = O.levenberg_marquardt(
+        Rosenbrock(), np.array([-1.2, 1.0]), max_iter=100, loss_tol=1e-14, xtol=1e-12
+    )
     np.testing.assert_allclose(z, [1.0, 1.0], atol=1e-6)
 
 
@@ -79,8 +81,7 @@ def test_two_fits_in_threads_do_not_share_an_objective(optimizer):
     out = {}
 
     def run(k):
-        out[k] = O.minimise(optimizer, problems[k], np.zeros(2), carry={}, max_iter=50,
-                            loss_tol=1e-10)[0]
+        out[k] = O.minimise(optimizer, problems[k], np.zeros(2), carry={}, max_iter=50, loss_tol=1e-10)[0]
 
     threads = [threading.Thread(target=run, args=(k,)) for k in range(len(problems))]
     for t in threads:

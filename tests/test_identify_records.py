@@ -24,8 +24,7 @@ T = np.arange(1, N + 1) * 1e-3
 def _clean(chain):
     """Noise-free channels (3, N) of the run-up through `chain`."""
     model = L.compiled_model(L.ModelConfig(chain=chain))
-    tr = MeasuredTrace(Path("c.csv"), T, RPM * tbsjax.RPM * T, {c: np.zeros(N) for c in CHANNELS},
-                       0.07, RPM)
+    tr = MeasuredTrace(Path("c.csv"), T, RPM * tbsjax.RPM * T, {c: np.zeros(N) for c in CHANNELS}, 0.07, RPM)
     d = L.TraceData(tr, tbsjax.Params(), {c: 1.0 for c in CHANNELS}, chain)
     return -model.residuals(L.from_physical(K_TRUE, MU_TRUE), d).reshape(3, N)
 
@@ -64,12 +63,19 @@ def test_record_without_sensors_block_is_fitted_with_ideal_sensors(ideal_clean):
 def test_fit_uses_each_records_chain(ideal_clean):
     # two records, one ideal and one declaring a transparent chain (oversample 1, 1 MHz
     # cut-offs): both fitted jointly under their own chains recover the truth
-    transparent = {"oversample": 1, "accel_cutoff_hz": 1e6, "torque_cutoff_hz": 1e6,
-                   "alpha_from_eddy": False}
-    recs = [_record(ideal_clean, None, seed=3, name="a.csv"),
-            _record(ideal_clean, transparent, seed=4, name="b.csv")]
-    res = F.fit_traces(recs, starts=[(1.15 * K_TRUE, 0.85 * MU_TRUE)], windows_s=(),
-                       max_iter=25, lattice=False, optimizer="lm")
+    transparent = {"oversample": 1, "accel_cutoff_hz": 1e6, "torque_cutoff_hz": 1e6, "alpha_from_eddy": False}
+    recs = [
+        _record(ideal_clean, None, seed=3, name="a.csv"),
+        _record(ideal_clean, transparent, seed=4, name="b.csv"),
+    ]
+    res = F.fit_traces(
+        recs,
+        starts=[(1.15 * K_TRUE, 0.85 * MU_TRUE)],
+        windows_s=(),
+        max_iter=25,
+        lattice=False,
+        optimizer="lm",
+    )
     unc = analyse(res.z, res.jacobian, res.residuals)
     assert res.K == pytest.approx(K_TRUE, rel=0.05)
     assert res.mu == pytest.approx(MU_TRUE, rel=0.20)
@@ -86,8 +92,9 @@ def test_spikes_are_rejected_and_counted(ideal_clean):
     from dataclasses import replace
 
     spiky = replace(tr, channels=ch)
-    kw = dict(starts=[(1.15 * K_TRUE, 0.85 * MU_TRUE)], windows_s=(), max_iter=25,
-              lattice=False, optimizer="lm")
+    kw = dict(
+        starts=[(1.15 * K_TRUE, 0.85 * MU_TRUE)], windows_s=(), max_iter=25, lattice=False, optimizer="lm"
+    )
     res = F.fit_traces([spiky], **kw)
     f = res.faults[0]
     assert f["spikes_before_fit"] == {"alpha": 1, "Md": 0}

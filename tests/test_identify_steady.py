@@ -25,6 +25,7 @@ TRUE_K, TRUE_MU = 2.0e9, 7.83e7
 
 # --- fast: no solves ----------------------------------------------------------------------
 
+
 def test_box_edge_of_zK_flags_mu_too():
     """issue 16: `at_bound[i] or (i == 1 and at_bound[1])` never flagged μ for a z_K on
     the box, although μ = μ_ref e^{z_D + 0.8 z_K} moves with z_K."""
@@ -68,12 +69,10 @@ def test_cycle_spread_separates_repeating_from_rattling():
     t = 4.0 + np.arange(600) / 1000.0  # 3 cycles at 1 kHz
     clean = np.sin(w * t) + 0.3 * np.sin(3 * w * t)
     sd = 0.02
-    rep = S.cycle_spread(_trace(t, {"alpha": clean + sd * rng.standard_normal(t.size)}),
-                         {"alpha": sd})
+    rep = S.cycle_spread(_trace(t, {"alpha": clean + sd * rng.standard_normal(t.size)}), {"alpha": sd})
     assert 0.85 < rep["alpha"] < 1.25
     rattle = clean + 0.2 * np.sin(2.3 * w * t)  # not T-periodic
-    rat = S.cycle_spread(_trace(t, {"alpha": rattle + sd * rng.standard_normal(t.size)}),
-                         {"alpha": sd})
+    rat = S.cycle_spread(_trace(t, {"alpha": rattle + sd * rng.standard_normal(t.size)}), {"alpha": sd})
     assert rat["alpha"] > 3 * S.REPEAT_SPREAD_MAX
 
 
@@ -87,8 +86,12 @@ def test_record_chain_matches_the_sensor_chain_on_a_periodic_signal():
     chain = SensorChain()
     dt = 1e-3
     t = 4.0 + dt * np.arange(int(2.5 * T / dt))  # the record: 2.5 cycles
-    tr = _trace(t, {"alpha": 0 * t, "y3_ddot": 0 * t, "Md": 0 * t}, rpm=rpm,
-                noise={"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0})
+    tr = _trace(
+        t,
+        {"alpha": 0 * t, "y3_ddot": 0 * t, "Md": 0 * t},
+        rpm=rpm,
+        noise={"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0},
+    )
     tr.sidecar["sensors"] = chain.to_dict()
     rec = S.SteadyRecord(tr, tr.noise_std)
 
@@ -105,8 +108,9 @@ def test_record_chain_matches_the_sensor_chain_on_a_periodic_signal():
     offs = -dt * (m - 1 - np.arange(m)) / m
     fine = (t_rel[:, None] + offs[None, :]).reshape(-1)
     x = signal(fine)
-    ref = measure({"alpha": jnp.asarray(x[0]), "y3_ddot": jnp.asarray(x[1]),
-                   "Md": jnp.asarray(x[2])}, dt / m, chain)
+    ref = measure(
+        {"alpha": jnp.asarray(x[0]), "y3_ddot": jnp.asarray(x[1]), "Md": jnp.asarray(x[2])}, dt / m, chain
+    )
     for i, c in enumerate(("alpha", "y3_ddot", "Md")):
         want = np.asarray(ref[c])[n_pre:]
         np.testing.assert_allclose(model[i], want, atol=1e-9 * np.ptp(want) + 1e-15)
@@ -120,6 +124,7 @@ def test_record_shorter_than_a_cycle_is_refused():
 
 
 # --- solves: on the shipped stand-ins (made by identify.synth, another solver) ------------
+
 
 @pytest.fixture(scope="module")
 def model():

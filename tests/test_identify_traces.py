@@ -20,11 +20,15 @@ def _write(tmp_path, name="run.csv", n=50, rpm=RPM, **side):
     t = np.arange(1, n + 1) * 1e-3
     theta1 = rpm * tbsjax.RPM * t
     ch = {"alpha": 1e-3 * np.sin(40 * t), "y3_ddot": np.cos(30 * t), "Md": 0.1 + 0 * t}
-    sidecar = {"noise_std": {"alpha_rad": 1e-5, "y3_ddot_m_s2": 0.01, "Md_Nm": 0.001},
-               "truth": {"K": 2e9, "mu": 7e7}, "start": "known (a run-up: shorter than a cycle)"}
+    sidecar = {
+        "noise_std": {"alpha_rad": 1e-5, "y3_ddot_m_s2": 0.01, "Md_Nm": 0.001},
+        "truth": {"K": 2e9, "mu": 7e7},
+        "start": "known (a run-up: shorter than a cycle)",
+    }
     sidecar.update(side)
-    paths = write_trace(tmp_path / name, t=t, theta1=theta1, channels=ch, clearance_mm=0.07,
-                        rpm=rpm, sidecar=sidecar)
+    paths = write_trace(
+        tmp_path / name, t=t, theta1=theta1, channels=ch, clearance_mm=0.07, rpm=rpm, sidecar=sidecar
+    )
     return paths, t, ch
 
 
@@ -55,27 +59,63 @@ def test_sidecar_with_only_required_keys(tmp_path):
 
 def test_atomic_write_leaves_nothing_on_error(tmp_path):
     with pytest.raises(tbsjax.InputError, match="missing 'Md_Nm'"):
-        write_trace(tmp_path / "x.csv", t=np.arange(10.0), theta1=np.arange(10.0),
-                    channels={"alpha": np.zeros(10), "y3_ddot": np.zeros(10)}, clearance_mm=0.07, rpm=75)
+        write_trace(
+            tmp_path / "x.csv",
+            t=np.arange(10.0),
+            theta1=np.arange(10.0),
+            channels={"alpha": np.zeros(10), "y3_ddot": np.zeros(10)},
+            clearance_mm=0.07,
+            rpm=75,
+        )
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("edit, pattern", [
-    (lambda L: [L[0].replace("theta1_rad", "crank_rad")] + L[1:], r"row 1 \(header\): missing column 'theta1_rad'"),
-    (lambda L: [L[0].replace("alpha_rad", "alpha_deg")] + L[1:], r"row 1 \(header\), column 3 'alpha_deg': wrong unit, expected 'alpha_rad'"),
-    (lambda L: [L[0].replace("t_s", "t_ms")] + L[1:], r"column 1 't_ms': wrong unit, expected 't_s'"),
-    (lambda L: L[:5] + ["nan" + L[5][L[5].index(","):]] + L[6:], r"row 6, column 't_s': must be finite, got nan"),
-    (lambda L: L[:7] + [L[7].replace(L[7].split(",")[3], "inf", 1)] + L[8:], r"row 8, column 'y3_ddot_m_s2': must be finite"),
-    (lambda L: L[:4] + [L[4].replace(L[4].split(",")[4], "abc", 1)] + L[5:], r"row 5, column 'Md_Nm': not a number: 'abc'"),
-    (lambda L: L[:10] + [L[9]] + L[11:], r"row 11, column 't_s': duplicated time"),
-    (lambda L: L[:10] + [L[11], L[10]] + L[12:], r"row 12, column 't_s': time not increasing \(0.01 s after 0.011 s\)"),
-    (lambda L: L[:20] + L[21:], r"row 21, column 't_s': gap in time: 0.002 s after 0.019 s \(about 1 samples missing"),
-    (lambda L: L[:20] + [L[20].replace(L[20].split(",")[0], "0.0203", 1)] + L[21:], r"row 21, column 't_s': uneven sampling"),
-    (lambda L: L[:3] + [L[3] + ",1"] + L[4:], r"row 4: has 6 cells, the header has 5"),
-    (lambda L: L[:4], r"has 3 data rows, needs at least 8"),
-    (lambda L: [""], r"empty file"),
-    (lambda L: [L[0] + ",alpha_rad"] + [x + ",0" for x in L[1:]], r"column 6 'alpha_rad': duplicated column name"),
-])
+@pytest.mark.parametrize(
+    "edit, pattern",
+    [
+        (
+            lambda L: [L[0].replace("theta1_rad", "crank_rad")] + L[1:],
+            r"row 1 \(header\): missing column 'theta1_rad'",
+        ),
+        (
+            lambda L: [L[0].replace("alpha_rad", "alpha_deg")] + L[1:],
+            r"row 1 \(header\), column 3 'alpha_deg': wrong unit, expected 'alpha_rad'",
+        ),
+        (lambda L: [L[0].replace("t_s", "t_ms")] + L[1:], r"column 1 't_ms': wrong unit, expected 't_s'"),
+        (
+            lambda L: L[:5] + ["nan" + L[5][L[5].index(",") :]] + L[6:],
+            r"row 6, column 't_s': must be finite, got nan",
+        ),
+        (
+            lambda L: L[:7] + [L[7].replace(L[7].split(",")[3], "inf", 1)] + L[8:],
+            r"row 8, column 'y3_ddot_m_s2': must be finite",
+        ),
+        (
+            lambda L: L[:4] + [L[4].replace(L[4].split(",")[4], "abc", 1)] + L[5:],
+            r"row 5, column 'Md_Nm': not a number: 'abc'",
+        ),
+        (lambda L: L[:10] + [L[9]] + L[11:], r"row 11, column 't_s': duplicated time"),
+        (
+            lambda L: L[:10] + [L[11], L[10]] + L[12:],
+            r"row 12, column 't_s': time not increasing \(0.01 s after 0.011 s\)",
+        ),
+        (
+            lambda L: L[:20] + L[21:],
+            r"row 21, column 't_s': gap in time: 0.002 s after 0.019 s \(about 1 samples missing",
+        ),
+        (
+            lambda L: L[:20] + [L[20].replace(L[20].split(",")[0], "0.0203", 1)] + L[21:],
+            r"row 21, column 't_s': uneven sampling",
+        ),
+        (lambda L: L[:3] + [L[3] + ",1"] + L[4:], r"row 4: has 6 cells, the header has 5"),
+        (lambda L: L[:4], r"has 3 data rows, needs at least 8"),
+        (lambda L: [""], r"empty file"),
+        (
+            lambda L: [L[0] + ",alpha_rad"] + [x + ",0" for x in L[1:]],
+            r"column 6 'alpha_rad': duplicated column name",
+        ),
+    ],
+)
 def test_csv_errors_name_file_row_column(tmp_path, edit, pattern):
     (csv, _), _, _ = _write(tmp_path)
     _edit_csv(csv, edit)
@@ -86,18 +126,33 @@ def test_csv_errors_name_file_row_column(tmp_path, edit, pattern):
     assert isinstance(info.value, tbsjax.InputError)
 
 
-@pytest.mark.parametrize("side, pattern", [
-    (None, r"sidecar missing \(needs the keys 'clearance_mm' and 'rpm'\)"),
-    ("{not json", r"not valid JSON"),
-    ({"rpm": 75.0}, r"key 'clearance_mm': must be a finite number"),
-    ({"clearance_mm": 0.07}, r"key 'rpm': must be a finite number"),
-    ({"clearance_mm": -1, "rpm": 75.0}, r"key 'clearance_mm': must be in \(0, 100\] mm, got -1"),
-    ({"clearance_mm": 0.07, "rpm": 150.0}, r"key 'rpm' = 150 does not match run.csv column 'theta1_rad', whose slope gives 75 rpm"),
-    ({"clearance_mm": 0.07, "rpm": 75.0, "samples": 49}, r"key 'samples' = 49 does not match run.csv, which has 50"),
-    ({"clearance_mm": 0.07, "rpm": 75.0, "sample_rate_hz": 500}, r"key 'sample_rate_hz' = 500 does not match"),
-    ({"clearance_mm": 0.07, "rpm": 75.0, "noise_std": {"alpha_rad": -1}}, r"noise_std.alpha_rad': must be a number > 0"),
-    ([1, 2], r"must be a JSON object"),
-])
+@pytest.mark.parametrize(
+    "side, pattern",
+    [
+        (None, r"sidecar missing \(needs the keys 'clearance_mm' and 'rpm'\)"),
+        ("{not json", r"not valid JSON"),
+        ({"rpm": 75.0}, r"key 'clearance_mm': must be a finite number"),
+        ({"clearance_mm": 0.07}, r"key 'rpm': must be a finite number"),
+        ({"clearance_mm": -1, "rpm": 75.0}, r"key 'clearance_mm': must be in \(0, 100\] mm, got -1"),
+        (
+            {"clearance_mm": 0.07, "rpm": 150.0},
+            r"key 'rpm' = 150 does not match run.csv column 'theta1_rad', whose slope gives 75 rpm",
+        ),
+        (
+            {"clearance_mm": 0.07, "rpm": 75.0, "samples": 49},
+            r"key 'samples' = 49 does not match run.csv, which has 50",
+        ),
+        (
+            {"clearance_mm": 0.07, "rpm": 75.0, "sample_rate_hz": 500},
+            r"key 'sample_rate_hz' = 500 does not match",
+        ),
+        (
+            {"clearance_mm": 0.07, "rpm": 75.0, "noise_std": {"alpha_rad": -1}},
+            r"noise_std.alpha_rad': must be a number > 0",
+        ),
+        ([1, 2], r"must be a JSON object"),
+    ],
+)
 def test_sidecar_errors(tmp_path, side, pattern):
     (csv, js), _, _ = _write(tmp_path)
     if side is None:
@@ -114,6 +169,7 @@ def test_missing_file(tmp_path):
 
 
 # --- sensor chain -----------------------------------------------------------------------
+
 
 def test_fine_times_cover_each_sample_interval():
     t = np.arange(1, 6) * 1e-3
@@ -152,8 +208,11 @@ def test_measure_alpha_is_sine_and_torque_lags():
     chain = sensors.SensorChain(oversample=2, torque_cutoff_hz=10.0)
     n = 400
     dt = 1e-3
-    fine = {"alpha": jnp.full(2 * n, 0.5), "y3_ddot": jnp.zeros(2 * n),
-            "Md": jnp.concatenate([jnp.zeros(2), jnp.ones(2 * n - 2)])}
+    fine = {
+        "alpha": jnp.full(2 * n, 0.5),
+        "y3_ddot": jnp.zeros(2 * n),
+        "Md": jnp.concatenate([jnp.zeros(2), jnp.ones(2 * n - 2)]),
+    }
     out = sensors.measure(fine, dt / 2, chain)
     np.testing.assert_allclose(np.asarray(out["alpha"]), math.sin(0.5), rtol=1e-12)
     md = np.asarray(out["Md"])
@@ -171,6 +230,7 @@ def test_sensor_chain_validation():
 
 
 # --- records as a rig writes them ---------------------------------------------------------
+
 
 def test_spreadsheet_export_bom_and_crlf_reads_like_numpy(tmp_path):
     (csv, js), t, ch = _write(tmp_path)
@@ -219,8 +279,16 @@ def _write_qs(tmp_path, cycles=2.0, theta_fn=None, t_fn=None, name="qs.csv", **s
     if t_fn:
         t = t_fn(t)
     ch = {"alpha": 1e-3 * np.sin(theta1), "y3_ddot": np.cos(theta1), "Md": 0.1 + 0.01 * np.sin(theta1)}
-    write_trace(tmp_path / name, t=t, theta1=theta1, channels=ch, clearance_mm=0.07, rpm=QS_RPM,
-                sidecar=side, digits=10)
+    write_trace(
+        tmp_path / name,
+        t=t,
+        theta1=theta1,
+        channels=ch,
+        clearance_mm=0.07,
+        rpm=QS_RPM,
+        sidecar=side,
+        digits=10,
+    )
     return tmp_path / name
 
 
@@ -239,19 +307,30 @@ def _drift(frac):
         w = QS_RPM * tbsjax.RPM
         t0 = t[0] + 60 / QS_RPM
         return th + np.where(t > t0, frac * w * (t - t0), 0.0)
+
     return fn
 
 
-@pytest.mark.parametrize("kw, pattern", [
-    (dict(cycles=0.9), r"row 37, column 't_s': too short: the record covers 0.9 crank cycles"),
-    (dict(t_fn=lambda t: np.where(np.arange(t.size) >= 50, t + 3 / QS_FS, t)),
-     r"row 52, column 't_s': gap in time: 0.02 s after .* \(about 3 samples missing"),
-    (dict(theta_fn=lambda t, th: np.where(np.arange(t.size) == 30, th - 0.2, th)),
-     r"row 32, column 'theta1_rad': crank angle decreases"),
-    (dict(theta_fn=_drift(0.03)), r"rows 42-81, column 'theta1_rad': crank speed 309 rpm over "
-     r"this cycle drifts \+[23].\d\d% from the sidecar's 300 rpm \(tolerance ±1% per cycle\)"),
-    (dict(sensors={"oversample": 2, "cutoff_hz": 5}), r"key 'sensors': sensors.cutoff_hz: unknown key"),
-])
+@pytest.mark.parametrize(
+    "kw, pattern",
+    [
+        (dict(cycles=0.9), r"row 37, column 't_s': too short: the record covers 0.9 crank cycles"),
+        (
+            dict(t_fn=lambda t: np.where(np.arange(t.size) >= 50, t + 3 / QS_FS, t)),
+            r"row 52, column 't_s': gap in time: 0.02 s after .* \(about 3 samples missing",
+        ),
+        (
+            dict(theta_fn=lambda t, th: np.where(np.arange(t.size) == 30, th - 0.2, th)),
+            r"row 32, column 'theta1_rad': crank angle decreases",
+        ),
+        (
+            dict(theta_fn=_drift(0.03)),
+            r"rows 42-81, column 'theta1_rad': crank speed 309 rpm over "
+            r"this cycle drifts \+[23].\d\d% from the sidecar's 300 rpm \(tolerance ±1% per cycle\)",
+        ),
+        (dict(sensors={"oversample": 2, "cutoff_hz": 5}), r"key 'sensors': sensors.cutoff_hz: unknown key"),
+    ],
+)
 def test_quasi_steady_record_errors(tmp_path, kw, pattern):
     path = _write_qs(tmp_path, **kw)
     with pytest.raises(TraceError, match=pattern) as info:
@@ -272,8 +351,11 @@ def test_declared_chain_is_the_records(tmp_path):
 
 def test_ideal_chain_passes_signals_through():
     n = 50
-    fine = {"alpha": jnp.linspace(0, 0.3, n), "y3_ddot": jnp.sin(jnp.arange(n) * 1.0),
-            "Md": jnp.cos(jnp.arange(n) * 0.7)}
+    fine = {
+        "alpha": jnp.linspace(0, 0.3, n),
+        "y3_ddot": jnp.sin(jnp.arange(n) * 1.0),
+        "Md": jnp.cos(jnp.arange(n) * 0.7),
+    }
     out = sensors.measure(fine, 1e-3, sensors.IDEAL)
     for k in fine:
         np.testing.assert_array_equal(np.asarray(out[k]), np.asarray(fine[k]))
@@ -283,6 +365,7 @@ def test_ideal_chain_passes_signals_through():
 
 
 # --- rig faults (identify.faults) ---------------------------------------------------------
+
 
 def _encoder(n=2000, rpm=183.0, fs=1000.0, counts=4096, seed=0):
     q = 2 * np.pi / counts

@@ -26,8 +26,14 @@ def _python(code: str, timeout: int = 600) -> str:
     tree (run from the repository root, `import tbsjax` would find the source folder, where
     `tbsjax.identify` exists only through the installed package mapping)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith(("EQX_", "JAX_", "MPL"))}
-    res = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
-                         text=True, timeout=timeout, env=env, cwd=tempfile.gettempdir())
+    res = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        cwd=tempfile.gettempdir(),
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     return res.stdout
 
@@ -103,12 +109,30 @@ def test_compiled_solve_has_no_host_callback(damped_params, adjoint):
     import diffrax
     import jax.numpy as jnp
 
-    text = jax.jit(lambda p: solve_cycles(p, 1.0, samples=30, adjoint=adjoint).merit) \
-        .lower(damped_params).as_text()
+    text = (
+        jax.jit(lambda p: solve_cycles(p, 1.0, samples=30, adjoint=adjoint).merit)
+        .lower(damped_params)
+        .as_text()
+    )
     assert "callback" not in text.lower()
-    user = jax.jit(lambda y: diffrax.diffeqsolve(
-        diffrax.ODETerm(lambda t, y, a: -2.0 * y), diffrax.Kvaerno5(), 0.0, 1.0, 0.1, y,
-        stepsize_controller=diffrax.PIDController(rtol=1e-6, atol=1e-6), throw=True).ys).lower(jnp.ones(2)).as_text()
+    user = (
+        jax.jit(
+            lambda y: (
+                diffrax.diffeqsolve(
+                    diffrax.ODETerm(lambda t, y, a: -2.0 * y),
+                    diffrax.Kvaerno5(),
+                    0.0,
+                    1.0,
+                    0.1,
+                    y,
+                    stepsize_controller=diffrax.PIDController(rtol=1e-6, atol=1e-6),
+                    throw=True,
+                ).ys
+            )
+        )
+        .lower(jnp.ones(2))
+        .as_text()
+    )
     assert "callback" in user.lower()
 
 
@@ -131,6 +155,7 @@ def test_default_solve_is_written_to_the_persistent_cache(tmp_path):
 
 # --- packaging: pip install . beside pre-commit ----------------------------------------------
 
+
 @pytest.mark.packaging
 def test_install_beside_pre_commit_keeps_both(tmp_path):
     """Our wheel and PyPI's pre-commit + identify installed into one folder (pip --no-deps
@@ -138,8 +163,11 @@ def test_install_beside_pre_commit_keeps_both(tmp_path):
     PYTHONPATH): pre-commit's `identify-cli` and `import identify.identify` work, and so
     do `import tbsjax.identify` and our `identify` command, all from that folder."""
     wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheels),
-                    str(ROOT)], check=True, timeout=600)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheels), str(ROOT)],
+        check=True,
+        timeout=600,
+    )
     ours = sorted(wheels.glob("tbsjax-*.whl"))
     assert len(ours) == 1
     import zipfile
@@ -148,25 +176,53 @@ def test_install_beside_pre_commit_keeps_both(tmp_path):
     assert "identify" not in tops and "tbsjax" in tops, tops  # nothing top-level to clash
     # --target, not --prefix: pip --prefix uninstalls what this environment already has
     target = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target",
-                    str(target), str(ours[0]), "pre-commit", "identify"], check=True, timeout=600)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--target",
+            str(target),
+            str(ours[0]),
+            "pre-commit",
+            "identify",
+        ],
+        check=True,
+        timeout=600,
+    )
     bin_ = target / "bin"
     env = {k: v for k, v in os.environ.items() if k != "VIRTUAL_ENV"}
     env["PYTHONPATH"] = str(target)  # before this environment's site-packages
     py = sys.executable
-    probe = (tmp_path / "probe.py")
+    probe = tmp_path / "probe.py"
     probe.write_text("print(1)\n")
-    res = subprocess.run([str(py), str(bin_ / "identify-cli"), str(probe)], capture_output=True,
-                         text=True, env=env, timeout=120)
+    res = subprocess.run(
+        [str(py), str(bin_ / "identify-cli"), str(probe)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert res.returncode == 0 and "python" in res.stdout, res.stdout + res.stderr
-    code = ("import identify.identify as pi, tbsjax, tbsjax.identify as ti, sys; "
-            f"assert tbsjax.__file__.startswith({str(target)!r}), tbsjax.__file__; "
-            f"assert pi.__file__.startswith({str(target)!r}), pi.__file__; "
-            "print('python' in pi.tags_from_path(sys.argv[1]), ti.__name__)")
-    res = subprocess.run([str(py), "-c", code, str(probe)], capture_output=True, text=True,
-                         env=env, timeout=300, cwd=tmp_path)
-    assert res.returncode == 0 and res.stdout.split() == ["True", "tbsjax.identify"], \
-        res.stdout + res.stderr
-    res = subprocess.run([str(py), str(bin_ / "identify"), "--help"], capture_output=True, text=True,
-                         env=env, timeout=300, cwd=tmp_path)
+    code = (
+        "import identify.identify as pi, tbsjax, tbsjax.identify as ti, sys; "
+        f"assert tbsjax.__file__.startswith({str(target)!r}), tbsjax.__file__; "
+        f"assert pi.__file__.startswith({str(target)!r}), pi.__file__; "
+        "print('python' in pi.tags_from_path(sys.argv[1]), ti.__name__)"
+    )
+    res = subprocess.run(
+        [str(py), "-c", code, str(probe)], capture_output=True, text=True, env=env, timeout=300, cwd=tmp_path
+    )
+    assert res.returncode == 0 and res.stdout.split() == ["True", "tbsjax.identify"], res.stdout + res.stderr
+    res = subprocess.run(
+        [str(py), str(bin_ / "identify"), "--help"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        cwd=tmp_path,
+    )
     assert res.returncode == 0 and "fit" in res.stdout, res.stdout + res.stderr

@@ -17,6 +17,7 @@ TH = np.radians(ANG)
 
 # --- pure metrics on synthetic signals -------------------------------------------------------
 
+
 def test_crossings_of_a_sine_at_half():
     got = R.crossings_deg(ANG, np.sin(TH), 0.5)
     assert got == pytest.approx([30.0, 150.0], abs=0.01)
@@ -44,7 +45,7 @@ def test_change_angle_finds_a_sudden_tilt_under_rattling_ripple():
     back = np.where(ANG > 230.0, 4e-3 * (ANG - 230.0) / 130.0, 0.0)
     alpha = rise - back + 3e-4 * np.sin(40 * TH)
     assert R.change_angle(ANG, alpha) == pytest.approx(113.0, abs=3.0)
-    assert R.fastest_tilt_angle(ANG, -np.exp(-((ANG - 200.0) / 3) ** 2)) == pytest.approx(200.0, abs=0.3)
+    assert R.fastest_tilt_angle(ANG, -np.exp(-(((ANG - 200.0) / 3) ** 2))) == pytest.approx(200.0, abs=0.3)
 
 
 def test_angular_measures_of_force_directions():
@@ -74,6 +75,7 @@ def test_ripple_groups_trend_and_eta_shape():
 
 
 # --- the closed-form load line and its gradients ---------------------------------------------
+
 
 def test_load_line_matches_hand_statics_at_rest():
     """θ1 = 0, ω → 0, ζg = 0: the link (weight at ρ2 from O2) hangs half on the slider.
@@ -110,6 +112,7 @@ def test_tuned_change_angle_and_its_sensitivity_by_finite_differences():
 
 # --- one short simulation -------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def damped_cycle():
     p = R.paper_params("damped")
@@ -138,8 +141,9 @@ def test_alpha_ddot_from_the_equations_matches_differenced_alpha_dot(damped_cycl
 
 def test_nominal_torque_and_force_of_the_cycle_match_the_ideal_scene(damped_cycle):
     c = damped_cycle
-    ideal = tbsjax.simulate(c.params, scene=tbsjax.Scene(joint="ideal", outputs=("theta1", "Md", "F1y")),
-                            cycles=3, samples=720)
+    ideal = tbsjax.simulate(
+        c.params, scene=tbsjax.Scene(joint="ideal", outputs=("theta1", "Md", "F1y")), cycles=3, samples=720
+    )
     order = np.argsort(np.mod(ideal["theta1"], 2 * np.pi))
     # M_d0 = dE/dθ1 of the nominal mechanism's energy written out by hand in test_core
     # (central differences), not nominal.input_torque again (issue 16 finding 8)
@@ -147,8 +151,7 @@ def test_nominal_torque_and_force_of_the_cycle_match_the_ideal_scene(damped_cycl
 
     w, h = float(c.params.omega), 1e-5
     th = np.radians(np.asarray(c.angle_deg))
-    dE = np.array([(_nominal_energy_numpy(a + h, w) - _nominal_energy_numpy(a - h, w)) / (2 * h)
-                   for a in th])
+    dE = np.array([(_nominal_energy_numpy(a + h, w) - _nominal_energy_numpy(a - h, w)) / (2 * h) for a in th])
     np.testing.assert_allclose(c.nominal["Md0"], dE, rtol=0, atol=1e-8 * np.abs(dE).max() + 1e-10)
     assert c.nominal["F1y"] == pytest.approx(ideal["F1y"][order], abs=1e-9)
 

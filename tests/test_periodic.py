@@ -53,8 +53,7 @@ def orbit183(p183):
 @pytest.fixture(scope="session")
 def settled300(p300):
     """States after each of SETTLE revolutions from the paper's centred start."""
-    fn = jax.jit(lambda p, y: per.settle(p, y, SETTLE, scene=SCENE, solver=SOLVER,
-                                         save_each=True))
+    fn = jax.jit(lambda p, y: per.settle(p, y, SETTLE, scene=SCENE, solver=SOLVER, save_each=True))
     ys, status = fn(p300, initial_y(p300, SCENE))
     assert int(status) == 0
     return np.asarray(ys)
@@ -98,10 +97,14 @@ def test_multipliers_match_finite_difference_jacobian(p300, orbit300, map_fn):
     for j in range(n):
         e = np.zeros(n)
         e[j] = h * s[j]
-        J[:, j] = (np.asarray(map_fn(p300, orbit300.y0 + e))
-                   - np.asarray(map_fn(p300, orbit300.y0 - e))) / (2 * h) / s
-    J_sens = np.asarray(jax.jit(jax.jacfwd(
-        lambda y: per.revolution_map(p300, y, scene=SCENE, solver=SOLVER)[0]))(orbit300.y0))
+        J[:, j] = (
+            (np.asarray(map_fn(p300, orbit300.y0 + e)) - np.asarray(map_fn(p300, orbit300.y0 - e)))
+            / (2 * h)
+            / s
+        )
+    J_sens = np.asarray(
+        jax.jit(jax.jacfwd(lambda y: per.revolution_map(p300, y, scene=SCENE, solver=SOLVER)[0]))(orbit300.y0)
+    )
     J_sens = J_sens * s[None, :] / s[:, None]  # scaled, like J
     assert np.max(np.abs(J_sens - J)) < 1e-4 * max(1.0, np.max(np.abs(J)))
     m_fd = np.sort(np.abs(np.linalg.eigvals(J)))[::-1]
@@ -123,8 +126,9 @@ def test_sensitivities_match_finite_differences(p300, orbit300):
     ~1e-8, as step decisions move with y: differences would measure that noise)."""
     ts = p300.period * jnp.arange(1, TS + 1) / TS
     wrt = ("K", "mu", "omega", "r0")
-    ys, dy0, dp, status = jax.jit(lambda p, y: per.flow_with_sensitivities(
-        p, y, ts, scene=SCENE, solver=TIGHT, wrt=wrt))(p300, orbit300.y0)
+    ys, dy0, dp, status = jax.jit(
+        lambda p, y: per.flow_with_sensitivities(p, y, ts, scene=SCENE, solver=TIGHT, wrt=wrt)
+    )(p300, orbit300.y0)
     assert int(status) == 0
     flow_fn = jax.jit(lambda p, y: per.flow(p, y, ts, scene=SCENE, solver=TIGHT)[0])
     # error control on the primal only: the same steps, hence the same states, as a
@@ -136,15 +140,18 @@ def test_sensitivities_match_finite_differences(p300, orbit300):
     for j in (0, 1, 3, 4):  # θ2, α and their rates (β stays 0 by symmetry, ζ = 0)
         e = np.zeros(n)
         e[j] = 1e-3 * s[j]
-        fd = (np.asarray(flow_fn(p300, orbit300.y0 + e))
-              - np.asarray(flow_fn(p300, orbit300.y0 - e))) / (2 * e[j])
+        fd = (np.asarray(flow_fn(p300, orbit300.y0 + e)) - np.asarray(flow_fn(p300, orbit300.y0 - e))) / (
+            2 * e[j]
+        )
         err = np.max(np.abs((np.asarray(dy0)[:, :, j] - fd) / s))
         assert err < 1e-4 * np.max(np.abs(fd / s)), (j, err)
     for name, rel in (("K", 1e-5), ("mu", 1e-3), ("omega", 1e-6), ("r0", 1e-5)):
         v = float(getattr(p300, name))
         h = rel * v
-        fd = (np.asarray(flow_fn(p300.replace(**{name: v + h}), orbit300.y0))
-              - np.asarray(flow_fn(p300.replace(**{name: v - h}), orbit300.y0))) / (2 * h)
+        fd = (
+            np.asarray(flow_fn(p300.replace(**{name: v + h}), orbit300.y0))
+            - np.asarray(flow_fn(p300.replace(**{name: v - h}), orbit300.y0))
+        ) / (2 * h)
         err = np.max(np.abs((np.asarray(dp[name]) - fd) / s))
         assert err < 1e-4 * np.max(np.abs(fd / s)), (name, err)
 
@@ -164,15 +171,15 @@ def test_orbit_derivative_matches_finite_differences(p300, orbit300):
     s = np.asarray(state_scale(SCENE, p300))
     for d, name, h in ((dk, "K", 1e-3), (dmu, "mu", 1e-2)):
         v = float(getattr(p300, name))
-        plus, minus = (fixed(p300.replace(**{name: v * np.exp(sign * h)}), y_guess)
-                       for sign in (1, -1))
+        plus, minus = (fixed(p300.replace(**{name: v * np.exp(sign * h)}), y_guess) for sign in (1, -1))
         assert bool(plus.ok) and bool(minus.ok)
         fd = (np.asarray(plus.y0) - np.asarray(minus.y0)) / (2 * h) / s
         err = np.max(np.abs(np.asarray(d) / s - fd))
         assert err <= 1e-3 * np.max(np.abs(fd)), (name, err, np.max(np.abs(fd)))
         # the same by one sensitivity solve at the orbit (no differentiation of Newton)
-        sens, jac, status = jax.jit(lambda p, y: per.orbit_sensitivities(
-            p, y, scene=SCENE, solver=SOLVER, wrt=("K", "mu")))(p300, y_guess)
+        sens, jac, status = jax.jit(
+            lambda p, y: per.orbit_sensitivities(p, y, scene=SCENE, solver=SOLVER, wrt=("K", "mu"))
+        )(p300, y_guess)
         assert int(status) == 0
         err = np.max(np.abs(np.asarray(sens[name]) * v / s - fd))
         assert err <= 1e-3 * np.max(np.abs(fd)), (name, err, np.max(np.abs(fd)))
@@ -195,8 +202,7 @@ def test_not_periodic_gets_a_status_not_an_exception():
 def test_vmap_two_parameter_sets(p300, p183, orbit300, orbit183):
     batch = jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), p300, p183)
     guesses = jnp.stack([orbit300.y0, orbit183.y0])
-    fn = jax.jit(jax.vmap(lambda p, y: per.periodic_orbit_fixed(p, y, scene=SCENE,
-                                                                 solver=SOLVER)))
+    fn = jax.jit(jax.vmap(lambda p, y: per.periodic_orbit_fixed(p, y, scene=SCENE, solver=SOLVER)))
     out = fn(batch, guesses)
     assert np.all(np.asarray(out.ok))
     for i, (p, o) in enumerate(((p300, orbit300), (p183, orbit183))):
@@ -208,23 +214,27 @@ def test_changing_parameters_does_not_recompile(p300, orbit300):
     fixed = _orbit._compiled_fixed(SCENE, SOLVER, 1, per.default_tol(SOLVER), 10)
     settle = _orbit._compiled_settle(SCENE, SOLVER)
     before = fixed._cache_size(), settle._cache_size()
-    o = tbsjax.periodic_orbit(p300.replace(K=1.5e9, mu=3e7, r0=0.071e-3), y_guess=orbit300.y0,
-                              settle_cycles=1)
+    o = tbsjax.periodic_orbit(
+        p300.replace(K=1.5e9, mu=3e7, r0=0.071e-3), y_guess=orbit300.y0, settle_cycles=1
+    )
     assert (fixed._cache_size(), settle._cache_size()) == before
     assert o.ok
     # a stiffer contact moves the orbit (the parameter is really used)
     assert np.max(np.abs(scaled(p300, o.y0 - orbit300.y0))) > 1e-3
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    (dict(scene=tbsjax.Scene(energy_audit=True)), "energy_audit"),
-    (dict(scene=tbsjax.Scene(drive="motor")), "drive"),
-    (dict(scene=tbsjax.Scene(joint="ideal")), "joint"),
-    (dict(settle_cycles=-1), "settle_cycles"),
-    (dict(max_period=0), "max_period"),
-    (dict(tol=0.5), "tol"),
-    (dict(y_guess=np.zeros(3)), "y_guess"),
-])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(scene=tbsjax.Scene(energy_audit=True)), "energy_audit"),
+        (dict(scene=tbsjax.Scene(drive="motor")), "drive"),
+        (dict(scene=tbsjax.Scene(joint="ideal")), "joint"),
+        (dict(settle_cycles=-1), "settle_cycles"),
+        (dict(max_period=0), "max_period"),
+        (dict(tol=0.5), "tol"),
+        (dict(y_guess=np.zeros(3)), "y_guess"),
+    ],
+)
 def test_bad_input_names_the_field(p300, kwargs, field):
     with pytest.raises(tbsjax.InputError, match=f"^{field}:"):
         tbsjax.periodic_orbit(p300, **kwargs)
@@ -239,6 +249,7 @@ def test_sensitivities_refuse_implicit_solver_and_unknown_names(p300):
 
 
 # --- stress: tight tolerances, other solvers, period detection -----------------------------
+
 
 @pytest.mark.stress
 def test_orbit_gradient_matches_finite_differences(p300, orbit300):
@@ -268,14 +279,14 @@ def test_orbit_gradient_matches_finite_differences(p300, orbit300):
         assert abs(fd) > 1e-6 * float(value)  # the loss does depend on it
 
 
-
 @pytest.mark.stress
 def test_orbit_equals_long_tight_settling(p300, orbit300):
     """Newton at Tsit5 1e-9 vs 40 revolutions of settling at Tsit5 1e-10."""
     tight = TIGHT
     ref_solver = tbsjax.SolverConfig(name="Tsit5", rtol=1e-10, atol=1e-10, max_steps=4_000_000)
-    y_ref, st = jax.jit(lambda p, y: per.settle(p, y, 40.0, scene=SCENE,
-                                                solver=ref_solver))(p300, initial_y(p300, SCENE))
+    y_ref, st = jax.jit(lambda p, y: per.settle(p, y, 40.0, scene=SCENE, solver=ref_solver))(
+        p300, initial_y(p300, SCENE)
+    )
     assert int(st) == 0
     o = tbsjax.periodic_orbit(p300, solver=tight, y_guess=orbit300.y0, settle_cycles=0)
     assert o.ok

@@ -29,8 +29,15 @@ VALID = [True, True, True, True, True, False]
 
 
 def _figures(raw):
-    return dict(steps=raw.steps, rejected=raw.rejected_steps, status=raw.status, ok=raw.ok,
-                alpha=raw.observables["alpha"], y=raw.y, **raw.merit)
+    return dict(
+        steps=raw.steps,
+        rejected=raw.rejected_steps,
+        status=raw.status,
+        ok=raw.ok,
+        alpha=raw.observables["alpha"],
+        y=raw.y,
+        **raw.merit,
+    )
 
 
 def _members():
@@ -39,16 +46,22 @@ def _members():
 
 def _pool(solver, slots=SLOTS):
     queue = jax.tree.map(lambda *xs: jnp.stack(xs), *_members())
-    fn = jax.jit(lambda q, v: run_pool(q, v, 1.0, scene=tbsjax.Scene(), solver=solver,
-                                       samples=SAMPLES, slots=slots, figures=_figures))
+    fn = jax.jit(
+        lambda q, v: run_pool(
+            q, v, 1.0, scene=tbsjax.Scene(), solver=solver, samples=SAMPLES, slots=slots, figures=_figures
+        )
+    )
     out, stats = fn(queue, jnp.asarray(VALID))
     return jax.tree.map(np.asarray, out), {k: int(v) for k, v in stats.items()}
 
 
 def _singles(solver):
     """Each member by solve_cycles (the pool steps batched=True, forward-mode loops)."""
-    one = jax.jit(lambda p: _figures(solve_cycles(p, 1.0, solver=solver, samples=SAMPLES,
-                                                  adjoint="forward", batched=True)))
+    one = jax.jit(
+        lambda p: _figures(
+            solve_cycles(p, 1.0, solver=solver, samples=SAMPLES, adjoint="forward", batched=True)
+        )
+    )
     return [jax.tree.map(np.asarray, one(p)) for p, v in zip(_members(), VALID) if v]
 
 
@@ -74,8 +87,9 @@ def _check_against_singles(out, singles):
         if bool(ref["ok"]):
             for name in ("delta_alpha", "eta_Md"):
                 np.testing.assert_allclose(out[name][j], ref[name], rtol=1e-12, atol=0)
-            np.testing.assert_allclose(out["alpha"][j], ref["alpha"], rtol=0,
-                                       atol=1e-12 * np.ptp(ref["alpha"]))
+            np.testing.assert_allclose(
+                out["alpha"][j], ref["alpha"], rtol=0, atol=1e-12 * np.ptp(ref["alpha"])
+            )
             np.testing.assert_allclose(out["y"][j], ref["y"], rtol=1e-12, atol=1e-15)
         else:
             assert np.all(np.isnan(out["alpha"][j])) and np.isnan(out["eta_Md"][j])
@@ -107,7 +121,7 @@ def test_slots_are_refilled_as_members_finish(tsit5):
     (out, stats), _ = tsit5
     steps = [int(s) for s in out["steps"][:5]]
     assert stats["iterations"] == _list_schedule(steps, SLOTS)
-    waves = sum(max(steps[i:i + SLOTS]) for i in range(0, len(steps), SLOTS))
+    waves = sum(max(steps[i : i + SLOTS]) for i in range(0, len(steps), SLOTS))
     assert stats["iterations"] < waves
 
 
@@ -128,6 +142,7 @@ def test_default_solver_members_match_single_solves():
             assert abs(int(out["steps"][j]) - int(ref["steps"])) <= 0.1 * int(ref["steps"]), j
             for name in ("delta_alpha", "eta_Md"):
                 np.testing.assert_allclose(out[name][j], ref[name], rtol=2e-3)
-            np.testing.assert_allclose(out["alpha"][j], ref["alpha"], rtol=0,
-                                       atol=1e-3 * np.ptp(ref["alpha"]))
+            np.testing.assert_allclose(
+                out["alpha"][j], ref["alpha"], rtol=0, atol=1e-3 * np.ptp(ref["alpha"])
+            )
     assert stats["iterations"] == _list_schedule([int(s) for s in out["steps"][:5]], 3)

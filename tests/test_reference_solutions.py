@@ -29,8 +29,10 @@ SIGNALS = ("alpha", "y3_ddot", "Md")
 
 
 def _errors(obs, ref_obs):
-    return {k: float(np.max(np.abs(np.asarray(obs[k]) - np.asarray(ref_obs[k])))
-                     / np.ptp(np.asarray(ref_obs[k]))) for k in SIGNALS}
+    return {
+        k: float(np.max(np.abs(np.asarray(obs[k]) - np.asarray(ref_obs[k]))) / np.ptp(np.asarray(ref_obs[k])))
+        for k in SIGNALS
+    }
 
 
 def test_default_simulate_matches_a_tight_dopri8_reference(damped_trace, damped_reference):
@@ -44,8 +46,7 @@ def test_default_simulate_matches_a_tight_dopri8_reference(damped_trace, damped_
     for k, e in err.items():
         assert e <= DOC_SIGNAL_ERROR, f"{k}: {e:.2e} of its range"
     # the figures of merit (eq. 20-21): measured 4e-5 and 5e-5 relative
-    assert damped_trace.delta_alpha == pytest.approx(float(damped_reference.merit["delta_alpha"]),
-                                                     rel=3e-4)
+    assert damped_trace.delta_alpha == pytest.approx(float(damped_reference.merit["delta_alpha"]), rel=3e-4)
     assert damped_trace.eta_Md == pytest.approx(float(damped_reference.merit["eta_Md"]), rel=3e-4)
 
 
@@ -59,9 +60,15 @@ def test_reference_and_default_against_scipy_dop853(damped_params, damped_trace,
     p, sc = damped_params, tbsjax.Scene()
     f = jax.jit(lambda t, y: vector_field(t, y, (p, sc)))
     ts = np.asarray(damped_reference.t)
-    sol = solve_ivp(lambda t, y: np.asarray(f(t, y)), (0.0, ts[-1]), np.asarray(initial_y(p, sc)),
-                    method="DOP853", rtol=1e-10, atol=1e-10 * np.asarray(state_scale(sc, p)),
-                    t_eval=ts)
+    sol = solve_ivp(
+        lambda t, y: np.asarray(f(t, y)),
+        (0.0, ts[-1]),
+        np.asarray(initial_y(p, sc)),
+        method="DOP853",
+        rtol=1e-10,
+        atol=1e-10 * np.asarray(state_scale(sc, p)),
+        t_eval=ts,
+    )
     assert sol.status == 0
     obs = jax.jit(jax.vmap(lambda t, y: observe(t, y, p, sc)))(jnp.asarray(sol.t), jnp.asarray(sol.y.T))
     for k, e in _errors(damped_reference.observables, obs).items():
@@ -84,15 +91,15 @@ def _vdp_jac(t, y, mu=VDP_MU):
     return [[0.0, 1.0], [mu * (-2.0 * y[0] * y[1] - 1.0), mu * (1.0 - y[0] ** 2)]]
 
 
-VDP_TERM = diffrax.ODETerm(lambda t, y, args: jnp.stack(
-    [y[1], VDP_MU * ((1.0 - y[0] ** 2) * y[1] - y[0])]))
+VDP_TERM = diffrax.ODETerm(lambda t, y, args: jnp.stack([y[1], VDP_MU * ((1.0 - y[0] ** 2) * y[1] - y[0])]))
 
 
 @pytest.fixture(scope="module")
 def vdp_scipy():
     ts = np.linspace(0.0, VDP_T, 41)
-    ref = solve_ivp(_vdp, (0.0, VDP_T), [2.0, 0.0], method="Radau", rtol=1e-11, atol=1e-11,
-                    jac=_vdp_jac, t_eval=ts)
+    ref = solve_ivp(
+        _vdp, (0.0, VDP_T), [2.0, 0.0], method="Radau", rtol=1e-11, atol=1e-11, jac=_vdp_jac, t_eval=ts
+    )
     assert ref.status == 0
     return ts, ref.y.T
 
@@ -101,11 +108,20 @@ def test_fused_kvaerno_on_van_der_pol_matches_scipy_radau(vdp_scipy):
     ts, ref = vdp_scipy
     rtol = 1e-7
     solver = FusedKvaerno(rtol=rtol, atol=rtol)
-    sol = jax.jit(lambda: diffrax.diffeqsolve(
-        VDP_TERM, solver, 0.0, VDP_T, 1e-4, jnp.array([2.0, 0.0]),
-        saveat=diffrax.SaveAt(ts=jnp.asarray(ts), solver_state=True),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=rtol, pcoeff=0.3, icoeff=0.4),
-        max_steps=100_000, throw=False))()
+    sol = jax.jit(
+        lambda: diffrax.diffeqsolve(
+            VDP_TERM,
+            solver,
+            0.0,
+            VDP_T,
+            1e-4,
+            jnp.array([2.0, 0.0]),
+            saveat=diffrax.SaveAt(ts=jnp.asarray(ts), solver_state=True),
+            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=rtol, pcoeff=0.3, icoeff=0.4),
+            max_steps=100_000,
+            throw=False,
+        )
+    )()
     assert sol.result == diffrax.RESULTS.successful
     ys = np.asarray(sol.ys)
     scale = np.ptp(ref, axis=0)  # y ∈ [−2, 2], y' up to ~±13 in the jumps
@@ -133,8 +149,7 @@ def test_fused_kvaerno_stage_retry_rescues_a_stale_jacobian():
     y0 = jnp.array([2.0, 0.0])
     fresh = FusedKvaerno(rtol=1e-6, atol=1e-6).init(VDP_TERM, 0.0, 0.05, y0, None)
     assert bool(fresh.refresh)  # init: no Jacobian yet, the first step computes one
-    stale = eqx.tree_at(lambda s: (s.jac, s.refresh), fresh,
-                        (jnp.zeros((2, 2)), jnp.zeros((), bool)))
+    stale = eqx.tree_at(lambda s: (s.jac, s.refresh), fresh, (jnp.zeros((2, 2)), jnp.zeros((), bool)))
     y_s, err_s, _, st_s, _ = _one_step(stale)
     y_f, err_f, _, st_f, _ = _one_step(fresh)
     assert int(st_f.jacobians) == 1  # refresh: one Jacobian at the start of the step
@@ -146,14 +161,14 @@ def test_fused_kvaerno_stage_retry_rescues_a_stale_jacobian():
     np.testing.assert_allclose(np.asarray(y_s), np.asarray(y_f), rtol=0, atol=1e-6)
     # and it is a Kvaerno5 step: against scipy over the same (large: hλ ≈ −1.5) step the
     # local error is 5e-4 of y' (which moves by 0.52), as the embedded estimate says (~1e-3)
-    ref = solve_ivp(_vdp, (0.0, 0.05), [2.0, 0.0], method="Radau", rtol=1e-12, atol=1e-12,
-                    jac=_vdp_jac)
+    ref = solve_ivp(_vdp, (0.0, 0.05), [2.0, 0.0], method="Radau", rtol=1e-12, atol=1e-12, jac=_vdp_jac)
     local = np.abs(np.asarray(y_f) - ref.y[:, -1])
     assert np.all(local < 2e-3), local
     assert np.max(local) < 10 * np.max(np.abs(np.asarray(err_f))) + 1e-12
 
 
 # --- the impact law that identify's energy-loss rule relies on -------------------------------
+
 
 @pytest.mark.parametrize("mu", [2.0, 7.83e7, 3.0e8])
 def test_restitution_against_scipy_of_the_hertz_damped_impact(mu):
@@ -172,8 +187,16 @@ def test_restitution_against_scipy_of_the_hertz_damped_impact(mu):
 
     force_zero.terminal, force_zero.direction = True, -1
     tH = 2.87 * (m**2 / (K**2 * v)) ** 0.2
-    sol = solve_ivp(rhs, (0.0, 4 * tH), [0.0, v], method="DOP853", rtol=1e-11, atol=1e-16,
-                    events=force_zero, max_step=tH / 200)
+    sol = solve_ivp(
+        rhs,
+        (0.0, 4 * tH),
+        [0.0, v],
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-16,
+        events=force_zero,
+        max_step=tH / 200,
+    )
     e_scipy = -sol.y_events[0][0][1] / v if sol.t_events[0].size else -sol.y[1, -1] / v
     e = float(restitution(tbsjax.Params(K=K, mu=mu), m_eff=m, v_impact=v))
     assert e == pytest.approx(e_scipy, abs=2e-4)

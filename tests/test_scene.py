@@ -44,13 +44,14 @@ def primitives(jaxpr) -> set:
     for eqn in jaxpr.eqns:
         out.add(eqn.primitive.name)
         for v in eqn.params.values():
-            for sub in (v if isinstance(v, (tuple, list)) else (v,)):
+            for sub in v if isinstance(v, (tuple, list)) else (v,):
                 if hasattr(sub, "eqns") or hasattr(getattr(sub, "jaxpr", None), "eqns"):
                     out |= primitives(sub)
     return out
 
 
 # --- state size and graph contents ---------------------------------------------------------
+
 
 def test_state_size_shrinks_when_an_effect_is_off():
     assert equations.n_states(Scene()) == 6  # θ2, θ3, θ4 and their rates
@@ -60,16 +61,37 @@ def test_state_size_shrinks_when_an_effect_is_off():
     assert equations.n_states(Scene(joint="ideal")) == 0  # closed form, nothing integrated
 
 
-@pytest.mark.parametrize("scene, size, present, absent", [
-    (Scene(), 6, {"g", "K", "r0", "mu", "n", "J4"},
-     {"chi", "friction_viscous", "friction_coulomb", "friction_smoothing", "motor_slope",
-      "flywheel_inertia"}),
-    (Scene(gravity=False, groove_rotation=False, damping="none"), 4, {"K", "r0"},
-     {"g", "mu", "n", "chi", "friction_viscous", "motor_slope", "flywheel_inertia"}),
-    (Scene(damping="hunt_crossley", groove_friction="viscous", drive="motor"), 8,
-     {"g", "K", "chi", "friction_viscous", "motor_slope", "flywheel_inertia"},
-     {"mu", "n", "friction_coulomb", "friction_smoothing"}),
-], ids=["default", "all-off", "optional-on"])
+@pytest.mark.parametrize(
+    "scene, size, present, absent",
+    [
+        (
+            Scene(),
+            6,
+            {"g", "K", "r0", "mu", "n", "J4"},
+            {
+                "chi",
+                "friction_viscous",
+                "friction_coulomb",
+                "friction_smoothing",
+                "motor_slope",
+                "flywheel_inertia",
+            },
+        ),
+        (
+            Scene(gravity=False, groove_rotation=False, damping="none"),
+            4,
+            {"K", "r0"},
+            {"g", "mu", "n", "chi", "friction_viscous", "motor_slope", "flywheel_inertia"},
+        ),
+        (
+            Scene(damping="hunt_crossley", groove_friction="viscous", drive="motor"),
+            8,
+            {"g", "K", "chi", "friction_viscous", "motor_slope", "flywheel_inertia"},
+            {"mu", "n", "friction_coulomb", "friction_smoothing"},
+        ),
+    ],
+    ids=["default", "all-off", "optional-on"],
+)
 def test_vector_field_graph_holds_only_the_scene_effects(scene, size, present, absent):
     p = Params.paper()
     y0 = initial_y(p, scene)
@@ -100,11 +122,14 @@ def test_ideal_joint_graph_has_no_solve_and_no_contact(monkeypatch):
     assert {"m3", "l2", "omega"} <= used
 
 
-@pytest.mark.parametrize("outputs, contact, equations_of_motion", [
-    (("alpha", "Md0"), False, None),  # coordinates + nominal closed form only
-    (("alpha", "Fy"), True, False),  # contact state, but no equations of motion
-    (("Md",), True, True),  # M_d needs Kane's equations solved
-])
+@pytest.mark.parametrize(
+    "outputs, contact, equations_of_motion",
+    [
+        (("alpha", "Md0"), False, None),  # coordinates + nominal closed form only
+        (("alpha", "Fy"), True, False),  # contact state, but no equations of motion
+        (("Md",), True, True),  # M_d needs Kane's equations solved
+    ],
+)
 def test_observe_computes_only_what_outputs_need(outputs, contact, equations_of_motion):
     p = Params.paper()
     scene = Scene(outputs=outputs)
@@ -120,6 +145,7 @@ def test_observe_computes_only_what_outputs_need(outputs, contact, equations_of_
 
 
 # --- physics of each effect ----------------------------------------------------------------
+
 
 def nominal_torque_numpy(theta1, p, gravity):
     """Md0 = ½ M'(θ1) ω² + V'(θ1) from the slider–crank closed form, central differences
@@ -138,8 +164,7 @@ def nominal_torque_numpy(theta1, p, gravity):
     def inertia(t1):  # generalized inertia of the one-DOF mechanism about θ1
         (a2, c2a, xa), (b2, c2b, xb) = geometry(t1 - h), geometry(t1 + h)
         dt2, dc2, dx3 = (b2 - a2) / (2 * h), (c2b - c2a) / (2 * h), (xb - xa) / (2 * h)
-        return (f["J1"] + f["m1"] * r1**2 + f["m2"] * dc2 @ dc2 + f["J2"] * dt2**2
-                + f["m3"] * dx3**2)
+        return f["J1"] + f["m1"] * r1**2 + f["m2"] * dc2 @ dc2 + f["J2"] * dt2**2 + f["m3"] * dx3**2
 
     def potential(t1):
         _, c2, _ = geometry(t1)
@@ -177,12 +202,14 @@ def compiled_solves():
     drive with viscous groove friction; damped contact, energy audit on."""
     runs = {}
     cases = {
-        "fixed_sleeve": (Scene(groove_rotation=False, energy_audit=True),
-                         Params.paper(mu=MU_DAMPED)),
-        "motor_friction": (Scene(drive="motor", groove_friction="viscous", energy_audit=True),
-                           Params.paper(mu=MU_DAMPED, friction_viscous=0.01)),
+        "fixed_sleeve": (Scene(groove_rotation=False, energy_audit=True), Params.paper(mu=MU_DAMPED)),
+        "motor_friction": (
+            Scene(drive="motor", groove_friction="viscous", energy_audit=True),
+            Params.paper(mu=MU_DAMPED, friction_viscous=0.01),
+        ),
     }
     for name, (scene, p) in cases.items():
+
         def solve_and_energy(pp, c, scene=scene):
             # E − E0 from the saved states, in the same compiled function (one compile)
             raw = solve_cycles(pp, c, scene=scene, solver=FAST, samples=60)
@@ -259,10 +286,13 @@ def test_fixed_sleeve_is_the_limit_of_an_infinitely_heavy_groove():
     assert abs(float(a_free.u_dot[3])) < 1e-9 * abs(float(a_free.u_dot[2]))
 
 
-@pytest.mark.parametrize("law, moment", [
-    ("viscous", lambda bd: -0.02 * bd),
-    ("coulomb", lambda bd: -0.03 * np.tanh(bd / 0.05)),
-])
+@pytest.mark.parametrize(
+    "law, moment",
+    [
+        ("viscous", lambda bd: -0.02 * bd),
+        ("coulomb", lambda bd: -0.03 * np.tanh(bd / 0.05)),
+    ],
+)
 def test_groove_friction_is_a_bearing_moment_on_beta(law, moment):
     p = Params.paper(friction_viscous=0.02, friction_coulomb=0.03, friction_smoothing=0.05)
     beta_dot = 0.3
@@ -291,8 +321,9 @@ def test_damping_laws_and_restitution():
     np.testing.assert_array_equal(hc, ln)  # one force law; names differ in calibrating χ
     np.testing.assert_allclose(hc, 1e9 * np.asarray(delta) ** 1.5 * (1 + 7.0 * np.asarray(delta_dot)))
 
-    e_hc = jax.jit(jax.vmap(lambda chi, v: restitution(p.replace(chi=chi), v_impact=v,
-                                                       damping="hunt_crossley")))
+    e_hc = jax.jit(
+        jax.vmap(lambda chi, v: restitution(p.replace(chi=chi), v_impact=v, damping="hunt_crossley"))
+    )
     e = np.asarray(e_hc(jnp.array([10.0, 1.0, 0.0]), jnp.array([0.01, 0.1, 0.01])))
     assert abs(e[0] - e[1]) < 1e-6  # e depends on χ·v only
     assert abs(e[2] - 1.0) < 1e-6  # χ = 0 is elastic
@@ -303,14 +334,20 @@ def test_damping_laws_and_restitution():
     # paper law, one compile: μ = 0 is elastic; n = 1: dimensional analysis gives
     # 1 − e ∝ μ v^{3/5} for light damping; n = 1/4: e does not depend on v at all
     e_paper = jax.jit(jax.vmap(lambda mu, n, v: restitution(p.replace(mu=mu, n=n), v_impact=v)))
-    e = np.asarray(e_paper(jnp.array([0.0, 1e6, 1e6, 3e3, 3e3]), jnp.array([1.0, 1.0, 1.0, 0.25, 0.25]),
-                           jnp.array([1e-2, 1e-4, 1e-3, 1e-3, 1e-1])))
+    e = np.asarray(
+        e_paper(
+            jnp.array([0.0, 1e6, 1e6, 3e3, 3e3]),
+            jnp.array([1.0, 1.0, 1.0, 0.25, 0.25]),
+            jnp.array([1e-2, 1e-4, 1e-3, 1e-3, 1e-1]),
+        )
+    )
     assert abs(e[0] - 1.0) < 1e-6
     np.testing.assert_allclose((1 - e[2]) / (1 - e[1]), 10**0.6, rtol=0.03)
     assert e[3] < 0.95 and abs(e[3] - e[4]) < 1e-6
 
 
 # --- scene files and the command line ------------------------------------------------------
+
 
 def test_shipped_scene_files_load():
     files = sorted(SCENES_DIR.glob("*.toml"))
@@ -326,28 +363,31 @@ def test_shipped_scene_files_load():
     assert load_scene(SCENES_DIR / "motor_drive.toml").scene.drive == "motor"
 
 
-@pytest.mark.parametrize("data, key", [
-    ({"scene": {"jiont": "ideal"}}, "scene.jiont"),
-    ({"params": {"clearance": 0.07}}, "params.clearance"),
-    ({"solver": {"method": "Tsit5"}}, "solver.method"),
-    ({"run": {"steps": 3}}, "run.steps"),
-    ({"extra": {}}, "extra"),
-    ({"params": {"r0": 7e-5}}, "params.r0"),
-    ({"params": {"omega": 7.8}}, "params.omega"),
-    ({"params": {"K": "big"}}, "params.K"),
-    ({"params": {"K": -1.0}}, "params.K"),
-    ({"scene": {"damping": "hunt_crossley"}, "params": {"mu": 3e7}}, "params.mu"),
-    ({"scene": {"gravity": False}, "params": {"g": 9.81}}, "params.g"),
-    ({"params": {"motor_slope": 5.0}}, "params.motor_slope"),
-    ({"scene": {"joint": "ideal"}, "params": {"clearance_mm": 0.07}}, "params.clearance_mm"),
-    ({"scene": {"groove_rotation": False}, "params": {"J4": 1.0}}, "params.J4"),
-    ({"scene": {"joint": "ideal", "groove_friction": "viscous"}}, "scene.groove_friction"),
-    ({"scene": {"groove_rotation": False, "groove_friction": "coulomb"}}, "scene.groove_friction"),
-    ({"scene": {"joint": "ideal", "outputs": ["alpha", "Fy"]}}, "scene.outputs"),
-    ({"scene": {"gravity": "yes"}}, "scene.gravity"),
-    ({"scene": {"outputs": "alpha"}}, "scene.outputs"),
-    ({"run": {"cycles": 0}}, "run.cycles"),
-])
+@pytest.mark.parametrize(
+    "data, key",
+    [
+        ({"scene": {"jiont": "ideal"}}, "scene.jiont"),
+        ({"params": {"clearance": 0.07}}, "params.clearance"),
+        ({"solver": {"method": "Tsit5"}}, "solver.method"),
+        ({"run": {"steps": 3}}, "run.steps"),
+        ({"extra": {}}, "extra"),
+        ({"params": {"r0": 7e-5}}, "params.r0"),
+        ({"params": {"omega": 7.8}}, "params.omega"),
+        ({"params": {"K": "big"}}, "params.K"),
+        ({"params": {"K": -1.0}}, "params.K"),
+        ({"scene": {"damping": "hunt_crossley"}, "params": {"mu": 3e7}}, "params.mu"),
+        ({"scene": {"gravity": False}, "params": {"g": 9.81}}, "params.g"),
+        ({"params": {"motor_slope": 5.0}}, "params.motor_slope"),
+        ({"scene": {"joint": "ideal"}, "params": {"clearance_mm": 0.07}}, "params.clearance_mm"),
+        ({"scene": {"groove_rotation": False}, "params": {"J4": 1.0}}, "params.J4"),
+        ({"scene": {"joint": "ideal", "groove_friction": "viscous"}}, "scene.groove_friction"),
+        ({"scene": {"groove_rotation": False, "groove_friction": "coulomb"}}, "scene.groove_friction"),
+        ({"scene": {"joint": "ideal", "outputs": ["alpha", "Fy"]}}, "scene.outputs"),
+        ({"scene": {"gravity": "yes"}}, "scene.gravity"),
+        ({"scene": {"outputs": "alpha"}}, "scene.outputs"),
+        ({"run": {"cycles": 0}}, "run.cycles"),
+    ],
+)
 def test_scene_file_errors_name_the_key(data, key):
     with pytest.raises(tbsjax.InputError, match=key.replace(".", r"\.")):
         parse_scene(data)
@@ -355,9 +395,23 @@ def test_scene_file_errors_name_the_key(data, key):
 
 def test_cli_scene_file_with_flag_overrides(tmp_path, capsys):
     out = tmp_path / "nominal.csv"
-    rc = run_cli(build_parser(), ["simulate", "--scene", str(SCENES_DIR / "nominal.toml"),
-                                  "--rpm", "150", "--cycles", "1", "--samples", "36",
-                                  "--no-plot", "--out", str(out)])
+    rc = run_cli(
+        build_parser(),
+        [
+            "simulate",
+            "--scene",
+            str(SCENES_DIR / "nominal.toml"),
+            "--rpm",
+            "150",
+            "--cycles",
+            "1",
+            "--samples",
+            "36",
+            "--no-plot",
+            "--out",
+            str(out),
+        ],
+    )
     assert rc == 0
     side = json.loads(out.with_suffix(".json").read_text())
     assert side["rpm"] == 150.0 and side["clearance_mm"] == 0.0  # flag beats file; ideal: no r0
@@ -367,10 +421,11 @@ def test_cli_scene_file_with_flag_overrides(tmp_path, capsys):
 
     bad = tmp_path / "bad.toml"
     bad.write_text('[scene]\ndamping = "paper"\nfoo = 1\n')
-    for argv, key in ((["--scene", str(bad)], "scene.foo"),
-                      (["--scene", str(SCENES_DIR / "nominal.toml"), "--mu", "3"], "--mu"),
-                      (["--scene", str(SCENES_DIR / "nominal.toml"), "--groove-friction", "viscous"],
-                       "groove_friction")):
+    for argv, key in (
+        (["--scene", str(bad)], "scene.foo"),
+        (["--scene", str(SCENES_DIR / "nominal.toml"), "--mu", "3"], "--mu"),
+        (["--scene", str(SCENES_DIR / "nominal.toml"), "--groove-friction", "viscous"], "groove_friction"),
+    ):
         target = tmp_path / "never.csv"
         rc = run_cli(build_parser(), ["simulate", *argv, "--out", str(target)])
         assert rc == 2 and not target.exists()

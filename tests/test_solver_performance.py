@@ -55,8 +55,7 @@ def compile_counter():
 
 def test_new_parameter_values_do_not_recompile(damped_trace, compile_counter):
     """A second simulate with other K, μ, r0 and ω reuses the compiled solve."""
-    p = damped_trace.params.replace(K=2.0e9, mu=2.0 * MU_DAMPED, r0=0.1e-3,
-                                    omega=2 * np.pi * 90 / 60)
+    p = damped_trace.params.replace(K=2.0e9, mu=2.0 * MU_DAMPED, r0=0.1e-3, omega=2 * np.pi * 90 / 60)
     with compile_counter as cc:
         tr = tbsjax.simulate(p, cycles=2, samples=360)
     assert cc.count == 0
@@ -99,8 +98,11 @@ def side_by_side():
     p = tbsjax.Params.paper(mu=MU_DAMPED)
     compiled, raws = {}, {}
     for label, cfg in SOLVERS:
-        fn = jax.jit(lambda pp, cfg=cfg: solve_cycles(pp, 1.0, solver=cfg, samples=90,
-                                                      t_save=short_window(pp), adjoint="forward"))
+        fn = jax.jit(
+            lambda pp, cfg=cfg: solve_cycles(
+                pp, 1.0, solver=cfg, samples=90, t_save=short_window(pp), adjoint="forward"
+            )
+        )
         compiled[label] = fn.lower(p).compile()
         raws[label] = jax.block_until_ready(compiled[label](p))
     times = {label: [] for label in compiled}
@@ -113,11 +115,13 @@ def side_by_side():
 
 
 ROUNDS = 5
-SOLVERS = (("default", tbsjax.SolverConfig()),
-           ("tsit5", tbsjax.SolverConfig(name="Tsit5")),
-           ("newton", tbsjax.SolverConfig(newton="newton")),
-           ("chord", tbsjax.SolverConfig(newton="chord")),
-           ("verychord", tbsjax.SolverConfig(newton="verychord")))
+SOLVERS = (
+    ("default", tbsjax.SolverConfig()),
+    ("tsit5", tbsjax.SolverConfig(name="Tsit5")),
+    ("newton", tbsjax.SolverConfig(newton="newton")),
+    ("chord", tbsjax.SolverConfig(newton="chord")),
+    ("verychord", tbsjax.SolverConfig(newton="verychord")),
+)
 
 
 @pytest.mark.stress
@@ -175,8 +179,7 @@ def test_gradient_cost_against_forward_solve():
 
     def loss(theta, adjoint):
         p = p0.replace(K=jnp.exp(theta[0]), mu=jnp.exp(theta[1]))
-        sol = solve_cycles(p, 1.0, solver=cfg, samples=90, t_save=short_window(p),
-                           adjoint=adjoint)
+        sol = solve_cycles(p, 1.0, solver=cfg, samples=90, t_save=short_window(p), adjoint=adjoint)
         return jnp.mean((sol.observables["alpha"] / 1e-3) ** 2)
 
     theta = jnp.log(jnp.array([p0.K, p0.mu]))
@@ -199,8 +202,7 @@ def test_gradient_cost_against_forward_solve():
     assert np.all(np.isfinite(g)) and np.all(np.isfinite(g_rev))
     np.testing.assert_allclose(g_rev, g, rtol=0.05)
     h = 1e-2  # a 1% change: smaller steps see the adaptive step sequence's jitter
-    fd = np.array([(float(fwd(theta + h * e)) - float(fwd(theta - h * e))) / (2 * h)
-                   for e in jnp.eye(2)])
+    fd = np.array([(float(fwd(theta + h * e)) - float(fwd(theta - h * e))) / (2 * h) for e in jnp.eye(2)])
     np.testing.assert_allclose(g, fd, rtol=0.05)
     assert min(t_g) < 4 * min(t_f), f"forward-mode gradient {min(t_g):.3f} s vs solve {min(t_f):.3f} s CPU"
 
@@ -214,11 +216,22 @@ def _linear_stiff(order, lam, rtol):
 
     term = diffrax.ODETerm(lambda t, y, args: args * (y - jnp.cos(t)) - jnp.sin(t))
     out = {}
-    for name, solver in (("fused", FusedKvaerno(rtol=rtol, atol=rtol, order_=order)),
-                         ("tsit5", diffrax.Tsit5())):
-        sol = diffrax.diffeqsolve(term, solver, 0.0, 3.0, 1e-3, jnp.ones(2), args=lam,
-                                  saveat=diffrax.SaveAt(t1=True), max_steps=200_000,
-                                  stepsize_controller=diffrax.PIDController(rtol=rtol, atol=rtol))
+    for name, solver in (
+        ("fused", FusedKvaerno(rtol=rtol, atol=rtol, order_=order)),
+        ("tsit5", diffrax.Tsit5()),
+    ):
+        sol = diffrax.diffeqsolve(
+            term,
+            solver,
+            0.0,
+            3.0,
+            1e-3,
+            jnp.ones(2),
+            args=lam,
+            saveat=diffrax.SaveAt(t1=True),
+            max_steps=200_000,
+            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=rtol),
+        )
         out[name] = (float(jnp.max(jnp.abs(sol.ys[-1] - jnp.cos(3.0)))), int(sol.stats["num_steps"]))
     return out
 

@@ -88,6 +88,7 @@ def test_out_of_reach_is_nan_not_inf():
 
 # --- the command line with a real solve ----------------------------------------------------
 
+
 def _listing(d):
     return sorted(os.path.relpath(os.path.join(r, f), d) for r, ds, fs in os.walk(d) for f in fs + ds)
 
@@ -99,8 +100,19 @@ def test_cli_real_solve_failures_leave_nothing(tmp_path, capsys, monkeypatch):
     from tbsjax.cli import main
     from tbsjax.io import _plots as plots
 
-    base = ["simulate", "--solver", "Tsit5", "--max-steps", "4000", "--rpm", "1500",
-            "--samples", "16", "--out", str(tmp_path / "run.csv")]
+    base = [
+        "simulate",
+        "--solver",
+        "Tsit5",
+        "--max-steps",
+        "4000",
+        "--rpm",
+        "1500",
+        "--samples",
+        "16",
+        "--out",
+        str(tmp_path / "run.csv"),
+    ]
     (tmp_path / "keep.txt").write_text("unrelated\n")
     before = _listing(tmp_path)
 
@@ -119,8 +131,9 @@ def test_cli_real_solve_failures_leave_nothing(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(plots, "plot_trace", full_disk)
     assert main(base + ["--cycles", "1"]) == 2
     err = capsys.readouterr().err
-    assert err.strip().splitlines() == [f"tbsjax: error: --out: cannot write "
-                                        f"'{tmp_path / 'run.csv'}': No space left on device"]
+    assert err.strip().splitlines() == [
+        f"tbsjax: error: --out: cannot write '{tmp_path / 'run.csv'}': No space left on device"
+    ]
     assert _listing(tmp_path) == before
 
     monkeypatch.setattr(plots, "plot_trace", real_plot)

@@ -115,8 +115,7 @@ def test_pool_equals_lockstep_and_wastes_less(result, lockstep):
     np.testing.assert_array_equal(result.rejected_steps, lockstep.rejected_steps)
     np.testing.assert_array_equal(result.status, lockstep.status)
     for name in ("delta_alpha", "eta_Md", "max_abs_y3_ddot", "max_contact_force"):
-        np.testing.assert_allclose(getattr(result, name), getattr(lockstep, name), rtol=1e-9,
-                                   equal_nan=True)
+        np.testing.assert_allclose(getattr(result, name), getattr(lockstep, name), rtol=1e-9, equal_nan=True)
     np.testing.assert_allclose(result.contact_fraction, lockstep.contact_fraction, atol=1e-12)
     # chunk 0 holds 60 rpm (5000 steps, out of budget) beside 429 rpm (~1.5-2.5k): the
     # lockstep block of 4 idles ~40%; the pool keeps 2 slots busy but for the chunk's tail
@@ -140,9 +139,18 @@ def test_pool_figures_of_a_failed_member_and_padding():
     ps = [tbsjax.Params.paper(mu=MU_DAMPED, rpm=r, clearance_mm=0.13) for r in rpm]
     queue = jax.tree.map(lambda *xs: jnp.stack(xs), *ps)
     valid = jnp.array([True, True, True, True, False])
-    out, stats = jax.jit(lambda q, v: run_pool(
-        q, v, 1.0, scene=scene, solver=SOLVER, samples=36, slots=SLOTS,
-        figures=lambda raw: kept_figures(raw, ("alpha",))))(queue, valid)
+    out, stats = jax.jit(
+        lambda q, v: run_pool(
+            q,
+            v,
+            1.0,
+            scene=scene,
+            solver=SOLVER,
+            samples=36,
+            slots=SLOTS,
+            figures=lambda raw: kept_figures(raw, ("alpha",)),
+        )
+    )(queue, valid)
     steps = np.asarray(out["steps"])
     from tbsjax.solve import status_name
 
@@ -180,18 +188,54 @@ def test_execution_plan_covers_every_member_and_deals_round_robin():
 
 def test_cli_writes_csv_with_the_sweep_values(tmp_path, result, capsys):
     out = tmp_path / "s.csv"
-    rc = main(["sweep", "--clearance-mm", "0.07,0.13", "--rpm", "60,429,1500", "--mu", "3.5e7",
-               "--solver", "Tsit5", "--rtol", "1e-6", "--atol", "1e-6", "--max-steps", "5000",
-               "--cycles", "1", "--samples", "36", "--chunk-size", str(CHUNK), "--slots",
-               str(SLOTS), "--quiet", "--out", str(out)])
+    rc = main(
+        [
+            "sweep",
+            "--clearance-mm",
+            "0.07,0.13",
+            "--rpm",
+            "60,429,1500",
+            "--mu",
+            "3.5e7",
+            "--solver",
+            "Tsit5",
+            "--rtol",
+            "1e-6",
+            "--atol",
+            "1e-6",
+            "--max-steps",
+            "5000",
+            "--cycles",
+            "1",
+            "--samples",
+            "36",
+            "--chunk-size",
+            str(CHUNK),
+            "--slots",
+            str(SLOTS),
+            "--quiet",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     assert "6 members (2 failed)" in capsys.readouterr().out
     with open(out) as fh:
         rows = list(csv.DictReader(fh))
     header = list(rows[0])
-    required = ["clearance_mm", "rpm", "delta_alpha_rad", "eta_Md_Nm", "max_abs_y3_ddot_m_s2",
-                "max_contact_force_N", "contact_fraction_1", "contact_fraction_2",
-                "contact_fraction_3", "steps", "status"]
+    required = [
+        "clearance_mm",
+        "rpm",
+        "delta_alpha_rad",
+        "eta_Md_Nm",
+        "max_abs_y3_ddot_m_s2",
+        "max_contact_force_N",
+        "contact_fraction_1",
+        "contact_fraction_2",
+        "contact_fraction_3",
+        "steps",
+        "status",
+    ]
     assert header[:2] == ["clearance_mm", "rpm"]
     assert [h for h in header if h in required] == required
     assert len(rows) == 6
@@ -206,17 +250,20 @@ def test_cli_writes_csv_with_the_sweep_values(tmp_path, result, capsys):
     assert side["members"] == 6 and side["failed"] == 2 and side["grid"]["rpm"] == [60, 429, 1500] * 2
 
 
-@pytest.mark.parametrize("argv, msg", [
-    (["--rpm", "60:1500"], "rpm: a range must be start:stop:count"),
-    (["--rpm", "60:1500:x"], "rpm: count in start:stop:count must be an integer"),
-    (["--rpm", "60,abc"], "rpm: not a number"),
-    (["--rpm=-5,60"], "rpm: must be in (0, 100000] rpm"),
-    (["--clearance-mm", "0.07,inf", "--rpm", "60,75"], "clearance_mm: values must be finite"),
-    (["--rpm", "75"], "give at least one parameter with several values"),
-    (["--param", "Kx=1,2"], "unknown sweep parameter 'Kx'"),
-    (["--param", "K=-1,1e9"], "K: must be > 0"),
-    (["--param", "r0=1e-4,2e-4", "--clearance-mm", "0.1"], "r0 given twice"),
-])
+@pytest.mark.parametrize(
+    "argv, msg",
+    [
+        (["--rpm", "60:1500"], "rpm: a range must be start:stop:count"),
+        (["--rpm", "60:1500:x"], "rpm: count in start:stop:count must be an integer"),
+        (["--rpm", "60,abc"], "rpm: not a number"),
+        (["--rpm=-5,60"], "rpm: must be in (0, 100000] rpm"),
+        (["--clearance-mm", "0.07,inf", "--rpm", "60,75"], "clearance_mm: values must be finite"),
+        (["--rpm", "75"], "give at least one parameter with several values"),
+        (["--param", "Kx=1,2"], "unknown sweep parameter 'Kx'"),
+        (["--param", "K=-1,1e9"], "K: must be > 0"),
+        (["--param", "r0=1e-4,2e-4", "--clearance-mm", "0.1"], "r0 given twice"),
+    ],
+)
 def test_cli_bad_grid_exits_2_without_output(tmp_path, capsys, argv, msg):
     out = tmp_path / "bad.csv"
     assert main(["sweep", *argv, "--out", str(out)]) == 2
@@ -233,9 +280,15 @@ def test_parse_values():
     assert parse_values("x", 2.5).tolist() == [2.5]
     assert parse_values("x", [1, 2]).tolist() == [1.0, 2.0]
     assert parse_values("x", "3:3:1").tolist() == [3.0]
-    for bad, msg in [("", "empty"), ("1:2:0", "count"), ("1:2:1", "count 1 needs start == stop"),
-                     ("1:2:3:lin", "a range must be"), ("-1:2:3:log", "log range"),
-                     ("nan", "finite"), ([], "non-empty")]:
+    for bad, msg in [
+        ("", "empty"),
+        ("1:2:0", "count"),
+        ("1:2:1", "count 1 needs start == stop"),
+        ("1:2:3:lin", "a range must be"),
+        ("-1:2:3:log", "log range"),
+        ("nan", "finite"),
+        ([], "non-empty"),
+    ]:
         with pytest.raises(tbsjax.InputError, match=msg):
             parse_values("x", bad)
     names, values, shape = expand_grid({"K": "1,2,3", "rpm": "60,75"})
@@ -252,9 +305,16 @@ GRAD_SOLVER = tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=
 
 def test_gradient_through_sweep_matches_finite_differences(base, tmp_path):
     r0, h = 0.13e-3, 1e-7  # m; h = 0.08 % of r0
-    g = tbsjax.sweep(base, grid={"r0": [r0 - h, r0 + h], "rpm": [429, 1500]}, chunk_size=CHUNK,
-                     solver=GRAD_SOLVER, cycles=1, samples=36, wrt=("r0", "clearance_mm"),
-                     of=("delta_alpha", "eta_Md"))
+    g = tbsjax.sweep(
+        base,
+        grid={"r0": [r0 - h, r0 + h], "rpm": [429, 1500]},
+        chunk_size=CHUNK,
+        solver=GRAD_SOLVER,
+        cycles=1,
+        samples=36,
+        wrt=("r0", "clearance_mm"),
+        of=("delta_alpha", "eta_Md"),
+    )
     assert g.ok.all()
     for fig in ("delta_alpha", "eta_Md"):
         vals = g.on_grid(getattr(g, fig))  # (2 r0, 2 rpm)
@@ -264,14 +324,44 @@ def test_gradient_through_sweep_matches_finite_differences(base, tmp_path):
         np.testing.assert_allclose(ad, central, rtol=3e-3)
         assert np.all(np.abs(ad) > 100)  # not a vanishing derivative: δ_α grows with r0
         # rig units: d/d(clearance_mm) = d/dr0 · 1e-3 m/mm
-        np.testing.assert_allclose(g.gradients[(fig, "clearance_mm")],
-                                   g.gradients[(fig, "r0")] * 1e-3, rtol=1e-12)
+        np.testing.assert_allclose(
+            g.gradients[(fig, "clearance_mm")], g.gradients[(fig, "r0")] * 1e-3, rtol=1e-12
+        )
     # the CLI's --grad writes the same derivatives (same compiled executable)
     out = tmp_path / "g.csv"
-    assert main(["sweep", "--param", f"r0={r0 - h},{r0 + h}", "--rpm", "429,1500", "--mu", "3.5e7",
-                 "--solver", "Tsit5", "--rtol", "1e-9", "--atol", "1e-9", "--max-steps", "20000",
-                 "--cycles", "1", "--samples", "36", "--chunk-size", str(CHUNK), "--grad", "r0",
-                 "--quiet", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "--param",
+                f"r0={r0 - h},{r0 + h}",
+                "--rpm",
+                "429,1500",
+                "--mu",
+                "3.5e7",
+                "--solver",
+                "Tsit5",
+                "--rtol",
+                "1e-9",
+                "--atol",
+                "1e-9",
+                "--max-steps",
+                "20000",
+                "--cycles",
+                "1",
+                "--samples",
+                "36",
+                "--chunk-size",
+                str(CHUNK),
+                "--grad",
+                "r0",
+                "--quiet",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     with open(out) as fh:
         rows = list(csv.DictReader(fh))
     assert list(rows[0])[:2] == ["rpm", "r0_m"]  # named flags first, then --param
@@ -299,17 +389,23 @@ TWO_DEVICES = textwrap.dedent("""
 
 @pytest.mark.stress
 def test_two_devices_equal_one(tmp_path):
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
-               JAX_PLATFORMS="cpu")
-    proc = subprocess.run([sys.executable, "-c", TWO_DEVICES], env=env, capture_output=True,
-                          text=True, timeout=600, cwd=tmp_path)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    proc = subprocess.run(
+        [sys.executable, "-c", TWO_DEVICES],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     assert res["devices"] == [2, 1]
     assert res["steps"][0] == res["steps"][1]
     assert res["status"][0] == res["status"][1]
-    np.testing.assert_allclose(np.array(res["eta"][0], float), np.array(res["eta"][1], float),
-                               rtol=1e-12, equal_nan=True)
+    np.testing.assert_allclose(
+        np.array(res["eta"][0], float), np.array(res["eta"][1], float), rtol=1e-12, equal_nan=True
+    )
 
 
 TWO_DEVICES_DEFAULT = textwrap.dedent("""
@@ -336,10 +432,15 @@ def test_default_solver_on_two_devices(tmp_path):
     (the 429 rpm members) and η_Md by up to 0.48 %. The bounds are ~3x those: a real fault
     (another tolerance or cycle count on one device, members swapped between devices) moves
     steps by > 50 % or η by far more. One machine measured 5.6 % in steps (1410 vs 1335)."""
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
-               JAX_PLATFORMS="cpu")
-    proc = subprocess.run([sys.executable, "-c", TWO_DEVICES_DEFAULT], env=env,
-                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    proc = subprocess.run(
+        [sys.executable, "-c", TWO_DEVICES_DEFAULT],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     assert res["status"][0] == res["status"][1] == ["successful"] * 4
@@ -372,8 +473,9 @@ def test_default_solver_sweeps_on_one_device():
     comparison with independent solves is tests/test_sweep_reference.py.)"""
     import tbsjax
 
-    r = tbsjax.sweep(tbsjax.Params.paper(mu=3.5e7), grid={"rpm": "75,183"}, cycles=1,
-                     samples=30, chunk_size=2)
+    r = tbsjax.sweep(
+        tbsjax.Params.paper(mu=3.5e7), grid={"rpm": "75,183"}, cycles=1, samples=30, chunk_size=2
+    )
     assert list(r.status) == [0, 0]  # diffrax RESULTS.successful
     assert np.all(np.isfinite(r.delta_alpha)) and np.all(r.delta_alpha > 1e-3)
     # faster crank, harder first fall onto the rollers: larger torque deviation
@@ -401,8 +503,15 @@ def test_pool_throughput_against_a_loop_of_single_solves(base):
     names, values, _ = expand_grid(grid)
     fields = member_fields(base, names, values)
     members = [tbsjax.Params(**{k: v[i] for k, v in fields.items()}) for i in range(len(values))]
-    single = jax.jit(lambda p: member_figures(tbsjax.solve_cycles(
-        p, 1.0, scene=scene, solver=solver, samples=90, adjoint="forward"))).lower(members[0]).compile()
+    single = (
+        jax.jit(
+            lambda p: member_figures(
+                tbsjax.solve_cycles(p, 1.0, scene=scene, solver=solver, samples=90, adjoint="forward")
+            )
+        )
+        .lower(members[0])
+        .compile()
+    )
     first = tbsjax.sweep(base, **kw)  # compiles the pool
     loop_t, pool_t = [], []  # CPU seconds of this process: other jobs do not count
     for _ in range(3):

@@ -44,9 +44,15 @@ def reference(base):
 def cluster():
     import logging
 
-    c = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                 host="127.0.0.1", scheduler_port=0, dashboard_address=None,
-                                 silence_logs=logging.ERROR)
+    c = distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        scheduler_port=0,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
     client = distributed.Client(c)
     client.wait_for_workers(2, timeout=120)
     yield c, client
@@ -103,16 +109,39 @@ def test_worker_killed_mid_sweep_is_rescheduled(cluster, base, reference, tmp_pa
 
 
 @pytest.mark.stress
-def test_interrupted_cluster_sweep_resumes_only_the_rest(base, reference, tmp_path, monkeypatch,
-                                                         capsys):
+def test_interrupted_cluster_sweep_resumes_only_the_rest(base, reference, tmp_path, monkeypatch, capsys):
     """--workers 2 (a LocalCluster of the sweep's own): Ctrl-C after 3 of 6 chunks reached
     the store, then --resume; the chunks already stored are not rewritten."""
     from tbsjax.cli import main
 
-    argv = ["sweep", "--clearance-mm", GRID["clearance_mm"], "--rpm", "60,429,900,1500",
-            "--mu", "3.5e7", "--solver", "Tsit5", "--rtol", "1e-6", "--atol", "1e-6",
-            "--max-steps", "5000", "--cycles", "1", "--samples", "36", "--chunk-size", "4",
-            "--slots", "2", "--quiet", "--workers", "2"]
+    argv = [
+        "sweep",
+        "--clearance-mm",
+        GRID["clearance_mm"],
+        "--rpm",
+        "60,429,900,1500",
+        "--mu",
+        "3.5e7",
+        "--solver",
+        "Tsit5",
+        "--rtol",
+        "1e-6",
+        "--atol",
+        "1e-6",
+        "--max-steps",
+        "5000",
+        "--cycles",
+        "1",
+        "--samples",
+        "36",
+        "--chunk-size",
+        "4",
+        "--slots",
+        "2",
+        "--quiet",
+        "--workers",
+        "2",
+    ]
     full, cut = tmp_path / "full.csv", tmp_path / "cut.csv"
     single = argv[:-2]  # without --workers 2
     assert main(single + ["--out", str(full)]) == 0  # the single-process reference files
@@ -131,8 +160,7 @@ def test_interrupted_cluster_sweep_resumes_only_the_rest(base, reference, tmp_pa
     assert len(files) == 3
     stamp = {p.name: (os.stat(p).st_ino, os.stat(p).st_mtime_ns) for p in files}
     # resume through the API to look into the store before the CLI would remove it
-    res = tbsjax.sweep(base, grid=GRID, store=tmp_path / "cut.store", resume=True, workers=2,
-                       **KW)
+    res = tbsjax.sweep(base, grid=GRID, store=tmp_path / "cut.store", resume=True, workers=2, **KW)
     assert (res.timing["chunks_resumed"], res.timing["chunks_run"]) == (3, 3)
     assert {p.name: (os.stat(p).st_ino, os.stat(p).st_mtime_ns) for p in files} == stamp
     assert_same(res, reference)
@@ -148,9 +176,11 @@ def test_interrupted_cluster_sweep_resumes_only_the_rest(base, reference, tmp_pa
 def test_engine_arguments_are_checked(base):
     import jax
 
-    for kwargs, msg in [(dict(workers=0), "^workers: must be an integer in"),
-                        (dict(workers=True), "^workers: must be an integer in"),
-                        (dict(workers=2, scheduler="tcp://127.0.0.1:8786"), "^workers: give either"),
-                        (dict(workers=2, devices=jax.devices()), "^devices: with Dask")]:
+    for kwargs, msg in [
+        (dict(workers=0), "^workers: must be an integer in"),
+        (dict(workers=True), "^workers: must be an integer in"),
+        (dict(workers=2, scheduler="tcp://127.0.0.1:8786"), "^workers: give either"),
+        (dict(workers=2, devices=jax.devices()), "^devices: with Dask"),
+    ]:
         with pytest.raises(tbsjax.InputError, match=msg):
             tbsjax.sweep(base, grid={"rpm": [300, 310]}, **kwargs)

@@ -35,8 +35,9 @@ def reference(damped_params):
     from tbsjax.sweeps._sweep import SWEEP_OUTPUTS
 
     scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
-    raw = jax.jit(lambda pp: tbsjax.solve_cycles(pp, 1.0, scene=scene, solver=REFERENCE,
-                                                  samples=30, adjoint="forward"))(damped_params)
+    raw = jax.jit(
+        lambda pp: tbsjax.solve_cycles(pp, 1.0, scene=scene, solver=REFERENCE, samples=30, adjoint="forward")
+    )(damped_params)
     assert bool(raw.ok)
     return raw
 
@@ -44,9 +45,12 @@ def reference(damped_params):
 def _figures(obs):
     """The sweep's figures from one trace's observables (independent of tbsjax.sweeps)."""
     a, md = np.asarray(obs["alpha"]), np.asarray(obs["Md"])
-    return {"delta_alpha": np.ptp(a), "eta_Md": np.max(np.abs(md - np.asarray(obs["Md0"]))),
-            "max_abs_y3_ddot": np.max(np.abs(np.asarray(obs["y3_ddot"]))),
-            "max_contact_force": max(np.max(np.asarray(obs[f"Fa_{k}"])) for k in (1, 2, 3))}
+    return {
+        "delta_alpha": np.ptp(a),
+        "eta_Md": np.max(np.abs(md - np.asarray(obs["Md0"]))),
+        "max_abs_y3_ddot": np.max(np.abs(np.asarray(obs["y3_ddot"]))),
+        "max_contact_force": max(np.max(np.asarray(obs[f"Fa_{k}"])) for k in (1, 2, 3)),
+    }
 
 
 def test_default_sweep_takes_the_pool_with_the_batched_fused_kvaerno(default_sweep):

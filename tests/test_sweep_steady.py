@@ -62,17 +62,51 @@ def test_periodic_members_equal_the_settled_reference(shooting, settled):
 @pytest.mark.stress
 def test_cli_steady_periodic_writes_the_steady_column(tmp_path, shooting):
     out = tmp_path / "p.csv"
-    assert main(["sweep", "--clearance-mm", "0.07", "--rpm", "300,310,360", "--mu", "3.5e7",
-                 "--solver", "Tsit5", "--rtol", "1e-6", "--atol", "1e-6", "--max-steps", "200000",
-                 "--samples", "36", "--steady", "periodic", "--max-period", "1", "--last", "2",
-                 "--quiet", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "--clearance-mm",
+                "0.07",
+                "--rpm",
+                "300,310,360",
+                "--mu",
+                "3.5e7",
+                "--solver",
+                "Tsit5",
+                "--rtol",
+                "1e-6",
+                "--atol",
+                "1e-6",
+                "--max-steps",
+                "200000",
+                "--samples",
+                "36",
+                "--steady",
+                "periodic",
+                "--max-period",
+                "1",
+                "--last",
+                "2",
+                "--quiet",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     with open(out) as fh:
         rows = list(csv.DictReader(fh))
     assert [r["steady"] for r in rows] == ["periodic", "periodic", "not periodic"]
     assert [int(r["period_rev"]) for r in rows] == [1, 1, 0]
     assert [float(r["eta_Md_Nm"]) for r in rows] == list(shooting.eta_Md)
-    assert {"alpha_strobe_1_rad", "alpha_strobe_2_rad", "Md_dev_strobe_2_Nm",
-            "max_abs_multiplier", "delta_alpha_spread_rad"} <= set(rows[0])
+    assert {
+        "alpha_strobe_1_rad",
+        "alpha_strobe_2_rad",
+        "Md_dev_strobe_2_Nm",
+        "max_abs_multiplier",
+        "delta_alpha_spread_rad",
+    } <= set(rows[0])
     assert not (tmp_path / "p.store").exists()
 
 
@@ -82,12 +116,24 @@ def test_steady_arguments_are_checked(base, tmp_path, capsys):
     with pytest.raises(tbsjax.InputError, match="^solver: steady='periodic' needs an explicit"):
         tbsjax.sweep(base, grid={"rpm": [300, 310]}, steady="periodic")  # Kvaerno5
     with pytest.raises(tbsjax.InputError, match="^store: not available"):
-        tbsjax.sweep(base, grid={"rpm": [300, 310]}, steady="periodic", store=tmp_path / "s",
-                     **KW)
+        tbsjax.sweep(base, grid={"rpm": [300, 310]}, steady="periodic", store=tmp_path / "s", **KW)
     with pytest.raises(tbsjax.InputError, match="^along:"):
         tbsjax.sweep(base, grid={"rpm": [300, 310]}, steady="periodic", along="K", **KW)
-    assert main(["sweep", "--rpm", "300,310", "--steady", "periodic", "--resume",
-                 "--out", str(tmp_path / "x.csv")]) == 2
+    assert (
+        main(
+            [
+                "sweep",
+                "--rpm",
+                "300,310",
+                "--steady",
+                "periodic",
+                "--resume",
+                "--out",
+                str(tmp_path / "x.csv"),
+            ]
+        )
+        == 2
+    )
     assert "--resume: not available with --steady periodic" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
 

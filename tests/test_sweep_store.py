@@ -24,9 +24,32 @@ SOLVER = SWEEP_SOLVER
 #: 12 members, 3 chunks of 4; 60 rpm runs out of budget (NaN figures must survive the store)
 GRID = {"clearance_mm": "0.07,0.1,0.13", "rpm": [60, 429, 900, 1500]}
 KW = SWEEP_KW
-ARGV = ["sweep", "--clearance-mm", "0.07,0.1,0.13", "--rpm", "60,429,900,1500", "--mu", "3.5e7",
-        "--solver", "Tsit5", "--rtol", "1e-6", "--atol", "1e-6", "--max-steps", "5000",
-        "--cycles", "1", "--samples", "36", "--chunk-size", "4", "--slots", "2", "--quiet"]
+ARGV = [
+    "sweep",
+    "--clearance-mm",
+    "0.07,0.1,0.13",
+    "--rpm",
+    "60,429,900,1500",
+    "--mu",
+    "3.5e7",
+    "--solver",
+    "Tsit5",
+    "--rtol",
+    "1e-6",
+    "--atol",
+    "1e-6",
+    "--max-steps",
+    "5000",
+    "--cycles",
+    "1",
+    "--samples",
+    "36",
+    "--chunk-size",
+    "4",
+    "--slots",
+    "2",
+    "--quiet",
+]
 
 
 @pytest.fixture(scope="module")
@@ -115,13 +138,16 @@ def test_half_written_chunk_is_recomputed(tmp_path, monkeypatch, base, reference
     assert_same(res, reference)
 
 
-@pytest.mark.parametrize("change, part", [
-    (["--rpm", "60,429,900,1400"], "grid"),
-    (["--mu", "2"], "grid"),  # a fixed field is part of every member
-    (["--rtol", "1e-7"], "solver"),
-    (["--cycles", "2"], "solver"),
-    (["--chunk-size", "2"], "chunking"),
-])
+@pytest.mark.parametrize(
+    "change, part",
+    [
+        (["--rpm", "60,429,900,1400"], "grid"),
+        (["--mu", "2"], "grid"),  # a fixed field is part of every member
+        (["--rtol", "1e-7"], "solver"),
+        (["--cycles", "2"], "solver"),
+        (["--chunk-size", "2"], "chunking"),
+    ],
+)
 def test_store_of_another_sweep_is_refused(tmp_path, monkeypatch, capsys, change, part):
     out = tmp_path / "s.csv"
     hook = Interrupt(monkeypatch, after=1)
@@ -148,16 +174,17 @@ def test_store_of_another_scene_is_refused(tmp_path, monkeypatch, base):
         tbsjax.sweep(base, grid=GRID, store=store, **KW)
     hook.after = None
     with pytest.raises(tbsjax.InputError, match="was made for another scene"):
-        tbsjax.sweep(base, grid=GRID, store=store, resume=True,
-                     scene=tbsjax.Scene(gravity=False), **KW)
+        tbsjax.sweep(base, grid=GRID, store=store, resume=True, scene=tbsjax.Scene(gravity=False), **KW)
 
 
 def test_unwritable_output_is_refused_before_any_member_runs(tmp_path, monkeypatch, capsys):
     hook = Interrupt(monkeypatch)
     (tmp_path / "notadir.csv").write_text("a file\n")
     (tmp_path / "adir.csv").mkdir()
-    for out, msg in [(tmp_path / "notadir.csv" / "s.csv", "is not a folder"),
-                     (tmp_path / "adir.csv", "is a folder, not a file")]:
+    for out, msg in [
+        (tmp_path / "notadir.csv" / "s.csv", "is not a folder"),
+        (tmp_path / "adir.csv", "is a folder, not a file"),
+    ]:
         assert main(ARGV + ["--out", str(out)]) == 2
         err = capsys.readouterr().err
         assert err.startswith("tbsjax: error: --out: ") and msg in err and err.count("\n") == 1

@@ -73,8 +73,10 @@ def test_sensor_chain_against_closed_forms():
     tf = dt * np.arange(m * n)
     step = np.where(np.arange(m * n) == 0, 0.0, 1.0)
     fine = {"alpha": 0.3 * np.ones(m * n), "y3_ddot": step, "Md": step}
-    got = {k: np.asarray(v) for k, v in S.measure({k: jnp.asarray(v) for k, v in fine.items()},
-                                                  dt, chain).items()}
+    got = {
+        k: np.asarray(v)
+        for k, v in S.measure({k: jnp.asarray(v) for k, v in fine.items()}, dt, chain).items()
+    }
     np.testing.assert_allclose(got["alpha"], math.sin(0.3), rtol=1e-14)
     for key, fc in (("y3_ddot", 500.0), ("Md", 25.0)):
         tau = 1.0 / (2 * math.pi * fc)
@@ -96,18 +98,32 @@ def _independent_trace(chain, seed=3):
     std = synth.noise_levels(clean)
     rng = np.random.default_rng(seed)
     ch = {c: clean[c] + std[c] * rng.standard_normal(N) for c in clean}
-    return MeasuredTrace(path=Path("independent_070um_183rpm.csv"), t=synth.sample_times(spec),
-                         theta1=theta1, channels=ch, clearance_mm=0.07, rpm=RPM,
-                         sidecar={"noise_std": {"alpha_rad": std["alpha"],
-                                                "y3_ddot_m_s2": std["y3_ddot"], "Md_Nm": std["Md"]}})
+    return MeasuredTrace(
+        path=Path("independent_070um_183rpm.csv"),
+        t=synth.sample_times(spec),
+        theta1=theta1,
+        channels=ch,
+        clearance_mm=0.07,
+        rpm=RPM,
+        sidecar={
+            "noise_std": {"alpha_rad": std["alpha"], "y3_ddot_m_s2": std["y3_ddot"], "Md_Nm": std["Md"]}
+        },
+    )
 
 
 def _fit(trace):
     from tbsjax.identify import uncertainty as U
 
     model = L.CompiledModel()  # the fit's own: Tsit5 1e-6, 4 points per sample
-    res = F.fit_traces([trace], starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)], windows_s=(0.01, 0.02),
-                model=model, max_iter=25, lattice=False, optimizer="lm")
+    res = F.fit_traces(
+        [trace],
+        starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)],
+        windows_s=(0.01, 0.02),
+        model=model,
+        max_iter=25,
+        lattice=False,
+        optimizer="lm",
+    )
     return res, U.analyse(res.z, res.jacobian, res.residuals)
 
 
@@ -127,9 +143,12 @@ def test_fit_on_a_record_made_by_another_solver_covers_the_truth():
 
 
 @pytest.mark.stress
-@pytest.mark.xfail(strict=True, reason="issue 16 finding: the fit's ADC model (4 points per "
-                   "sample) misses a finer integrating ADC by up to 6 noise sd on ÿ3 (rms 2.2 "
-                   "sd), so the 95% interval misses the truth (docs/notes/issue-16.md)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 16 finding: the fit's ADC model (4 points per "
+    "sample) misses a finer integrating ADC by up to 6 noise sd on ÿ3 (rms 2.2 "
+    "sd), so the 95% interval misses the truth (docs/notes/issue-16.md)",
+)
 def test_fit_on_a_record_with_a_finer_adc_covers_the_truth():
     """The same record through an integrating ADC of 16 points per sample (a real one
     integrates continuously): the fit's 4-point model is then a model error."""

@@ -57,10 +57,10 @@ def test_a_good_fit_is_identifiable_with_intervals_from_the_log_covariance(good)
     assert good.correlation == pytest.approx(-0.5, rel=1e-9)
     z975 = stats.norm.ppf(0.975)
     assert U.Z95 == pytest.approx(z975, rel=1e-12)
-    assert good.K.ci95 == pytest.approx((K0 * math.exp(-z975 * 0.01), K0 * math.exp(z975 * 0.01)),
-                                        rel=1e-9)
-    assert good.mu.ci95 == pytest.approx((MU0 * math.exp(-z975 * 0.02),
-                                          MU0 * math.exp(z975 * 0.02)), rel=1e-9)
+    assert good.K.ci95 == pytest.approx((K0 * math.exp(-z975 * 0.01), K0 * math.exp(z975 * 0.01)), rel=1e-9)
+    assert good.mu.ci95 == pytest.approx(
+        (MU0 * math.exp(-z975 * 0.02), MU0 * math.exp(z975 * 0.02)), rel=1e-9
+    )
     assert good.K.estimate == pytest.approx(K0, rel=1e-12)
     assert good.mu.estimate == pytest.approx(MU0, rel=1e-12)
     assert 0.2 < good.energy_loss_1cm_s < 0.3  # the stand-ins' 25% (data/README.md)

@@ -17,8 +17,10 @@ COMMANDS = ["simulate", "sweep", "report"]
 
 def build_parser(commands=COMMANDS) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="tbsjax", description="Crank–slider with a clearance tripod-ball sliding joint: "
-        "simulate, sweep and report (SI units inside; mm and rpm at the edges).")
+        prog="tbsjax",
+        description="Crank–slider with a clearance tripod-ball sliding joint: "
+        "simulate, sweep and report (SI units inside; mm and rpm at the edges).",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in commands:
         mod = importlib.import_module(f"tbsjax.cli._{name}")

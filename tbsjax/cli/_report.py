@@ -9,18 +9,27 @@ from .._errors import InputError
 
 
 def add_parser(sub):
-    p = sub.add_parser("report", help="rerun the paper's §5 (Figs 5–15) and judge its claims",
-                       description="Run the model at the paper's conditions (r0 = 0.07 mm, 75 rpm; "
-                       "183 rpm for Fig. 14; 60–1500 rpm at 0.13 mm for Fig. 15) with the paper's "
-                       "μ = 2 and a damped μ = 3.5e7, at MODEL.md's geometry and at a geometry tuned "
-                       "to put the sudden change at 113°; write PNG figures, claims.json and "
-                       "claims.md. About 2 min on the shared CPU: 3.1M Tsit5 steps (rtol = atol = 1e-7).")
+    p = sub.add_parser(
+        "report",
+        help="rerun the paper's §5 (Figs 5–15) and judge its claims",
+        description="Run the model at the paper's conditions (r0 = 0.07 mm, 75 rpm; "
+        "183 rpm for Fig. 14; 60–1500 rpm at 0.13 mm for Fig. 15) with the paper's "
+        "μ = 2 and a damped μ = 3.5e7, at MODEL.md's geometry and at a geometry tuned "
+        "to put the sudden change at 113°; write PNG figures, claims.json and "
+        "claims.md. About 2 min on the shared CPU: 3.1M Tsit5 steps (rtol = atol = 1e-7).",
+    )
     p.add_argument("--out", default="docs/paper", help="output folder (created; default docs/paper)")
-    p.add_argument("--quick", action="store_true",
-                   help="smoke run: 3 cycles, 360 samples, 3 speeds (same code, not the numbers)")
-    p.add_argument("--cache", default=None,
-                   help="pickle file for the simulations: loaded if it exists (redraws figures and "
-                   "verdicts in seconds), else written after simulating")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="smoke run: 3 cycles, 360 samples, 3 speeds (same code, not the numbers)",
+    )
+    p.add_argument(
+        "--cache",
+        default=None,
+        help="pickle file for the simulations: loaded if it exists (redraws figures and "
+        "verdicts in seconds), else written after simulating",
+    )
     return p
 
 

@@ -18,4 +18,22 @@ from ._traces import trace_sidecar as trace_sidecar
 from ._traces import write_csv as write_csv
 from ._traces import write_trace as write_trace
 
-__all__ = ["SceneFile", "atomic_outputs", "column_name", "load_scene", "parameters_used", "parse_scene", "plot_clearance_traces", "plot_eta_map", "plot_merit_vs_speed", "plot_trace", "save_figure", "subplots", "trace_columns", "trace_sidecar", "why_unused", "write_csv", "write_trace"]
+__all__ = [
+    "SceneFile",
+    "atomic_outputs",
+    "column_name",
+    "load_scene",
+    "parameters_used",
+    "parse_scene",
+    "plot_clearance_traces",
+    "plot_eta_map",
+    "plot_merit_vs_speed",
+    "plot_trace",
+    "save_figure",
+    "subplots",
+    "trace_columns",
+    "trace_sidecar",
+    "why_unused",
+    "write_csv",
+    "write_trace",
+]

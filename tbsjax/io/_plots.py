@@ -30,10 +30,12 @@ def plot_trace(trace, path, *, title: str | None = None):
     order = np.argsort(ang)
     ang = ang[order]
     obs = {k: np.asarray(v)[order] for k, v in trace.observables.items()}
-    panels = [(k, lab) for k, lab in (("alpha", "α (mrad)"), ("y3_ddot", "ÿ3 (m/s²)"),
-                                      ("Md", "M_d (N·m)")) if k in obs]
-    fig, axes = subplots(len(panels), 1, figsize=(7, 2.4 * len(panels)), sharex=True,
-                             squeeze=False)
+    panels = [
+        (k, lab)
+        for k, lab in (("alpha", "α (mrad)"), ("y3_ddot", "ÿ3 (m/s²)"), ("Md", "M_d (N·m)"))
+        if k in obs
+    ]
+    fig, axes = subplots(len(panels), 1, figsize=(7, 2.4 * len(panels)), sharex=True, squeeze=False)
     for ax, (k, lab) in zip(axes[:, 0], panels):
         scale = 1e3 if k == "alpha" else 1.0
         ax.plot(ang, obs[k] * scale, lw=0.9, label="with clearance")
@@ -45,12 +47,17 @@ def plot_trace(trace, path, *, title: str | None = None):
     axes[-1, 0].set_xlabel("crank angle θ1 (deg)")
     axes[-1, 0].set_xlim(0, 360)
     p = trace.params
-    fig.suptitle(title or f"r0 = {float(p.clearance_mm):.3g} mm, {float(p.rpm):.4g} rpm, "
-                 f"K = {float(p.K):.3g}, μ = {float(p.mu):.3g}  (cycle {trace.cycles})", fontsize=10)
+    fig.suptitle(
+        title
+        or f"r0 = {float(p.clearance_mm):.3g} mm, {float(p.rpm):.4g} rpm, "
+        f"K = {float(p.K):.3g}, μ = {float(p.mu):.3g}  (cycle {trace.cycles})",
+        fontsize=10,
+    )
     save_figure(fig, path)
 
 
 # --- sweeps (tbsjax.sweeps.SweepResult) ------------------------------------------------------
+
 
 def _sweep_plane(result, **fixed):
     """(clearances (nc,), speeds (nr,), member index (nc, nr)) of the clearance × rpm plane.
@@ -71,8 +78,9 @@ def _sweep_plane(result, **fixed):
     rpm = np.unique(result.swept["rpm"][idx])
     table = np.full((len(cl), len(rpm)), -1)
     for i in idx:
-        table[np.searchsorted(cl, result.swept["clearance_mm"][i]),
-              np.searchsorted(rpm, result.swept["rpm"][i])] = i
+        table[
+            np.searchsorted(cl, result.swept["clearance_mm"][i]), np.searchsorted(rpm, result.swept["rpm"][i])
+        ] = i
     return cl, rpm, table
 
 
@@ -81,8 +89,11 @@ def plot_merit_vs_speed(result, path, *, clearances_mm=None, **fixed):
     Failed members are gaps (NaN). `clearances_mm` picks a subset (nearest values)."""
     cl, rpm, table = _sweep_plane(result, **fixed)
     if clearances_mm is None:  # all, or 5 spread over the range when there are many
-        rows = range(len(cl)) if len(cl) <= 6 else \
-            sorted(set(np.linspace(0, len(cl) - 1, 5).round().astype(int).tolist()))
+        rows = (
+            range(len(cl))
+            if len(cl) <= 6
+            else sorted(set(np.linspace(0, len(cl) - 1, 5).round().astype(int).tolist()))
+        )
     else:
         rows = sorted({int(np.argmin(np.abs(cl - c))) for c in clearances_mm})
     fig, axes = subplots(1, 2, figsize=(10, 3.8))
@@ -100,8 +111,10 @@ def plot_merit_vs_speed(result, path, *, clearances_mm=None, **fixed):
         ax.set_xlabel("crank speed (rpm)")
         ax.grid(alpha=0.3)
     axes[1].legend(fontsize=7)
-    fig.suptitle(f"figures of merit vs speed (last of {result.cycles} cycles, "
-                 f"{result.solver.name}); paper Fig. 15", fontsize=10)
+    fig.suptitle(
+        f"figures of merit vs speed (last of {result.cycles} cycles, {result.solver.name}); paper Fig. 15",
+        fontsize=10,
+    )
     return save_figure(fig, path)
 
 
@@ -118,8 +131,9 @@ def plot_eta_map(result, path, **fixed):
         from matplotlib.colors import LogNorm
 
         norm = LogNorm(vmin=finite.min(), vmax=finite.max())
-    mesh = ax.pcolormesh(np.arange(len(rpm) + 1), np.arange(len(cl) + 1), eta, cmap="magma",
-                         shading="flat", norm=norm)
+    mesh = ax.pcolormesh(
+        np.arange(len(rpm) + 1), np.arange(len(cl) + 1), eta, cmap="magma", shading="flat", norm=norm
+    )
     ax.set_xticks(np.arange(len(rpm)) + 0.5, [f"{r:.4g}" for r in rpm], rotation=45, fontsize=7)
     step = max(1, len(cl) // 12)
     ax.set_yticks(np.arange(len(cl))[::step] + 0.5, [f"{c:.3g}" for c in cl[::step]], fontsize=7)
@@ -149,10 +163,10 @@ def plot_clearance_traces(result, path, *, rpm=183.0, clearances_mm=(0.07, 0.13)
         ang = np.degrees(np.mod(float(p.theta10) + float(p.omega) * result.t[i], 2 * np.pi))
         order = np.argsort(ang)
         lab = f"r0 = {result.swept['clearance_mm'][i]:.3g} mm"
-        axes[0].plot(ang[order], result.traces["alpha"][i][order] * 1e3, styles[n % 4], color="k",
-                     lw=0.9, label=lab)
-        axes[1].plot(ang[order], result.traces["Md"][i][order], styles[n % 4], color="k", lw=0.9,
-                     label=lab)
+        axes[0].plot(
+            ang[order], result.traces["alpha"][i][order] * 1e3, styles[n % 4], color="k", lw=0.9, label=lab
+        )
+        axes[1].plot(ang[order], result.traces["Md"][i][order], styles[n % 4], color="k", lw=0.9, label=lab)
     axes[0].set_ylabel("α (mrad)")
     axes[1].set_ylabel("M_d (N·m)")
     axes[1].set_xlabel("crank angle θ1 (deg)")

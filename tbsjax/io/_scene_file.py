@@ -40,21 +40,39 @@ def parameters_used(scene: Scene) -> set[str]:
 
     Always: masses, lengths, inertias, crank speed, initial angle. The rest only when the
     effect that reads them is on, so a file cannot set a value that would be ignored."""
-    effect_specific = {"g", "K", "mu", "n", "chi", "clearance_mm", "J4", "friction_viscous",
-                       "friction_coulomb", "friction_smoothing", "motor_slope",
-                       "flywheel_inertia"}
+    effect_specific = {
+        "g",
+        "K",
+        "mu",
+        "n",
+        "chi",
+        "clearance_mm",
+        "J4",
+        "friction_viscous",
+        "friction_coulomb",
+        "friction_smoothing",
+        "motor_slope",
+        "flywheel_inertia",
+    }
     names = {f.name for f in fields(Params)} - set(RIG_SPELLING) | set(RIG_SPELLING.values())
     used = names - effect_specific
     if scene.gravity:
         used.add("g")
     if scene.joint == "clearance":
         used |= {"K", "clearance_mm"}
-        used |= {"paper": {"mu", "n"}, "hunt_crossley": {"chi"},
-                 "lankarani_nikravesh": {"chi"}, "none": set()}[scene.damping]
+        used |= {
+            "paper": {"mu", "n"},
+            "hunt_crossley": {"chi"},
+            "lankarani_nikravesh": {"chi"},
+            "none": set(),
+        }[scene.damping]
     if scene.groove_rotation and scene.joint == "clearance":
         used.add("J4")
-    used |= {"off": set(), "viscous": {"friction_viscous"},
-             "coulomb": {"friction_coulomb", "friction_smoothing"}}[scene.groove_friction]
+    used |= {
+        "off": set(),
+        "viscous": {"friction_viscous"},
+        "coulomb": {"friction_coulomb", "friction_smoothing"},
+    }[scene.groove_friction]
     if scene.drive == "motor":
         used |= {"motor_slope", "flywheel_inertia"}
     return used
@@ -65,8 +83,10 @@ def check_parameters_used(scene: Scene, names, where: str = "params."):
     used = parameters_used(scene)
     for k in names:
         if k not in used:
-            raise InputError(f"{where}{k}: not used by this scene ({why_unused(k, scene)}); "
-                             "remove it or switch the effect on")
+            raise InputError(
+                f"{where}{k}: not used by this scene ({why_unused(k, scene)}); "
+                "remove it or switch the effect on"
+            )
 
 
 def why_unused(name, scene):
@@ -115,8 +135,7 @@ def _check_keys(table, allowed, where):
         raise InputError(f"{where}: must be a table, got {type(table).__name__}")
     for k in table:
         if k not in allowed:
-            raise InputError(f"{where}{'.' if where else ''}{k}: unknown key; allowed: "
-                             f"{', '.join(allowed)}")
+            raise InputError(f"{where}{'.' if where else ''}{k}: unknown key; allowed: {', '.join(allowed)}")
 
 
 def _number(where, v):
@@ -146,8 +165,7 @@ def parse_scene(data: dict, source: str = "<dict>") -> SceneFile:
         raise InputError(f"scene.{exc}") from None
 
     param_tab = data.get("params", {})
-    allowed = tuple(["clearance_mm", "rpm"] + [f.name for f in fields(Params)
-                                                if f.name not in RIG_SPELLING])
+    allowed = tuple(["clearance_mm", "rpm"] + [f.name for f in fields(Params) if f.name not in RIG_SPELLING])
     if isinstance(param_tab, dict):
         for k in param_tab:
             if k in RIG_SPELLING:

@@ -32,8 +32,9 @@ def atomic_outputs(*paths):
         for t in targets:
             if t.parent and not t.parent.exists():
                 t.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{t.name}.", suffix=".tmp" + t.suffix,
-                                       dir=t.parent if str(t.parent) else ".")
+            fd, tmp = tempfile.mkstemp(
+                prefix=f".{t.name}.", suffix=".tmp" + t.suffix, dir=t.parent if str(t.parent) else "."
+            )
             os.close(fd)
             temps.append(Path(tmp))
         yield temps

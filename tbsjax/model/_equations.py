@@ -85,7 +85,7 @@ def unpack(t, y, p, scene: Scene):
     free = tuple(scene.free_coordinates)
     nf = len(free)
     q = _place(y[:nf], free)
-    u = _place(y[nf:2 * nf], free)
+    u = _place(y[nf : 2 * nf], free)
     if scene.drive == "constant_speed":
         th1, w1 = crank_motion(t, p)
         q = jnp.concatenate([th1[None], q[1:]])

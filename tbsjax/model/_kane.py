@@ -23,10 +23,13 @@ from ._kinematics import BodyKinematics
 # and sums they fuse into a few elementwise kernels, where ``@`` would make each one a
 # separate (on CPU, comparatively expensive) dot call, and more of them under jacfwd.
 
+
 def mass_matrix(bodies: tuple[BodyKinematics, ...]) -> jnp.ndarray:
     """M(q) = Σ m vᵀv + J ϖϖᵀ, shape (N, N)."""
-    return sum(b.mass * jnp.sum(b.v[:, :, None] * b.v[:, None, :], axis=0)
-               + b.inertia * jnp.outer(b.w, b.w) for b in bodies)
+    return sum(
+        b.mass * jnp.sum(b.v[:, :, None] * b.v[:, None, :], axis=0) + b.inertia * jnp.outer(b.w, b.w)
+        for b in bodies
+    )
 
 
 def velocity_forces(bodies: tuple[BodyKinematics, ...]) -> jnp.ndarray:

@@ -105,7 +105,9 @@ def bodies(q, u, p, tr: Trig | None = None) -> tuple[BodyKinematics, ...]:
     d3 = jnp.stack([-sg, cg])
 
     crank = BodyKinematics(
-        mass=p.m1, inertia=p.J1, position=p.rho1 * jnp.stack([c1, s1]),
+        mass=p.m1,
+        inertia=p.J1,
+        position=p.rho1 * jnp.stack([c1, s1]),
         v=jnp.stack([p.rho1 * d1, zero2, zero2, zero2], axis=1),
         a_bias=-p.rho1 * u1**2 * jnp.stack([c1, s1]),
         w=jnp.stack([1.0 + z, z, z, z]),
@@ -113,24 +115,33 @@ def bodies(q, u, p, tr: Trig | None = None) -> tuple[BodyKinematics, ...]:
     o2 = p.l1 * jnp.stack([c1, s1])
     e2 = jnp.stack([c2, -s2])
     link = BodyKinematics(
-        mass=p.m2, inertia=p.J2, position=o2 + p.rho2 * e2,
+        mass=p.m2,
+        inertia=p.J2,
+        position=o2 + p.rho2 * e2,
         v=jnp.stack([p.l1 * d1, p.rho2 * d2, zero2, zero2], axis=1),
         a_bias=-p.l1 * u1**2 * jnp.stack([c1, s1]) - p.rho2 * u2**2 * e2,
         w=jnp.stack([z, -1.0 + z, z, z]),
     )
     slider = BodyKinematics(
-        mass=p.m3, inertia=p.J3, position=o2 + p.l2 * e2 + p.rho3 * jnp.stack([cg, sg]),
+        mass=p.m3,
+        inertia=p.J3,
+        position=o2 + p.l2 * e2 + p.rho3 * jnp.stack([cg, sg]),
         v=jnp.stack([p.l1 * d1, p.l2 * d2, p.rho3 * d3, zero2], axis=1),
-        a_bias=(-p.l1 * u1**2 * jnp.stack([c1, s1]) - p.l2 * u2**2 * e2
-                - p.rho3 * u3**2 * jnp.stack([cg, sg])),
+        a_bias=(
+            -p.l1 * u1**2 * jnp.stack([c1, s1]) - p.l2 * u2**2 * e2 - p.rho3 * u3**2 * jnp.stack([cg, sg])
+        ),
         w=jnp.stack([z, z, 1.0 + z, z]),
     )
     # The groove turns about its own (fixed) axis through its mass centre: it has
     # rotational inertia J4 only (its rotation axis is x, the others' z; Kane's sum
     # never mixes them because each body contributes J·ϖϖᵀ about its own axis).
     groove = BodyKinematics(
-        mass=p.m4, inertia=p.J4, position=zero2,
-        v=jnp.zeros((2, 4)), a_bias=zero2, w=jnp.stack([z, z, z, 1.0 + z]),
+        mass=p.m4,
+        inertia=p.J4,
+        position=zero2,
+        v=jnp.zeros((2, 4)),
+        a_bias=zero2,
+        w=jnp.stack([z, z, z, 1.0 + z]),
     )
     return crank, link, slider, groove
 

@@ -32,14 +32,11 @@ def solve_spd(A: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
         d = jnp.sqrt(A[j, j] - sum((L[j][k] ** 2 for k in range(j)), jnp.zeros((), A.dtype)))
         L[j][j] = d
         for i in range(j + 1, n):
-            L[i][j] = (A[i, j] - sum((L[i][k] * L[j][k] for k in range(j)),
-                                     jnp.zeros((), A.dtype))) / d
+            L[i][j] = (A[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), jnp.zeros((), A.dtype))) / d
     z = []
     for i in range(n):  # L z = b
-        z.append((b[i] - sum((L[i][k] * z[k] for k in range(i)), jnp.zeros((), A.dtype)))
-                 / L[i][i])
+        z.append((b[i] - sum((L[i][k] * z[k] for k in range(i)), jnp.zeros((), A.dtype))) / L[i][i])
     x = [None] * n
     for i in reversed(range(n)):  # Lᵀ x = z
-        x[i] = (z[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), jnp.zeros((), A.dtype))) \
-            / L[i][i]
+        x[i] = (z[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), jnp.zeros((), A.dtype))) / L[i][i]
     return jnp.stack(x)

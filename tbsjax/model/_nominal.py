@@ -35,8 +35,7 @@ def nominal_q(theta1, p):
 
 
 def _jac(theta1, p):
-    return jnp.stack([1.0 + 0.0 * theta1, link_angle_rate_ratio(theta1, p), 0.0 * theta1,
-                      0.0 * theta1])
+    return jnp.stack([1.0 + 0.0 * theta1, link_angle_rate_ratio(theta1, p), 0.0 * theta1, 0.0 * theta1])
 
 
 def generalized_inertia(theta1, p):
@@ -96,11 +95,13 @@ def joint_forces(theta1, p, gravity: bool = True):
     r12 = o2 - c2
     r32 = o3 - c2
     A = jnp.array([[1.0, 0.0, 0.0], [0.0, 1.0, -1.0], [-r12[1], r12[0], -r32[0]]])
-    rhs = jnp.stack([
-        p.m2 * a2[0] + F23x,
-        p.m2 * a2[1] + p.m2 * g,
-        p.J2 * (-ud[1]) - r32[1] * F23x,
-    ])
+    rhs = jnp.stack(
+        [
+            p.m2 * a2[0] + F23x,
+            p.m2 * a2[1] + p.m2 * g,
+            p.J2 * (-ud[1]) - r32[1] * F23x,
+        ]
+    )
     x = jnp.linalg.solve(A, rhs)
     F12 = x[:2]
     N = p.m3 * a3[1] + p.m3 * g - x[2]

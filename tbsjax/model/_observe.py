@@ -59,7 +59,7 @@ def observe(t, y, p, scene: Scene) -> dict[str, jnp.ndarray]:
     if "Fy" in want:
         out["Fy"] = fy_total
     for i in range(3):
-        grp = f_station[2 * i:2 * i + 2].sum(axis=0)
+        grp = f_station[2 * i : 2 * i + 2].sum(axis=0)
         if f"Fa_{i + 1}" in want:
             out[f"Fa_{i + 1}"] = c.force[2 * i] + c.force[2 * i + 1]
         if f"phi_{i + 1}" in want:

@@ -30,32 +30,71 @@ MM = 1e-3  # m per mm
 
 # (lower, upper, lower_inclusive) bounds used by validate(); None = unbounded.
 _BOUNDS: dict[str, tuple[float | None, float | None, bool]] = {
-    "m1": (0.0, None, False), "m2": (0.0, None, False), "m3": (0.0, None, False),
+    "m1": (0.0, None, False),
+    "m2": (0.0, None, False),
+    "m3": (0.0, None, False),
     "m4": (0.0, None, True),
-    "l1": (0.0, None, False), "l2": (0.0, None, False), "l3": (0.0, None, False),
-    "rho1": (0.0, None, True), "rho2": (0.0, None, True), "rho3": (0.0, None, True),
-    "J1": (0.0, None, True), "J2": (0.0, None, True), "J3": (0.0, None, False),
+    "l1": (0.0, None, False),
+    "l2": (0.0, None, False),
+    "l3": (0.0, None, False),
+    "rho1": (0.0, None, True),
+    "rho2": (0.0, None, True),
+    "rho3": (0.0, None, True),
+    "J1": (0.0, None, True),
+    "J2": (0.0, None, True),
+    "J3": (0.0, None, False),
     "J4": (0.0, None, False),
-    "R_d": (0.0, None, False), "b": (0.0, None, False),
-    "zeta_g": (-math.pi, math.pi, True), "zeta_o": (-math.pi, math.pi, True),
+    "R_d": (0.0, None, False),
+    "b": (0.0, None, False),
+    "zeta_g": (-math.pi, math.pi, True),
+    "zeta_o": (-math.pi, math.pi, True),
     "g": (0.0, None, True),
-    "K": (0.0, None, False), "mu": (0.0, None, True), "n": (0.0, 3.0, True),
+    "K": (0.0, None, False),
+    "mu": (0.0, None, True),
+    "n": (0.0, 3.0, True),
     "chi": (0.0, None, True),
     "r0": (0.0, 0.1, True),
-    "omega": (0.0, None, False), "theta10": (-4 * math.pi, 4 * math.pi, True),
-    "friction_viscous": (0.0, None, True), "friction_coulomb": (0.0, None, True),
+    "omega": (0.0, None, False),
+    "theta10": (-4 * math.pi, 4 * math.pi, True),
+    "friction_viscous": (0.0, None, True),
+    "friction_coulomb": (0.0, None, True),
     "friction_smoothing": (0.0, None, False),
-    "motor_slope": (0.0, None, False), "flywheel_inertia": (0.0, None, False),
+    "motor_slope": (0.0, None, False),
+    "flywheel_inertia": (0.0, None, False),
 }
 
 _UNITS = {
-    "m1": "kg", "m2": "kg", "m3": "kg", "m4": "kg", "l1": "m", "l2": "m", "l3": "m",
-    "rho1": "m", "rho2": "m", "rho3": "m", "J1": "kg·m²", "J2": "kg·m²",
-    "J3": "kg·m²", "J4": "kg·m²", "R_d": "m", "b": "m", "zeta_g": "rad",
-    "zeta_o": "rad", "g": "m/s²", "K": "N/m^1.5", "mu": "N·s/m^(1+n)", "n": "-",
-    "chi": "s/m", "r0": "m", "omega": "rad/s", "theta10": "rad",
-    "friction_viscous": "N·m·s", "friction_coulomb": "N·m", "friction_smoothing": "rad/s",
-    "motor_slope": "N·m·s", "flywheel_inertia": "kg·m²",
+    "m1": "kg",
+    "m2": "kg",
+    "m3": "kg",
+    "m4": "kg",
+    "l1": "m",
+    "l2": "m",
+    "l3": "m",
+    "rho1": "m",
+    "rho2": "m",
+    "rho3": "m",
+    "J1": "kg·m²",
+    "J2": "kg·m²",
+    "J3": "kg·m²",
+    "J4": "kg·m²",
+    "R_d": "m",
+    "b": "m",
+    "zeta_g": "rad",
+    "zeta_o": "rad",
+    "g": "m/s²",
+    "K": "N/m^1.5",
+    "mu": "N·s/m^(1+n)",
+    "n": "-",
+    "chi": "s/m",
+    "r0": "m",
+    "omega": "rad/s",
+    "theta10": "rad",
+    "friction_viscous": "N·m·s",
+    "friction_coulomb": "N·m",
+    "friction_smoothing": "rad/s",
+    "motor_slope": "N·m·s",
+    "flywheel_inertia": "kg·m²",
 }
 
 
@@ -116,8 +155,7 @@ class Params(eqx.Module):
 
     # --- constructors in the rig's units -------------------------------------------------
     @classmethod
-    def paper(cls, *, clearance_mm: float | None = None, rpm: float | None = None,
-              **overrides) -> Params:
+    def paper(cls, *, clearance_mm: float | None = None, rpm: float | None = None, **overrides) -> Params:
         """The paper's values (Table B1, K = 1e9 N/m^1.5, μ = 2, n = 1) at a given
         clearance (mm, default 0.07) and crank speed (rpm, default 75); other fields by
         SI keyword (r0= or omega= instead of the rig units, not both)."""
@@ -129,8 +167,14 @@ class Params(eqx.Module):
         return p
 
     @classmethod
-    def from_rig(cls, *, clearance_mm: float | None = None, rpm: float | None = None,
-                 validate: bool = True, **si_fields) -> Params:
+    def from_rig(
+        cls,
+        *,
+        clearance_mm: float | None = None,
+        rpm: float | None = None,
+        validate: bool = True,
+        **si_fields,
+    ) -> Params:
         """Build parameters from rig units: clearance in mm, crank speed in rpm; every
         other field by its SI name (K=..., mu=...). Values are validated."""
         names = {f.name for f in fields(cls)}
@@ -158,8 +202,11 @@ class Params(eqx.Module):
         for k in changes:
             if k not in names:
                 raise InputError(f"unknown parameter {k!r}; allowed: {', '.join(sorted(names))}")
-        return eqx.tree_at(lambda p: [getattr(p, k) for k in changes], self,
-                           [jnp.asarray(v, jnp.float64) for v in changes.values()])
+        return eqx.tree_at(
+            lambda p: [getattr(p, k) for k in changes],
+            self,
+            [jnp.asarray(v, jnp.float64) for v in changes.values()],
+        )
 
     # --- rig-unit views --------------------------------------------------------------------
     @property

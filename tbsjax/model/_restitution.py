@@ -40,9 +40,16 @@ def restitution(p: Params, *, m_eff=1.05, v_impact=0.01, damping: str = "paper")
 
     y0 = jnp.stack([jnp.zeros_like(v) + 1e-30, v])  # just inside contact
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field), diffrax.Tsit5(), 0.0, 4.0 * tH, tH / 200, y0,
+        diffrax.ODETerm(field),
+        diffrax.Tsit5(),
+        0.0,
+        4.0 * tH,
+        tH / 200,
+        y0,
         stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-14 + 0.0 * v),
-        max_steps=20_000, throw=False)
+        max_steps=20_000,
+        throw=False,
+    )
     return -sol.ys[-1, 1] / v
 
 

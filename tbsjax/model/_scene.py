@@ -14,19 +14,47 @@ from dataclasses import dataclass, fields, replace
 from .._errors import InputError
 
 OBSERVABLES = (
-    "theta1", "alpha", "beta", "y3", "y3_ddot", "Md", "Md0", "Fy",
-    "Fa_1", "Fa_2", "Fa_3", "phi_1", "phi_2", "phi_3",
-    "lam_1", "lam_2", "lam_3", "F1y",
+    "theta1",
+    "alpha",
+    "beta",
+    "y3",
+    "y3_ddot",
+    "Md",
+    "Md0",
+    "Fy",
+    "Fa_1",
+    "Fa_2",
+    "Fa_3",
+    "phi_1",
+    "phi_2",
+    "phi_3",
+    "lam_1",
+    "lam_2",
+    "lam_3",
+    "F1y",
 )
 #: observables that exist only when the joint has clearance
-CONTACT_OBSERVABLES = ("Fy", "Fa_1", "Fa_2", "Fa_3", "phi_1", "phi_2", "phi_3",
-                       "lam_1", "lam_2", "lam_3")
+CONTACT_OBSERVABLES = ("Fy", "Fa_1", "Fa_2", "Fa_3", "phi_1", "phi_2", "phi_3", "lam_1", "lam_2", "lam_3")
 #: SI unit suffix of each observable in trace files (MODEL.md: ``name_unit``)
 UNITS = {
-    "theta1": "rad", "alpha": "rad", "beta": "rad", "y3": "m", "y3_ddot": "m_s2",
-    "Md": "Nm", "Md0": "Nm", "Fy": "N", "Fa_1": "N", "Fa_2": "N", "Fa_3": "N",
-    "phi_1": "rad", "phi_2": "rad", "phi_3": "rad", "lam_1": "bool", "lam_2": "bool",
-    "lam_3": "bool", "F1y": "N",
+    "theta1": "rad",
+    "alpha": "rad",
+    "beta": "rad",
+    "y3": "m",
+    "y3_ddot": "m_s2",
+    "Md": "Nm",
+    "Md0": "Nm",
+    "Fy": "N",
+    "Fa_1": "N",
+    "Fa_2": "N",
+    "Fa_3": "N",
+    "phi_1": "rad",
+    "phi_2": "rad",
+    "phi_3": "rad",
+    "lam_1": "bool",
+    "lam_2": "bool",
+    "lam_3": "bool",
+    "F1y": "N",
 }
 
 JOINTS = ("clearance", "ideal")
@@ -93,20 +121,29 @@ class Scene:
         object.__setattr__(self, "outputs", tuple(o for o in OBSERVABLES if o in outs))
         if self.joint == "ideal":
             if self.groove_friction != "off":
-                raise InputError("groove_friction: must be 'off' when joint = 'ideal' (the sleeve does not move)")
+                raise InputError(
+                    "groove_friction: must be 'off' when joint = 'ideal' (the sleeve does not move)"
+                )
             if self.drive != "constant_speed":
-                raise InputError("drive: joint = 'ideal' is solved in closed form and needs drive = 'constant_speed'")
+                raise InputError(
+                    "drive: joint = 'ideal' is solved in closed form and needs drive = 'constant_speed'"
+                )
             if self.energy_audit:
-                raise InputError("energy_audit: needs joint = 'clearance' (the ideal joint "
-                                 "integrates nothing; its energy balance is exact)")
+                raise InputError(
+                    "energy_audit: needs joint = 'clearance' (the ideal joint "
+                    "integrates nothing; its energy balance is exact)"
+                )
             if self.outputs == OBSERVABLES:  # "everything": everything this scene has
-                object.__setattr__(self, "outputs", tuple(o for o in OBSERVABLES
-                                                          if o not in CONTACT_OBSERVABLES))
+                object.__setattr__(
+                    self, "outputs", tuple(o for o in OBSERVABLES if o not in CONTACT_OBSERVABLES)
+                )
             bad = [o for o in self.outputs if o in CONTACT_OBSERVABLES]
             if bad:
                 raise InputError(f"outputs: {', '.join(bad)} need joint = 'clearance'")
         if not self.groove_rotation and self.groove_friction != "off":
-            raise InputError("groove_friction: needs groove_rotation = true (a fixed sleeve has no bearing moment)")
+            raise InputError(
+                "groove_friction: needs groove_rotation = true (a fixed sleeve has no bearing moment)"
+            )
 
     @property
     def free_coordinates(self) -> tuple[int, ...]:

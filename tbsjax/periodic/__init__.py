@@ -14,4 +14,18 @@ from ._orbit import orbit_sensitivities as orbit_sensitivities
 from ._orbit import periodic_orbit as periodic_orbit
 from ._orbit import periodic_orbit_fixed as periodic_orbit_fixed
 
-__all__ = ["DEFAULT_SOLVER", "ORBIT_STATUS", "ORBIT_STATUS_NAMES", "PeriodicOrbit", "check_scene", "default_tol", "flow", "flow_with_sensitivities", "orbit_sensitivities", "periodic_orbit", "periodic_orbit_fixed", "revolution_map", "settle"]
+__all__ = [
+    "DEFAULT_SOLVER",
+    "ORBIT_STATUS",
+    "ORBIT_STATUS_NAMES",
+    "PeriodicOrbit",
+    "check_scene",
+    "default_tol",
+    "flow",
+    "flow_with_sensitivities",
+    "orbit_sensitivities",
+    "periodic_orbit",
+    "periodic_orbit_fixed",
+    "revolution_map",
+    "settle",
+]

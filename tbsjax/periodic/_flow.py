@@ -19,7 +19,6 @@ T = 2π/ω. The flow over given times from y(0) = y0 at t = 0 (crank angle θ10)
 States use the layout of :func:`tbsjax.model.vector_field`.
 """
 
-
 from __future__ import annotations
 
 import functools
@@ -42,7 +41,6 @@ from ..solve._factory import primal_norm, stepping
 DEFAULT_SOLVER = SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=200_000)
 
 
-
 def check_scene(scene: Scene, solver: SolverConfig) -> None:
     """InputError unless a periodic orbit of `scene` is defined (constant crank speed,
     clearance joint, no accumulating audit states)."""
@@ -51,27 +49,41 @@ def check_scene(scene: Scene, solver: SolverConfig) -> None:
     if not isinstance(solver, SolverConfig):
         raise InputError(f"solver: must be a tbsjax.SolverConfig, got {type(solver).__name__}")
     if scene.joint != "clearance":
-        raise InputError("joint: a periodic orbit needs joint = 'clearance' (the ideal joint "
-                         "has no state; its motion is periodic in closed form)")
+        raise InputError(
+            "joint: a periodic orbit needs joint = 'clearance' (the ideal joint "
+            "has no state; its motion is periodic in closed form)"
+        )
     if scene.drive != "constant_speed":
-        raise InputError("drive: a periodic orbit needs drive = 'constant_speed' (with the "
-                         "motor the period is not known in advance)")
+        raise InputError(
+            "drive: a periodic orbit needs drive = 'constant_speed' (with the "
+            "motor the period is not known in advance)"
+        )
     if scene.energy_audit:
-        raise InputError("energy_audit: must be false for a periodic orbit (the audit's work "
-                         "and dissipation grow every cycle, they are not periodic)")
+        raise InputError(
+            "energy_audit: must be false for a periodic orbit (the audit's work "
+            "and dissipation grow every cycle, they are not periodic)"
+        )
 
 
 def _solve(p: Params, y0, saveat, t1, *, scene, solver, terms_and_state=None, args=None):
     """One diffeqsolve from t = 0 (throw=False, forward-mode adjoint); the error control
     is on the primal states only (tbsjax.solve.primal_norm)."""
     ctrl, stepper = stepping(p, scene, solver, reverse=False, norm=primal_norm)
-    term, state = terms_and_state if terms_and_state is not None else \
-        (diffrax.ODETerm(vector_field), y0)
-    return diffrax.diffeqsolve(term, stepper, t0=0.0, t1=t1, dt0=solver.dt0, y0=state,
-                               args=(p, scene) if args is None else args, saveat=saveat,
-                               stepsize_controller=ctrl,
-                               max_steps=solver.max_steps, throw=False,
-                               adjoint=diffrax.ForwardMode())
+    term, state = terms_and_state if terms_and_state is not None else (diffrax.ODETerm(vector_field), y0)
+    return diffrax.diffeqsolve(
+        term,
+        stepper,
+        t0=0.0,
+        t1=t1,
+        dt0=solver.dt0,
+        y0=state,
+        args=(p, scene) if args is None else args,
+        saveat=saveat,
+        stepsize_controller=ctrl,
+        max_steps=solver.max_steps,
+        throw=False,
+        adjoint=diffrax.ForwardMode(),
+    )
 
 
 def _tangent_term(names: tuple[str, ...], scene: Scene):
@@ -96,8 +108,9 @@ def _tangent_term(names: tuple[str, ...], scene: Scene):
 
 def _check_sensitivity_solver(solver: SolverConfig):
     if solver.implicit:
-        raise InputError(f"solver: forward sensitivities need an explicit solver (e.g. "
-                         f"'Tsit5'), got {solver.name!r}")
+        raise InputError(
+            f"solver: forward sensitivities need an explicit solver (e.g. 'Tsit5'), got {solver.name!r}"
+        )
 
 
 def _check_wrt(wrt):
@@ -112,8 +125,15 @@ def _check_wrt(wrt):
 
 
 @traced_without_callbacks
-def flow_with_sensitivities(params: Params, y0, t_save, *, scene: Scene = Scene(),
-                            solver: SolverConfig = DEFAULT_SOLVER, wrt=("K", "mu")):
+def flow_with_sensitivities(
+    params: Params,
+    y0,
+    t_save,
+    *,
+    scene: Scene = Scene(),
+    solver: SolverConfig = DEFAULT_SOLVER,
+    wrt=("K", "mu"),
+):
     """States and forward sensitivities at `t_save` from y(0) = y0, one diffeqsolve
     (pure; jit/vmap-able; never raises).
 
@@ -140,11 +160,13 @@ def flow_with_sensitivities(params: Params, y0, t_save, *, scene: Scene = Scene(
     # primal and steps stay unbatched (a batched JVP is ~2× cheaper than linearize +
     # vmap of one-hot parameter tangents, measured: docs/notes/issue-12.md)
     (dys_dy0, dys_dp), (ys, code) = jax.jacfwd(states, argnums=(0, 1), has_aux=True)(
-        y0, {k: getattr(params, k) for k in wrt})
+        y0, {k: getattr(params, k) for k in wrt}
+    )
     return ys, dys_dy0, dys_dp, code.astype(jnp.int32)
 
 
 # --- the stroboscopic map -------------------------------------------------------------
+
 
 def _is_zero(t):
     return isinstance(t, jax.custom_derivatives.SymbolicZero)
@@ -178,9 +200,16 @@ def _flow_fn(scene: Scene, solver: SolverConfig):
         names = tuple(k for k in Params.__dataclass_fields__ if not _is_zero(getattr(dp, k)))
         dtheta = {k: getattr(dp, k) for k in names}
         s0 = jnp.zeros_like(y0) if _is_zero(dy0) else dy0
-        sol = _solve(p, y0, diffrax.SaveAt(ts=ts), ts[-1], scene=scene, solver=solver,
-                     terms_and_state=(_tangent_term(names, scene), (y0, s0)),
-                     args=(p, scene, dtheta))
+        sol = _solve(
+            p,
+            y0,
+            diffrax.SaveAt(ts=ts),
+            ts[-1],
+            scene=scene,
+            solver=solver,
+            terms_and_state=(_tangent_term(names, scene), (y0, s0)),
+            args=(p, scene, dtheta),
+        )
         failed = sol.result != diffrax.RESULTS.successful
         ys, dys = sol.ys  # (M, n), (M, n)
         if not _is_zero(dts):
@@ -194,33 +223,40 @@ def _flow_fn(scene: Scene, solver: SolverConfig):
 
 
 @traced_without_callbacks
-def flow(params: Params, y0, t_save, *, scene: Scene = Scene(),
-         solver: SolverConfig = DEFAULT_SOLVER):
+def flow(params: Params, y0, t_save, *, scene: Scene = Scene(), solver: SolverConfig = DEFAULT_SOLVER):
     """States at `t_save` (M,) from y(0) = y0 at t = 0 (pure; jit/vmap/jacfwd-able):
     (ys (M, n), failed () float: the diffrax RESULTS code, 0 = success; ys NaN if
     not). ``jax.jacfwd``/``jax.jvp`` with
     respect to params, y0 or t_save use forward sensitivities integrated with the primal
     (explicit solvers; implicit ones differentiate through diffrax in forward mode). The
     model of a record: the orbit's y0 and the record's times (t = (θ1 − θ10)/ω)."""
-    return _flow_fn(scene, solver)(params, jnp.asarray(y0, jnp.float64),
-                                   jnp.asarray(t_save, jnp.float64))
+    return _flow_fn(scene, solver)(params, jnp.asarray(y0, jnp.float64), jnp.asarray(t_save, jnp.float64))
 
 
 @traced_without_callbacks
-def revolution_map(params: Params, y0, *, period: int = 1, scene: Scene = Scene(),
-                   solver: SolverConfig = DEFAULT_SOLVER):
+def revolution_map(
+    params: Params, y0, *, period: int = 1, scene: Scene = Scene(), solver: SolverConfig = DEFAULT_SOLVER
+):
     """P^N(y0): the state after N = `period` crank revolutions from y0 at t = 0 (pure;
     jit/vmap/jacfwd-able). Returns (y1 (n,), failed () float: diffrax RESULTS code, 0 =
     success); y1 is NaN if failed.
     Derivatives as :func:`flow` (the end time N·2π/ω carries ω's tangent)."""
-    ys, failed = _flow_fn(scene, solver)(params, jnp.asarray(y0, jnp.float64),
-                                         (int(period) * params.period)[None])
+    ys, failed = _flow_fn(scene, solver)(
+        params, jnp.asarray(y0, jnp.float64), (int(period) * params.period)[None]
+    )
     return ys[0], failed
 
 
 @traced_without_callbacks
-def settle(params: Params, y0, cycles, *, scene: Scene = Scene(),
-           solver: SolverConfig = DEFAULT_SOLVER, save_each: bool = False):
+def settle(
+    params: Params,
+    y0,
+    cycles,
+    *,
+    scene: Scene = Scene(),
+    solver: SolverConfig = DEFAULT_SOLVER,
+    save_each: bool = False,
+):
     """Integrate `cycles` revolutions from y0 (pure). Returns (y (n,), status) or, with
     save_each (static; cycles then static too), ((cycles, n) states after each revolution,
     status)."""

@@ -100,8 +100,15 @@ class PeriodicOrbit(eqx.Module):
 
 
 @traced_without_callbacks
-def orbit_sensitivities(params: Params, y0, *, period: int = 1, scene: Scene = Scene(),
-                        solver: SolverConfig = DEFAULT_SOLVER, wrt=("K", "mu")):
+def orbit_sensitivities(
+    params: Params,
+    y0,
+    *,
+    period: int = 1,
+    scene: Scene = Scene(),
+    solver: SolverConfig = DEFAULT_SOLVER,
+    wrt=("K", "mu"),
+):
     """dy*/dθ at a fixed point y0 of P^N (an orbit's y0) by the implicit function
     theorem, dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ, both factors from one
     flow_with_sensitivities solve over the N revolutions (pure; jit/vmap-able; never
@@ -115,8 +122,7 @@ def orbit_sensitivities(params: Params, y0, *, period: int = 1, scene: Scene = S
     """
     wrt = _check_wrt(wrt)
     t1 = int(period) * params.period
-    ys, dy0, dp, status = flow_with_sensitivities(params, y0, t1[None], scene=scene,
-                                                  solver=solver, wrt=wrt)
+    ys, dy0, dp, status = flow_with_sensitivities(params, y0, t1[None], scene=scene, solver=solver, wrt=wrt)
     jac = dy0[0]
     A = jnp.eye(jac.shape[0]) - jac
     out = {}
@@ -135,6 +141,7 @@ def _multipliers(p, y0, period, scene, solver):
     def step(y):
         y1, code = revolution_map(p, y, period=period, scene=scene, solver=solver)
         return y1, (y1, code)
+
     J, (y1, failed) = jax.jacfwd(step, has_aux=True)(y0)
     J = jnp.where(jnp.isfinite(J), J, 0.0)
     m = jnp.linalg.eigvals(J)
@@ -143,10 +150,18 @@ def _multipliers(p, y0, period, scene, solver):
 
 
 @traced_without_callbacks
-def periodic_orbit_fixed(params: Params, y_guess, *, period: int = 1, scene: Scene = Scene(),
-                         solver: SolverConfig = DEFAULT_SOLVER, tol: float | None = None,
-                         max_newton: int = 10, method: str = "newton",
-                         multipliers: bool = True) -> PeriodicOrbit:
+def periodic_orbit_fixed(
+    params: Params,
+    y_guess,
+    *,
+    period: int = 1,
+    scene: Scene = Scene(),
+    solver: SolverConfig = DEFAULT_SOLVER,
+    tol: float | None = None,
+    max_newton: int = 10,
+    method: str = "newton",
+    multipliers: bool = True,
+) -> PeriodicOrbit:
     """Newton on P^N(y) = y from y_guess for a static period N (pure; jit/vmap-able;
     never raises: the status says what happened).
 
@@ -175,6 +190,7 @@ def periodic_orbit_fixed(params: Params, y_guess, *, period: int = 1, scene: Sce
         raise InputError(f"period: must be an integer >= 1, got {period!r}")
     tol = default_tol(solver) if tol is None else float(tol)
     y_guess = jnp.asarray(y_guess, jnp.float64)
+
     def residual(z, args):
         p, yg = args
         scale = state_scale(scene, p)
@@ -185,39 +201,60 @@ def periodic_orbit_fixed(params: Params, y_guess, *, period: int = 1, scene: Sce
     root_finder = optx.Newton if method == "newton" else optx.Chord
     newton = root_finder(rtol=tol, atol=tol, norm=optx.max_norm)
     z0 = jnp.zeros_like(y_guess)
-    sol = optx.root_find(residual, newton, z0, args=(params, y_guess), has_aux=True,
-                         max_steps=max_newton, throw=False)
+    sol = optx.root_find(
+        residual, newton, z0, args=(params, y_guess), has_aux=True, max_steps=max_newton, throw=False
+    )
     y_star = y_guess + state_scale(scene, params) * sol.value
     if multipliers:
         y1, mult, failed = _multipliers(params, y_star, period, scene, solver)
     else:
-        y1, failed = revolution_map(*jax.lax.stop_gradient((params, y_star)), period=period,
-                                    scene=scene, solver=solver)
+        y1, failed = revolution_map(
+            *jax.lax.stop_gradient((params, y_star)), period=period, scene=scene, solver=solver
+        )
         mult = jnp.full(y_star.shape, jnp.nan + 0j)
     scale = jax.lax.stop_gradient(state_scale(scene, params))
     res = jnp.max(jnp.abs((y1 - jax.lax.stop_gradient(y_star)) / scale))
     converged = (sol.result == optx.RESULTS.successful) & jnp.isfinite(res) & (res <= 10 * tol)
     solver_failed = (failed > 0) | (sol.aux > 0)
     stable = (jnp.max(jnp.abs(mult)) < 1.0) if multipliers else jnp.asarray(True)
-    status = jnp.where(solver_failed, ORBIT_STATUS["solver_failed"],
-                       jnp.where(~converged, ORBIT_STATUS["not_converged"],
-                                 jnp.where(stable, ORBIT_STATUS["periodic"],
-                                           ORBIT_STATUS["unstable"]))).astype(jnp.int32)
+    status = jnp.where(
+        solver_failed,
+        ORBIT_STATUS["solver_failed"],
+        jnp.where(
+            ~converged,
+            ORBIT_STATUS["not_converged"],
+            jnp.where(stable, ORBIT_STATUS["periodic"], ORBIT_STATUS["unstable"]),
+        ),
+    ).astype(jnp.int32)
     found = (status == ORBIT_STATUS["periodic"]) | (status == ORBIT_STATUS["unstable"])
     mult = jnp.where(converged & ~solver_failed, mult, jnp.nan + 0j)
-    return PeriodicOrbit(y0=y_star, period=jnp.where(found, period, 0).astype(jnp.int32),
-                         multipliers=mult, status=status,
-                         ok=status == ORBIT_STATUS["periodic"], residual=res,
-                         newton_iterations=jnp.asarray(sol.stats["num_steps"], jnp.int32))
+    return PeriodicOrbit(
+        y0=y_star,
+        period=jnp.where(found, period, 0).astype(jnp.int32),
+        multipliers=mult,
+        status=status,
+        ok=status == ORBIT_STATUS["periodic"],
+        residual=res,
+        newton_iterations=jnp.asarray(sol.stats["num_steps"], jnp.int32),
+    )
 
 
 # --- the user-facing entry point -----------------------------------------------------------
 
+
 @functools.cache
 def _compiled_fixed(scene, solver, period, tol, max_newton, method="newton"):
-    return jax.jit(functools.partial(periodic_orbit_fixed, period=period, scene=scene,
-                                     solver=solver, tol=tol, max_newton=max_newton,
-                                     method=method))
+    return jax.jit(
+        functools.partial(
+            periodic_orbit_fixed,
+            period=period,
+            scene=scene,
+            solver=solver,
+            tol=tol,
+            max_newton=max_newton,
+            method=method,
+        )
+    )
 
 
 @functools.cache
@@ -230,10 +267,18 @@ def _check_count(name, v, lo, hi):
         raise InputError(f"{name}: must be an integer in [{lo}, {hi}], got {v!r}")
 
 
-def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConfig = DEFAULT_SOLVER,
-                   y_guess=None, settle_cycles: int = 5, max_period: int = 4,
-                   tol: float | None = None, max_newton: int = 10,
-                   method: str = "newton") -> PeriodicOrbit:
+def periodic_orbit(
+    params: Params,
+    *,
+    scene: Scene = Scene(),
+    solver: SolverConfig = DEFAULT_SOLVER,
+    y_guess=None,
+    settle_cycles: int = 5,
+    max_period: int = 4,
+    tol: float | None = None,
+    max_newton: int = 10,
+    method: str = "newton",
+) -> PeriodicOrbit:
     """The settled periodic motion of the mechanism at constant crank speed.
 
     params         Params (concrete; validated)
@@ -269,8 +314,9 @@ def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConf
     n = n_states(scene)
     y = initial_y(params, scene) if y_guess is None else jnp.asarray(y_guess, jnp.float64)
     if y.shape != (n,) or not bool(jnp.all(jnp.isfinite(y))):
-        raise InputError(f"y_guess: must be {n} finite numbers (state layout of "
-                         f"tbsjax.model), got shape {tuple(y.shape)}")
+        raise InputError(
+            f"y_guess: must be {n} finite numbers (state layout of tbsjax.model), got shape {tuple(y.shape)}"
+        )
     settle_fn = _compiled_settle(scene, solver)
     first_bad = None
     for N in range(1, max_period + 1):
@@ -284,8 +330,10 @@ def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConf
         orbit = jax.tree_util.tree_map(np.asarray, orbit)
         if bool(orbit.ok):
             return orbit
-        if first_bad is None or (int(first_bad.status) != ORBIT_STATUS["unstable"]
-                                 and int(orbit.status) == ORBIT_STATUS["unstable"]):
+        if first_bad is None or (
+            int(first_bad.status) != ORBIT_STATUS["unstable"]
+            and int(orbit.status) == ORBIT_STATUS["unstable"]
+        ):
             first_bad = orbit
         if int(orbit.status) == ORBIT_STATUS["solver_failed"]:
             break
@@ -296,9 +344,12 @@ def periodic_orbit(params: Params, *, scene: Scene = Scene(), solver: SolverConf
 
 def _failed(n, y, status, orbit=None):
     code = ORBIT_STATUS[status]
-    return PeriodicOrbit(y0=np.asarray(y), period=np.asarray(0, np.int32),
-                         multipliers=np.full(n, np.nan + 0j),
-                         status=np.asarray(code, np.int32), ok=np.asarray(False),
-                         residual=np.asarray(np.nan if orbit is None else orbit.residual),
-                         newton_iterations=np.asarray(0 if orbit is None else
-                                                      orbit.newton_iterations, np.int32))
+    return PeriodicOrbit(
+        y0=np.asarray(y),
+        period=np.asarray(0, np.int32),
+        multipliers=np.full(n, np.nan + 0j),
+        status=np.asarray(code, np.int32),
+        ok=np.asarray(False),
+        residual=np.asarray(np.nan if orbit is None else orbit.residual),
+        newton_iterations=np.asarray(0 if orbit is None else orbit.newton_iterations, np.int32),
+    )

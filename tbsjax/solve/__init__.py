@@ -20,4 +20,24 @@ from ._simulate import simulate as simulate
 from ._simulate import solve_cycles as solve_cycles
 from ._simulate import status_name as status_name
 
-__all__ = ["FusedKvaerno", "NEWTONS", "RawSolution", "SOLVERS_EXPLICIT", "SOLVERS_IMPLICIT", "STATUS_NAMES", "SolveStats", "SolverConfig", "Trace", "check_run_args", "finish", "initial_y", "make_solver", "run_pool", "sample_times", "simulate", "solve_cycles", "status_name", "stepping"]
+__all__ = [
+    "FusedKvaerno",
+    "NEWTONS",
+    "RawSolution",
+    "SOLVERS_EXPLICIT",
+    "SOLVERS_IMPLICIT",
+    "STATUS_NAMES",
+    "SolveStats",
+    "SolverConfig",
+    "Trace",
+    "check_run_args",
+    "finish",
+    "initial_y",
+    "make_solver",
+    "run_pool",
+    "sample_times",
+    "simulate",
+    "solve_cycles",
+    "status_name",
+    "stepping",
+]

@@ -64,15 +64,21 @@ class SolverConfig:
 
         solver = getattr(diffrax, str(self.name), None)
         if not isinstance(solver, type) or not issubclass(solver, diffrax.AbstractSolver):
-            raise InputError(f"solver: unknown diffrax solver {self.name!r}; e.g. "
-                             f"{', '.join(SOLVERS_IMPLICIT + SOLVERS_EXPLICIT)}")
+            raise InputError(
+                f"solver: unknown diffrax solver {self.name!r}; e.g. "
+                f"{', '.join(SOLVERS_IMPLICIT + SOLVERS_EXPLICIT)}"
+            )
         # The PID controller needs an error estimate, and the vector field is one ODETerm:
         # fixed-step (Euler), SDE and split (KenCarp, SemiImplicitEuler) solvers would only
         # fail later, inside the compile.
-        if (not issubclass(solver, diffrax.AbstractAdaptiveSolver)
-                or getattr(solver, "term_structure", None) is not diffrax.AbstractTerm):
-            raise InputError(f"solver: {self.name!r} is not an adaptive ODE solver; use one of "
-                             f"{', '.join(SOLVERS_IMPLICIT + SOLVERS_EXPLICIT)}")
+        if (
+            not issubclass(solver, diffrax.AbstractAdaptiveSolver)
+            or getattr(solver, "term_structure", None) is not diffrax.AbstractTerm
+        ):
+            raise InputError(
+                f"solver: {self.name!r} is not an adaptive ODE solver; use one of "
+                f"{', '.join(SOLVERS_IMPLICIT + SOLVERS_EXPLICIT)}"
+            )
         for name, lo, hi in (("rtol", 1e-14, 1.0), ("atol", 1e-16, 1.0)):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not (lo <= v <= hi):
@@ -81,11 +87,17 @@ class SolverConfig:
             raise InputError(f"max_steps: must be an integer >= 10, got {self.max_steps!r}")
         if self.newton not in NEWTONS:
             raise InputError(f"newton: must be one of {', '.join(map(repr, NEWTONS))}, got {self.newton!r}")
-        if isinstance(self.kappa, bool) or not isinstance(self.kappa, (int, float)) \
-                or not (1e-6 <= self.kappa <= 1.0):
+        if (
+            isinstance(self.kappa, bool)
+            or not isinstance(self.kappa, (int, float))
+            or not (1e-6 <= self.kappa <= 1.0)
+        ):
             raise InputError(f"kappa: must be a number in [1e-06, 1], got {self.kappa!r}")
-        if isinstance(self.max_iters, bool) or not isinstance(self.max_iters, int) \
-                or not (1 <= self.max_iters <= 50):
+        if (
+            isinstance(self.max_iters, bool)
+            or not isinstance(self.max_iters, int)
+            or not (1 <= self.max_iters <= 50)
+        ):
             raise InputError(f"max_iters: must be an integer in [1, 50], got {self.max_iters!r}")
         if not (isinstance(self.root_tol_factor, (int, float)) and self.root_tol_factor > 0):
             raise InputError(f"root_tol_factor: must be > 0 1/s, got {self.root_tol_factor!r}")

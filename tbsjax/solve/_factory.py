@@ -18,8 +18,7 @@ def primal_norm(err):
     return optx.rms_norm(err[0]) if isinstance(err, tuple) else optx.rms_norm(err)
 
 
-def make_solver(cfg: SolverConfig, rtol=None, atol=None, reverse: bool = True,
-                batched: bool = False):
+def make_solver(cfg: SolverConfig, rtol=None, atol=None, reverse: bool = True, batched: bool = False):
     """The diffrax solver of `cfg`; rtol () and atol (n_states,) are the step-size
     controller's tolerances (default cfg.rtol, cfg.atol), from which an implicit
     solver's root finder takes its own.
@@ -40,17 +39,32 @@ def make_solver(cfg: SolverConfig, rtol=None, atol=None, reverse: bool = True,
     if cfg.newton == "fused" and cfg.name in SOLVERS_IMPLICIT:
         from ._fused_kvaerno import FusedKvaerno
 
-        return FusedKvaerno(rtol=rtol, atol=atol, kappa=cfg.kappa, order_=int(cfg.name[-1]),
-                            max_iters=cfg.max_iters, loop="bounded" if reverse else "lax",
-                            batched=batched)
+        return FusedKvaerno(
+            rtol=rtol,
+            atol=atol,
+            kappa=cfg.kappa,
+            order_=int(cfg.name[-1]),
+            max_iters=cfg.max_iters,
+            loop="bounded" if reverse else "lax",
+            batched=batched,
+        )
     if cfg.newton == "verychord":  # diffrax's default, kept for comparison
         return cls(root_finder=diffrax.with_stepsize_controller_tols(diffrax.VeryChord)())
     finder = optx.Chord if cfg.newton == "chord" else optx.Newton
     return cls(root_finder=finder(rtol=rtol, atol=atol * cfg.root_tol_factor))
 
 
-def stepping(p: Params, scene: Scene, solver: SolverConfig, rtol=None, atol=None, *,
-             reverse: bool = False, batched: bool = False, norm=None):
+def stepping(
+    p: Params,
+    scene: Scene,
+    solver: SolverConfig,
+    rtol=None,
+    atol=None,
+    *,
+    reverse: bool = False,
+    batched: bool = False,
+    norm=None,
+):
     """(step-size controller, diffrax solver) of one solve: the PID controller with the
     configured coefficients and per-state absolute tolerances atol × state_scale, and the
     solver of `cfg` with the same tolerances (:func:`make_solver`). Every solve of tbsjax
@@ -63,8 +77,11 @@ def stepping(p: Params, scene: Scene, solver: SolverConfig, rtol=None, atol=None
     atol = solver.atol if atol is None else atol
     atol_states = atol * state_scale(scene, p)
     controller = diffrax.PIDController(
-        rtol=rtol, atol=atol_states,
-        pcoeff=solver.pcoeff, icoeff=solver.icoeff, dcoeff=solver.dcoeff,
+        rtol=rtol,
+        atol=atol_states,
+        pcoeff=solver.pcoeff,
+        icoeff=solver.icoeff,
+        dcoeff=solver.dcoeff,
         **({} if norm is None else {"norm": norm}),
     )
     return controller, make_solver(solver, rtol, atol_states, reverse=reverse, batched=batched)

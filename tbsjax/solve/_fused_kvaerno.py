@@ -131,8 +131,15 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
         zero = jnp.zeros((), jnp.int32)
         # no Jacobian yet: the first step computes it (one copy fewer in the compiled graph)
         n = y0.shape[0]
-        return FusedState(terms.vf(t0, y0, args), jnp.zeros((n, n), y0.dtype),
-                          jnp.ones((), bool), jnp.ones((), y0.dtype), zero, zero, zero)
+        return FusedState(
+            terms.vf(t0, y0, args),
+            jnp.zeros((n, n), y0.dtype),
+            jnp.ones((), bool),
+            jnp.ones((), y0.dtype),
+            zero,
+            zero,
+            zero,
+        )
 
     def step(self, terms, t0, t1, y0, args, solver_state: FusedState, made_jump):
         tab = _TABLEAUS[self.order_]
@@ -167,8 +174,9 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
         if self.batched:  # no branches under vmap: a fresh Jacobian every step
             J, n_jac = jacobian(t0, y0), st.jacobians + 1
         else:  # the Jacobian the last step found slow is recomputed here (else skipped)
-            J, n_jac = jax.lax.cond(st.refresh, lambda: (jacobian(t0, y0), st.jacobians + 1),
-                                    lambda: (st.jac, st.jacobians))
+            J, n_jac = jax.lax.cond(
+                st.refresh, lambda: (jacobian(t0, y0), st.jacobians + 1), lambda: (st.jac, st.jacobians)
+            )
 
         def stage(i, carry):
             ks, J, W_inv, eta, ok, slow, iters, n_jac, n_retry = carry
@@ -196,10 +204,18 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
                     failed = ~done & (~finite | (theta >= 1.0) | (k + 1 >= self.max_iters))
                     return k + 1, Y, nrm, eta, done, failed, jnp.maximum(th_max, theta)
 
-                z0 = (int0, Y, jnp.full((), jnp.inf, dtype), jnp.maximum(eta, 1e-16) ** 0.8,
-                      false, false, jnp.zeros((), dtype))
+                z0 = (
+                    int0,
+                    Y,
+                    jnp.full((), jnp.inf, dtype),
+                    jnp.maximum(eta, 1e-16) ** 0.8,
+                    false,
+                    false,
+                    jnp.zeros((), dtype),
+                )
                 k, Y, _, eta, done, _, th_max = while_loop(
-                    cond, body, z0, max_steps=self.max_iters, kind=self.loop)
+                    cond, body, z0, max_steps=self.max_iters, kind=self.loop
+                )
                 return Y, done, k, eta, th_max
 
             Y, done, k1, eta, th_max = newton(Y_pred, J, W_inv, eta)
@@ -218,15 +234,23 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
                 k2 = int0
             else:
                 Y, done, k2, eta, th_max, J, W_inv, n_jac, n_retry = jax.lax.cond(
-                    done, lambda: (Y, done, int0, eta, th_max, J, W_inv, n_jac, n_retry),
-                    relinearise)
+                    done, lambda: (Y, done, int0, eta, th_max, J, W_inv, n_jac, n_retry), relinearise
+                )
             ks = ks.at[i].set((Y - base) / gamma)
-            return (ks, J, W_inv, eta, ok & done, slow | (th_max > self.slow_theta),
-                    iters + k1 + k2, n_jac, n_retry)
+            return (
+                ks,
+                J,
+                W_inv,
+                eta,
+                ok & done,
+                slow | (th_max > self.slow_theta),
+                iters + k1 + k2,
+                n_jac,
+                n_retry,
+            )
 
         ks = jnp.zeros((s, n), dtype).at[0].set(h * f0)
-        carry = (ks, J, w_inverse(J), st.eta, jnp.ones((), bool), false, st.iterations, n_jac,
-                 st.retries)
+        carry = (ks, J, w_inverse(J), st.eta, jnp.ones((), bool), false, st.iterations, n_jac, st.retries)
         ks, J, _, eta, ok, slow, iters, n_jac, n_retry = jax.lax.fori_loop(1, s, stage, carry)
 
         b_sol = jnp.asarray(tab.b_sol, dtype)

@@ -92,17 +92,27 @@ def start(p: Params, member, cycles, *, scene: Scene, solver: SolverConfig, samp
     t_end = jnp.asarray(cycles * p.period, jnp.float64)
     y0 = initial_y(p, scene)
     t0 = jnp.zeros((), jnp.float64)
-    tnext, cstate = controller.init(terms, t0, t_end, y0, solver.dt0, args, stepper.func,
-                                    stepper.error_order(terms))
+    tnext, cstate = controller.init(
+        terms, t0, t_end, y0, solver.dt0, args, stepper.func, stepper.error_order(terms)
+    )
     tnext = jnp.minimum(tnext, t_end)
     sstate = stepper.init(terms, t0, tnext, y0, args)
     t_floor = t1_clip_floor(t_end)
     zero = jnp.zeros((), jnp.int32)
     motion = Motion(t0, tnext, y0, sstate, cstate, zero, zero, zero)
-    return Slot(jnp.asarray(member, jnp.int32), jnp.ones((), bool), p,
-                sample_times(p, cycles, samples), t_end, t_floor, y0, motion, zero,
-                sample_times(p, cycles, samples)[0],
-                jnp.zeros((samples, y0.shape[0]), jnp.float64))
+    return Slot(
+        jnp.asarray(member, jnp.int32),
+        jnp.ones((), bool),
+        p,
+        sample_times(p, cycles, samples),
+        t_end,
+        t_floor,
+        y0,
+        motion,
+        zero,
+        sample_times(p, cycles, samples)[0],
+        jnp.zeros((samples, y0.shape[0]), jnp.float64),
+    )
 
 
 def running(m: Motion, t_end, max_steps: int):
@@ -112,8 +122,9 @@ def running(m: Motion, t_end, max_steps: int):
 
 def status(m: Motion, t_end, max_steps: int):
     """The final RESULTS code: diffrax's, or max_steps_reached short of the end."""
-    return jnp.where((m.result == SUCCESSFUL) & (m.tprev < t_end), MAX_STEPS_REACHED,
-                     m.result).astype(jnp.int32)
+    return jnp.where((m.result == SUCCESSFUL) & (m.tprev < t_end), MAX_STEPS_REACHED, m.result).astype(
+        jnp.int32
+    )
 
 
 def advance(p: Params, t_end, t_floor, m: Motion, *, scene: Scene, solver: SolverConfig):
@@ -121,25 +132,26 @@ def advance(p: Params, t_end, t_floor, m: Motion, *, scene: Scene, solver: Solve
     returns the new Motion, whether the step was kept, and its dense output."""
     terms, controller, stepper = _machinery(p, scene, solver)
     args = (p, scene)
-    y1, y_error, dense, sstate, sres = stepper.step(terms, m.tprev, m.tnext, m.y, args,
-                                                    m.solver_state, False)
+    y1, y_error, dense, sstate, sres = stepper.step(terms, m.tprev, m.tnext, m.y, args, m.solver_state, False)
     y_error = jnp.where(jnp.isnan(y_error), jnp.inf, y_error)
     keep, tprev, tnext, _, cstate, cres = controller.adapt_step_size(
-        m.tprev, m.tnext, m.y, y1, args, y_error, stepper.error_order(terms), m.controller_state)
+        m.tprev, m.tnext, m.y, y1, args, y_error, stepper.error_order(terms), m.controller_state
+    )
     tprev = jnp.minimum(tprev, t_end)
     tnext = clip_to_end(tprev, tnext, t_end, t_floor, keep)
     y = jnp.where(keep, y1, m.y)
     sstate = jax.tree.map(lambda a, b: jnp.where(keep, a, b), sstate, m.solver_state)
     result = merge_results(m.result, sres, cres, keep)
-    new = Motion(tprev, tnext, y, sstate, cstate, m.steps + 1,
-                 m.accepted + keep.astype(jnp.int32), result)
+    new = Motion(tprev, tnext, y, sstate, cstate, m.steps + 1, m.accepted + keep.astype(jnp.int32), result)
     return new, keep, dense
 
 
 def _where_rows(mask, new, old):
     """Per-slot select between two batched pytrees."""
+
     def one(a, b):
         return jnp.where(mask.reshape(mask.shape + (1,) * (a.ndim - 1)), a, b)
+
     return jax.tree.map(one, new, old)
 
 
@@ -148,8 +160,9 @@ def step_slots(sl: Slot, live, *, scene: Scene, solver: SolverConfig) -> Slot:
     b, samples = sl.ys.shape[:2]
     rows = jnp.arange(b)
     interp_cls = _machinery(jax.tree.map(lambda a: a[0], sl.p), scene, solver)[2].interpolation_cls
-    new, keep, dense = jax.vmap(lambda p, te, tf, m: advance(
-        p, te, tf, m, scene=scene, solver=solver))(sl.p, sl.t_end, sl.t_floor, sl.motion)
+    new, keep, dense = jax.vmap(lambda p, te, tf, m: advance(p, te, tf, m, scene=scene, solver=solver))(
+        sl.p, sl.t_end, sl.t_floor, sl.motion
+    )
     t0, t1 = sl.motion.tprev, sl.motion.tnext
     saving = live & keep
 
@@ -159,23 +172,23 @@ def step_slots(sl: Slot, live, *, scene: Scene, solver: SolverConfig) -> Slot:
     def save(z):
         k, t_save, ys = z
         need, kc = due(t_save), jnp.minimum(k, samples - 1)
-        y_k = jax.vmap(lambda a, b_, d, t: interp_cls(t0=a, t1=b_, **d).evaluate(t))(
-            t0, t1, dense, t_save)
+        y_k = jax.vmap(lambda a, b_, d, t: interp_cls(t0=a, t1=b_, **d).evaluate(t))(t0, t1, dense, t_save)
         ys = ys.at[rows, kc].set(jnp.where(need[:, None], y_k, ys[rows, kc]))
         k = k + need.astype(jnp.int32)
         t_next = jnp.where(k < samples, sl.ts[rows, jnp.minimum(k, samples - 1)], jnp.inf)
         return k, jnp.where(need, t_next, t_save), ys
 
     # the next save time is carried, so a step without a save pays one comparison
-    k, t_save, ys = jax.lax.while_loop(lambda z: jnp.any(due(z[1])), save,
-                                       (sl.k, sl.t_save, sl.ys))
-    return eqx.tree_at(lambda s: (s.motion, s.k, s.t_save, s.ys), sl,
-                       (_where_rows(live, new, sl.motion), k, t_save, ys))
+    k, t_save, ys = jax.lax.while_loop(lambda z: jnp.any(due(z[1])), save, (sl.k, sl.t_save, sl.ys))
+    return eqx.tree_at(
+        lambda s: (s.motion, s.k, s.t_save, s.ys), sl, (_where_rows(live, new, sl.motion), k, t_save, ys)
+    )
 
 
 @traced_without_callbacks
-def run_pool(queue: Params, valid, cycles, *, scene: Scene, solver: SolverConfig,
-             samples: int, slots: int, figures):
+def run_pool(
+    queue: Params, valid, cycles, *, scene: Scene, solver: SolverConfig, samples: int, slots: int, figures
+):
     """Solve every member of `queue` (Params with a leading axis Q) with `slots` slots.
 
     valid    (Q,) bool: False marks padding (finished at once, no steps; its output row
@@ -194,13 +207,13 @@ def run_pool(queue: Params, valid, cycles, *, scene: Scene, solver: SolverConfig
     def begin(j):
         sl = start(take(queue, j), j, cycles, scene=scene, solver=solver, samples=samples)
         # padding: at its end already, so the next harvest frees the slot
-        return eqx.tree_at(lambda s: s.motion.tprev, sl,
-                           jnp.where(valid[j], sl.motion.tprev, sl.t_end))
+        return eqx.tree_at(lambda s: s.motion.tprev, sl, jnp.where(valid[j], sl.motion.tprev, sl.t_end))
 
     def harvest_figures(sl):
         m = sl.motion
-        raw = finish(sl.p, scene, sl.ts, sl.ys, sl.y_start, status(m, sl.t_end, max_steps),
-                     m.steps, m.accepted)
+        raw = finish(
+            sl.p, scene, sl.ts, sl.ys, sl.y_start, status(m, sl.t_end, max_steps), m.steps, m.accepted
+        )
         return figures(raw)
 
     first = jax.vmap(begin)(rows.astype(jnp.int32))
@@ -227,6 +240,7 @@ def run_pool(queue: Params, valid, cycles, *, scene: Scene, solver: SolverConfig
         """Step every live slot until some slot's member finishes. This is the hot loop;
         its carry is the slots alone (measured: carrying the output buffers and testing
         for a harvest in every step cost ~70 µs per step of 32 slots, ~2× the solve)."""
+
         def body(z):
             sl, iters, live_sum = z
             live = live_slots(sl)
@@ -234,18 +248,19 @@ def run_pool(queue: Params, valid, cycles, *, scene: Scene, solver: SolverConfig
             return sl, iters + 1, live_sum + jnp.sum(live).astype(jnp.int32)
 
         return jax.lax.while_loop(
-            lambda z: jnp.any(live_slots(z[0])) & ~jnp.any(finished(z[0])), body,
-            (sl, iters, live_sum))
+            lambda z: jnp.any(live_slots(z[0])) & ~jnp.any(finished(z[0])), body, (sl, iters, live_sum)
+        )
 
     def outer(c):
         sl, out, nxt, iters, live_sum = c
         # harvest every finished slot (refilling each from the queue), then step
-        sl, out, nxt = jax.lax.while_loop(lambda z: jnp.any(finished(z[0])),
-                                          lambda z: harvest(*z, finished(z[0])), (sl, out, nxt))
+        sl, out, nxt = jax.lax.while_loop(
+            lambda z: jnp.any(finished(z[0])), lambda z: harvest(*z, finished(z[0])), (sl, out, nxt)
+        )
         sl, iters, live_sum = stepping_phase(sl, iters, live_sum)
         return sl, out, nxt, iters, live_sum
 
     _, out, _, iters, live_sum = jax.lax.while_loop(
-        lambda c: jnp.any(c[0].occupied), outer,
-        (first, out0, jnp.asarray(b, jnp.int32), zero, zero))
+        lambda c: jnp.any(c[0].occupied), outer, (first, out0, jnp.asarray(b, jnp.int32), zero, zero)
+    )
     return out, {"iterations": iters, "live": live_sum}

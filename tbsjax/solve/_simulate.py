@@ -36,11 +36,11 @@ from ._factory import stepping
 STATUS_NAMES = RESULT_NAMES  # int code -> diffrax RESULTS name
 _ADVICE = {
     "max_steps_reached": "raise SolverConfig(max_steps=...) or loosen rtol/atol; stiff contact "
-                         "(large K) and many cycles need more steps",
+    "(large K) and many cycles need more steps",
     "nonlinear_divergence": "the implicit solver's Newton iteration diverged; try newton='newton' "
-                            "or a smaller dt0",
+    "or a smaller dt0",
     "nonlinear_max_steps_reached": "the implicit solver's Newton iteration did not converge; try "
-                                   "newton='newton' or tighter tolerances",
+    "newton='newton' or tighter tolerances",
     "singular": "the mass matrix became singular: check masses, inertias and lengths",
     "dt_min_reached": "the step size collapsed: the contact may be too stiff for the tolerances",
 }
@@ -91,9 +91,19 @@ def sample_times(p: Params, cycles, samples: int):
 
 
 @traced_without_callbacks
-def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverConfig = SolverConfig(),
-                 samples: int = 720, t_save=None, adjoint: str = "recursive",
-                 y0=None, tolerances=None, batched: bool = False) -> RawSolution:
+def solve_cycles(
+    p: Params,
+    cycles,
+    *,
+    scene: Scene = Scene(),
+    solver: SolverConfig = SolverConfig(),
+    samples: int = 720,
+    t_save=None,
+    adjoint: str = "recursive",
+    y0=None,
+    tolerances=None,
+    batched: bool = False,
+) -> RawSolution:
     """Integrate `cycles` crank revolutions and observe the last one (pure; jit-able).
 
     Never raises on a failed solve: the returned status says what happened, and a member
@@ -133,22 +143,38 @@ def solve_cycles(p: Params, cycles, *, scene: Scene = Scene(), solver: SolverCon
         th1 = p.theta10 + p.omega * ts
         obs = jax.vmap(lambda a: observe_ideal(a, p, scene))(th1)
         zero = jnp.zeros((), jnp.int32)
-        return RawSolution(ts, th1[:, None], obs, figures_of_merit(obs), zero, zero, zero,
-                           jnp.ones((), bool))
+        return RawSolution(ts, th1[:, None], obs, figures_of_merit(obs), zero, zero, zero, jnp.ones((), bool))
     t_end = cycles * p.period if t_save is None else ts[-1]
     y_start = initial_y(p, scene) if y0 is None else jnp.asarray(y0, jnp.float64)
-    rtol, atol = (solver.rtol, solver.atol) if tolerances is None else \
-        (tolerances[0], tolerances[1])
-    controller, stepper = stepping(p, scene, solver, rtol, atol, reverse=adjoint == "recursive",
-                                   batched=batched)
+    rtol, atol = (solver.rtol, solver.atol) if tolerances is None else (tolerances[0], tolerances[1])
+    controller, stepper = stepping(
+        p, scene, solver, rtol, atol, reverse=adjoint == "recursive", batched=batched
+    )
     adj = diffrax.ForwardMode() if adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field), stepper, t0=0.0, t1=t_end, dt0=solver.dt0,
-        y0=y_start, args=(p, scene), saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=controller, max_steps=solver.max_steps, throw=False, adjoint=adj,
+        diffrax.ODETerm(vector_field),
+        stepper,
+        t0=0.0,
+        t1=t_end,
+        dt0=solver.dt0,
+        y0=y_start,
+        args=(p, scene),
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=controller,
+        max_steps=solver.max_steps,
+        throw=False,
+        adjoint=adj,
     )
-    return finish(p, scene, ts, sol.ys, y_start, result_code(sol.result), sol.stats["num_steps"],
-                  sol.stats["num_accepted_steps"])
+    return finish(
+        p,
+        scene,
+        ts,
+        sol.ys,
+        y_start,
+        result_code(sol.result),
+        sol.stats["num_steps"],
+        sol.stats["num_accepted_steps"],
+    )
 
 
 def finish(p: Params, scene: Scene, ts, ys, y_start, status, steps, accepted) -> RawSolution:
@@ -162,11 +188,13 @@ def finish(p: Params, scene: Scene, ts, ys, y_start, status, steps, accepted) ->
     nan = jnp.asarray(jnp.nan)
     obs = {k: jnp.where(ok, v, nan) for k, v in obs.items()}
     ys = jnp.where(ok, ys, nan)
-    return RawSolution(ts, ys, obs, figures_of_merit(obs), steps, steps - accepted,
-                       jnp.asarray(status, jnp.int32), ok)
+    return RawSolution(
+        ts, ys, obs, figures_of_merit(obs), steps, steps - accepted, jnp.asarray(status, jnp.int32), ok
+    )
 
 
 # --- the user-facing entry point ---------------------------------------------------------
+
 
 @dataclass
 class SolveStats:
@@ -180,8 +208,10 @@ class SolveStats:
     status: str
 
     def to_dict(self):
-        return {k: getattr(self, k) for k in ("name", "rtol", "atol", "steps", "rejected_steps",
-                                              "compile_s", "run_s", "status")}
+        return {
+            k: getattr(self, k)
+            for k in ("name", "rtol", "atol", "steps", "rejected_steps", "compile_s", "run_s", "status")
+        }
 
 
 @dataclass
@@ -218,8 +248,11 @@ class Trace:
     @property
     def crank_angle_deg(self):
         """Crank angle within the cycle, degrees in [0, 360)."""
-        return np.degrees(np.mod(self.observables["theta1"], 2 * np.pi)) if "theta1" in self.observables \
+        return (
+            np.degrees(np.mod(self.observables["theta1"], 2 * np.pi))
+            if "theta1" in self.observables
             else np.degrees(np.mod(float(self.params.theta10) + float(self.params.omega) * self.t, 2 * np.pi))
+        )
 
 
 _COMPILED: dict = {}
@@ -229,8 +262,9 @@ def _compiled_solver(scene, solver, samples, adjoint, p, cycles):
     key = (scene, solver, samples, adjoint)
     if key in _COMPILED:
         return _COMPILED[key], 0.0
-    fn = jax.jit(lambda pp, cc: solve_cycles(pp, cc, scene=scene, solver=solver,
-                                              samples=samples, adjoint=adjoint))
+    fn = jax.jit(
+        lambda pp, cc: solve_cycles(pp, cc, scene=scene, solver=solver, samples=samples, adjoint=adjoint)
+    )
     t0 = time.perf_counter()
     compiled = fn.lower(p, cycles).compile()
     dt = time.perf_counter() - t0
@@ -249,8 +283,14 @@ def check_run_args(cycles, samples):
         raise InputError(f"samples: must be <= 1000000, got {samples}")
 
 
-def simulate(params: Params | None = None, *, scene: Scene | None = None,
-             solver: SolverConfig | None = None, cycles: int = 5, samples: int = 720) -> Trace:
+def simulate(
+    params: Params | None = None,
+    *,
+    scene: Scene | None = None,
+    solver: SolverConfig | None = None,
+    cycles: int = 5,
+    samples: int = 720,
+) -> Trace:
     """Simulate the mechanism and return the last (quasi-steady) crank cycle.
 
     Changing parameter values reuses the compiled solve; changing scene, solver or
@@ -298,10 +338,30 @@ def simulate(params: Params | None = None, *, scene: Scene | None = None,
         raise SimulationError(
             f"solver {solver.name} stopped before the end of {cycles} cycles: {status} after "
             f"{steps} steps (max_steps={solver.max_steps}, rtol={solver.rtol:g}, "
-            f"atol={solver.atol:g}); {hint}", status=status, steps=steps)
+            f"atol={solver.atol:g}); {hint}",
+            status=status,
+            steps=steps,
+        )
     obs = {k: np.asarray(v) for k, v in raw.observables.items()}
     merit = {k: float(v) for k, v in raw.merit.items()}
-    stats = SolveStats(solver.name, solver.rtol, solver.atol, steps, int(raw.rejected_steps),
-                       round(compile_s, 3), round(run_s, 3), status)
-    return Trace(np.asarray(raw.t), obs, merit.get("delta_alpha"), merit.get("eta_Md"), stats,
-                 params, scene, int(cycles), np.asarray(raw.y))
+    stats = SolveStats(
+        solver.name,
+        solver.rtol,
+        solver.atol,
+        steps,
+        int(raw.rejected_steps),
+        round(compile_s, 3),
+        round(run_s, 3),
+        status,
+    )
+    return Trace(
+        np.asarray(raw.t),
+        obs,
+        merit.get("delta_alpha"),
+        merit.get("eta_Md"),
+        stats,
+        params,
+        scene,
+        int(cycles),
+        np.asarray(raw.y),
+    )

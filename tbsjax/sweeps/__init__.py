@@ -23,4 +23,27 @@ from ._store import remove_store as remove_store
 from ._sweep import DEFAULT_SLOTS as DEFAULT_SLOTS
 from ._sweep import sweep as sweep
 
-__all__ = ["COLUMNS", "DEFAULT_SLOTS", "DIFFERENTIABLE", "ORDERS", "RIG_UNITS", "SCHEDULES", "STEADY", "SWEEP_OUTPUTS", "SweepResult", "check_name", "check_writable", "default_store_path", "expand_grid", "gradient_column", "member_fields", "member_figures", "member_solve", "parse_values", "remove_store", "sweep", "swept_column", "write_columns"]
+__all__ = [
+    "COLUMNS",
+    "DEFAULT_SLOTS",
+    "DIFFERENTIABLE",
+    "ORDERS",
+    "RIG_UNITS",
+    "SCHEDULES",
+    "STEADY",
+    "SWEEP_OUTPUTS",
+    "SweepResult",
+    "check_name",
+    "check_writable",
+    "default_store_path",
+    "expand_grid",
+    "gradient_column",
+    "member_fields",
+    "member_figures",
+    "member_solve",
+    "parse_values",
+    "remove_store",
+    "sweep",
+    "swept_column",
+    "write_columns",
+]

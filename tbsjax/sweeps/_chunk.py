@@ -22,8 +22,7 @@ from ..solve._pool import run_pool
 from ..solve._simulate import solve_cycles
 
 #: observables every sweep needs to compute its per-member figures
-SWEEP_OUTPUTS = ("alpha", "y3_ddot", "Md", "Md0", "Fa_1", "Fa_2", "Fa_3",
-                 "lam_1", "lam_2", "lam_3")
+SWEEP_OUTPUTS = ("alpha", "y3_ddot", "Md", "Md0", "Fa_1", "Fa_2", "Fa_3", "lam_1", "lam_2", "lam_3")
 #: per-member figures that have a gradient (contact fractions are piecewise constant)
 DIFFERENTIABLE = ("delta_alpha", "eta_Md", "max_abs_y3_ddot", "max_contact_force")
 MESH_AXIS = "members"
@@ -79,17 +78,33 @@ def kept_figures(raw, keep: tuple = ()) -> dict:
     return figs
 
 
-def member_solve(p: Params, cycles, *, scene: Scene, solver: SolverConfig, samples: int,
-                 keep: tuple = (), wrt: tuple = (), of: tuple = ()):
+def member_solve(
+    p: Params,
+    cycles,
+    *,
+    scene: Scene,
+    solver: SolverConfig,
+    samples: int,
+    keep: tuple = (),
+    wrt: tuple = (),
+    of: tuple = (),
+):
     """One member: figures (and kept traces, and d figures/d wrt) — pure, vmap-able.
 
     wrt: SI Params fields; the derivatives (len(of), len(wrt)) come from forward-mode
     differentiation through the solve (diffrax ForwardMode: one JVP per field)."""
+
     def run(theta):
         pp = p.replace(**dict(zip(wrt, theta))) if wrt else p
-        raw = solve_cycles(pp, cycles, scene=scene, solver=solver, samples=samples,
-                           adjoint="forward",  # no reverse mode here: the fast loops
-                           batched=True)  # always run under vmap
+        raw = solve_cycles(
+            pp,
+            cycles,
+            scene=scene,
+            solver=solver,
+            samples=samples,
+            adjoint="forward",  # no reverse mode here: the fast loops
+            batched=True,
+        )  # always run under vmap
         figs = kept_figures(raw, keep)
         return jnp.stack([figs[k] for k in of]) if of else jnp.zeros(0), figs
 
@@ -114,9 +129,12 @@ def make_mesh(devices=None) -> Mesh:
 
 def _chunk_function(mesh: Mesh, *, scene, solver, samples, keep, wrt, of):
     """jit(shard_map(vmap(member_solve))) over the mesh's member axis."""
-    batched = jax.vmap(lambda p, c: member_solve(p, c, scene=scene, solver=solver,
-                                                 samples=samples, keep=keep, wrt=wrt, of=of),
-                       in_axes=(0, None))
+    batched = jax.vmap(
+        lambda p, c: member_solve(
+            p, c, scene=scene, solver=solver, samples=samples, keep=keep, wrt=wrt, of=of
+        ),
+        in_axes=(0, None),
+    )
     if mesh.devices.size == 1:
         return jax.jit(batched)
     if solver.implicit and solver.newton != "fused":
@@ -125,12 +143,18 @@ def _chunk_function(mesh: Mesh, *, scene, solver, samples, keep, wrt, of):
         # axis instead: correct, but the devices' loops then advance in lockstep. The
         # fused Kvaerno (the default) has no lineax call and takes the shard_map path.
         member = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
-        return jax.jit(batched, in_shardings=(member, NamedSharding(mesh, PartitionSpec())),
-                       out_shardings=member)
+        return jax.jit(
+            batched, in_shardings=(member, NamedSharding(mesh, PartitionSpec())), out_shardings=member
+        )
     # Each device runs its own while-loop over its own members (no per-step collective);
     # check_vma is off because diffrax's internals carry unannotated loop state.
-    sharded = jax.shard_map(batched, mesh=mesh, in_specs=(PartitionSpec(MESH_AXIS), PartitionSpec()),
-                            out_specs=PartitionSpec(MESH_AXIS), check_vma=False)
+    sharded = jax.shard_map(
+        batched,
+        mesh=mesh,
+        in_specs=(PartitionSpec(MESH_AXIS), PartitionSpec()),
+        out_specs=PartitionSpec(MESH_AXIS),
+        check_vma=False,
+    )
     return jax.jit(sharded)
 
 
@@ -139,29 +163,41 @@ def _pool_function(mesh: Mesh, *, scene, solver, samples, keep, slots, cycles):
 
     `cycles` is compiled in (a constant): measured 15-20% faster per sweep than passing
     it as an argument, for a recompile when it changes."""
+
     def run(p, valid):
-        out, stats = run_pool(p, valid, float(cycles), scene=scene, solver=solver,
-                              samples=samples, slots=slots,
-                              figures=lambda raw: kept_figures(raw, keep))
+        out, stats = run_pool(
+            p,
+            valid,
+            float(cycles),
+            scene=scene,
+            solver=solver,
+            samples=samples,
+            slots=slots,
+            figures=lambda raw: kept_figures(raw, keep),
+        )
         return out, jax.tree.map(lambda x: x[None], stats)  # (1,) per device
 
     if mesh.devices.size == 1:
         return jax.jit(run)
     if solver.implicit and solver.newton != "fused":  # see _chunk_function
         member = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
-        return jax.jit(run, in_shardings=(member, member),
-                       out_shardings=(member, NamedSharding(mesh, PartitionSpec())))
+        return jax.jit(
+            run, in_shardings=(member, member), out_shardings=(member, NamedSharding(mesh, PartitionSpec()))
+        )
     spec = PartitionSpec(MESH_AXIS)
-    return jax.jit(jax.shard_map(run, mesh=mesh, in_specs=(spec, spec),
-                                 out_specs=(spec, spec), check_vma=False))
+    return jax.jit(
+        jax.shard_map(run, mesh=mesh, in_specs=(spec, spec), out_specs=(spec, spec), check_vma=False)
+    )
 
 
 def _put(tree, sharding):
     """Place a host pytree (leading member axis) on the mesh; every process passes the
     same full arrays and contributes its addressable shards (multi-host safe)."""
+
     def one(x):
         x = np.asarray(x)
         return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
+
     return jax.tree.map(one, tree)
 
 
@@ -171,7 +207,6 @@ def _to_host(tree):
 
         return multihost_utils.process_allgather(tree, tiled=True)
     return jax.tree.map(np.asarray, tree)
-
 
 
 def compiled_chunk(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid) -> tuple:
@@ -184,11 +219,25 @@ def compiled_chunk(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid) -> tu
         return fn, 0.0
     t0 = time.perf_counter()
     if spec.pool:
-        jitted = _pool_function(mesh, scene=spec.scene, solver=spec.solver, samples=spec.samples,
-                                keep=spec.keep, slots=spec.slots, cycles=spec.cycles)
+        jitted = _pool_function(
+            mesh,
+            scene=spec.scene,
+            solver=spec.solver,
+            samples=spec.samples,
+            keep=spec.keep,
+            slots=spec.slots,
+            cycles=spec.cycles,
+        )
     else:
-        jitted = _chunk_function(mesh, scene=spec.scene, solver=spec.solver, samples=spec.samples,
-                                 keep=spec.keep, wrt=spec.wrt, of=spec.of)
+        jitted = _chunk_function(
+            mesh,
+            scene=spec.scene,
+            solver=spec.solver,
+            samples=spec.samples,
+            keep=spec.keep,
+            wrt=spec.wrt,
+            of=spec.of,
+        )
     fn = jitted.lower(*_call_args(spec, mesh, fields_chunk, valid)).compile()
     _COMPILED[key] = fn
     return fn, time.perf_counter() - t0

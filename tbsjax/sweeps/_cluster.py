@@ -59,13 +59,13 @@ def _chunk_task(spec, n_dev, fields_chunk, valid, cache_dir):
 class DaskEngine:
     """A Dask client (and, with `workers`, the LocalCluster it owns) for one sweep."""
 
-    def __init__(self, *, workers: int | None = None, scheduler: str | None = None,
-                 timeout_s: float = 20.0):
+    def __init__(self, *, workers: int | None = None, scheduler: str | None = None, timeout_s: float = 20.0):
         try:
             from distributed import Client, LocalCluster
         except ImportError:
-            raise InputError("workers: Dask is not installed; pip install 'tbsjax[cluster]' "
-                             "(dask[distributed])") from None
+            raise InputError(
+                "workers: Dask is not installed; pip install 'tbsjax[cluster]' (dask[distributed])"
+            ) from None
         import jax
 
         self.cache_dir = jax.config.jax_compilation_cache_dir
@@ -76,9 +76,15 @@ class DaskEngine:
             # taken (another cluster), on a free port with a UserWarning we silence.
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", message="Port .* is already in use")
-                self.cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1,
-                                            processes=True, host="127.0.0.1", scheduler_port=0,
-                                            dashboard_address=None, silence_logs=logging.ERROR)
+                self.cluster = LocalCluster(
+                    n_workers=int(workers),
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    scheduler_port=0,
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
             self.client = Client(self.cluster)
             self.client.wait_for_workers(int(workers), timeout=timeout_s)
         else:
@@ -90,8 +96,7 @@ class DaskEngine:
                 self.client.wait_for_workers(1, timeout=timeout_s)
             except (OSError, TimeoutError) as exc:
                 self.close()
-                raise InputError(f"scheduler: no worker joined {scheduler} within "
-                                 f"{timeout_s:.0f} s") from exc
+                raise InputError(f"scheduler: no worker joined {scheduler} within {timeout_s:.0f} s") from exc
         info = self.client.run(_worker_info, self.cache_dir)
         self.worker_pids = {addr: v["pid"] for addr, v in info.items()}
         self.n_workers = len(info)
@@ -107,9 +112,16 @@ class DaskEngine:
         token = uuid.uuid4().hex[:8]
         futures = {}
         for c in todo:
-            f = self.client.submit(_chunk_task, plan.spec, plan.n_dev, plan.chunk_fields(c),
-                                   plan.valid[c], self.cache_dir, key=f"tbsjax-chunk-{token}-{c}",
-                                   pure=False)
+            f = self.client.submit(
+                _chunk_task,
+                plan.spec,
+                plan.n_dev,
+                plan.chunk_fields(c),
+                plan.valid[c],
+                self.cache_dir,
+                key=f"tbsjax-chunk-{token}-{c}",
+                pure=False,
+            )
             futures[f] = c
         try:
             for f in as_completed(futures):

@@ -48,17 +48,18 @@ def parse_values(name: str, spec) -> np.ndarray:
             parts = [s.strip() for s in text.split(":")]
             log = len(parts) == 4 and parts[3].lower() == "log"
             if len(parts) not in (3, 4) or (len(parts) == 4 and not log):
-                raise InputError(f"{name}: a range must be start:stop:count or start:stop:count:log, "
-                                 f"got {spec!r}")
+                raise InputError(
+                    f"{name}: a range must be start:stop:count or start:stop:count:log, got {spec!r}"
+                )
             start, stop = (_number(name, s, spec) for s in parts[:2])
             try:
                 count = int(parts[2])
             except ValueError:
-                raise InputError(f"{name}: count in start:stop:count must be an integer >= 1, "
-                                 f"got {parts[2]!r}") from None
+                raise InputError(
+                    f"{name}: count in start:stop:count must be an integer >= 1, got {parts[2]!r}"
+                ) from None
             if count < 1 or count > 1_000_000:
-                raise InputError(f"{name}: count in start:stop:count must be in [1, 1000000], "
-                                 f"got {count}")
+                raise InputError(f"{name}: count in start:stop:count must be in [1, 1000000], got {count}")
             if count == 1 and start != stop:
                 raise InputError(f"{name}: count 1 needs start == stop, got {spec!r}")
             if log:
@@ -144,8 +145,7 @@ def expected_cost(fields_si: dict[str, np.ndarray], cycles: float) -> np.ndarray
     return per_time * stiffness * clearance
 
 
-def execution_plan(cost: np.ndarray | None, m: int, chunk: int, n_dev: int,
-                   return_valid: bool = False):
+def execution_plan(cost: np.ndarray | None, m: int, chunk: int, n_dev: int, return_valid: bool = False):
     """Member index for every slot of every chunk: (n_chunks, chunk) int array.
 
     Members sorted by descending cost (or kept in grid order when cost is None) are cut

@@ -11,8 +11,7 @@ class Progress:
     """progress: True (stderr), a file object, or False/None (silent).
     total members; `initial` of them already done (a resumed store)."""
 
-    def __init__(self, progress, *, total: int, chunks: int, initial: int = 0,
-                 initial_chunks: int = 0):
+    def __init__(self, progress, *, total: int, chunks: int, initial: int = 0, initial_chunks: int = 0):
         self.file = None if not progress else (sys.stderr if progress is True else progress)
         self.total, self.chunks = int(total), int(chunks)
         self.done, self.done_chunks = int(initial), int(initial_chunks)
@@ -22,12 +21,22 @@ class Progress:
         if self.file is not None and getattr(self.file, "isatty", lambda: False)():
             from tqdm import tqdm
 
-            self.bar = tqdm(total=self.total, initial=self.done, unit="member", desc="sweep",
-                            file=self.file, dynamic_ncols=True, smoothing=0.3)
+            self.bar = tqdm(
+                total=self.total,
+                initial=self.done,
+                unit="member",
+                desc="sweep",
+                file=self.file,
+                dynamic_ncols=True,
+                smoothing=0.3,
+            )
         elif self.file is not None and initial:
-            print(f"sweep: resumed {self.done}/{self.total} members "
-                  f"({self.done_chunks}/{self.chunks} chunks) from the store",
-                  file=self.file, flush=True)
+            print(
+                f"sweep: resumed {self.done}/{self.total} members "
+                f"({self.done_chunks}/{self.chunks} chunks) from the store",
+                file=self.file,
+                flush=True,
+            )
 
     def update(self, members: int) -> None:
         """A chunk of `members` real members finished."""
@@ -40,9 +49,12 @@ class Progress:
             rate = (self.done - self._start_done) / elapsed if elapsed > 0 else float("nan")
             left = self.total - self.done
             eta = left / rate if rate > 0 else float("nan")
-            print(f"sweep: chunk {self.done_chunks}/{self.chunks} ({self.done}/{self.total} members) "
-                  f"{elapsed:.1f} s, {rate:.2f} members/s, ETA {eta:.0f} s",
-                  file=self.file, flush=True)
+            print(
+                f"sweep: chunk {self.done_chunks}/{self.chunks} ({self.done}/{self.total} members) "
+                f"{elapsed:.1f} s, {rate:.2f} members/s, ETA {eta:.0f} s",
+                file=self.file,
+                flush=True,
+            )
 
     def close(self) -> None:
         if self.bar is not None:

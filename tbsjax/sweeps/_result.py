@@ -14,8 +14,12 @@ from ..solve._simulate import status_name
 from ._grid import RIG_UNITS
 
 #: CSV column (unit-suffixed) of each per-member figure
-COLUMNS = {"delta_alpha": "delta_alpha_rad", "eta_Md": "eta_Md_Nm",
-           "max_abs_y3_ddot": "max_abs_y3_ddot_m_s2", "max_contact_force": "max_contact_force_N"}
+COLUMNS = {
+    "delta_alpha": "delta_alpha_rad",
+    "eta_Md": "eta_Md_Nm",
+    "max_abs_y3_ddot": "max_abs_y3_ddot_m_s2",
+    "max_contact_force": "max_contact_force_N",
+}
 _FIELD_UNITS_CSV = {"r0": "m", "omega": "rad_s", "K": "N_m1.5", "mu": "N_s_m1+n"}
 
 
@@ -115,11 +119,13 @@ class SweepResult:
         return {
             "grid": {swept_column(n): v.tolist() for n, v in self.swept.items()},
             "grid_shape": list(self.grid_shape),
-            "cycles": self.cycles, "samples": self.samples,
+            "cycles": self.cycles,
+            "samples": self.samples,
             "scene": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self.scene).items()},
             "solver": asdict(self.solver),
             "base_params": self.base.to_dict(),
-            "members": len(self), "failed": self.n_failed,
+            "members": len(self),
+            "failed": self.n_failed,
             "timing": self.timing,
         }
 
@@ -179,4 +185,3 @@ def _cell(x):
     if isinstance(x, (int, np.integer)):
         return int(x)
     return repr(float(x))
-

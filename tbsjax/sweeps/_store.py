@@ -84,8 +84,10 @@ def refuse_unfinished(path, resume: bool) -> None:
         return
     n = sum(1 for p in path.iterdir() if _CHUNK_RE.match(p.name))
     if n:
-        raise InputError(f"store: {path} holds {n} finished chunks of an earlier sweep; "
-                         "add --resume (resume=True) to finish it, or delete it")
+        raise InputError(
+            f"store: {path} holds {n} finished chunks of an earlier sweep; "
+            "add --resume (resume=True) to finish it, or delete it"
+        )
 
 
 class ChunkStore:
@@ -112,19 +114,29 @@ class ChunkStore:
             if not resume and finished:
                 raise InputError(
                     f"store: {self.path} holds {len(finished)} of {old.get('chunks', '?')} finished "
-                    "chunks of an earlier sweep; add --resume (resume=True) to finish it, or delete it")
+                    "chunks of an earlier sweep; add --resume (resume=True) to finish it, or delete it"
+                )
             if resume:
                 for part in PARTS:
                     if old.get("parts", {}).get(part) != self.parts[part]:
-                        raise InputError(f"--resume: {self.path} was made for another {part}; "
-                                         "delete it or write to another --out")
+                        raise InputError(
+                            f"--resume: {self.path} was made for another {part}; "
+                            "delete it or write to another --out"
+                        )
             if not resume:
                 self._clear()
         try:
             self.path.mkdir(parents=True, exist_ok=True)
-            self._write_atomic(manifest, (json.dumps(
-                {"format": FORMAT, "key": self.key, "chunks": self.chunks, "parts": self.parts},
-                indent=2) + "\n").encode())
+            self._write_atomic(
+                manifest,
+                (
+                    json.dumps(
+                        {"format": FORMAT, "key": self.key, "chunks": self.chunks, "parts": self.parts},
+                        indent=2,
+                    )
+                    + "\n"
+                ).encode(),
+            )
         except OSError as exc:
             raise InputError(f"store: cannot write {self.path}: {exc.strerror or exc}") from None
 
@@ -195,8 +207,7 @@ class ChunkStore:
         flat["_chunk"] = np.asarray(c, np.int64)
         np.savez(buf, **flat)
         payload = buf.getvalue()
-        self._write_atomic(self.chunk_path(c),
-                           payload + _MAGIC + hashlib.sha256(payload).digest())
+        self._write_atomic(self.chunk_path(c), payload + _MAGIC + hashlib.sha256(payload).digest())
 
     def _write_atomic(self, target: Path, data: bytes) -> None:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)

@@ -116,16 +116,16 @@ class SweepPlan:
 
     base: Params
     names: list
-    values: np.ndarray       # (M, len(names)) in the grid's units
+    values: np.ndarray  # (M, len(names)) in the grid's units
     shape: tuple
-    fields_si: dict          # SI field -> (M,)
-    plan: np.ndarray         # (chunks, chunk) member index of every slot
-    valid: np.ndarray        # (chunks, chunk) False on padding
+    fields_si: dict  # SI field -> (M,)
+    plan: np.ndarray  # (chunks, chunk) member index of every slot
+    valid: np.ndarray  # (chunks, chunk) False on padding
     n_dev: int
     order: str
     spec: ChunkSpec
-    wrt: tuple               # as the user named them
-    wrt_field: list          # their SI fields
+    wrt: tuple  # as the user named them
+    wrt_field: list  # their SI fields
 
     @property
     def members(self) -> int:
@@ -148,21 +148,52 @@ class SweepPlan:
 
         s = self.spec
         return {
-            "grid": digest(list(self.names), self.values,
-                           *(self.fields_si[k] for k in sorted(self.fields_si))),
+            "grid": digest(
+                list(self.names), self.values, *(self.fields_si[k] for k in sorted(self.fields_si))
+            ),
             "chunking": digest(self.order, s.chunk, self.n_dev, self.plan, self.valid),
             "scene": digest(asdict(s.scene)),
-            "solver": digest(asdict(s.solver), s.samples, s.cycles, s.schedule, s.slots,
-                             list(s.keep), list(s.wrt), list(s.of)),
-            "code": digest(__version__, jax.__version__, jaxlib.__version__,
-                           diffrax.__version__, equinox.__version__, np.__version__),
+            "solver": digest(
+                asdict(s.solver),
+                s.samples,
+                s.cycles,
+                s.schedule,
+                s.slots,
+                list(s.keep),
+                list(s.wrt),
+                list(s.of),
+            ),
+            "code": digest(
+                __version__,
+                jax.__version__,
+                jaxlib.__version__,
+                diffrax.__version__,
+                equinox.__version__,
+                np.__version__,
+            ),
         }
 
 
 # --- 1. validate ---------------------------------------------------------------------------
 
-def _validate(base, scene, solver, cycles, samples, chunk_size, order, schedule, slots,
-              keep_traces, wrt, of, workers, scheduler, devices):
+
+def _validate(
+    base,
+    scene,
+    solver,
+    cycles,
+    samples,
+    chunk_size,
+    order,
+    schedule,
+    slots,
+    keep_traces,
+    wrt,
+    of,
+    workers,
+    scheduler,
+    devices,
+):
     """Check every argument; return the normalised ones (InputError names the field)."""
     base = Params.paper() if base is None else base
     if not isinstance(base, Params):
@@ -172,16 +203,17 @@ def _validate(base, scene, solver, cycles, samples, chunk_size, order, schedule,
     if scene.joint != "clearance":
         raise InputError("scene.joint: a sweep needs joint = 'clearance' (contact figures)")
     check_run_args(cycles, samples)
-    if chunk_size is not None and (isinstance(chunk_size, bool) or
-                                   not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
+    if chunk_size is not None and (
+        isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1
+    ):
         raise InputError(f"chunk_size: must be an integer >= 1, got {chunk_size!r}")
     if order not in ORDERS:
         raise InputError(f"order: must be one of {', '.join(map(repr, ORDERS))}, got {order!r}")
     if schedule is not None and schedule not in SCHEDULES:
-        raise InputError(f"schedule: must be one of {', '.join(map(repr, SCHEDULES))}, "
-                         f"got {schedule!r}")
-    if slots is not None and (isinstance(slots, bool) or not isinstance(slots, (int, np.integer))
-                              or not 1 <= slots <= 4096):
+        raise InputError(f"schedule: must be one of {', '.join(map(repr, SCHEDULES))}, got {schedule!r}")
+    if slots is not None and (
+        isinstance(slots, bool) or not isinstance(slots, (int, np.integer)) or not 1 <= slots <= 4096
+    ):
         raise InputError(f"slots: must be an integer in [1, 4096], got {slots!r}")
     keep = tuple(keep_traces)
     for k in keep:
@@ -198,26 +230,41 @@ def _validate(base, scene, solver, cycles, samples, chunk_size, order, schedule,
     if schedule is None:
         schedule = "lockstep" if wrt_si else "pool"
     if schedule == "pool" and wrt_si:
-        raise InputError("schedule: 'pool' computes no derivatives; use schedule='lockstep' "
-                         "(the default when wrt is given)")
+        raise InputError(
+            "schedule: 'pool' computes no derivatives; use schedule='lockstep' "
+            "(the default when wrt is given)"
+        )
     if chunk_size is None:
         chunk_size = 256 if schedule == "pool" else 64
-    if workers is not None and (isinstance(workers, bool) or
-                                not isinstance(workers, (int, np.integer)) or not 1 <= workers <= 1024):
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not 1 <= workers <= 1024
+    ):
         raise InputError(f"workers: must be an integer in [1, 1024], got {workers!r}")
     if workers is not None and scheduler is not None:
-        raise InputError("workers: give either workers (a local Dask cluster) or scheduler "
-                         "(an existing one), not both")
+        raise InputError(
+            "workers: give either workers (a local Dask cluster) or scheduler (an existing one), not both"
+        )
     if (workers is not None or scheduler is not None) and devices is not None:
         raise InputError("devices: with Dask each worker uses its own devices; leave devices unset")
     # only what the sweep keeps: each further observable costs at every harvest (measured
     # with all 18 of the default scene: the issue's 80-member grid 1.11 s against 0.80 s)
     scene = scene.replace(outputs=tuple(set(SWEEP_OUTPUTS) | set(keep)))
-    return dict(base=base, scene=scene, solver=solver, chunk_size=int(chunk_size),
-                schedule=schedule, keep=keep, wrt=wrt, of=of, wrt_field=wrt_field, wrt_si=wrt_si)
+    return dict(
+        base=base,
+        scene=scene,
+        solver=solver,
+        chunk_size=int(chunk_size),
+        schedule=schedule,
+        keep=keep,
+        wrt=wrt,
+        of=of,
+        wrt_field=wrt_field,
+        wrt_si=wrt_si,
+    )
 
 
 # --- 2. plan -------------------------------------------------------------------------------
+
 
 def grid_members(base, grid) -> tuple:
     """(names, values (M, k), grid shape, SI fields {name: (M,)}) of the grid, every
@@ -228,8 +275,25 @@ def grid_members(base, grid) -> tuple:
     return names, values, shape, fields_si
 
 
-def plan_sweep(base, members, *, scene, solver, cycles, samples, chunk_size, order, schedule,
-               slots, keep, wrt, of, wrt_field, wrt_si, n_dev) -> SweepPlan:
+def plan_sweep(
+    base,
+    members,
+    *,
+    scene,
+    solver,
+    cycles,
+    samples,
+    chunk_size,
+    order,
+    schedule,
+    slots,
+    keep,
+    wrt,
+    of,
+    wrt_field,
+    wrt_si,
+    n_dev,
+) -> SweepPlan:
     """The members (grid_members) cost-ordered into chunks of a multiple of n_dev."""
     names, values, shape, fields_si = members
     m = values.shape[0]
@@ -243,15 +307,36 @@ def plan_sweep(base, members, *, scene, solver, cycles, samples, chunk_size, ord
         if slots is None:  # members per slot ≈ 2.5: the fastest on this CPU (docs/sweeps.md)
             slots = min(DEFAULT_SLOTS, max(1, math.ceil(per_dev / 2.5)))
         slots = min(int(slots), per_dev)  # run_pool uses no more slots than a device has members
-    spec = ChunkSpec(scene=scene, solver=solver, samples=int(samples), cycles=int(cycles),
-                     chunk=chunk, schedule=schedule, slots=slots if pool else None, keep=keep,
-                     wrt=wrt_si, of=of if wrt_si else ())
-    return SweepPlan(base=base, names=names, values=values, shape=shape, fields_si=fields_si,
-                     plan=plan, valid=valid, n_dev=n_dev, order=order, spec=spec, wrt=wrt,
-                     wrt_field=wrt_field)
+    spec = ChunkSpec(
+        scene=scene,
+        solver=solver,
+        samples=int(samples),
+        cycles=int(cycles),
+        chunk=chunk,
+        schedule=schedule,
+        slots=slots if pool else None,
+        keep=keep,
+        wrt=wrt_si,
+        of=of if wrt_si else (),
+    )
+    return SweepPlan(
+        base=base,
+        names=names,
+        values=values,
+        shape=shape,
+        fields_si=fields_si,
+        plan=plan,
+        valid=valid,
+        n_dev=n_dev,
+        order=order,
+        spec=spec,
+        wrt=wrt,
+        wrt_field=wrt_field,
+    )
 
 
 # --- 3. run --------------------------------------------------------------------------------
+
 
 class LocalEngine:
     """Every chunk in this process, one after another, on a mesh over `devices`."""
@@ -290,9 +375,13 @@ def run_sweep(plan: SweepPlan, engine, *, store=None, resume=False, progress=Fal
     box = ChunkStore(store, plan.store_parts(), n_chunks, resume=resume) if store else None
     results = box.load() if (box is not None and resume) else {}
     todo = [c for c in range(n_chunks) if c not in results]
-    bar = Progress(progress, total=plan.members, chunks=n_chunks,
-                   initial=sum(plan.chunk_members(c) for c in results),
-                   initial_chunks=len(results))
+    bar = Progress(
+        progress,
+        total=plan.members,
+        chunks=n_chunks,
+        initial=sum(plan.chunk_members(c) for c in results),
+        initial_chunks=len(results),
+    )
     compile_s = []
 
     def on_result(c, res):
@@ -309,17 +398,21 @@ def run_sweep(plan: SweepPlan, engine, *, store=None, resume=False, progress=Fal
         bar.close()
     elapsed = time.perf_counter() - t_run
     local = isinstance(engine, LocalEngine)
-    timing = {"compile_s": round(sum(compile_s), 3),  # summed over workers with Dask
-              "run_s": round(max(0.0, elapsed - (sum(compile_s) if local else 0.0)), 3),
-              "chunks_run": len(todo), "chunks_resumed": n_chunks - len(todo),
-              "corrupt_chunks": list(box.corrupt) if box is not None else [],
-              "engine": "local" if local else "dask"}
+    timing = {
+        "compile_s": round(sum(compile_s), 3),  # summed over workers with Dask
+        "run_s": round(max(0.0, elapsed - (sum(compile_s) if local else 0.0)), 3),
+        "chunks_run": len(todo),
+        "chunks_resumed": n_chunks - len(todo),
+        "corrupt_chunks": list(box.corrupt) if box is not None else [],
+        "engine": "local" if local else "dask",
+    }
     if not local:
         timing["workers"] = engine.n_workers
     return results, timing
 
 
 # --- 4. assemble ---------------------------------------------------------------------------
+
 
 def assemble(plan: SweepPlan, results: dict[int, dict], timing: dict) -> SweepResult:
     """Grid-ordered SweepResult from every chunk's result (slot order)."""
@@ -341,9 +434,18 @@ def assemble(plan: SweepPlan, results: dict[int, dict], timing: dict) -> SweepRe
         per_dev = spec.chunk // plan.n_dev
         block_max = steps[plan.plan].reshape(len(plan.plan), plan.n_dev, per_dev).max(axis=-1)
         efficiency = float(steps.sum() / (block_max.sum() * per_dev))
-    timing = dict(timing, members=m, chunks=len(plan.plan), chunk_size=spec.chunk,
-                  devices=plan.n_dev, order=plan.order, solver=spec.solver.name,
-                  schedule=spec.schedule, slots=spec.slots, lockstep_efficiency=efficiency)
+    timing = dict(
+        timing,
+        members=m,
+        chunks=len(plan.plan),
+        chunk_size=spec.chunk,
+        devices=plan.n_dev,
+        order=plan.order,
+        solver=spec.solver.name,
+        schedule=spec.schedule,
+        slots=spec.slots,
+        lockstep_efficiency=efficiency,
+    )
     gradients = {}
     if spec.wrt:
         jac = out["jacobian"]  # (M, len(of), len(wrt))
@@ -353,13 +455,27 @@ def assemble(plan: SweepPlan, results: dict[int, dict], timing: dict) -> SweepRe
                 gradients[(fig, w)] = jac[:, i, spec.wrt.index(fld)] * scale
     swept = {n: plan.values[:, j].copy() for j, n in enumerate(plan.names)}
     return SweepResult(
-        swept=swept, grid_shape=plan.shape, delta_alpha=out["delta_alpha"], eta_Md=out["eta_Md"],
-        max_abs_y3_ddot=out["max_abs_y3_ddot"], max_contact_force=out["max_contact_force"],
-        contact_fraction=out["contact_fraction"], steps=steps,
-        rejected_steps=out["rejected_steps"].astype(np.int64), status=out["status"].astype(np.int64),
-        ok=out["ok"].astype(bool), base=plan.base, scene=spec.scene, solver=spec.solver,
-        cycles=spec.cycles, samples=spec.samples, gradients=gradients, traces=out["traces"],
-        t=out.get("t"), timing=timing)
+        swept=swept,
+        grid_shape=plan.shape,
+        delta_alpha=out["delta_alpha"],
+        eta_Md=out["eta_Md"],
+        max_abs_y3_ddot=out["max_abs_y3_ddot"],
+        max_contact_force=out["max_contact_force"],
+        contact_fraction=out["contact_fraction"],
+        steps=steps,
+        rejected_steps=out["rejected_steps"].astype(np.int64),
+        status=out["status"].astype(np.int64),
+        ok=out["ok"].astype(bool),
+        base=plan.base,
+        scene=spec.scene,
+        solver=spec.solver,
+        cycles=spec.cycles,
+        samples=spec.samples,
+        gradients=gradients,
+        traces=out["traces"],
+        t=out.get("t"),
+        timing=timing,
+    )
 
 
 def _empty_like(res, m):
@@ -379,13 +495,33 @@ def _scatter(dst, src, idx, rows):
 
 # --- the entry point -----------------------------------------------------------------------
 
-def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
-          solver: SolverConfig | None = None, cycles: int = 3, samples: int = 360,
-          chunk_size: int | None = None, order: str = "cost", devices=None, keep_traces=(),
-          wrt=(), of=("delta_alpha", "eta_Md"), progress=False, schedule: str | None = None,
-          slots: int | None = None, store=None, resume: bool = False, workers: int | None = None,
-          scheduler: str | None = None, steady: str = "settle", last: int = 4,
-          along: str | None = None, max_period: int = 4) -> SweepResult:
+
+def sweep(
+    base: Params | None = None,
+    *,
+    grid: dict,
+    scene: Scene | None = None,
+    solver: SolverConfig | None = None,
+    cycles: int = 3,
+    samples: int = 360,
+    chunk_size: int | None = None,
+    order: str = "cost",
+    devices=None,
+    keep_traces=(),
+    wrt=(),
+    of=("delta_alpha", "eta_Md"),
+    progress=False,
+    schedule: str | None = None,
+    slots: int | None = None,
+    store=None,
+    resume: bool = False,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    steady: str = "settle",
+    last: int = 4,
+    along: str | None = None,
+    max_period: int = 4,
+) -> SweepResult:
     """Run the Cartesian grid of parameters as vmapped, chunked, sharded solves.
 
     base         Params every member starts from (default: the paper's, Params.paper())
@@ -434,26 +570,67 @@ def sweep(base: Params | None = None, *, grid: dict, scene: Scene | None = None,
     Raises InputError for a bad grid or bad values; never raises for a member that
     fails to solve (see SweepResult.status / ok).
     """
-    kw = _validate(base, scene, solver, cycles, samples, chunk_size, order, schedule, slots,
-                   keep_traces, wrt, of, workers, scheduler, devices)
+    kw = _validate(
+        base,
+        scene,
+        solver,
+        cycles,
+        samples,
+        chunk_size,
+        order,
+        schedule,
+        slots,
+        keep_traces,
+        wrt,
+        of,
+        workers,
+        scheduler,
+        devices,
+    )
     if steady not in STEADY:
         raise InputError(f"steady: must be one of {', '.join(map(repr, STEADY))}, got {steady!r}")
     if steady == "periodic":
-        for name, v in (("wrt", kw["wrt"]), ("store", store), ("workers", workers),
-                        ("scheduler", scheduler), ("keep_traces", kw["keep"])):
+        for name, v in (
+            ("wrt", kw["wrt"]),
+            ("store", store),
+            ("workers", workers),
+            ("scheduler", scheduler),
+            ("keep_traces", kw["keep"]),
+        ):
             if v:
                 raise InputError(f"{name}: not available with steady='periodic'")
-        return steady_sweep(kw["base"], grid, scene=kw["scene"], solver=kw["solver"],
-                            samples=samples, last=last, along=along, max_period=max_period,
-                            progress=progress)
+        return steady_sweep(
+            kw["base"],
+            grid,
+            scene=kw["scene"],
+            solver=kw["solver"],
+            samples=samples,
+            last=last,
+            along=along,
+            max_period=max_period,
+            progress=progress,
+        )
     members = grid_members(kw["base"], grid)  # every member valid before an engine starts
     if store:
         refuse_unfinished(store, resume)
     with _engine(workers, scheduler, devices) as engine:
-        plan = plan_sweep(kw["base"], members, scene=kw["scene"], solver=kw["solver"],
-                          cycles=cycles, samples=samples, chunk_size=kw["chunk_size"], order=order,
-                          schedule=kw["schedule"], slots=slots, keep=kw["keep"], wrt=kw["wrt"],
-                          of=kw["of"], wrt_field=kw["wrt_field"], wrt_si=kw["wrt_si"],
-                          n_dev=engine.devices_per_worker)
+        plan = plan_sweep(
+            kw["base"],
+            members,
+            scene=kw["scene"],
+            solver=kw["solver"],
+            cycles=cycles,
+            samples=samples,
+            chunk_size=kw["chunk_size"],
+            order=order,
+            schedule=kw["schedule"],
+            slots=slots,
+            keep=kw["keep"],
+            wrt=kw["wrt"],
+            of=kw["of"],
+            wrt_field=kw["wrt_field"],
+            wrt_si=kw["wrt_si"],
+            n_dev=engine.devices_per_worker,
+        )
         results, timing = run_sweep(plan, engine, store=store, resume=resume, progress=progress)
     return assemble(plan, results, timing)

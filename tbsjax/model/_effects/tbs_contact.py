@@ -90,12 +90,15 @@ def eccentricity(q, p, tr: Trig | None = None):
     ecc = jnp.stack([ey, ez], axis=-1)
     ones = jnp.ones(N_STATIONS)
     zeros = jnp.zeros(N_STATIONS)
-    dey = jnp.stack([
-        p.l1 * c1 * ones,
-        -p.l2 * c2 * ones,
-        p.l3 * c3o + s * c3 - p.R_d * cg * s3,
-        p.R_d * sgb,
-    ], axis=-1)
+    dey = jnp.stack(
+        [
+            p.l1 * c1 * ones,
+            -p.l2 * c2 * ones,
+            p.l3 * c3o + s * c3 - p.R_d * cg * s3,
+            p.R_d * sgb,
+        ],
+        axis=-1,
+    )
     dez = jnp.stack([zeros, zeros, zeros, -p.R_d * cgb], axis=-1)
     return ecc, jnp.stack([dey, dez], axis=1)
 
