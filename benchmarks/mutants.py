@@ -51,6 +51,46 @@ SYNTH = [
     "tests/test_synth_reproducible.py::test_sensor_chain_against_closed_forms",
 ]
 CLI = ["tests/test_core.py::test_cli_simulate_writes_trace_sidecar_plot"]
+OBSERVED = ["tests/test_observables.py"]
+CHAIN = ["tests/test_sensor_chain.py"] + SYNTH
+
+_FINISH_MASK = "obs = {k: jnp.where(ok, v, nan) for k, v in obs.items()}"
+
+
+def _shifted(name: str) -> str:
+    """The saved-sample mask of `finish` with channel `name` moved one sample late."""
+    return f"obs = {{k: jnp.where(ok, jnp.roll(v, 1) if k == {name!r} else v, nan) for k, v in obs.items()}}"
+
+
+def _channel_mutants(channel: str, snippet: str, value: str):
+    """Scale 1 %, sign and one-sample shift of one observed channel (`snippet` sets it to
+    `value` in tbsjax/model/_observe.py)."""
+    return [
+        Mutant(
+            f"observe-{channel}-scale-1pc",
+            "tbsjax/model/_observe.py",
+            snippet,
+            snippet.replace(f"= {value}", f"= 1.01 * {value}", 1),
+            OBSERVED,
+            what=f"{channel} 1 % too large",
+        ),
+        Mutant(
+            f"observe-{channel}-sign",
+            "tbsjax/model/_observe.py",
+            snippet,
+            snippet.replace(f"= {value}", f"= -{value}", 1),
+            OBSERVED,
+            what=f"{channel} with the wrong sign",
+        ),
+        Mutant(
+            f"observe-{channel}-shift",
+            "tbsjax/solve/_simulate.py",
+            _FINISH_MASK,
+            _shifted(channel),
+            OBSERVED,
+            what=f"{channel} saved one sample late",
+        ),
+    ]
 
 
 @dataclass
@@ -85,8 +125,8 @@ MUTANTS = [
     Mutant(
         "kinematics-slider-bias",
         "tbsjax/model/_kinematics.py",
-        "- p.rho3 * u3**2 * jnp.stack([cg, sg])),",
-        "+ p.rho3 * u3**2 * jnp.stack([cg, sg])),",
+        "- p.rho3 * u3**2 * jnp.stack([cg, sg])",
+        "+ p.rho3 * u3**2 * jnp.stack([cg, sg])",
         PHYSICS,
         what="sign of the slider's centripetal term about the tilt axis",
     ),
@@ -230,6 +270,77 @@ MUTANTS = [
         '"status": 0 * raw.status,',
         SWEEP,
         what="the batch's status codes lost in the per-member figures",
+    ),
+    # --- observed channels and figures of merit ------------------------------------------
+    *_channel_mutants(
+        "alpha", 'out["alpha"] = q[2]\n    if "beta" in want:\n        out["beta"] = q[3]\n    ev', "q[2]"
+    ),
+    *_channel_mutants("y3_ddot", 'out["y3_ddot"] = a3[1]', "a3[1]"),
+    *_channel_mutants("Md", 'out["Md"] = ev.Md', "ev.Md"),
+    Mutant(
+        "merit-delta-alpha-scale-1pc",
+        "tbsjax/model/_observe.py",
+        'out["delta_alpha"] = jnp.max(obs["alpha"], axis=-1) - jnp.min(obs["alpha"], axis=-1)',
+        'out["delta_alpha"] = 1.01 * (jnp.max(obs["alpha"], axis=-1) - jnp.min(obs["alpha"], axis=-1))',
+        OBSERVED,
+        what="δ_α 1 % too large",
+    ),
+    Mutant(
+        "merit-eta-md-sign",
+        "tbsjax/model/_observe.py",
+        'jnp.max(jnp.abs(obs["Md"] - obs["Md0"]), axis=-1)',
+        'jnp.max(obs["Md"] - obs["Md0"], axis=-1)',
+        OBSERVED,
+        what="η_Md = max (M_d − M_d0): the deviation of one sign only",
+    ),
+    Mutant(
+        "observe-Fa-scale-1pc",
+        "tbsjax/model/_observe.py",
+        'out[f"Fa_{i + 1}"] = c.force[2 * i] + c.force[2 * i + 1]',
+        'out[f"Fa_{i + 1}"] = 1.01 * (c.force[2 * i] + c.force[2 * i + 1])',
+        OBSERVED,
+        what="roller groups' contact forces Fa_i 1 % too large",
+    ),
+    Mutant(
+        "observe-Fy-sign",
+        "tbsjax/model/_observe.py",
+        "f_station = -c.force[:, None] * c.normal",
+        "f_station = c.force[:, None] * c.normal",
+        OBSERVED,
+        what="Fy (and F1y, φ_i) from the force on the groove instead of on the shaft",
+    ),
+    Mutant(
+        "observe-F1y-shift",
+        "tbsjax/solve/_simulate.py",
+        _FINISH_MASK,
+        _shifted("F1y"),
+        OBSERVED,
+        what="F1y saved one sample late",
+    ),
+    # --- sensor chain --------------------------------------------------------------------
+    Mutant(
+        "lowpass-cutoff-as-rad-per-s",
+        "identify/sensors.py",
+        "a = jnp.exp(-2.0 * jnp.pi * cutoff_hz * dt)",
+        "a = jnp.exp(-cutoff_hz * dt)",
+        CHAIN,
+        what="low-pass cutoff in Hz used as rad/s (τ 2π× too long)",
+    ),
+    Mutant(
+        "adc-window-shifted",
+        "identify/sensors.py",
+        "offs = -dt * (oversample - 1 - jnp.arange(oversample)) / oversample",
+        "offs = -dt * (oversample - jnp.arange(oversample)) / oversample",
+        CHAIN,
+        what="ADC points over [t_i − Δ, t_i) instead of (t_i − Δ, t_i]",
+    ),
+    Mutant(
+        "adc-block-order",
+        "identify/sensors.py",
+        "return x_fine.reshape(-1, oversample).mean(axis=1)",
+        "return x_fine.reshape(oversample, -1).mean(axis=0)",
+        CHAIN,
+        what="ADC means over strided points instead of each sample's block",
     ),
     # --- identify ------------------------------------------------------------------------
     Mutant(
