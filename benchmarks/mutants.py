@@ -1,4 +1,4 @@
-"""Mutation check: do the tests catch realistic bugs? (issue 16)
+"""Mutation check: do the tests catch realistic bugs?
 
 Each mutant is one deliberate bug — (file, exact original snippet, replacement) — applied
 alone to the source; the tests that should catch it run (a short pytest selection,
@@ -414,10 +414,15 @@ def run_tests(selection, marker: str, timeout: float):
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
-        rc, tail = proc.returncode, (proc.stdout + proc.stderr).strip().splitlines()[-1:]
+        lines = (proc.stdout + proc.stderr).strip().splitlines()
+        rc, tail = proc.returncode, lines[-1:]
+        # the test that failed (-x: the first), from pytest's short summary
+        failed = [
+            ln.split()[1] for ln in lines if ln.startswith(("FAILED ", "ERROR ")) and len(ln.split()) > 1
+        ]
     except subprocess.TimeoutExpired:
-        rc, tail = "timeout", ["timeout"]
-    return rc, time.perf_counter() - t0, (tail[0] if tail else "")
+        rc, tail, failed = "timeout", ["timeout"], []
+    return rc, time.perf_counter() - t0, (tail[0] if tail else ""), (failed[0] if failed else "")
 
 
 def verdict(rc) -> str:
@@ -464,7 +469,7 @@ def main(argv=None) -> int:
     if args.baseline:
         sels = {tuple(m.tests) for m in mutants}
         for sel in sels:
-            rc, dt, tail = run_tests(list(sel), "not stress and not timing", args.timeout)
+            rc, dt, tail, _ = run_tests(list(sel), "not stress and not timing", args.timeout)
             print(f"baseline {dt:6.1f} s rc={rc} {' '.join(sel)[:90]} :: {tail}", flush=True)
             if rc != 0:
                 raise SystemExit("baseline selection fails on unmutated code: fix that first")
@@ -473,10 +478,10 @@ def main(argv=None) -> int:
     for m in mutants:
         original = apply(m)
         try:
-            rc, dt, tail = run_tests(m.tests, "not stress and not timing", args.timeout)
+            rc, dt, tail, test = run_tests(m.tests, "not stress and not timing", args.timeout)
             v, by = verdict(rc), "default"
             if v == "survived" and m.stress and not args.no_stress:
-                rc, dt2, tail = run_tests(m.stress, "stress", args.timeout)
+                rc, dt2, tail, test = run_tests(m.stress, "stress", args.timeout)
                 v, by, dt = verdict(rc), "stress", dt + dt2
         finally:
             (ROOT / m.path).write_text(original)
@@ -487,11 +492,12 @@ def main(argv=None) -> int:
                 "what": m.what,
                 "verdict": v,
                 "by": by,
+                "test": test,
                 "seconds": round(dt, 1),
                 "tail": tail,
             }
         )
-        print(f"{m.name:36s} {v:8s} ({by}, {dt:6.1f} s)  {tail[:70]}", flush=True)
+        print(f"{m.name:36s} {v:8s} ({by}, {dt:6.1f} s)  {test or tail[:70]}", flush=True)
     files = sorted({m.path for m in mutants})
     diff = subprocess.run(
         ["git", "diff", "--stat", "--", *files], cwd=ROOT, capture_output=True, text=True

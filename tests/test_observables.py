@@ -174,8 +174,9 @@ def pinned(damped_trace):
     return tr, ind
 
 
-#: relative to the signal where it is large; measured errors are ≤ 6e-10 (docs/testing.md),
-#: a 1 % scale error gives 1e-2 and a one-sample shift ≥ 2e-3 (α, the slowest channel)
+#: relative to the signal where it is large: measured ≤ 1.2e-9 (rounding; docs/testing.md);
+#: a 1 % scale error gives 1e-2, a sign error 2, a one-sample shift ≥ 2.2e-3 (α, the
+#: slowest channel)
 BOUND = 1e-7
 
 

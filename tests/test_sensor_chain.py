@@ -24,8 +24,9 @@ from tbsjax.identify import sensors as S
 CHAIN = S.SensorChain()  # 4 points per sample, 500 Hz accelerometer, 25 Hz torque, eddy pair
 M, N, DT = CHAIN.oversample, 40, 0.25e-3  # fine points per sample, samples, fine step (s)
 TF = DT * np.arange(M * N)  # the fine grid, from 0
-#: relative to the response's largest value: measured ≤ 2e-15; a 1 % gain error, a
-#: cutoff off by 1 % or a one-point shift of the ADC window each give ≥ 1e-3
+#: relative to the response's largest value: measured ≤ 2e-15 (rounding); a 1 % gain
+#: error gives 1e-2, a sample late ≥ 3e-2, the ADC window one fine point early ≥ 6e-3, a
+#: cutoff 1 % high ≥ 8e-5 (docs/testing.md)
 BOUND = 1e-10
 CHANNELS = (("y3_ddot", 500.0), ("Md", 25.0))
 
