@@ -1,5 +1,5 @@
-"""How tbsjax.studies.paper should batch its runs: one jax.vmap call against a loop over one
-jitted solve, side by side on the same members (issue 8).
+"""How the paper study (tbsjax.studies.runs) should batch its runs: one jax.vmap call
+against a loop over one jitted solve, side by side on the same members.
 
 A vmapped diffrax solve steps all members in lockstep until the slowest finishes, so it
 costs about B × max(steps); the loop costs Σ steps. The report's members differ ~10x
@@ -20,7 +20,7 @@ import jax
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-from tbsjax.studies import paper as R
+from tbsjax.studies import runs as R
 
 
 def main():

@@ -4,7 +4,7 @@
     python benchmarks/sweep.py --cycles 2 --chunk-size 8
 
 1. a Python loop of single jitted solves (tbsjax.solve_cycles, one member per call)
-   against the sweep over the same members: the default pool (tbsjax.solve (the pool): --slots
+   against the sweep over the same members: the default pool (the pool, tbsjax/solve/_pool.py: --slots
    members stepped together, a finished member's slot refilled at once) and the
    lockstep vmapped solve (--chunk-size members per diffeqsolve) in grid order and in
    cost order (the lockstep cost: grid order mixes 60 rpm with 1500 rpm in a chunk);
@@ -182,7 +182,7 @@ def main():
     loop_eta = np.array([float(o["eta_Md"]) for o in loop_out])
     # A batched implicit solve takes other step sequences than a single one (the fused
     # Kvaerno re-linearises every step under vmap instead of when its iteration slows,
-    # see tbsjax.solve (fused Kvaerno)), so its members agree only to the tolerance's accuracy, and the
+    # see the fused Kvaerno, tbsjax/solve/_fused_kvaerno.py), so its members agree only to the tolerance's accuracy, and the
     # rattling members (high speed) are chaotic: their η_Md agrees only to ~5%.
     implicit = tbsjax.SolverConfig(name=args.solver).implicit
     steps_rtol, eta_rtol = (None, 0.1) if implicit else (0.02, 1e-6)

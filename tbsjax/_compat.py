@@ -16,7 +16,7 @@ The assumptions:
   :data:`RESULT_NAMES`); diffrax has no public integer code, and a vmapped batch of
   statuses is best kept as plain int32 arrays;
 * diffrax's integration loop (``diffrax._integrate.loop``), restated by
-  :mod:`tbsjax.solve` (the pool): ``t1`` minus 100 ULP is the threshold above which a proposed
+  the pool (``tbsjax/solve/_pool.py``): ``t1`` minus 100 ULP is the threshold above which a proposed
   ``tnext`` is rounded to ``t1`` (:func:`t1_clip_floor`, :func:`clip_to_end`); a NaN
   error estimate is +inf; the first unsuccessful result is kept, the solver's (of a
   kept step) before the controller's (:func:`merge_results`); the loop runs while
@@ -108,11 +108,13 @@ def traced_without_callbacks(fn):
 # --- diffrax's RESULTS codes ------------------------------------------------------------
 
 #: int code -> name of every diffrax RESULTS item (0 = "successful").
+# equinox's Enumeration declares its members (RESULTS.successful, ...) as str for type
+# checkers; at runtime each is an _EnumerationItem holding its int code in ``_value``
 RESULT_NAMES = {int(item._value): name for name, item in diffrax.RESULTS._name_to_item.items()}
 #: The code of diffrax.RESULTS.successful.
-SUCCESSFUL = int(diffrax.RESULTS.successful._value)
+SUCCESSFUL = int(diffrax.RESULTS.successful._value)  # type: ignore[attr-defined]
 #: The code of diffrax.RESULTS.max_steps_reached.
-MAX_STEPS_REACHED = int(diffrax.RESULTS.max_steps_reached._value)
+MAX_STEPS_REACHED = int(diffrax.RESULTS.max_steps_reached._value)  # type: ignore[attr-defined]
 
 
 def result_code(result):
@@ -120,7 +122,7 @@ def result_code(result):
     return jnp.asarray(result._value, jnp.int32)
 
 
-# --- diffrax's integration loop, restated by tbsjax.solve (the pool) ----------------------------------
+# --- diffrax's integration loop, restated by the pool, tbsjax/solve/_pool.py ----------------------------------
 
 #: How far below t1 a proposed step end is rounded to t1, in ULP
 #: (``diffrax._integrate.loop``: "so we don't end up with too-small intervals").
@@ -148,10 +150,13 @@ def merge_results(previous, solver_result, controller_result, keep):
     return jnp.where(out == SUCCESSFUL, result_code(controller_result), out).astype(jnp.int32)
 
 
-# --- the Kvaerno tableaus, stepped by tbsjax.solve (fused Kvaerno) ---------------------------------------
+# --- the Kvaerno tableaus, stepped by the fused Kvaerno, tbsjax/solve/_fused_kvaerno.py ---------------------------------------
 
 
 def kvaerno_tableau(order: int) -> diffrax.ButcherTableau:
     """diffrax's Butcher tableau of Kvaerno3, 4 or 5 (an ESDIRK with an explicit first
     stage, one diagonal coefficient γ, a stage predictor and an embedded error estimate)."""
-    return {3: diffrax.Kvaerno3, 4: diffrax.Kvaerno4, 5: diffrax.Kvaerno5}[order].tableau
+    tableau = {3: diffrax.Kvaerno3, 4: diffrax.Kvaerno4, 5: diffrax.Kvaerno5}[order].tableau
+    if not isinstance(tableau, diffrax.ButcherTableau):  # a MultiButcherTableau is for IMEX methods
+        raise TypeError(f"diffrax.Kvaerno{order}.tableau is a {type(tableau).__name__}, not a ButcherTableau")
+    return tableau

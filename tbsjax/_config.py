@@ -19,7 +19,9 @@ from ._errors import InputError
 DEFAULT_CACHE_DIR = os.path.join(os.path.expanduser("~"), ".cache", "tbsjax", "jax")
 
 
-def configure(*, x64: bool = True, cache_dir: str | None = None, persistent_cache: bool = True) -> dict:
+def configure(
+    *, x64: bool = True, cache_dir: str | None = None, persistent_cache: bool = True
+) -> dict[str, bool | str]:
     """Configure JAX for tbsjax in this process and return what was set.
 
     Args:
@@ -35,7 +37,7 @@ def configure(*, x64: bool = True, cache_dir: str | None = None, persistent_cach
     Returns:
         dict: the settings applied (``{"jax_enable_x64": True, ...}``).
     """
-    applied = {}
+    applied: dict[str, bool | str] = {}
     if x64:
         jax.config.update("jax_enable_x64", True)
         applied["jax_enable_x64"] = True
@@ -43,7 +45,7 @@ def configure(*, x64: bool = True, cache_dir: str | None = None, persistent_cach
         path = (
             cache_dir
             or os.environ.get("TBSJAX_CACHE_DIR")
-            or jax.config.jax_compilation_cache_dir
+            or jax.config.jax_compilation_cache_dir  # type: ignore[attr-defined]  # options are set at runtime
             or DEFAULT_CACHE_DIR
         )
         jax.config.update("jax_compilation_cache_dir", str(path))
@@ -57,7 +59,7 @@ def configure(*, x64: bool = True, cache_dir: str | None = None, persistent_cach
 def require_x64() -> None:
     """Raise InputError unless JAX's 64-bit mode is on (float32 would silently give
     wrong contact forces: a 1e-7 m deflection is below float32's resolution of r0)."""
-    if not jax.config.jax_enable_x64:
+    if not jax.config.jax_enable_x64:  # type: ignore[attr-defined]  # jax.config declares no options
         raise InputError(
             "jax_enable_x64: tbsjax needs JAX's 64-bit mode (it computes in "
             "float64); call tbsjax.configure() or "

@@ -7,11 +7,31 @@ the field and the allowed range; a solve that did not reach its end is a
 
 
 class InputError(ValueError):
-    """A user-supplied value is outside its allowed range (message names the field)."""
+    """A user-supplied value is outside its allowed range.
+
+    The message is one line that starts with the field's name and says what is allowed,
+    e.g. ``"rpm: must be > 0 rpm, got -5"``; the command-line programs print it and exit
+    with status 2.
+    """
 
 
 class SimulationError(RuntimeError):
-    """The ODE solve did not reach the end of the requested horizon."""
+    """A solve did not reach the end of the requested horizon.
+
+    Raised by :func:`tbsjax.simulate` (the pure :func:`tbsjax.solve_cycles` never raises
+    and reports the status instead). The message says which limit was hit and what to
+    change.
+
+    Args:
+        message: the one-line explanation.
+        status: the solve's status name (``tbsjax.solve.STATUS_NAMES``), e.g.
+            ``"max_steps_reached"``.
+        steps: accepted steps taken before the solve stopped, when known.
+
+    Attributes:
+        status: as given.
+        steps: as given.
+    """
 
     def __init__(self, message: str, *, status: str = "failed", steps: int | None = None):
         super().__init__(message)

@@ -136,7 +136,7 @@ def test_result_code_of_a_solve_traced_and_batched():
     assert codes.dtype == jnp.int32 and codes.tolist() == [0, 0, 0]
 
 
-# --- diffrax's loop rules (restated by tbsjax.solve (the pool)) -------------------------------------------
+# --- diffrax's loop rules (restated by the pool, tbsjax/solve/_pool.py) -------------------------------------------
 
 
 def test_clip_rule_is_diffraxs():
@@ -187,7 +187,7 @@ _PID = dict(rtol=1e-8, atol=1e-10, pcoeff=0.3, icoeff=0.4)
 
 
 def _hand_loop(t1, max_steps):
-    """diffrax's loop restated with _compat's rules (as tbsjax.solve (the pool) does), jitted."""
+    """diffrax's loop restated with _compat's rules (as the pool, tbsjax/solve/_pool.py does), jitted."""
     term, solver = diffrax.ODETerm(_oscillator), diffrax.Tsit5()
     ctrl = diffrax.PIDController(**_PID)
     y0, t0 = jnp.ones(2), jnp.zeros(())

@@ -155,7 +155,7 @@ def test_fused_kvaerno_stage_retry_rescues_a_stale_jacobian():
     assert int(st_f.jacobians) == 1  # refresh: one Jacobian at the start of the step
     assert np.all(np.isfinite(np.asarray(err_s))), "the stale step was not rescued"
     assert int(st_s.jacobians) >= 1 and bool(st_s.refresh)
-    if hasattr(st_s, "retries"):  # the retry counter (tbsjax.solve (fused Kvaerno) since issue 15)
+    if hasattr(st_s, "retries"):  # the fused Kvaerno's retry counter
         assert int(st_s.retries) >= 1 and int(st_f.retries) == 0
     # both converge to the same stage values (to the iteration's tolerance, κ·weights)
     np.testing.assert_allclose(np.asarray(y_s), np.asarray(y_f), rtol=0, atol=1e-6)

@@ -1,4 +1,4 @@
-"""The `tbsjax` command line. Each subcommand lives in tbsjax/commands/<name>.py and
+"""The `tbsjax` command line. Each subcommand lives in ``tbsjax/cli/_<name>.py`` and
 provides ``add_parser(subparsers)`` and ``run(args) -> int``.
 
 Errors in user input or a failed solve print one line ``tbsjax: error: ...`` to
@@ -13,9 +13,18 @@ import sys
 from .._errors import InputError, SimulationError
 
 COMMANDS = ["simulate", "sweep", "report"]
+"""The subcommands of ``tbsjax``, each a module ``tbsjax/cli/_<name>.py``."""
 
 
 def build_parser(commands=COMMANDS) -> argparse.ArgumentParser:
+    """The ``tbsjax`` argument parser with one subparser per command.
+
+    Args:
+        commands: the subcommands to include.
+
+    Returns:
+        argparse.ArgumentParser: each subparser's defaults carry its ``run``.
+    """
     parser = argparse.ArgumentParser(
         prog="tbsjax",
         description="Crank–slider with a clearance tripod-ball sliding joint: "
@@ -30,8 +39,20 @@ def build_parser(commands=COMMANDS) -> argparse.ArgumentParser:
 
 
 def run_cli(parser: argparse.ArgumentParser, argv=None, prog="tbsjax") -> int:
-    """Parse, configure the process (tbsjax.configure: 64-bit mode, compilation cache)
-    and run the subcommand; user errors become one line and exit status 2."""
+    """Parse, configure the process and run the chosen subcommand.
+
+    The process is configured with :func:`tbsjax.configure` (64-bit mode, compilation
+    cache) after parsing, so ``--help`` stays fast.
+
+    Args:
+        parser: a parser from :func:`build_parser` (or identify's).
+        argv: the arguments (default ``sys.argv[1:]``).
+        prog: the program's name in error lines.
+
+    Returns:
+        int: the exit status: the command's, 2 after bad input or a failed solve (one
+        line ``prog: error: ...`` on stderr, no traceback), 130 on Ctrl-C.
+    """
     args = parser.parse_args(argv)
     from .._config import configure
 
@@ -48,6 +69,14 @@ def run_cli(parser: argparse.ArgumentParser, argv=None, prog="tbsjax") -> int:
 
 
 def main(argv=None) -> int:
+    """The ``tbsjax`` console script.
+
+    Args:
+        argv: the arguments (default ``sys.argv[1:]``).
+
+    Returns:
+        int: the exit status (:func:`run_cli`).
+    """
     return run_cli(build_parser(), argv)
 
 

@@ -16,7 +16,8 @@ def add_parser(sub):
         "183 rpm for Fig. 14; 60–1500 rpm at 0.13 mm for Fig. 15) with the paper's "
         "μ = 2 and a damped μ = 3.5e7, at MODEL.md's geometry and at a geometry tuned "
         "to put the sudden change at 113°; write PNG figures, claims.json and "
-        "claims.md. About 2 min on the shared CPU: 3.1M Tsit5 steps (rtol = atol = 1e-7).",
+        "claims.md. The longest command: millions of Tsit5 steps at rtol = atol = 1e-7 "
+        "(its cost is measured in docs/paper.md); --cache reuses the simulations.",
     )
     p.add_argument("--out", default="docs/paper", help="output folder (created; default docs/paper)")
     p.add_argument(

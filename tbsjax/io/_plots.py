@@ -10,13 +10,32 @@ from matplotlib.figure import Figure
 
 
 def subplots(*args, figsize=None, **kw):
-    """(fig, axes) like ``pyplot.subplots``, without pyplot's global figure manager."""
+    """A figure and its axes like ``pyplot.subplots``, without pyplot's global state.
+
+    Args:
+        *args: rows and columns, as for ``Figure.subplots``.
+        figsize: (width, height) in inches.
+        **kw: further ``Figure.subplots`` keywords (``sharex``, ``squeeze``, ...).
+
+    Returns:
+        tuple: (``matplotlib.figure.Figure``, its axes).
+    """
     fig = Figure(figsize=figsize)
     return fig, fig.subplots(*args, **kw)
 
 
 def save_figure(fig, path, *, title: str | None = None, dpi: int = 110):
-    """Common ending of every figure: optional suptitle, tight layout, PNG, close."""
+    """The common ending of every figure: optional suptitle, tight layout, PNG.
+
+    Args:
+        fig: the ``matplotlib.figure.Figure``.
+        path: the PNG to write.
+        title: a suptitle.
+        dpi: resolution.
+
+    Returns:
+        the path, as given.
+    """
     if title is not None:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
@@ -25,7 +44,16 @@ def save_figure(fig, path, *, title: str | None = None, dpi: int = 110):
 
 
 def plot_trace(trace, path, *, title: str | None = None):
-    """α, ÿ3 and M_d (with M_d0) against crank angle: the paper's Figs 5, 8 and 9."""
+    """α, ÿ3 and M_d (with M_d0) against crank angle: the paper's Figs 5, 8 and 9.
+
+    Args:
+        trace: a :class:`~tbsjax.Trace`; panels for the observables it has.
+        path: the PNG to write.
+        title: a suptitle (default: clearance, speed, K, μ and the cycle).
+
+    Returns:
+        the path, as given.
+    """
     ang = trace.crank_angle_deg
     order = np.argsort(ang)
     ang = ang[order]
@@ -53,7 +81,7 @@ def plot_trace(trace, path, *, title: str | None = None):
         f"K = {float(p.K):.3g}, μ = {float(p.mu):.3g}  (cycle {trace.cycles})",
         fontsize=10,
     )
-    save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 # --- sweeps (tbsjax.sweeps.SweepResult) ------------------------------------------------------
@@ -86,7 +114,22 @@ def _sweep_plane(result, **fixed):
 
 def plot_merit_vs_speed(result, path, *, clearances_mm=None, **fixed):
     """δ_α and η_Md against crank speed, one line per clearance: the paper's Fig. 15.
-    Failed members are gaps (NaN). `clearances_mm` picks a subset (nearest values)."""
+
+    Failed members are gaps.
+
+    Args:
+        result: a :class:`~tbsjax.SweepResult` over ``clearance_mm`` and ``rpm``.
+        path: the PNG to write.
+        clearances_mm: the clearances to draw (nearest swept values); default all, or 5
+            spread over the range when there are more than 6.
+        **fixed: values of other swept parameters to hold (default: their first).
+
+    Returns:
+        the path, as given.
+
+    Raises:
+        InputError: the sweep lacks a clearance_mm or rpm axis.
+    """
     cl, rpm, table = _sweep_plane(result, **fixed)
     if clearances_mm is None:  # all, or 5 spread over the range when there are many
         rows = (
@@ -119,7 +162,19 @@ def plot_merit_vs_speed(result, path, *, clearances_mm=None, **fixed):
 
 
 def plot_eta_map(result, path, **fixed):
-    """Heat map of η_Md over (clearance, speed); failed members are grey."""
+    """Heat map of η_Md over (clearance, speed); failed members are grey.
+
+    Args:
+        result: a :class:`~tbsjax.SweepResult` over ``clearance_mm`` and ``rpm``.
+        path: the PNG to write.
+        **fixed: values of other swept parameters to hold (default: their first).
+
+    Returns:
+        the path, as given.
+
+    Raises:
+        InputError: the sweep lacks a clearance_mm or rpm axis.
+    """
     cl, rpm, table = _sweep_plane(result, **fixed)
     eta = np.where(table >= 0, result.eta_Md[np.maximum(table, 0)], np.nan)
     fig, ax = subplots(figsize=(6.5, 4.5))
@@ -145,8 +200,22 @@ def plot_eta_map(result, path, **fixed):
 
 
 def plot_clearance_traces(result, path, *, rpm=183.0, clearances_mm=(0.07, 0.13), **fixed):
-    """α and M_d against crank angle for two (or more) clearances at one speed: the
-    paper's Fig. 14. Needs a sweep run with keep_traces=("alpha", "Md")."""
+    """α and M_d against crank angle for two or more clearances at one speed (Fig. 14).
+
+    Args:
+        result: a :class:`~tbsjax.SweepResult` over ``clearance_mm`` and ``rpm`` run
+            with ``keep_traces=("alpha", "Md")``.
+        path: the PNG to write.
+        rpm: the speed to draw (nearest swept value).
+        clearances_mm: the clearances to draw (nearest swept values).
+        **fixed: values of other swept parameters to hold (default: their first).
+
+    Returns:
+        the path, as given.
+
+    Raises:
+        InputError: the traces were not kept, or an axis is missing.
+    """
     from .._errors import InputError
 
     if "alpha" not in result.traces or "Md" not in result.traces:
@@ -176,6 +245,3 @@ def plot_clearance_traces(result, path, *, rpm=183.0, clearances_mm=(0.07, 0.13)
     axes[0].legend(fontsize=8)
     fig.suptitle(f"effect of clearance at {speeds[j]:.4g} rpm (paper Fig. 14)", fontsize=10)
     return save_figure(fig, path)
-
-
-# --- the paper's Figs 5–15 (tbsjax.studies.paper; issue 8) --------------------------------------

@@ -36,10 +36,18 @@ RIG_SPELLING = {"r0": "clearance_mm", "omega": "rpm"}
 
 
 def parameters_used(scene: Scene) -> set[str]:
-    """Names (rig spelling for r0/omega) of the parameters whose value this scene reads.
+    """The parameters whose value a scene reads.
 
     Always: masses, lengths, inertias, crank speed, initial angle. The rest only when the
-    effect that reads them is on, so a file cannot set a value that would be ignored."""
+    effect that reads them is on, so a file cannot set a value that would be ignored.
+
+    Args:
+        scene: the :class:`~tbsjax.Scene`.
+
+    Returns:
+        set[str]: Params field names, with the rig spelling ``clearance_mm`` / ``rpm``
+        for r0 / omega.
+    """
     effect_specific = {
         "g",
         "K",
@@ -90,6 +98,15 @@ def check_parameters_used(scene: Scene, names, where: str = "params."):
 
 
 def why_unused(name, scene):
+    """Why a scene does not read a parameter, for an error message.
+
+    Args:
+        name: a parameter :func:`parameters_used` leaves out (rig spelling).
+        scene: the :class:`~tbsjax.Scene`.
+
+    Returns:
+        str: the setting that leaves it unused, e.g. ``"gravity = false"``.
+    """
     if name == "g":
         return "gravity = false"
     if name in ("K", "clearance_mm") or (scene.joint == "ideal" and name in ("mu", "n", "chi")):
@@ -105,10 +122,18 @@ def why_unused(name, scene):
 
 @dataclass(frozen=True)
 class SceneFile:
-    """A parsed scene file: the static scene and solver, parameters in rig units, run size.
+    """A parsed, validated scene file: the static scene and solver, parameters, run size.
 
-    params holds the file's keyword arguments for :meth:`Params.from_rig` (clearance_mm,
-    rpm and SI fields); cycles/samples are None where the file leaves them out."""
+    Attributes:
+        scene: the file's :class:`~tbsjax.Scene`.
+        params: the file's keyword arguments for :meth:`Params.from_rig
+            <tbsjax.Params.from_rig>` (``clearance_mm``, ``rpm`` and SI fields).
+        solver: the file's :class:`~tbsjax.SolverConfig`.
+        cycles: revolutions to integrate, None where the file leaves it out.
+        samples: saved samples per cycle, None where the file leaves it out.
+        description: the file's free text (kept in the sidecar).
+        source: where it was read from (a path, or ``"<dict>"``).
+    """
 
     scene: Scene = Scene()
     params: dict = field(default_factory=dict)
@@ -119,10 +144,21 @@ class SceneFile:
     source: str = "<dict>"
 
     def build_params(self, **overrides) -> Params:
-        """Params.from_rig of the file's values updated by `overrides` (rig units).
+        """The parameters of the file's values updated by overrides.
 
         An ideal joint without a clearance given gets clearance_mm = 0 so the sidecar
-        does not report a clearance that was never simulated."""
+        does not report a clearance that was never simulated.
+
+        Args:
+            **overrides: values replacing the file's (rig spelling: ``clearance_mm``,
+                ``rpm``; other fields SI).
+
+        Returns:
+            Params: validated parameters.
+
+        Raises:
+            InputError: a value out of range.
+        """
         kw = dict(self.params)
         kw.update(overrides)
         if self.scene.joint == "ideal":
@@ -145,7 +181,20 @@ def _number(where, v):
 
 
 def parse_scene(data: dict, source: str = "<dict>") -> SceneFile:
-    """Validate the parsed TOML (a dict) and build a :class:`SceneFile`."""
+    """Validate a parsed scene file and build its :class:`SceneFile`.
+
+    Args:
+        data: the TOML document as a dict (tables ``scene``, ``params``, ``solver``,
+            ``run`` and ``description``).
+        source: where it came from, for messages.
+
+    Returns:
+        SceneFile: the validated contents.
+
+    Raises:
+        InputError: an unknown key, a bad value, a parameter the scene does not use, or
+            a combination the Scene refuses (the message names the key).
+    """
     _check_keys(data, TOP_KEYS, "")
     desc = data.get("description", "")
     if not isinstance(desc, str):
@@ -199,7 +248,18 @@ def parse_scene(data: dict, source: str = "<dict>") -> SceneFile:
 
 
 def load_scene(path) -> SceneFile:
-    """Read and validate a scene file (TOML). InputError names the offending key."""
+    """Read and validate a scene file (TOML; the module docstring gives its layout).
+
+    Args:
+        path: the file.
+
+    Returns:
+        SceneFile: the validated contents.
+
+    Raises:
+        InputError: a missing file, invalid TOML, or a bad key or value (the message
+            names the file and the key).
+    """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"--scene: no such file {str(path)!r}")

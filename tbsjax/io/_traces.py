@@ -19,24 +19,42 @@ from ..model._scene import UNITS
 
 
 def column_name(observable: str) -> str:
-    """'y3_ddot' -> 'y3_ddot_m_s2' (MODEL.md's name_unit headers)."""
+    """The trace-file column of an observable (MODEL.md's ``name_unit`` headers).
+
+    Args:
+        observable: a name of :data:`tbsjax.OBSERVABLES`.
+
+    Returns:
+        str: e.g. ``'y3_ddot' -> 'y3_ddot_m_s2'``.
+    """
     return f"{observable}_{UNITS[observable]}"
 
 
 @contextlib.contextmanager
 def atomic_outputs(*paths):
-    """Yield temporary paths for `paths`; rename them all on success, remove on error."""
+    """Write several files all or nothing (a context manager).
+
+    Yields temporary paths in the targets' folders (missing folders are created); when
+    the block ends without an error they are given the usual file mode and renamed onto
+    the targets, else removed, so a failed command never leaves a partial output.
+
+    Args:
+        *paths: the target files.
+
+    Yields:
+        list[Path]: one temporary path per target, in order.
+    """
     targets = [Path(p) for p in paths]
     temps = []
     try:
         for t in targets:
             if t.parent and not t.parent.exists():
                 t.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(
+            fd, tmp_name = tempfile.mkstemp(
                 prefix=f".{t.name}.", suffix=".tmp" + t.suffix, dir=t.parent if str(t.parent) else "."
             )
             os.close(fd)
-            temps.append(Path(tmp))
+            temps.append(Path(tmp_name))
         yield temps
         # mkstemp creates files readable by the owner only; give outputs the usual mode
         umask = os.umask(0)
@@ -62,13 +80,27 @@ def atomic_outputs(*paths):
 
 
 def write_csv(path, columns: dict[str, np.ndarray]):
-    """Write named columns (header = keys) as CSV with full float64 precision."""
+    """Write named columns as CSV (header = the keys) at full float64 precision.
+
+    Args:
+        path: the file to write (not atomically: wrap in :func:`atomic_outputs`).
+        columns: header name -> (N,) numbers, all of one length.
+    """
     names = list(columns)
     data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
     np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
 
 
 def trace_columns(trace) -> dict[str, np.ndarray]:
+    """The trace file's columns of a simulated trace (MODEL.md's trace format).
+
+    Args:
+        trace: a :class:`~tbsjax.Trace`.
+
+    Returns:
+        dict[str, numpy.ndarray]: ``t_s``, then each observable the trace has as
+        ``name_unit``, in :data:`tbsjax.OBSERVABLES` order; (N,) each.
+    """
     cols = {"t_s": trace.t}
     for name in UNITS:
         if name in trace.observables:
@@ -77,6 +109,14 @@ def trace_columns(trace) -> dict[str, np.ndarray]:
 
 
 def trace_sidecar(trace) -> dict:
+    """The JSON sidecar of a simulated trace: conditions, scene, parameters, figures, solver.
+
+    Args:
+        trace: a :class:`~tbsjax.Trace`.
+
+    Returns:
+        dict: JSON-serialisable, with MODEL.md's ``clearance_mm`` and ``rpm`` at the top.
+    """
     from dataclasses import asdict
 
     p = trace.params
@@ -93,7 +133,17 @@ def trace_sidecar(trace) -> dict:
 
 
 def write_trace(trace, csv_path, *, plot: bool = True, extra_sidecar: dict | None = None):
-    """Write trace CSV, its JSON sidecar (same stem) and optionally a PNG (same stem)."""
+    """Write a trace's CSV, its JSON sidecar and optionally a PNG, all or nothing.
+
+    Args:
+        trace: a :class:`~tbsjax.Trace`.
+        csv_path: the CSV; the sidecar and the PNG get its stem with ``.json`` and ``.png``.
+        plot: also draw the PNG (:func:`plot_trace`).
+        extra_sidecar: keys added to (or replacing) the sidecar's.
+
+    Returns:
+        list[Path]: the paths written.
+    """
     csv_path = Path(csv_path)
     json_path = csv_path.with_suffix(".json")
     png_path = csv_path.with_suffix(".png")

@@ -22,34 +22,65 @@ from ._effects import crank_motion, gravity_force, groove_friction_force, motor_
 from ._effects.tbs_contact import ContactState
 from ._kinematics import bodies as body_kinematics
 from ._kinematics import trig
-from ._linalg import solve_spd  # unrolled Cholesky: LAPACK calls dominate a 3×3 solve
+from ._linalg import solve_spd  # unrolled Cholesky: a LAPACK call's fixed cost dwarfs a 3×3 solve
 from ._scene import Scene
 
 # Characteristic magnitudes of the states, used to make one absolute tolerance mean
 # the same thing for every component (see SolverConfig.atol): a 0.1 mm displacement
 # at each coordinate's lever arm, and that displacement at 100 rad/s for the rates.
-LENGTH_SCALE = 1e-4  # m
-RATE_SCALE = 100.0  # 1/s
-ENERGY_SCALE = 1e-3  # J
+LENGTH_SCALE = 1e-4
+"""The displacement (m) at each coordinate's lever arm that :func:`state_scale` calls
+one unit of an angle state."""
+RATE_SCALE = 100.0
+"""The rate (1/s) at which that displacement makes one unit of a speed state."""
+ENERGY_SCALE = 1e-3  # J: one unit of the energy-audit states
 
 
 class Evaluation(NamedTuple):
-    """Everything the equations compute at one (t, y)."""
+    """Everything the equations compute at one (t, y) (made by :func:`evaluate`).
 
-    q: jnp.ndarray  # (4,)
-    u: jnp.ndarray  # (4,)
-    u_dot: jnp.ndarray  # (4,)
-    Md: jnp.ndarray  # () input torque on the crank, N·m
+    Attributes:
+        q: (4,) generalized coordinates [θ1, θ2, θ3, θ4] (rad).
+        u: (4,) generalized speeds (rad/s).
+        u_dot: (4,) generalized accelerations (rad/s²).
+        Md: () input torque on the crank about +z (N·m).
+        bodies: the four bodies' kinematics (:func:`tbsjax.model.bodies`).
+        contact: the TBS joint's :class:`ContactState`; None for an ideal joint.
+    """
+
+    q: jnp.ndarray
+    u: jnp.ndarray
+    u_dot: jnp.ndarray
+    Md: jnp.ndarray
     bodies: tuple
     contact: ContactState | None
 
 
 def n_states(scene: Scene) -> int:
+    """The length of the state vector y of a scene.
+
+    Args:
+        scene: the :class:`~tbsjax.Scene`.
+
+    Returns:
+        int: 2 per free coordinate, plus 2 energy-audit states when the scene has them.
+    """
     return 2 * len(scene.free_coordinates) + (2 if scene.energy_audit else 0)
 
 
 def state_scale(scene: Scene, p) -> jnp.ndarray:
-    """Characteristic magnitude of each state component (same layout as y)."""
+    """Characteristic magnitude of each state component, in the layout of y.
+
+    One absolute tolerance then means the same for every component: an angle's unit is
+    :data:`LENGTH_SCALE` at its lever arm, a speed's that at :data:`RATE_SCALE`.
+
+    Args:
+        scene: the :class:`~tbsjax.Scene` (which coordinates are free).
+        p: the :class:`~tbsjax.Params` (the lever arms l1, l2, l3, R_d).
+
+    Returns:
+        jax.Array: (n_states,) positive scales (rad, rad/s, J).
+    """
     lever = jnp.stack([p.l1, p.l2, p.l3, p.R_d])
     idx = jnp.array(scene.free_coordinates)
     ang = LENGTH_SCALE / lever[idx]
@@ -81,7 +112,20 @@ def _take2(A, idx):
 
 
 def unpack(t, y, p, scene: Scene):
-    """Full q, u (4,) from the state vector."""
+    """The full coordinates and speeds from a state vector.
+
+    With the constant-speed drive θ1 = θ10 + ωt and θ̇1 = ω come from t; coordinates that
+    are not free (a fixed groove's θ4) are zero.
+
+    Args:
+        t: () time (s).
+        y: (n_states,) the state (layout of the module docstring).
+        p: the :class:`~tbsjax.Params`.
+        scene: the :class:`~tbsjax.Scene`.
+
+    Returns:
+        tuple: q (4,) (rad) and u (4,) (rad/s).
+    """
     free = tuple(scene.free_coordinates)
     nf = len(free)
     q = _place(y[:nf], free)
@@ -94,7 +138,17 @@ def unpack(t, y, p, scene: Scene):
 
 
 def evaluate(t, y, p, scene: Scene) -> Evaluation:
-    """Solve Kane's equations at (t, y): accelerations, input torque, contact state."""
+    """Solve Kane's equations at (t, y): accelerations, input torque, contact state.
+
+    Args:
+        t: () time (s).
+        y: (n_states,) the state.
+        p: the :class:`~tbsjax.Params`.
+        scene: the :class:`~tbsjax.Scene`; its switched-on effects make the sum Q.
+
+    Returns:
+        Evaluation: q, u, u̇, M_d, the bodies and the contact state.
+    """
     q, u = unpack(t, y, p, scene)
     tr = trig(q)  # sin q, cos q once, shared by the bodies and the contact
     bs = body_kinematics(q, u, p, tr)
@@ -127,7 +181,17 @@ def evaluate(t, y, p, scene: Scene) -> Evaluation:
 
 
 def vector_field(t, y, args):
-    """dy/dt for diffrax: args = (params, scene) with scene static (closed over)."""
+    """dy/dt of the consistent model (paper eq. 19), in diffrax's signature.
+
+    Args:
+        t: () time (s).
+        y: (n_states,) the state.
+        args: ``(params, scene)``: the traced :class:`~tbsjax.Params` and the static
+            :class:`~tbsjax.Scene`.
+
+    Returns:
+        jax.Array: (n_states,) the time derivative of y.
+    """
     p, scene = args
     ev = evaluate(t, y, p, scene)
     free = tuple(scene.free_coordinates)
@@ -142,7 +206,16 @@ def vector_field(t, y, args):
 
 
 def mechanical_energy(ev: Evaluation, p, scene: Scene):
-    """T + V_gravity + V_contact (+ flywheel) at one evaluation (J)."""
+    """Mechanical energy T + V_gravity + V_contact (+ the flywheel's) at one evaluation.
+
+    Args:
+        ev: an :class:`Evaluation`.
+        p: the :class:`~tbsjax.Params`.
+        scene: the :class:`~tbsjax.Scene` it was evaluated with.
+
+    Returns:
+        jax.Array: () energy (J).
+    """
     from ._effects import gravity_potential
 
     T = kane.kinetic_energy(ev.bodies, ev.u)

@@ -15,6 +15,9 @@ generalized force) is one more term.
 
 from __future__ import annotations
 
+import functools
+import operator
+
 import jax.numpy as jnp
 
 from ._kinematics import BodyKinematics
@@ -25,23 +28,57 @@ from ._kinematics import BodyKinematics
 
 
 def mass_matrix(bodies: tuple[BodyKinematics, ...]) -> jnp.ndarray:
-    """M(q) = Σ m vᵀv + J ϖϖᵀ, shape (N, N)."""
-    return sum(
-        b.mass * jnp.sum(b.v[:, :, None] * b.v[:, None, :], axis=0) + b.inertia * jnp.outer(b.w, b.w)
-        for b in bodies
+    """The mass matrix M(q) = Σ m vᵀv + J ϖϖᵀ (paper eq. 12).
+
+    Args:
+        bodies: the bodies' kinematics (:func:`tbsjax.model.bodies`), N speeds each.
+
+    Returns:
+        jax.Array: (N, N) symmetric positive semi-definite (kg·m² in angle coordinates).
+    """
+    return functools.reduce(
+        operator.add,
+        (
+            b.mass * jnp.sum(b.v[:, :, None] * b.v[:, None, :], axis=0) + b.inertia * jnp.outer(b.w, b.w)
+            for b in bodies
+        ),
     )
 
 
 def velocity_forces(bodies: tuple[BodyKinematics, ...]) -> jnp.ndarray:
-    """h(q, u) = Σ m vᵀ a_bias (the generalized inertia force at u̇ = 0, negated)."""
-    return sum(b.mass * jnp.sum(b.v * b.a_bias[:, None], axis=0) for b in bodies)
+    """The velocity-product forces h(q, u) = Σ m vᵀ a_bias: the generalized inertia
+    force at u̇ = 0, negated.
+
+    Args:
+        bodies: the bodies' kinematics at (q, u), N speeds each.
+
+    Returns:
+        jax.Array: (N,) generalized forces (N·m).
+    """
+    return functools.reduce(operator.add, (b.mass * jnp.sum(b.v * b.a_bias[:, None], axis=0) for b in bodies))
 
 
 def kinetic_energy(bodies, u) -> jnp.ndarray:
-    """T = ½ uᵀ M u."""
+    """The kinetic energy T = ½ uᵀ M u.
+
+    Args:
+        bodies: the bodies' kinematics at q, N speeds each.
+        u: (N,) generalized speeds (rad/s).
+
+    Returns:
+        jax.Array: () kinetic energy (J).
+    """
     return 0.5 * u @ mass_matrix(bodies) @ u
 
 
 def mass_centre_acceleration(body: BodyKinematics, u_dot) -> jnp.ndarray:
-    """a = v u̇ + a_bias (2,)."""
+    """A body's mass-centre acceleration a = v u̇ + a_bias.
+
+    Args:
+        body: the body's kinematics at (q, u), N speeds.
+        u_dot: (N,) generalized accelerations (rad/s²).
+
+    Returns:
+        jax.Array: (2,) acceleration (x, y) (m/s²).
+    """
     return body.v @ u_dot + body.a_bias

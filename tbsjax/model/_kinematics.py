@@ -20,7 +20,16 @@ import numpy as np
 
 
 class BodyKinematics(NamedTuple):
-    """One rigid body's kinematics at (q, u). Shapes for N generalized speeds."""
+    """One rigid body's kinematics at (q, u), for N generalized speeds.
+
+    Attributes:
+        mass: () the body's mass (kg).
+        inertia: () its inertia about its rotation axis through the mass centre (kg·m²).
+        position: (2,) the mass centre (x, y) (m).
+        v: (2, N) partial velocities of the mass centre (paper eq. 9) (m per unit speed).
+        a_bias: (2,) the mass-centre acceleration at u̇ = 0 (m/s²).
+        w: (N,) partial angular velocities about the body's axis (paper eq. 10).
+    """
 
     mass: jnp.ndarray  # () kg
     inertia: jnp.ndarray  # () kg·m² about its rotation axis through the mass centre
@@ -35,8 +44,13 @@ def _unit(a):
 
 
 class Trig(NamedTuple):
-    """sin q and cos q (4,) of a state, computed once per evaluation and shared by
-    the bodies and the contact (:func:`trig`)."""
+    """sin q and cos q of a state, computed once per evaluation and shared by the
+    bodies and the contact (made by :func:`trig`).
+
+    Attributes:
+        s: (4,) sin θ1..θ4.
+        c: (4,) cos θ1..θ4.
+    """
 
     s: jnp.ndarray  # (4,) sin θ1..θ4
     c: jnp.ndarray  # (4,) cos θ1..θ4
@@ -50,15 +64,22 @@ def _sin_cos_once(a):
     output element where a value is broadcast over the six stations). An identity
     gather is a consumer that reuses its operand's elements; XLA does not fuse an
     expensive op (sin, cos) into such a consumer, so the two are computed in one kernel
-    and the gather (exact, cheap) is what the other kernels fuse. Measured on CPU: the
-    vector field over a batch of states ~1.5× faster, its jacfwd ~1.25×."""
+    and the gather (exact, cheap) is what the other kernels fuse (the speed-up is in
+    docs/accuracy.md, "Why diffrax's Kvaerno5 was slow here")."""
     n = a.shape[-1]
     sc = jnp.concatenate([jnp.sin(a), jnp.cos(a)])[np.arange(2 * n)]
     return sc[:n], sc[n:]
 
 
 def trig(q) -> Trig:
-    """sin q and cos q: one vector sine and cosine for all four coordinates."""
+    """sin q and cos q: one vector sine and cosine for all four coordinates.
+
+    Args:
+        q: (4,) generalized coordinates [θ1, θ2, θ3, θ4] (rad).
+
+    Returns:
+        Trig: the sines and cosines, each (4,).
+    """
     return Trig(*_sin_cos_once(q))
 
 
@@ -88,10 +109,19 @@ def link_end(q, p):
 
 
 def bodies(q, u, p, tr: Trig | None = None) -> tuple[BodyKinematics, ...]:
-    """Crank B1, link B2, slider B3 and groove B4 at state (q, u).
+    """The kinematics of crank B1, link B2, slider B3 and groove B4 at state (q, u).
 
     Partial velocities as in Appendix A of the paper (with ζg kept general).
-    tr: the state's :func:`trig` if the caller already has it (computed otherwise)."""
+
+    Args:
+        q: (4,) generalized coordinates [θ1, θ2, θ3, θ4] (rad).
+        u: (4,) generalized speeds q̇ (rad/s).
+        p: the :class:`~tbsjax.Params`.
+        tr: the state's :func:`trig` if the caller already has it (computed otherwise).
+
+    Returns:
+        tuple[BodyKinematics, ...]: (crank, link, slider, groove), 4 speeds each.
+    """
     if tr is None:
         tr = trig(q)
     u1, u2, u3 = u[0], u[1], u[2]

@@ -21,16 +21,41 @@ from ._kinematics import bodies as body_kinematics
 
 
 def link_angle(theta1, p):
-    """θ2 of the nominal mechanism (rad)."""
+    """θ2 = asin((l1/l2) sin θ1) of the nominal mechanism.
+
+    Args:
+        theta1: crank angle (rad).
+        p: the :class:`~tbsjax.Params`.
+
+    Returns:
+        The link angle (rad), of theta1's shape.
+    """
     return jnp.arcsin(p.l1 * jnp.sin(theta1) / p.l2)
 
 
 def link_angle_rate_ratio(theta1, p):
-    """dθ2/dθ1 of the nominal mechanism."""
+    """dθ2/dθ1 of the nominal mechanism.
+
+    Args:
+        theta1: crank angle (rad).
+        p: the :class:`~tbsjax.Params`.
+
+    Returns:
+        The ratio (dimensionless), of theta1's shape.
+    """
     return p.l1 * jnp.cos(theta1) / (p.l2 * jnp.cos(link_angle(theta1, p)))
 
 
 def nominal_q(theta1, p):
+    """The nominal coordinates q = [θ1, θ2(θ1), 0, 0].
+
+    Args:
+        theta1: () crank angle (rad).
+        p: the :class:`~tbsjax.Params`.
+
+    Returns:
+        jax.Array: (4,) q (rad).
+    """
     return jnp.stack([theta1, link_angle(theta1, p), 0.0 * theta1, 0.0 * theta1])
 
 
@@ -39,14 +64,31 @@ def _jac(theta1, p):
 
 
 def generalized_inertia(theta1, p):
-    """M_n(θ1) = Jᵀ M J (kg·m²)."""
+    """The nominal generalized inertia M_n(θ1) = Jᵀ M J.
+
+    Args:
+        theta1: () crank angle (rad).
+        p: the :class:`~tbsjax.Params`.
+
+    Returns:
+        jax.Array: () M_n (kg·m²).
+    """
     J = _jac(theta1, p)
     bs = body_kinematics(nominal_q(theta1, p), J, p)
     return J @ kane.mass_matrix(bs) @ J
 
 
 def potential(theta1, p, gravity: bool = True):
-    """V(θ1) = Σ m g y_C (J)."""
+    """The nominal potential energy V(θ1) = Σ m g y_C.
+
+    Args:
+        theta1: () crank angle (rad).
+        p: the :class:`~tbsjax.Params`.
+        gravity: False gives V = 0.
+
+    Returns:
+        jax.Array: () V (J).
+    """
     if not gravity:
         return 0.0 * theta1
     bs = body_kinematics(nominal_q(theta1, p), jnp.zeros(4), p)
@@ -54,14 +96,30 @@ def potential(theta1, p, gravity: bool = True):
 
 
 def input_torque(theta1, p, gravity: bool = True):
-    """M_d0(θ1) = ½ M_n′ ω² + V′ at constant speed (N·m)."""
+    """The nominal input torque M_d0(θ1) = ½ M_n′ ω² + V′ at constant speed (MODEL.md).
+
+    Args:
+        theta1: () crank angle (rad).
+        p: the :class:`~tbsjax.Params` (ω is the speed).
+        gravity: include the potential's V′.
+
+    Returns:
+        jax.Array: () M_d0 (N·m); M_n′ and V′ are exact (autodiff).
+    """
     dM = jax.grad(generalized_inertia)(theta1, p)
     dV = jax.grad(potential)(theta1, p, gravity) if gravity else 0.0
     return 0.5 * dM * p.omega**2 + dV
 
 
 def initial_state(p):
-    """(q0, u0) of paper §5: the nominal mechanism at θ10, shaft centred, θ̇3 = θ̇4 = 0."""
+    """The initial state of paper §5: the nominal mechanism at θ10, shaft centred.
+
+    Args:
+        p: the :class:`~tbsjax.Params` (θ10 and ω).
+
+    Returns:
+        tuple: q0 (4,) (rad) and u0 (4,) (rad/s), with θ̇3 = θ̇4 = 0.
+    """
     th1 = p.theta10
     q0 = nominal_q(th1, p)
     u0 = jnp.stack([p.omega, link_angle_rate_ratio(th1, p) * p.omega, 0.0 * th1, 0.0 * th1])
@@ -69,17 +127,33 @@ def initial_state(p):
 
 
 def motion(theta1, p):
-    """Nominal (q, u, u̇) at crank angle θ1 and constant speed ω."""
+    """The nominal motion at a crank angle, at constant speed ω.
+
+    Args:
+        theta1: () crank angle (rad).
+        p: the :class:`~tbsjax.Params`.
+
+    Returns:
+        tuple: q (4,) (rad), u (4,) (rad/s) and u̇ (4,) (rad/s²).
+    """
     J = _jac(theta1, p)
     dJ = jax.jacfwd(_jac)(theta1, p)
     return nominal_q(theta1, p), J * p.omega, dJ * p.omega**2
 
 
 def joint_forces(theta1, p, gravity: bool = True):
-    """Newton–Euler on link B2 and slider B3 of the nominal mechanism.
+    """The nominal joint forces, by Newton–Euler on link B2 and slider B3.
 
-    Returns (F12 (2,), F23y, N): the force of the crank on the link at O2, the y-force
-    of the link on the slider at O3, and the sleeve's normal force on the slider."""
+    Args:
+        theta1: () crank angle (rad).
+        p: the :class:`~tbsjax.Params`.
+        gravity: include gravity.
+
+    Returns:
+        tuple: F12 (2,), the force of the crank on the link at O2 (N); F23y (), the
+        y-force of the link on the slider at O3 (N); N (), the sleeve's normal force on
+        the slider (N).
+    """
     q, u, ud = motion(theta1, p)
     bs = body_kinematics(q, u, p)
     _, link, slider, _ = bs

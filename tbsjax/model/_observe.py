@@ -16,8 +16,8 @@ from ._equations import evaluate, unpack
 from ._kinematics import bodies as body_kinematics
 from ._scene import CONTACT_OBSERVABLES, Scene
 
-#: observables that need the equations of motion solved at the saved time (u̇ or M_d)
 DYNAMIC_OBSERVABLES = ("y3_ddot", "Md", "F1y")
+"""The observables that need the equations of motion solved at the saved time (u̇ or M_d)."""
 
 
 def observe(t, y, p, scene: Scene) -> dict[str, jnp.ndarray]:
@@ -27,7 +27,18 @@ def observe(t, y, p, scene: Scene) -> dict[str, jnp.ndarray]:
     holds nothing else: the coordinates alone (θ1, α, β), the body kinematics (y3),
     the contact state (Fy, Fa_i, φ_i, λ_i) and the full equations of motion
     (ÿ3, M_d, F1y: a linear solve of Kane's equations). M_d0 is the nominal closed
-    form at the same crank angle."""
+    form at the same crank angle.
+
+    Args:
+        t: () time (s).
+        y: (n_states,) the state.
+        p: the :class:`~tbsjax.Params`.
+        scene: the :class:`~tbsjax.Scene`; ``scene.outputs`` names what to compute.
+
+    Returns:
+        dict[str, jax.Array]: observable name -> () value in SI units
+        (:data:`tbsjax.OBSERVABLES`, :data:`tbsjax.UNITS`).
+    """
     want = set(scene.outputs)
     q, u = unpack(t, y, p, scene)
     out = {}
@@ -52,7 +63,7 @@ def observe(t, y, p, scene: Scene) -> dict[str, jnp.ndarray]:
         out["Md0"] = nominal.input_torque(q[0], p, scene.gravity)
     if not want & (set(CONTACT_OBSERVABLES) | {"F1y"}):
         return out
-    c = ev.contact if ev is not None else tbs_contact(q, u, p, scene.damping)
+    c = ev.contact if ev is not None and ev.contact is not None else tbs_contact(q, u, p, scene.damping)
     # force of the groove on the shaft: −Σ p n per station, (y, z) components
     f_station = -c.force[:, None] * c.normal  # (6, 2)
     fy_total = jnp.sum(f_station[:, 0])
@@ -67,6 +78,7 @@ def observe(t, y, p, scene: Scene) -> dict[str, jnp.ndarray]:
         if f"lam_{i + 1}" in want:
             out[f"lam_{i + 1}"] = jnp.maximum(c.lam[2 * i], c.lam[2 * i + 1])
     if "F1y" in want:
+        assert ev is not None  # F1y is a dynamic observable: the equations were evaluated
         # Newton on link + slider: F12 + F_contact + gravity = m2 a2 + m3 a3
         a2 = kane.mass_centre_acceleration(link, ev.u_dot)
         g = p.g if scene.gravity else 0.0
@@ -75,7 +87,17 @@ def observe(t, y, p, scene: Scene) -> dict[str, jnp.ndarray]:
 
 
 def observe_ideal(theta1, p, scene: Scene) -> dict[str, jnp.ndarray]:
-    """Observables of the ideal (no-clearance) mechanism in closed form."""
+    """Observables of the ideal (no-clearance) mechanism, in closed form.
+
+    Args:
+        theta1: () crank angle (rad).
+        p: the :class:`~tbsjax.Params`.
+        scene: the :class:`~tbsjax.Scene` (``joint="ideal"``); ``scene.outputs`` names
+            what to compute (M_d equals M_d0 here).
+
+    Returns:
+        dict[str, jax.Array]: observable name -> () value in SI units.
+    """
     want = set(scene.outputs)
     q, u, ud = nominal.motion(theta1, p)
     _, link, slider, _ = body_kinematics(q, u, p)
@@ -102,7 +124,15 @@ def observe_ideal(theta1, p, scene: Scene) -> dict[str, jnp.ndarray]:
 
 
 def figures_of_merit(obs: dict[str, jnp.ndarray]) -> dict[str, jnp.ndarray]:
-    """δ_α = α_max − α_min and η_Md = max |M_d − M_d0| over the saved cycle (eq. 20–21)."""
+    """The paper's figures of merit over the saved cycle (eq. 20–21).
+
+    Args:
+        obs: observable name -> (..., N) samples of one cycle (last axis).
+
+    Returns:
+        dict[str, jax.Array]: ``delta_alpha`` = α_max − α_min (rad) when ``alpha`` is
+        there, ``eta_Md`` = max |M_d − M_d0| (N·m) when both torques are; shape (...).
+    """
     out = {}
     if "alpha" in obs:
         out["delta_alpha"] = jnp.max(obs["alpha"], axis=-1) - jnp.min(obs["alpha"], axis=-1)

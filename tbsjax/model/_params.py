@@ -25,8 +25,10 @@ from .._errors import InputError
 #: a parameter value: a float64 scalar array once validated, a Python float as a default
 Scalar = jax.Array | float
 
-RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
-MM = 1e-3  # m per mm
+RPM = 2.0 * math.pi / 60.0
+"""rad/s per rpm: ``omega = rpm * RPM``."""
+MM = 1e-3
+"""m per mm: ``r0 = clearance_mm * MM``."""
 
 # (lower, upper, lower_inclusive) bounds used by validate(); None = unbounded.
 _BOUNDS: dict[str, tuple[float | None, float | None, bool]] = {
@@ -99,15 +101,47 @@ _UNITS = {
 
 
 class Params(eqx.Module):
-    """All physical parameters, SI units, float64 scalars (a pytree).
+    """All physical parameters of the mechanism: a pytree of float64 scalars, SI units.
 
-    Masses m_i (kg), lengths l_i and mass-centre distances rho_i (m), inertias J_i
-    about each body's mass centre (kg·m², the groove's about its axis), tripod geometry
-    (l3 O3→tripod plane, R_d pin circle radius, b half-width of a roller's bearing line,
-    zeta_g, zeta_o), contact law (K stiffness N/m^1.5, mu damping, n damping exponent,
-    chi Hunt–Crossley/Lankarani–Nikravesh damping factor s/m), clearance r0 (m), crank
-    speed omega (rad/s), initial crank angle theta10 (rad), gravity g (m/s²), groove
-    bearing friction and DC-motor drive parameters (used only by scenes that ask).
+    Every field is traced: changing a value never recompiles a solve, and any field can
+    be differentiated or vmapped (a field may hold a (B,) array under ``jax.vmap``).
+    Construct with keyword SI values (``Params(K=2e9)``), or in the rig's units with
+    :meth:`paper` / :meth:`from_rig`. The defaults are Table B1 of the paper plus
+    MODEL.md's tripod geometry.
+
+    Attributes:
+        m1: crank mass (kg).
+        m2: connecting-link mass (kg).
+        m3: slider (shaft B3) mass (kg).
+        m4: groove (sleeve) mass (kg).
+        l1: crank length O1O2 (m).
+        l2: link length O2O3 (m).
+        l3: distance from O3 to the tripod plane along the shaft (m).
+        rho1: crank mass-centre distance from O1 (m).
+        rho2: link mass-centre distance from O2 (m).
+        rho3: slider mass-centre distance from O3 (m).
+        J1: crank inertia about its mass centre (kg·m²).
+        J2: link inertia about its mass centre (kg·m²).
+        J3: slider inertia about its mass centre (kg·m²).
+        J4: groove inertia about its axis (kg·m²).
+        R_d: radius of the tripod's pin circle (m).
+        b: half-width of a roller's bearing line: the stations sit at s = ±b (m).
+        zeta_g: angle of the slider's mass centre off the shaft axis (rad).
+        zeta_o: angle of the tripod centre off the shaft axis (rad).
+        g: gravity (m/s²).
+        K: contact stiffness of the Hertz law p = K δ^1.5 (N/m^1.5).
+        mu: contact damping coefficient (N·s/m^(1+n)).
+        n: damping exponent of δ (dimensionless, in [0, 3]).
+        chi: Hunt–Crossley / Lankarani–Nikravesh damping factor (s/m); 0 uses mu.
+        r0: radial clearance of the joint (m, at most 0.1).
+        omega: crank speed (rad/s), the drive's set speed.
+        theta10: crank angle at t = 0 (rad).
+        friction_viscous: groove bearing viscous friction (N·m·s); scenes with
+            ``groove_friction`` only.
+        friction_coulomb: groove bearing Coulomb friction (N·m).
+        friction_smoothing: speed over which the Coulomb friction is smoothed (rad/s).
+        motor_slope: DC motor torque–speed slope (N·m·s); ``drive="motor"`` only.
+        flywheel_inertia: inertia on the crank shaft with the motor drive (kg·m²).
     """
 
     m1: Scalar = 0.2
@@ -156,9 +190,20 @@ class Params(eqx.Module):
     # --- constructors in the rig's units -------------------------------------------------
     @classmethod
     def paper(cls, *, clearance_mm: float | None = None, rpm: float | None = None, **overrides) -> Params:
-        """The paper's values (Table B1, K = 1e9 N/m^1.5, μ = 2, n = 1) at a given
-        clearance (mm, default 0.07) and crank speed (rpm, default 75); other fields by
-        SI keyword (r0= or omega= instead of the rig units, not both)."""
+        """The paper's values (Table B1, K = 1e9 N/m^1.5, μ = 2, n = 1) in rig units.
+
+        Args:
+            clearance_mm: radial clearance (mm); default 0.07 unless ``r0`` is given.
+            rpm: crank speed (rpm); default 75 unless ``omega`` is given.
+            **overrides: other fields by SI name (``K=2e9``); ``r0`` / ``omega`` instead
+                of the rig units, not both.
+
+        Returns:
+            Params: validated parameters.
+
+        Raises:
+            InputError: an unknown field, a quantity given twice, or a value out of range.
+        """
         if clearance_mm is None and "r0" not in overrides:
             clearance_mm = 0.07
         if rpm is None and "omega" not in overrides:
@@ -175,8 +220,20 @@ class Params(eqx.Module):
         validate: bool = True,
         **si_fields,
     ) -> Params:
-        """Build parameters from rig units: clearance in mm, crank speed in rpm; every
-        other field by its SI name (K=..., mu=...). Values are validated."""
+        """Parameters from rig units, every field not given at its default.
+
+        Args:
+            clearance_mm: radial clearance (mm, in [0, 100]); sets ``r0``.
+            rpm: crank speed (rpm, in (0, 1e5]); sets ``omega``.
+            validate: check every field's range (:meth:`validate`).
+            **si_fields: other fields by SI name (``K=...``, ``mu=...``).
+
+        Returns:
+            Params: the parameters.
+
+        Raises:
+            InputError: an unknown field, a quantity given twice, or a value out of range.
+        """
         names = {f.name for f in fields(cls)}
         for k in si_fields:
             if k not in names:
@@ -197,7 +254,17 @@ class Params(eqx.Module):
         return p
 
     def replace(self, **changes) -> Params:
-        """A copy with some SI fields changed (values may be traced)."""
+        """A copy with some fields changed.
+
+        Args:
+            **changes: fields by SI name; values may be traced (inside jit or grad).
+
+        Returns:
+            Params: the copy (not validated: traced values cannot be).
+
+        Raises:
+            InputError: an unknown field name.
+        """
         names = {f.name for f in fields(self)}
         for k in changes:
             if k not in names:
@@ -211,10 +278,12 @@ class Params(eqx.Module):
     # --- rig-unit views --------------------------------------------------------------------
     @property
     def rpm(self):
+        """Crank speed (rpm)."""
         return self.omega / RPM
 
     @property
     def clearance_mm(self):
+        """Radial clearance (mm)."""
         return self.r0 / MM
 
     @property
@@ -223,10 +292,16 @@ class Params(eqx.Module):
         return 2.0 * jnp.pi / self.omega
 
     def validate(self) -> Params:
-        """Raise InputError naming the first field outside its allowed range.
+        """Check every field's range.
 
-        Only concrete (non-traced) scalar values are checked; batched fields are
-        checked element-wise."""
+        Only concrete (non-traced) values are checked; batched fields element-wise.
+
+        Returns:
+            Params: self, so that construction can chain it.
+
+        Raises:
+            InputError: naming the first field outside its allowed range.
+        """
         for f in fields(self):
             v = getattr(self, f.name)
             try:
@@ -239,7 +314,11 @@ class Params(eqx.Module):
         return self
 
     def to_dict(self) -> dict[str, float]:
-        """Plain-float SI view (for sidecars); batched fields become lists."""
+        """The fields as plain floats (SI), e.g. for a JSON sidecar.
+
+        Returns:
+            dict: field name -> float; a batched field becomes a list.
+        """
         out = {}
         for f in fields(self):
             a = np.asarray(getattr(self, f.name))

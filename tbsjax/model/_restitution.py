@@ -23,13 +23,34 @@ from ._params import Params
 
 
 def hertz_duration(K, m, v):
-    """Contact duration of an undamped Hertz impact (s)."""
+    """Contact duration of an undamped Hertz impact, t_H = 2.87 (m² / (K² v))^(1/5).
+
+    Args:
+        K: contact stiffness (N/m^1.5).
+        m: effective mass of the impact (kg).
+        v: normal impact speed (m/s).
+
+    Returns:
+        The duration (s), of the arguments' shape.
+    """
     return 2.87 * (m**2 / (K**2 * v)) ** 0.2
 
 
 @traced_without_callbacks
 def restitution(p: Params, *, m_eff=1.05, v_impact=0.01, damping: str = "paper"):
-    """Coefficient of restitution e ∈ (0, 1] of one impact (m_eff kg at v_impact m/s)."""
+    """Coefficient of restitution of one roller impact under the contact law.
+
+    Integrates m δ̈ = −p(δ, δ̇) through 4 Hertz durations and reads the exit speed.
+
+    Args:
+        p: the :class:`~tbsjax.Params` (K, mu, n, chi are used).
+        m_eff: effective mass of the impact (kg).
+        v_impact: normal impact speed (m/s).
+        damping: the damping law (:data:`tbsjax.model.DAMPINGS`).
+
+    Returns:
+        jax.Array: () e ∈ (0, 1]; differentiable in every argument.
+    """
     v = jnp.asarray(v_impact, jnp.float64)
     tH = hertz_duration(p.K, m_eff, v)
 
@@ -54,12 +75,31 @@ def restitution(p: Params, *, m_eff=1.05, v_impact=0.01, damping: str = "paper")
 
 
 def energy_loss(p: Params, **kw):
-    """Fraction of the impact's kinetic energy lost, 1 − e²."""
+    """Fraction of an impact's kinetic energy the contact law dissipates, 1 − e².
+
+    Args:
+        p: the :class:`~tbsjax.Params`.
+        **kw: ``m_eff``, ``v_impact``, ``damping`` as for :func:`restitution`.
+
+    Returns:
+        jax.Array: () the fraction, in [0, 1).
+    """
     return 1.0 - restitution(p, **kw) ** 2
 
 
 def mu_for_restitution(e_target, p: Params, *, m_eff=1.05, v_impact=0.01, iterations=40):
-    """The paper-law μ that gives restitution e_target at (m_eff, v_impact): bisection in log μ."""
+    """The paper-law μ that gives a restitution, by bisection in log μ over [1e-3, 1e12].
+
+    Args:
+        e_target: the wanted coefficient of restitution, in (0, 1).
+        p: the :class:`~tbsjax.Params` (its K and n; its mu is replaced).
+        m_eff: effective mass of the impact (kg).
+        v_impact: normal impact speed (m/s).
+        iterations: bisection steps (40 narrow log μ to ~3e-11 of its range).
+
+    Returns:
+        jax.Array: () μ (N·s/m^(1+n)).
+    """
     lo, hi = jnp.log(1e-3), jnp.log(1e12)
 
     def body(_, bounds):

@@ -33,9 +33,15 @@ OBSERVABLES = (
     "lam_3",
     "F1y",
 )
-#: observables that exist only when the joint has clearance
+"""Every observable a solve can compute, in their canonical order (MODEL.md's names, SI):
+``theta1`` crank angle (rad, unwrapped), ``alpha`` = θ3 and ``beta`` = θ4 (rad), ``y3``
+(m) and ``y3_ddot`` (m/s², from the equations of motion) of C3, ``Md`` the input torque
+and ``Md0`` the nominal mechanism's at the same crank angle (N·m), ``Fy`` the groove's
+y-force on the shaft (N), ``Fa_i`` the contact force of roller group i (N), ``phi_i`` its
+direction from +z toward +y (rad), ``lam_i`` its contact state (0/1), ``F1y`` the crank's
+y-force on the link at O2 (N)."""
 CONTACT_OBSERVABLES = ("Fy", "Fa_1", "Fa_2", "Fa_3", "phi_1", "phi_2", "phi_3", "lam_1", "lam_2", "lam_3")
-#: SI unit suffix of each observable in trace files (MODEL.md: ``name_unit``)
+"""The observables that exist only when the joint has clearance (``Scene(joint="clearance")``)."""
 UNITS = {
     "theta1": "rad",
     "alpha": "rad",
@@ -56,11 +62,17 @@ UNITS = {
     "lam_3": "bool",
     "F1y": "N",
 }
+"""Observable -> the SI unit suffix of its trace-file column (MODEL.md: ``name_unit``,
+e.g. ``y3_ddot_m_s2``)."""
 
 JOINTS = ("clearance", "ideal")
+"""The allowed ``Scene.joint`` values."""
 DAMPINGS = ("none", "paper", "hunt_crossley", "lankarani_nikravesh")
+"""The allowed ``Scene.damping`` laws (docs/effects.md)."""
 FRICTIONS = ("off", "viscous", "coulomb")
+"""The allowed ``Scene.groove_friction`` models."""
 DRIVES = ("constant_speed", "motor")
+"""The allowed ``Scene.drive`` models."""
 
 
 def _choice(name, value, allowed):
@@ -70,7 +82,11 @@ def _choice(name, value, allowed):
 
 @dataclass(frozen=True)
 class Scene:
-    """Static description of the physics to simulate (changing it recompiles).
+    """Static description of the physics to simulate: frozen, hashable, fixed per compile.
+
+    Python branches on these fields at trace time, so an effect that is off never enters
+    the compiled graph; changing a field compiles a new solve. Construction validates
+    every field.
 
     Attributes:
         joint: ``'clearance'`` (the TBS model, MODEL.md) or ``'ideal'`` (the nominal 1-DOF
@@ -90,6 +106,10 @@ class Scene:
             contact observables); naming one it lacks is an error.
         energy_audit: integrate the drive's work and the contact dissipation alongside the
             motion (two extra quadrature states) for energy-balance checks.
+
+    Raises:
+        InputError: an unknown choice, or a combination the model does not have (e.g.
+            contact observables of an ideal joint).
     """
 
     joint: str = "clearance"
@@ -151,7 +171,11 @@ class Scene:
 
         θ2, θ3 always (with clearance the link and the shaft tilt are free), θ1 only
         with the motor drive, θ4 only with a rotating groove; none for the ideal joint,
-        whose one degree of freedom is prescribed and solved in closed form."""
+        whose one degree of freedom is prescribed and solved in closed form.
+
+        Returns:
+            tuple[int, ...]: the indices, ascending.
+        """
         if self.joint == "ideal":
             return ()
         idx = [1, 2]
@@ -162,6 +186,17 @@ class Scene:
         return tuple(idx)
 
     def replace(self, **changes) -> Scene:
+        """A copy with some fields changed (validated like a new Scene).
+
+        Args:
+            **changes: fields by name.
+
+        Returns:
+            Scene: the copy.
+
+        Raises:
+            InputError: an unknown field or an invalid combination.
+        """
         names = {f.name for f in fields(self)}
         for k in changes:
             if k not in names:

@@ -8,14 +8,19 @@ from dataclasses import dataclass, replace
 from .._errors import InputError
 
 SOLVERS_IMPLICIT = ("Kvaerno3", "Kvaerno4", "Kvaerno5")
+"""The implicit diffrax solvers tbsjax names in its help and tests (any adaptive diffrax
+ODE solver is accepted)."""
 SOLVERS_EXPLICIT = ("Tsit5", "Dopri5", "Dopri8", "Bosh3", "Heun")
-#: stage solvers of the implicit (Kvaerno) solvers
+"""The explicit diffrax solvers tbsjax names in its help and tests."""
 NEWTONS = ("fused", "newton", "chord", "verychord")
+"""The allowed ``SolverConfig.newton`` stage solvers of the implicit (Kvaerno) solvers."""
 
 
 @dataclass(frozen=True)
 class SolverConfig:
-    """Static solver settings (changing them recompiles).
+    """Static solver settings: frozen, hashable, fixed per compile (a change recompiles).
+
+    Construction validates every field.
 
     Attributes:
         name: any diffrax solver class name (``'Kvaerno5'`` default; ``'Kvaerno3'``,
@@ -44,6 +49,9 @@ class SolverConfig:
         max_iters: for ``'fused'``: Newton iterations per stage before the Jacobian is
             recomputed (and, failing again, the step is rejected).
         dt0: initial step (s); the paper used 1e-5 s.
+
+    Raises:
+        InputError: an unknown or non-adaptive solver, or a setting out of its range.
     """
 
     name: str = "Kvaerno5"
@@ -112,9 +120,21 @@ class SolverConfig:
 
     @property
     def implicit(self) -> bool:
+        """Whether the solver is implicit (a diffrax ``AbstractImplicitSolver``)."""
         import diffrax
 
         return issubclass(getattr(diffrax, self.name), diffrax.AbstractImplicitSolver)
 
     def replace(self, **changes) -> SolverConfig:
+        """A copy with some fields changed (validated like a new SolverConfig).
+
+        Args:
+            **changes: fields by name.
+
+        Returns:
+            SolverConfig: the copy.
+
+        Raises:
+            InputError: a setting out of its range.
+        """
         return replace(self, **changes)

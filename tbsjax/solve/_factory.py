@@ -19,9 +19,7 @@ def primal_norm(err):
 
 
 def make_solver(cfg: SolverConfig, rtol=None, atol=None, reverse: bool = True, batched: bool = False):
-    """The diffrax solver of `cfg`; rtol () and atol (n_states,) are the step-size
-    controller's tolerances (default cfg.rtol, cfg.atol), from which an implicit
-    solver's root finder takes its own.
+    """The diffrax solver of a configuration, with an implicit solver's stage solve set up.
 
     Diffrax solves each implicit stage for the stage derivative f_i = dy/dt, and its
     ``with_stepsize_controller_tols`` measures that iteration with the controller's
@@ -30,6 +28,19 @@ def make_solver(cfg: SolverConfig, rtol=None, atol=None, reverse: bool = True, b
     re-linearise at every iteration. The stage value is y_i = … + γ h f_i, so a
     tolerance on y is one on f_i times 1/(γh); ``root_tol_factor`` (1/s) states it in
     the units of the states per 1/root_tol_factor seconds (docs/accuracy.md).
+
+    Args:
+        cfg: the :class:`~tbsjax.SolverConfig`.
+        rtol: () the step-size controller's relative tolerance (default ``cfg.rtol``).
+        atol: () or (n_states,) its absolute tolerance (default ``cfg.atol``); an
+            implicit solver's stage solve takes its own from these.
+        reverse: the solve will be reverse-mode differentiated (the fused Kvaerno then
+            uses a bounded loop).
+        batched: the solve runs under ``jax.vmap`` (:class:`FusedKvaerno`'s ``batched``).
+
+    Returns:
+        diffrax.AbstractSolver: an explicit solver as is; an implicit one with its root
+        finder, or a :class:`FusedKvaerno`.
     """
     cls = getattr(diffrax, cfg.name)
     if not cfg.implicit:
@@ -65,14 +76,28 @@ def stepping(
     batched: bool = False,
     norm=None,
 ):
-    """(step-size controller, diffrax solver) of one solve: the PID controller with the
-    configured coefficients and per-state absolute tolerances atol × state_scale, and the
-    solver of `cfg` with the same tolerances (:func:`make_solver`). Every solve of tbsjax
-    (simulate, the pool, periodic orbits) gets both here.
+    """The step-size controller and the diffrax solver of one solve.
 
-    norm: the controller's error norm (default RMS over the state). For a state augmented
-    with sensitivities, ``(y, S)``, :func:`primal_norm` steers the steps by the primal
-    alone, so they are exactly those of a plain solve."""
+    The PID controller has the configured coefficients and per-state absolute tolerances
+    atol × :func:`~tbsjax.model.state_scale`; the solver (:func:`make_solver`) the same
+    tolerances. Every solve of tbsjax (simulate, the pool, periodic orbits) gets both
+    here.
+
+    Args:
+        p: the :class:`~tbsjax.Params` (the state scales' lever arms).
+        scene: the :class:`~tbsjax.Scene` (the state layout).
+        solver: the :class:`~tbsjax.SolverConfig`.
+        rtol: relative tolerance (default ``solver.rtol``).
+        atol: absolute tolerance in state-scale units (default ``solver.atol``).
+        reverse: the solve will be reverse-mode differentiated.
+        batched: the solve runs under ``jax.vmap``.
+        norm: the controller's error norm (default RMS over the state). For a state
+            augmented with sensitivities, ``(y, S)``, ``primal_norm`` steers the steps
+            by the primal alone, so they are exactly those of a plain solve.
+
+    Returns:
+        tuple: (``diffrax.PIDController``, ``diffrax.AbstractSolver``).
+    """
     rtol = solver.rtol if rtol is None else rtol
     atol = solver.atol if atol is None else atol
     atol_states = atol * state_scale(scene, p)

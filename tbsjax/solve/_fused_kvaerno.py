@@ -39,7 +39,7 @@ picks "bounded" only for the checkpointed reverse-mode adjoint.
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import diffrax
 import equinox as eqx
@@ -103,7 +103,7 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
     slow_theta: float | jax.Array = 0.3
     order_: int = eqx.field(static=True, default=5)
     max_iters: int = eqx.field(static=True, default=6)
-    loop: str = eqx.field(static=True, default="lax")
+    loop: Literal["lax", "bounded"] = eqx.field(static=True, default="lax")
     batched: bool = eqx.field(static=True, default=False)
 
     term_structure: ClassVar = diffrax.AbstractTerm
@@ -143,6 +143,8 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
 
     def step(self, terms, t0, t1, y0, args, solver_state: FusedState, made_jump):
         tab = _TABLEAUS[self.order_]
+        # an ESDIRK tableau always has them; diffrax types both optional (explicit methods)
+        assert tab.a_diagonal is not None and tab.a_predictor is not None
         st = solver_state
         f0 = st.f0
         if made_jump is not False:
@@ -155,12 +157,12 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
         weights = self.atol + self.rtol * jnp.abs(y0)
         eye = jnp.eye(n, dtype=dtype)
         # the tableau as (s, s) matrices: row i holds stage i's coefficients
-        A = np.zeros((s, s))
-        P = np.zeros((s, s))
+        A_np = np.zeros((s, s))
+        P_np = np.zeros((s, s))
         for i in range(1, s):
-            A[i, :i] = tab.a_lower[i - 1]
-            P[i, :i] = tab.a_predictor[i - 1]
-        A, P = jnp.asarray(A, dtype), jnp.asarray(P, dtype)
+            A_np[i, :i] = tab.a_lower[i - 1]
+            P_np[i, :i] = tab.a_predictor[i - 1]
+        A, P = jnp.asarray(A_np, dtype), jnp.asarray(P_np, dtype)
         c = jnp.asarray(np.concatenate([[0.0], tab.c]), dtype)
         int0 = jnp.zeros((), jnp.int32)
         false = jnp.zeros((), bool)

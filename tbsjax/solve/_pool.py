@@ -2,9 +2,9 @@
 
 A vmapped ``diffeqsolve`` is one while loop for the whole batch: it runs until the
 slowest member is done, and a finished member's slot idles (masked) until then. Across
-a clearance × speed grid the members' step counts span 20× (418–8,610 steps at 1e-6),
-so that lockstep wastes 20–60% of the batch however members are grouped
-(docs/sweeps.md). diffeqsolve cannot hand a finished slot a new member; this module's
+a clearance × speed grid the members' step counts differ by an order of magnitude, so
+that lockstep wastes a large part of the batch however members are grouped (measured in
+docs/sweeps.md). diffeqsolve cannot hand a finished slot a new member; this module's
 loop can:
 
 * ``slots`` members are stepped together, one vmapped step (solver step, PID
@@ -22,8 +22,8 @@ loop can:
 So the batch stays full until the queue runs dry; only the last ``slots`` members run
 with empty slots beside them, and with the queue sorted by descending expected cost
 those are the cheapest. The stats' ``live / (iterations × slots)`` (the sweep's
-``lockstep_efficiency``) is the measured fraction of useful slot work: 0.92 on the
-issue's 80-member grid with 32 slots, against 0.46–0.77 for the lockstep.
+``lockstep_efficiency``) is the fraction of useful slot work (docs/sweeps.md compares it
+with the lockstep's).
 
 Primal only (no derivatives: the gradients of a sweep take the vmapped path).
 """
@@ -189,15 +189,28 @@ def step_slots(sl: Slot, live, *, scene: Scene, solver: SolverConfig) -> Slot:
 def run_pool(
     queue: Params, valid, cycles, *, scene: Scene, solver: SolverConfig, samples: int, slots: int, figures
 ):
-    """Solve every member of `queue` (Params with a leading axis Q) with `slots` slots.
+    """Solve every member of a queue with a fixed number of slots, refilled as members finish.
 
-    valid    (Q,) bool: False marks padding (finished at once, no steps; its output row
-             is garbage for the caller to drop)
-    figures  raw: RawSolution -> dict of per-member arrays (what the caller keeps)
+    Each member takes the steps a single :func:`~tbsjax.solve_cycles` would. Pure and
+    jit-able; Q and slots are static (shapes). Primal only.
 
-    Returns (figures with a leading axis Q in queue order, stats): stats holds
-    ``iterations`` (steps of the batch) and ``live`` (Σ live slots over them, i.e. the
-    members' steps). Pure and jit-able; Q and slots are static (shapes)."""
+    Args:
+        queue: :class:`~tbsjax.Params` with a leading axis Q, in the order to start them
+            (costliest first keeps the batch full longest).
+        valid: (Q,) bool; False marks padding (finished at once, no steps; its output
+            row is garbage for the caller to drop).
+        cycles: () revolutions per member (the last is observed).
+        scene: the :class:`~tbsjax.Scene` (static).
+        solver: the :class:`~tbsjax.SolverConfig` (static).
+        samples: saved samples over the last cycle (static).
+        slots: members stepped together (static; at most Q are used).
+        figures: ``RawSolution -> dict`` of per-member arrays: what the caller keeps.
+
+    Returns:
+        tuple: the figures with a leading axis Q in queue order, and stats:
+        ``iterations`` (() steps of the batch) and ``live`` (() Σ live slots over them,
+        i.e. the members' steps).
+    """
     q = jax.tree.leaves(queue)[0].shape[0]
     b = min(int(slots), q)
     max_steps = solver.max_steps
@@ -238,8 +251,8 @@ def run_pool(
 
     def stepping_phase(sl, iters, live_sum):
         """Step every live slot until some slot's member finishes. This is the hot loop;
-        its carry is the slots alone (measured: carrying the output buffers and testing
-        for a harvest in every step cost ~70 µs per step of 32 slots, ~2× the solve)."""
+        its carry is the slots alone: carrying the output buffers and testing for a
+        harvest in every step measured about as costly as the solve itself."""
 
         def body(z):
             sl, iters, live_sum = z

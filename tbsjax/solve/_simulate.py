@@ -33,7 +33,8 @@ from ..model._scene import Scene
 from ._config import SolverConfig
 from ._factory import stepping
 
-STATUS_NAMES = RESULT_NAMES  # int code -> diffrax RESULTS name
+STATUS_NAMES = RESULT_NAMES
+"""A solve's int status code -> the diffrax RESULTS name (0 = ``"successful"``)."""
 _ADVICE = {
     "max_steps_reached": "raise SolverConfig(max_steps=...) or loosen rtol/atol; stiff contact "
     "(large K) and many cycles need more steps",
@@ -47,6 +48,15 @@ _ADVICE = {
 
 
 def status_name(code) -> str:
+    """The name of a solve's status code.
+
+    Args:
+        code: a :attr:`RawSolution.status` (an int or a () array).
+
+    Returns:
+        str: the diffrax RESULTS name, e.g. ``"max_steps_reached"``; ``"unknown(c)"``
+        for a code diffrax does not have.
+    """
     return STATUS_NAMES.get(int(code), f"unknown({int(code)})")
 
 
@@ -65,17 +75,26 @@ class RawSolution(eqx.Module):
         ok: () bool, ``status == 0``.
     """
 
-    t: jnp.ndarray  # (N,) saved times, s
-    y: jnp.ndarray  # (N, n_states) saved states
-    observables: dict  # name -> (N,)
-    merit: dict  # 'delta_alpha', 'eta_Md' -> ()
-    steps: jnp.ndarray  # () accepted + rejected steps
-    rejected_steps: jnp.ndarray  # ()
-    status: jnp.ndarray  # () diffrax RESULTS code (0 = successful)
-    ok: jnp.ndarray  # () bool
+    t: jnp.ndarray
+    y: jnp.ndarray
+    observables: dict
+    merit: dict
+    steps: jnp.ndarray
+    rejected_steps: jnp.ndarray
+    status: jnp.ndarray
+    ok: jnp.ndarray
 
 
 def initial_y(p: Params, scene: Scene):
+    """The state of paper §5's start: the nominal mechanism at θ10, the shaft centred.
+
+    Args:
+        p: the :class:`~tbsjax.Params`.
+        scene: the :class:`~tbsjax.Scene` (which coordinates are states).
+
+    Returns:
+        jax.Array: (n_states,) the initial state (energy-audit states 0).
+    """
     q0, u0 = nominal.initial_state(p)
     free = jnp.array(scene.free_coordinates)
     parts = [q0[free], u0[free]]
@@ -85,7 +104,16 @@ def initial_y(p: Params, scene: Scene):
 
 
 def sample_times(p: Params, cycles, samples: int):
-    """N evenly spaced crank angles over the last of `cycles` revolutions."""
+    """The save times of the last cycle: evenly spaced crank angles.
+
+    Args:
+        p: the :class:`~tbsjax.Params` (the period 2π/ω).
+        cycles: revolutions integrated (≥ 1; may be traced).
+        samples: N, the number of save times (static).
+
+    Returns:
+        jax.Array: (N,) times (s) from (cycles − 1)·T, spaced T/N.
+    """
     T = p.period
     return (cycles - 1.0) * T + T * jnp.arange(samples) / samples
 
@@ -178,8 +206,24 @@ def solve_cycles(
 
 
 def finish(p: Params, scene: Scene, ts, ys, y_start, status, steps, accepted) -> RawSolution:
-    """RawSolution from the saved states of a solve that ended with `status` (a diffrax
-    RESULTS code, 0 = successful) after `steps` steps of which `accepted` were kept."""
+    """The RawSolution of a finished solve: observables, figures of merit, status.
+
+    A failed solve's states and observables become NaN; the observables are evaluated
+    on a finite placeholder so no inf or NaN enters the traced graph.
+
+    Args:
+        p: the :class:`~tbsjax.Params` solved.
+        scene: the :class:`~tbsjax.Scene` solved.
+        ts: (N,) save times (s).
+        ys: (N, n_states) saved states (inf where a failed solve did not reach them).
+        y_start: (n_states,) the initial state (the placeholder).
+        status: () diffrax RESULTS code the solve ended with (0 = successful).
+        steps: () steps taken, accepted and rejected.
+        accepted: () accepted steps.
+
+    Returns:
+        RawSolution: as :func:`solve_cycles` returns it.
+    """
     ok = status == 0
     # throw=False leaves inf in unreached outputs: replace them by NaN explicitly and
     # evaluate the observables on a finite placeholder so no inf/NaN enters the graph.
@@ -198,6 +242,19 @@ def finish(p: Params, scene: Scene, ts, ys, y_start, status, steps, accepted) ->
 
 @dataclass
 class SolveStats:
+    """What a :func:`simulate` call's solve cost and how it ended (``Trace.solver``).
+
+    Attributes:
+        name: the diffrax solver's class name.
+        rtol: relative tolerance.
+        atol: absolute tolerance (state-scale units).
+        steps: steps taken, accepted and rejected.
+        rejected_steps: rejected steps.
+        compile_s: compile time (s; 0 when the compiled solve was reused).
+        run_s: run time of the solve (s).
+        status: the status name (``"successful"``).
+    """
+
     name: str
     rtol: float
     atol: float
@@ -208,6 +265,11 @@ class SolveStats:
     status: str
 
     def to_dict(self):
+        """The fields as a plain dict (for a JSON sidecar).
+
+        Returns:
+            dict: field name -> value.
+        """
         return {
             k: getattr(self, k)
             for k in ("name", "rtol", "atol", "steps", "rejected_steps", "compile_s", "run_s", "status")
@@ -232,15 +294,15 @@ class Trace:
         states: (N, n_states) saved states.
     """
 
-    t: np.ndarray  # (N,) s
-    observables: dict[str, np.ndarray]  # name -> (N,)
-    delta_alpha: float | None  # rad (eq. 20)
-    eta_Md: float | None  # N·m (eq. 21)
+    t: np.ndarray
+    observables: dict[str, np.ndarray]
+    delta_alpha: float | None
+    eta_Md: float | None
     solver: SolveStats
     params: Params
     scene: Scene
     cycles: int
-    states: np.ndarray = field(repr=False, default=None)
+    states: np.ndarray | None = field(repr=False, default=None)
 
     def __getitem__(self, name):
         return self.observables[name]
@@ -273,6 +335,15 @@ def _compiled_solver(scene, solver, samples, adjoint, p, cycles):
 
 
 def check_run_args(cycles, samples):
+    """Check the revolutions and samples of a run (simulate, sweep, the CLIs).
+
+    Args:
+        cycles: crank revolutions, an integer in [1, 10000].
+        samples: saved samples per cycle, an integer in [2, 1000000].
+
+    Raises:
+        InputError: naming the field and its range.
+    """
     if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
         raise InputError(f"cycles: must be an integer >= 1, got {cycles!r}")
     if cycles > 10_000:

@@ -1,4 +1,8 @@
-"""Parameter sweeps: grids, compiled chunks, the store, steady sweeps, results, progress and the Dask engine."""
+"""Parameter sweeps: grids, compiled chunks, the store, steady sweeps, results, progress and the Dask engine.
+
+The entry point is :func:`sweep` (also `tbsjax.sweep`); the other names are its parts
+that the command line and studies use (grid parsing, CSV columns, the store's paths).
+"""
 
 from ._chunk import DIFFERENTIABLE as DIFFERENTIABLE
 from ._chunk import SCHEDULES as SCHEDULES
@@ -11,6 +15,7 @@ from ._grid import check_name as check_name
 from ._grid import expand_grid as expand_grid
 from ._grid import member_fields as member_fields
 from ._grid import parse_values as parse_values
+from ._plan import DEFAULT_SLOTS as DEFAULT_SLOTS
 from ._result import COLUMNS as COLUMNS
 from ._result import SweepResult as SweepResult
 from ._result import gradient_column as gradient_column
@@ -20,7 +25,6 @@ from ._steady import STEADY as STEADY
 from ._store import check_writable as check_writable
 from ._store import default_store_path as default_store_path
 from ._store import remove_store as remove_store
-from ._sweep import DEFAULT_SLOTS as DEFAULT_SLOTS
 from ._sweep import sweep as sweep
 
 __all__ = [

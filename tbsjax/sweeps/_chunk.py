@@ -2,12 +2,13 @@
 jit(shard_map(pool or vmap(solve))) executable per static set-up, run on one chunk of
 members at a time. Everything a chunk needs travels in a :class:`ChunkSpec` (static,
 hashable, picklable) plus the chunk's SI field arrays, so the same function runs a
-chunk in this process or as a task on a Dask worker (:mod:`tbsjax.sweeps` (Dask))."""
+chunk in this process or as a task on a Dask worker (``_cluster.py``)."""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -21,12 +22,15 @@ from ..solve._config import SolverConfig
 from ..solve._pool import run_pool
 from ..solve._simulate import solve_cycles
 
-#: observables every sweep needs to compute its per-member figures
 SWEEP_OUTPUTS = ("alpha", "y3_ddot", "Md", "Md0", "Fa_1", "Fa_2", "Fa_3", "lam_1", "lam_2", "lam_3")
-#: per-member figures that have a gradient (contact fractions are piecewise constant)
+"""The observables every sweep computes: what its per-member figures are made of."""
 DIFFERENTIABLE = ("delta_alpha", "eta_Md", "max_abs_y3_ddot", "max_contact_force")
+"""The per-member figures a sweep can differentiate (``of=``); contact fractions are
+piecewise constant and have no useful gradient."""
 MESH_AXIS = "members"
 SCHEDULES = ("pool", "lockstep")
+"""The allowed ``sweep(schedule=...)`` values: the re-batching pool, or one vmapped solve
+per chunk (needed for gradients)."""
 
 
 @dataclass(frozen=True)
@@ -52,7 +56,17 @@ class ChunkSpec:
 
 
 def member_figures(raw) -> dict[str, jnp.ndarray]:
-    """Per-member figures from one RawSolution (scalars; NaN for a failed member)."""
+    """The per-member figures of a sweep from one solve.
+
+    Args:
+        raw: a :class:`~tbsjax.RawSolution` whose scene computed :data:`SWEEP_OUTPUTS`.
+
+    Returns:
+        dict[str, jax.Array]: ``delta_alpha`` (rad), ``eta_Md`` (N·m),
+        ``max_abs_y3_ddot`` (m/s²), ``max_contact_force`` (N) (NaN for a failed
+        member), ``contact_fraction`` (3,), ``steps``, ``rejected_steps``, ``status``,
+        ``ok``; all () but the fractions.
+    """
     obs = raw.observables
     force = jnp.stack([obs[f"Fa_{i}"] for i in (1, 2, 3)])  # (3, N)
     lam = jnp.stack([obs[f"lam_{i}"] for i in (1, 2, 3)])
@@ -71,7 +85,7 @@ def member_figures(raw) -> dict[str, jnp.ndarray]:
 
 def kept_figures(raw, keep: tuple = ()) -> dict:
     """member_figures plus the kept traces (and their times when any are kept)."""
-    figs = member_figures(raw)
+    figs: dict[str, Any] = dict(member_figures(raw))
     figs["traces"] = {k: raw.observables[k] for k in keep}
     if keep:
         figs["t"] = raw.t
@@ -89,10 +103,26 @@ def member_solve(
     wrt: tuple = (),
     of: tuple = (),
 ):
-    """One member: figures (and kept traces, and d figures/d wrt) — pure, vmap-able.
+    """One sweep member's figures, kept traces and derivatives: pure, vmap-able.
 
-    wrt: SI Params fields; the derivatives (len(of), len(wrt)) come from forward-mode
-    differentiation through the solve (diffrax ForwardMode: one JVP per field)."""
+    Always runs as under ``jax.vmap`` (the fused Kvaerno's batched branch-free mode).
+
+    Args:
+        p: the member's :class:`~tbsjax.Params`.
+        cycles: () revolutions (the last is observed).
+        scene: the :class:`~tbsjax.Scene`; it must compute :data:`SWEEP_OUTPUTS`.
+        solver: the :class:`~tbsjax.SolverConfig`.
+        samples: saved samples over the last cycle.
+        keep: observable names whose (samples,) traces to keep (under ``"traces"``,
+            with their times under ``"t"``).
+        wrt: SI Params fields to differentiate by: forward mode through the solve
+            (diffrax ``ForwardMode``, one JVP per field).
+        of: the figures to differentiate (:data:`DIFFERENTIABLE`).
+
+    Returns:
+        dict: :func:`member_figures` plus the kept traces, and with ``wrt`` a
+        ``"jacobian"`` (len(of), len(wrt)) of d figure / d field (SI).
+    """
 
     def run(theta):
         pp = p.replace(**dict(zip(wrt, theta))) if wrt else p
@@ -258,8 +288,9 @@ def run_chunk(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid) -> dict:
     res = _to_host(jax.block_until_ready(fn(*_call_args(spec, mesh, fields_chunk, valid))))
     capacity = 0
     if spec.pool:
+        assert spec.slots is not None  # a pool spec always names its slots (plan_sweep)
         res, stats = res
-        capacity = int(np.sum(stats["iterations"])) * int(spec.slots)
+        capacity = int(np.sum(stats["iterations"])) * spec.slots
     res = dict(res)
     res["_capacity"] = np.asarray(capacity, np.int64)
     res["_compile_s"] = np.asarray(compile_s)

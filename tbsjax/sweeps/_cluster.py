@@ -1,7 +1,7 @@
 """Sweep chunks as tasks on a Dask cluster (``pip install "tbsjax[cluster]"``).
 
 ``sweep(..., workers=N)`` starts a ``distributed.LocalCluster`` of N worker processes
-on this machine (one thread each: JAX runs one chunk at a time per process);
+on the calling machine (one thread each: JAX runs one chunk at a time per process);
 ``sweep(..., scheduler="tcp://host:8786")`` joins an existing cluster (started with
 ``dask scheduler`` / ``dask worker``, or on SLURM with dask-jobqueue; docs/sweeps.md).
 
@@ -68,8 +68,9 @@ class DaskEngine:
             ) from None
         import jax
 
-        self.cache_dir = jax.config.jax_compilation_cache_dir
-        self.cluster = None
+        self.cache_dir = jax.config.jax_compilation_cache_dir  # type: ignore[attr-defined]  # set at runtime
+        self.cluster: LocalCluster | None = None
+        self._closed = False
         if workers is not None:
             # loopback only, no dashboard, one thread per worker. The scheduler's small
             # HTTP server (health, metrics) still binds 127.0.0.1, on 8787 or, when that is
@@ -130,9 +131,11 @@ class DaskEngine:
             self.client.cancel(list(futures))
 
     def close(self) -> None:
-        if getattr(self, "client", None) is not None:
-            self.client.close()
-            self.client = None
+        """Close the client, then the cluster this engine started; a second call does nothing."""
+        if self._closed:
+            return
+        self._closed = True
+        self.client.close()
         if self.cluster is not None:
             self.cluster.close()
             self.cluster = None

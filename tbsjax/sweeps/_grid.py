@@ -15,9 +15,10 @@ import numpy as np
 from .._errors import InputError
 from ..model._params import MM, RPM, Params
 
-#: rig-unit grid keys: name -> (Params field, SI value per rig unit)
 RIG_UNITS = {"clearance_mm": ("r0", MM), "rpm": ("omega", RPM)}
+"""The rig-unit grid keys: name -> (the Params field it sets, SI value per rig unit)."""
 ORDERS = ("cost", "given")
+"""The allowed ``sweep(order=...)`` values: by expected cost, or in grid order."""
 
 
 def _param_names():
@@ -25,7 +26,17 @@ def _param_names():
 
 
 def check_name(name: str) -> str:
-    """A grid key must be a Params field (SI) or a rig unit (clearance_mm, rpm)."""
+    """Check a grid key: a Params field (SI) or a rig unit (clearance_mm, rpm).
+
+    Args:
+        name: the key.
+
+    Returns:
+        str: the name, unchanged.
+
+    Raises:
+        InputError: an unknown name (the message lists the allowed ones).
+    """
     if name in RIG_UNITS or name in _param_names():
         return name
     allowed = ", ".join(sorted(RIG_UNITS) + sorted(_param_names()))
@@ -33,12 +44,20 @@ def check_name(name: str) -> str:
 
 
 def parse_values(name: str, spec) -> np.ndarray:
-    """Values of one swept parameter, as a 1-D float64 array.
+    """The values of one swept parameter.
 
-    spec: a number; a sequence of numbers; or text — ``"start:stop:count"`` (count
-    evenly spaced values, both ends included), ``"start:stop:count:log"`` (geometric
-    spacing, start and stop > 0) or a comma-separated list ``"60,75,183"``.
-    Raises InputError naming the parameter for malformed or non-finite values.
+    Args:
+        name: the parameter's name (for the error message).
+        spec: a number; a sequence of numbers; or text: ``"start:stop:count"`` (count
+            evenly spaced values, both ends included), ``"start:stop:count:log"``
+            (geometric spacing, start and stop > 0) or a comma-separated list
+            ``"60,75,183"``.
+
+    Returns:
+        numpy.ndarray: (count,) float64 values, in the parameter's own units.
+
+    Raises:
+        InputError: naming the parameter, for malformed or non-finite values.
     """
     if isinstance(spec, str):
         text = spec.strip()
@@ -90,8 +109,23 @@ def _number(name, text, spec):
 
 
 def expand_grid(grid: dict) -> tuple[list[str], np.ndarray, tuple[int, ...]]:
-    """Cartesian product of the grid: (names, values (M, len(names)), grid shape).
-    The first key varies slowest (C order), so ``values.reshape(shape + (k,))``."""
+    """The Cartesian product of a grid.
+
+    The first key varies slowest (C order), so ``values.reshape(shape + (k,))`` puts the
+    members on the grid.
+
+    Args:
+        grid: {name: spec}; names as :func:`check_name` allows, specs as
+            :func:`parse_values` reads.
+
+    Returns:
+        tuple: the names (list of k str), the values (M, k) float64 in the names' units,
+        and the grid shape (k ints).
+
+    Raises:
+        InputError: an empty grid, an unknown name, one quantity named twice (r0 and
+            clearance_mm), or a bad spec.
+    """
     if not grid:
         raise InputError("grid: name at least one parameter to sweep, e.g. {'rpm': '60,1500'}")
     names = [check_name(str(k)) for k in grid]
@@ -106,7 +140,17 @@ def expand_grid(grid: dict) -> tuple[list[str], np.ndarray, tuple[int, ...]]:
 
 
 def member_fields(base: Params, names, values) -> dict[str, np.ndarray]:
-    """SI field arrays (M,) of every member: base values with the swept ones set."""
+    """Every member's parameters as SI field arrays.
+
+    Args:
+        base: the :class:`~tbsjax.Params` every member starts from.
+        names: the k swept names (:func:`expand_grid`).
+        values: (M, k) their values in the names' units.
+
+    Returns:
+        dict[str, numpy.ndarray]: every Params field -> (M,) SI values, the base's
+        where not swept.
+    """
     m = values.shape[0]
     out = {f.name: np.full(m, float(getattr(base, f.name))) for f in fields(Params)}
     for j, n in enumerate(names):

@@ -13,28 +13,47 @@ from ..solve._config import SolverConfig
 from ..solve._simulate import status_name
 from ._grid import RIG_UNITS
 
-#: CSV column (unit-suffixed) of each per-member figure
 COLUMNS = {
     "delta_alpha": "delta_alpha_rad",
     "eta_Md": "eta_Md_Nm",
     "max_abs_y3_ddot": "max_abs_y3_ddot_m_s2",
     "max_contact_force": "max_contact_force_N",
 }
+"""Per-member figure -> its unit-suffixed CSV column."""
 _FIELD_UNITS_CSV = {"r0": "m", "omega": "rad_s", "K": "N_m1.5", "mu": "N_s_m1+n"}
 
 
 @dataclass
 class SweepResult:
-    """A sweep's per-member results (numpy, grid order; M members).
+    """A sweep's per-member results: numpy arrays over M members, in grid order.
 
-    swept              name -> (M,) value of each swept parameter in the grid's units
-    grid_shape         shape of the Cartesian grid (values reshape to it, C order)
-    delta_alpha        (M,) rad;  eta_Md (M,) N·m;  max_abs_y3_ddot (M,) m/s²
-    max_contact_force  (M,) N;  contact_fraction (M, 3) in [0, 1]
-    steps, rejected_steps, status (M,) int;  ok (M,) bool
-    gradients          {(figure, wrt): (M,)} derivatives, per unit of `wrt` as named
-    traces             name -> (M, samples) kept observables;  t (M, samples) s
-    timing             compile_s, run_s, chunks, chunk_size, devices, order, ...
+    A failed member keeps its status and has NaN figures; ``len(result)`` is M.
+
+    Attributes:
+        swept: name -> (M,) value of each swept parameter, in the grid's units.
+        grid_shape: shape of the Cartesian grid (member arrays reshape to it, C order;
+            :meth:`on_grid`).
+        delta_alpha: (M,) δ_α (rad, paper eq. 20).
+        eta_Md: (M,) η_Md (N·m, paper eq. 21).
+        max_abs_y3_ddot: (M,) max |ÿ3| over the saved samples (m/s²).
+        max_contact_force: (M,) max over roller groups and samples of Fa_i (N).
+        contact_fraction: (M, 3) mean of λ_i over the saved samples, in [0, 1].
+        steps: (M,) solver steps, accepted and rejected.
+        rejected_steps: (M,) rejected steps.
+        status: (M,) diffrax RESULTS codes (0 = successful; :attr:`status_names`).
+        ok: (M,) bool, status == 0.
+        base: the :class:`~tbsjax.Params` every member started from.
+        scene: the :class:`~tbsjax.Scene` solved.
+        solver: the :class:`~tbsjax.SolverConfig` used.
+        cycles: revolutions per member (the last observed).
+        samples: saved samples per cycle.
+        gradients: {(figure, wrt): (M,)} derivatives per unit of ``wrt`` as named.
+        traces: name -> (M, samples) kept observables.
+        t: (M, samples) their times (s), or None when none were kept.
+        timing: how the sweep ran: ``compile_s``, ``run_s``, chunks, devices, order,
+            schedule, slots, ``lockstep_efficiency``, ...
+        steady: with ``steady="periodic"``: per-member label, period, source, largest
+            multiplier, spreads and strobe samples; else empty.
     """
 
     swept: dict[str, np.ndarray]
@@ -64,23 +83,40 @@ class SweepResult:
 
     @property
     def status_names(self) -> list[str]:
+        """The members' status names (``"successful"``, ``"max_steps_reached"``, ...)."""
         return [status_name(s) for s in self.status]
 
     @property
     def n_failed(self) -> int:
+        """How many members did not reach their end."""
         return int(np.sum(~self.ok))
 
     @property
     def lockstep_efficiency(self) -> float:
+        """Σ steps / Σ slot capacity used (1 = no idle slot; NaN when not measured)."""
         return self.timing.get("lockstep_efficiency", float("nan"))
 
     def on_grid(self, values) -> np.ndarray:
-        """Reshape an (M, ...) member array to the grid's shape (first key = axis 0)."""
+        """Reshape a member array to the grid's shape (first key = axis 0).
+
+        Args:
+            values: (M, ...) per-member values.
+
+        Returns:
+            numpy.ndarray: (*grid_shape, ...) the same values.
+        """
         values = np.asarray(values)
         return values.reshape(self.grid_shape + values.shape[1:])
 
     def member_params(self, i: int) -> Params:
-        """The Params of member i (SI), e.g. to re-run it with tbsjax.simulate."""
+        """The parameters of one member, e.g. to re-run it with :func:`tbsjax.simulate`.
+
+        Args:
+            i: the member's index (grid order).
+
+        Returns:
+            Params: the base with the member's swept values set (SI).
+        """
         kw = {}
         for n, v in self.swept.items():
             fld, scale = RIG_UNITS.get(n, (n, 1.0))
@@ -88,7 +124,11 @@ class SweepResult:
         return self.base.replace(**kw)
 
     def columns(self) -> dict[str, np.ndarray]:
-        """CSV columns: swept parameters first, then the figures, steps and status."""
+        """The CSV columns: swept parameters first, then the figures, steps and status.
+
+        Returns:
+            dict[str, numpy.ndarray]: unit-suffixed column name -> (M,) values.
+        """
         cols = {swept_column(n): v for n, v in self.swept.items()}
         for k, col in COLUMNS.items():
             cols[col] = getattr(self, k)
@@ -96,7 +136,7 @@ class SweepResult:
             cols[f"contact_fraction_{i + 1}"] = self.contact_fraction[:, i]
         for (fig, wrt), g in self.gradients.items():
             cols[gradient_column(fig, wrt)] = g
-        if self.steady:  # steady="periodic" (tbsjax.sweeps (steady))
+        if self.steady:  # steady="periodic" (_steady.py)
             st = self.steady
             cols["steady"] = st["label"]
             cols["period_rev"] = st["period"]
@@ -104,16 +144,21 @@ class SweepResult:
             cols["max_abs_multiplier"] = st["max_multiplier"]
             cols["delta_alpha_spread_rad"] = st["delta_alpha_spread"]
             cols["eta_Md_spread_Nm"] = st["eta_Md_spread"]
-            for k in range(st["strobe_alpha"].shape[1]):
-                cols[f"alpha_strobe_{k + 1}_rad"] = st["strobe_alpha"][:, k]
-            for k in range(st["strobe_Md_dev"].shape[1]):
-                cols[f"Md_dev_strobe_{k + 1}_Nm"] = st["strobe_Md_dev"][:, k]
+            for j in range(st["strobe_alpha"].shape[1]):
+                cols[f"alpha_strobe_{j + 1}_rad"] = st["strobe_alpha"][:, j]
+            for j in range(st["strobe_Md_dev"].shape[1]):
+                cols[f"Md_dev_strobe_{j + 1}_Nm"] = st["strobe_Md_dev"][:, j]
         cols["steps"] = self.steps
         cols["rejected_steps"] = self.rejected_steps
         cols["status"] = np.asarray(self.status_names, dtype=object)
         return cols
 
     def sidecar(self) -> dict:
+        """The JSON sidecar: grid, scene, solver, base parameters, counts, timing.
+
+        Returns:
+            dict: JSON-serialisable.
+        """
         from dataclasses import asdict
 
         return {
@@ -130,7 +175,15 @@ class SweepResult:
         }
 
     def to_csv(self, path, *, sidecar: bool = True):
-        """Write the CSV (one row per member) and a JSON sidecar (same stem), atomically."""
+        """Write the CSV (one row per member) and a JSON sidecar (same stem), atomically.
+
+        Args:
+            path: the CSV's path; the sidecar gets the same stem and ``.json``.
+            sidecar: also write the sidecar.
+
+        Returns:
+            list[Path]: the paths written.
+        """
         import json
         from pathlib import Path
 
@@ -146,7 +199,15 @@ class SweepResult:
 
 
 def swept_column(name: str) -> str:
-    """CSV header of a swept parameter: rig units as given, SI fields unit-suffixed."""
+    """The CSV header of a swept parameter.
+
+    Args:
+        name: a grid key (a Params field or a rig unit).
+
+    Returns:
+        str: rig units as given (``rpm``), SI fields unit-suffixed (``r0_m``), a
+        dimensionless field bare (``n``).
+    """
     if name in RIG_UNITS:
         return name
     unit = _FIELD_UNITS_CSV.get(name) or _si_unit(name)
@@ -154,7 +215,15 @@ def swept_column(name: str) -> str:
 
 
 def gradient_column(figure: str, wrt: str) -> str:
-    """e.g. ('delta_alpha', 'r0') -> 'd_delta_alpha_rad__d_r0_m'."""
+    """The CSV header of a sweep gradient.
+
+    Args:
+        figure: a :data:`DIFFERENTIABLE` figure.
+        wrt: the grid key it is differentiated by.
+
+    Returns:
+        str: e.g. ``('delta_alpha', 'r0') -> 'd_delta_alpha_rad__d_r0_m'``.
+    """
     return f"d_{COLUMNS[figure]}__d_{swept_column(wrt)}"
 
 
@@ -165,7 +234,12 @@ def _si_unit(name):
 
 
 def write_columns(path, columns: dict):
-    """CSV with a header; floats at full precision, ints and strings as they are."""
+    """Write named columns as CSV: floats at full precision, ints and strings as they are.
+
+    Args:
+        path: the file to write (not atomically: wrap in :func:`tbsjax.io.atomic_outputs`).
+        columns: header name -> (M,) values, all of one length.
+    """
     import csv
 
     names = list(columns)

@@ -1,4 +1,4 @@
-"""Settled behaviour by shooting: ``sweep(..., steady="periodic")`` (issue 14 §1).
+"""Settled behaviour by shooting: ``sweep(..., steady="periodic")``.
 
 Each member's settled motion comes from the periodic-orbit solver
 (:func:`tbsjax.periodic_orbit`: Newton on the N-revolution map P^N(y) = y, Floquet
@@ -40,6 +40,8 @@ from ._progress import Progress
 from ._result import SweepResult
 
 STEADY = ("settle", "periodic")
+"""The allowed ``sweep(steady=...)`` values: simulate and observe the last cycles, or
+shoot each member's periodic orbit."""
 #: revolutions settled from the neighbour's orbit before Newton (the warm start)
 WARM_SETTLE = 2
 

@@ -56,14 +56,29 @@ def digest(*items) -> str:
 
 
 def default_store_path(out) -> Path:
-    """``results/s.csv`` -> ``results/s.store``."""
+    """The store folder the CLI puts beside a sweep's CSV.
+
+    Args:
+        out: the CSV's path.
+
+    Returns:
+        Path: the same stem with ``.store``: ``results/s.csv`` -> ``results/s.store``.
+    """
     out = Path(out)
     return out.with_name(out.stem + ".store")
 
 
 def check_writable(path, what: str) -> None:
-    """Refuse, before any member runs, an output path that cannot be written:
-    an existing folder, or a parent that is a file or is not writable."""
+    """Refuse, before any member runs, an output path that cannot be written.
+
+    Args:
+        path: the output file (its missing parent folders are allowed: they are created).
+        what: the field's name for the message (``"out"``, ``"plots"``).
+
+    Raises:
+        InputError: the path is a folder, or its nearest existing parent is a file or is
+            not writable.
+    """
     path = Path(path)
     if path.is_dir():
         raise InputError(f"{what}: {path} is a folder, not a file")
@@ -205,7 +220,7 @@ class ChunkStore:
         flat = flatten(result)
         flat["_key"] = np.asarray(self.key)
         flat["_chunk"] = np.asarray(c, np.int64)
-        np.savez(buf, **flat)
+        np.savez(buf, **flat)  # type: ignore[arg-type]  # numpy's stub reads **kwds as allow_pickle
         payload = buf.getvalue()
         self._write_atomic(self.chunk_path(c), payload + _MAGIC + hashlib.sha256(payload).digest())
 
@@ -231,7 +246,13 @@ class ChunkStore:
 
 
 def remove_store(path) -> None:
-    """Delete a store folder's files (chunks, manifest, leftovers) and the folder."""
+    """Delete a store: its chunks, manifest and temporary leftovers, then the folder.
+
+    Files the store did not make are left, and then so is the folder.
+
+    Args:
+        path: the store folder (nothing happens when it does not exist).
+    """
     path = Path(path)
     if path.is_dir():
         _clear_files(path)

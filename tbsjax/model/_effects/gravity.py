@@ -1,16 +1,30 @@
 """Gravity, g along −y (MODEL.md). Generalized force Q_r = Σ_i (−m_i g ŷ)·v_i^(r) (eq. 11)."""
 
-import jax.numpy as jnp
-
 
 def gravity_force(bodies, p):
-    """Q (N,) of gravity on all bodies."""
+    """The generalized force of gravity on all bodies, Q_r = −g Σ m_i v_i,y^(r) (eq. 11).
+
+    Args:
+        bodies: the bodies' kinematics (:func:`tbsjax.model.bodies`), N speeds each.
+        p: the :class:`~tbsjax.Params` (g).
+
+    Returns:
+        jax.Array: (N,) generalized forces (N·m).
+    """
     return -p.g * sum(b.mass * b.v[1] for b in bodies)
 
 
 def gravity_potential(bodies, p):
-    """V = Σ m g y_C (J)."""
+    """The potential energy of gravity, V = g Σ m_i y_C,i.
+
+    Args:
+        bodies: the bodies' kinematics.
+        p: the :class:`~tbsjax.Params` (g).
+
+    Returns:
+        jax.Array: () V (J).
+    """
     return p.g * sum(b.mass * b.position[1] for b in bodies)
 
 
-__all__ = ["gravity_force", "gravity_potential", "jnp"]
+__all__ = ["gravity_force", "gravity_potential"]

@@ -10,7 +10,21 @@ import jax.numpy as jnp
 
 
 def groove_friction_force(u, p, law: str):
-    """Q (4,): only the θ4 entry is non-zero."""
+    """The generalized force of the sleeve's bearing moment M_f.
+
+    Args:
+        u: (4,) generalized speeds (rad/s); u[3] = β̇.
+        p: the :class:`~tbsjax.Params` (friction_viscous, or friction_coulomb and
+            friction_smoothing).
+        law: ``"viscous"`` or ``"coulomb"`` (:data:`tbsjax.model.FRICTIONS` except
+            ``"off"``).
+
+    Returns:
+        jax.Array: (4,) Q (N·m); only the θ4 entry is non-zero.
+
+    Raises:
+        ValueError: another law (a Scene never passes one).
+    """
     beta_dot = u[3]
     if law == "viscous":
         mf = -p.friction_viscous * beta_dot

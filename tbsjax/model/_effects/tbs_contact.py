@@ -33,18 +33,33 @@ _COS_G3, _SIN_G3 = np.cos(_GAMMA3), np.sin(_GAMMA3)
 
 
 class ContactState(NamedTuple):
-    """Per-station contact quantities (shapes (6,) or (6, 2) with (y, z) last)."""
+    """The TBS joint's contact quantities at one state (made by :func:`tbs_contact`).
 
-    ecc: jnp.ndarray  # e_ik (6, 2), m
-    r: jnp.ndarray  # |e_ik| (6,), m
-    delta: jnp.ndarray  # r − r0 (6,), m (negative in free flight)
-    delta_dot: jnp.ndarray  # n·ė (6,), m/s
-    lam: jnp.ndarray  # contact state 0/1 (6,)
-    force: jnp.ndarray  # p_ik ≥ 0 (6,), N
-    normal: jnp.ndarray  # n_ik (6, 2)
-    Q: jnp.ndarray  # generalized force (4,)
-    dissipation: jnp.ndarray  # () W, power lost in contact damping (≥ 0 up to clipping)
-    potential: jnp.ndarray  # () J, elastic energy Σ (2/5) K δ₊^{5/2}
+    Station j = 2(i−1) + k is roller group i's station k; (y, z) is the last axis.
+
+    Attributes:
+        ecc: (6, 2) eccentricity e_ik of each station (m).
+        r: (6,) its length |e_ik| (m).
+        delta: (6,) penetration r − r0 (m; negative in free flight).
+        delta_dot: (6,) penetration rate n·ė (m/s).
+        lam: (6,) contact state, 0 or 1 (eq. 17).
+        force: (6,) normal force p_ik ≥ 0 (N).
+        normal: (6, 2) unit normal n_ik = e/r.
+        Q: (4,) generalized force of the contact (N·m).
+        dissipation: () power lost in contact damping (W; ≥ 0 up to the clipping).
+        potential: () elastic energy Σ (2/5) K δ₊^(5/2) (J).
+    """
+
+    ecc: jnp.ndarray
+    r: jnp.ndarray
+    delta: jnp.ndarray
+    delta_dot: jnp.ndarray
+    lam: jnp.ndarray
+    force: jnp.ndarray
+    normal: jnp.ndarray
+    Q: jnp.ndarray
+    dissipation: jnp.ndarray
+    potential: jnp.ndarray
 
 
 def safe_pow(x, a):
@@ -70,11 +85,19 @@ def safe_norm(e):
 
 
 def eccentricity(q, p, tr: Trig | None = None):
-    """e_ik (6, 2) and its Jacobian ∂e/∂q (6, 2, 4) in closed form.
+    """The stations' eccentricities e_ik and their Jacobian ∂e/∂q, in closed form.
 
-    tr: the state's :func:`tbsjax.model.trig` if the caller already has it.
     sin/cos(θ3+ζo) and sin/cos(γ_i+θ4) come from sin/cos θ3, θ4 by the angle-addition
-    formula, the latter for the three groups, then repeated to the six stations."""
+    formula, the latter for the three groups, then repeated to the six stations.
+
+    Args:
+        q: (4,) generalized coordinates (rad).
+        p: the :class:`~tbsjax.Params`.
+        tr: the state's :func:`tbsjax.model.trig` if the caller already has it.
+
+    Returns:
+        tuple: e (6, 2) (m) and ∂e/∂q (6, 2, 4) (m/rad).
+    """
     if tr is None:
         tr = trig(q)
     s1, s2, s3, s4 = tr.s[0], tr.s[1], tr.s[2], tr.s[3]
@@ -104,11 +127,11 @@ def eccentricity(q, p, tr: Trig | None = None):
 
 
 def contact_force(delta, delta_dot, p, damping: str):
-    """Normal force magnitude p ≥ 0 per station (paper eq. 6), the elastic part and λ.
+    """The normal force of the contact law at each station (paper eq. 6).
 
-    'none'   K δ^{3/2}                      (Hertz, no loss: e = 1)
-    'paper'  K δ^{3/2} + μ δ^n δ̇           (eq. 5–6, MODEL.md; n = 1 in the paper)
-    'hunt_crossley', 'lankarani_nikravesh'  K δ^{3/2} (1 + χ δ̇)
+    - ``'none'``: K δ^(3/2) (Hertz, no loss: e = 1);
+    - ``'paper'``: K δ^(3/2) + μ δ^n δ̇ (eq. 5–6, MODEL.md; n = 1 in the paper);
+    - ``'hunt_crossley'``, ``'lankarani_nikravesh'``: K δ^(3/2) (1 + χ δ̇).
 
     The last two are one force law. Lankarani–Nikravesh write χ = 3(1−e²)/(4 v⁻) with
     v⁻ the approach speed of the current impact; without storing v⁻ (which would need
@@ -116,6 +139,19 @@ def contact_force(delta, delta_dot, p, damping: str):
     calibrated at one reference speed. The names differ only in how χ is chosen from
     a target restitution e (:func:`damping_factor`). Every law is clipped at p ≥ 0 so
     a separating roller is not pulled back (this is what makes e(χv) saturate).
+
+    Args:
+        delta: penetration δ (m), any shape.
+        delta_dot: penetration rate δ̇ (m/s), delta's shape.
+        p: the :class:`~tbsjax.Params` (K, mu, n, chi).
+        damping: the law (:data:`tbsjax.model.DAMPINGS`).
+
+    Returns:
+        tuple: the force p ≥ 0 (N), its elastic part K δ₊^(3/2) (N) and the contact
+        state λ (0/1), each of delta's shape.
+
+    Raises:
+        ValueError: an unknown law (a Scene never passes one).
     """
     elastic = p.K * safe_pow_half(delta, 1)
     if damping == "none":
@@ -131,15 +167,26 @@ def contact_force(delta, delta_dot, p, damping: str):
 
 
 def damping_factor(e, v_ref, law: str = "hunt_crossley"):
-    """χ (s/m) of p = Kδ^{3/2}(1 + χδ̇) for restitution ≈ e at approach speed v_ref (m/s).
+    """The damping factor χ of p = K δ^(3/2) (1 + χ δ̇) for a restitution e at v_ref.
 
-    'hunt_crossley'        χ = 3(1 − e) / (2 v_ref)    (Hunt & Crossley 1975)
-    'lankarani_nikravesh'  χ = 3(1 − e²) / (4 v_ref)   (Lankarani & Nikravesh 1990)
+    - ``'hunt_crossley'``: χ = 3(1 − e) / (2 v_ref) (Hunt & Crossley 1975);
+    - ``'lankarani_nikravesh'``: χ = 3(1 − e²) / (4 v_ref) (Lankarani & Nikravesh 1990).
 
     Both are first order in 1 − e (they agree as e → 1 and under-damp for e ≲ 0.9);
     :func:`tbsjax.model.restitution` gives the exact e of any χ (docs/effects.md).
     For this law e depends on χ·v only, so a χ chosen at v_ref gives a larger e at
     slower impacts and a smaller one at faster impacts.
+
+    Args:
+        e: target coefficient of restitution, in (0, 1].
+        v_ref: approach speed the factor is calibrated at (m/s).
+        law: ``'hunt_crossley'`` or ``'lankarani_nikravesh'``.
+
+    Returns:
+        χ (s/m), of e's shape.
+
+    Raises:
+        ValueError: another law.
     """
     if law == "hunt_crossley":
         return 1.5 * (1.0 - e) / v_ref
@@ -149,11 +196,22 @@ def damping_factor(e, v_ref, law: str = "hunt_crossley"):
 
 
 def tbs_contact(q, u, p, damping: str, tr: Trig | None = None) -> ContactState:
-    """All contact quantities of the TBS joint at state (q, u).
+    """All contact quantities of the TBS joint at state (q, u) (paper eq. 15–18).
 
-    tr: the state's :func:`tbsjax.model.trig` if the caller already has it. The
-    small contractions are written as products and sums, which XLA fuses (a dot would
-    be a separate library call each)."""
+    The small contractions are written as products and sums, which XLA fuses (a dot
+    would be a separate library call each).
+
+    Args:
+        q: (4,) generalized coordinates (rad).
+        u: (4,) generalized speeds (rad/s).
+        p: the :class:`~tbsjax.Params`.
+        damping: the contact damping law (:data:`tbsjax.model.DAMPINGS`).
+        tr: the state's :func:`tbsjax.model.trig` if the caller already has it.
+
+    Returns:
+        ContactState: per-station geometry, forces, the generalized force Q, the
+        damping's power and the elastic energy.
+    """
     ecc, jac = eccentricity(q, p, tr)
     r = safe_norm(ecc)
     pos = r > 0
