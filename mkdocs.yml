@@ -14,8 +14,15 @@ nav:
   - Parameters and scene: params.md
   - Simulate: simulate.md
   - Sweeps: sweep.md
+  - Periodic orbits: periodic.md
+  - Model: model.md
+  - Solve: solve.md
+  - Files and figures: io.md
+  - Command line: cli.md
   - Identify: identify.md
-  - Solver (FusedKvaerno): esdirk.md
+# a public name without an entry on these pages fails the build (docs/api_faces.py)
+hooks:
+  - docs/api_faces.py
 plugins:
   - search
   - mkdocstrings:

@@ -1,4 +1,4 @@
-"""Mutation check: do the tests catch realistic bugs? (issue 16)
+"""Mutation check: do the tests catch realistic bugs?
 
 Each mutant is one deliberate bug — (file, exact original snippet, replacement) — applied
 alone to the source; the tests that should catch it run (a short pytest selection,
@@ -85,8 +85,8 @@ MUTANTS = [
     Mutant(
         "kinematics-slider-bias",
         "tbsjax/model/_kinematics.py",
-        "- p.rho3 * u3**2 * jnp.stack([cg, sg])),",
-        "+ p.rho3 * u3**2 * jnp.stack([cg, sg])),",
+        "- p.rho3 * u3**2 * jnp.stack([cg, sg])\n        ),",
+        "+ p.rho3 * u3**2 * jnp.stack([cg, sg])\n        ),",
         PHYSICS,
         what="sign of the slider's centripetal term about the tilt axis",
     ),

@@ -1,4 +1,4 @@
-"""Hard-case stability matrix (issue 7): every case solved, measured and checked.
+"""Hard-case stability matrix: every case solved, measured and checked.
 
     python benchmarks/stability.py            # the whole matrix, prints docs/stability.md's table
     python benchmarks/stability.py --quick    # 1 K value only (a smoke run)

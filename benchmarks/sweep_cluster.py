@@ -1,4 +1,4 @@
-"""Sweeps on Dask, measured side by side in one run (docs/sweeps.md, issue 14 §2).
+"""Sweeps on Dask, measured side by side in one run (docs/sweeps.md).
 
     python benchmarks/sweep_cluster.py                 # 160 members, Tsit5 1e-6, 3 cycles
     python benchmarks/sweep_cluster.py --chunk-size 8 --rounds 3

@@ -1,5 +1,5 @@
 """Settled behaviour by shooting (sweep steady='periodic') against settling by
-simulation, and the bifurcation diagram (docs/sweeps.md, issue 14 §1).
+simulation, and the bifurcation diagram (docs/sweeps.md).
 
     python benchmarks/sweep_steady.py diagram --mu 3.5e7 --out /tmp/bif_damped.npz
     python benchmarks/sweep_steady.py diagram --mu 2 --out /tmp/bif_paper.npz

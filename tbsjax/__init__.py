@@ -1,16 +1,16 @@
 """tbsjax: a differentiable JAX simulator of a crank–slider mechanism whose
 tripod-ball sliding (TBS) joint has clearance (see docs/model.md).
 
-Importing tbsjax changes nothing global. Call :func:`tbsjax.configure` once at the
+Importing tbsjax changes nothing global. Call [`tbsjax.configure`][tbsjax.configure] once at the
 start of a program (64-bit mode, persistent compilation cache); without 64-bit mode
-tbsjax raises :class:`InputError`. The identification toolkit is
-:mod:`tbsjax.identify` (``import tbsjax.identify``; command ``identify``).
+tbsjax raises [`InputError`][tbsjax.InputError]. The identification toolkit is
+[`tbsjax.identify`][identify] (``import tbsjax.identify``; command ``identify``).
 
 The layers, each a subpackage with its public names in its ``__init__``
-(docs/architecture.md): :mod:`tbsjax.model` (parameters, scene, equations, observables),
-:mod:`tbsjax.solve` (solver settings, the controller-and-solver factory, the fused
-Kvaerno, ``simulate``), :mod:`tbsjax.periodic` (orbits and sensitivities),
-:mod:`tbsjax.sweeps` (sweeps), :mod:`tbsjax.io` (files and figures), :mod:`tbsjax.cli`.
+(docs/architecture.md): ``tbsjax.model`` (parameters, scene, equations, observables),
+``tbsjax.solve`` (solver settings, the controller-and-solver factory, the fused
+Kvaerno, ``simulate``), ``tbsjax.periodic`` (orbits and sensitivities),
+``tbsjax.sweeps`` (sweeps), ``tbsjax.io`` (files and figures), ``tbsjax.cli``.
 """
 
 from ._config import configure as configure

@@ -10,23 +10,23 @@ The assumptions:
   ``equinox._errors.branched_error_if_impl_jit``, looked up at call time, a jit of
   ``branched_error_if_impl(x, pred, index, msgs, on_error=...)`` whose
   ``on_error="nan"`` is a plain ``lax.cond``, no host callback
-  (:func:`equinox_checks_as_nan`);
+  (``equinox_checks_as_nan``);
 * a diffrax ``RESULTS`` item carries its integer code in ``._value`` and the
-  enumeration lists its items in ``._name_to_item`` (:func:`result_code`,
-  :data:`RESULT_NAMES`); diffrax has no public integer code, and a vmapped batch of
+  enumeration lists its items in ``._name_to_item`` (``result_code``,
+  [`RESULT_NAMES`][tbsjax.solve.STATUS_NAMES]); diffrax has no public integer code, and a vmapped batch of
   statuses is best kept as plain int32 arrays;
 * diffrax's integration loop (``diffrax._integrate.loop``), restated by
   the pool (``tbsjax/solve/_pool.py``): ``t1`` minus 100 ULP is the threshold above which a proposed
-  ``tnext`` is rounded to ``t1`` (:func:`t1_clip_floor`, :func:`clip_to_end`); a NaN
+  ``tnext`` is rounded to ``t1`` (``t1_clip_floor``, ``clip_to_end``); a NaN
   error estimate is +inf; the first unsuccessful result is kept, the solver's (of a
-  kept step) before the controller's (:func:`merge_results`); the loop runs while
+  kept step) before the controller's (``merge_results``); the loop runs while
   ``tprev < t1`` and the result is successful;
 * the Butcher tableaus of diffrax's Kvaerno3/4/5 (class attribute ``tableau``: the
   fields ``c``, ``a_lower``, ``a_diagonal``, ``a_predictor``, ``b_sol``, ``b_error``),
-  which :class:`tbsjax.solve.FusedKvaerno` steps with (:func:`kvaerno_tableau`);
+  which [`tbsjax.solve.FusedKvaerno`][tbsjax.solve.FusedKvaerno] steps with (``kvaerno_tableau``);
 * ``equinox.internal.while_loop`` with ``kind="lax"`` (forward-mode differentiable) or
   ``kind="bounded"`` (reverse-mode differentiable) and ``equinox.internal.prevbefore``
-  (re-exported as :func:`while_loop`, :func:`prevbefore`).
+  (re-exported as ``while_loop``, ``prevbefore``).
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ def equinox_checks_as_nan():
     (A cache one level up is shared all the same: a *jitted* library call with no
     function of ours among its arguments, e.g. ``lineax.linear_solve`` on a matrix of
     the same shape, traced first by us, is re-used by a user's identical call. The
-    default solver, :class:`tbsjax.solve.FusedKvaerno`, makes no such call.)
+    default solver, [`tbsjax.solve.FusedKvaerno`][tbsjax.solve.FusedKvaerno], makes no such call.)
     """
     old = _eqx_errors.branched_error_if_impl_jit
     _eqx_errors.branched_error_if_impl_jit = _nan_mode_impl_jit
@@ -95,7 +95,7 @@ def equinox_checks_as_nan():
 
 
 def traced_without_callbacks(fn):
-    """Decorator: trace `fn` under :func:`equinox_checks_as_nan`."""
+    """Decorator: trace `fn` under ``equinox_checks_as_nan``."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):

@@ -18,7 +18,7 @@ class InputError(ValueError):
 class SimulationError(RuntimeError):
     """A solve did not reach the end of the requested horizon.
 
-    Raised by :func:`tbsjax.simulate` (the pure :func:`tbsjax.solve_cycles` never raises
+    Raised by [`tbsjax.simulate`][tbsjax.simulate] (the pure [`tbsjax.solve_cycles`][tbsjax.solve_cycles] never raises
     and reports the status instead). The message says which limit was hit and what to
     change.
 

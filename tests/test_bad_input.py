@@ -1,4 +1,4 @@
-"""Bad input gets a one-line error naming the field and what is allowed (issue 7).
+"""Bad input gets a one-line error naming the field and what is allowed.
 
 Three doors: the Python API (an :class:`tbsjax.InputError`, a ``ValueError``), the
 ``tbsjax`` command line (exit status 2, one ``error:`` line, no traceback, the output

@@ -1,5 +1,5 @@
 """Core model: kinematics (Appendix A), nominal mechanism, contact law, Kane's
-equations, energy balance, limits and symmetries, observables, CLI (issue 2)."""
+equations, energy balance, limits and symmetries, observables, CLI."""
 
 import json
 

@@ -1,4 +1,4 @@
-"""The default solver against references it did not make (issue 16, findings 1 and 5).
+"""The default solver against references it did not make.
 
 * `simulate` with the default fused Kvaerno5 (rtol = atol = 1e-6) on the damped contact
   case against Dopri8 at 1e-10 (conftest `damped_reference`), asserting docs/accuracy.md's

@@ -250,8 +250,8 @@ def test_motor_drive_torque_and_speed_fluctuation(compiled_solves):
     w = float(p.omega)
     # independent of drive.py's formula: the drive's power Md·θ̇1 from the observables,
     # integrated here by the trapezoid rule over the 60 saved samples, follows the work
-    # state W the solver integrated (issue 16 finding 8: the test restated
-    # M_d = c_m(ω − θ̇1)). 60 samples through impacts are coarse: measured max deviation
+    # state W the solver integrated (a test that restated M_d = c_m(ω − θ̇1) could not
+    # fail on a wrong drive law). 60 samples through impacts are coarse: measured max deviation
     # 6.1e-3 J of a W swing ~0.11 J, correlation of the increments 0.978.
     t, md, W = np.asarray(raw.t), np.asarray(raw.observables["Md"]), np.asarray(raw.y[:, -2])
     power = md * u1

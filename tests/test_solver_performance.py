@@ -1,4 +1,4 @@
-"""Solver performance contracts (issue 4): no recompiles, compile-time sanity, the
+"""Solver performance contracts: no recompiles, compile-time sanity, the
 default implicit solver against named alternatives, and the cost of gradients.
 
 Timings on a shared CPU are noisy, so time bounds are generous ratios measured side
@@ -73,10 +73,10 @@ def test_compile_counter_sees_compiles(compile_counter):
 
 @pytest.mark.timing
 def test_compile_time_of_default_simulate(damped_params):
-    """Issue 4 target: ≤ 10 s on an idle CPU. Wall time on a shared CPU measures the
-    other jobs, so the bound is on this process's CPU time (all its threads), with
-    head-room for XLA's parallel passes and a cold cache on a busy 2-core machine
-    (issue 15 measured 25.6 s CPU there; the persistent cache may make it shorter)."""
+    """The target: ≤ 10 s on an idle CPU. Wall time on a shared CPU measures the other
+    jobs, so the bound is on this process's CPU time (all its threads), with head-room
+    for XLA's parallel passes and a cold cache on a busy machine (the measured figure is
+    in docs/accuracy.md; the persistent cache may make it shorter)."""
     fn = jax.jit(lambda pp: solve_cycles(pp, 2.0, solver=tbsjax.SolverConfig(), samples=360))
     cpu0, wall0 = time.process_time(), time.perf_counter()
     fn.lower(damped_params).compile()
@@ -170,7 +170,7 @@ def test_chord_converges_with_stage_tolerances(side_by_side):
 @pytest.mark.timing
 def test_gradient_cost_against_forward_solve():
     """∂loss/∂(log K, log μ) over a quarter cycle with the default solver. Forward mode
-    (two tangents) costs ≤ 4× the forward solve (issue 4's target; measured 1.2-1.4×);
+    (two tangents) costs ≤ 4× the forward solve (the target; measured 1.2-1.4×);
     reverse (checkpointed) mode gives the same gradient (the two compiled programs round
     differently, which moves the adaptive steps: measured 0.5-2.3% apart) and both are
     within 5% of central differences (the derivative of an adaptive solve at rtol 1e-6)."""

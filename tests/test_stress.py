@@ -1,4 +1,4 @@
-"""Hard cases stay numerically stable (issue 7), marker `stress` (CI runs it).
+"""Hard cases stay numerically stable, marker `stress` (CI runs it).
 
 The matrix and its checks live in benchmarks/stability.py (also the table of
 docs/stability.md); this module runs every case once (one compiled primal solve and

@@ -485,7 +485,7 @@ def test_default_solver_sweeps_on_one_device():
 @pytest.mark.stress
 @pytest.mark.timing
 def test_pool_throughput_against_a_loop_of_single_solves(base):
-    """Issue 6's throughput on its own grid (16 clearances x 5 speeds, Tsit5 1e-6, one
+    """The pool's throughput on the 80-member grid (16 clearances x 5 speeds, Tsit5 1e-6, one
     cycle): the pool against a Python loop of single jitted solves of the same members,
     best of 3 interleaved rounds in CPU time. The ratios are benchmarks/sweep.py's job
     (docs/sweeps.md: 3.0-3.3x wall, 2.9-3.3x CPU); this bound only guards against losing
@@ -526,6 +526,6 @@ def test_pool_throughput_against_a_loop_of_single_solves(base):
     assert res.timing["slots"] == 32 and res.lockstep_efficiency > 0.9
     ratio = min(loop_t) / min(pool_t)
     # docs/sweeps.md claims ≥ 3x (measured 2.9-3.3x CPU, idle); the bound is that claim less
-    # 20% for a shared CI machine (issue 16: 1.5x could not tell 1.9x from 3x); a regression
+    # 20% for a shared CI machine (a 1.5x bound could not tell 1.9x from 3x); a regression
     # to lockstep-like waste (1.0-1.2x) fails it by far
     assert ratio > 2.4, f"CPU s: pool {min(pool_t):.2f} vs loop {min(loop_t):.2f}: {ratio:.2f}x"

@@ -1,4 +1,4 @@
-"""Sweeps on a Dask cluster (issue 14 §2): chunks as tasks on 2 worker processes give
+"""Sweeps on a Dask cluster: chunks as tasks on 2 worker processes give
 the single-process sweep's results bit for bit; a worker killed by its pid mid-sweep
 has its chunk rescheduled and the sweep still equals it; an interrupted cluster sweep
 resumed with --resume solves only the missing chunks and writes the same CSV.

@@ -1,7 +1,7 @@
-"""A sweep with the project's default solver against independent solves (issue 16, finding 4).
+"""A sweep with the project's default solver against independent solves.
 
-The default sweep path is the pool (the pool, tbsjax/solve/_pool.py) stepping the *batched* fused Kvaerno5
-(a fresh Jacobian every step, no in-step retry: the fused Kvaerno, tbsjax/solve/_fused_kvaerno.py), a different code path
+The default sweep path is the pool (tbsjax/solve/_pool.py) stepping the *batched* fused
+Kvaerno5 (a fresh Jacobian every step, no in-step retry: tbsjax/solve/_fused_kvaerno.py), a different code path
 from `simulate`'s single fused solve. Its members are compared with single `simulate`
 runs and with the tight Dopri8 reference of conftest (another method at 1e-10).
 

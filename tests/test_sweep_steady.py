@@ -1,4 +1,4 @@
-"""Settled behaviour by shooting: sweep(steady='periodic') (issue 14 §1).
+"""Settled behaviour by shooting: sweep(steady='periodic').
 
 The reference is the settling sweep (the pool, the same solver) after 30 revolutions:
 at 0.07 mm, μ = 3.5e7 and 300-310 rpm the orbit's largest Floquet multiplier is

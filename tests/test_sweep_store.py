@@ -1,4 +1,4 @@
-"""Nothing lost (issue 14): the sweep's append-only store, --resume, refused stores,
+"""Nothing lost: the sweep's append-only store, --resume, refused stores,
 half-written chunk files, unwritable outputs, and progress output.
 
 The reference is an uninterrupted run of the same command; an interrupted run (a

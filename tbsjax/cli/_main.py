@@ -41,11 +41,11 @@ def build_parser(commands=COMMANDS) -> argparse.ArgumentParser:
 def run_cli(parser: argparse.ArgumentParser, argv=None, prog="tbsjax") -> int:
     """Parse, configure the process and run the chosen subcommand.
 
-    The process is configured with :func:`tbsjax.configure` (64-bit mode, compilation
+    The process is configured with [`tbsjax.configure`][tbsjax.configure] (64-bit mode, compilation
     cache) after parsing, so ``--help`` stays fast.
 
     Args:
-        parser: a parser from :func:`build_parser` (or identify's).
+        parser: a parser from [`build_parser`][tbsjax.cli.build_parser] (or identify's).
         argv: the arguments (default ``sys.argv[1:]``).
         prog: the program's name in error lines.
 
@@ -75,7 +75,7 @@ def main(argv=None) -> int:
         argv: the arguments (default ``sys.argv[1:]``).
 
     Returns:
-        int: the exit status (:func:`run_cli`).
+        int: the exit status ([`run_cli`][tbsjax.cli.run_cli]).
     """
     return run_cli(build_parser(), argv)
 

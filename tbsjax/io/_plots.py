@@ -47,7 +47,7 @@ def plot_trace(trace, path, *, title: str | None = None):
     """α, ÿ3 and M_d (with M_d0) against crank angle: the paper's Figs 5, 8 and 9.
 
     Args:
-        trace: a :class:`~tbsjax.Trace`; panels for the observables it has.
+        trace: a [`Trace`][tbsjax.Trace]; panels for the observables it has.
         path: the PNG to write.
         title: a suptitle (default: clearance, speed, K, μ and the cycle).
 
@@ -118,7 +118,7 @@ def plot_merit_vs_speed(result, path, *, clearances_mm=None, **fixed):
     Failed members are gaps.
 
     Args:
-        result: a :class:`~tbsjax.SweepResult` over ``clearance_mm`` and ``rpm``.
+        result: a [`SweepResult`][tbsjax.SweepResult] over ``clearance_mm`` and ``rpm``.
         path: the PNG to write.
         clearances_mm: the clearances to draw (nearest swept values); default all, or 5
             spread over the range when there are more than 6.
@@ -165,7 +165,7 @@ def plot_eta_map(result, path, **fixed):
     """Heat map of η_Md over (clearance, speed); failed members are grey.
 
     Args:
-        result: a :class:`~tbsjax.SweepResult` over ``clearance_mm`` and ``rpm``.
+        result: a [`SweepResult`][tbsjax.SweepResult] over ``clearance_mm`` and ``rpm``.
         path: the PNG to write.
         **fixed: values of other swept parameters to hold (default: their first).
 
@@ -203,7 +203,7 @@ def plot_clearance_traces(result, path, *, rpm=183.0, clearances_mm=(0.07, 0.13)
     """α and M_d against crank angle for two or more clearances at one speed (Fig. 14).
 
     Args:
-        result: a :class:`~tbsjax.SweepResult` over ``clearance_mm`` and ``rpm`` run
+        result: a [`SweepResult`][tbsjax.SweepResult] over ``clearance_mm`` and ``rpm`` run
             with ``keep_traces=("alpha", "Md")``.
         path: the PNG to write.
         rpm: the speed to draw (nearest swept value).

@@ -1,7 +1,7 @@
 """Scene files: one run described in TOML (stdlib ``tomllib``), parameters in rig units.
 
 A scene file has up to four tables; every key is optional and every unknown key is an
-:class:`InputError` naming it::
+[`InputError`][tbsjax.InputError] naming it::
 
     description = "the paper's rig, damped"      # free text, kept in the sidecar
     [scene]      # tbsjax.Scene fields: joint, gravity, groove_rotation, damping,
@@ -15,7 +15,7 @@ The clearance and the crank speed are given only as ``clearance_mm`` and ``rpm``
 (``r0`` and ``omega`` are refused, so a file has one spelling of each). A parameter
 that the file's own scene does not use is an error naming it (``params.mu`` with
 ``damping = "hunt_crossley"`` would silently do nothing), as is any combination the
-:class:`Scene` refuses.
+[`Scene`][tbsjax.Scene] refuses.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def parameters_used(scene: Scene) -> set[str]:
     effect that reads them is on, so a file cannot set a value that would be ignored.
 
     Args:
-        scene: the :class:`~tbsjax.Scene`.
+        scene: the [`Scene`][tbsjax.Scene].
 
     Returns:
         set[str]: Params field names, with the rig spelling ``clearance_mm`` / ``rpm``
@@ -101,8 +101,8 @@ def why_unused(name, scene):
     """Why a scene does not read a parameter, for an error message.
 
     Args:
-        name: a parameter :func:`parameters_used` leaves out (rig spelling).
-        scene: the :class:`~tbsjax.Scene`.
+        name: a parameter [`parameters_used`][tbsjax.io.parameters_used] leaves out (rig spelling).
+        scene: the [`Scene`][tbsjax.Scene].
 
     Returns:
         str: the setting that leaves it unused, e.g. ``"gravity = false"``.
@@ -125,10 +125,11 @@ class SceneFile:
     """A parsed, validated scene file: the static scene and solver, parameters, run size.
 
     Attributes:
-        scene: the file's :class:`~tbsjax.Scene`.
-        params: the file's keyword arguments for :meth:`Params.from_rig
-            <tbsjax.Params.from_rig>` (``clearance_mm``, ``rpm`` and SI fields).
-        solver: the file's :class:`~tbsjax.SolverConfig`.
+        scene: the file's [`Scene`][tbsjax.Scene].
+        params: the file's keyword arguments for
+            [`Params.from_rig`][tbsjax.Params.from_rig] (``clearance_mm``, ``rpm`` and SI
+            fields).
+        solver: the file's [`SolverConfig`][tbsjax.SolverConfig].
         cycles: revolutions to integrate, None where the file leaves it out.
         samples: saved samples per cycle, None where the file leaves it out.
         description: the file's free text (kept in the sidecar).
@@ -181,7 +182,7 @@ def _number(where, v):
 
 
 def parse_scene(data: dict, source: str = "<dict>") -> SceneFile:
-    """Validate a parsed scene file and build its :class:`SceneFile`.
+    """Validate a parsed scene file and build its [`SceneFile`][tbsjax.io.SceneFile].
 
     Args:
         data: the TOML document as a dict (tables ``scene``, ``params``, ``solver``,

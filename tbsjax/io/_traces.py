@@ -22,7 +22,7 @@ def column_name(observable: str) -> str:
     """The trace-file column of an observable (MODEL.md's ``name_unit`` headers).
 
     Args:
-        observable: a name of :data:`tbsjax.OBSERVABLES`.
+        observable: a name of [`tbsjax.OBSERVABLES`][tbsjax.OBSERVABLES].
 
     Returns:
         str: e.g. ``'y3_ddot' -> 'y3_ddot_m_s2'``.
@@ -83,7 +83,7 @@ def write_csv(path, columns: dict[str, np.ndarray]):
     """Write named columns as CSV (header = the keys) at full float64 precision.
 
     Args:
-        path: the file to write (not atomically: wrap in :func:`atomic_outputs`).
+        path: the file to write (not atomically: wrap in [`atomic_outputs`][tbsjax.io.atomic_outputs]).
         columns: header name -> (N,) numbers, all of one length.
     """
     names = list(columns)
@@ -95,11 +95,11 @@ def trace_columns(trace) -> dict[str, np.ndarray]:
     """The trace file's columns of a simulated trace (MODEL.md's trace format).
 
     Args:
-        trace: a :class:`~tbsjax.Trace`.
+        trace: a [`Trace`][tbsjax.Trace].
 
     Returns:
         dict[str, numpy.ndarray]: ``t_s``, then each observable the trace has as
-        ``name_unit``, in :data:`tbsjax.OBSERVABLES` order; (N,) each.
+        ``name_unit``, in [`tbsjax.OBSERVABLES`][tbsjax.OBSERVABLES] order; (N,) each.
     """
     cols = {"t_s": trace.t}
     for name in UNITS:
@@ -112,7 +112,7 @@ def trace_sidecar(trace) -> dict:
     """The JSON sidecar of a simulated trace: conditions, scene, parameters, figures, solver.
 
     Args:
-        trace: a :class:`~tbsjax.Trace`.
+        trace: a [`Trace`][tbsjax.Trace].
 
     Returns:
         dict: JSON-serialisable, with MODEL.md's ``clearance_mm`` and ``rpm`` at the top.
@@ -136,9 +136,9 @@ def write_trace(trace, csv_path, *, plot: bool = True, extra_sidecar: dict | Non
     """Write a trace's CSV, its JSON sidecar and optionally a PNG, all or nothing.
 
     Args:
-        trace: a :class:`~tbsjax.Trace`.
+        trace: a [`Trace`][tbsjax.Trace].
         csv_path: the CSV; the sidecar and the PNG get its stem with ``.json`` and ``.png``.
-        plot: also draw the PNG (:func:`plot_trace`).
+        plot: also draw the PNG ([`plot_trace`][tbsjax.io.plot_trace]).
         extra_sidecar: keys added to (or replacing) the sidecar's.
 
     Returns:

@@ -4,7 +4,7 @@
 
 The contact term is gated by λ_ik, decided from the state at every evaluation, so
 free flight and contact share one smooth-enough field and no event switching is
-needed. Which terms exist is decided in Python from the static :class:`Scene`.
+needed. Which terms exist is decided in Python from the static [`Scene`][tbsjax.Scene].
 
 State layout (all float64), for the scene's free coordinates F ⊂ {θ1, θ2, θ3, θ4}:
     y = [q_F, u_F, (W_drive, E_dissipated) if scene.energy_audit]
@@ -29,7 +29,7 @@ from ._scene import Scene
 # the same thing for every component (see SolverConfig.atol): a 0.1 mm displacement
 # at each coordinate's lever arm, and that displacement at 100 rad/s for the rates.
 LENGTH_SCALE = 1e-4
-"""The displacement (m) at each coordinate's lever arm that :func:`state_scale` calls
+"""The displacement (m) at each coordinate's lever arm that [`state_scale`][tbsjax.model.state_scale] calls
 one unit of an angle state."""
 RATE_SCALE = 100.0
 """The rate (1/s) at which that displacement makes one unit of a speed state."""
@@ -37,15 +37,15 @@ ENERGY_SCALE = 1e-3  # J: one unit of the energy-audit states
 
 
 class Evaluation(NamedTuple):
-    """Everything the equations compute at one (t, y) (made by :func:`evaluate`).
+    """Everything the equations compute at one (t, y) (made by [`evaluate`][tbsjax.model.evaluate]).
 
     Attributes:
         q: (4,) generalized coordinates [θ1, θ2, θ3, θ4] (rad).
         u: (4,) generalized speeds (rad/s).
         u_dot: (4,) generalized accelerations (rad/s²).
         Md: () input torque on the crank about +z (N·m).
-        bodies: the four bodies' kinematics (:func:`tbsjax.model.bodies`).
-        contact: the TBS joint's :class:`ContactState`; None for an ideal joint.
+        bodies: the four bodies' kinematics ([`tbsjax.model.bodies`][tbsjax.model.bodies]).
+        contact: the TBS joint's [`ContactState`][tbsjax.model.ContactState]; None for an ideal joint.
     """
 
     q: jnp.ndarray
@@ -60,7 +60,7 @@ def n_states(scene: Scene) -> int:
     """The length of the state vector y of a scene.
 
     Args:
-        scene: the :class:`~tbsjax.Scene`.
+        scene: the [`Scene`][tbsjax.Scene].
 
     Returns:
         int: 2 per free coordinate, plus 2 energy-audit states when the scene has them.
@@ -72,11 +72,11 @@ def state_scale(scene: Scene, p) -> jnp.ndarray:
     """Characteristic magnitude of each state component, in the layout of y.
 
     One absolute tolerance then means the same for every component: an angle's unit is
-    :data:`LENGTH_SCALE` at its lever arm, a speed's that at :data:`RATE_SCALE`.
+    [`LENGTH_SCALE`][tbsjax.model.LENGTH_SCALE] at its lever arm, a speed's that at [`RATE_SCALE`][tbsjax.model.RATE_SCALE].
 
     Args:
-        scene: the :class:`~tbsjax.Scene` (which coordinates are free).
-        p: the :class:`~tbsjax.Params` (the lever arms l1, l2, l3, R_d).
+        scene: the [`Scene`][tbsjax.Scene] (which coordinates are free).
+        p: the [`Params`][tbsjax.Params] (the lever arms l1, l2, l3, R_d).
 
     Returns:
         jax.Array: (n_states,) positive scales (rad, rad/s, J).
@@ -120,8 +120,8 @@ def unpack(t, y, p, scene: Scene):
     Args:
         t: () time (s).
         y: (n_states,) the state (layout of the module docstring).
-        p: the :class:`~tbsjax.Params`.
-        scene: the :class:`~tbsjax.Scene`.
+        p: the [`Params`][tbsjax.Params].
+        scene: the [`Scene`][tbsjax.Scene].
 
     Returns:
         tuple: q (4,) (rad) and u (4,) (rad/s).
@@ -143,8 +143,8 @@ def evaluate(t, y, p, scene: Scene) -> Evaluation:
     Args:
         t: () time (s).
         y: (n_states,) the state.
-        p: the :class:`~tbsjax.Params`.
-        scene: the :class:`~tbsjax.Scene`; its switched-on effects make the sum Q.
+        p: the [`Params`][tbsjax.Params].
+        scene: the [`Scene`][tbsjax.Scene]; its switched-on effects make the sum Q.
 
     Returns:
         Evaluation: q, u, u̇, M_d, the bodies and the contact state.
@@ -186,8 +186,8 @@ def vector_field(t, y, args):
     Args:
         t: () time (s).
         y: (n_states,) the state.
-        args: ``(params, scene)``: the traced :class:`~tbsjax.Params` and the static
-            :class:`~tbsjax.Scene`.
+        args: ``(params, scene)``: the traced [`Params`][tbsjax.Params] and the static
+            [`Scene`][tbsjax.Scene].
 
     Returns:
         jax.Array: (n_states,) the time derivative of y.
@@ -209,9 +209,9 @@ def mechanical_energy(ev: Evaluation, p, scene: Scene):
     """Mechanical energy T + V_gravity + V_contact (+ the flywheel's) at one evaluation.
 
     Args:
-        ev: an :class:`Evaluation`.
-        p: the :class:`~tbsjax.Params`.
-        scene: the :class:`~tbsjax.Scene` it was evaluated with.
+        ev: an [`Evaluation`][tbsjax.model.Evaluation].
+        p: the [`Params`][tbsjax.Params].
+        scene: the [`Scene`][tbsjax.Scene] it was evaluated with.
 
     Returns:
         jax.Array: () energy (J).

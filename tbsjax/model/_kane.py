@@ -31,7 +31,7 @@ def mass_matrix(bodies: tuple[BodyKinematics, ...]) -> jnp.ndarray:
     """The mass matrix M(q) = Σ m vᵀv + J ϖϖᵀ (paper eq. 12).
 
     Args:
-        bodies: the bodies' kinematics (:func:`tbsjax.model.bodies`), N speeds each.
+        bodies: the bodies' kinematics ([`tbsjax.model.bodies`][tbsjax.model.bodies]), N speeds each.
 
     Returns:
         jax.Array: (N, N) symmetric positive semi-definite (kg·m² in angle coordinates).

@@ -4,11 +4,11 @@ q = [θ1, θ2, θ3, θ4], u = q̇ (paper eq. 7–8). θ2 is measured clockwise (
 direction e2 = (cos θ2, −sin θ2)); θ3 = α tilts the shaft about +z; θ4 = β turns the
 groove about +x.
 
-Each body is described by a :class:`BodyKinematics`: the mass centre, its partial
+Each body is described by a [`BodyKinematics`][tbsjax.model.BodyKinematics]: the mass centre, its partial
 velocities v^(r) (paper eq. 9, Appendix A), the partial angular velocities ϖ^(r)
 (eq. 10) and the velocity-product part of the mass-centre acceleration (what remains
-of dV/dt when u̇ = 0). Kane's method (:mod:`tbsjax.model.kane`) needs nothing else, so a
-further body is one more entry in :func:`bodies`.
+of dV/dt when u̇ = 0). Kane's method ([`tbsjax.model.kane`][tbsjax.model.kane]) needs nothing else, so a
+further body is one more entry in [`bodies`][tbsjax.model.bodies].
 """
 
 from __future__ import annotations
@@ -39,13 +39,9 @@ class BodyKinematics(NamedTuple):
     w: jnp.ndarray  # (N,) partial angular velocities about the body's axis (eq. 10)
 
 
-def _unit(a):
-    return jnp.stack([jnp.cos(a), jnp.sin(a)])
-
-
 class Trig(NamedTuple):
     """sin q and cos q of a state, computed once per evaluation and shared by the
-    bodies and the contact (made by :func:`trig`).
+    bodies and the contact (made by [`trig`][tbsjax.model.trig]).
 
     Attributes:
         s: (4,) sin θ1..θ4.
@@ -93,21 +89,6 @@ def shifted(tr: Trig, i: int, zeta):
     return s * cz[0] + c * sz[0], c * cz[0] - s * sz[0]
 
 
-def crank_pin(q, p):
-    """O2 = l1·(cos θ1, sin θ1)."""
-    return p.l1 * _unit(q[0])
-
-
-def link_direction(q):
-    """e2 = (cos θ2, −sin θ2) (θ2 clockwise from +x)."""
-    return jnp.stack([jnp.cos(q[1]), -jnp.sin(q[1])])
-
-
-def link_end(q, p):
-    """O3 = O2 + l2·e2."""
-    return crank_pin(q, p) + p.l2 * link_direction(q)
-
-
 def bodies(q, u, p, tr: Trig | None = None) -> tuple[BodyKinematics, ...]:
     """The kinematics of crank B1, link B2, slider B3 and groove B4 at state (q, u).
 
@@ -116,8 +97,8 @@ def bodies(q, u, p, tr: Trig | None = None) -> tuple[BodyKinematics, ...]:
     Args:
         q: (4,) generalized coordinates [θ1, θ2, θ3, θ4] (rad).
         u: (4,) generalized speeds q̇ (rad/s).
-        p: the :class:`~tbsjax.Params`.
-        tr: the state's :func:`trig` if the caller already has it (computed otherwise).
+        p: the [`Params`][tbsjax.Params].
+        tr: the state's [`trig`][tbsjax.model.trig] if the caller already has it (computed otherwise).
 
     Returns:
         tuple[BodyKinematics, ...]: (crank, link, slider, groove), 4 speeds each.
@@ -181,8 +162,3 @@ def partial_velocity_matrix(q, p):
     entries (x, y) components. Shape (4, 4, 2)."""
     bs = bodies(q, jnp.zeros(4), p)
     return jnp.stack([jnp.transpose(b.v) for b in bs], axis=1)
-
-
-def tripod_centre(q, p):
-    """A = O3 + l3·(cos(θ3+ζo), sin(θ3+ζo)) (MODEL.md)."""
-    return link_end(q, p) + p.l3 * _unit(q[2] + p.zeta_o)

@@ -25,7 +25,7 @@ def link_angle(theta1, p):
 
     Args:
         theta1: crank angle (rad).
-        p: the :class:`~tbsjax.Params`.
+        p: the [`Params`][tbsjax.Params].
 
     Returns:
         The link angle (rad), of theta1's shape.
@@ -38,7 +38,7 @@ def link_angle_rate_ratio(theta1, p):
 
     Args:
         theta1: crank angle (rad).
-        p: the :class:`~tbsjax.Params`.
+        p: the [`Params`][tbsjax.Params].
 
     Returns:
         The ratio (dimensionless), of theta1's shape.
@@ -51,7 +51,7 @@ def nominal_q(theta1, p):
 
     Args:
         theta1: () crank angle (rad).
-        p: the :class:`~tbsjax.Params`.
+        p: the [`Params`][tbsjax.Params].
 
     Returns:
         jax.Array: (4,) q (rad).
@@ -68,7 +68,7 @@ def generalized_inertia(theta1, p):
 
     Args:
         theta1: () crank angle (rad).
-        p: the :class:`~tbsjax.Params`.
+        p: the [`Params`][tbsjax.Params].
 
     Returns:
         jax.Array: () M_n (kg·m²).
@@ -83,7 +83,7 @@ def potential(theta1, p, gravity: bool = True):
 
     Args:
         theta1: () crank angle (rad).
-        p: the :class:`~tbsjax.Params`.
+        p: the [`Params`][tbsjax.Params].
         gravity: False gives V = 0.
 
     Returns:
@@ -100,7 +100,7 @@ def input_torque(theta1, p, gravity: bool = True):
 
     Args:
         theta1: () crank angle (rad).
-        p: the :class:`~tbsjax.Params` (ω is the speed).
+        p: the [`Params`][tbsjax.Params] (ω is the speed).
         gravity: include the potential's V′.
 
     Returns:
@@ -115,7 +115,7 @@ def initial_state(p):
     """The initial state of paper §5: the nominal mechanism at θ10, shaft centred.
 
     Args:
-        p: the :class:`~tbsjax.Params` (θ10 and ω).
+        p: the [`Params`][tbsjax.Params] (θ10 and ω).
 
     Returns:
         tuple: q0 (4,) (rad) and u0 (4,) (rad/s), with θ̇3 = θ̇4 = 0.
@@ -131,7 +131,7 @@ def motion(theta1, p):
 
     Args:
         theta1: () crank angle (rad).
-        p: the :class:`~tbsjax.Params`.
+        p: the [`Params`][tbsjax.Params].
 
     Returns:
         tuple: q (4,) (rad), u (4,) (rad/s) and u̇ (4,) (rad/s²).
@@ -146,7 +146,7 @@ def joint_forces(theta1, p, gravity: bool = True):
 
     Args:
         theta1: () crank angle (rad).
-        p: the :class:`~tbsjax.Params`.
+        p: the [`Params`][tbsjax.Params].
         gravity: include gravity.
 
     Returns:

@@ -32,12 +32,12 @@ def observe(t, y, p, scene: Scene) -> dict[str, jnp.ndarray]:
     Args:
         t: () time (s).
         y: (n_states,) the state.
-        p: the :class:`~tbsjax.Params`.
-        scene: the :class:`~tbsjax.Scene`; ``scene.outputs`` names what to compute.
+        p: the [`Params`][tbsjax.Params].
+        scene: the [`Scene`][tbsjax.Scene]; ``scene.outputs`` names what to compute.
 
     Returns:
         dict[str, jax.Array]: observable name -> () value in SI units
-        (:data:`tbsjax.OBSERVABLES`, :data:`tbsjax.UNITS`).
+        ([`tbsjax.OBSERVABLES`][tbsjax.OBSERVABLES], [`tbsjax.UNITS`][tbsjax.UNITS]).
     """
     want = set(scene.outputs)
     q, u = unpack(t, y, p, scene)
@@ -91,8 +91,8 @@ def observe_ideal(theta1, p, scene: Scene) -> dict[str, jnp.ndarray]:
 
     Args:
         theta1: () crank angle (rad).
-        p: the :class:`~tbsjax.Params`.
-        scene: the :class:`~tbsjax.Scene` (``joint="ideal"``); ``scene.outputs`` names
+        p: the [`Params`][tbsjax.Params].
+        scene: the [`Scene`][tbsjax.Scene] (``joint="ideal"``); ``scene.outputs`` names
             what to compute (M_d equals M_d0 here).
 
     Returns:

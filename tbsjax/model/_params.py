@@ -106,7 +106,7 @@ class Params(eqx.Module):
     Every field is traced: changing a value never recompiles a solve, and any field can
     be differentiated or vmapped (a field may hold a (B,) array under ``jax.vmap``).
     Construct with keyword SI values (``Params(K=2e9)``), or in the rig's units with
-    :meth:`paper` / :meth:`from_rig`. The defaults are Table B1 of the paper plus
+    [`paper`][tbsjax.Params.paper] / [`from_rig`][tbsjax.Params.from_rig]. The defaults are Table B1 of the paper plus
     MODEL.md's tripod geometry.
 
     Attributes:
@@ -225,7 +225,7 @@ class Params(eqx.Module):
         Args:
             clearance_mm: radial clearance (mm, in [0, 100]); sets ``r0``.
             rpm: crank speed (rpm, in (0, 1e5]); sets ``omega``.
-            validate: check every field's range (:meth:`validate`).
+            validate: check every field's range ([`validate`][tbsjax.Params.validate]).
             **si_fields: other fields by SI name (``K=...``, ``mu=...``).
 
         Returns:

@@ -1,7 +1,7 @@
 """Coefficient of restitution of one roller impact under a contact law.
 
 A roller of effective mass m hitting its groove at normal speed v obeys
-m δ̈ = −p(δ, δ̇) with p from :func:`tbsjax.model.contact_force`. After separation
+m δ̈ = −p(δ, δ̇) with p from [`tbsjax.model.contact_force`][tbsjax.model.contact_force]. After separation
 the force is zero, so δ̇ at a time well past the Hertz contact duration
 t_H = 2.87 (m² / (K² v))^{1/5} is the exit speed, and e = −δ̇_exit / v.
 
@@ -43,10 +43,10 @@ def restitution(p: Params, *, m_eff=1.05, v_impact=0.01, damping: str = "paper")
     Integrates m δ̈ = −p(δ, δ̇) through 4 Hertz durations and reads the exit speed.
 
     Args:
-        p: the :class:`~tbsjax.Params` (K, mu, n, chi are used).
+        p: the [`Params`][tbsjax.Params] (K, mu, n, chi are used).
         m_eff: effective mass of the impact (kg).
         v_impact: normal impact speed (m/s).
-        damping: the damping law (:data:`tbsjax.model.DAMPINGS`).
+        damping: the damping law ([`tbsjax.model.DAMPINGS`][tbsjax.model.DAMPINGS]).
 
     Returns:
         jax.Array: () e ∈ (0, 1]; differentiable in every argument.
@@ -78,8 +78,8 @@ def energy_loss(p: Params, **kw):
     """Fraction of an impact's kinetic energy the contact law dissipates, 1 − e².
 
     Args:
-        p: the :class:`~tbsjax.Params`.
-        **kw: ``m_eff``, ``v_impact``, ``damping`` as for :func:`restitution`.
+        p: the [`Params`][tbsjax.Params].
+        **kw: ``m_eff``, ``v_impact``, ``damping`` as for [`restitution`][tbsjax.model.restitution].
 
     Returns:
         jax.Array: () the fraction, in [0, 1).
@@ -92,7 +92,7 @@ def mu_for_restitution(e_target, p: Params, *, m_eff=1.05, v_impact=0.01, iterat
 
     Args:
         e_target: the wanted coefficient of restitution, in (0, 1).
-        p: the :class:`~tbsjax.Params` (its K and n; its mu is replaced).
+        p: the [`Params`][tbsjax.Params] (its K and n; its mu is replaced).
         m_eff: effective mass of the impact (kg).
         v_impact: normal impact speed (m/s).
         iterations: bisection steps (40 narrow log μ to ~3e-11 of its range).

@@ -30,17 +30,17 @@ def make_solver(cfg: SolverConfig, rtol=None, atol=None, reverse: bool = True, b
     the units of the states per 1/root_tol_factor seconds (docs/accuracy.md).
 
     Args:
-        cfg: the :class:`~tbsjax.SolverConfig`.
+        cfg: the [`SolverConfig`][tbsjax.SolverConfig].
         rtol: () the step-size controller's relative tolerance (default ``cfg.rtol``).
         atol: () or (n_states,) its absolute tolerance (default ``cfg.atol``); an
             implicit solver's stage solve takes its own from these.
         reverse: the solve will be reverse-mode differentiated (the fused Kvaerno then
             uses a bounded loop).
-        batched: the solve runs under ``jax.vmap`` (:class:`FusedKvaerno`'s ``batched``).
+        batched: the solve runs under ``jax.vmap`` ([`FusedKvaerno`][tbsjax.solve.FusedKvaerno]'s ``batched``).
 
     Returns:
         diffrax.AbstractSolver: an explicit solver as is; an implicit one with its root
-        finder, or a :class:`FusedKvaerno`.
+        finder, or a [`FusedKvaerno`][tbsjax.solve.FusedKvaerno].
     """
     cls = getattr(diffrax, cfg.name)
     if not cfg.implicit:
@@ -79,14 +79,14 @@ def stepping(
     """The step-size controller and the diffrax solver of one solve.
 
     The PID controller has the configured coefficients and per-state absolute tolerances
-    atol × :func:`~tbsjax.model.state_scale`; the solver (:func:`make_solver`) the same
+    atol × [`state_scale`][tbsjax.model.state_scale]; the solver ([`make_solver`][tbsjax.solve.make_solver]) the same
     tolerances. Every solve of tbsjax (simulate, the pool, periodic orbits) gets both
     here.
 
     Args:
-        p: the :class:`~tbsjax.Params` (the state scales' lever arms).
-        scene: the :class:`~tbsjax.Scene` (the state layout).
-        solver: the :class:`~tbsjax.SolverConfig`.
+        p: the [`Params`][tbsjax.Params] (the state scales' lever arms).
+        scene: the [`Scene`][tbsjax.Scene] (the state layout).
+        solver: the [`SolverConfig`][tbsjax.SolverConfig].
         rtol: relative tolerance (default ``solver.rtol``).
         atol: absolute tolerance in state-scale units (default ``solver.atol``).
         reverse: the solve will be reverse-mode differentiated.

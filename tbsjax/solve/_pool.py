@@ -10,7 +10,7 @@ loop can:
 * ``slots`` members are stepped together, one vmapped step (solver step, PID
   controller, saving by dense interpolation) per iteration — the same operations, in
   the same order, as diffrax's own loop (``diffrax._integrate.loop``), so a member takes
-  the same steps and gives the same result as :func:`tbsjax.solve_cycles`;
+  the same steps and gives the same result as [`tbsjax.solve_cycles`][tbsjax.solve_cycles];
 * the batch is stepped until some member reaches its end (or fails: step budget, a
   solver/controller error); then every finished member is *harvested* — observables of
   its saved states, its figures and status written to the output at its queue index —
@@ -191,17 +191,17 @@ def run_pool(
 ):
     """Solve every member of a queue with a fixed number of slots, refilled as members finish.
 
-    Each member takes the steps a single :func:`~tbsjax.solve_cycles` would. Pure and
+    Each member takes the steps a single [`solve_cycles`][tbsjax.solve_cycles] would. Pure and
     jit-able; Q and slots are static (shapes). Primal only.
 
     Args:
-        queue: :class:`~tbsjax.Params` with a leading axis Q, in the order to start them
+        queue: [`Params`][tbsjax.Params] with a leading axis Q, in the order to start them
             (costliest first keeps the batch full longest).
         valid: (Q,) bool; False marks padding (finished at once, no steps; its output
             row is garbage for the caller to drop).
         cycles: () revolutions per member (the last is observed).
-        scene: the :class:`~tbsjax.Scene` (static).
-        solver: the :class:`~tbsjax.SolverConfig` (static).
+        scene: the [`Scene`][tbsjax.Scene] (static).
+        solver: the [`SolverConfig`][tbsjax.SolverConfig] (static).
         samples: saved samples over the last cycle (static).
         slots: members stepped together (static; at most Q are used).
         figures: ``RawSolution -> dict`` of per-member arrays: what the caller keeps.

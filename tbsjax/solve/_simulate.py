@@ -1,5 +1,9 @@
 """simulate(): the diffrax set-up, status checks and the quasi-steady cycle.
 
+(Over 400 lines with reason: the pure solve and its checked entry point are the two
+halves of one job, and the contract between them (a status becomes an error with
+advice) reads in one place; most of the length is the two docstrings.)
+
 Two layers:
 
 * ``solve_cycles`` — pure and jit/vmap/grad-friendly: parameters in, a
@@ -51,7 +55,7 @@ def status_name(code) -> str:
     """The name of a solve's status code.
 
     Args:
-        code: a :attr:`RawSolution.status` (an int or a () array).
+        code: a a [`RawSolution`][tbsjax.RawSolution]'s ``status`` (an int or a () array).
 
     Returns:
         str: the diffrax RESULTS name, e.g. ``"max_steps_reached"``; ``"unknown(c)"``
@@ -89,8 +93,8 @@ def initial_y(p: Params, scene: Scene):
     """The state of paper §5's start: the nominal mechanism at θ10, the shaft centred.
 
     Args:
-        p: the :class:`~tbsjax.Params`.
-        scene: the :class:`~tbsjax.Scene` (which coordinates are states).
+        p: the [`Params`][tbsjax.Params].
+        scene: the [`Scene`][tbsjax.Scene] (which coordinates are states).
 
     Returns:
         jax.Array: (n_states,) the initial state (energy-audit states 0).
@@ -107,7 +111,7 @@ def sample_times(p: Params, cycles, samples: int):
     """The save times of the last cycle: evenly spaced crank angles.
 
     Args:
-        p: the :class:`~tbsjax.Params` (the period 2π/ω).
+        p: the [`Params`][tbsjax.Params] (the period 2π/ω).
         cycles: revolutions integrated (≥ 1; may be traced).
         samples: N, the number of save times (static).
 
@@ -212,8 +216,8 @@ def finish(p: Params, scene: Scene, ts, ys, y_start, status, steps, accepted) ->
     on a finite placeholder so no inf or NaN enters the traced graph.
 
     Args:
-        p: the :class:`~tbsjax.Params` solved.
-        scene: the :class:`~tbsjax.Scene` solved.
+        p: the [`Params`][tbsjax.Params] solved.
+        scene: the [`Scene`][tbsjax.Scene] solved.
         ts: (N,) save times (s).
         ys: (N, n_states) saved states (inf where a failed solve did not reach them).
         y_start: (n_states,) the initial state (the placeholder).
@@ -222,7 +226,7 @@ def finish(p: Params, scene: Scene, ts, ys, y_start, status, steps, accepted) ->
         accepted: () accepted steps.
 
     Returns:
-        RawSolution: as :func:`solve_cycles` returns it.
+        RawSolution: as [`solve_cycles`][tbsjax.solve_cycles] returns it.
     """
     ok = status == 0
     # throw=False leaves inf in unreached outputs: replace them by NaN explicitly and
@@ -242,7 +246,7 @@ def finish(p: Params, scene: Scene, ts, ys, y_start, status, steps, accepted) ->
 
 @dataclass
 class SolveStats:
-    """What a :func:`simulate` call's solve cost and how it ended (``Trace.solver``).
+    """What a [`simulate`][tbsjax.simulate] call's solve cost and how it ended (``Trace.solver``).
 
     Attributes:
         name: the diffrax solver's class name.

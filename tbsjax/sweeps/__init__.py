@@ -1,6 +1,6 @@
 """Parameter sweeps: grids, compiled chunks, the store, steady sweeps, results, progress and the Dask engine.
 
-The entry point is :func:`sweep` (also `tbsjax.sweep`); the other names are its parts
+The entry point is [`sweep`][tbsjax.sweep] (also `tbsjax.sweep`); the other names are its parts
 that the command line and studies use (grid parsing, CSV columns, the store's paths).
 """
 

@@ -1,6 +1,6 @@
 """The compiled chunk of a sweep (the *run* phase's unit of work): one
 jit(shard_map(pool or vmap(solve))) executable per static set-up, run on one chunk of
-members at a time. Everything a chunk needs travels in a :class:`ChunkSpec` (static,
+members at a time. Everything a chunk needs travels in a ``ChunkSpec`` (static,
 hashable, picklable) plus the chunk's SI field arrays, so the same function runs a
 chunk in this process or as a task on a Dask worker (``_cluster.py``)."""
 
@@ -59,7 +59,7 @@ def member_figures(raw) -> dict[str, jnp.ndarray]:
     """The per-member figures of a sweep from one solve.
 
     Args:
-        raw: a :class:`~tbsjax.RawSolution` whose scene computed :data:`SWEEP_OUTPUTS`.
+        raw: a [`RawSolution`][tbsjax.RawSolution] whose scene computed [`SWEEP_OUTPUTS`][tbsjax.sweeps.SWEEP_OUTPUTS].
 
     Returns:
         dict[str, jax.Array]: ``delta_alpha`` (rad), ``eta_Md`` (N·m),
@@ -108,19 +108,19 @@ def member_solve(
     Always runs as under ``jax.vmap`` (the fused Kvaerno's batched branch-free mode).
 
     Args:
-        p: the member's :class:`~tbsjax.Params`.
+        p: the member's [`Params`][tbsjax.Params].
         cycles: () revolutions (the last is observed).
-        scene: the :class:`~tbsjax.Scene`; it must compute :data:`SWEEP_OUTPUTS`.
-        solver: the :class:`~tbsjax.SolverConfig`.
+        scene: the [`Scene`][tbsjax.Scene]; it must compute [`SWEEP_OUTPUTS`][tbsjax.sweeps.SWEEP_OUTPUTS].
+        solver: the [`SolverConfig`][tbsjax.SolverConfig].
         samples: saved samples over the last cycle.
         keep: observable names whose (samples,) traces to keep (under ``"traces"``,
             with their times under ``"t"``).
         wrt: SI Params fields to differentiate by: forward mode through the solve
             (diffrax ``ForwardMode``, one JVP per field).
-        of: the figures to differentiate (:data:`DIFFERENTIABLE`).
+        of: the figures to differentiate ([`DIFFERENTIABLE`][tbsjax.sweeps.DIFFERENTIABLE]).
 
     Returns:
-        dict: :func:`member_figures` plus the kept traces, and with ``wrt`` a
+        dict: [`member_figures`][tbsjax.sweeps.member_figures] plus the kept traces, and with ``wrt`` a
         ``"jacobian"`` (len(of), len(wrt)) of d figure / d field (SI).
     """
 

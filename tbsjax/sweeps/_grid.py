@@ -1,5 +1,5 @@
 """Sweep grids: parse the value specs, expand the Cartesian product, validate the
-members, and order them into chunks (the *plan* phase of :func:`tbsjax.sweep`).
+members, and order them into chunks (the *plan* phase of [`tbsjax.sweep`][tbsjax.sweep]).
 
 Pure numpy: nothing here compiles or runs a solve."""
 
@@ -115,8 +115,8 @@ def expand_grid(grid: dict) -> tuple[list[str], np.ndarray, tuple[int, ...]]:
     members on the grid.
 
     Args:
-        grid: {name: spec}; names as :func:`check_name` allows, specs as
-            :func:`parse_values` reads.
+        grid: {name: spec}; names as [`check_name`][tbsjax.sweeps.check_name] allows, specs as
+            [`parse_values`][tbsjax.sweeps.parse_values] reads.
 
     Returns:
         tuple: the names (list of k str), the values (M, k) float64 in the names' units,
@@ -143,8 +143,8 @@ def member_fields(base: Params, names, values) -> dict[str, np.ndarray]:
     """Every member's parameters as SI field arrays.
 
     Args:
-        base: the :class:`~tbsjax.Params` every member starts from.
-        names: the k swept names (:func:`expand_grid`).
+        base: the [`Params`][tbsjax.Params] every member starts from.
+        names: the k swept names ([`expand_grid`][tbsjax.sweeps.expand_grid]).
         values: (M, k) their values in the names' units.
 
     Returns:

@@ -1,7 +1,7 @@
-"""The *validate* and *plan* phases of :func:`tbsjax.sweep`: every argument checked and
+"""The *validate* and *plan* phases of [`tbsjax.sweep`][tbsjax.sweep]: every argument checked and
 normalised, the grid expanded into validated members, and the members cost-ordered into
 chunks of a multiple of the device count with the static set-up of their compiled call
-(:class:`SweepPlan`)."""
+(``SweepPlan``)."""
 
 from __future__ import annotations
 

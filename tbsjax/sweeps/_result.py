@@ -1,5 +1,5 @@
-"""A sweep's results (the *assemble* phase of :func:`tbsjax.sweep`): the
-:class:`SweepResult` dataclass, its CSV columns and JSON sidecar."""
+"""A sweep's results (the *assemble* phase of [`tbsjax.sweep`][tbsjax.sweep]): the
+[`SweepResult`][tbsjax.SweepResult] dataclass, its CSV columns and JSON sidecar."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ class SweepResult:
     Attributes:
         swept: name -> (M,) value of each swept parameter, in the grid's units.
         grid_shape: shape of the Cartesian grid (member arrays reshape to it, C order;
-            :meth:`on_grid`).
+            [`on_grid`][tbsjax.SweepResult.on_grid]).
         delta_alpha: (M,) δ_α (rad, paper eq. 20).
         eta_Md: (M,) η_Md (N·m, paper eq. 21).
         max_abs_y3_ddot: (M,) max |ÿ3| over the saved samples (m/s²).
@@ -40,11 +40,11 @@ class SweepResult:
         contact_fraction: (M, 3) mean of λ_i over the saved samples, in [0, 1].
         steps: (M,) solver steps, accepted and rejected.
         rejected_steps: (M,) rejected steps.
-        status: (M,) diffrax RESULTS codes (0 = successful; :attr:`status_names`).
+        status: (M,) diffrax RESULTS codes (0 = successful; [`status_names`][tbsjax.SweepResult.status_names]).
         ok: (M,) bool, status == 0.
-        base: the :class:`~tbsjax.Params` every member started from.
-        scene: the :class:`~tbsjax.Scene` solved.
-        solver: the :class:`~tbsjax.SolverConfig` used.
+        base: the [`Params`][tbsjax.Params] every member started from.
+        scene: the [`Scene`][tbsjax.Scene] solved.
+        solver: the [`SolverConfig`][tbsjax.SolverConfig] used.
         cycles: revolutions per member (the last observed).
         samples: saved samples per cycle.
         gradients: {(figure, wrt): (M,)} derivatives per unit of ``wrt`` as named.
@@ -109,7 +109,7 @@ class SweepResult:
         return values.reshape(self.grid_shape + values.shape[1:])
 
     def member_params(self, i: int) -> Params:
-        """The parameters of one member, e.g. to re-run it with :func:`tbsjax.simulate`.
+        """The parameters of one member, e.g. to re-run it with [`tbsjax.simulate`][tbsjax.simulate].
 
         Args:
             i: the member's index (grid order).
@@ -218,7 +218,7 @@ def gradient_column(figure: str, wrt: str) -> str:
     """The CSV header of a sweep gradient.
 
     Args:
-        figure: a :data:`DIFFERENTIABLE` figure.
+        figure: a [`DIFFERENTIABLE`][tbsjax.sweeps.DIFFERENTIABLE] figure.
         wrt: the grid key it is differentiated by.
 
     Returns:
@@ -237,7 +237,7 @@ def write_columns(path, columns: dict):
     """Write named columns as CSV: floats at full precision, ints and strings as they are.
 
     Args:
-        path: the file to write (not atomically: wrap in :func:`tbsjax.io.atomic_outputs`).
+        path: the file to write (not atomically: wrap in [`tbsjax.io.atomic_outputs`][tbsjax.io.atomic_outputs]).
         columns: header name -> (M,) values, all of one length.
     """
     import csv

@@ -1,7 +1,7 @@
-"""The *run* and *assemble* phases of :func:`tbsjax.sweep`: an engine solves the chunks
+"""The *run* and *assemble* phases of [`tbsjax.sweep`][tbsjax.sweep]: an engine solves the chunks
 the store lacks (in this process, or as tasks on a Dask cluster), every result goes to
 the store as it lands, and the chunks' results are put back in grid order as a
-:class:`~tbsjax.SweepResult`."""
+[`SweepResult`][tbsjax.SweepResult]."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from ._store import ChunkStore
 
 
 class Engine(Protocol):
-    """Where chunks run: in this process (:class:`LocalEngine`) or on a Dask cluster
+    """Where chunks run: in this process (``LocalEngine``) or on a Dask cluster
     (``DaskEngine``). ``devices_per_worker`` is how many devices each chunk is sharded
     over."""
 

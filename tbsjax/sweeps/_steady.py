@@ -1,7 +1,7 @@
 """Settled behaviour by shooting: ``sweep(..., steady="periodic")``.
 
 Each member's settled motion comes from the periodic-orbit solver
-(:func:`tbsjax.periodic_orbit`: Newton on the N-revolution map P^N(y) = y, Floquet
+([`tbsjax.periodic_orbit`][tbsjax.periodic.periodic_orbit]: Newton on the N-revolution map P^N(y) = y, Floquet
 multipliers from its Jacobian), warm-started from the orbit of its neighbour along the
 continuation axis (natural-parameter continuation: speed, clearance or any swept
 field; default the grid's last key). A warm start that fails is retried from the

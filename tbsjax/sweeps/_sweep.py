@@ -4,7 +4,7 @@ Contract
 --------
 ``sweep(base, grid={"clearance_mm": "0.06:1.5:16", "rpm": [60, 75, 183]}, ...)`` runs
 the Cartesian product of the grid (M members, the first key varying slowest) with
-:func:`tbsjax.solve_cycles` under ``jax.vmap`` and returns a :class:`SweepResult` of
+[`tbsjax.solve_cycles`][tbsjax.solve_cycles] under ``jax.vmap`` and returns a [`SweepResult`][tbsjax.SweepResult] of
 numpy arrays of shape (M,) (contact fractions (M, 3)) in the grid's order:
 
 * ``delta_alpha`` (rad) and ``eta_Md`` (N·m): the paper's figures of merit (eq. 20–21);
@@ -17,12 +17,12 @@ numpy arrays of shape (M,) (contact fractions (M, 3)) in the grid's order:
 A member that fails (step budget, Newton divergence…) keeps its status and NaN
 observables; the other members are unaffected (solve_cycles never raises).
 
-Grid keys are any :class:`tbsjax.Params` field in SI units (``K``, ``mu``, ``r0``…)
+Grid keys are any [`tbsjax.Params`][tbsjax.Params] field in SI units (``K``, ``mu``, ``r0``…)
 or the rig units ``clearance_mm`` (→ r0) and ``rpm`` (→ ω).
 
 Scheduling
 ----------
-By default (``schedule="pool"``, :func:`tbsjax.solve.run_pool`) each device steps
+By default (``schedule="pool"``, [`tbsjax.solve.run_pool`][tbsjax.solve.run_pool]) each device steps
 ``slots`` members together and hands a finished member's slot to the next member of its
 share of the chunk at once, so the batch stays full until the chunk runs dry: members
 whose step counts differ by an order of magnitude (60 against 1500 rpm) no longer wait
@@ -114,15 +114,15 @@ def sweep(
     """Run the Cartesian grid of parameters as chunked, sharded, batched solves.
 
     Args:
-        base: the :class:`~tbsjax.Params` every member starts from (default
+        base: the [`Params`][tbsjax.Params] every member starts from (default
             ``Params.paper()``).
         grid: {name: spec}: a name is a Params field (SI) or ``'clearance_mm'`` /
             ``'rpm'``; a spec is a number, a list, ``"start:stop:count[:log]"`` or
-            ``"a,b,c"`` (:func:`~tbsjax.sweeps.parse_values`). The first key varies
+            ``"a,b,c"`` ([`parse_values`][tbsjax.sweeps.parse_values]). The first key varies
             slowest.
-        scene: the :class:`~tbsjax.Scene` (default ``Scene()``); the sweep adds the
+        scene: the [`Scene`][tbsjax.Scene] (default ``Scene()``); the sweep adds the
             observables it needs. Needs ``joint="clearance"``.
-        solver: the :class:`~tbsjax.SolverConfig` (default Kvaerno5 with the fused stage
+        solver: the [`SolverConfig`][tbsjax.SolverConfig] (default Kvaerno5 with the fused stage
             solve); an explicit solver (Tsit5) is much cheaper per cycle for damped
             contact (measured in docs/sweeps.md).
         cycles: crank revolutions per member (the last is observed).
@@ -137,15 +137,15 @@ def sweep(
         wrt: parameters to differentiate by (SI Params fields or
             ``clearance_mm``/``rpm``); adds ``gradients[(figure, name)]`` (M,) for each
             figure in ``of``. Needs the lockstep schedule.
-        of: the figures to differentiate (:data:`~tbsjax.sweeps.DIFFERENTIABLE`).
+        of: the figures to differentiate ([`DIFFERENTIABLE`][tbsjax.sweeps.DIFFERENTIABLE]).
         progress: True (stderr) or a file object: a tqdm bar on a terminal (members
             done, rate, ETA), else one line per finished chunk.
         schedule: ``'pool'`` (default without ``wrt``): ``slots`` members per device
             stepped together, a finished member's slot refilled at once from the chunk
-            (:func:`tbsjax.solve.run_pool`); ``'lockstep'``: one vmapped diffeqsolve per
+            ([`tbsjax.solve.run_pool`][tbsjax.solve.run_pool]); ``'lockstep'``: one vmapped diffeqsolve per
             chunk, which runs until its slowest member is done (needed for ``wrt``).
         slots: members stepped together per device by the pool; default a chunk's
-            members per device / 2.5, at most :data:`~tbsjax.sweeps.DEFAULT_SLOTS` (the
+            members per device / 2.5, at most [`DEFAULT_SLOTS`][tbsjax.sweeps.DEFAULT_SLOTS] (the
             ratio measured fastest, docs/sweeps.md).
         store: folder of the append-only store: every finished chunk is written there
             as it lands. Default: none (results in memory).
@@ -158,7 +158,7 @@ def sweep(
             on.
         steady: ``'settle'`` (default): simulate ``cycles`` revolutions from the centred
             start and observe the last; ``'periodic'``: each member's settled motion by
-            shooting (:func:`tbsjax.periodic_orbit`) warm-started from its neighbour
+            shooting ([`tbsjax.periodic_orbit`][tbsjax.periodic.periodic_orbit]) warm-started from its neighbour
             along ``along``, with Floquet multipliers, period and a ``steady`` label
             (periodic / period-N / not periodic, the latter settled by simulation).
             Needs an explicit solver; no ``wrt``, store or Dask.

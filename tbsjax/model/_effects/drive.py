@@ -13,7 +13,7 @@ def crank_motion(t, p):
 
     Args:
         t: time (s).
-        p: the :class:`~tbsjax.Params` (θ10, ω).
+        p: the [`Params`][tbsjax.Params] (θ10, ω).
 
     Returns:
         tuple: θ1 (rad) and θ̇1 = ω (rad/s), of t's shape.
@@ -26,7 +26,7 @@ def motor_torque(u1, p):
 
     Args:
         u1: crank speed θ̇1 (rad/s).
-        p: the :class:`~tbsjax.Params` (ω the no-load speed, motor_slope c_m).
+        p: the [`Params`][tbsjax.Params] (ω the no-load speed, motor_slope c_m).
 
     Returns:
         The torque on the crank (N·m), of u1's shape.

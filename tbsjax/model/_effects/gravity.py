@@ -5,8 +5,8 @@ def gravity_force(bodies, p):
     """The generalized force of gravity on all bodies, Q_r = −g Σ m_i v_i,y^(r) (eq. 11).
 
     Args:
-        bodies: the bodies' kinematics (:func:`tbsjax.model.bodies`), N speeds each.
-        p: the :class:`~tbsjax.Params` (g).
+        bodies: the bodies' kinematics ([`tbsjax.model.bodies`][tbsjax.model.bodies]), N speeds each.
+        p: the [`Params`][tbsjax.Params] (g).
 
     Returns:
         jax.Array: (N,) generalized forces (N·m).
@@ -19,7 +19,7 @@ def gravity_potential(bodies, p):
 
     Args:
         bodies: the bodies' kinematics.
-        p: the :class:`~tbsjax.Params` (g).
+        p: the [`Params`][tbsjax.Params] (g).
 
     Returns:
         jax.Array: () V (J).

@@ -14,9 +14,9 @@ def groove_friction_force(u, p, law: str):
 
     Args:
         u: (4,) generalized speeds (rad/s); u[3] = β̇.
-        p: the :class:`~tbsjax.Params` (friction_viscous, or friction_coulomb and
+        p: the [`Params`][tbsjax.Params] (friction_viscous, or friction_coulomb and
             friction_smoothing).
-        law: ``"viscous"`` or ``"coulomb"`` (:data:`tbsjax.model.FRICTIONS` except
+        law: ``"viscous"`` or ``"coulomb"`` ([`tbsjax.model.FRICTIONS`][tbsjax.model.FRICTIONS] except
             ``"off"``).
 
     Returns:

@@ -33,7 +33,7 @@ _COS_G3, _SIN_G3 = np.cos(_GAMMA3), np.sin(_GAMMA3)
 
 
 class ContactState(NamedTuple):
-    """The TBS joint's contact quantities at one state (made by :func:`tbs_contact`).
+    """The TBS joint's contact quantities at one state (made by [`tbs_contact`][tbsjax.model.tbs_contact]).
 
     Station j = 2(i−1) + k is roller group i's station k; (y, z) is the last axis.
 
@@ -92,8 +92,8 @@ def eccentricity(q, p, tr: Trig | None = None):
 
     Args:
         q: (4,) generalized coordinates (rad).
-        p: the :class:`~tbsjax.Params`.
-        tr: the state's :func:`tbsjax.model.trig` if the caller already has it.
+        p: the [`Params`][tbsjax.Params].
+        tr: the state's [`tbsjax.model.trig`][tbsjax.model.trig] if the caller already has it.
 
     Returns:
         tuple: e (6, 2) (m) and ∂e/∂q (6, 2, 4) (m/rad).
@@ -137,14 +137,14 @@ def contact_force(delta, delta_dot, p, damping: str):
     v⁻ the approach speed of the current impact; without storing v⁻ (which would need
     event detection and a state per station) χ is a constant, i.e. the law is
     calibrated at one reference speed. The names differ only in how χ is chosen from
-    a target restitution e (:func:`damping_factor`). Every law is clipped at p ≥ 0 so
+    a target restitution e ([`damping_factor`][tbsjax.model.damping_factor]). Every law is clipped at p ≥ 0 so
     a separating roller is not pulled back (this is what makes e(χv) saturate).
 
     Args:
         delta: penetration δ (m), any shape.
         delta_dot: penetration rate δ̇ (m/s), delta's shape.
-        p: the :class:`~tbsjax.Params` (K, mu, n, chi).
-        damping: the law (:data:`tbsjax.model.DAMPINGS`).
+        p: the [`Params`][tbsjax.Params] (K, mu, n, chi).
+        damping: the law ([`tbsjax.model.DAMPINGS`][tbsjax.model.DAMPINGS]).
 
     Returns:
         tuple: the force p ≥ 0 (N), its elastic part K δ₊^(3/2) (N) and the contact
@@ -173,7 +173,7 @@ def damping_factor(e, v_ref, law: str = "hunt_crossley"):
     - ``'lankarani_nikravesh'``: χ = 3(1 − e²) / (4 v_ref) (Lankarani & Nikravesh 1990).
 
     Both are first order in 1 − e (they agree as e → 1 and under-damp for e ≲ 0.9);
-    :func:`tbsjax.model.restitution` gives the exact e of any χ (docs/effects.md).
+    [`tbsjax.model.restitution`][tbsjax.model.restitution] gives the exact e of any χ (docs/effects.md).
     For this law e depends on χ·v only, so a χ chosen at v_ref gives a larger e at
     slower impacts and a smaller one at faster impacts.
 
@@ -204,9 +204,9 @@ def tbs_contact(q, u, p, damping: str, tr: Trig | None = None) -> ContactState:
     Args:
         q: (4,) generalized coordinates (rad).
         u: (4,) generalized speeds (rad/s).
-        p: the :class:`~tbsjax.Params`.
-        damping: the contact damping law (:data:`tbsjax.model.DAMPINGS`).
-        tr: the state's :func:`tbsjax.model.trig` if the caller already has it.
+        p: the [`Params`][tbsjax.Params].
+        damping: the contact damping law ([`tbsjax.model.DAMPINGS`][tbsjax.model.DAMPINGS]).
+        tr: the state's [`tbsjax.model.trig`][tbsjax.model.trig] if the caller already has it.
 
     Returns:
         ContactState: per-station geometry, forces, the generalized force Q, the
