@@ -32,7 +32,7 @@ def reference(damped_params):
     import jax
     from conftest import REFERENCE
 
-    from tbsjax.sweeps._sweep import SWEEP_OUTPUTS
+    from tbsjax.sweeps import SWEEP_OUTPUTS
 
     scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
     raw = jax.jit(

@@ -15,7 +15,7 @@ import pytest
 from conftest import SWEEP_KW, SWEEP_SOLVER, assert_same_sweep
 
 import tbsjax
-import tbsjax.sweeps._sweep as sweeps_mod
+import tbsjax.sweeps._run as sweeps_mod  # the engine that calls run_chunk
 from tbsjax.cli import main
 from tbsjax.sweeps import default_store_path
 from tbsjax.sweeps._store import ChunkStore
