@@ -1,4 +1,4 @@
-"""Nothing lost (issue 14): the sweep's append-only store, --resume, refused stores,
+"""Nothing lost: the sweep's append-only store, --resume, refused stores,
 half-written chunk files, unwritable outputs, and progress output.
 
 The reference is an uninterrupted run of the same command; an interrupted run (a
@@ -15,7 +15,7 @@ import pytest
 from conftest import SWEEP_KW, SWEEP_SOLVER, assert_same_sweep
 
 import tbsjax
-import tbsjax.sweeps._sweep as sweeps_mod
+import tbsjax.sweeps._run as sweeps_mod  # the engine that calls run_chunk
 from tbsjax.cli import main
 from tbsjax.sweeps import default_store_path
 from tbsjax.sweeps._store import ChunkStore
