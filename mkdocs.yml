@@ -1,30 +1,88 @@
-# The API reference: `pip install ".[docs]" && mkdocs build --strict` (.ci/run builds it).
-# Docstrings of the public API are in Google style (Args:/Returns:/Raises:/Attributes:);
-# the measurements and figures live in docs/*.md, not in docstrings.
+# The site: guides, tutorials and the API reference in one (`pip install ".[docs]" &&
+# mkdocs build --strict`; .ci/run builds it). The tutorials are jupytext scripts
+# (docs/tutorials/*.py) that mkdocs-jupyter executes at every build: a failing cell fails
+# it. Docstrings of the public API are in Google style (Args:/Returns:/Raises:/Attributes:);
+# the measurements and figures live on the guide pages, not in docstrings.
 site_name: tbsjax
-site_description: Differentiable JAX simulator of a crank-slider with a clearance TBS joint
+site_description: Differentiable JAX simulator of a crank-slider with a clearance TBS joint, and K/mu identification
 repo_url: ""
-# only the reference is the site; the other docs/ files stay plain markdown read as files
-docs_dir: docs/api
+docs_dir: docs
+# working notes (docs/notes/) are kept in the repository, not published; the API coverage
+# hook is a script, not a page
+exclude_docs: |
+  notes/
+  api_faces.py
+  __pycache__/
+not_in_nav: |
+  paper/claims.md
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
 theme:
-  name: readthedocs
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - navigation.footer
+    - toc.follow
+    - search.suggest
+    - search.highlight
+    - content.code.copy
+  palette:
+    - scheme: default
+      primary: indigo
+      toggle:
+        icon: material/brightness-7
+        name: dark mode
+    - scheme: slate
+      primary: indigo
+      toggle:
+        icon: material/brightness-4
+        name: light mode
 nav:
-  - Overview: index.md
-  - Configure and errors: configure.md
-  - Parameters and scene: params.md
-  - Simulate: simulate.md
-  - Sweeps: sweep.md
-  - Periodic orbits: periodic.md
-  - Model: model.md
-  - Solve: solve.md
-  - Files and figures: io.md
-  - Command line: cli.md
-  - Identify: identify.md
-# a public name without an entry on these pages fails the build (docs/api_faces.py)
+  - Home: index.md
+  - Tutorials:
+      - "Simulate, sweep, find the orbit": tutorials/simulate.py
+      - "Identify K and μ from rig records": tutorials/identify.py
+  - Guides:
+      - The model: model.md
+      - Effects and scenes: effects.md
+      - Accuracy and the solver: accuracy.md
+      - Sweeps: sweeps.md
+      - Periodic orbits: periodic.md
+      - Identify K and μ: identify.md
+      - Hard cases and bad input: stability.md
+      - "The paper's claims": paper.md
+  - Status and measured figures: status.md
+  - Project:
+      - Architecture: architecture.md
+      - Testing and contributing: testing.md
+  - API reference:
+      - Overview: api/index.md
+      - Configure and errors: api/configure.md
+      - Parameters and scene: api/params.md
+      - Simulate: api/simulate.md
+      - Sweeps: api/sweep.md
+      - Periodic orbits: api/periodic.md
+      - Model: api/model.md
+      - Solve: api/solve.md
+      - Files and figures: api/io.md
+      - Command line: api/cli.md
+      - Identify: api/identify.md
+# a public name without an entry on the API pages fails the build (docs/api_faces.py)
 hooks:
   - docs/api_faces.py
 plugins:
   - search
+  - mkdocs-jupyter:
+      include: ["tutorials/*.py"]
+      execute: true
+      allow_errors: false  # a cell that raises fails the build
+      cache: false  # execute at every build, never replay a stored run
+      include_source: true  # a download link to the script
+      ignore_h1_titles: true
   - mkdocstrings:
       default_handler: python
       handlers:
@@ -47,5 +105,11 @@ plugins:
             filters: ["!^_"]
 markdown_extensions:
   - admonition
+  - attr_list
+  - md_in_html
+  - tables
+  - pymdownx.details
+  - pymdownx.highlight
+  - pymdownx.superfences
   - toc:
       permalink: true

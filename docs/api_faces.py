@@ -125,8 +125,10 @@ def missing_pages() -> list[str]:
 
 
 def pages_not_in_nav(nav_files) -> list[str]:
-    """Reference pages that mkdocs.yml's nav does not list."""
-    return sorted(p.name for p in API_DIR.glob("*.md") if p.name not in set(nav_files))
+    """Reference pages (``api/NAME.md``, as the nav names them) that mkdocs.yml's nav does
+    not list."""
+    pages = (p.relative_to(API_DIR.parent).as_posix() for p in API_DIR.glob("*.md"))
+    return sorted(page for page in pages if page not in set(nav_files))
 
 
 def exports_table() -> str:
@@ -172,7 +174,7 @@ def on_config(config):
     architecture page's table is stale."""
     from mkdocs.exceptions import PluginError
 
-    nav_files = re.findall(r"([\w-]+\.md)", str(config.nav))
+    nav_files = re.findall(r"([\w/-]+\.md)", str(config.nav))
     found = problems() + [f"{p}: not in mkdocs.yml's nav" for p in pages_not_in_nav(nav_files)]
     if found:
         raise PluginError("API coverage (docs/api_faces.py):\n  " + "\n  ".join(found))
