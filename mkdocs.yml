@@ -1,4 +1,4 @@
-# The site: guides, tutorials and the API reference in one (`pip install ".[docs]" &&
+# The site: guides, tutorials and the API reference in one (`pip install -e ".[docs]" &&
 # mkdocs build --strict`; .ci/run builds it). The tutorials are jupytext scripts
 # (docs/tutorials/*.py) that mkdocs-jupyter executes at every build: a failing cell fails
 # it. Docstrings of the public API are in Google style (Args:/Returns:/Raises:/Attributes:);
@@ -41,6 +41,8 @@ theme:
       toggle:
         icon: material/brightness-4
         name: light mode
+extra_css:
+  - css/site.css
 nav:
   - Home: index.md
   - Tutorials:
@@ -83,6 +85,7 @@ plugins:
       cache: false  # execute at every build, never replay a stored run
       include_source: true  # a download link to the script
       ignore_h1_titles: true
+      no_prompt: true  # no In [n]: column: more room for the code
   - mkdocstrings:
       default_handler: python
       handlers:

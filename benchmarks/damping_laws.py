@@ -41,7 +41,13 @@ def plot(path, p):
     lines = [
         ("paper law, n = 1, μ = 2 (the paper)", "paper", p, "mu", 2.0),
         ("paper law, n = 1, μ = 3.5e7 (the tests' damped case)", "paper", p, "mu", 3.5e7),
-        ("paper law, n = 1, μ = 7.83e7 (the rig stand-ins)", "paper", p, "mu", 7.83e7),
+        (
+            "paper law, n = 1, μ = 7.83e7, K = 2e9 (the rig stand-ins)",
+            "paper",
+            p.replace(K=2e9),
+            "mu",
+            7.83e7,
+        ),
         (f"Hunt–Crossley, χ = {chi_hc:.3g} s/m (e = 0.9 at 1 cm/s)", "hunt_crossley", p, "chi", chi_hc),
         ("paper law, n = 1/4, μ = 1e4", "paper", p.replace(n=0.25), "mu", 1e4),
     ]
@@ -52,7 +58,11 @@ def plot(path, p):
     ax.set(xlabel="approach speed v (m/s)", ylabel="coefficient of restitution e", ylim=(0, 1.05))
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="lower left")
-    save_figure(fig, path, title="One roller impact (m_eff = 1.05 kg, K = 1e9 N/m^1.5): e against v per damping law")
+    save_figure(
+        fig,
+        path,
+        title="One roller impact (m_eff = 1.05 kg, K = 1e9 N/m^1.5 unless stated): e against v per damping law",
+    )
     print(f"wrote {path}")
 
 
