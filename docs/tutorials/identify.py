@@ -22,6 +22,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import textwrap
 import time
 from pathlib import Path
 
@@ -46,8 +47,9 @@ t_start = time.perf_counter()
 
 # %%
 def shown(a):
+    """An argument as typed: a record relative to the checkout."""
     p = Path(str(a))
-    return str(p.relative_to(ROOT)) if p.is_absolute() and p.is_relative_to(ROOT) else str(a)
+    return str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(a)
 
 
 def identify(*args):
@@ -159,7 +161,8 @@ for name in ("K", "mu"):
     lo, hi = e["ci95"]
     print(f"{name}: {e['estimate']:.3g} in [{lo:.3g}, {hi:.3g}], truth {e['truth']:.3g}")
     print(f"    covered: {e['covers_truth']}, identifiable: {e['identifiable']}")
-    print(f"    why: {e.get('reason') or '-'}")
+    why = textwrap.fill(e.get("reason") or "-", 84, subsequent_indent=" " * 9)
+    print(f"    why: {why}")
 assert not flagged["mu"]["identifiable"]  # the paper's μ = 2 is invisible in any record
 
 # %% [markdown]
@@ -199,7 +202,7 @@ print(np.array2string(1e3 * sweep.on_grid(sweep.delta_alpha), precision=3))
 
 # %%
 tbsjax.io.plot_merit_vs_speed(sweep, out / "sweep_merit.png")
-Image(out / "sweep_merit.png", width=620)
+Image(out / "sweep_merit.png", width=760)
 
 # %%
 print(f"this page ran in {time.perf_counter() - t_start:.0f} s")

@@ -115,7 +115,7 @@ print(np.array2string(res.on_grid(res.eta_Md), precision=3))
 
 # %%
 tbsjax.io.plot_merit_vs_speed(res, out / "sweep_merit.png")
-Image(out / "sweep_merit.png", width=640)
+Image(out / "sweep_merit.png", width=760)
 
 # %% [markdown]
 # ## The periodic orbit and its multipliers
