@@ -21,12 +21,12 @@ import numpy as np
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-from tbsjax.identify import fitting as F
-from tbsjax.identify import loss as L
-from tbsjax.identify import optimize as O
+from tbsjax.identify import MeasuredTrace, analyse, fit
 from tbsjax.identify import synth as S
-from tbsjax.identify.traces import CHANNELS, REQUIRED, MeasuredTrace
-from tbsjax.identify.uncertainty import analyse, secant_jacobian
+from tbsjax.identify.fit_runup import runup_problem
+from tbsjax.identify.optimize import levenberg_marquardt
+from tbsjax.identify.records import CHANNELS, REQUIRED
+from tbsjax.identify.runup import CompiledRunup
 
 
 def noisy_traces(cleans, seed):
@@ -39,6 +39,7 @@ def noisy_traces(cleans, seed):
             "rpm": spec.rpm,
             "noise_std": {REQUIRED[c]: std[c] for c in CHANNELS},
             "truth": {"K": spec.K, "mu": spec.mu},
+            "start": "paper §5 initial state at t = 0",
         }
         out.append(
             MeasuredTrace(
@@ -64,10 +65,9 @@ def main(argv):
         cleans.append((spec, clean, theta1, S.noise_levels(clean)))
     print(f"clean channels of {len(cleans)} conditions: {time.perf_counter() - t0:.1f} s")
     Kt, mt = S.TRUE_K, S.TRUE_MU
-    L.from_physical(Kt, mt)
-    model = L.CompiledModel()
+    model = CompiledRunup()
     t0 = time.perf_counter()
-    first = F.fit_traces(noisy_traces(cleans, 0), model=model)
+    first = fit(noisy_traces(cleans, 0), model=model)
     print(
         f"seed 0 full pipeline: K/K_true = {first.K / Kt:.4f}, μ/μ_true = {first.mu / mt:.4f}, "
         f"{first.iterations} iterations, {time.perf_counter() - t0:.1f} s"
@@ -75,22 +75,17 @@ def main(argv):
     rows = []
     t0 = time.perf_counter()
     for seed in range(n_seeds):
-        problem = F.Problem(noisy_traces(cleans, seed), model=model)
-        z, r, J, cost, it, conv = O.levenberg_marquardt(problem, first.z, max_iter=30)
+        problem = runup_problem(noisy_traces(cleans, seed), model=model)
+        z, r, J, cost, it, conv = levenberg_marquardt(problem, first.z, max_iter=30)
         u = analyse(z, J, r)
         d = np.array([np.log(u.K.estimate / Kt), np.log(u.mu.estimate / mt)])
         sd = np.sqrt(np.diag(u.cov_log))
         cover = (u.K.ci95[0] <= Kt <= u.K.ci95[1], u.mu.ci95[0] <= mt <= u.mu.ci95[1])
-        # the alternative: covariance from the ±1 sd secant Jacobian
-        us = analyse(z, secant_jacobian(problem.residuals, z, J), r)
-        sd_s = np.sqrt(np.diag(us.cov_log))
-        cover_s = (us.K.ci95[0] <= Kt <= us.K.ci95[1], us.mu.ci95[0] <= mt <= us.mu.ci95[1])
-        rows.append((seed, *d, *(d / sd), *cover, u.chi2_reduced, it, *(d / sd_s), *cover_s))
+        rows.append((seed, *d, *(d / sd), *cover, u.chi2_reduced, it))
         print(
             f"seed {seed:2d}: K/K_true−1 = {u.K.estimate / Kt - 1:+.5f} (sd {sd[0]:.5f})  "
             f"μ/μ_true−1 = {u.mu.estimate / mt - 1:+.5f} (sd {sd[1]:.5f})  covers K {cover[0]!s:5} "
-            f"μ {cover[1]!s:5}  χ²_red {u.chi2_reduced:.3f}  {it} it | secant sd "
-            f"{sd_s[0]:.5f} {sd_s[1]:.5f} covers {cover_s[0]!s:5} {cover_s[1]!s:5}",
+            f"μ {cover[1]!s:5}  χ²_red {u.chi2_reduced:.3f}  {it} it",
             flush=True,
         )
     a = np.array(rows, dtype=float)
@@ -102,11 +97,6 @@ def main(argv):
     print(
         f"pulls (ln est − ln true)/sd: K mean {a[:, 3].mean():+.2f} std {a[:, 3].std(ddof=1):.2f}; "
         f"μ mean {a[:, 4].mean():+.2f} std {a[:, 4].std(ddof=1):.2f} (ideal 0, 1)"
-    )
-    print(
-        f"secant (±1 sd) covariance: coverage K {a[:, 11].mean() * 100:.0f}%, μ "
-        f"{a[:, 12].mean() * 100:.0f}%, both {(a[:, 11] * a[:, 12]).mean() * 100:.0f}%; pulls std K "
-        f"{a[:, 9].std(ddof=1):.2f}, μ {a[:, 10].std(ddof=1):.2f}"
     )
     print(
         f"mean reduced χ² {a[:, 7].mean():.3f}; scatter of ln K {a[:, 1].std(ddof=1):.5f}, "

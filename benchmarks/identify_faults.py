@@ -17,9 +17,9 @@ import tbsjax
 tbsjax.configure()
 from dataclasses import replace  # noqa: E402
 
-from tbsjax.identify import fitting as F  # noqa: E402
+from tbsjax.identify import fit  # noqa: E402
+from tbsjax.identify.records import CHANNELS, read_trace  # noqa: E402
 from tbsjax.identify.report import common_truth  # noqa: E402
-from tbsjax.identify.traces import CHANNELS, read_trace  # noqa: E402
 from tbsjax.identify.uncertainty import analyse  # noqa: E402
 
 SPIKE_FRACTION = 0.005
@@ -48,7 +48,7 @@ def with_faults(traces, seed):
 
 def run(label, traces, Kt, mt, **kw):
     t0 = time.perf_counter()
-    res = F.fit_traces(traces, **kw)
+    res = fit(traces, **kw)
     unc = analyse(res.z, res.jacobian, res.residuals)
     dt = time.perf_counter() - t0
     rejected = sum(f["rejected_samples"] for f in res.faults)

@@ -13,11 +13,12 @@ import numpy as np
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-from tbsjax.identify import fitting as F
-from tbsjax.identify import loss as L
+from tbsjax.identify import coords as L
 from tbsjax.identify import optimize as O
+from tbsjax.identify.fit_runup import runup_problem
+from tbsjax.identify.records import read_trace
 from tbsjax.identify.report import common_truth
-from tbsjax.identify.traces import read_trace
+from tbsjax.identify.runup import CompiledRunup
 
 OFFSETS = np.linspace(-2.5, 2.5, 11)
 
@@ -25,7 +26,7 @@ OFFSETS = np.linspace(-2.5, 2.5, 11)
 def main():
     traces = [read_trace(f) for f in sorted(glob.glob("data/rig_*.csv"))]
     truth = common_truth(traces)
-    problem = F.Problem(traces, model=L.CompiledModel())
+    problem = runup_problem(traces, model=CompiledRunup())
     z0 = L.from_physical(truth["K"], truth["mu"])
     print("offset      " + " ".join(f"{d:+8.1f}" for d in OFFSETS))
     for w in (0.02, 0.04, None):

@@ -19,11 +19,12 @@ import numpy as np
 import tbsjax
 
 tbsjax.configure()
-from tbsjax.identify import fitting as F  # noqa: E402
-from tbsjax.identify import loss as L  # noqa: E402
+from tbsjax.identify import coords as L  # noqa: E402
 from tbsjax.identify import optimize as O  # noqa: E402
+from tbsjax.identify.fit_runup import runup_problem  # noqa: E402
+from tbsjax.identify.records import read_trace  # noqa: E402
 from tbsjax.identify.report import common_truth  # noqa: E402
-from tbsjax.identify.traces import read_trace  # noqa: E402
+from tbsjax.identify.runup import CompiledRunup  # noqa: E402
 
 
 def handwritten_lm(
@@ -69,7 +70,7 @@ def main():
     window = 0.03 if quick else None
     truth = common_truth(traces)
     Kt, mt = truth["K"], truth["mu"]
-    problem = F.Problem(traces, model=L.CompiledModel())
+    problem = runup_problem(traces, model=CompiledRunup())
     starts = [(1.10, 0.90), (0.85, 1.25)]
     # warm-up: compile residuals, Jacobian and the optimistix step
     z_w = L.from_physical(Kt, mt)

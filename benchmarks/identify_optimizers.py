@@ -14,20 +14,20 @@ import time
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-from tbsjax.identify import fitting as F
-from tbsjax.identify import loss as L
+from tbsjax.identify import fit
 from tbsjax.identify import optimize as O
 from tbsjax.identify.report import load_truthful_campaign, offset_starts
+from tbsjax.identify.runup import CompiledRunup
 from tbsjax.identify.start import physics_start
 from tbsjax.identify.uncertainty import analyse
 
 
 def main(argv):
     traces, Kt, mt = load_truthful_campaign(argv)
-    model = L.CompiledModel()
+    model = CompiledRunup()
     t0 = time.perf_counter()
     for opt in O.OPTIMIZERS:  # warm-up: compiles residuals, Jacobian and the optax step
-        F.fit_traces(
+        fit(
             traces[:1],
             starts=[physics_start()],
             model=model,
@@ -49,7 +49,7 @@ def main(argv):
     for name, s in starts:
         for opt in O.OPTIMIZERS:
             t1 = time.perf_counter()
-            res = F.fit_traces(traces, starts=[s], model=model, optimizer=opt)
+            res = fit(traces, starts=[s], model=model, optimizer=opt)
             unc = analyse(res.z, res.jacobian, res.residuals)
             dt = time.perf_counter() - t1
             total[opt] += dt

@@ -17,18 +17,19 @@ from scipy.optimize import least_squares
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-from tbsjax.identify import fitting as F
-from tbsjax.identify import loss as L
+from tbsjax.identify import coords as L
 from tbsjax.identify import optimize as O
+from tbsjax.identify.fit_runup import runup_problem
+from tbsjax.identify.records import read_trace
 from tbsjax.identify.report import common_truth
-from tbsjax.identify.traces import read_trace
+from tbsjax.identify.runup import CompiledRunup
 
 
 def main():
     traces = [read_trace(f) for f in sorted(glob.glob("data/rig_*.csv"))]
     truth = common_truth(traces)
     Kt, mt = truth["K"], truth["mu"]
-    problem = F.Problem(traces, model=L.CompiledModel())
+    problem = runup_problem(traces, model=CompiledRunup())
     z0 = L.from_physical(1.10 * Kt, 0.90 * mt)
     problem.evaluate(z0)  # compile residuals + Jacobian
     problem.residuals(z0)  # compile residuals only

@@ -12,16 +12,16 @@ import time
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-from tbsjax.identify import fitting as F
-from tbsjax.identify import loss as L
+from tbsjax.identify import fit
 from tbsjax.identify.report import load_truthful_campaign, offset_starts
+from tbsjax.identify.runup import CompiledRunup
 from tbsjax.identify.start import physics_start
 from tbsjax.identify.uncertainty import analyse
 
 
 def main(argv):
     traces, Kt, mt = load_truthful_campaign(argv)
-    model = L.CompiledModel()
+    model = CompiledRunup()
     starts = offset_starts(Kt, mt, physics_start=physics_start())
     print(f"{len(traces)} traces, truth K = {Kt:.4g}, μ = {mt:.4g}")
     print(
@@ -30,7 +30,7 @@ def main(argv):
     )
     for name, s in starts:
         t0 = time.perf_counter()
-        res = F.fit_traces(traces, starts=[s], model=model)
+        res = fit(traces, starts=[s], model=model)
         unc = analyse(res.z, res.jacobian, res.residuals)
         dt = time.perf_counter() - t0
         kci = f"[{unc.K.ci95[0] / Kt:.4f}, {unc.K.ci95[1] / Kt:.4f}]"

@@ -1,4 +1,4 @@
-"""Quasi-steady fit (identify.steady): speed against scipy.optimize.least_squares, and
+"""Quasi-steady fit (identify.fit_steady): speed against scipy.optimize.least_squares, and
 coverage of its 95 % intervals over noise seeds. Loaded machine: ratios are measured side
 by side in one run.
 
@@ -7,7 +7,7 @@ by side in one run.
     python benchmarks/identify_steady.py coverage-linear N [records...]  # one GN step per seed
     python benchmarks/identify_steady.py ratio [records...]        # J vs residual evaluation
 
-compare: the same SteadyProblem (records, residuals, warm-started orbits) minimised from
+compare: the same quasi-steady Problem (records, residuals, warm-started orbits) minimised from
 the same start (truth × (1.10, 0.90), as benchmarks/identify_scipy.py) by identify's LM
 with the forward-sensitivity Jacobian and by scipy's least_squares ('trf', 2-point finite
 differences) with a tuned step (diff_step on z) and its default step.
@@ -37,17 +37,17 @@ TRUE_K, TRUE_MU = 2.0e9, 7.83e7
 
 
 def _records(args):
-    from tbsjax.identify.traces import read_trace
+    from tbsjax.identify.records import read_trace
 
     return [read_trace(p) for p in (args or DEFAULT)]
 
 
 def ratio(paths):
-    from tbsjax.identify import loss as L
-    from tbsjax.identify import steady as S
+    from tbsjax.identify import coords as L
+    from tbsjax.identify.fit_steady import quasi_steady_problem
 
     trs = _records(paths)
-    prob = S.SteadyProblem(trs)
+    prob = quasi_steady_problem(trs)
     z = L.from_physical(TRUE_K, TRUE_MU)
     t = time.perf_counter()
     prob.evaluate(z)
@@ -71,26 +71,25 @@ def ratio(paths):
 def compare(paths):
     from scipy.optimize import least_squares
 
-    from tbsjax.identify import loss as L
+    from tbsjax.identify import coords as L
     from tbsjax.identify import optimize as O
-    from tbsjax.identify import steady as S
+    from tbsjax.identify.fit_steady import quasi_steady_problem
+    from tbsjax.identify.steady import PeriodicRecordModel
 
     trs = _records(paths)
     z_true = L.from_physical(TRUE_K, TRUE_MU)
     z0 = L.from_physical(TRUE_K * 1.10, TRUE_MU * 0.90)
-    prob = S.SteadyProblem(trs)
+    prob = quasi_steady_problem(trs)
     t = time.perf_counter()
     prob.evaluate(z_true)  # orbits found once, compiles: shared by all methods below
     print(f"{len(trs)} records; warm-up (orbits, compiles) {time.perf_counter() - t:.1f} s")
 
     def reset():  # every method starts from the same warm orbits (at the truth)
-        for p in prob.parts:
-            if isinstance(p, S.PeriodicRecordModel):
-                p.state = S.OrbitState(**{**saved[id(p)].__dict__})
+        for p in prob.models:
+            if isinstance(p, PeriodicRecordModel):
+                p.state = saved[id(p)].copy()
 
-    saved = {
-        id(p): S.OrbitState(**p.state.__dict__) for p in prob.parts if isinstance(p, S.PeriodicRecordModel)
-    }
+    saved = {id(p): p.state.copy() for p in prob.models if isinstance(p, PeriodicRecordModel)}
     rows = []
     reset()
     n0 = dict(prob.evaluations)
@@ -128,31 +127,31 @@ def compare(paths):
         )
 
 
+def _clean_channels(trs, z_true):
+    """The periodic model at the truth at Tsit5 1e-9 through each record's chain: (3, N)
+    per record (NaN where not fitted)."""
+    from tbsjax.identify.fit_steady import quasi_steady_problem
+    from tbsjax.identify.steady import SteadyConfig
+
+    tight = SteadyConfig(solver=tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000))
+    return quasi_steady_problem(trs, cfg=tight).predictions(z_true)
+
+
 def coverage(n_seeds, paths):
-    from tbsjax.identify import loss as L
+    from dataclasses import replace
+
+    from tbsjax.identify import coords as L
     from tbsjax.identify import optimize as O
-    from tbsjax.identify import steady as S
     from tbsjax.identify import uncertainty as U
+    from tbsjax.identify.fit_steady import quasi_steady_problem
+    from tbsjax.identify.records import CHANNELS
+    from tbsjax.identify.steady import PeriodicRecordModel
 
     trs = _records(paths)
     z_true = L.from_physical(TRUE_K, TRUE_MU)
-    tight = S.SteadyModel(
-        S.SteadyConfig(solver=tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000))
-    )
     t = time.perf_counter()
-    clean = []
-    for tr in trs:
-        rec = S.SteadyRecord(tr, tr.noise_std)
-        part = S.PeriodicRecordModel(rec, tight)
-        r = part.residuals(z_true)
-        model = rec.measured - r.reshape(3, -1) / rec.weight.clip(1e-300)  # measured − σ r
-        clean.append(np.where(rec.mask, model, np.nan))
+    clean = _clean_channels(trs, z_true)
     print(f"clean channels (Tsit5 1e-9 periodic model at the truth): {time.perf_counter() - t:.1f} s")
-    from dataclasses import replace
-
-    from tbsjax.identify.traces import CHANNELS
-
-    model = S.steady_model(S.SteadyConfig())
     cover = {"K": [], "mu": []}
     pulls = {"K": [], "mu": []}
     t_all = time.perf_counter()
@@ -167,17 +166,17 @@ def coverage(n_seeds, paths):
                 if c in tr.channels
             }
             noisy.append(replace(tr, channels=ch))
-        prob = S.SteadyProblem(noisy, model=model)
+        prob = quasi_steady_problem(noisy)
         if warm is not None:  # orbits of the previous seed (same z neighbourhood)
-            for p, st in zip(prob.parts, warm):
-                if isinstance(p, S.PeriodicRecordModel) and st is not None:
+            for p, st in zip(prob.models, warm):
+                if isinstance(p, PeriodicRecordModel) and st is not None:
                     p.state = st
         t = time.perf_counter()
         z, r, J, c, it, _ = O.levenberg_marquardt(prob, z_true + np.array([0.02, -0.02]), max_iter=20)
         r, J = prob.evaluate(z, exact=True)
-        used = np.concatenate([np.asarray(rec.mask).reshape(-1) for rec in prob.records])
+        used = prob.used()
         unc = U.analyse(z, J[used], r[used])
-        warm = [getattr(p, "state", None) for p in prob.parts]
+        warm = [p.state if isinstance(p, PeriodicRecordModel) else None for p in prob.models]
         line = f"seed {seed:2d}:"
         for name, est, truth in (("K", unc.K, TRUE_K), ("mu", unc.mu, TRUE_MU)):
             ok = est.ci95[0] <= truth <= est.ci95[1]
@@ -194,7 +193,7 @@ def coverage(n_seeds, paths):
     for name in ("K", "mu"):
         p = np.array(pulls[name])
         print(f"pulls {name}: mean {p.mean():+.2f} std {p.std():.2f} (ideal 0, 1)")
-    print("methods:", [m["method"] for m in prob.report_methods()])
+    print("methods:", [m["method"] for m in prob.methods()])
 
 
 def coverage_linear(n_seeds, paths):
@@ -204,24 +203,20 @@ def coverage_linear(n_seeds, paths):
     r = (clean + e − model)/σ. The fit solver's error (the bias that spoiled μ at 1e-6)
     is in r; the nonlinearity of the loss over ~1 sd is not (the full refit per seed is
     `coverage`)."""
-    from tbsjax.identify import loss as L
-    from tbsjax.identify import steady as S
+    from tbsjax.identify import coords as L
     from tbsjax.identify import uncertainty as U
+    from tbsjax.identify.fit_steady import quasi_steady_problem
 
     trs = _records(paths)
     z_true = L.from_physical(TRUE_K, TRUE_MU)
-    tight = S.SteadyModel(
-        S.SteadyConfig(solver=tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000))
-    )
-    fitm = S.steady_model(S.SteadyConfig())
     t = time.perf_counter()
-    bias, Js, _sig = [], [], []
-    for tr in trs:
-        rec = S.SteadyRecord(tr, tr.noise_std)
-        r_tight = S.PeriodicRecordModel(rec, tight).residuals(z_true)  # (data − clean)/σ
-        r_fit, J = S.PeriodicRecordModel(rec, fitm).residuals_and_jacobian(z_true, exact=True)
-        used = rec.mask.reshape(-1)
-        bias.append((r_fit - r_tight)[used])  # (clean − model_fit)/σ
+    clean = _clean_channels(trs, z_true)
+    bias, Js = [], []
+    for tr, cl, part in zip(trs, clean, quasi_steady_problem(trs).models):
+        rec = part.record
+        r_fit, J = part.residuals_and_jacobian(z_true, exact=True)
+        used = part.used()
+        bias.append(r_fit[used] - (rec.weight * (rec.measured - cl)).reshape(-1)[used])  # (clean − model)/σ
         Js.append(J[used])
         print(
             f"{tr.path.name}: solver bias rms {np.sqrt(np.mean(bias[-1] ** 2)):.3f} σ "

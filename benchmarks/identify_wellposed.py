@@ -20,8 +20,8 @@ import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 from tbsjax import Params, SolverConfig, solve_cycles
-from tbsjax.identify import loss as L
 from tbsjax.identify import synth as S
+from tbsjax.identify.runup import FIT_SCENE, FIT_SOLVER
 
 N = 120
 TIGHT = SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=1_000_000)
@@ -29,7 +29,7 @@ TIGHT = SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=1_000_000)
 
 def channels(lnK, base, ts, solver):
     p = base.replace(K=jnp.exp(lnK))
-    s = solve_cycles(p, 1.0, scene=L.FIT_SCENE, solver=solver, samples=2, t_save=ts, adjoint="forward")
+    s = solve_cycles(p, 1.0, scene=FIT_SCENE, solver=solver, samples=2, t_save=ts, adjoint="forward")
     return jnp.stack([s.observables[c] for c in ("alpha", "y3_ddot", "Md")])
 
 
@@ -55,14 +55,14 @@ def main():
         ("cycle 5 of 5 (settled?)", 4.0, 5.0),
     ]:
         ts = jnp.asarray(T * (t_start + (t_end - t_start) * np.arange(1, N + 1) / N))
-        y = np.asarray(f(lnK, base, ts, L.FIT_SOLVER))
+        y = np.asarray(f(lnK, base, ts, FIT_SOLVER))
         yr = np.asarray(f(lnK, base, ts, TIGHT))
         rng = np.ptp(yr, axis=1)
-        J = np.asarray(jac(lnK, base, ts, L.FIT_SOLVER))
+        J = np.asarray(jac(lnK, base, ts, FIT_SOLVER))
         h = 1e-3
-        fd = (
-            np.asarray(f(lnK + h, base, ts, L.FIT_SOLVER)) - np.asarray(f(lnK - h, base, ts, L.FIT_SOLVER))
-        ) / (2 * h)
+        fd = (np.asarray(f(lnK + h, base, ts, FIT_SOLVER)) - np.asarray(f(lnK - h, base, ts, FIT_SOLVER))) / (
+            2 * h
+        )
         spread = np.max(np.abs(y - yr), axis=1) / rng
         sens = np.max(np.abs(J), axis=1) / rng
         agree = np.linalg.norm(fd - J, axis=1) / np.linalg.norm(J, axis=1)

@@ -469,7 +469,7 @@ def bad_input_table() -> str:
             line = next((ln for ln in err.getvalue().splitlines() if "error:" in ln), "")
             rows.append(f"| `tbsjax simulate` (exit {rc}) | `{shown}` | `{line.replace(d, 'OUT')}` |")
         try:
-            from tbsjax.identify import traces
+            from tbsjax.identify import records as traces
         except ImportError:
             traces = None
         if traces is not None:
@@ -481,7 +481,7 @@ def bad_input_table() -> str:
                     msg = "(accepted!)"
                 except Exception as exc:  # noqa: BLE001
                     msg = f"{type(exc).__name__}: {str(exc).replace(str(sub) + '/', '')}"
-                rows.append(f"| `identify.traces.read_trace` | {label} | `{msg}` |")
+                rows.append(f"| `identify.records.read_trace` | {label} | `{msg}` |")
         try:
             from tbsjax.identify.cli import main as identify_main
         except ImportError:

@@ -2,30 +2,44 @@
 M_d records, with Fisher (Gauss–Newton) 95% intervals and identifiability flags
 (docs/identify.md). Built on tbsjax's public API only. Installed as ``tbsjax.identify``.
 
-    from tbsjax.identify import fit_traces, read_trace, analyse
-    traces = [read_trace(p) for p in paths]          # CSV + JSON sidecar, validated
-    result = fit_traces(traces)                       # start lattice + optimizer, windows grown
+    from tbsjax.identify import analyse, fit, read_trace
+    records = [read_trace(p) for p in paths]   # CSV + JSON sidecar, validated
+    result = fit(records)                      # run-up or quasi-steady, by the records
     unc = analyse(result.z, result.jacobian, result.residuals)
 
-Modules, one job each: traces (records: read, validate, write), sensors (the signal
-chain), faults (spike rejection, encoder checks), loss (model residuals), start (physics
-start, lattice), optimize (optimistix LM, optax L-BFGS), fitting (Problem, the fit loop),
-uncertainty (covariance, identifiability), report, synth (stand-ins), cli.
+Modules, one job each: records (read, validate, write), prepare (noise, screening,
+masks: the one preparation path), sensors (the one signal chain), faults (spikes,
+encoder slips), coords (z ↔ K, μ), problem (the record-model protocol), runup, steady
+and statistics (the three record models), start (physics start, lattice), optimize
+(optimistix LM, optax L-BFGS), fit (the entry point) with fit_runup and fit_steady
+(the two strategies), uncertainty (covariance, identifiability), report, synth
+(stand-ins), cli. ``tbsjax.identify.fit`` is the function; its module is imported as
+``from tbsjax.identify.fit import FitResult``.
 """
 
-from .fitting import FitResult, Problem, fit_traces  # noqa: F401
-from .start import physics_start  # noqa: F401
-from .traces import MeasuredTrace, TraceError, read_trace, write_trace  # noqa: F401
-from .uncertainty import Uncertainty, analyse  # noqa: F401
+from .fit import FitResult as FitResult
+from .fit import fit as fit
+from .problem import Problem as Problem
+from .problem import RecordModel as RecordModel
+from .records import MeasuredTrace as MeasuredTrace
+from .records import TraceError as TraceError
+from .records import read_trace as read_trace
+from .records import write_trace as write_trace
+from .sensors import SensorChain as SensorChain
+from .start import physics_start as physics_start
+from .uncertainty import Uncertainty as Uncertainty
+from .uncertainty import analyse as analyse
 
 __all__ = [
     "FitResult",
     "MeasuredTrace",
     "Problem",
+    "RecordModel",
+    "SensorChain",
     "TraceError",
     "Uncertainty",
     "analyse",
-    "fit_traces",
+    "fit",
     "physics_start",
     "read_trace",
     "write_trace",

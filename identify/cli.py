@@ -1,4 +1,5 @@
-"""The `identify` command line: `identify fit TRACES...` and `identify synth`.
+"""The `identify` command line: `identify fit TRACES...` (through :func:`identify.fit.fit`)
+and `identify synth`.
 
 Bad input prints one line ``identify: error: ...`` and exits with status 2 (no
 traceback, no partial output files)."""
@@ -15,18 +16,12 @@ from pathlib import Path
 from tbsjax import InputError
 from tbsjax.cli import run_cli
 
-
-#: the quasi-steady model (issue 12): records whose sidecar has no `start` are fitted by
-#: identify.steady (periodic orbit or cycle statistics), never as a run-up from t = 0 of
-#: the rig's clock. Imported lazily (module, not function: tests may swap it).
-class _LazySteady:
-    def __getattr__(self, name):
-        from . import steady
-
-        return getattr(steady, name)
-
-
-STEADY_MODEL = _LazySteady()
+__all__ = [
+    "build_parser",
+    "check_writable",
+    "expand",
+    "main",
+]
 
 
 def _positive(text):
@@ -85,9 +80,10 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument(
         "--optimizer",
         choices=("lbfgs", "lm"),
-        default="lbfgs",
-        help="lbfgs: optax L-BFGS with a zoom line search (default); lm: "
-        "optimistix Levenberg–Marquardt (docs/identify.md compares them)",
+        default=None,
+        help="lbfgs: optax L-BFGS with a zoom line search (the default for run-ups); lm: "
+        "optimistix Levenberg–Marquardt (docs/identify.md compares them; quasi-steady "
+        "records are fitted by lm only)",
     )
     f.add_argument("--max-iter", type=int, default=30, help="optimizer iterations per stage (default 30)")
     f.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -163,11 +159,13 @@ def check_writable(path, flag: str) -> None:
 
 
 def run_fit(args) -> int:
-    from .fitting import fit_traces
+    from tbsjax.io import atomic_outputs
+
+    from .fit import fit
     from .optimize import text_progress
+    from .records import read_trace
     from .report import plot_fit, result_dict, table
-    from .traces import read_trace
-    from .uncertainty import analyse
+    from .uncertainty import analyse, insensitivity_reasons
 
     for name, path, suffix in (("--json", args.json_out, ".json"), ("--plot", args.plot, ".png")):
         if path is not None and not str(path).endswith(suffix):
@@ -177,37 +175,24 @@ def run_fit(args) -> int:
     if not 1 <= args.max_iter <= 1000:
         raise InputError(f"--max-iter: must be in [1, 1000], got {args.max_iter}")
     traces = [read_trace(p) for p in expand(args.traces)]
-    steady = [STEADY_MODEL.is_quasi_steady(tr) for tr in traces]
-    if any(steady) and not all(steady):
-        tr = traces[steady.index(False)]
-        raise InputError(
-            f"{tr.path}: a run-up record (its sidecar has 'start') among quasi-steady "
-            f"ones; fit the two kinds separately"
-        )
     progress = None if args.quiet else text_progress()
-    if all(steady):
-        result, problem = STEADY_MODEL.fit_steady(
-            traces, starts=args.start, max_iter=args.max_iter, progress=progress
-        )
-    else:
-        result = fit_traces(
+    try:
+        result = fit(
             traces, starts=args.start, max_iter=args.max_iter, optimizer=args.optimizer, progress=progress
         )
+    except InputError as exc:
+        if str(exc).startswith("optimizer:"):
+            raise InputError(f"--{exc}") from None
+        raise
     unc = analyse(result.z, result.jacobian, result.residuals)
-    if all(steady):
-        words = STEADY_MODEL.insensitivity_reasons(problem, result.jacobian, unc)
-        for name, est in (("K", unc.K), ("mu", unc.mu)):
-            if name in words:
-                est.reason = f"{est.reason}; {words[name]}" if est.reason else words[name]
+    words = insensitivity_reasons(result.problem, result.jacobian, unc)
+    for name, est in (("K", unc.K), ("mu", unc.mu)):
+        if name in words:
+            est.reason = f"{est.reason}; {words[name]}" if est.reason else words[name]
     out = result_dict(result, unc, traces)
-    out["faults"] = [{"file": str(t.path), **f} for t, f in zip(traces, result.faults)]
-    if all(steady):
-        out["methods"] = problem.report_methods()
     print(table(out))
-    for m in out.get("methods", []):
+    for m in out["methods"]:
         print(f"{m['record']}: {m['method']} ({m['reason']})")
-    from tbsjax.io import atomic_outputs
-
     paths = [p for p in (args.json_out, args.plot) if p]
     if paths:
         with atomic_outputs(*paths) as tmp:
@@ -215,7 +200,7 @@ def run_fit(args) -> int:
             if args.json_out:
                 tmp_map[args.json_out].write_text(json.dumps(out, indent=2) + "\n")
             if args.plot:
-                plot_fit(result, traces, tmp_map[args.plot], problem=problem if all(steady) else None)
+                plot_fit(result, traces, tmp_map[args.plot])
         print("wrote " + ", ".join(paths))
     return 0
 
@@ -229,42 +214,32 @@ def run_synth(args) -> int:
     check_writable(Path(args.out) / "x.csv", "--out")
     if args.mu is not None and not (math.isfinite(args.mu) and args.mu >= 0):
         raise InputError(f"--mu: must be a finite number >= 0, got {args.mu}")
+    common = dict(
+        seed=args.seed, K=args.K or S.TRUE_K, mu=S.TRUE_MU if args.mu is None else args.mu, command=command
+    )
     if args.quasi_steady:
         if args.window_s is not None:
             raise InputError("--window-s: not used with --quasi-steady (records span 2-4 cycles)")
-        conditions = [
-            (c, r)
-            for c in (args.clearance_mm or (0.07, 0.13))
-            for r in (args.rpm or (75.0, 183.0, 300.0, 429.0))
-        ]
+        speeds = args.rpm or (75.0, 183.0, 300.0, 429.0)
         S.make_quasi_steady_files(
             args.out,
-            seed=args.seed,
-            conditions=conditions,
-            K=args.K or S.TRUE_K,
-            mu=S.TRUE_MU if args.mu is None else args.mu,
+            conditions=[(c, r) for c in (args.clearance_mm or (0.07, 0.13)) for r in speeds],
             prefix=args.prefix or "qs",
             sample_rate_hz=args.sample_rate_hz or S.SAMPLE_RATE_HZ,
-            command=command,
+            **common,
         )
         return 0
-
-    conditions = [
-        (c, r) for c in (args.clearance_mm or (0.07, 0.13)) for r in (args.rpm or (75.0, 183.0, 429.0))
-    ]
     kw = {}
     if args.window_s is not None:
         kw["window_s"] = args.window_s
     if args.sample_rate_hz is not None:
         kw["sample_rate_hz"] = args.sample_rate_hz
+    speeds = args.rpm or (75.0, 183.0, 429.0)
     S.make_trace_files(
         args.out,
-        seed=args.seed,
-        conditions=conditions,
-        K=args.K or S.TRUE_K,
-        mu=S.TRUE_MU if args.mu is None else args.mu,
+        conditions=[(c, r) for c in (args.clearance_mm or (0.07, 0.13)) for r in speeds],
         prefix=args.prefix or "rig",
-        command=command,
+        **common,
         **kw,
     )
     return 0

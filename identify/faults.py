@@ -22,7 +22,7 @@ loop calls on each record; the quasi-steady fit calls them too).
   fit's last stage is repeated; for Gaussian noise P(|r| > 8) ≈ 1e-15 per sample, so a
   good fit rejects nothing real.
 
-Masked samples (NaN) carry weight 0 in the residuals (identify.loss.TraceData).
+Masked samples (NaN) carry weight 0 in the residuals (identify.prepare).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .traces import MeasuredTrace, TraceError
+from .records import MeasuredTrace, TraceError
 
 ENCODER_SLIP_COUNTS = 1.5
 ENCODER_SLIP_SIGMA = 8.0

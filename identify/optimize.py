@@ -1,4 +1,6 @@
 """Minimisers of ½‖r(z)‖² for the fit loop: optimistix Levenberg–Marquardt and optax L-BFGS.
+(About 460 lines: the two optimizers and the host objective both reach through one
+handle registry; apart, each would import the other's half.)
 
 Both take a *problem* with ``evaluate(z, window_s) -> (r, J)`` (weighted residuals and
 their forward-mode Jacobian, numpy) and return ``(z, r, J, cost, iterations, converged)``
@@ -18,7 +20,7 @@ own objective through the same compiled step; no class-level "active" slot is sh
   stopping rule, history and progress bar stay ours. The residual function is a
   ``jax.custom_jvp`` over the callback: its tangent is J·t with J from the same
   evaluation, so each optimistix step costs one residual-and-Jacobian evaluation.
-  Outside the box identify.loss.Z_LOWER..Z_UPPER, or where the solve fails, the
+  Outside the box identify.coords.Z_LOWER..Z_UPPER, or where the solve fails, the
   residuals are a large constant: the trust region rejects the step and shrinks.
 * **L-BFGS** (``optimizer="lbfgs"``, default): optax.lbfgs with its zoom (strong-Wolfe)
   line search on ½‖r‖², gradient Jᵀr (custom_vjp over the callback).
@@ -41,9 +43,22 @@ import optimistix as optx
 import tbsjax
 from tbsjax import InputError
 
-from . import loss as L
+from . import coords as C
 
-#: optimizers of :func:`identify.fitting.fit_traces` (``optimizer=``)
+__all__ = [
+    "DEFAULT_OPTIMIZER",
+    "OPTIMIZERS",
+    "HostObjective",
+    "cost",
+    "gauss_newton_decrement",
+    "lbfgs",
+    "levenberg_marquardt",
+    "minimise",
+    "objective",
+    "text_progress",
+]
+
+#: optimizers of :func:`identify.fit.fit` (``optimizer=``)
 OPTIMIZERS = ("lbfgs", "lm")
 DEFAULT_OPTIMIZER = "lbfgs"
 #: L-BFGS memory (pairs) and trials per zoom line search. Each trial costs one residual +
@@ -105,7 +120,7 @@ class HostObjective:
         return False
 
     def inside(self, z) -> bool:
-        return bool(np.all(np.isfinite(z)) and np.all(z >= L.Z_LOWER) and np.all(z <= L.Z_UPPER))
+        return bool(np.all(np.isfinite(z)) and np.all(z >= C.Z_LOWER) and np.all(z <= C.Z_UPPER))
 
     def evaluate(self, z):
         """(r, J, cost) at z (cost = inf and r = J = None outside the box / on failure)."""
@@ -143,6 +158,28 @@ def _lookup(handle) -> HostObjective:
     if obj is None:
         raise RuntimeError(f"identify: objective {int(handle)} is not open (used outside its with block)")
     return obj
+
+
+def _report(history, progress, where, z, c, accepted, predicted, details):
+    """One iteration, where = (stage tag, iteration, of max), into the history (if kept)
+    and the progress bar (if shown)."""
+    tag, it, max_iter = where
+    K, mu = (float(v) for v in C.to_physical(np.asarray(z)))
+    if history is not None:
+        history.append(
+            {
+                "stage": tag,
+                "iteration": it,
+                "loss": c,
+                "K": K,
+                "mu": mu,
+                "accepted": bool(accepted),
+                "gn_decrement": predicted if accepted else None,
+                **details,
+            }
+        )
+    if progress is not None:
+        progress(tag, it, max_iter, c, K, mu)
 
 
 # --- optax L-BFGS --------------------------------------------------------------------------
@@ -226,11 +263,11 @@ def lbfgs(
     carry: a dict; the optax state (the L-BFGS memory) is read from carry["state"] if
     present and written back, so the next window starts with the curvature pairs of this
     one instead of a unit-length gradient step that its line search has to shrink."""
-    z = np.clip(np.asarray(z0, float), L.Z_LOWER, L.Z_UPPER)
+    z = np.clip(np.asarray(z0, float), C.Z_LOWER, C.Z_UPPER)
     with HostObjective(problem, window_s) as host:
         r, J, c = host.evaluate(z)
         if not math.isfinite(c):
-            raise tbsjax.SimulationError(f"fit: the model failed at the start K = {L.to_physical(z)[0]:.3g}")
+            raise tbsjax.SimulationError(f"fit: the model failed at the start K = {C.to_physical(z)[0]:.3g}")
         handle = jnp.asarray(host.handle, jnp.int64)
         opt = _lbfgs_optimizer()
         zj = jnp.asarray(z)
@@ -241,6 +278,7 @@ def lbfgs(
         state = optax.tree.set(state, value=jnp.asarray(c), grad=jnp.asarray(J.T @ r))
         converged = gauss_newton_decrement(r, J) < loss_tol
         it = 0
+        predicted = None
         fresh = carry is None or carry.get("state") is None  # memory empty: a gradient step
         while it < max_iter and not converged:
             z_new, new_state, value, _, n_ls = _lbfgs_step(zj, state, handle)
@@ -259,24 +297,8 @@ def lbfgs(
                 # (unit-bounded) gradient step before calling this the jitter floor
                 state = optax.tree.set(opt.init(zj), value=jnp.asarray(c), grad=jnp.asarray(J.T @ r))
                 fresh = restart = True
-            K, mu = (float(v) for v in L.to_physical(np.asarray(zj)))
-            if history is not None:
-                history.append(
-                    {
-                        "stage": tag,
-                        "iteration": it,
-                        "loss": c,
-                        "K": K,
-                        "mu": mu,
-                        "linesearch_steps": int(n_ls),
-                        "evaluations": host.evaluations,
-                        "gn_decrement": predicted if accepted else None,
-                        "restart": restart,
-                        "accepted": bool(accepted),
-                    }
-                )
-            if progress is not None:
-                progress(tag, it, max_iter, c, K, mu)
+            step = {"linesearch_steps": int(n_ls), "evaluations": host.evaluations, "restart": restart}
+            _report(history, progress, (tag, it, max_iter), zj, c, accepted, predicted, step)
             if (not accepted and not restart) or (accepted and predicted < loss_tol):
                 converged = True
         if carry is not None:
@@ -368,17 +390,18 @@ def levenberg_marquardt(
     ½χ² above the optimum, benchmarks/identify_lm.py.) xtol, ftol: also stop when an
     accepted step moves |Δz|∞ < xtol *and* the decrement is below 10·loss_tol, or
     lowers the cost by less than ftol relative (0: off)."""
-    z = np.clip(np.asarray(z0, float), L.Z_LOWER, L.Z_UPPER)
+    z = np.clip(np.asarray(z0, float), C.Z_LOWER, C.Z_UPPER)
     with HostObjective(problem, window_s) as host:
         r, J, c = host.evaluate(z)
         if not math.isfinite(c):
-            raise tbsjax.SimulationError(f"fit: the model failed at the start K = {L.to_physical(z)[0]:.3g}")
+            raise tbsjax.SimulationError(f"fit: the model failed at the start K = {C.to_physical(z)[0]:.3g}")
         args = (jnp.asarray(host.handle, jnp.int64), jnp.zeros(r.size))
         zj = jnp.asarray(z)
         state = _lm_init(zj, args)
         zj, state = _lm_step(zj, state, args)  # first step: evaluates z0 (cached), accepted
         it = 0
         rejected_in_row = 0
+        predicted = None
         converged = gauss_newton_decrement(r, J) < loss_tol
         n_acc = int(state.num_accepted_steps)
         while it < max_iter and not converged:
@@ -397,22 +420,8 @@ def levenberg_marquardt(
                 rejected_in_row = 0
             else:
                 rejected_in_row += 1
-            K, mu = (float(v) for v in L.to_physical(np.asarray(zj)))
-            if history is not None:
-                history.append(
-                    {
-                        "stage": tag,
-                        "iteration": it,
-                        "loss": c,
-                        "K": K,
-                        "mu": mu,
-                        "accepted": bool(accepted),
-                        "evaluations": host.evaluations,
-                        "gn_decrement": predicted if accepted else None,
-                    }
-                )
-            if progress is not None:
-                progress(tag, it, max_iter, c, K, mu)
+            step = {"evaluations": host.evaluations}
+            _report(history, progress, (tag, it, max_iter), zj, c, accepted, predicted, step)
             if accepted and (predicted < loss_tol or rel < ftol or (dz < xtol and predicted < 10 * loss_tol)):
                 converged = True
                 break

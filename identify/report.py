@@ -4,7 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from .traces import CHANNELS
+from .records import CHANNELS
+
+__all__ = [
+    "common_truth",
+    "fitted_channels",
+    "load_truthful_campaign",
+    "offset_starts",
+    "plot_fit",
+    "result_dict",
+    "table",
+]
 
 
 def common_truth(traces):
@@ -26,7 +36,7 @@ def load_truthful_campaign(files=None, pattern="data/rig_*.csv"):
     stand-ins); for benchmarks, which need a stated common truth to score against."""
     import glob
 
-    from .traces import read_trace
+    from .records import read_trace
 
     traces = [read_trace(f) for f in (files or sorted(glob.glob(pattern)))]
     truth = common_truth(traces)
@@ -79,6 +89,8 @@ def result_dict(result, unc, traces) -> dict:
             for t in traces
         ],
         "units": {"K": "N/m^1.5", "mu": "N*s/m^2 (damping exponent n = 1)"},
+        "faults": [{"file": str(t.path), **f} for t, f in zip(traces, result.faults)],
+        "methods": result.problem.methods() if result.problem is not None else [],
     }
 
 
@@ -133,40 +145,20 @@ def table(out: dict) -> str:
     return "\n".join(lines)
 
 
-def fitted_channels(result, problem=None):
-    """[(trace, fitted (3, N) or None)] at the optimum: the model = measured − r/w from the
-    residuals r = w·(measured − model) of each record's model (one revolution each for a
-    quasi-steady record, warm-started from the fit's last orbit). A record fitted
-    by its cycle statistics (a quasi-steady record that does not repeat) has no pointwise
-    model: None. Masked samples are NaN."""
-    problem = problem if problem is not None else result.problem
-    if hasattr(problem, "data"):  # run-ups: fitting.Problem, one compiled model per chain
-        out = []
-        for j, d in enumerate(problem.data):
-            r, _ = problem.models[j].residuals_and_jacobian(result.z, d)
-            fitted = np.where(
-                d.mask, np.asarray(d.measured) - np.asarray(d.sigma)[:, None] * r.reshape(3, -1), np.nan
-            )
-            out.append((d.trace, fitted))
-        return out
-    out = []  # quasi-steady: steady.SteadyProblem, one model per record
-    for rec, part, (a, b) in zip(problem.records, problem.parts, problem.blocks()):
-        if b - a != 3 * rec.trace.n:  # cycle statistics: no pointwise model
-            out.append((rec.trace, None))
-            continue
-        r = np.asarray(part.residuals(np.asarray(result.z))).reshape(3, -1)
-        w = rec.weight
-        with np.errstate(divide="ignore", invalid="ignore"):
-            fitted = np.where(w > 0, rec.measured - r / w, np.nan)
-        out.append((rec.trace, fitted))
-    return out
+def fitted_channels(result):
+    """[(trace, fitted (3, N) or None)] at the optimum: each record model's prediction
+    (identify.problem.RecordModel.prediction; None for cycle statistics, which have no
+    pointwise model). Masked samples are NaN."""
+    problem = result.problem
+    return [(m.record.trace, m.prediction(np.asarray(result.z))) for m in problem.models]
 
 
-def plot_fit(result, traces, path, problem=None):
-    """Measured vs fitted α, ÿ3, M_d per record (columns) and the loss history."""
+def plot_fit(result, traces, path):
+    """Measured vs fitted α, ÿ3, M_d per record (columns) and the loss history; writes a
+    PNG to path."""
     from tbsjax.io import subplots
 
-    pairs = fitted_channels(result, problem)
+    pairs = fitted_channels(result)
     n = len(pairs)
     fig, axes = subplots(4, n, figsize=(2.6 * n + 1, 8.5), squeeze=False)
     labels = {"alpha": "α (mrad)", "y3_ddot": "ÿ3 (m/s²)", "Md": "M_d (N·m)"}

@@ -18,9 +18,12 @@ is silent; see docs/identify.md):
   interval. Additive white Gaussian noise (std per channel) comes last, so the
   residuals of a fit are independent with known variances.
 
-The optional zero-phase 40 Hz smoothing the paper uses for its Fig. 14 is
-:func:`smooth_for_display`: applied to plots only, because smoothing measured data
-before a fit would correlate its noise and void the Fisher covariance.
+Measured data are never smoothed before a fit (the paper's zero-phase 40 Hz smoothing
+of its Fig. 14 would correlate the noise and void the Fisher covariance).
+
+This is the one chain: the run-up model, the periodic model (over one preceding
+revolution of the orbit, so the filters start in their periodic state), the
+statistics model and the stand-ins all pass their signals through :func:`measure`.
 
 Shapes: fine-grid signals (N·m,), sampled signals (N,), with N samples and
 m = ``oversample``.
@@ -33,21 +36,36 @@ from dataclasses import asdict, dataclass
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from tbsjax import InputError
+
+__all__ = [
+    "IDEAL",
+    "SensorChain",
+    "alpha_noise_from_eddy",
+    "block_mean",
+    "fine_times",
+    "first_order_lowpass",
+    "measure",
+]
 
 
 @dataclass(frozen=True)
 class SensorChain:
-    """Static description of the signal chain (hashable: part of the compiled fit)."""
+    """Static description of the signal chain (hashable: part of the compiled fit).
+
+    Attributes:
+        oversample: m, model points per sample interval of the integrating ADC.
+        eddy_spacing_m: L, the distance between the two eddy-current sensors, m.
+        accel_cutoff_hz: the accelerometer's first-order low-pass, Hz (None: no filter).
+        torque_cutoff_hz: the torque channel's first-order lag, Hz (None: no filter).
+        alpha_from_eddy: α read as (d₂ − d₁)/L = sin α (False: α itself).
+    """
 
     oversample: int = 4
     eddy_spacing_m: float = 0.10
-    #: None: no filter (the channel is the physical quantity)
     accel_cutoff_hz: float | None = 500.0
     torque_cutoff_hz: float | None = 25.0
-    #: α read as (d₂ − d₁)/L = sin α by two eddy sensors; False: α itself
     alpha_from_eddy: bool = True
 
     def __post_init__(self):
@@ -145,24 +163,3 @@ def measure(fine: dict, dt_fine, chain: SensorChain) -> dict:
 def alpha_noise_from_eddy(sigma_displacement_m, chain: SensorChain):
     """σ_α (rad) of α = (d₂ − d₁)/L from two independent sensors of std σ_d (m)."""
     return math.sqrt(2.0) * sigma_displacement_m / chain.eddy_spacing_m
-
-
-def add_noise(clean: dict, noise_std: dict, rng: np.random.Generator) -> dict:
-    """Clean sampled channels plus independent Gaussian noise of the given std (SI)."""
-    return {k: np.asarray(v) + noise_std[k] * rng.standard_normal(np.shape(v)) for k, v in clean.items()}
-
-
-def smooth_for_display(x, dt, cutoff_hz=40.0):
-    """Zero-phase smoothing (first-order low-pass forward then backward), for plots."""
-    x = np.asarray(x, float)
-    a = math.exp(-2.0 * math.pi * cutoff_hz * dt)
-    y = np.empty_like(x)
-    acc = x[0]
-    for i, v in enumerate(x):
-        acc = a * acc + (1 - a) * v
-        y[i] = acc
-    acc = y[-1]
-    for i in range(len(y) - 1, -1, -1):
-        acc = a * acc + (1 - a) * y[i]
-        y[i] = acc
-    return y

@@ -9,7 +9,15 @@ import numpy as np
 
 from tbsjax import InputError, Params
 
-from . import loss as L
+from . import coords as C
+
+__all__ = [
+    "START_RESTITUTION",
+    "hertz_stiffness",
+    "mu_for_start",
+    "physics_start",
+    "start_lattice",
+]
 
 #: start lattice: K from 1/1000 to 10× the start's (real joints are softer than Hertz's
 #: rigid-support value by the compliance of pins and bearings), z_D ± 5 (restitution
@@ -65,4 +73,4 @@ def start_lattice(
     a = np.linspace(k_decades[0] * math.log(10.0), k_decades[1] * math.log(10.0), shape[0])
     b = np.linspace(-d_span, d_span, shape[1])
     pts = np.stack(np.meshgrid(a, b, indexing="ij"), axis=-1).reshape(-1, 2) + np.asarray(z_start)
-    return np.clip(pts, L.Z_LOWER, L.Z_UPPER)
+    return np.clip(pts, C.Z_LOWER, C.Z_UPPER)

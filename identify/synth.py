@@ -22,9 +22,30 @@ import tbsjax
 from tbsjax import InputError, Params, SolverConfig, solve_cycles
 from tbsjax.model import energy_loss
 
-from .loss import FIT_SCENE
+from .records import CHANNELS, REQUIRED, write_trace
+from .runup import FIT_SCENE
 from .sensors import SensorChain, fine_times, measure
-from .traces import CHANNELS, REQUIRED, write_trace
+
+__all__ = [
+    "NOISE_FRACTION",
+    "QS_CONDITIONS",
+    "QS_RECORD_CYCLES",
+    "QS_SOLVER",
+    "RIG_CONDITIONS",
+    "SAMPLE_RATE_HZ",
+    "SYNTH_SOLVER",
+    "TRUE_K",
+    "TRUE_MU",
+    "WINDOW_S",
+    "SynthSpec",
+    "clean_channels",
+    "make_quasi_steady_files",
+    "make_trace_files",
+    "noise_levels",
+    "quasi_steady_record",
+    "sample_times",
+    "settle",
+]
 
 #: the rig's conditions (paper §6): clearance (mm) × crank speed (rpm)
 RIG_CONDITIONS = tuple((c, r) for c in (0.07, 0.13) for r in (75.0, 183.0, 429.0))
@@ -34,7 +55,7 @@ TRUE_K = 2.0e9
 TRUE_MU = 7.83e7
 #: noise std as a fraction of each clean channel's range (M_d from motor power is noisier)
 NOISE_FRACTION = {"alpha": 0.02, "y3_ddot": 0.02, "Md": 0.04}
-#: generation solver: same method, 1000× tighter tolerance than identify.loss.FIT_SOLVER
+#: generation solver: same method, 1000× tighter tolerance than identify.runup.FIT_SOLVER
 #: the recorded window: the first 0.15 s of the run-up (about one crank cycle at 429 rpm,
 #: where the rattling motion is still deterministic; see docs/identify.md) at 1 kHz
 WINDOW_S = 0.15
@@ -70,12 +91,7 @@ def clean_channels(spec: SynthSpec, *, solver: SolverConfig = SYNTH_SOLVER):
     p = Params.from_rig(clearance_mm=spec.clearance_mm, rpm=spec.rpm, K=spec.K, mu=spec.mu)
     t = sample_times(spec)
     t_fine = fine_times(t, spec.chain.oversample)
-    sol = _solve(p, t_fine, solver)
-    if not bool(sol.ok):
-        raise tbsjax.SimulationError(
-            f"synth: solve failed at {spec.clearance_mm} mm, {spec.rpm} rpm "
-            f"({tbsjax.solve.status_name(sol.status)} after {int(sol.steps)} steps)"
-        )
+    sol = _solve(p, t_fine, solver, what="run-up")
     clean = measure(sol.observables, t_fine[1] - t_fine[0], spec.chain)
     theta1 = float(p.theta10) + float(p.omega) * t
     return {k: np.asarray(v) for k, v in clean.items()}, theta1
@@ -84,13 +100,24 @@ def clean_channels(spec: SynthSpec, *, solver: SolverConfig = SYNTH_SOLVER):
 _SOLVE = {}
 
 
-def _solve(p, t_fine, solver):
-    key = (solver, t_fine.shape)
+def _solve(p, t_save, solver, *, what, y0=None, adjoint="recursive"):
+    """The stand-in's solve (compiled once per solver, grid and start kind) saving at
+    t_save from y0 (None: the paper's centred start); SimulationError if it fails."""
+    key = (solver, np.shape(t_save), y0 is None, adjoint)
     if key not in _SOLVE:
         _SOLVE[key] = jax.jit(
-            lambda pp, ts: solve_cycles(pp, 1.0, scene=FIT_SCENE, solver=solver, samples=2, t_save=ts)
+            lambda pp, ts, yy: solve_cycles(
+                pp, 1.0, scene=FIT_SCENE, solver=solver, samples=2, t_save=ts, y0=yy, adjoint=adjoint
+            )
         )
-    return _SOLVE[key](p, jnp.asarray(t_fine))
+    sol = _SOLVE[key](p, jnp.asarray(t_save), None if y0 is None else jnp.asarray(y0))
+    if not bool(sol.ok):
+        raise tbsjax.SimulationError(
+            f"synth: {what} solve failed at {float(p.r0) / tbsjax.MM:g} mm, "
+            f"{float(p.omega) / tbsjax.RPM:g} rpm ({tbsjax.solve.status_name(sol.status)} after "
+            f"{int(sol.steps)} steps)"
+        )
+    return sol
 
 
 def noise_levels(clean: dict, fractions: dict = NOISE_FRACTION) -> dict:
@@ -116,8 +143,7 @@ def make_trace_files(
 
     File names: {prefix}_{clearance µm}um_{rpm}rpm.csv (+ .json). Seeds: trace k uses
     numpy's default_rng([seed, k]), so each file is reproducible on its own."""
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InputError(f"seed: must be an integer >= 0, got {seed!r}")
+    _check_seed(seed)
     if not 0 < window_s <= 20:
         raise InputError(f"window_s: must be in (0, 20] s, got {window_s!r}")
     if not 10 <= sample_rate_hz <= 1e6:
@@ -139,16 +165,11 @@ def make_trace_files(
         clean, theta1 = clean_channels(spec)
         std = noise_levels(clean)
         noisy = _add_noise(clean, std, np.random.default_rng([seed, k]))
-        p = Params.from_rig(clearance_mm=spec.clearance_mm, rpm=spec.rpm, K=spec.K, mu=spec.mu)
-        loss = float(energy_loss(p))
         sidecar = {
             "start": "paper §5 initial state (nominal mechanism, shaft centred) at t = 0",
             "theta10_rad": 0.0,
             "window_s": spec.window_s,
-            "sensors": chain.to_dict(),
-            "noise_std": {REQUIRED[c]: std[c] for c in CHANNELS},
-            "noise_fraction_of_range": {REQUIRED[c]: NOISE_FRACTION[c] for c in CHANNELS},
-            "truth": {"K": spec.K, "mu": spec.mu, "n": 1.0, "energy_loss_1cm_s": loss},
+            **_stated(chain, std, spec.clearance_mm, spec.rpm, spec.K, spec.mu),
             "generator": {
                 "command": command or f"identify synth --out {out_dir} --seed {seed}",
                 "seed": seed,
@@ -157,26 +178,41 @@ def make_trace_files(
             },
         }
         name = f"{prefix}_{int(round(spec.clearance_mm * 1000)):03d}um_{int(round(spec.rpm))}rpm.csv"
-        paths = write_trace(
-            out / name,
-            t=sample_times(spec),
-            theta1=theta1,
-            channels=noisy,
-            clearance_mm=spec.clearance_mm,
-            rpm=spec.rpm,
-            sidecar=sidecar,
-        )
+        cond = (spec.clearance_mm, spec.rpm)
+        path = _write(out / name, sample_times(spec), theta1, noisy, cond, sidecar)
         progress(
-            f"wrote {paths[0]} ({spec.n_samples} samples, noise "
+            f"wrote {path} ({spec.n_samples} samples, noise "
             + ", ".join(f"{c} {std[c]:.3g}" for c in CHANNELS)
             + ")"
         )
-        written.append(paths[0])
+        written.append(path)
     return written
 
 
 def _add_noise(clean, std, rng):
     return {c: clean[c] + std[c] * rng.standard_normal(clean[c].shape) for c in CHANNELS}
+
+
+def _stated(chain, std, clearance_mm, rpm, K, mu) -> dict:
+    """The sidecar keys every stand-in states: its chain, noise and truth."""
+    p = Params.from_rig(clearance_mm=clearance_mm, rpm=rpm, K=K, mu=mu)
+    return {
+        "sensors": chain.to_dict(),
+        "noise_std": {REQUIRED[c]: std[c] for c in CHANNELS},
+        "noise_fraction_of_range": {REQUIRED[c]: NOISE_FRACTION[c] for c in CHANNELS},
+        "truth": {"K": float(K), "mu": float(mu), "n": 1.0, "energy_loss_1cm_s": float(energy_loss(p))},
+    }
+
+
+def _write(path, t, theta1, channels, condition, sidecar, **kw) -> Path:
+    clearance_mm, rpm = condition
+    kw.update(t=t, theta1=theta1, channels=channels, clearance_mm=clearance_mm, rpm=rpm, sidecar=sidecar)
+    return write_trace(path, **kw)[0]
+
+
+def _check_seed(seed):
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"seed: must be an integer >= 0, got {seed!r}")
 
 
 # --- quasi-steady records (what a rig records: settled motion, unknown state) --------------
@@ -202,43 +238,22 @@ QS_LEAD_S = 0.1
 QS_ENCODER_COUNTS = 4096
 
 
-def _qs_solve(p, t_save, y0, solver=QS_SOLVER):
-    key = ("qs", solver, t_save.shape)
-    if key not in _SOLVE:
-        _SOLVE[key] = jax.jit(
-            lambda pp, ts, yy: solve_cycles(
-                pp, 1.0, scene=FIT_SCENE, solver=solver, samples=2, t_save=ts, y0=yy, adjoint="forward"
-            )
-        )
-    sol = _SOLVE[key](p, jnp.asarray(t_save), jnp.asarray(y0))
-    if not bool(sol.ok):
-        raise tbsjax.SimulationError(
-            f"synth: quasi-steady solve failed at {float(p.r0) / tbsjax.MM:g} mm, "
-            f"{float(p.omega) / tbsjax.RPM:g} rpm ({tbsjax.solve.status_name(sol.status)} after "
-            f"{int(sol.steps)} steps)"
-        )
-    return sol
-
-
-def settle(
-    p,
-    sample_rate_hz,
-    noise_fractions=NOISE_FRACTION,
-    *,
-    margin=QS_SETTLE_MARGIN,
-    chunk=QS_CHUNK_CYCLES,
-    max_cycles=QS_MAX_CYCLES,
-    solver=QS_SOLVER,
-    progress=None,
-):
+def settle(p, sample_rate_hz, *, solver=QS_SOLVER, progress=None):
     """Simulate whole crank cycles from the paper's §5 start until the motion has settled.
 
     Each cycle is observed on the same phase grid (j/f_s after its start, j < f_s·T), so
     cycle k and k − 1 are compared sample by sample: the change Δ_k = max over channels
     of max |x_k − x_{k−1}| / σ (σ = the noise std the record will get). Settled at the
-    first cycle k with Δ_k < margin. Returns (state at the end of the settled cycle
-    (n_states,), cycles simulated, settled: bool, [Δ_k per cycle]); a motion that has not
-    settled after max_cycles (rattling) returns the state after max_cycles."""
+    first cycle k with Δ_k < QS_SETTLE_MARGIN, checked after each QS_CHUNK_CYCLES. Returns
+    (state at the end of the settled cycle (n_states,), cycles simulated, settled: bool,
+    [Δ_k per cycle]); a motion that has not settled after QS_MAX_CYCLES (rattling)
+    returns the state after those."""
+    noise_fractions, margin, chunk, max_cycles = (
+        NOISE_FRACTION,
+        QS_SETTLE_MARGIN,
+        QS_CHUNK_CYCLES,
+        QS_MAX_CYCLES,
+    )
     T = float(p.period)
     grid = np.arange(int(T * sample_rate_hz)) / sample_rate_hz  # one cycle's phase grid
     t_save = (np.arange(chunk)[:, None] * T + np.concatenate([grid, [T]])[None, :]).reshape(-1)
@@ -246,7 +261,7 @@ def settle(
     changes, prev, std, done = [], None, None, 0
     while done < max_cycles:
         # θ1(t) = θ10 + ωt: a solve restarted at a cycle end from its state is the same motion
-        sol = _qs_solve(p, t_save, y, solver)
+        sol = _solve(p, t_save, solver, what="quasi-steady", y0=y, adjoint="forward")
         obs = np.stack([np.asarray(sol.observables[c]) for c in CHANNELS]).reshape(3, chunk, -1)
         y = np.asarray(sol.y)[-1]
         cycles = obs[:, :, :-1]  # (3, chunk, n_grid): the grid without each cycle's end
@@ -269,28 +284,19 @@ def settle(
     return y, done, False, changes
 
 
-def quasi_steady_record(
-    clearance_mm,
-    rpm,
-    *,
-    seed=0,
-    index=0,
-    K=TRUE_K,
-    mu=TRUE_MU,
-    cycles=None,
-    sample_rate_hz=SAMPLE_RATE_HZ,
-    chain: SensorChain = SensorChain(),
-    progress=None,
-):
-    """One quasi-steady stand-in: (t_s, θ1, noisy channels, noise std, info).
+def quasi_steady_record(spec: SynthSpec, *, seed=0, index=0, cycles=None, progress=None):
+    """One quasi-steady stand-in of spec's condition, truth, rate and chain (its window_s
+    is not used): (t_s, θ1, noisy channels, noise std, info).
 
     Settled by :func:`settle`; then a record of `cycles` crank cycles (default
     QS_RECORD_CYCLES) starting at a random crank phase, on a rig clock with a random
     origin, the θ1 column an encoder's unwrapped angle (a random whole number of earlier
-    revolutions, QS_ENCODER_COUNTS counts per revolution), passed through `chain`
+    revolutions, QS_ENCODER_COUNTS counts per revolution), passed through spec.chain
     (filters running since QS_LEAD_S before the first sample), plus white noise of
     NOISE_FRACTION of each clean channel's range. All randomness from
     numpy.random.default_rng([seed, index])."""
+    clearance_mm, rpm, K, mu = spec.clearance_mm, spec.rpm, spec.K, spec.mu
+    sample_rate_hz, chain = spec.sample_rate_hz, spec.chain
     rng = np.random.default_rng([seed, index])
     p = Params.from_rig(clearance_mm=clearance_mm, rpm=rpm, K=K, mu=mu)
     T, omega = float(p.period), float(p.omega)
@@ -304,7 +310,7 @@ def quasi_steady_record(
     n_lead = int(round(QS_LEAD_S * sample_rate_hz))
     t_samples_model = t_first + dt * np.arange(-n_lead, n)
     t_fine = np.asarray(fine_times(t_samples_model, chain.oversample))
-    sol = _qs_solve(p, t_fine, y)
+    sol = _solve(p, t_fine, QS_SOLVER, what="quasi-steady", y0=y, adjoint="forward")
     clean = measure(sol.observables, t_fine[1] - t_fine[0], chain)
     clean = {c: np.asarray(v)[n_lead:] for c, v in clean.items()}
     std = noise_levels(clean)
@@ -347,31 +353,17 @@ def make_quasi_steady_files(
     default_rng([seed, k]), k = its condition's index in QS_CONDITIONS (others: 8, 9, …
     in order), so each record regenerates alone with the same bytes:
     ``identify synth --quasi-steady --out DIR --clearance-mm 0.13 --rpm 300``."""
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InputError(f"seed: must be an integer >= 0, got {seed!r}")
+    _check_seed(seed)
     out = Path(out_dir)
     written = []
     extra = itertools.count(len(QS_CONDITIONS))
     for clearance_mm, rpm in conditions:
         cond = (float(clearance_mm), float(rpm))
         k = QS_CONDITIONS.index(cond) if cond in QS_CONDITIONS else next(extra)
-        t, theta1, noisy, std, info = quasi_steady_record(
-            float(clearance_mm),
-            float(rpm),
-            seed=seed,
-            index=k,
-            K=K,
-            mu=mu,
-            sample_rate_hz=sample_rate_hz,
-            chain=chain,
-            progress=progress,
-        )
-        p = Params.from_rig(clearance_mm=clearance_mm, rpm=rpm, K=K, mu=mu)
+        spec = SynthSpec(*cond, float(K), float(mu), sample_rate_hz=float(sample_rate_hz), chain=chain)
+        t, theta1, noisy, std, info = quasi_steady_record(spec, seed=seed, index=k, progress=progress)
         sidecar = {
-            "sensors": chain.to_dict(),
-            "noise_std": {REQUIRED[c]: std[c] for c in CHANNELS},
-            "noise_fraction_of_range": {REQUIRED[c]: NOISE_FRACTION[c] for c in CHANNELS},
-            "truth": {"K": float(K), "mu": float(mu), "n": 1.0, "energy_loss_1cm_s": float(energy_loss(p))},
+            **_stated(chain, std, clearance_mm, rpm, K, mu),
             "generator": {
                 "command": command or f"identify synth --quasi-steady --out {out_dir} --seed {seed}",
                 "seed": seed,
@@ -389,19 +381,10 @@ def make_quasi_steady_files(
             },
         }
         name = f"{prefix}_{int(round(clearance_mm * 1000)):03d}um_{int(round(rpm)):03d}rpm.csv"
-        paths = write_trace(
-            out / name,
-            t=t,
-            theta1=theta1,
-            channels=noisy,
-            clearance_mm=clearance_mm,
-            rpm=rpm,
-            sidecar=sidecar,
-            digits_time=12,
-        )
+        path = _write(out / name, t, theta1, noisy, (clearance_mm, rpm), sidecar, digits_time=12)
         progress(
-            f"wrote {paths[0]} ({len(t)} samples, {info['record_cycles']:g} cycles after "
+            f"wrote {path} ({len(t)} samples, {info['record_cycles']:g} cycles after "
             f"{info['settle_cycles']} settling cycles{'' if info['settled'] else ' (not settled to the margin: recorded after the most cycles)'})"
         )
-        written.append(paths[0])
+        written.append(path)
     return written

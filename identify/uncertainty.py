@@ -5,7 +5,7 @@ information of the fit coordinates z is F = JᵀJ (J = ∂r/∂z from the fit's 
 forward-mode evaluation) and Cov(ẑ) ≈ s²·F⁻¹. s² = max(1, χ²/(n − 2)): when the
 residuals are larger than the stated noise (model error, wrong σ) the intervals
 widen by the reduced χ², never shrink. z maps linearly to (ln K, ln μ)
-(identify.loss.LOG_JACOBIAN), so intervals are symmetric in log space:
+(identify.coords.LOG_JACOBIAN), so intervals are symmetric in log space:
 K·exp(±1.96 sd), asymmetric in K.
 
 A parameter is reported **not identifiable** when its 95% interval spans more than a
@@ -28,7 +28,23 @@ import numpy as np
 
 from tbsjax import Params
 
-from . import loss as L
+from . import coords as C
+
+__all__ = [
+    "MAX_CHI2_REDUCED",
+    "MAX_CONDITION",
+    "MAX_RATIO",
+    "MIN_ENERGY_LOSS",
+    "Z95",
+    "ParameterEstimate",
+    "Uncertainty",
+    "analyse",
+    "covariance",
+    "damping_force",
+    "energy_loss_of",
+    "insensitivity_reasons",
+    "profiled_information",
+]
 
 Z95 = 1.959963984540054
 MAX_RATIO = 3.0
@@ -113,20 +129,20 @@ def covariance(J: np.ndarray, r: np.ndarray):
 def analyse(z, J, r) -> Uncertainty:
     """Intervals and identifiability at the optimum z (2,) with J (R, 2), r (R,)."""
     cov_z, chi2_red, scale, cond = covariance(J, r)
-    A = L.LOG_JACOBIAN
+    A = C.LOG_JACOBIAN
     # the weakest direction of the information in (ln K, ln μ): who is near-singular
     J_log = J @ np.linalg.inv(A)
     w, vecs = np.linalg.eigh(J_log.T @ J_log)
     weak = np.abs(vecs[:, 0])
     cov_log = A @ cov_z @ A.T
-    K, mu = (float(v) for v in L.to_physical(np.asarray(z)))
+    K, mu = (float(v) for v in C.to_physical(np.asarray(z)))
     sd = np.sqrt(np.maximum(np.diag(cov_log), 0.0))
     corr = (
         float(cov_log[0, 1] / (sd[0] * sd[1]))
         if sd[0] > 0 and sd[1] > 0 and np.isfinite(sd).all()
         else float("nan")
     )
-    at_bound = (np.asarray(z) <= L.Z_LOWER + 1e-6) | (np.asarray(z) >= L.Z_UPPER - 1e-6)
+    at_bound = (np.asarray(z) <= C.Z_LOWER + 1e-6) | (np.asarray(z) >= C.Z_UPPER - 1e-6)
     loss_1cm = energy_loss_of(K, mu)
     ests = []
     for i, (name, value) in enumerate((("K", K), ("mu", mu))):
@@ -139,7 +155,7 @@ def analyse(z, J, r) -> Uncertainty:
         if cond > MAX_CONDITION and weak[i] > 0.3:
             reasons.append(f"Fisher information near-singular (condition {cond:.2g})")
         # K = K_REF e^{z_K} moves with z_K only; μ = μ_REF e^{z_D + 0.8 z_K} with both, so a
-        # z_K pinned on the box pins μ's estimate too (issue 16: this read at_bound[1] twice)
+        # z_K pinned on the box pins μ's estimate too
         if at_bound[i] or (i == 1 and at_bound[0]):
             reasons.append("estimate on the search box edge")
         if chi2_red > MAX_CHI2_REDUCED:
@@ -157,26 +173,6 @@ def analyse(z, J, r) -> Uncertainty:
             )
         ests.append(ParameterEstimate(name, value, (lo, hi), not reasons, "; ".join(reasons), s))
     return Uncertainty(ests[0], ests[1], corr, cov_log, cov_z, chi2_red, scale, cond, loss_1cm)
-
-
-def secant_jacobian(residuals, z, J, *, scale: float = 1.0):
-    """Central differences of the residuals over ±scale standard deviations of each fit
-    coordinate (sd from the forward-mode J). (R, 2).
-
-    The forward-mode J is the derivative of the *discrete* adaptive solve: exact for
-    it, but the step-size controller makes it jitter from point to point (its sd
-    changes by ~±15% between noise seeds whose optima differ by 1e-3). The secant
-    over ±1 sd measures the residuals' response over the range the interval is about,
-    and averages that jitter out. residuals: z -> (R,)."""
-    F = J.T @ J
-    sd = np.sqrt(np.diag(np.linalg.pinv(F)))
-    sd = np.where(np.isfinite(sd) & (sd > 0), np.minimum(sd, 1.0), 1e-3) * scale
-    cols = []
-    for i in range(2):
-        e = np.zeros(2)
-        e[i] = sd[i]
-        cols.append((residuals(z + e) - residuals(z - e)) / (2 * sd[i]))
-    return np.stack(cols, axis=1)
 
 
 def profiled_information(J_theta: np.ndarray, J_states: np.ndarray) -> np.ndarray:
@@ -199,3 +195,45 @@ def profiled_information(J_theta: np.ndarray, J_states: np.ndarray) -> np.ndarra
     Q = Q[:, keep]
     P = J_theta - Q @ (Q.T @ J_theta)
     return P.T @ P
+
+
+#: a record alone that leaves a parameter's ln-sd above half of ln(MAX_RATIO)/1.96 is
+#: named as insensitive to it
+MAX_RATIO_FOR_WORDS = 3.0
+
+
+def insensitivity_reasons(problem, J: np.ndarray, unc: Uncertainty) -> dict:
+    """Words for a parameter that is not identifiable: which records carry (almost) no
+    information on it.
+
+    Args:
+        problem: the fitted identify.problem.Problem (its models in order).
+        J: (n_residuals, 2) the Jacobian at the optimum, weighted rows only, stacked in
+            the problem's order.
+        unc: the analysis of that fit.
+
+    Returns:
+        {"K": str, "mu": str} for the parameters not identifiable (empty otherwise).
+    """
+    J_log = J @ np.linalg.inv(C.LOG_JACOBIAN)  # columns: ∂r/∂ln K, ∂r/∂ln μ
+    out = {}
+    for i, (name, est, word) in enumerate((("K", unc.K, "stiffness"), ("mu", unc.mu, "damping"))):
+        if est.identifiable:
+            continue
+        k = 0
+        parts = []
+        for model in problem.models:
+            n = int(model.used().sum())
+            info = float(np.sum(J_log[k : k + n, i] ** 2))
+            k += n
+            sd = 1.0 / math.sqrt(info) if info > 0 else math.inf
+            tr = model.record.trace
+            what = {"periodic": "settled orbit", "statistics": "cycle statistics"}.get(model.method, "run-up")
+            if sd > 0.5 * math.log(MAX_RATIO_FOR_WORDS) / 1.96:
+                parts.append(
+                    f"the {what} at {tr.rpm:g} rpm ({tr.clearance_mm:g} mm) "
+                    f"is insensitive to {word} (alone: sd of ln {name} {sd:.2g})"
+                )
+        if parts:
+            out[name] = f"{'μ' if name == 'mu' else name}: " + "; ".join(parts)
+    return out

@@ -23,7 +23,6 @@ from .model import UNITS as UNITS
 from .model import Params as Params
 from .model import Scene as Scene
 from .model import nominal as nominal
-from .periodic import ORBIT_STATUS as ORBIT_STATUS
 from .periodic import PeriodicOrbit as PeriodicOrbit
 from .periodic import flow as flow
 from .periodic import flow_with_sensitivities as flow_with_sensitivities
@@ -43,7 +42,6 @@ __all__ = [
     "InputError",
     "MM",
     "OBSERVABLES",
-    "ORBIT_STATUS",
     "Params",
     "PeriodicOrbit",
     "RPM",

@@ -246,13 +246,13 @@ def test_cli_stand_in_trace_is_written(tmp_path, capsys, monkeypatch):
     assert side["rpm"] == pytest.approx(75.0) and side["samples"] == 8
 
 
-# --- trace files (identify.traces.read_trace) ----------------------------------------------
+# --- trace files (identify.records.read_trace) ---------------------------------------------
 
 
 @pytest.fixture(scope="module")
 def traces():
-    """tbsjax.identify.traces (a broken import fails these tests, it does not skip them)."""
-    import tbsjax.identify.traces as traces
+    """tbsjax.identify.records (a broken import fails these tests, it does not skip them)."""
+    import tbsjax.identify.records as traces
 
     return traces
 

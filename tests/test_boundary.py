@@ -1,4 +1,5 @@
-"""identify, studies and benchmarks use tbsjax's public faces only.
+"""identify, studies and benchmarks use tbsjax's public faces only, and benchmarks use
+tbsjax.identify's public names only (a module's ``__all__``).
 
 Every ``from tbsjax... import name``, ``import tbsjax...`` and ``tbsjax.x.y`` attribute
 chain in those folders is read from the source (ast, nothing is imported from them) and
@@ -19,10 +20,6 @@ FOLDERS = ("identify", "studies", "benchmarks")
 OWN = ("tbsjax.identify", "tbsjax.studies")
 #: uses that remain, each with its reason; the test fails when one is no longer needed
 KNOWN = {
-    (
-        "identify/steady.py",
-        "private module tbsjax._compat",
-    ): "the quasi-steady model still runs its own solves (to move onto tbsjax.periodic)",
     (
         "benchmarks/accuracy.py",
         "private name tbsjax.model._equations",
@@ -111,6 +108,36 @@ def test_uses_only_public_tbsjax(path):
     assert not stale, f"{rel}: no longer needed, remove from KNOWN: {stale}"
 
 
+def _identify_violation(module: str, name: str) -> str | None:
+    """A benchmark's use of tbsjax.identify: a public module and a name in its __all__
+    (or, from the package, a public module)."""
+    if any(part.startswith("_") for part in module.split(".")) or name.startswith("_"):
+        return f"private name {module}.{name}"
+    mod = importlib.import_module(module)
+    if name in getattr(mod, "__all__", ()):
+        return None
+    if module == "tbsjax.identify":
+        try:
+            importlib.import_module(f"{module}.{name}")
+            return None
+        except ImportError:
+            pass
+    return f"{module}.{name} is not in {module}.__all__"
+
+
+@pytest.mark.parametrize(
+    "path", sorted((ROOT / "benchmarks").glob("*.py")), ids=lambda p: str(p.relative_to(ROOT))
+)
+def test_benchmarks_use_only_public_identify_names(path):
+    tree = ast.parse(path.read_text())
+    bad = [
+        f"{path.name}:{line}: {why}"
+        for line, module, name in _uses(tree)
+        if module.startswith("tbsjax.identify") and name and (why := _identify_violation(module, name))
+    ]
+    assert not bad, "\n".join(bad)
+
+
 def test_the_check_catches_private_and_unexported_names():
     # the rule itself: a private module, a private name, a name a face does not export
     assert _violation("tbsjax.solve._simulate", "simulate") == "private module tbsjax.solve._simulate"
@@ -120,6 +147,9 @@ def test_the_check_catches_private_and_unexported_names():
     assert _violation("tbsjax", "periodic.flow") is None
     assert _violation("tbsjax", "periodic._orbit") == "private name tbsjax.periodic._orbit"
     assert _violation("tbsjax.identify.steady", "anything") is None
+    assert _identify_violation("tbsjax.identify", "fit") is None  # in __all__
+    assert _identify_violation("tbsjax.identify", "coords") is None  # a public module
+    assert _identify_violation("tbsjax.identify.steady", "SAVE_BUCKET") is not None  # not exported
     src = "import tbsjax\nfrom tbsjax.solve._pool import run_pool\nx = tbsjax.solve.stepping\n"
     uses = list(_uses(ast.parse(src)))
     assert (2, "tbsjax.solve._pool", "run_pool") in uses and (3, "tbsjax", "solve.stepping") in uses

@@ -39,6 +39,12 @@ def test_argument_errors(tmp_path, monkeypatch, capsys, argv, pattern):
     assert pattern in capsys.readouterr().err
 
 
+def _fit_module():
+    import importlib
+
+    return importlib.import_module("tbsjax.identify.fit")  # the module (the package's `fit` is the function)
+
+
 @pytest.mark.parametrize(
     "argv, optimizer, label",
     [
@@ -48,37 +54,53 @@ def test_argument_errors(tmp_path, monkeypatch, capsys, argv, pattern):
     ],
 )
 def test_optimizer_flag_reaches_fit_and_report(tmp_path, monkeypatch, capsys, argv, optimizer, label):
-    # the fit itself is replaced by a stub (no solve): this checks the flag's plumbing from
-    # the command line to fit() and back into the JSON and the table
+    # the run-up strategy is replaced by a stub (no solve): this checks the flag's plumbing
+    # from the command line through fit() to the JSON and the table, and the default
     import numpy as np
 
-    from tbsjax.identify import fitting as F
+    from tbsjax.identify.fit_runup import runup_problem
+    from tbsjax.identify.records import read_trace
 
+    F = _fit_module()
     seen = {}
 
     def stub(traces, **kw):
         seen.update(kw)
         rng = np.random.default_rng(0)
-        J, r = rng.standard_normal((40, 2)), rng.standard_normal(40)
-        return F.FitResult(
-            z=np.zeros(2),
-            K=1e9,
-            mu=1e7,
-            loss=0.5 * r @ r,
-            n_residuals=40,
-            iterations=3,
-            seconds=0.1,
-            jacobian=J,
-            residuals=r,
-            optimizer=kw["optimizer"],
-        )
+        problem = runup_problem(traces)
+        n = int(problem.used().sum())
+        J, r = rng.standard_normal((n, 2)), rng.standard_normal(n)
+        return dict(z=np.zeros(2), loss=0.5 * r @ r, iterations=3, jacobian=J, residuals=r, problem=problem)
 
-    monkeypatch.setattr(F, "fit_traces", stub)
+    _, optimizers, default = F.KINDS["runup"]
+    monkeypatch.setitem(F.KINDS, "runup", (stub, optimizers, default))
     out = tmp_path / "result.json"
-    assert main(["fit", str(DATA / "rig_070um_75rpm.csv"), "--json", str(out), "--quiet"] + argv) == 0
+    record = DATA / "rig_070um_75rpm.csv"
+    assert read_trace(record).kind == "runup"
+    assert main(["fit", str(record), "--json", str(out), "--quiet"] + argv) == 0
     assert seen["optimizer"] == optimizer
     assert json.loads(out.read_text())["optimizer"] == optimizer
     assert label in capsys.readouterr().out
+
+
+def test_optimizer_that_does_not_apply_is_refused(capsys):
+    # quasi-steady records are fitted by LM only: --optimizer lbfgs is refused, not ignored
+    rc = main(["fit", str(DATA / "qs_130um_300rpm.csv"), "--optimizer", "lbfgs", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1
+    assert err[0].startswith("identify: error: --optimizer: 'lbfgs' applies to run-up records only")
+
+
+def test_library_option_that_does_not_apply_is_refused():
+    from tbsjax.identify import fit, read_trace
+
+    qs = [read_trace(DATA / "qs_130um_300rpm.csv")]
+    with pytest.raises(tbsjax.InputError, match="^windows_s: applies to run-up records only"):
+        fit(qs, windows_s=(0.02,))
+    with pytest.raises(tbsjax.InputError, match="^scan_start: applies to quasi-steady records only"):
+        fit([read_trace(DATA / "rig_070um_75rpm.csv")], scan_start=False)
+    with pytest.raises(tbsjax.InputError, match="^bogus: unknown option"):
+        fit(qs, bogus=1)
 
 
 def test_unknown_optimizer_flag_exits_2(capsys):
@@ -89,7 +111,7 @@ def test_unknown_optimizer_flag_exits_2(capsys):
 
 
 def test_shipped_data_are_small_and_readable():
-    from tbsjax.identify.traces import read_trace
+    from tbsjax.identify.records import read_trace
 
     files = sorted(DATA.glob("rig_*.csv"))
     assert len(files) == 6
@@ -131,12 +153,10 @@ def test_readme_command_recovers_truth(tmp_path, capsys, optimizer):
 
 
 def _no_fit(monkeypatch):
-    from tbsjax.identify import fitting
-
     def boom(*a, **k):
         raise AssertionError("the fit ran before the output path was checked")
 
-    monkeypatch.setattr(fitting, "fit_traces", boom)
+    monkeypatch.setattr(_fit_module(), "fit", boom)
 
 
 @pytest.mark.parametrize(
@@ -178,7 +198,7 @@ def _qs_record(tmp_path, edit=None, name="rig.csv"):
     import numpy as np
 
     import tbsjax
-    from tbsjax.identify.traces import write_trace
+    from tbsjax.identify.records import write_trace
 
     t = 4.0 + np.arange(80) / 200.0
     th = 1.0 + 300 * tbsjax.RPM * (t - 4.0)
@@ -228,7 +248,7 @@ def test_quasi_steady_stand_ins_shipped():
     arbitrary origin, the stated truth, and a settling record in the generator block."""
     import math
 
-    from tbsjax.identify.traces import read_trace
+    from tbsjax.identify.records import read_trace
 
     files = sorted(DATA.glob("qs_*.csv"))
     conds = set()
@@ -322,18 +342,20 @@ def test_quasi_steady_record_regenerates(tmp_path):
 
 
 def test_quasi_steady_record_not_fitted_as_a_run_up(monkeypatch, capsys):
-    # a record without `start` goes to the quasi-steady model (identify.steady), never to
-    # the run-up fit from t = 0 of the rig's clock (issue 12: no answer in 30 min)
-    from tbsjax.identify import steady
-
-    _no_fit(monkeypatch)
+    # a record without `start` goes to the quasi-steady strategy (periodic orbit or cycle
+    # statistics), never to the run-up fit from t = 0 of the rig's clock
+    F = _fit_module()
     called = []
 
     def sentinel(traces, **kw):
         called.append([t.path.name for t in traces])
         raise tbsjax.InputError("sentinel: quasi-steady fit reached")
 
-    monkeypatch.setattr(steady, "fit_steady", sentinel)
+    def boom(*a, **k):
+        raise AssertionError("a quasi-steady record reached the run-up strategy")
+
+    for kind, stub in (("quasi_steady", sentinel), ("runup", boom)):
+        monkeypatch.setitem(F.KINDS, kind, (stub,) + F.KINDS[kind][1:])
     rc = main(["fit", str(DATA / "qs_130um_300rpm.csv"), "--quiet"])
     err = capsys.readouterr().err
     assert rc == 2 and "sentinel" in err and called == [["qs_130um_300rpm.csv"]]

@@ -13,12 +13,15 @@ import numpy as np
 import pytest
 
 import tbsjax
-from tbsjax.identify import fitting as F
-from tbsjax.identify import loss as L
+from tbsjax.identify import coords as L
+from tbsjax.identify import fit
 from tbsjax.identify import optimize as O
 from tbsjax.identify import start as S
 from tbsjax.identify import uncertainty as U
-from tbsjax.identify.traces import MeasuredTrace
+from tbsjax.identify.fit_runup import runup_problem
+from tbsjax.identify.prepare import estimate_noise, prepare
+from tbsjax.identify.records import MeasuredTrace
+from tbsjax.identify.runup import CompiledRunup, RunupRecordModel
 
 K_TRUE, MU_TRUE = 2.0e9, 7.83e7
 N = 30
@@ -35,22 +38,23 @@ def _trace(channels, std, clearance_mm=0.07):
         clearance_mm=clearance_mm,
         rpm=RPM,
         sidecar={
-            "noise_std": {"alpha_rad": std["alpha"], "y3_ddot_m_s2": std["y3_ddot"], "Md_Nm": std["Md"]}
+            "noise_std": {"alpha_rad": std["alpha"], "y3_ddot_m_s2": std["y3_ddot"], "Md_Nm": std["Md"]},
+            "start": "paper §5",
         },
     )
 
 
 @pytest.fixture(scope="module")
 def model():
-    return L.CompiledModel()
+    return CompiledRunup()
 
 
 def _clean(model, K, mu, clearance_mm=0.07):
     """Noise-free model channels (3, N) from the compiled residuals (measured = 0, σ = 1)."""
     zeros = {c: np.zeros(N) for c in ("alpha", "y3_ddot", "Md")}
     tr = _trace(zeros, {"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0}, clearance_mm)
-    d = L.TraceData(tr, tbsjax.Params(), {"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0}, model.cfg.chain)
-    r, _ = model.residuals_and_jacobian(L.from_physical(K, mu), d)
+    d = RunupRecordModel(prepare(tr), model=model)
+    r, _ = d.residuals_and_jacobian(L.from_physical(K, mu))
     return -r.reshape(3, N)
 
 
@@ -71,7 +75,7 @@ def truth_trace(model):
 @pytest.mark.parametrize("optimizer", ["lm", "lbfgs"])
 def test_fit_recovers_truth_from_moderate_offset(model, truth_trace, optimizer):
     # start 25% too stiff and with 40% less damping; windows 10, 20 ms, then all 30 ms
-    res = F.fit_traces(
+    res = fit(
         [truth_trace],
         starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)],
         windows_s=(0.01, 0.02),
@@ -101,14 +105,14 @@ def test_lbfgs_gradient_is_jacobian_transpose_residual(model, truth_trace):
     # the forward-mode Jᵀr, and agree with central differences of ½Σr² along each coordinate
     import jax
 
-    problem = F.Problem([truth_trace], model=model)
+    problem = runup_problem([truth_trace], model=model)
     z = L.from_physical(1.1 * K_TRUE, 0.9 * MU_TRUE)
     with O.HostObjective(problem, None) as host:
         value, grad = jax.value_and_grad(O.objective)(jax.numpy.asarray(z), host.handle)
     r, _ = problem.evaluate(z)
     assert float(value) == pytest.approx(0.5 * r @ r, rel=1e-12)
     # (no comparison with J.T @ r here: the custom_vjp returns that product by construction;
-    # the independent check is the finite differences below, issue 16 finding 8)
+    # the independent check is the finite differences below)
     # FD step 0.01 in z: smaller steps see the adaptive solve's step-size jitter (at 1e-3 the
     # quotients scatter by ~10%, at 1e-4 by 15–500%); at 0.01 they agree with Jᵀr to 1.5/5%
     h = 1e-2
@@ -121,11 +125,11 @@ def test_lbfgs_gradient_is_jacobian_transpose_residual(model, truth_trace):
 
 def test_unknown_optimizer_is_input_error(truth_trace, model):
     with pytest.raises(tbsjax.InputError, match="optimizer: must be one of lbfgs, lm"):
-        F.fit_traces([truth_trace], model=model, optimizer="adam", lattice=False)
+        fit([truth_trace], model=model, optimizer="adam", lattice=False)
 
 
 def test_covariance_matches_finite_difference_hessian(model, truth_trace):
-    res = F.fit_traces(
+    res = fit(
         [truth_trace], starts=[(K_TRUE, MU_TRUE)], windows_s=(), model=model, max_iter=20, lattice=False
     )
     problem = res.problem
@@ -166,7 +170,7 @@ def test_paper_mu_flagged_not_identifiable(model):
     clean = _clean(model, 1.0e9, 2.0)
     ch, std = _noisy(clean, seed=5)
     tr = _trace(ch, std)
-    problem = F.Problem([tr], model=model)
+    problem = runup_problem([tr], model=model)
     z = L.from_physical(1.0e9, 2.0)
     r, J = problem.evaluate(z)
     unc = U.analyse(z, J, r)
@@ -201,7 +205,7 @@ def test_noise_estimate_from_second_differences():
         "Md": 0.2 * t + 0.01 * rng.standard_normal(t.size),
     }
     tr = MeasuredTrace(path=Path("x.csv"), t=t, theta1=t, channels=ch, clearance_mm=0.07, rpm=75.0)
-    est = F.estimate_noise(tr)
+    est = estimate_noise(tr)
     assert est["alpha"] == pytest.approx(2e-5, rel=0.05)
     assert est["y3_ddot"] == pytest.approx(0.3, rel=0.05)
     assert est["Md"] == pytest.approx(0.01, rel=0.05)

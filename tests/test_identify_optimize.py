@@ -58,7 +58,7 @@ def test_lm_follows_a_curved_valley():
 def test_outside_the_box_is_rejected_not_evaluated():
     # a start near the box edge whose full Gauss–Newton step leaves the box: the step is
     # rejected (no evaluation outside), the trust region shrinks, the fit stays inside
-    from tbsjax.identify import loss as L
+    from tbsjax.identify import coords as L
 
     p = Quadratic(1)
     p.b = p.A @ (L.Z_UPPER + 5.0)  # optimum far outside the box

@@ -1,4 +1,4 @@
-"""A record's own sensor chain and rig faults, through the fit (identify.fitting).
+"""A record's own sensor chain and rig faults, through the fit (identify.fit).
 
 Short run-up records (0.07 mm, 183 rpm, 30 samples at 1 kHz) as in test_identify_fit.py;
 the "measurements" are made by the fit's own model through a chosen chain (on purpose:
@@ -10,10 +10,13 @@ import numpy as np
 import pytest
 
 import tbsjax
-from tbsjax.identify import fitting as F
-from tbsjax.identify import loss as L
+from tbsjax.identify import coords as L
+from tbsjax.identify import fit
 from tbsjax.identify import sensors as S
-from tbsjax.identify.traces import CHANNELS, REQUIRED, MeasuredTrace
+from tbsjax.identify.fit_runup import runup_problem
+from tbsjax.identify.prepare import prepare
+from tbsjax.identify.records import CHANNELS, REQUIRED, MeasuredTrace
+from tbsjax.identify.runup import ModelConfig, RunupRecordModel, compiled_runup
 from tbsjax.identify.uncertainty import analyse
 
 K_TRUE, MU_TRUE = 2.0e9, 7.83e7
@@ -23,10 +26,10 @@ T = np.arange(1, N + 1) * 1e-3
 
 def _clean(chain):
     """Noise-free channels (3, N) of the run-up through `chain`."""
-    model = L.compiled_model(L.ModelConfig(chain=chain))
+    model = compiled_runup(ModelConfig(chain=chain))
     tr = MeasuredTrace(Path("c.csv"), T, RPM * tbsjax.RPM * T, {c: np.zeros(N) for c in CHANNELS}, 0.07, RPM)
-    d = L.TraceData(tr, tbsjax.Params(), {c: 1.0 for c in CHANNELS}, chain)
-    return -model.residuals(L.from_physical(K_TRUE, MU_TRUE), d).reshape(3, N)
+    d = RunupRecordModel(prepare(tr, {c: 1.0 for c in CHANNELS}), model=model)
+    return -d.residuals(L.from_physical(K_TRUE, MU_TRUE)).reshape(3, N)
 
 
 def _record(clean, sensors_block, seed=3, name="r.csv"):
@@ -48,13 +51,13 @@ def test_record_without_sensors_block_is_fitted_with_ideal_sensors(ideal_clean):
     # data from ideal sensors; the sidecar has no `sensors` block
     tr = _record(ideal_clean, None)
     z = L.from_physical(K_TRUE, MU_TRUE)
-    p = F.Problem([tr])
-    assert p.models[0].cfg.chain == S.IDEAL
+    p = runup_problem([tr])
+    assert p.models[0].model.cfg.chain == S.IDEAL
     chi2_right = float(np.sum(p.residuals(z) ** 2)) / (3 * N)
     # the same data read as if through the default chain (the old behaviour: 25 Hz torque
     # lag, 500 Hz accelerometer, sin α) cannot match at the truth
-    wrong = F.Problem([_record(ideal_clean, S.SensorChain().to_dict())])
-    assert wrong.models[0].cfg.chain == S.SensorChain()
+    wrong = runup_problem([_record(ideal_clean, S.SensorChain().to_dict())])
+    assert wrong.models[0].model.cfg.chain == S.SensorChain()
     chi2_wrong = float(np.sum(wrong.residuals(z) ** 2)) / (3 * N)
     assert 0.5 < chi2_right < 1.6
     assert chi2_wrong > 20 * chi2_right
@@ -68,7 +71,7 @@ def test_fit_uses_each_records_chain(ideal_clean):
         _record(ideal_clean, None, seed=3, name="a.csv"),
         _record(ideal_clean, transparent, seed=4, name="b.csv"),
     ]
-    res = F.fit_traces(
+    res = fit(
         recs,
         starts=[(1.15 * K_TRUE, 0.85 * MU_TRUE)],
         windows_s=(),
@@ -95,7 +98,7 @@ def test_spikes_are_rejected_and_counted(ideal_clean):
     kw = dict(
         starts=[(1.15 * K_TRUE, 0.85 * MU_TRUE)], windows_s=(), max_iter=25, lattice=False, optimizer="lm"
     )
-    res = F.fit_traces([spiky], **kw)
+    res = fit([spiky], **kw)
     f = res.faults[0]
     assert f["spikes_before_fit"] == {"alpha": 1, "Md": 0}
     assert f["outliers_after_fit"] == {"y3_ddot": 2}
@@ -104,6 +107,6 @@ def test_spikes_are_rejected_and_counted(ideal_clean):
     assert res.K == pytest.approx(K_TRUE, rel=0.05) and res.mu == pytest.approx(MU_TRUE, rel=0.20)
     assert unc.chi2_reduced < 1.6 and unc.K.identifiable
     # without screening and rejection the spikes dominate: flagged as a poor fit
-    raw = F.fit_traces([spiky], screen=False, reject_outliers=False, **kw)
+    raw = fit([spiky], screen=False, reject_outliers=False, **kw)
     unc_raw = analyse(raw.z, raw.jacobian, raw.residuals)
     assert unc_raw.chi2_reduced > 10 and not unc_raw.K.identifiable

@@ -1,9 +1,10 @@
-"""The quasi-steady model and fit (identify.steady, issue 12).
+"""The quasi-steady models and fit (identify.steady, identify.statistics,
+identify.fit_steady).
 
 Independent references: the shipped stand-ins data/qs_* (made by identify.synth with the
-fused Kvaerno5 at 1e-9, not by this code), the jnp sensor chain of identify.sensors
-(the model's chain is a numpy re-implementation with a periodic warm-up), closed-form
-linear algebra, finite differences.
+fused Kvaerno5 at 1e-9, not by this code), the sensor chain run over many revolutions
+(the model runs it over one, from the orbit's phases), closed-form linear algebra,
+finite differences.
 """
 
 from pathlib import Path
@@ -13,11 +14,15 @@ import numpy as np
 import pytest
 
 import tbsjax
-from tbsjax.identify import loss as L
+from tbsjax.identify import coords as L
+from tbsjax.identify import fit
+from tbsjax.identify import fit_steady as FS
+from tbsjax.identify import statistics as ST
 from tbsjax.identify import steady as S
 from tbsjax.identify import uncertainty as U
+from tbsjax.identify.prepare import prepare
+from tbsjax.identify.records import MeasuredTrace, read_trace
 from tbsjax.identify.sensors import SensorChain, measure
-from tbsjax.identify.traces import MeasuredTrace, read_trace
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 TRUE_K, TRUE_MU = 2.0e9, 7.83e7
@@ -27,8 +32,8 @@ TRUE_K, TRUE_MU = 2.0e9, 7.83e7
 
 
 def test_box_edge_of_zK_flags_mu_too():
-    """issue 16: `at_bound[i] or (i == 1 and at_bound[1])` never flagged μ for a z_K on
-    the box, although μ = μ_ref e^{z_D + 0.8 z_K} moves with z_K."""
+    """μ = μ_ref e^{z_D + 0.8 z_K} moves with z_K: a z_K on the box flags μ too (a rule
+    that read z_D's flag twice never did)."""
     z = np.array([L.Z_LOWER[0], 0.0])  # K on its lower edge, z_D inside
     J = np.array([[1.0, 0.2], [0.1, 1.0], [0.3, 0.4]]) * 100.0
     r = np.ones(3) * 0.1
@@ -69,17 +74,18 @@ def test_cycle_spread_separates_repeating_from_rattling():
     t = 4.0 + np.arange(600) / 1000.0  # 3 cycles at 1 kHz
     clean = np.sin(w * t) + 0.3 * np.sin(3 * w * t)
     sd = 0.02
-    rep = S.cycle_spread(_trace(t, {"alpha": clean + sd * rng.standard_normal(t.size)}), {"alpha": sd})
+    rep = ST.cycle_spread(_trace(t, {"alpha": clean + sd * rng.standard_normal(t.size)}), {"alpha": sd})
     assert 0.85 < rep["alpha"] < 1.25
     rattle = clean + 0.2 * np.sin(2.3 * w * t)  # not T-periodic
-    rat = S.cycle_spread(_trace(t, {"alpha": rattle + sd * rng.standard_normal(t.size)}), {"alpha": sd})
-    assert rat["alpha"] > 3 * S.REPEAT_SPREAD_MAX
+    rat = ST.cycle_spread(_trace(t, {"alpha": rattle + sd * rng.standard_normal(t.size)}), {"alpha": sd})
+    assert rat["alpha"] > 3 * ST.REPEAT_SPREAD_MAX
 
 
 def test_record_chain_matches_the_sensor_chain_on_a_periodic_signal():
-    """SteadyRecord.chain_apply (numpy, a filter warmed over one preceding revolution)
-    against identify.sensors.measure (jnp) run over 8 revolutions of the same periodic
-    signal: the filters' periodic state agrees once the start-up transient is gone."""
+    """SteadyRecord.chain_apply (the orbit's phases mapped onto the record's grid, the
+    filters warmed over one preceding revolution) against identify.sensors.measure run
+    over 8 revolutions of the same periodic signal on the record's own time grid: the
+    filters' periodic state agrees once the start-up transient is gone."""
     rpm = 183.0
     w = rpm * tbsjax.RPM
     T = 2 * np.pi / w
@@ -93,7 +99,7 @@ def test_record_chain_matches_the_sensor_chain_on_a_periodic_signal():
         noise={"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0},
     )
     tr.sidecar["sensors"] = chain.to_dict()
-    rec = S.SteadyRecord(tr, tr.noise_std)
+    rec = S.SteadyRecord(prepare(tr))
 
     def signal(tau):  # a T-periodic signal with sharp features, phase tau (s)
         ph = w * tau
@@ -114,35 +120,38 @@ def test_record_chain_matches_the_sensor_chain_on_a_periodic_signal():
     for i, c in enumerate(("alpha", "y3_ddot", "Md")):
         want = np.asarray(ref[c])[n_pre:]
         np.testing.assert_allclose(model[i], want, atol=1e-9 * np.ptp(want) + 1e-15)
+    # the derivative through the chain (for the Jacobian) against central differences
+    x0 = signal(ts)
+    dx = np.stack([x0, np.cos(x0), np.ones_like(x0)], axis=-1)  # three directions
+    _, d = rec.chain_apply(x0, dx)
+    h = 1e-6
+    for k in range(3):
+        fd = (rec.chain_apply(x0 + h * dx[..., k])[0] - rec.chain_apply(x0 - h * dx[..., k])[0]) / (2 * h)
+        np.testing.assert_allclose(d[..., k], fd, rtol=1e-6, atol=1e-8 * np.max(np.abs(fd)))
 
 
 def test_record_shorter_than_a_cycle_is_refused():
     t = 4.0 + np.arange(100) / 1000.0  # 0.1 s < 0.2 s at 300 rpm
     tr = _trace(t, {"alpha": 0 * t}, noise={"alpha": 1.0})
     with pytest.raises(tbsjax.InputError, match="less than one crank cycle"):
-        S.SteadyRecord(tr, tr.noise_std)
+        S.SteadyRecord(prepare(tr))
 
 
 # --- solves: on the shipped stand-ins (made by identify.synth, another solver) ------------
 
 
-@pytest.fixture(scope="module")
-def model():
-    return S.steady_model(S.SteadyConfig())
-
-
 @pytest.mark.stress
-def test_periodic_model_reproduces_a_record_it_did_not_make(model):
+def test_periodic_model_reproduces_a_record_it_did_not_make():
     """At the truth the periodic orbit through the chain leaves residuals of the stated
     noise (χ²_red ≈ 1) on data/qs_070um_183rpm (Kvaerno5 at 1e-9, 20 settling cycles);
     at K × 1.05 it does not. Its Jacobian agrees with central differences over ±0.01 in
     z on α (ÿ3's differences are dominated by the adaptive solver's jitter)."""
     tr = read_trace(DATA / "qs_070um_183rpm.csv")
-    rec = S.SteadyRecord(tr, tr.noise_std)
-    part = S.PeriodicRecordModel(rec, model)
+    rec = S.SteadyRecord(prepare(tr))
+    part = S.PeriodicRecordModel(rec)
     z = L.from_physical(TRUE_K, TRUE_MU)
     r, J = part.residuals_and_jacobian(z, exact=True)
-    n_used = rec.mask.sum()
+    n_used = rec.prepared.mask.sum()
     assert 0.85 < r @ r / n_used < 1.2
     r5 = part.residuals(z + np.array([np.log(1.05), 0.0]))
     assert r5 @ r5 / n_used > 1.5
@@ -164,7 +173,8 @@ def test_fit_75_183_300_rpm_finds_the_truth():
     its 95 % interval covering the truth; μ within 20 % (interval covering) or flagged
     with a reason."""
     trs = [read_trace(DATA / f"qs_070um_{r:03d}rpm.csv") for r in (75, 183, 300)]
-    res, prob = S.fit_steady(trs)
+    res = fit(trs)
+    prob = res.problem
     unc = U.analyse(res.z, res.jacobian, res.residuals)
     assert abs(res.K / TRUE_K - 1) < 0.05
     assert unc.K.ci95[0] <= TRUE_K <= unc.K.ci95[1]
@@ -173,7 +183,8 @@ def test_fit_75_183_300_rpm_finds_the_truth():
         assert unc.mu.ci95[0] <= TRUE_MU <= unc.mu.ci95[1]
     else:
         assert unc.mu.reason
-    assert all(m["method"] == "periodic" for m in prob.report_methods())
+    assert res.kind == "quasi_steady" and res.optimizer == "lm"
+    assert all(m["method"] == "periodic" for m in prob.methods())
 
 
 @pytest.mark.stress
@@ -181,8 +192,8 @@ def test_rattling_record_is_fitted_by_statistics():
     """data/qs_130um_429rpm never settles (its own sidecar: settled false): the record's
     cycle-to-cycle spread says so, and the method is statistics, with the reason."""
     tr = read_trace(DATA / "qs_130um_429rpm.csv")
-    prob = S.SteadyProblem([tr])
-    m = prob.report_methods()[0]
+    prob = FS.quasi_steady_problem([tr])
+    m = prob.methods()[0]
     assert m["method"] == "statistics" and "does not repeat" in m["reason"]
     r = prob.residuals(L.from_physical(TRUE_K, TRUE_MU))
     assert r.shape == (3,) and np.all(np.abs(r) < 4.0)

@@ -11,7 +11,7 @@ import pytest
 
 import tbsjax
 from tbsjax.identify import sensors
-from tbsjax.identify.traces import TraceError, read_trace, write_trace
+from tbsjax.identify.records import TraceError, read_trace, write_trace
 
 RPM = 75.0
 
@@ -257,12 +257,13 @@ def test_channel_subset_and_masked_samples(tmp_path):
     assert np.isnan(tr.channels["alpha"][2]) and np.isnan(tr.channels["y3_ddot"][6])
     assert np.isfinite(tr.channels["alpha"]).sum() == tr.n - 1
     assert tr.noise_std == {"alpha": 1e-5, "y3_ddot": 0.01}
-    from tbsjax.identify.loss import TraceData
+    from tbsjax.identify.prepare import prepare
+    from tbsjax.identify.runup import RunupRecordModel
 
-    d = TraceData(tr, tbsjax.Params(), tr.noise_std, tr.chain)
-    assert d.mask.sum() == 2 * tr.n - 2 and not d.mask[2].any()  # M_d row: not fitted
-    assert d.masked_counts() == {"alpha": 1, "y3_ddot": 1}
-    w = np.asarray(d.args(0.02)[-1])
+    rec = prepare(tr)
+    assert rec.mask.sum() == 2 * tr.n - 2 and not rec.mask[2].any()  # M_d row: not fitted
+    assert rec.masked_counts() == {"alpha": 1, "y3_ddot": 1}
+    w = np.asarray(RunupRecordModel(rec).args(0.02)[-1])
     assert w.shape == (3, tr.n) and w[:, 20:].sum() == 0 and w[0, 2] == 0 and w[0, 3] == 1
 
 
@@ -391,7 +392,7 @@ def test_encoder_slips_found_and_undone():
     assert faults.encoder_slips(one) == []
     from pathlib import Path
 
-    from tbsjax.identify.traces import MeasuredTrace
+    from tbsjax.identify.records import MeasuredTrace
 
     tr = MeasuredTrace(Path("enc.csv"), t, bad, {"alpha": np.zeros_like(t)}, 0.07, 183.0)
     fixed, _ = faults.correct_encoder(tr)

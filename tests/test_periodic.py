@@ -1,4 +1,4 @@
-"""Periodic steady states (tbsjax.periodic, issue 12 parts 1 and 5).
+"""Periodic steady states (tbsjax.periodic).
 
 Every number is checked against something the Newton solver did not make: settling
 by simulation (the orbit it converges to, and its contraction rate per revolution),
@@ -66,7 +66,7 @@ def map_fn():
 
 def test_orbit_is_a_fixed_point(p300, orbit300, map_fn):
     o = orbit300
-    assert o.ok and o.status_name == "periodic" and int(o.period) == 1
+    assert o.ok and o.status_name == "successful" and int(o.period) == 1
     assert float(o.residual) < 1e-7
     assert 1 <= int(o.newton_iterations) <= 5
     # the map evaluated independently of Newton (plain solve, no sensitivities)
@@ -187,6 +187,83 @@ def test_orbit_derivative_matches_finite_differences(p300, orbit300):
         np.testing.assert_allclose(m[:2], np.abs(orbit300.multipliers[:2]), atol=1e-6)
 
 
+def test_tangents_along_given_directions_match_diffrax_forward_mode(p300, orbit300):
+    """flow_with_tangents along two mixed directions (initial state and K, μ, ω) against
+    jax.jvp through a plain diffrax solve in forward mode (diffrax differentiates its own
+    steps: another implementation), and monodromy against jax.jacfwd of it."""
+    ts = p300.period * jnp.arange(1, TS + 1) / TS
+    rng = np.random.default_rng(0)
+    s = np.asarray(state_scale(SCENE, p300))
+    dy0 = rng.standard_normal((2, s.size)) * s
+    dtheta = {"K": jnp.array([p300.K, 0.0]), "mu": jnp.array([0.0, p300.mu]), "omega": jnp.array([0.0, 1.0])}
+    ys, dys, status = jax.jit(
+        lambda p, y: per.flow_with_tangents(p, y, ts, dy0, dtheta, scene=SCENE, solver=SOLVER)
+    )(p300, orbit300.y0)
+    assert int(status) == 0 and dys.shape == (TS, 2, s.size)
+
+    def plain(y, k, mu, omega):
+        q = p300.replace(K=k, mu=mu, omega=omega)
+        return tbsjax.solve_cycles(
+            q, 1.0, scene=SCENE, solver=SOLVER, samples=2, t_save=ts, y0=y, adjoint="forward"
+        ).y
+
+    primals = (orbit300.y0, p300.K, p300.mu, p300.omega)
+    for j in range(2):
+        tangent = (dy0[j], dtheta["K"][j], dtheta["mu"][j], dtheta["omega"][j])
+        want = jax.jit(lambda *a: jax.jvp(plain, primals, a)[1])(*tangent)
+        err = np.max(np.abs((np.asarray(dys[:, j]) - np.asarray(want)) / s))
+        assert err <= 1e-9 * np.max(np.abs(np.asarray(want) / s)), (j, err)
+    y1, jac, dp, status = jax.jit(
+        lambda p, y: per.monodromy(p, y, {"omega": jnp.ones(1)}, scene=SCENE, solver=SOLVER)
+    )(p300, orbit300.y0)
+    J_ad = jax.jit(jax.jacfwd(lambda y: plain(y, p300.K, p300.mu, p300.omega)[-1]))(orbit300.y0)
+    assert np.max(np.abs((np.asarray(jac) - np.asarray(J_ad)) * s[None, :] / s[:, None])) < 1e-9
+    # ∂P/∂ω includes the move of the revolution's end T = 2π/ω (central differences)
+    h = 1e-4 * float(p300.omega)
+    rev = jax.jit(lambda p: per.revolution_map(p, orbit300.y0, scene=SCENE, solver=SOLVER)[0])
+    fd = (
+        np.asarray(rev(p300.replace(omega=p300.omega + h)))
+        - np.asarray(rev(p300.replace(omega=p300.omega - h)))
+    ) / (2 * h)
+    assert np.max(np.abs((np.asarray(dp[:, 0]) - fd) / s)) < 1e-3 * np.max(np.abs(fd / s))
+
+
+def test_chord_with_the_callers_monodromy(p300, orbit300):
+    """From a warm start off the orbit, the chord with the caller's monodromy (the orbit's)
+    and with its own (at the start) converges to Newton's orbit; with a monodromy far off
+    its steps overshoot and it stops as not_converged (a fresh Newton is due)."""
+    _, jac, _, _ = jax.jit(lambda p, y: per.monodromy(p, y, scene=SCENE, solver=SOLVER))(p300, orbit300.y0)
+    s = np.asarray(state_scale(SCENE, p300))
+    start = jnp.asarray(orbit300.y0 + 1e-3 * s)
+    kw = dict(scene=SCENE, solver=SOLVER, method="chord", multipliers=False)
+    chord = jax.jit(lambda p, y, m: per.periodic_orbit_fixed(p, y, monodromy_guess=m, **kw))
+    own = jax.jit(lambda p, y: per.periodic_orbit_fixed(p, y, **kw))(p300, start)
+    for o in (chord(p300, start, jac), own):
+        assert bool(o.ok) and int(o.period) == 1 and 1 <= int(o.newton_iterations) <= 5
+        assert float(o.residual) <= 10 * per.default_tol(SOLVER)
+        assert np.max(np.abs(scaled(p300, o.y0 - orbit300.y0))) < 1e-6
+    bad = chord(p300, start, 0.9 * jnp.eye(jac.shape[0]))  # steps 10× too long: diverges
+    assert not bool(bad.ok) and bad.status_name == "not_converged" and int(bad.period) == 0
+
+
+def test_one_status_enumeration(p300):
+    """Every status in tbsjax is a code of tbsjax.solve.STATUS_NAMES: diffrax's results
+    by their own codes, then the fixed-point outcomes; names and codes one-to-one."""
+    import diffrax
+
+    from tbsjax.solve import NOT_CONVERGED, STATUS, STATUS_NAMES, UNSTABLE
+
+    for name, item in diffrax.RESULTS._name_to_item.items():
+        assert STATUS_NAMES[int(item._value)] == name
+    assert STATUS_NAMES[0] == "successful"
+    assert STATUS["not_converged"] == NOT_CONVERGED and STATUS["unstable"] == UNSTABLE
+    assert len(STATUS) == len(STATUS_NAMES)
+    # a solver failure inside the orbit search is reported by the solver's own name
+    starved = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=10)
+    o = tbsjax.periodic_orbit(p300, solver=starved, settle_cycles=0, max_period=1)
+    assert not o.ok and o.status_name == "max_steps_reached"
+
+
 def test_not_periodic_gets_a_status_not_an_exception():
     """The paper's μ = 2 at 429 rpm rattles (docs/model.md): no stable orbit."""
     p = tbsjax.Params.paper(rpm=429)  # μ = 2: practically undamped impacts
@@ -211,7 +288,7 @@ def test_vmap_two_parameter_sets(p300, p183, orbit300, orbit183):
 
 
 def test_changing_parameters_does_not_recompile(p300, orbit300):
-    fixed = _orbit._compiled_fixed(SCENE, SOLVER, 1, per.default_tol(SOLVER), 10)
+    fixed = _orbit._compiled_fixed(SCENE, SOLVER, 1, per.default_tol(SOLVER), 10, "newton")
     settle = _orbit._compiled_settle(SCENE, SOLVER)
     before = fixed._cache_size(), settle._cache_size()
     o = tbsjax.periodic_orbit(

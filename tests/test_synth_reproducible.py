@@ -19,12 +19,12 @@ import numpy as np
 import pytest
 
 import tbsjax
-from tbsjax.identify import fitting as F
-from tbsjax.identify import loss as L
+from tbsjax.identify import coords as L
+from tbsjax.identify import fit, synth
 from tbsjax.identify import sensors as S
-from tbsjax.identify import synth
 from tbsjax.identify.cli import main
-from tbsjax.identify.traces import MeasuredTrace
+from tbsjax.identify.records import MeasuredTrace
+from tbsjax.identify.runup import CompiledRunup
 
 K_TRUE, MU_TRUE = synth.TRUE_K, synth.TRUE_MU
 SYNTH_ARGS = ["--clearance-mm", "0.07", "--rpm", "183", "--window-s", "0.03"]
@@ -106,7 +106,8 @@ def _independent_trace(chain, seed=3):
         clearance_mm=0.07,
         rpm=RPM,
         sidecar={
-            "noise_std": {"alpha_rad": std["alpha"], "y3_ddot_m_s2": std["y3_ddot"], "Md_Nm": std["Md"]}
+            "noise_std": {"alpha_rad": std["alpha"], "y3_ddot_m_s2": std["y3_ddot"], "Md_Nm": std["Md"]},
+            "start": "paper §5",
         },
     )
 
@@ -114,8 +115,8 @@ def _independent_trace(chain, seed=3):
 def _fit(trace):
     from tbsjax.identify import uncertainty as U
 
-    model = L.CompiledModel()  # the fit's own: Tsit5 1e-6, 4 points per sample
-    res = F.fit_traces(
+    model = CompiledRunup()  # the fit's own: Tsit5 1e-6, 4 points per sample
+    res = fit(
         [trace],
         starts=[(1.25 * K_TRUE, 0.6 * MU_TRUE)],
         windows_s=(0.01, 0.02),
@@ -131,7 +132,7 @@ def test_fit_on_a_record_made_by_another_solver_covers_the_truth():
     """The record: Dopri8 at 1e-10 (the fit runs Tsit5 at 1e-6; model error measured
     ≤ 0.012 noise sd on ÿ3), noise drawn here (seed 3). The optimum must be at least as
     good as the truth (else it is a local minimum: seeds 7 and 11 from this start, without
-    the start lattice, stop at ½χ² 81 where the truth has 36; docs/notes/issue-16.md)."""
+    the start lattice, stop at ½χ² 81 where the truth has 36)."""
     res, unc = _fit(_independent_trace(S.SensorChain()))
     cost = lambda z: 0.5 * float(np.sum(res.problem.residuals(z) ** 2))  # noqa: E731
     assert cost(res.z) <= cost(L.from_physical(K_TRUE, MU_TRUE)) + 0.5
@@ -145,9 +146,8 @@ def test_fit_on_a_record_made_by_another_solver_covers_the_truth():
 @pytest.mark.stress
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 16 finding: the fit's ADC model (4 points per "
-    "sample) misses a finer integrating ADC by up to 6 noise sd on ÿ3 (rms 2.2 "
-    "sd), so the 95% interval misses the truth (docs/notes/issue-16.md)",
+    reason="the fit's ADC model (4 points per sample) misses a finer integrating ADC by "
+    "up to 6 noise sd on ÿ3 (rms 2.2 sd), so the 95% interval misses the truth",
 )
 def test_fit_on_a_record_with_a_finer_adc_covers_the_truth():
     """The same record through an integrating ADC of 16 points per sample (a real one

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from tbsjax.identify import loss as L
+from tbsjax.identify import coords as L
 from tbsjax.identify import uncertainty as U
 
 R = 200  # residuals per case

@@ -1,22 +1,29 @@
-"""The stroboscopic map and forward sensitivities integrated with the primal.
+"""The flow from a given state, and its forward sensitivities integrated with the primal.
 
 At constant crank speed the vector field is periodic in time with the crank period
-T = 2π/ω. The flow over given times from y(0) = y0 at t = 0 (crank angle θ10):
+T = 2π/ω. Everything here starts from y(0) = y0 at t = 0 (crank angle θ10) and solves
+forward through :func:`tbsjax.solve.stepping`, the one controller-and-solver factory.
 
-* :func:`flow_with_sensitivities` — the state and its forward sensitivities
-  S = ∂y(t)/∂(y0, θ) from one diffeqsolve of the augmented ODE dS/dt = J S + ∂f/∂θ
-  (CVODES's simultaneous corrector idea for explicit solvers): the step-size controller
-  measures the error of the primal states only, so the primal's steps are exactly those
-  of a plain solve, and S costs a batched JVP of the vector field per stage instead of
-  ``jax.jacfwd`` through an adaptive solve.
-* :func:`flow` and :func:`revolution_map` (P^N) — wrapped in :func:`jax.custom_jvp`
-  whose rule integrates the tangent with the primal under the primal's step-size
-  control, for exactly the inputs that carry a tangent (symbolic zeros tell which), so
-  optimistix's Newton Jacobian and the implicit-function-theorem adjoint use it and
-  only the tangents are batched under ``jax.jacfwd``'s vmap.
+**The one way forward sensitivities are computed in tbsjax.** :func:`flow` is a
+:func:`jax.custom_jvp` whose rule integrates one tangent s = ∂y/∂(y0, θ)·(dy0, dθ) with
+the primal in the same diffeqsolve, ds/dt = J s + (∂f/∂θ) dθ (a JVP of the vector field
+per stage: CVODES's simultaneous corrector for explicit solvers). The step-size
+controller measures the primal's error only (:func:`tbsjax.solve.primal_norm`), so the
+steps and the states are exactly those of a plain solve, and the rule differentiates f
+with respect to exactly the inputs that carry a tangent (symbolic zeros tell which).
+Under ``jax.vmap`` of ``jax.jvp`` (``jax.jacfwd``, :func:`flow_with_tangents`) only the
+tangents are batched: one solve carries all directions. Everything else here is this
+flow under JAX's forward mode:
+
+* :func:`flow_with_tangents` — states and their derivatives along m caller-given
+  directions in the initial state and any ``Params`` fields;
+* :func:`flow_with_sensitivities` — the full matrices ∂y/∂y0 and ∂y/∂θ;
+* :func:`revolution_map` (P^N) and :func:`monodromy` (P, ∂P/∂y, ∂P/∂θ);
 * :func:`settle` — revolutions by plain simulation.
 
-States use the layout of :func:`tbsjax.model.vector_field`.
+Every function returns a status, an int32 code of :data:`tbsjax.solve.STATUS_NAMES`
+(0 = successful), and NaN states where it is not 0. States use the layout of
+:func:`tbsjax.model.vector_field`.
 """
 
 from __future__ import annotations
@@ -26,24 +33,32 @@ import functools
 import diffrax
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from .._compat import traced_without_callbacks
+from .._compat import result_code, traced_without_callbacks
 from .._errors import InputError
-from ..model._equations import vector_field
+from ..model._equations import n_states, vector_field
 from ..model._params import Params
 from ..model._scene import Scene
 from ..solve._config import SolverConfig
 from ..solve._factory import primal_norm, stepping
 
-#: status codes of :class:`PeriodicOrbit` (``orbit.status``); 0 is the only ok one
-
-#: the solver used when none is given: the quasi-steady fit's (tbsjax.identify.loss.FIT_SOLVER)
+#: The solver used when none is given: Tsit5 at rtol = atol = 1e-6 (explicit, so the
+#: sensitivity rule applies).
 DEFAULT_SOLVER = SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=200_000)
 
 
 def check_scene(scene: Scene, solver: SolverConfig) -> None:
-    """InputError unless a periodic orbit of `scene` is defined (constant crank speed,
-    clearance joint, no accumulating audit states)."""
+    """Refuse a scene whose motion has no periodic orbit to look for.
+
+    Args:
+        scene: the scene (static).
+        solver: the solver (static).
+
+    Raises:
+        InputError: not a Scene/SolverConfig, or the scene is not a clearance joint at
+            constant crank speed without the energy audit's accumulating states.
+    """
     if not isinstance(scene, Scene):
         raise InputError(f"scene: must be a tbsjax.Scene, got {type(scene).__name__}")
     if not isinstance(solver, SolverConfig):
@@ -65,13 +80,12 @@ def check_scene(scene: Scene, solver: SolverConfig) -> None:
         )
 
 
-def _solve(p: Params, y0, saveat, t1, *, scene, solver, terms_and_state=None, args=None):
-    """One diffeqsolve from t = 0 (throw=False, forward-mode adjoint); the error control
-    is on the primal states only (tbsjax.solve.primal_norm)."""
+def _solve(p: Params, saveat, t1, state, *, scene, solver, term=None, args=None):
+    """One diffeqsolve from t = 0 (throw=False, forward-mode adjoint) with the error
+    control on the primal states only."""
     ctrl, stepper = stepping(p, scene, solver, reverse=False, norm=primal_norm)
-    term, state = terms_and_state if terms_and_state is not None else (diffrax.ODETerm(vector_field), y0)
     return diffrax.diffeqsolve(
-        term,
+        diffrax.ODETerm(vector_field) if term is None else term,
         stepper,
         t0=0.0,
         t1=t1,
@@ -87,10 +101,8 @@ def _solve(p: Params, y0, saveat, t1, *, scene, solver, terms_and_state=None, ar
 
 
 def _tangent_term(names: tuple[str, ...], scene: Scene):
-    """ODETerm of (y, s): one tangent s = ∂y/∂(inputs)·(dy0, dθ) integrated with the
-    primal, ds/dt = J s + (∂f/∂θ) dθ (a JVP of the vector field). args = (params, scene,
-    dθ {name: ()}). Under jax.jacfwd's vmap only s and dθ are batched: the primal, its
-    error control and the step sequence stay unbatched (one solve for all directions)."""
+    """ODETerm of (y, s): ds/dt = J s + (∂f/∂θ) dθ for the Params fields `names`.
+    args = (params, scene, dθ {name: ()})."""
 
     def field(t, state, args):
         p, _, dtheta = args
@@ -98,97 +110,52 @@ def _tangent_term(names: tuple[str, ...], scene: Scene):
         theta = {k: getattr(p, k) for k in names}
 
         def f(yy, th):
-            pp = p.replace(**th) if th else p
-            return vector_field(t, yy, (pp, scene))
+            return vector_field(t, yy, (p.replace(**th) if th else p, scene))
 
         return jax.jvp(f, (y, theta), (s, dtheta))
 
     return diffrax.ODETerm(field)
 
 
-def _check_sensitivity_solver(solver: SolverConfig):
+def _check_explicit(solver: SolverConfig):
     if solver.implicit:
         raise InputError(
             f"solver: forward sensitivities need an explicit solver (e.g. 'Tsit5'), got {solver.name!r}"
         )
 
 
-def _check_wrt(wrt):
-    wrt = (wrt,) if isinstance(wrt, str) else tuple(wrt)
-    names = set(Params.__dataclass_fields__)
-    for k in wrt:
-        if k not in names:
-            raise InputError(f"wrt: unknown parameter {k!r}; allowed: {', '.join(sorted(names))}")
-    if len(set(wrt)) != len(wrt):
-        raise InputError(f"wrt: names a parameter twice: {wrt!r}")
-    return wrt
-
-
-@traced_without_callbacks
-def flow_with_sensitivities(
-    params: Params,
-    y0,
-    t_save,
-    *,
-    scene: Scene = Scene(),
-    solver: SolverConfig = DEFAULT_SOLVER,
-    wrt=("K", "mu"),
-):
-    """States and forward sensitivities at `t_save` from y(0) = y0, one diffeqsolve
-    (pure; jit/vmap-able; never raises).
-
-    params  Params (traced); y0 (n,) state at t = 0; t_save (N,) increasing times > 0, s
-    wrt     static tuple of Params field names
-    Returns (ys (N, n), dys_dy0 (N, n, n) with [i, a, b] = ∂y_a(t_i)/∂y0_b,
-    dys_dparams {name: (N, n)} at fixed t_save, status () diffrax RESULTS code, 0 = ok).
-    Error control is on the primal states only (PIDController's ``norm=``), so the steps
-    and ys are those of a plain solve of the same solver and tolerances. Outputs are NaN
-    where status != 0.
-    """
-    check_scene(scene, solver)
-    _check_sensitivity_solver(solver)
-    wrt = _check_wrt(wrt)
-    ts = jnp.asarray(t_save, jnp.float64)
-    y0 = jnp.asarray(y0, jnp.float64)
-    fn = _flow_fn(scene, solver)
-
-    def states(y, theta):
-        ys, code = fn(params.replace(**theta) if theta else params, y, ts)
-        return ys, (ys, code)
-
-    # jacfwd of the custom-JVP flow: n + len(wrt) tangents batched over one solve whose
-    # primal and steps stay unbatched (a batched JVP is ~2× cheaper than linearize +
-    # vmap of one-hot parameter tangents, measured: docs/notes/issue-12.md)
-    (dys_dy0, dys_dp), (ys, code) = jax.jacfwd(states, argnums=(0, 1), has_aux=True)(
-        y0, {k: getattr(params, k) for k in wrt}
-    )
-    return ys, dys_dy0, dys_dp, code.astype(jnp.int32)
-
-
-# --- the stroboscopic map -------------------------------------------------------------
+def _check_names(names, what: str):
+    names = (names,) if isinstance(names, str) else tuple(names)
+    fields = set(Params.__dataclass_fields__)
+    for k in names:
+        if k not in fields:
+            raise InputError(f"{what}: unknown parameter {k!r}; allowed: {', '.join(sorted(fields))}")
+    if len(set(names)) != len(names):
+        raise InputError(f"{what}: names a parameter twice: {names!r}")
+    return names
 
 
 def _is_zero(t):
     return isinstance(t, jax.custom_derivatives.SymbolicZero)
 
 
+def _float0_zero():
+    return np.zeros((), dtype=jax.dtypes.float0)
+
+
 @functools.cache
 def _flow_fn(scene: Scene, solver: SolverConfig):
-    """(params, y0, t_save) -> (ys (M, n), code) for static (scene, solver); code is the
-    diffrax RESULTS code as a float, 0 = success (a float so the custom JVP can give it a
-    zero tangent). The JVP rule
-    integrates the tangent with the primal in one solve whose error control is on the
-    primal only, differentiating f with respect to exactly the Params fields that carry
-    tangents (symbolic zeros tell which); under jax.jacfwd's vmap only the tangents are
-    batched. Save times that carry a tangent (a revolution's end T = 2π/ω moves with ω)
-    add f(t_i, y_i) dt_i."""
+    """(params, y0, t_save) -> (ys (M, n), status () int32) for static (scene, solver),
+    with the sensitivity rule as its JVP (explicit solvers; an implicit one is
+    differentiated through diffrax in forward mode). Save times that carry a tangent
+    (a revolution's end T = N·2π/ω moves with ω) add f(t_i, y_i) dt_i."""
 
     def primal(p, y0, ts):
-        sol = _solve(p, y0, diffrax.SaveAt(ts=ts), ts[-1], scene=scene, solver=solver)
-        failed = sol.result != diffrax.RESULTS.successful
-        return jnp.where(failed, jnp.nan, sol.ys), sol.result._value.astype(jnp.float64)
+        sol = _solve(p, diffrax.SaveAt(ts=ts), ts[-1], y0, scene=scene, solver=solver)
+        status = result_code(sol.result)
+        return jnp.where(status == 0, sol.ys, jnp.nan), status
 
-    if solver.implicit:  # no sensitivity solve: forward mode through diffrax
+    if solver.implicit:
         return primal
 
     mapped = jax.custom_jvp(primal)
@@ -202,35 +169,140 @@ def _flow_fn(scene: Scene, solver: SolverConfig):
         s0 = jnp.zeros_like(y0) if _is_zero(dy0) else dy0
         sol = _solve(
             p,
-            y0,
             diffrax.SaveAt(ts=ts),
             ts[-1],
+            (y0, s0),
             scene=scene,
             solver=solver,
-            terms_and_state=(_tangent_term(names, scene), (y0, s0)),
+            term=_tangent_term(names, scene),
             args=(p, scene, dtheta),
         )
-        failed = sol.result != diffrax.RESULTS.successful
+        status = result_code(sol.result)
         ys, dys = sol.ys  # (M, n), (M, n)
         if not _is_zero(dts):
             rates = jax.vmap(lambda t, y: vector_field(t, y, (p, scene)))(ts, ys)
             dys = dys + rates * dts[:, None]
-        ys = jnp.where(failed, jnp.nan, ys)
-        dys = jnp.where(failed, jnp.nan, dys)
-        return (ys, sol.result._value.astype(jnp.float64)), (dys, jnp.zeros(()))
+        bad = status != 0
+        return (jnp.where(bad, jnp.nan, ys), status), (jnp.where(bad, jnp.nan, dys), _float0_zero())
 
     return mapped
 
 
 @traced_without_callbacks
 def flow(params: Params, y0, t_save, *, scene: Scene = Scene(), solver: SolverConfig = DEFAULT_SOLVER):
-    """States at `t_save` (M,) from y(0) = y0 at t = 0 (pure; jit/vmap/jacfwd-able):
-    (ys (M, n), failed () float: the diffrax RESULTS code, 0 = success; ys NaN if
-    not). ``jax.jacfwd``/``jax.jvp`` with
-    respect to params, y0 or t_save use forward sensitivities integrated with the primal
-    (explicit solvers; implicit ones differentiate through diffrax in forward mode). The
-    model of a record: the orbit's y0 and the record's times (t = (θ1 − θ10)/ω)."""
+    """States at `t_save` from y(0) = y0 at t = 0 (pure; jit/vmap/jacfwd-able; never raises).
+
+    ``jax.jvp``/``jax.jacfwd`` with respect to params, y0 or t_save use the sensitivity
+    rule of this module (explicit solvers; implicit ones differentiate through diffrax
+    in forward mode).
+
+    Args:
+        params: the parameters (traced).
+        y0: (n,) state at t = 0 (crank angle params.theta10).
+        t_save: (M,) increasing save times > 0, s; the solve ends at the last.
+        scene: the scene (static).
+        solver: the solver (static).
+
+    Returns:
+        (ys, status): ys (M, n) the states (NaN unless status is 0); status () int32
+        code of :data:`tbsjax.solve.STATUS_NAMES`.
+    """
     return _flow_fn(scene, solver)(params, jnp.asarray(y0, jnp.float64), jnp.asarray(t_save, jnp.float64))
+
+
+@traced_without_callbacks
+def flow_with_tangents(
+    params: Params,
+    y0,
+    t_save,
+    dy0,
+    dtheta: dict | None = None,
+    *,
+    scene: Scene = Scene(),
+    solver: SolverConfig = DEFAULT_SOLVER,
+):
+    """States at `t_save` and their derivatives along m given directions, one solve
+    (pure; jit/vmap-able; never raises).
+
+    Direction j moves the initial state by dy0[j] and each named Params field by
+    dtheta[name][j]; the tangents ride in the primal's steps (the module's rule).
+
+    Args:
+        params: the parameters (traced).
+        y0: (n,) state at t = 0.
+        t_save: (M,) increasing save times > 0, s.
+        dy0: (m, n) initial-state part of each direction.
+        dtheta: {Params field: (m,)} parameter part of each direction (None: none).
+        scene: the scene (static).
+        solver: an explicit solver (static).
+
+    Returns:
+        (ys, dys, status): ys (M, n); dys (M, m, n) with dys[i, j] = dy(t_i) along
+        direction j; status () int32 (0 = successful; NaN outputs otherwise).
+
+    Raises:
+        InputError: an implicit solver, an unknown field name, or shapes that disagree.
+    """
+    check_scene(scene, solver)
+    _check_explicit(solver)
+    dtheta = dict(dtheta or {})
+    _check_names(tuple(dtheta), "dtheta")
+    y0 = jnp.asarray(y0, jnp.float64)
+    dy0 = jnp.asarray(dy0, jnp.float64)
+    if dy0.ndim != 2 or dy0.shape[1] != y0.shape[0]:
+        raise InputError(f"dy0: must have shape (m, {y0.shape[0]}), got {tuple(dy0.shape)}")
+    dtheta = {k: jnp.asarray(v, jnp.float64) for k, v in dtheta.items()}
+    for k, v in dtheta.items():
+        if v.shape != (dy0.shape[0],):
+            raise InputError(f"dtheta.{k}: must have shape ({dy0.shape[0]},), got {tuple(v.shape)}")
+    ts = jnp.asarray(t_save, jnp.float64)
+    fn = _flow_fn(scene, solver)
+    theta = {k: getattr(params, k) for k in dtheta}
+
+    def along(d_y, d_theta):
+        return jax.jvp(lambda y, th: fn(params.replace(**th), y, ts), (y0, theta), (d_y, d_theta))
+
+    (ys, status), (dys, _) = jax.vmap(along, out_axes=((None, None), (1, None)))(dy0, dtheta)
+    return ys, dys, status
+
+
+@traced_without_callbacks
+def flow_with_sensitivities(
+    params: Params,
+    y0,
+    t_save,
+    *,
+    scene: Scene = Scene(),
+    solver: SolverConfig = DEFAULT_SOLVER,
+    wrt=("K", "mu"),
+):
+    """States and their full forward sensitivities at `t_save`, one solve (pure;
+    jit/vmap-able; never raises): :func:`flow_with_tangents` along every initial-state
+    axis and every named parameter.
+
+    Args:
+        params: the parameters (traced).
+        y0: (n,) state at t = 0.
+        t_save: (N,) increasing times > 0, s.
+        scene: the scene (static).
+        solver: an explicit solver (static).
+        wrt: static tuple of Params field names.
+
+    Returns:
+        (ys, dys_dy0, dys_dparams, status): ys (N, n); dys_dy0 (N, n, n) with
+        [i, a, b] = ∂y_a(t_i)/∂y0_b; dys_dparams {name: (N, n)} at fixed t_save;
+        status () int32 (0 = successful; NaN outputs otherwise).
+
+    Raises:
+        InputError: an implicit solver or an unknown parameter name.
+    """
+    wrt = _check_names(wrt, "wrt")
+    n = n_states(scene)
+    m = n + len(wrt)
+    dy0 = jnp.eye(m, n)  # the state axes, then zeros for the parameter directions
+    dtheta = {k: jnp.zeros(m).at[n + i].set(1.0) for i, k in enumerate(wrt)}
+    ys, dys, status = flow_with_tangents(params, y0, t_save, dy0, dtheta, scene=scene, solver=solver)
+    return ys, jnp.swapaxes(dys[:, :n], 1, 2), {k: dys[:, n + i] for i, k in enumerate(wrt)}, status
 
 
 @traced_without_callbacks
@@ -238,13 +310,75 @@ def revolution_map(
     params: Params, y0, *, period: int = 1, scene: Scene = Scene(), solver: SolverConfig = DEFAULT_SOLVER
 ):
     """P^N(y0): the state after N = `period` crank revolutions from y0 at t = 0 (pure;
-    jit/vmap/jacfwd-able). Returns (y1 (n,), failed () float: diffrax RESULTS code, 0 =
-    success); y1 is NaN if failed.
-    Derivatives as :func:`flow` (the end time N·2π/ω carries ω's tangent)."""
-    ys, failed = _flow_fn(scene, solver)(
+    jit/vmap/jacfwd-able; never raises). Derivatives as :func:`flow` (the end time
+    N·2π/ω carries ω's tangent).
+
+    Args:
+        params: the parameters (traced).
+        y0: (n,) state at t = 0.
+        period: revolutions N (static).
+        scene: the scene (static).
+        solver: the solver (static).
+
+    Returns:
+        (y1, status): y1 (n,) (NaN unless status is 0); status () int32.
+    """
+    ys, status = _flow_fn(scene, solver)(
         params, jnp.asarray(y0, jnp.float64), (int(period) * params.period)[None]
     )
-    return ys[0], failed
+    return ys[0], status
+
+
+@traced_without_callbacks
+def monodromy(
+    params: Params,
+    y0,
+    dtheta: dict | None = None,
+    *,
+    period: int = 1,
+    scene: Scene = Scene(),
+    solver: SolverConfig = DEFAULT_SOLVER,
+):
+    """The map P^N at y0, its monodromy ∂P^N/∂y and its derivative along parameter
+    directions, one solve with n + k tangents (pure; jit/vmap-able; never raises).
+
+    Args:
+        params: the parameters (traced).
+        y0: (n,) state at t = 0.
+        dtheta: {Params field: (k,)} k parameter directions (None: none). The end
+            time N·2π/ω moves with ω along a direction that includes 'omega'.
+        period: revolutions N (static).
+        scene: the scene (static).
+        solver: an explicit solver (static).
+
+    Returns:
+        (y1, jac, dp, status): y1 (n,) = P^N(y0); jac (n, n) = ∂P^N/∂y at y0 (its
+        eigenvalues are the Floquet multipliers); dp (n, k) the derivative of P^N along
+        each parameter direction; status () int32 (0 = successful).
+
+    Raises:
+        InputError: an implicit solver or an unknown field name.
+    """
+    check_scene(scene, solver)
+    _check_explicit(solver)
+    dtheta = {k: jnp.asarray(v, jnp.float64) for k, v in dict(dtheta or {}).items()}
+    _check_names(tuple(dtheta), "dtheta")
+    y0 = jnp.asarray(y0, jnp.float64)
+    n = y0.shape[0]
+    k = len(next(iter(dtheta.values()))) if dtheta else 0
+    directions_y = jnp.eye(n + k, n)
+    directions_p = {name: jnp.concatenate([jnp.zeros(n), v]) for name, v in dtheta.items()}
+    theta = {name: getattr(params, name) for name in dtheta}
+
+    def along(d_y, d_theta):
+        return jax.jvp(
+            lambda y, th: revolution_map(params.replace(**th), y, period=period, scene=scene, solver=solver),
+            (y0, theta),
+            (d_y, d_theta),
+        )
+
+    (y1, status), (dy1, _) = jax.vmap(along, out_axes=((None, None), (1, None)))(directions_y, directions_p)
+    return y1, dy1[:, :n], dy1[:, n:], status
 
 
 @traced_without_callbacks
@@ -257,17 +391,28 @@ def settle(
     solver: SolverConfig = DEFAULT_SOLVER,
     save_each: bool = False,
 ):
-    """Integrate `cycles` revolutions from y0 (pure). Returns (y (n,), status) or, with
-    save_each (static; cycles then static too), ((cycles, n) states after each revolution,
-    status)."""
+    """Integrate `cycles` revolutions from y0 by plain simulation (pure; never raises).
+
+    Args:
+        params: the parameters (traced).
+        y0: (n,) state at t = 0.
+        cycles: revolutions (traced; static with save_each).
+        scene: the scene (static).
+        solver: the solver (static).
+        save_each: static; also return the state after each revolution.
+
+    Returns:
+        (y, status): y (n,) the state after `cycles` revolutions, or with save_each
+        (cycles, n) the states after each; status () int32 (NaN states unless 0).
+    """
     y0 = jnp.asarray(y0, jnp.float64)
     if save_each:
         ts = params.period * jnp.arange(1, int(cycles) + 1)
-        sol = _solve(params, y0, diffrax.SaveAt(ts=ts), ts[-1], scene=scene, solver=solver)
+        sol = _solve(params, diffrax.SaveAt(ts=ts), ts[-1], y0, scene=scene, solver=solver)
         ys = sol.ys
     else:
         t1 = jnp.asarray(cycles, jnp.float64) * params.period
-        sol = _solve(params, y0, diffrax.SaveAt(t1=True), t1, scene=scene, solver=solver)
+        sol = _solve(params, diffrax.SaveAt(t1=True), t1, y0, scene=scene, solver=solver)
         ys = sol.ys[-1]
-    ok = sol.result == diffrax.RESULTS.successful
-    return jnp.where(ok, ys, jnp.nan), jnp.asarray(sol.result._value, jnp.int32)
+    status = result_code(sol.result)
+    return jnp.where(status == 0, ys, jnp.nan), status

@@ -1,5 +1,5 @@
-"""Periodic steady states: the stroboscopic map, its fixed point by Newton, Floquet
-multipliers, and forward sensitivities integrated with the primal.
+"""Periodic steady states: fixed points of the stroboscopic map, Floquet multipliers,
+the orbit's derivative, and the user's entry point.
 
 At constant crank speed the vector field is periodic in time with the crank period
 T = 2π/ω (θ1 = θ10 + ωt enters only through sin and cos). The stroboscopic map
@@ -7,29 +7,23 @@ T = 2π/ω (θ1 = θ10 + ωt enters only through sin and cos). The stroboscopic 
     P(y; θ) = y(T)  of the solve from y(0) = y at t = 0 (crank angle θ10)
 
 has the settled motion as a fixed point y* = P(y*) when that motion is periodic; a
-period-N orbit (N revolutions) is a fixed point of P^N. Three layers:
+period-N orbit (N revolutions) is a fixed point of P^N. On the flow of
+:mod:`tbsjax.periodic` (``_flow``):
 
-* :func:`flow_with_sensitivities` — the state and its forward sensitivities
-  S = ∂y(t)/∂(y0, θ) from one diffeqsolve of the augmented ODE
-  dS/dt = J S + ∂f/∂θ (CVODES's simultaneous corrector idea for explicit solvers):
-  the step-size controller measures the error of the primal states only, so the
-  primal's steps are exactly those of a plain solve, and S costs a batched JVP of
-  :func:`tbsjax.model.vector_field` per stage instead of ``jax.jacfwd`` through an
-  adaptive solve (docs/periodic.md measures both).
-* :func:`flow` and :func:`revolution_map` (P^N) — wrapped in :func:`jax.custom_jvp`
-  whose rule integrates the tangent with the primal under the primal's step-size
-  control, for exactly the inputs that carry a tangent (symbolic zeros tell which), so
-  optimistix's Newton Jacobian and the implicit-function-theorem adjoint use it and
-  only the tangents are batched under ``jax.jacfwd``'s vmap.
-* :func:`periodic_orbit_fixed` — pure, jit/vmap-able, never raises: Newton on P^N for a
-  static N (``optimistix.root_find`` with ``ImplicitAdjoint``, so ``jax.jacfwd`` of any
-  function of the orbit with respect to Params is dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ), with
-  the multipliers, residual and a status code (:data:`ORBIT_STATUS`).
+* :func:`periodic_orbit_fixed` — pure, jit/vmap-able, never raises: Newton on P^N
+  (``optimistix.root_find`` with ``ImplicitAdjoint``, so ``jax.jacfwd`` of any function of
+  the orbit with respect to Params is dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ), or the chord
+  iteration with a monodromy kept fixed (the caller's, e.g. the previous fit iterate's,
+  so a warm start costs one plain revolution per iteration); the multipliers, residual
+  and a status code.
+* :func:`floquet_multipliers` and :func:`orbit_sensitivities` — from a monodromy.
 * :func:`periodic_orbit` — the user's entry point: validates, settles a few cycles,
   tries N = 1 and then N = 2..max_period from further settled states, returns a
   :class:`PeriodicOrbit`.
 
-States use the layout of :mod:`tbsjax.model`; "scaled" means divided by
+Statuses are int32 codes of :data:`tbsjax.solve.STATUS_NAMES`: 0 a stable orbit,
+``not_converged``, ``unstable`` (|m| ≥ 1), or the solver's own failure code. States use
+the layout of :mod:`tbsjax.model`; "scaled" means divided by
 :func:`tbsjax.model.state_scale` (0.1 mm at each lever arm, ×100/s for rates).
 """
 
@@ -45,39 +39,45 @@ import optimistix as optx
 
 from .._compat import traced_without_callbacks
 from .._errors import InputError
-from ..model._equations import n_states, state_scale, vector_field
+from ..model._equations import n_states, state_scale
 from ..model._params import Params
 from ..model._scene import Scene
 from ..solve._config import SolverConfig
-from ..solve._simulate import initial_y
+from ..solve._simulate import NOT_CONVERGED, UNSTABLE, initial_y, status_name
+from ._flow import DEFAULT_SOLVER, _check_names, check_scene, monodromy, revolution_map, settle
 
-#: status codes of :class:`PeriodicOrbit` (``orbit.status``); 0 is the only ok one
-from ._flow import DEFAULT_SOLVER, _check_wrt, check_scene, flow_with_sensitivities, revolution_map, settle
-
-ORBIT_STATUS = {"periodic": 0, "not_converged": 1, "unstable": 2, "solver_failed": 3}
-ORBIT_STATUS_NAMES = {v: k for k, v in ORBIT_STATUS.items()}
+METHODS = ("newton", "chord")
 
 
 def default_tol(solver: SolverConfig) -> float:
-    """Newton's default tolerance on the scaled step and residual (max norm): 0.1 ×
-    the solver's tolerance. The map computed by an adaptive solve is smooth only down to
-    ~1e-2 of the solver's tolerance (accept/reject decisions move with y): at Tsit5 1e-6
-    Newton's residual stalls at ~1e-8 and settling by simulation at ~3e-7
-    (docs/periodic.md), so a tighter Newton tolerance is noise."""
+    """Newton's default tolerance on the scaled step and residual (max norm): 0.1 × the
+    solver's tolerance.
+
+    The map computed by an adaptive solve is smooth only down to ~1e-2 of the solver's
+    tolerance (accept/reject decisions move with y), so a tighter fixed-point tolerance
+    would chase that noise (docs/periodic.md measures the floor).
+
+    Args:
+        solver: the solver of the map.
+
+    Returns:
+        float: 0.1 × max(solver.rtol, solver.atol).
+    """
     return 0.1 * max(solver.rtol, solver.atol)
 
 
 class PeriodicOrbit(eqx.Module):
     """A periodic steady state (arrays; batched by vmap; ``np.asarray`` works on fields).
 
-    y0           (n_states,) state at t = 0 (crank angle params.theta10), equations.py layout
-    period       () int: revolutions N of the orbit (1, 2, ...); 0 when none was found
-    multipliers  (n_states,) complex: Floquet multipliers, eigenvalues of ∂P^N/∂y at y0,
-                 sorted by decreasing modulus (NaN when no orbit was found)
-    status       () int code, names in ORBIT_STATUS
-    ok           () bool: status == periodic (a stable orbit, |m| < 1)
-    residual     () ‖P^N(y0) − y0‖∞ in units of the state scales
-    newton_iterations  () int
+    Attributes:
+        y0: (n_states,) state at t = 0 (crank angle params.theta10), tbsjax.model layout.
+        period: () int32 revolutions N of the orbit (1, 2, ...); 0 when none was found.
+        multipliers: (n_states,) complex Floquet multipliers, eigenvalues of ∂P^N/∂y at
+            y0 sorted by decreasing modulus (NaN when not computed or no orbit found).
+        status: () int32 code of :data:`tbsjax.solve.STATUS_NAMES` (0: a stable orbit).
+        ok: () bool, status == 0.
+        residual: () ‖P^N(y0) − y0‖∞ in units of the state scales.
+        newton_iterations: () int32 iterations of the fixed-point method.
     """
 
     y0: jnp.ndarray
@@ -91,12 +91,26 @@ class PeriodicOrbit(eqx.Module):
     @property
     def status_name(self) -> str:
         """The status as a word (unbatched orbits only)."""
-        return ORBIT_STATUS_NAMES.get(int(self.status), f"unknown({int(self.status)})")
+        return status_name(self.status)
 
     @property
     def max_multiplier(self):
         """|m|max, the contraction factor per N revolutions of a stable orbit."""
         return jnp.max(jnp.abs(self.multipliers), axis=-1)
+
+
+def floquet_multipliers(jac):
+    """Eigenvalues of a monodromy, sorted by decreasing modulus (pure; jit/vmap-able).
+
+    Args:
+        jac: (n, n) ∂P^N/∂y (non-finite entries, from a failed solve, count as 0).
+
+    Returns:
+        (n,) complex multipliers.
+    """
+    jac = jnp.where(jnp.isfinite(jac), jac, 0.0)
+    m = jnp.linalg.eigvals(jac)
+    return m[jnp.argsort(-jnp.abs(m))]
 
 
 @traced_without_callbacks
@@ -109,44 +123,96 @@ def orbit_sensitivities(
     solver: SolverConfig = DEFAULT_SOLVER,
     wrt=("K", "mu"),
 ):
-    """dy*/dθ at a fixed point y0 of P^N (an orbit's y0) by the implicit function
-    theorem, dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ, both factors from one
-    flow_with_sensitivities solve over the N revolutions (pure; jit/vmap-able; never
-    raises).
+    """dy*/dθ at a fixed point y0 of P^N by the implicit function theorem,
+    dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ, both factors from one :func:`monodromy` solve
+    (pure; jit/vmap-able; never raises).
 
-    Returns ({name: (n,)}, jac (n, n) = ∂P^N/∂y at y0 (its eigenvalues are the Floquet
-    multipliers), status () diffrax RESULTS code). With the record's own sensitivities
-    from y0 (flow_with_sensitivities over the record's times) the model's Jacobian is
-    dys/dθ = dys_dy0 @ dy*/dθ + dys_dparams[θ]: two sensitivity solves in all, the
-    Gauss–Newton Jacobian of the quasi-steady fit without differentiating Newton.
+    With the record's own tangents from y0 the model's Jacobian is
+    dys/dθ = dys_dy0 @ dy*/dθ + dys_dparams[θ], without differentiating Newton.
+
+    Args:
+        params: the parameters (traced).
+        y0: (n,) an orbit's state at t = 0.
+        period: revolutions N (static).
+        scene: the scene (static).
+        solver: an explicit solver (static).
+        wrt: static tuple of Params field names.
+
+    Returns:
+        (dy_dtheta, jac, status): {name: (n,)}; jac (n, n) = ∂P^N/∂y at y0; status ()
+        int32 (0 = successful).
+
+    Raises:
+        InputError: an implicit solver or an unknown parameter name.
     """
-    wrt = _check_wrt(wrt)
-    t1 = int(period) * params.period
-    ys, dy0, dp, status = flow_with_sensitivities(params, y0, t1[None], scene=scene, solver=solver, wrt=wrt)
-    jac = dy0[0]
-    A = jnp.eye(jac.shape[0]) - jac
-    out = {}
-    for k in wrt:
-        rhs = dp[k][0]
-        if k == "omega":  # the N revolutions' end moves with ω
-            rhs = rhs + vector_field(t1, ys[0], (params, scene)) * (-t1 / params.omega)
-        out[k] = jnp.linalg.solve(A, rhs)
-    return out, jac, status
+    wrt = _check_names(wrt, "wrt")
+    k = len(wrt)
+    dtheta = {name: jnp.zeros(k).at[i].set(1.0) for i, name in enumerate(wrt)}
+    _, jac, dp, status = monodromy(params, y0, dtheta, period=period, scene=scene, solver=solver)
+    dy = jnp.linalg.solve(jnp.eye(jac.shape[0]) - jac, dp)
+    return {name: dy[:, i] for i, name in enumerate(wrt)}, jac, status
 
 
-def _multipliers(p, y0, period, scene, solver):
-    """(P^N(y0), eigenvalues of ∂P^N/∂y at y0 sorted by |m| descending, failed)."""
-    p, y0 = jax.lax.stop_gradient((p, y0))
+def _chord(p, y_guess, jac, *, period, scene, solver, tol, max_iter):
+    """The chord iteration y ← y + (I − Φ)⁻¹ (P^N(y) − y) with Φ = `jac` fixed: one plain
+    revolution map per iteration. Stops when the scaled residual at y is ≤ 10·tol
+    (status 0), when it does not at least halve (``not_converged``: stalled, a fresh
+    Newton is due), on a solver failure (its code), or after max_iter iterations.
+    Returns (y, residual at y, iterations, status)."""
+    scale = state_scale(scene, p)
+    lu = jax.scipy.linalg.lu_factor(jnp.eye(jac.shape[0]) - jac)
 
-    def step(y):
+    def cond(c):
+        k, _, _, _, _, stop = c
+        return (~stop) & (k < max_iter)
+
+    def body(c):
+        k, y, prev, _, _, _ = c
         y1, code = revolution_map(p, y, period=period, scene=scene, solver=solver)
-        return y1, (y1, code)
+        g = y1 - y
+        err = jnp.where(code == 0, jnp.max(jnp.abs(g / scale)), jnp.inf)
+        converged = err <= 10 * tol
+        stalled = ~jnp.isfinite(err) | (err > 0.5 * prev)
+        stop = converged | stalled
+        status = jnp.where(converged, 0, jnp.where(code != 0, code, NOT_CONVERGED))
+        step = jax.scipy.linalg.lu_solve(lu, jnp.where(jnp.isfinite(g), g, 0.0))
+        return k + 1, jnp.where(stop, y, y + step), err, err, status.astype(jnp.int32), stop
 
-    J, (y1, failed) = jax.jacfwd(step, has_aux=True)(y0)
-    J = jnp.where(jnp.isfinite(J), J, 0.0)
-    m = jnp.linalg.eigvals(J)
-    m = m[jnp.argsort(-jnp.abs(m))]
-    return y1, m, failed
+    init = (
+        jnp.zeros((), jnp.int32),
+        y_guess,
+        jnp.inf,
+        jnp.inf,
+        jnp.int32(NOT_CONVERGED),
+        jnp.zeros((), bool),
+    )
+    k, y, _, err, status, stop = jax.lax.while_loop(cond, body, init)
+    return y, err, k, jnp.where(stop, status, NOT_CONVERGED).astype(jnp.int32)
+
+
+def _newton(p, y_guess, *, period, scene, solver, tol, max_iter):
+    """Newton (optimistix, ImplicitAdjoint: y is differentiable with respect to p) on the
+    scaled offset from y_guess. Returns (y, iterations, converged, solver code)."""
+
+    def residual(z, args):
+        q, yg = args
+        scale = state_scale(scene, q)
+        y = yg + scale * z
+        y1, code = revolution_map(q, y, period=period, scene=scene, solver=solver)
+        return (y1 - y) / scale, code
+
+    root = optx.root_find(
+        residual,
+        optx.Newton(rtol=tol, atol=tol, norm=optx.max_norm),
+        jnp.zeros_like(y_guess),
+        args=(p, y_guess),
+        has_aux=True,
+        max_steps=max_iter,
+        throw=False,
+    )
+    y = y_guess + state_scale(scene, p) * root.value
+    iterations = jnp.asarray(root.stats["num_steps"], jnp.int32)
+    return y, iterations, root.result == optx.RESULTS.successful, root.aux
 
 
 @traced_without_callbacks
@@ -160,82 +226,94 @@ def periodic_orbit_fixed(
     tol: float | None = None,
     max_newton: int = 10,
     method: str = "newton",
+    monodromy_guess=None,
     multipliers: bool = True,
 ) -> PeriodicOrbit:
-    """Newton on P^N(y) = y from y_guess for a static period N (pure; jit/vmap-able;
+    """The fixed point of P^N near y_guess for a static period N (pure; jit/vmap-able;
     never raises: the status says what happened).
 
-    The unknown is the scaled offset z = (y − y_guess)/state_scale; Newton stops when
-    both its step and the residual (P^N(y) − y)/state_scale are ≤ tol in the max norm
-    (default :func:`default_tol`, 0.1 × the solver's tolerance).
-    y0 is differentiable by the implicit function theorem (optimistix ImplicitAdjoint):
-    ``jax.jacfwd`` of any function of ``orbit.y0`` with respect to Params is cheap.
-    A warm start (the previous optimizer iterate's or a sweep neighbour's y0) usually
-    converges in one or two iterations.
+    ``method="newton"``: optimistix Newton on the scaled offset z = (y − y_guess)/scale,
+    stopping when both its step and the residual are ≤ tol in the max norm; the map's
+    Jacobian (n + 1 sensitivity directions) at every iteration. y0 is differentiable by
+    the implicit function theorem (optimistix ImplicitAdjoint): ``jax.jacfwd`` of any
+    function of ``orbit.y0`` with respect to Params is cheap.
 
-    method       static: 'newton' (optimistix Newton: the map's Jacobian, n + 1
-                 sensitivity directions, at every iteration) or 'chord' (optimistix
-                 Chord: the Jacobian once, at y_guess, then one plain revolution per
-                 iteration; converges linearly at a rate ~ the change of the Jacobian
-                 between y_guess and y*, cheaper from a good warm start)
-    multipliers  static: False skips the Floquet multipliers (one more sensitivity solve
-                 at y*); they are then NaN and a converged orbit counts as 'periodic'
-                 without a stability check
+    ``method="chord"``: y ← y + (I − Φ)⁻¹ (P^N(y) − y) with one monodromy Φ for all
+    iterations — `monodromy_guess` (the caller's last, e.g. the previous fit iterate's
+    or a sweep neighbour's) or, without it, Φ at y_guess — one plain revolution per
+    iteration; it stops at a scaled residual ≤ 10·tol, or as ``not_converged`` when the
+    residual does not at least halve (then a fresh Newton is due). Converges linearly
+    at a rate ~ the change of Φ between y_guess and y*. Its y0 carries no derivative.
+
+    Args:
+        params: the parameters (traced).
+        y_guess: (n,) start (a warm start usually converges in one or two iterations).
+        period: revolutions N (static, ≥ 1).
+        scene: the scene (static).
+        solver: the solver (static; the chord and the multipliers need an explicit one).
+        tol: fixed-point tolerance on the scaled residual (default :func:`default_tol`).
+        max_newton: iterations at most (static).
+        method: static, ``"newton"`` or ``"chord"``.
+        monodromy_guess: (n, n) Φ for the chord (None: computed at y_guess).
+        multipliers: static; False skips the Floquet multipliers (one more sensitivity
+            solve at y*): they are then NaN and a converged orbit has status 0 without
+            a stability check.
+
+    Returns:
+        PeriodicOrbit: status 0 (stable), ``unstable``, ``not_converged`` or the
+        solver's failure code; period N when a fixed point was found, else 0.
+
+    Raises:
+        InputError: bad scene, method or period.
     """
     check_scene(scene, solver)
-    if method not in ("newton", "chord"):
+    if method not in METHODS:
         raise InputError(f"method: must be 'newton' or 'chord', got {method!r}")
     period = int(period)
     if period < 1:
         raise InputError(f"period: must be an integer >= 1, got {period!r}")
     tol = default_tol(solver) if tol is None else float(tol)
     y_guess = jnp.asarray(y_guess, jnp.float64)
-
-    def residual(z, args):
-        p, yg = args
-        scale = state_scale(scene, p)
-        y = yg + scale * z
-        y1, failed = revolution_map(p, y, period=period, scene=scene, solver=solver)
-        return (y1 - y) / scale, failed
-
-    root_finder = optx.Newton if method == "newton" else optx.Chord
-    newton = root_finder(rtol=tol, atol=tol, norm=optx.max_norm)
-    z0 = jnp.zeros_like(y_guess)
-    sol = optx.root_find(
-        residual, newton, z0, args=(params, y_guess), has_aux=True, max_steps=max_newton, throw=False
-    )
-    y_star = y_guess + state_scale(scene, params) * sol.value
-    if multipliers:
-        y1, mult, failed = _multipliers(params, y_star, period, scene, solver)
-    else:
-        y1, failed = revolution_map(
-            *jax.lax.stop_gradient((params, y_star)), period=period, scene=scene, solver=solver
-        )
-        mult = jnp.full(y_star.shape, jnp.nan + 0j)
+    kw = dict(period=period, scene=scene, solver=solver)
     scale = jax.lax.stop_gradient(state_scale(scene, params))
-    res = jnp.max(jnp.abs((y1 - jax.lax.stop_gradient(y_star)) / scale))
-    converged = (sol.result == optx.RESULTS.successful) & jnp.isfinite(res) & (res <= 10 * tol)
-    solver_failed = (failed > 0) | (sol.aux > 0)
+    res = None
+    if method == "newton":
+        y_star, iterations, converged, code = _newton(params, y_guess, tol=tol, max_iter=max_newton, **kw)
+    else:
+        p0, y0 = jax.lax.stop_gradient((params, y_guess))
+        jac = monodromy(p0, y0, **kw)[1] if monodromy_guess is None else jnp.asarray(monodromy_guess)
+        y_star, res, iterations, code = _chord(
+            p0, y0, jax.lax.stop_gradient(jac), tol=tol, max_iter=max_newton, **kw
+        )
+        converged = code == 0
+        code = jnp.where(code == NOT_CONVERGED, 0, code)  # the solver's own code, 0 if it ran
+    p_, y_ = jax.lax.stop_gradient((params, y_star))
+    code_m = jnp.zeros((), jnp.int32)
+    mult = jnp.full(y_star.shape, jnp.nan + 0j)
+    if multipliers:
+        y1, jac_star, _, code_m = monodromy(p_, y_, **kw)
+        mult = floquet_multipliers(jac_star)
+        res = jnp.max(jnp.abs((y1 - y_) / scale))
+    elif res is None:  # Newton's residual at its last iterate (the chord's is known)
+        y1, code_m = revolution_map(p_, y_, **kw)
+        res = jnp.max(jnp.abs((y1 - y_) / scale))
+    converged = converged & jnp.isfinite(res) & (res <= 10 * tol)
+    solver_code = jnp.where(code != 0, code, code_m)
     stable = (jnp.max(jnp.abs(mult)) < 1.0) if multipliers else jnp.asarray(True)
     status = jnp.where(
-        solver_failed,
-        ORBIT_STATUS["solver_failed"],
-        jnp.where(
-            ~converged,
-            ORBIT_STATUS["not_converged"],
-            jnp.where(stable, ORBIT_STATUS["periodic"], ORBIT_STATUS["unstable"]),
-        ),
+        solver_code != 0,
+        solver_code,
+        jnp.where(~converged, NOT_CONVERGED, jnp.where(stable, 0, UNSTABLE)),
     ).astype(jnp.int32)
-    found = (status == ORBIT_STATUS["periodic"]) | (status == ORBIT_STATUS["unstable"])
-    mult = jnp.where(converged & ~solver_failed, mult, jnp.nan + 0j)
+    found = (status == 0) | (status == UNSTABLE)
     return PeriodicOrbit(
         y0=y_star,
         period=jnp.where(found, period, 0).astype(jnp.int32),
-        multipliers=mult,
+        multipliers=jnp.where(found, mult, jnp.nan + 0j),
         status=status,
-        ok=status == ORBIT_STATUS["periodic"],
+        ok=status == 0,
         residual=res,
-        newton_iterations=jnp.asarray(sol.stats["num_steps"], jnp.int32),
+        newton_iterations=iterations,
     )
 
 
@@ -243,7 +321,7 @@ def periodic_orbit_fixed(
 
 
 @functools.cache
-def _compiled_fixed(scene, solver, period, tol, max_newton, method="newton"):
+def _compiled_fixed(scene, solver, period, tol, max_newton, method="newton", multipliers=True):
     return jax.jit(
         functools.partial(
             periodic_orbit_fixed,
@@ -253,6 +331,7 @@ def _compiled_fixed(scene, solver, period, tol, max_newton, method="newton"):
             tol=tol,
             max_newton=max_newton,
             method=method,
+            multipliers=multipliers,
         )
     )
 
@@ -281,23 +360,34 @@ def periodic_orbit(
 ) -> PeriodicOrbit:
     """The settled periodic motion of the mechanism at constant crank speed.
 
-    params         Params (concrete; validated)
-    y_guess        (n,) start (default: the paper's centred start, tbsjax.solve.initial_y);
-                   a warm start (a neighbour's or the previous iterate's orbit.y0) with
-                   settle_cycles=0 skips the settling
-    settle_cycles  revolutions simulated from y_guess before Newton (Newton from 2 settling
-                   cycles can diverge, from 5 it converges in 2–3 iterations: issue 12)
-    max_period     if N = 1 fails (Newton diverges or |m| > 1), N = 2..max_period are tried,
-                   each from max(settle_cycles, 5) further settled revolutions
-    tol            Newton's tolerance on the scaled step and residual (max norm); default
-                   0.1 × the solver's tolerance (see default_tol)
-    method         'newton' or 'chord' (see periodic_orbit_fixed)
-    Returns a PeriodicOrbit (unbatched). The first stable orbit found is returned;
-    otherwise the first unstable one (status 'unstable'); otherwise status
-    'not_converged' (or 'solver_failed') with period 0 and y0 the last settled state.
-    Never raises for a motion that is not periodic; raises InputError for bad input.
-    Differentiate with :func:`periodic_orbit_fixed` at the found period, warm-started
-    from orbit.y0.
+    Tries N = 1 after `settle_cycles` revolutions from y_guess; if that fails (no
+    convergence, |m| ≥ 1), N = 2..max_period, each from max(settle_cycles, 5) further
+    settled revolutions (a failed warm start is retried from 5). Never raises for a
+    motion that is not periodic. Differentiate with :func:`periodic_orbit_fixed` at
+    the found period, warm-started from orbit.y0.
+
+    Args:
+        params: the parameters (concrete; validated).
+        scene: the scene (static).
+        solver: the solver (static).
+        y_guess: (n,) start (default: the paper's centred start); a warm start (a
+            neighbour's or the previous iterate's orbit.y0) with settle_cycles=0 skips
+            the settling.
+        settle_cycles: revolutions simulated from y_guess before the fixed point
+            (Newton from 2 settled cycles can diverge, from 5 it converges in 2–3
+            iterations).
+        max_period: the longest period N tried.
+        tol: the fixed-point tolerance (see :func:`default_tol`).
+        max_newton: iterations at most per period.
+        method: ``"newton"`` or ``"chord"`` (see :func:`periodic_orbit_fixed`).
+
+    Returns:
+        PeriodicOrbit (unbatched numpy fields): the first stable orbit found; otherwise
+        the first unstable one; otherwise status ``not_converged`` (or the solver's
+        failure code) with period 0 and y0 the last settled state.
+
+    Raises:
+        InputError: bad input (the message names the field).
     """
     if not isinstance(params, Params):
         raise InputError(f"params: must be a tbsjax.Params, got {type(params).__name__}")
@@ -309,7 +399,7 @@ def periodic_orbit(
     tol = default_tol(solver) if tol is None else tol
     if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 1e-15 <= tol <= 1e-2:
         raise InputError(f"tol: must be a number in [1e-15, 0.01], got {tol!r}")
-    if method not in ("newton", "chord"):
+    if method not in METHODS:
         raise InputError(f"method: must be 'newton' or 'chord', got {method!r}")
     n = n_states(scene)
     y = initial_y(params, scene) if y_guess is None else jnp.asarray(y_guess, jnp.float64)
@@ -320,30 +410,25 @@ def periodic_orbit(
     settle_fn = _compiled_settle(scene, solver)
     first_bad = None
     for N in range(1, max_period + 1):
-        # a failed warm start (settle_cycles = 0) is retried from 5 settled revolutions
         cycles = settle_cycles if N == 1 else max(settle_cycles, 5)
         if cycles > 0:
             y, st = settle_fn(params, y, float(cycles))
             if int(st) != 0:
-                return _failed(n, y, "solver_failed")
+                return _failed(n, y, int(st))
         orbit = _compiled_fixed(scene, solver, N, float(tol), int(max_newton), method)(params, y)
         orbit = jax.tree_util.tree_map(np.asarray, orbit)
         if bool(orbit.ok):
             return orbit
-        if first_bad is None or (
-            int(first_bad.status) != ORBIT_STATUS["unstable"]
-            and int(orbit.status) == ORBIT_STATUS["unstable"]
-        ):
+        if first_bad is None or (int(first_bad.status) != UNSTABLE and int(orbit.status) == UNSTABLE):
             first_bad = orbit
-        if int(orbit.status) == ORBIT_STATUS["solver_failed"]:
+        if int(orbit.status) not in (NOT_CONVERGED, UNSTABLE):  # the solver failed
             break
-    if int(first_bad.status) == ORBIT_STATUS["unstable"]:
+    if int(first_bad.status) == UNSTABLE:
         return first_bad
-    return _failed(n, y, ORBIT_STATUS_NAMES[int(first_bad.status)], first_bad)
+    return _failed(n, y, int(first_bad.status), first_bad)
 
 
-def _failed(n, y, status, orbit=None):
-    code = ORBIT_STATUS[status]
+def _failed(n, y, code, orbit=None):
     return PeriodicOrbit(
         y0=np.asarray(y),
         period=np.asarray(0, np.int32),

@@ -8,7 +8,10 @@ from ._factory import make_solver as make_solver
 from ._factory import stepping as stepping
 from ._fused_kvaerno import FusedKvaerno as FusedKvaerno
 from ._pool import run_pool as run_pool
+from ._simulate import NOT_CONVERGED as NOT_CONVERGED
+from ._simulate import STATUS as STATUS
 from ._simulate import STATUS_NAMES as STATUS_NAMES
+from ._simulate import UNSTABLE as UNSTABLE
 from ._simulate import RawSolution as RawSolution
 from ._simulate import SolveStats as SolveStats
 from ._simulate import Trace as Trace
@@ -23,13 +26,16 @@ from ._simulate import status_name as status_name
 __all__ = [
     "FusedKvaerno",
     "NEWTONS",
+    "NOT_CONVERGED",
     "RawSolution",
     "SOLVERS_EXPLICIT",
     "SOLVERS_IMPLICIT",
+    "STATUS",
     "STATUS_NAMES",
     "SolveStats",
     "SolverConfig",
     "Trace",
+    "UNSTABLE",
     "check_run_args",
     "finish",
     "initial_y",

@@ -33,7 +33,18 @@ from ..model._scene import Scene
 from ._config import SolverConfig
 from ._factory import stepping
 
-STATUS_NAMES = RESULT_NAMES  # int code -> diffrax RESULTS name
+#: Outcomes tbsjax adds to diffrax's (codes clear of diffrax's 0–13 and of any it adds):
+#: a fixed-point iteration that stopped before its tolerance, and a fixed point found
+#: with a Floquet multiplier on or outside the unit circle.
+NOT_CONVERGED = 64
+UNSTABLE = 65
+#: The one status enumeration of tbsjax: int code -> name. Every status in tbsjax is an
+#: int32 code of this map (0 = ``"successful"``; 1–13 are diffrax's RESULTS, e.g.
+#: ``"max_steps_reached"``; then ``"not_converged"``, ``"unstable"``); containers add
+#: ``ok`` (bool, status == 0).
+STATUS_NAMES = {**RESULT_NAMES, NOT_CONVERGED: "not_converged", UNSTABLE: "unstable"}
+#: name -> int code (the inverse of STATUS_NAMES)
+STATUS = {name: code for code, name in STATUS_NAMES.items()}
 _ADVICE = {
     "max_steps_reached": "raise SolverConfig(max_steps=...) or loosen rtol/atol; stiff contact "
     "(large K) and many cycles need more steps",
@@ -47,6 +58,7 @@ _ADVICE = {
 
 
 def status_name(code) -> str:
+    """The name of a status code of :data:`STATUS_NAMES` (``"unknown(c)"`` for another)."""
     return STATUS_NAMES.get(int(code), f"unknown({int(code)})")
 
 

@@ -1,4 +1,7 @@
-"""Measured records: MODEL.md's CSV + JSON sidecar format, read with validation.
+"""Measured records: MODEL.md's CSV + JSON sidecar format, read with validation and
+written atomically. (About 430 lines: the format's checks, each with a one-line message
+that names the file, row and column, are most of it; preparing a record for a fit is
+:mod:`identify.prepare`.)
 
 A record is a CSV with one row per sample and unit-suffixed headers: ``t_s`` (the
 rig's clock, any origin) and ``theta1_rad`` (the encoder's unwrapped crank angle, any
@@ -37,6 +40,16 @@ import tbsjax
 from tbsjax import InputError
 from tbsjax.io import atomic_outputs
 
+__all__ = [
+    "CHANNELS",
+    "REQUIRED",
+    "MeasuredTrace",
+    "TraceError",
+    "read_trace",
+    "sidecar_path",
+    "write_trace",
+]
+
 #: observable -> header name (MODEL.md, SI unit suffixes): t and θ1 always, and the
 #: measured channels (at least one)
 REQUIRED = {
@@ -70,12 +83,24 @@ class TraceError(InputError):
 
 @dataclass
 class MeasuredTrace:
-    """One measured (or synthetic) trace, SI units, numpy arrays of shape (N,)."""
+    """One measured (or synthetic) record, SI units, numpy arrays of shape (N,).
+
+    Attributes:
+        path: the CSV file.
+        t: (N,) s, strictly increasing, evenly spaced (any origin).
+        theta1: (N,) rad, the encoder's unwrapped crank angle.
+        channels: 'alpha' rad, 'y3_ddot' m/s², 'Md' N·m: the channels present (NaN: a
+            masked sample).
+        clearance_mm: the joint's clearance, mm (the sidecar's).
+        rpm: the crank speed, rpm (the sidecar's).
+        sidecar: the JSON sidecar.
+        extra: other ``name_unit`` columns (kept, not used).
+    """
 
     path: Path
-    t: np.ndarray  # s, strictly increasing, evenly spaced
-    theta1: np.ndarray  # rad, unwrapped crank angle
-    channels: dict[str, np.ndarray]  # 'alpha' rad, 'y3_ddot' m/s², 'Md' N·m (present ones; NaN = masked)
+    t: np.ndarray
+    theta1: np.ndarray
+    channels: dict[str, np.ndarray]
     clearance_mm: float
     rpm: float
     sidecar: dict = field(repr=False, default_factory=dict)
@@ -83,6 +108,7 @@ class MeasuredTrace:
 
     @property
     def n(self) -> int:
+        """Number of samples N."""
         return len(self.t)
 
     @property
@@ -92,6 +118,7 @@ class MeasuredTrace:
 
     @property
     def sample_rate_hz(self) -> float:
+        """Sampling rate (Hz)."""
         return 1.0 / self.dt
 
     @property
@@ -130,6 +157,7 @@ class MeasuredTrace:
 
     @property
     def truth(self) -> dict[str, float] | None:
+        """{"K", "mu"} the sidecar states as the truth (synthetic records), or None."""
         tr = self.sidecar.get("truth")
         if isinstance(tr, dict) and all(isinstance(tr.get(k), (int, float)) for k in ("K", "mu")):
             return {"K": float(tr["K"]), "mu": float(tr["mu"])}
@@ -137,7 +165,14 @@ class MeasuredTrace:
 
     @property
     def label(self) -> str:
+        """The file name with its condition, for messages and tables."""
         return f"{self.path.name} ({self.clearance_mm:g} mm, {self.rpm:g} rpm)"
+
+    @property
+    def kind(self) -> str:
+        """``"runup"`` for a record from a known start (its sidecar has ``start``), else
+        ``"quasi_steady"`` (settled motion from an unknown state)."""
+        return "runup" if "start" in self.sidecar else "quasi_steady"
 
 
 def _unit_mismatch(name: str, header: list[str]) -> str | None:
@@ -272,21 +307,31 @@ def _number(path, side, key, lo, hi, unit):
 
 
 def sidecar_path(csv_path) -> Path:
+    """The JSON sidecar of a record's CSV (same stem)."""
     return Path(csv_path).with_suffix(".json")
 
 
 def read_trace(csv_path) -> MeasuredTrace:
     """Read and validate one trace CSV and its same-stem JSON sidecar.
 
-    Raises TraceError naming the file, row and column for: a missing or empty file,
-    missing t_s/theta1_rad or no measured channel, a wrong unit in the header (e.g.
-    ``alpha_deg``), non-numeric or infinite cells, NaN in t_s or theta1_rad, a channel
-    NaN everywhere, time that is not strictly increasing, not evenly spaced or has gaps,
-    a decreasing θ1, a missing or malformed sidecar (``sensors`` included), a sidecar
-    that does not match the CSV (rpm against the slope of θ1, ``samples``,
-    ``sample_rate_hz``), a record without ``start`` shorter than one crank cycle, and a
-    crank speed over any cycle more than RPM_DRIFT_RTOL off the sidecar's rpm. Single
-    NaN or empty cells of a measured channel are masked samples (not fitted).
+    Single NaN or empty cells of a measured channel are masked samples (not fitted).
+
+    Args:
+        csv_path: the CSV file.
+
+    Returns:
+        MeasuredTrace.
+
+    Raises:
+        TraceError: naming the file, row and column, for a missing or empty file,
+            missing t_s/theta1_rad or no measured channel, a wrong unit in the header
+            (e.g. ``alpha_deg``), non-numeric or infinite cells, NaN in t_s or
+            theta1_rad, a channel NaN everywhere, time that is not strictly increasing,
+            not evenly spaced or has gaps, a decreasing θ1, a missing or malformed
+            sidecar (``sensors`` included), a sidecar that does not match the CSV (rpm
+            against the slope of θ1, ``samples``, ``sample_rate_hz``), a record without
+            ``start`` shorter than one crank cycle, and a crank speed over any cycle more
+            than RPM_DRIFT_RTOL off the sidecar's rpm.
     """
     path = Path(csv_path)
     header, data, row_nos = _read_csv(path)
@@ -388,11 +433,24 @@ def write_trace(
 ) -> list[Path]:
     """Write a trace CSV and its JSON sidecar atomically (both or neither).
 
-    t, theta1 (N,) SI; channels: observable name -> (N,) (at least alpha, y3_ddot, Md);
-    sidecar: extra keys merged into {"clearance_mm", "rpm", "samples", "sample_rate_hz"}.
-    `digits` significant digits keep the files small (noise is far above 1e-7);
-    `digits_time` (default `digits`) for t_s and theta1_rad (a rig clock and an unwrapped
-    encoder angle need more: 1234.567 s, 6283.185 rad).
+    Args:
+        path: the CSV file (``.csv``).
+        t: (N,) sample times, s.
+        theta1: (N,) crank angle, rad.
+        channels: observable name -> (N,) (at least alpha, y3_ddot, Md).
+        clearance_mm: the clearance, mm.
+        rpm: the crank speed, rpm.
+        sidecar: extra keys merged into {"clearance_mm", "rpm", "samples",
+            "sample_rate_hz"}.
+        digits: significant digits of the channels (noise is far above 1e-7).
+        digits_time: for t_s and theta1_rad (default `digits`; a rig clock and an
+            unwrapped encoder angle need more: 1234.567 s, 6283.185 rad).
+
+    Returns:
+        [csv path, sidecar path].
+
+    Raises:
+        InputError: a path that does not end in .csv or a missing channel.
     """
     path = Path(path)
     if path.suffix != ".csv":

@@ -1,0 +1,231 @@
+"""The fit of one (K, μ) to quasi-steady records: the method per record, the start scan,
+Levenberg–Marquardt.
+
+Each record gets the periodic model (:mod:`identify.steady`) if it repeats (its
+cycle-to-cycle spread against its noise, :func:`identify.statistics.cycle_spread`), else
+the statistics of its cycles (:mod:`identify.statistics`); the reason is kept. The fit
+starts from a residual-only scan down z_K (Hertz's K is an upper bound), the orbits of
+each scan point warm-started from its neighbour's, then runs LM with every orbit
+warm-started from the previous iterate's; the Jacobian at the optimum is recomputed with
+the orbit tangents converged.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+
+from . import coords as C
+from .optimize import cost, levenberg_marquardt
+from .prepare import prepare, screen_records
+from .problem import Problem
+from .records import CHANNELS, MeasuredTrace
+from .statistics import REPEAT_SPREAD_MAX, StatisticsRecordModel, cycle_spread, cycle_statistics
+from .steady import PeriodicRecordModel, SteadyConfig, SteadyRecord
+
+__all__ = ["SCAN_ZK", "fit_quasi_steady", "quasi_steady_problem", "scan_records", "start_scan"]
+
+#: the start scan: offsets in z_K (factors e in K) from the start, walked in this order so
+#: each orbit continues from its neighbour's. None in z_D: at the scan's best z_K
+#: (0.26 off in z_K) the loss along z_D varied by 2e-5 relative (K's misfit dominates),
+#: and its "best" z_D sent LM to μ = 3.9 × the truth, 131 above the optimum that LM from
+#: the physics z_D reaches (docs/identify.md)
+SCAN_ZK = (0.0, -1.0, -2.0, -3.0, -4.0, -5.0, -6.0)
+#: the scan uses periodic records at or below this speed when there are any: at 429 rpm
+#: the orbit at a K far from the truth may be unstable, and NaN there would make every
+#: scan point infinite
+SCAN_MAX_RPM = 350.0
+
+
+def quasi_steady_problem(
+    traces, *, cfg=SteadyConfig(), base=None, noise_std=None, force_method=None
+) -> Problem:
+    """The quasi-steady models of records, each chosen by whether the record repeats.
+
+    Args:
+        traces: quasi-steady records (identify.records.MeasuredTrace).
+        cfg: the static configuration (SteadyConfig) of the periodic and statistics models.
+        base: Params of the mechanism (default Params()).
+        noise_std: {channel: σ} overriding the sidecars'.
+        force_method: "statistics" for every record (None: chosen per record).
+
+    Returns:
+        Problem of PeriodicRecordModels and StatisticsRecordModels.
+    """
+    models = []
+    for tr in traces:
+        rec = SteadyRecord(prepare(tr, noise_std), base=base)
+        std = dict(zip(CHANNELS, rec.prepared.sigma))
+        spread = cycle_spread(tr, std)
+        worst = max(spread.values()) if spread else math.nan
+        if force_method == "statistics" or (force_method is None and worst > REPEAT_SPREAD_MAX):
+            why = (
+                f"the record does not repeat: its cycle-to-cycle spread is {worst:.3g}× what "
+                f"its noise explains (> {REPEAT_SPREAD_MAX:g}); fitted by the statistics of "
+                f"its {cycle_statistics(tr.t, tr.channels, rec.period_s).shape[0]} cycles"
+                if force_method is None
+                else "statistics requested"
+            )
+            models.append(StatisticsRecordModel(rec, cfg, why, spread))
+        else:
+            why = (
+                f"the record repeats (cycle-to-cycle spread {worst:.3g}× its noise, ≤ {REPEAT_SPREAD_MAX:g})"
+                if spread
+                else "one cycle only: its repetition cannot be checked"
+            )
+            models.append(PeriodicRecordModel(rec, cfg, why, spread))
+    return Problem(models)
+
+
+def fit_quasi_steady(
+    traces: list[MeasuredTrace],
+    *,
+    starts: list[tuple[float, float]],
+    optimizer: str = "lm",
+    max_iter: int = 30,
+    progress=None,
+    noise_std: dict | None = None,
+    screen: bool = True,
+    cfg: SteadyConfig = SteadyConfig(),
+    force_method: str | None = None,
+    problem: Problem | None = None,
+    scan_start: bool = True,
+) -> dict:
+    """The quasi-steady strategy (called by :func:`identify.fit.fit`, which validates):
+    start scan, then LM from the first start's best scan point.
+
+    Args:
+        traces: quasi-steady records.
+        starts: [(K, μ)]: the first is used.
+        optimizer: "lm" (the only one this strategy runs).
+        max_iter: LM iterations.
+        progress: a progress callback or None.
+        noise_std: {channel: σ} overriding the sidecars'.
+        screen: screen each record for rig faults first.
+        cfg: the static configuration of the models.
+        force_method: "statistics" for every record (None: chosen per record).
+        problem: a problem built already (its orbit states are reused; no screening).
+        scan_start: scan z_K from the start first.
+
+    Returns:
+        The fields of the FitResult this strategy decides.
+    """
+    reports = []
+    if screen and problem is None:
+        traces, reps = screen_records(traces, noise_std)
+        reports = [rep.to_dict() for rep in reps]
+    problem = problem or quasi_steady_problem(traces, cfg=cfg, noise_std=noise_std, force_method=force_method)
+    z0 = C.from_physical(*starts[0])
+    history: list[dict] = []
+    scan = []
+    if scan_start:
+        z0, scan = start_scan(problem, z0, progress=progress)
+        if not np.all(np.isfinite(problem.residuals(z0))):
+            # a record's model fails at the scan's best point (at 429 rpm the orbit may not
+            # exist 25 % off in K): fit the scanned records first, then all from there
+            sub = problem.subset(scan_records(problem))
+            z0 = levenberg_marquardt(
+                sub, z0, max_iter=max_iter, loss_tol=0.5, progress=progress, tag="scanned records"
+            )[0]
+            if progress:
+                sys.stderr.write("\n")
+            _statistics_where_no_orbit(problem, z0, cfg)
+    z, r, J, c, it, conv = levenberg_marquardt(
+        problem, z0, max_iter=max_iter, history=history, progress=progress, tag="quasi-steady"
+    )
+    if progress:
+        sys.stderr.write("\n")
+    r, J = problem.evaluate(z, exact=True)
+    used = problem.used()
+    return dict(
+        z=np.asarray(z),
+        loss=0.5 * float(r @ r),
+        iterations=it,
+        history=history,
+        stages=[(float("nan"), it, 0.5 * float(r @ r))],
+        starts=[{"K0": starts[0][0], "mu0": starts[0][1], "scan": scan}],
+        jacobian=J[used],
+        residuals=r[used],
+        converged=conv,
+        problem=problem,
+        faults=reports,
+    )
+
+
+def _statistics_where_no_orbit(problem: Problem, z, cfg: SteadyConfig) -> None:
+    """Refit by statistics a periodic record whose model has no stable orbit at z."""
+    for k, part in enumerate(problem.models):
+        if isinstance(part, PeriodicRecordModel) and not np.all(np.isfinite(part.residuals(z))):
+            K, mu = (float(v) for v in C.to_physical(z))
+            why = part.reason + (
+                f"; but the model has no stable period-1 orbit at the other records' "
+                f"optimum (K = {K:.3g}, μ = {mu:.3g}: Newton failed or |multiplier| ≥ 1), "
+                f"so it is fitted by the statistics of its cycles"
+            )
+            problem.models[k] = StatisticsRecordModel(part.steady, cfg, why, part.spread)
+
+
+def scan_records(problem: Problem) -> list[int]:
+    """The records the start scan uses: the periodic ones at or below SCAN_MAX_RPM if
+    any, else all."""
+    low = [
+        k
+        for k, m in enumerate(problem.models)
+        if isinstance(m, PeriodicRecordModel) and m.record.trace.rpm <= SCAN_MAX_RPM
+    ]
+    return low or list(range(len(problem.models)))
+
+
+def start_scan(problem: Problem, z0, *, progress=None):
+    """Residual-only costs along z_K from the start (physics' Hertz K is an upper bound:
+    pins and bearings add compliance), walking down and stopping two points past the
+    minimum. Every orbit is continued from the previous point's (warm start), so the
+    scan costs a few revolutions per point and record.
+
+    Args:
+        problem: the quasi-steady problem (its periodic models keep the best point's
+            orbits as their warm start).
+        z0: (2,) the start.
+        progress: a progress callback or None.
+
+    Returns:
+        (best z (2,), [(z_K, z_D, cost)] of the points visited).
+    """
+    z0 = np.asarray(z0, float)
+    pts = []
+    best = (math.inf, z0)
+    saved: dict = {}
+    use = scan_records(problem)
+
+    def visit(z):
+        nonlocal best
+        c = cost(np.concatenate([problem.models[k].residuals(z) for k in use]))
+        pts.append((float(z[0]), float(z[1]), c))
+        if progress:
+            K, mu = (float(v) for v in C.to_physical(z))
+            progress("start scan", len(pts), len(SCAN_ZK), c, K, mu)
+        if c < best[0]:
+            best = (c, np.asarray(z, float))
+            saved.clear()
+            saved.update(
+                {
+                    k: (None if m.state is None else m.state.copy())
+                    for k, m in enumerate(problem.models)
+                    if isinstance(m, PeriodicRecordModel)
+                }
+            )
+
+    rising = 0
+    for d in SCAN_ZK:  # downhill from the start; stop two points past the minimum
+        before = best[0]
+        visit(np.clip(z0 + np.array([d, 0.0]), C.Z_LOWER, C.Z_UPPER))
+        rising = rising + 1 if best[0] >= before else 0
+        if rising >= 2 or (rising >= 1 and not math.isfinite(pts[-1][2])):
+            break
+    for k, st in saved.items():  # the optimizer starts from the best point's orbits
+        problem.models[k].state = st
+    if progress:
+        sys.stderr.write("\n")
+    return best[1], pts
