@@ -259,7 +259,7 @@ MUTANTS = [
     Mutant(
         "uncertainty-no-box-rule",
         "identify/uncertainty.py",
-        "at_bound = (np.asarray(z) <= L.Z_LOWER + 1e-6) | (np.asarray(z) >= L.Z_UPPER - 1e-6)",
+        "at_bound = (np.asarray(z) <= C.Z_LOWER + 1e-6) | (np.asarray(z) >= C.Z_UPPER - 1e-6)",
         "at_bound = np.zeros(2, bool)",
         UNCERTAINTY,
         what="box-edge rule deleted",
@@ -274,7 +274,7 @@ MUTANTS = [
     ),
     Mutant(
         "loss-dissipation-coordinate-sign",
-        "identify/loss.py",
+        "identify/coords.py",
         "mu = MU_REF * jnp.exp(z[1] + DISSIPATION_EXPONENT * z[0])",
         "mu = MU_REF * jnp.exp(z[1] - DISSIPATION_EXPONENT * z[0])",
         UNCERTAINTY,

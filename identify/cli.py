@@ -45,6 +45,7 @@ def _start(text):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The `identify` argument parser (commands fit and synth)."""
     parser = argparse.ArgumentParser(
         prog="identify",
         description="Fit the TBS joint's contact stiffness K and damping μ to "
@@ -130,6 +131,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def expand(patterns) -> list[Path]:
+    """Record paths from command-line patterns (globs expanded, sorted).
+
+    Raises:
+        InputError: a pattern matches no file.
+    """
     out = []
     for pat in patterns:
         hits = sorted(glob.glob(pat)) if any(ch in pat for ch in "*?[") else [pat]
@@ -246,6 +252,7 @@ def run_synth(args) -> int:
 
 
 def main(argv=None) -> int:
+    """Run the `identify` command line; returns the exit status (2: bad input)."""
     return run_cli(build_parser(), argv, prog="identify")
 
 

@@ -160,7 +160,17 @@ def data_spikes(x, sigma, threshold=SPIKE_SIGMA_DATA) -> np.ndarray:
 
 def screen(trace: MeasuredTrace, noise_std: dict) -> tuple[MeasuredTrace, FaultReport]:
     """Before the fit: undo encoder slips, mask data spikes in α and M_d (set to NaN).
-    noise_std: channel -> sd (SI) for the channels the record has."""
+
+    Args:
+        trace: the record.
+        noise_std: channel -> sd (SI) for the channels the record has.
+
+    Returns:
+        (the screened record, its FaultReport).
+
+    Raises:
+        TraceError: the encoder slips too often to be usable.
+    """
     trace, slips = correct_encoder(trace)
     report = FaultReport(encoder_slips=slips)
     channels = dict(trace.channels)

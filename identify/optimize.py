@@ -160,6 +160,15 @@ def _lookup(handle) -> HostObjective:
     return obj
 
 
+def _first(host: HostObjective, z0):
+    """The start clipped to the box and its evaluation: (z, r, J, cost)."""
+    z = np.clip(np.asarray(z0, float), C.Z_LOWER, C.Z_UPPER)
+    r, J, c = host.evaluate(z)
+    if not math.isfinite(c):
+        raise tbsjax.SimulationError(f"fit: the model failed at the start K = {C.to_physical(z)[0]:.3g}")
+    return z, r, J, c
+
+
 def _report(history, progress, where, z, c, accepted, predicted, details):
     """One iteration, where = (stage tag, iteration, of max), into the history (if kept)
     and the progress bar (if shown)."""
@@ -250,8 +259,6 @@ def lbfgs(
 ):
     """Minimise ½‖r(z)‖² from z0 with optax.lbfgs (zoom line search, strong Wolfe).
 
-    Returns (z, r, J, cost, iterations, converged) with r, J at the returned z.
-
     Stopping rule: the Gauss–Newton estimate of the remaining decrease,
     ½gᵀ(JᵀJ)⁻¹g (gauss_newton_decrement, from the J the line search already computed),
     is below loss_tol (0.05: a tenth of the Δ(½χ²) = 0.5 of one standard deviation,
@@ -260,14 +267,23 @@ def lbfgs(
     ~1e-5 relative, below which no step descends) even after forgetting the L-BFGS
     memory once and restarting from a gradient step; or max_iter iterations.
 
-    carry: a dict; the optax state (the L-BFGS memory) is read from carry["state"] if
-    present and written back, so the next window starts with the curvature pairs of this
-    one instead of a unit-length gradient step that its line search has to shrink."""
-    z = np.clip(np.asarray(z0, float), C.Z_LOWER, C.Z_UPPER)
+    Args:
+        problem: as :func:`levenberg_marquardt`; so are z0, window_s, max_iter, loss_tol,
+            history, progress, tag and what it returns and raises.
+        z0: the start.
+        window_s: the window.
+        max_iter: iterations at most.
+        loss_tol: the converged decrement.
+        history: the iterations' list.
+        progress: the progress callback.
+        tag: the stage's name.
+        carry: a dict; the optax state (the L-BFGS memory) is read from carry["state"] if
+            present and written back, so the next window starts with the curvature
+            pairs of this one instead of a unit-length gradient step that its line
+            search has to shrink.
+    """
     with HostObjective(problem, window_s) as host:
-        r, J, c = host.evaluate(z)
-        if not math.isfinite(c):
-            raise tbsjax.SimulationError(f"fit: the model failed at the start K = {C.to_physical(z)[0]:.3g}")
+        z, r, J, c = _first(host, z0)
         handle = jnp.asarray(host.handle, jnp.int64)
         opt = _lbfgs_optimizer()
         zj = jnp.asarray(z)
@@ -389,12 +405,29 @@ def levenberg_marquardt(
     a trust region's short steps meet that early: from K×0.85, μ×1.25 it stopped 0.5 in
     ½χ² above the optimum, benchmarks/identify_lm.py.) xtol, ftol: also stop when an
     accepted step moves |Δz|∞ < xtol *and* the decrement is below 10·loss_tol, or
-    lowers the cost by less than ftol relative (0: off)."""
-    z = np.clip(np.asarray(z0, float), C.Z_LOWER, C.Z_UPPER)
+    lowers the cost by less than ftol relative (0: off).
+
+    Args:
+        problem: anything with ``evaluate(z, window_s) -> (r, J)`` (an identify Problem).
+        z0: (2,) start (clipped to the box).
+        window_s: passed to the problem (run-up windows; None: whole records).
+        max_iter: steps at most.
+        xtol: see above.
+        ftol: see above.
+        loss_tol: the Gauss–Newton decrement that counts as converged.
+        max_rejections: rejected steps in a row that end the minimisation.
+        history: a list the iterations are appended to (None: none kept).
+        progress: a progress callback (:func:`text_progress`) or None.
+        tag: the stage's name in the history and the progress bar.
+
+    Returns:
+        (z, r, J, cost, iterations, converged) with r, J at the returned z.
+
+    Raises:
+        SimulationError: the model fails at the start.
+    """
     with HostObjective(problem, window_s) as host:
-        r, J, c = host.evaluate(z)
-        if not math.isfinite(c):
-            raise tbsjax.SimulationError(f"fit: the model failed at the start K = {C.to_physical(z)[0]:.3g}")
+        z, r, J, c = _first(host, z0)
         args = (jnp.asarray(host.handle, jnp.int64), jnp.zeros(r.size))
         zj = jnp.asarray(z)
         state = _lm_init(zj, args)
@@ -434,7 +467,11 @@ def levenberg_marquardt(
 
 
 def minimise(optimizer, problem, z0, carry=None, **kw):
-    """Dispatch to :func:`lbfgs` (carry: its memory) or :func:`levenberg_marquardt`."""
+    """:func:`lbfgs` (carry: its memory) or :func:`levenberg_marquardt` by name.
+
+    Raises:
+        InputError: an optimizer not in OPTIMIZERS.
+    """
     if optimizer == "lbfgs":
         return lbfgs(problem, z0, carry=carry, **kw)
     if optimizer == "lm":

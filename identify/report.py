@@ -56,7 +56,17 @@ def offset_starts(K_true, mu_true, *, physics_start, factors=(0.1, 10.0)):
 
 
 def result_dict(result, unc, traces) -> dict:
-    """{"K": {...}, "mu": {...}, "loss", "iterations", "seconds", ...} (JSON-ready)."""
+    """The fit as JSON-ready data.
+
+    Args:
+        result: the FitResult.
+        unc: its Uncertainty.
+        traces: the records fitted (their truth, when all state one, is compared).
+
+    Returns:
+        {"K": {...}, "mu": {...}, "loss", "iterations", "seconds", ..., "faults",
+        "methods"}.
+    """
     truth = common_truth(traces)
     return {
         "K": unc.K.to_dict(truth["K"] if truth else None),
@@ -109,6 +119,8 @@ def _digits(estimate, ci95) -> int:
 
 
 def table(out: dict) -> str:
+    """The printed result: estimates, 95% intervals, truth, identifiability, the reasons,
+    the rejected samples and the fit's figures, from a :func:`result_dict`."""
     rows = [("parameter", "estimate", "95% interval", "truth", "identifiable")]
     for name, unit in (("K", "N/m^1.5"), ("mu", "N·s/m²")):
         d = out[name]

@@ -24,7 +24,7 @@ from .coords import params_at
 from .problem import RecordModel, check_whole
 from .records import CHANNELS, MeasuredTrace
 from .sensors import measure
-from .steady import SteadyConfig, SteadyRecord
+from .steady import SteadyConfig, SteadyRecord, bind
 
 __all__ = [
     "REPEAT_SPREAD_MAX",
@@ -144,11 +144,7 @@ class StatisticsRecordModel(RecordModel):
     def __init__(
         self, record: SteadyRecord, cfg: SteadyConfig = SteadyConfig(), reason: str = "", spread=None
     ):
-        self.steady = record
-        self.record = record.prepared
-        self.cfg = cfg
-        self.reason = reason
-        self.spread = dict(spread or {})
+        bind(self, record, cfg, reason, spread)
         tr = record.trace
         self.present = np.array([c in tr.channels for c in CHANNELS])
         self.rec_stats = cycle_statistics(tr.t, tr.channels, record.period_s)

@@ -249,6 +249,13 @@ class OrbitState:
         )
 
 
+def bind(model, record: SteadyRecord, cfg: SteadyConfig, reason: str, spread) -> None:
+    """Set the fields every quasi-steady record model has: its record (phases and
+    prepared arrays), configuration, the reason for its method and its cycle spread."""
+    model.steady, model.record, model.cfg = record, record.prepared, cfg
+    model.reason, model.spread = reason, dict(spread or {})
+
+
 class PeriodicRecordModel(RecordModel):
     """The periodic model of one record: orbit tracking (warm starts, chord/Newton),
     residuals and the Jacobian by the implicit function theorem.
@@ -264,11 +271,7 @@ class PeriodicRecordModel(RecordModel):
     def __init__(
         self, record: SteadyRecord, cfg: SteadyConfig = SteadyConfig(), reason: str = "", spread=None
     ):
-        self.steady = record
-        self.record = record.prepared
-        self.cfg = cfg
-        self.reason = reason
-        self.spread = dict(spread or {})
+        bind(self, record, cfg, reason, spread)
         self.tol = default_tol(cfg.solver)
         self.scale = np.asarray(state_scale(cfg.scene, record.base))
         self.state: OrbitState | None = None

@@ -60,14 +60,26 @@ IMPACT_SPEED = 0.01  # m/s
 
 @dataclass
 class ParameterEstimate:
+    """One parameter's estimate and its interval.
+
+    Attributes:
+        name: "K" or "mu".
+        estimate: SI (N/m^1.5, N·s/m²).
+        ci95: the 95% interval, symmetric in the log.
+        identifiable: False when a rule of :func:`analyse` flags it.
+        reason: why not (empty when identifiable).
+        sd_log: standard deviation of ln(parameter).
+    """
+
     name: str
     estimate: float
     ci95: tuple[float, float]
     identifiable: bool
     reason: str
-    sd_log: float  # standard deviation of ln(parameter)
+    sd_log: float
 
     def to_dict(self, truth: float | None = None):
+        """JSON-ready fields; with a truth also its relative error and coverage."""
         d = {
             "estimate": self.estimate,
             "ci95": list(self.ci95),
@@ -85,15 +97,29 @@ class ParameterEstimate:
 
 @dataclass
 class Uncertainty:
+    """The analysis of a fit at its optimum (:func:`analyse`).
+
+    Attributes:
+        K: the stiffness estimate.
+        mu: the damping estimate.
+        correlation: corr(ln K, ln μ).
+        cov_log: (2, 2) covariance of (ln K, ln μ).
+        cov_z: (2, 2) covariance of the fit coordinates.
+        chi2_reduced: χ²/(n − 2).
+        scale: s² = max(1, χ²_red) applied to F⁻¹.
+        condition: condition number of F = JᵀJ.
+        energy_loss_1cm_s: energy fraction a 1 cm/s impact loses at the estimate.
+    """
+
     K: ParameterEstimate
     mu: ParameterEstimate
-    correlation: float  # corr(ln K, ln μ)
-    cov_log: np.ndarray  # (2, 2) covariance of (ln K, ln μ)
-    cov_z: np.ndarray  # (2, 2) covariance of the fit coordinates
+    correlation: float
+    cov_log: np.ndarray
+    cov_z: np.ndarray
     chi2_reduced: float
-    scale: float  # s² applied to F⁻¹
-    condition: float  # condition number of F
-    energy_loss_1cm_s: float  # energy fraction a 1 cm/s impact loses at the estimate
+    scale: float
+    condition: float
+    energy_loss_1cm_s: float
 
 
 def damping_force(K, mu, n=1.0):
@@ -103,13 +129,23 @@ def damping_force(K, mu, n=1.0):
 
 
 def energy_loss_of(K, mu):
+    """Energy fraction a 1 cm/s impact of the slider loses at (K, μ) (tbsjax.model)."""
     from tbsjax.model import energy_loss
 
     return float(energy_loss(Params(K=K, mu=mu)))
 
 
 def covariance(J: np.ndarray, r: np.ndarray):
-    """(cov_z, chi2_reduced, scale, condition) from the weighted Jacobian (R, 2)."""
+    """The Gauss–Newton covariance of the fit coordinates.
+
+    Args:
+        J: (R, 2) weighted Jacobian at the optimum.
+        r: (R,) weighted residuals there.
+
+    Returns:
+        (cov_z (2, 2), chi2_reduced, scale, condition): a near-singular F gets an
+        infinite variance along its null direction.
+    """
     F = J.T @ J
     n = r.size - 2
     chi2_red = float(r @ r) / max(n, 1)
@@ -127,7 +163,16 @@ def covariance(J: np.ndarray, r: np.ndarray):
 
 
 def analyse(z, J, r) -> Uncertainty:
-    """Intervals and identifiability at the optimum z (2,) with J (R, 2), r (R,)."""
+    """Intervals and identifiability at an optimum (the rules of the module docstring).
+
+    Args:
+        z: (2,) fit coordinates at the optimum.
+        J: (R, 2) weighted Jacobian there (rows that carry weight).
+        r: (R,) weighted residuals there.
+
+    Returns:
+        Uncertainty.
+    """
     cov_z, chi2_red, scale, cond = covariance(J, r)
     A = C.LOG_JACOBIAN
     # the weakest direction of the information in (ln K, ln μ): who is near-singular
@@ -185,7 +230,15 @@ def profiled_information(J_theta: np.ndarray, J_states: np.ndarray) -> np.ndarra
     of F⁻¹). Computed from a QR of J_s (no normal equations on s): the part of J_θ
     orthogonal to the columns of J_s. A periodic orbit's initial state needs none of
     this: the orbit condition y* = P(y*; θ) fixes it, and dy*/dθ by the implicit function
-    theorem is already in J_θ (identify.steady)."""
+    theorem is already in J_θ (identify.steady).
+
+    Args:
+        J_theta: (R, p) ∂r/∂θ.
+        J_states: (R, q) ∂r/∂s of the nuisance unknowns (q may be 0).
+
+    Returns:
+        (p, p) the profiled information.
+    """
     J_theta = np.asarray(J_theta, float)
     J_states = np.asarray(J_states, float)
     if J_states.size == 0:

@@ -143,6 +143,17 @@ def _float0_zero():
     return np.zeros((), dtype=jax.dtypes.float0)
 
 
+def _along(fn, primals, directions):
+    """(fn(*primals), its JVP along each direction): ``jax.vmap`` of ``jax.jvp`` over the
+    leading axis of `directions` (a tuple like `primals`), fn returning (value, status);
+    the value and status stay unbatched (one solve carries every direction), the
+    tangents come back with the direction on axis 1."""
+    (value, status), (tangent, _) = jax.vmap(
+        lambda *d: jax.jvp(fn, primals, d), out_axes=((None, None), (1, None))
+    )(*directions)
+    return value, tangent, status
+
+
 @functools.cache
 def _flow_fn(scene: Scene, solver: SolverConfig):
     """(params, y0, t_save) -> (ys (M, n), status () int32) for static (scene, solver),
@@ -258,12 +269,7 @@ def flow_with_tangents(
     ts = jnp.asarray(t_save, jnp.float64)
     fn = _flow_fn(scene, solver)
     theta = {k: getattr(params, k) for k in dtheta}
-
-    def along(d_y, d_theta):
-        return jax.jvp(lambda y, th: fn(params.replace(**th), y, ts), (y0, theta), (d_y, d_theta))
-
-    (ys, status), (dys, _) = jax.vmap(along, out_axes=((None, None), (1, None)))(dy0, dtheta)
-    return ys, dys, status
+    return _along(lambda y, th: fn(params.replace(**th), y, ts), (y0, theta), (dy0, dtheta))
 
 
 @traced_without_callbacks
@@ -370,14 +376,10 @@ def monodromy(
     directions_p = {name: jnp.concatenate([jnp.zeros(n), v]) for name, v in dtheta.items()}
     theta = {name: getattr(params, name) for name in dtheta}
 
-    def along(d_y, d_theta):
-        return jax.jvp(
-            lambda y, th: revolution_map(params.replace(**th), y, period=period, scene=scene, solver=solver),
-            (y0, theta),
-            (d_y, d_theta),
-        )
+    def one_map(y, th):
+        return revolution_map(params.replace(**th), y, period=period, scene=scene, solver=solver)
 
-    (y1, status), (dy1, _) = jax.vmap(along, out_axes=((None, None), (1, None)))(directions_y, directions_p)
+    y1, dy1, status = _along(one_map, (y0, theta), (directions_y, directions_p))
     return y1, dy1[:, :n], dy1[:, n:], status
 
 
@@ -387,9 +389,9 @@ def settle(
     y0,
     cycles,
     *,
+    save_each: bool = False,
     scene: Scene = Scene(),
     solver: SolverConfig = DEFAULT_SOLVER,
-    save_each: bool = False,
 ):
     """Integrate `cycles` revolutions from y0 by plain simulation (pure; never raises).
 

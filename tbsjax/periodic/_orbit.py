@@ -220,12 +220,12 @@ def periodic_orbit_fixed(
     params: Params,
     y_guess,
     *,
+    method: str = "newton",
     period: int = 1,
     scene: Scene = Scene(),
     solver: SolverConfig = DEFAULT_SOLVER,
     tol: float | None = None,
     max_newton: int = 10,
-    method: str = "newton",
     monodromy_guess=None,
     multipliers: bool = True,
 ) -> PeriodicOrbit:
@@ -248,12 +248,12 @@ def periodic_orbit_fixed(
     Args:
         params: the parameters (traced).
         y_guess: (n,) start (a warm start usually converges in one or two iterations).
+        method: static, ``"newton"`` or ``"chord"``.
         period: revolutions N (static, ≥ 1).
         scene: the scene (static).
         solver: the solver (static; the chord and the multipliers need an explicit one).
         tol: fixed-point tolerance on the scaled residual (default :func:`default_tol`).
         max_newton: iterations at most (static).
-        method: static, ``"newton"`` or ``"chord"``.
         monodromy_guess: (n, n) Φ for the chord (None: computed at y_guess).
         multipliers: static; False skips the Floquet multipliers (one more sensitivity
             solve at y*): they are then NaN and a converged orbit has status 0 without
