@@ -30,7 +30,7 @@ from tbsjax.identify.runup import CompiledRunup  # noqa: E402
 def handwritten_lm(
     problem, z0, *, window_s=None, max_iter=30, xtol=1e-4, loss_tol=0.05, max_step=1.0, max_rejections=3
 ):
-    """identify's former numpy LM (identify/fit.py before the split): Marquardt scaling,
+    """identify's former numpy LM (before optimistix): Marquardt scaling,
     trust bound |Δz|∞ ≤ max_step, residual-only trial steps, r + J on acceptance."""
     z = np.clip(np.asarray(z0, float), L.Z_LOWER, L.Z_UPPER)
     r, J = problem.evaluate(z, window_s)

@@ -11,14 +11,13 @@ Modules, one job each: records (read, validate, write), prepare (noise, screenin
 masks: the one preparation path), sensors (the one signal chain), faults (spikes,
 encoder slips), coords (z ↔ K, μ), problem (the record-model protocol), runup, steady
 and statistics (the three record models), start (physics start, lattice), optimize
-(optimistix LM, optax L-BFGS), fit (the entry point) with fit_runup and fit_steady
-(the two strategies), uncertainty (covariance, identifiability), report, synth
-(stand-ins), cli. ``tbsjax.identify.fit`` is the function; its module is imported as
-``from tbsjax.identify.fit import FitResult``.
+(optimistix LM, optax L-BFGS), fitting (the entry point :func:`fit` and its result)
+with fit_runup and fit_steady (the two strategies), uncertainty (covariance,
+identifiability), report, synth (stand-ins), cli.
 """
 
-from .fit import FitResult as FitResult
-from .fit import fit as fit
+from .fitting import FitResult as FitResult
+from .fitting import fit as fit
 from .problem import Problem as Problem
 from .problem import RecordModel as RecordModel
 from .records import MeasuredTrace as MeasuredTrace

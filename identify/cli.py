@@ -1,4 +1,4 @@
-"""The `identify` command line: `identify fit TRACES...` (through :func:`identify.fit.fit`)
+"""The `identify` command line: `identify fit TRACES...` (through :func:`identify.fit`)
 and `identify synth`.
 
 Bad input prints one line ``identify: error: ...`` and exits with status 2 (no
@@ -167,7 +167,7 @@ def check_writable(path, flag: str) -> None:
 def run_fit(args) -> int:
     from tbsjax.io import atomic_outputs
 
-    from .fit import fit
+    from .fitting import fit
     from .optimize import text_progress
     from .records import read_trace
     from .report import plot_fit, result_dict, table

@@ -75,7 +75,7 @@ def fit_runup(
     reject_outliers: bool = True,
     max_rejection_passes: int = 2,
 ) -> dict:
-    """The run-up strategy (called by :func:`identify.fit.fit`, which validates).
+    """The run-up strategy (called by :func:`identify.fit`, which validates).
 
     1. lattice (if `lattice`): the loss over the shortest window at start_lattice() of
        each start (residuals only, no Jacobian); the n_refine best points become starts.

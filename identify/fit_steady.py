@@ -93,7 +93,7 @@ def fit_quasi_steady(
     problem: Problem | None = None,
     scan_start: bool = True,
 ) -> dict:
-    """The quasi-steady strategy (called by :func:`identify.fit.fit`, which validates):
+    """The quasi-steady strategy (called by :func:`identify.fit`, which validates):
     start scan, then LM from the first start's best scan point.
 
     Args:

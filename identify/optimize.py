@@ -58,7 +58,7 @@ __all__ = [
     "text_progress",
 ]
 
-#: optimizers of :func:`identify.fit.fit` (``optimizer=``)
+#: optimizers of :func:`identify.fit` (``optimizer=``)
 OPTIMIZERS = ("lbfgs", "lm")
 DEFAULT_OPTIMIZER = "lbfgs"
 #: L-BFGS memory (pairs) and trials per zoom line search. Each trial costs one residual +

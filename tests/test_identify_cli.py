@@ -42,7 +42,7 @@ def test_argument_errors(tmp_path, monkeypatch, capsys, argv, pattern):
 def _fit_module():
     import importlib
 
-    return importlib.import_module("tbsjax.identify.fit")  # the module (the package's `fit` is the function)
+    return importlib.import_module("tbsjax.identify.fitting")
 
 
 @pytest.mark.parametrize(

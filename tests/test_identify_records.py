@@ -1,4 +1,4 @@
-"""A record's own sensor chain and rig faults, through the fit (identify.fit).
+"""A record's own sensor chain and rig faults, through the fit (identify.fitting).
 
 Short run-up records (0.07 mm, 183 rpm, 30 samples at 1 kHz) as in test_identify_fit.py;
 the "measurements" are made by the fit's own model through a chosen chain (on purpose:

@@ -1,7 +1,7 @@
-"""Settled behaviour by shooting: ``sweep(..., steady="periodic")`` (issue 14 §1).
+"""Settled behaviour by shooting: ``sweep(..., steady="periodic")``.
 
 Each member's settled motion comes from the periodic-orbit solver
-(:func:`tbsjax.periodic_orbit`: Newton on the N-revolution map P^N(y) = y, Floquet
+([`tbsjax.periodic_orbit`][tbsjax.periodic.periodic_orbit]: Newton on the N-revolution map P^N(y) = y, Floquet
 multipliers from its Jacobian), warm-started from the orbit of its neighbour along the
 continuation axis (natural-parameter continuation: speed, clearance or any swept
 field; default the grid's last key). A warm start that fails is retried from the
@@ -40,6 +40,8 @@ from ._progress import Progress
 from ._result import SweepResult
 
 STEADY = ("settle", "periodic")
+"""The allowed ``sweep(steady=...)`` values: simulate and observe the last cycles, or
+shoot each member's periodic orbit."""
 #: revolutions settled from the neighbour's orbit before Newton (the warm start)
 WARM_SETTLE = 2
 

@@ -1,4 +1,5 @@
-"""The one fit entry point: :func:`fit` chooses the model by the records' kind.
+"""The one fit entry point: :func:`fit` chooses the model by the records' kind, and
+its result.
 
 A record from a known start (its sidecar has ``start``) is a **run-up**: fitted by the
 growing-window strategy of :mod:`identify.fit_runup` on the run-up model. A record of
