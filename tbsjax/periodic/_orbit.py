@@ -47,6 +47,8 @@ from ..solve._simulate import NOT_CONVERGED, UNSTABLE, initial_y, status_name
 from ._flow import DEFAULT_SOLVER, _check_names, check_scene, monodromy, revolution_map, settle
 
 METHODS = ("newton", "chord")
+#: a PeriodicOrbit's fields: jax arrays from the pure core, numpy from periodic_orbit
+Array = jax.Array | np.ndarray
 
 
 def default_tol(solver: SolverConfig) -> float:
@@ -80,13 +82,13 @@ class PeriodicOrbit(eqx.Module):
         newton_iterations: () int32 iterations of the fixed-point method.
     """
 
-    y0: jnp.ndarray
-    period: jnp.ndarray
-    multipliers: jnp.ndarray
-    status: jnp.ndarray
-    ok: jnp.ndarray
-    residual: jnp.ndarray
-    newton_iterations: jnp.ndarray
+    y0: Array
+    period: Array
+    multipliers: Array
+    status: Array
+    ok: Array
+    residual: Array
+    newton_iterations: Array
 
     @property
     def status_name(self) -> str:
@@ -201,7 +203,7 @@ def _newton(p, y_guess, *, period, scene, solver, tol, max_iter):
         y1, code = revolution_map(q, y, period=period, scene=scene, solver=solver)
         return (y1 - y) / scale, code
 
-    root = optx.root_find(
+    root: optx.Solution = optx.root_find(
         residual,
         optx.Newton(rtol=tol, atol=tol, norm=optx.max_norm),
         jnp.zeros_like(y_guess),
@@ -408,7 +410,7 @@ def periodic_orbit(
             f"y_guess: must be {n} finite numbers (state layout of tbsjax.model), got shape {tuple(y.shape)}"
         )
     settle_fn = _compiled_settle(scene, solver)
-    first_bad = None
+    first_bad: PeriodicOrbit | None = None
     for N in range(1, max_period + 1):
         cycles = settle_cycles if N == 1 else max(settle_cycles, 5)
         if cycles > 0:
@@ -423,6 +425,7 @@ def periodic_orbit(
             first_bad = orbit
         if int(orbit.status) not in (NOT_CONVERGED, UNSTABLE):  # the solver failed
             break
+    assert first_bad is not None  # the loop ran at least once (max_period >= 1)
     if int(first_bad.status) == UNSTABLE:
         return first_bad
     return _failed(n, y, int(first_bad.status), first_bad)
