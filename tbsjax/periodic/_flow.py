@@ -1,4 +1,6 @@
 """The flow from a given state, and its forward sensitivities integrated with the primal.
+(About 420 lines, half of them the docstrings of six public functions that each state
+their arrays, shapes and statuses; the code is the one sensitivity rule and its uses.)
 
 At constant crank speed the vector field is periodic in time with the crank period
 T = 2π/ω. Everything here starts from y(0) = y0 at t = 0 (crank angle θ10) and solves
