@@ -22,7 +22,7 @@ loop calls on each record; the quasi-steady fit calls them too).
   fit's last stage is repeated; for Gaussian noise P(|r| > 8) ≈ 1e-15 per sample, so a
   good fit rejects nothing real.
 
-Masked samples (NaN) carry weight 0 in the residuals (identify.loss.TraceData).
+Masked samples (NaN) carry weight 0 in the residuals (identify.prepare).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .traces import MeasuredTrace, TraceError
+from .records import MeasuredTrace, TraceError
 
 ENCODER_SLIP_COUNTS = 1.5
 ENCODER_SLIP_SIGMA = 8.0
@@ -160,7 +160,17 @@ def data_spikes(x, sigma, threshold=SPIKE_SIGMA_DATA) -> np.ndarray:
 
 def screen(trace: MeasuredTrace, noise_std: dict) -> tuple[MeasuredTrace, FaultReport]:
     """Before the fit: undo encoder slips, mask data spikes in α and M_d (set to NaN).
-    noise_std: channel -> sd (SI) for the channels the record has."""
+
+    Args:
+        trace: the record.
+        noise_std: channel -> sd (SI) for the channels the record has.
+
+    Returns:
+        (the screened record, its FaultReport).
+
+    Raises:
+        TraceError: the encoder slips too often to be usable.
+    """
     trace, slips = correct_encoder(trace)
     report = FaultReport(encoder_slips=slips)
     channels = dict(trace.channels)

@@ -138,7 +138,7 @@ def test_fit_json_and_table_state_K_and_mu_in_si(tmp_path):
     optimum z = (K, μ) in the fit coordinates: the numbers in N/m^1.5 and N·s/m², the
     units named, and μ's value tied to physics (a 1 cm/s impact then loses 25 %)."""
     from tbsjax.identify import analyse, read_trace, report, write_trace
-    from tbsjax.identify import loss as L
+    from tbsjax.identify import coords as L
 
     t = 1e-3 * np.arange(1, 31)
     zeros = np.zeros_like(t)
@@ -170,6 +170,8 @@ def test_fit_json_and_table_state_K_and_mu_in_si(tmp_path):
         noise_source="sidecar",
         stages=[],
         starts=[],
+        faults=[],
+        problem=None,
     )
     out = report.result_dict(result, unc, [trace])
     assert out["K"]["estimate"] == pytest.approx(K_SI, rel=1e-14)

@@ -37,8 +37,18 @@ from ..model._scene import Scene
 from ._config import SolverConfig
 from ._factory import stepping
 
-STATUS_NAMES = RESULT_NAMES
-"""A solve's int status code -> the diffrax RESULTS name (0 = ``"successful"``)."""
+NOT_CONVERGED = 64
+"""Status code of a fixed-point iteration (Newton, chord) that stopped before its tolerance
+(clear of diffrax's codes 0–13 and of any it adds)."""
+UNSTABLE = 65
+"""Status code of a fixed point found with a Floquet multiplier on or outside the unit circle."""
+STATUS_NAMES = {**RESULT_NAMES, NOT_CONVERGED: "not_converged", UNSTABLE: "unstable"}
+"""The one status enumeration of tbsjax: int code -> name. Every status in tbsjax is an
+int32 code of this map (0 = ``"successful"``; 1–13 diffrax's RESULTS, e.g.
+``"max_steps_reached"``; 64 ``"not_converged"``, 65 ``"unstable"``); containers add ``ok``
+(bool, status == 0)."""
+STATUS = {name: code for code, name in STATUS_NAMES.items()}
+"""Name -> int code, the inverse of STATUS_NAMES."""
 _ADVICE = {
     "max_steps_reached": "raise SolverConfig(max_steps=...) or loosen rtol/atol; stiff contact "
     "(large K) and many cycles need more steps",
@@ -52,14 +62,15 @@ _ADVICE = {
 
 
 def status_name(code) -> str:
-    """The name of a solve's status code.
+    """The name of a status code.
 
     Args:
-        code: a a [`RawSolution`][tbsjax.RawSolution]'s ``status`` (an int or a () array).
+        code: a status (an int or a () array), e.g. a [`RawSolution`][tbsjax.RawSolution]'s
+            or a ``PeriodicOrbit``'s ``status``.
 
     Returns:
-        str: the diffrax RESULTS name, e.g. ``"max_steps_reached"``; ``"unknown(c)"``
-        for a code diffrax does not have.
+        str: its name in STATUS_NAMES, e.g. ``"max_steps_reached"``; ``"unknown(c)"``
+        for a code tbsjax does not have.
     """
     return STATUS_NAMES.get(int(code), f"unknown({int(code)})")
 
