@@ -8,10 +8,11 @@
 # from top to bottom on the shipped stand-ins in `data/`: every output below was
 # computed when the page was built.
 #
-# The fit goes through the `identify` command (`identify fit ... --json`), whose options
-# and output format are stable; the records are read with the library's reader. Swap in
-# your own files: a CSV in MODEL.md's trace format with a same-stem JSON sidecar that
-# holds at least `clearance_mm` and `rpm` (`data/README.md` describes both).
+# Everything goes through `tbsjax.identify`'s public names (`read_trace`, `fit`,
+# `analyse`); the same fit from a shell is `identify fit FILES... --json result.json
+# --plot fit.png`. Swap in your own files: a CSV in MODEL.md's trace format with a
+# same-stem JSON sidecar that holds at least `clearance_mm` and `rpm` (`data/README.md`
+# describes both).
 #
 # Run time: two to three minutes on a 2-core CPU, most of it the two fits (measured at
 # the end of the page).
@@ -26,12 +27,13 @@ import textwrap
 import time
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Image
 
 import tbsjax
 import tbsjax.io
-from tbsjax.identify import read_trace
+from tbsjax.identify import analyse, fit, read_trace
 
 tbsjax.configure()  # once per program: 64-bit mode, compilation cache
 here = Path.cwd()  # the checkout's root, or docs/tutorials/
@@ -42,7 +44,8 @@ t_start = time.perf_counter()
 
 # %% [markdown]
 # The `identify` command, run as a user would from a shell (in this page's output folder;
-# the records are shown relative to the checkout). A failing command fails the page.
+# files in the checkout are shown relative to it): used below to make a stand-in. A
+# failing command fails the page.
 
 
 # %%
@@ -70,8 +73,9 @@ def identify(*args):
 # (eddy-current α, accelerometer, torque lag, an integrating ADC) with noise. Two kinds
 # are shipped: **run-ups** (`rig_*`: the first 0.15 s from a known start) and
 # **quasi-steady** records (`qs_*`: the settled motion as a rig records it, the start
-# unknown). This page fits two run-ups, which is fast; the quasi-steady records go
-# through the same command (the [identify guide](../identify.md) shows that fit).
+# unknown). This page fits two run-ups, which is fast; quasi-steady records go through
+# the same `fit` (the [identify guide](../identify.md) shows that fit: minutes per record
+# on this CPU).
 #
 # `read_trace` reads a CSV and its sidecar and checks them: columns and units, evenly
 # spaced time, the conditions, the noise. What it found:
@@ -105,32 +109,63 @@ except tbsjax.InputError as err:
 # ## Fit
 #
 # One K and one μ are fitted jointly to every record given (the clearance and speed of
-# each come from its sidecar). `--json` writes the result, `--plot` the picture.
+# each come from its sidecar); `fit` picks the model by the kind of record (here: the
+# run-up from its known start, optax L-BFGS over growing windows). `max_iter` bounds the
+# optimizer's iterations per stage, to keep this page short.
 
 # %%
-outputs = ["--json", "fit.json", "--plot", "fit.png"]
-identify("fit", *paths, *outputs, "--max-iter", 10, "--quiet")
+result = fit(records, max_iter=10)
+print(f"K = {result.K:.4g} N/m^1.5, mu = {result.mu:.4g} N*s/m^2 ({result.kind})")
+print(f"{result.iterations} iterations in {result.seconds:.0f} s, loss {result.loss:.1f}")
 
 # %% [markdown]
 # ## Read the table and the intervals
 #
-# Each parameter has its estimate, a 95 % interval from the Fisher information at the
-# optimum (Gauss–Newton, the residuals weighted by the stated noise), the truth where the
-# records carry one (stand-ins do, your records will not), and a verdict: identifiable
-# or not. The reduced χ² says whether the residuals are the size of the stated noise
-# (≈ 1); the correlation of ln K and ln μ says how much one can trade for the other.
+# `analyse` turns the optimum into intervals: a 95 % interval per parameter from the
+# Fisher information (Gauss–Newton, the residuals weighted by the stated noise), a
+# verdict (identifiable or not, and why not), the reduced χ² (≈ 1 when the residuals are
+# the size of the stated noise) and the correlation of ln K and ln μ (how much one can
+# trade for the other). The stand-ins carry their truth in the sidecar (yours will not):
 
 # %%
-res = json.loads((out / "fit.json").read_text())
-for name, unit in (("K", "N/m^1.5"), ("mu", "N*s/m^2")):
-    e = res[name]
-    lo, hi = e["ci95"]
-    print(f"{name:2s} = {e['estimate']:.4g} {unit}, 95 % [{lo:.4g}, {hi:.4g}]")
-    print(f"     {hi / lo:.3f}x wide, identifiable: {e['identifiable']}")
-    print(f"     truth {e['truth']:.4g}, covered: {e['covers_truth']}")
-print(f"reduced chi2 {res['chi2_reduced']:.3f} over {res['n_residuals']} residuals")
-print(f"corr(ln K, ln mu) = {res['correlation_lnK_lnmu']:.3f}")
-print(f"an impact at 1 cm/s loses {res['energy_loss_1cm_s']:.0%} of its energy")
+unc = analyse(result.z, result.jacobian, result.residuals)
+truth = records[0].sidecar["truth"]
+for e in (unc.K, unc.mu):
+    lo, hi = e.ci95
+    covered = lo <= truth[e.name] <= hi
+    print(f"{e.name:2s} = {e.estimate:.4g}, 95 % [{lo:.4g}, {hi:.4g}] ({hi / lo:.3f}x wide)")
+    print(f"     identifiable: {e.identifiable}; truth {truth[e.name]:.4g}, covered: {covered}")
+print(f"reduced chi2 {unc.chi2_reduced:.3f} over {result.n_residuals} residuals")
+print(f"corr(ln K, ln mu) = {unc.correlation:.3f}")
+print(f"an impact at 1 cm/s loses {unc.energy_loss_1cm_s:.0%} of its energy")
+
+# %% [markdown]
+# ## What each record tells
+#
+# The fit's Jacobian has one block of rows per record. Analysed alone, each block gives
+# the interval that record would give by itself: which record carries the information
+# about which parameter.
+
+# %%
+counts = [int(m.used().sum()) for m in result.problem.models]
+assert sum(counts) == result.jacobian.shape[0]
+edges = np.cumsum([0, *counts])
+alone = []
+for rec, a, b in zip(records, edges[:-1], edges[1:]):
+    u = analyse(result.z, result.jacobian[a:b], result.residuals[a:b])
+    alone.append(u)
+    widths = ", ".join(f"{e.name} x{e.ci95[1] / e.ci95[0]:.3f}" for e in (u.K, u.mu))
+    print(f"{rec.path.name} alone: 95 % interval {widths}")
+
+labels = [f"{r.clearance_mm:g} mm, {r.rpm:g} rpm" for r in records] + ["together"]
+fig, ax = plt.subplots(figsize=(7, 3))
+for k, name in enumerate(("K", "mu")):
+    sd = [getattr(u, name).sd_log for u in [*alone, unc]]
+    ax.barh(np.arange(len(sd)) + 0.2 * (2 * k - 1), sd, height=0.4, label=f"ln {name}")
+ax.set(yticks=range(len(labels)), yticklabels=labels, xscale="log")
+ax.set(xlabel="standard deviation of the log (smaller: more information)")
+ax.legend()
+fig.tight_layout()
 
 # %% [markdown]
 # ## Why a parameter can be flagged
@@ -151,30 +186,44 @@ print(f"an impact at 1 cm/s loses {res['energy_loss_1cm_s']:.0%} of its energy")
 
 # %%
 identify("synth", "--out", "paper_mu", "--mu", 2, "--clearance-mm", 0.07, "--rpm", 183)
-record = "paper_mu/rig_070um_183rpm.csv"
-identify("fit", record, "--json", "paper_mu.json", "--max-iter", 10, "--quiet")
-
-# %%
-flagged = json.loads((out / "paper_mu.json").read_text())
-for name in ("K", "mu"):
-    e = flagged[name]
-    lo, hi = e["ci95"]
-    print(f"{name}: {e['estimate']:.3g} in [{lo:.3g}, {hi:.3g}], truth {e['truth']:.3g}")
-    print(f"    covered: {e['covers_truth']}, identifiable: {e['identifiable']}")
-    why = textwrap.fill(e.get("reason") or "-", 84, subsequent_indent=" " * 9)
+elastic = read_trace(out / "paper_mu" / "rig_070um_183rpm.csv")
+flagged_fit = fit([elastic], max_iter=10)
+flagged = analyse(flagged_fit.z, flagged_fit.jacobian, flagged_fit.residuals)
+for e in (flagged.K, flagged.mu):
+    lo, hi = e.ci95
+    t = elastic.sidecar["truth"][e.name]
+    print(f"{e.name}: {e.estimate:.3g} in [{lo:.3g}, {hi:.3g}], truth {t:.3g}")
+    print(f"    identifiable: {e.identifiable}")
+    why = textwrap.fill(e.reason or "-", 84, subsequent_indent=" " * 9)
     print(f"    why: {why}")
-assert not flagged["mu"]["identifiable"]  # the paper's μ = 2 is invisible in any record
+assert not flagged.mu.identifiable  # the paper's μ = 2 is invisible in any record
 
 # %% [markdown]
 # ## Measured against fitted
 #
-# The picture `--plot` wrote for the first fit: per record the measured α, ÿ3 and M_d
-# (grey dots) and the model at the fitted K and μ through the same sensor chain (red),
-# and below the loss at each accepted optimizer step (vertical lines: the next start or
-# a longer window).
+# Per record, the measured α, ÿ3 and M_d (grey dots) and the model at the fitted K and μ
+# through the same sensor chain (red): each record model's `prediction` at the optimum.
+# (`identify fit ... --plot fit.png` draws the same, with the loss per step.)
 
 # %%
-Image(out / "fit.png", width=620)
+names = [("α (mrad)", 1e3), ("ÿ3 (m/s²)", 1.0), ("M_d (N·m)", 1.0)]
+n = len(result.problem.models)
+fig, axes = plt.subplots(3, n, figsize=(4.2 * n, 6.5), sharex="col", squeeze=False)
+for j, model in enumerate(result.problem.models):
+    rec = model.record
+    fitted = model.prediction(result.z)
+    t_ms = 1e3 * (rec.trace.t - rec.trace.t[0])
+    for i, (label, scale) in enumerate(names):
+        ax = axes[i, j]
+        seen = np.where(rec.mask[i], rec.measured[i], np.nan)
+        ax.plot(t_ms, scale * seen, ".", ms=3, color="0.55", label="measured")
+        ax.plot(t_ms, scale * fitted[i], "-", lw=1.2, color="C3", label="fitted")
+        if j == 0:
+            ax.set_ylabel(label)
+    axes[0, j].set_title(f"{rec.trace.clearance_mm:g} mm, {rec.trace.rpm:g} rpm")
+    axes[-1, j].set_xlabel("t − t_first (ms)")
+axes[0, 0].legend()
+fig.tight_layout()
 
 # %% [markdown]
 # ## What to measure next
@@ -188,7 +237,7 @@ Image(out / "fit.png", width=620)
 # clearance × speed sweep at the fitted values (explicit solver, 2 cycles per member):
 
 # %%
-fitted = tbsjax.Params.paper(K=res["K"]["estimate"], mu=res["mu"]["estimate"])
+fitted = tbsjax.Params.paper(K=result.K, mu=result.mu)
 sweep = tbsjax.sweep(
     fitted,
     grid={"clearance_mm": [0.07, 0.1, 0.13], "rpm": [75, 183, 300, 429]},
