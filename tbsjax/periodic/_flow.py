@@ -237,8 +237,8 @@ def flow_with_tangents(
     """States at `t_save` and their derivatives along m given directions, one solve
     (pure; jit/vmap-able; never raises).
 
-    Direction j moves the initial state by dy0[j] and each named Params field by
-    dtheta[name][j]; the tangents ride in the primal's steps (the module's rule).
+    Direction j moves the initial state by ``dy0[j]`` and each named Params field by
+    ``dtheta[name][j]``; the tangents ride in the primal's steps (the module's rule).
 
     Args:
         params: the parameters (traced).
