@@ -18,7 +18,6 @@ from tbsjax.cli import run_cli
 
 __all__ = [
     "build_parser",
-    "check_writable",
     "expand",
     "main",
 ]
@@ -145,27 +144,8 @@ def expand(patterns) -> list[Path]:
     return out
 
 
-def check_writable(path, flag: str) -> None:
-    """Refuse, before any work, an output that cannot be written: a path that is a
-    directory, or whose nearest existing parent is not a writable directory (a file
-    such as ``notadir.csv/r.json``, or a read-only folder). Missing folders below a
-    writable one are fine (they are created)."""
-    import os
-
-    target = Path(path)
-    if target.is_dir():
-        raise InputError(f"{flag}: {str(target)!r} is a directory; give a file path")
-    parent = target.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise InputError(f"{flag}: cannot write {str(target)!r}: {str(parent)!r} is not a directory")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(f"{flag}: cannot write {str(target)!r}: {str(parent)!r} is not writable")
-
-
 def run_fit(args) -> int:
-    from tbsjax.io import atomic_outputs
+    from tbsjax.io import atomic_outputs, check_writable
 
     from .fitting import fit
     from .optimize import text_progress
@@ -212,6 +192,8 @@ def run_fit(args) -> int:
 
 
 def run_synth(args) -> int:
+    from tbsjax.io import check_writable
+
     from . import synth as S
 
     command = "identify synth " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["synth"] else None

@@ -169,7 +169,7 @@ CLI_CASES = [
     ("output not .csv", ["--out", "{d}/run.txt"], ("--out", ".csv")),
     ("output is a directory", ["--out", "{d}/adir.csv"], ("--out", "is a directory")),
     ("sidecar name is a directory", ["--out", "{d}/taken.csv"], ("--out", "taken.json", "is a directory")),
-    ("output parent is a file", ["--out", "{d}/afile.txt/run.csv"], ("--out", "not a writable directory")),
+    ("output parent is a file", ["--out", "{d}/afile.txt/run.csv"], ("--out", "is not a directory")),
 ]
 
 

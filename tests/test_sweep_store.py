@@ -182,8 +182,8 @@ def test_unwritable_output_is_refused_before_any_member_runs(tmp_path, monkeypat
     (tmp_path / "notadir.csv").write_text("a file\n")
     (tmp_path / "adir.csv").mkdir()
     for out, msg in [
-        (tmp_path / "notadir.csv" / "s.csv", "is not a folder"),
-        (tmp_path / "adir.csv", "is a folder, not a file"),
+        (tmp_path / "notadir.csv" / "s.csv", "is not a directory"),
+        (tmp_path / "adir.csv", "is a directory; give a file path"),
     ]:
         assert main(ARGV + ["--out", str(out)]) == 2
         err = capsys.readouterr().err

@@ -212,20 +212,14 @@ def add_parser(sub):
 
 
 def check_output_path(out, *, plot: bool = True, flag: str = "--out"):
-    """Fail before any solve if the outputs (CSV, its .json and .png) cannot be written:
-    an output name that is a directory, or a parent that is not a writable directory."""
-    import os
+    """Fail before any solve if the outputs (CSV, its .json and .png) cannot be written."""
     from pathlib import Path
+
+    from ..io import check_writable
 
     csv = Path(out)
     for target in [csv, csv.with_suffix(".json")] + ([csv.with_suffix(".png")] if plot else []):
-        if target.is_dir():
-            raise InputError(f"{flag}: {str(target)!r} is a directory; give a file path")
-    parent = csv.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent  # atomic_outputs creates missing folders below this one
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(f"{flag}: cannot create {str(csv)!r}: {str(parent)!r} is not a writable directory")
+        check_writable(target, flag)
 
 
 PHYSICS_FLAGS = (

@@ -200,9 +200,10 @@ def grid_from_args(args) -> tuple[dict, dict]:
 
 
 def run(args) -> int:
+    from ..io import check_writable
     from ..io._traces import atomic_outputs
     from ..sweeps import sweep, write_columns
-    from ..sweeps._store import check_writable, default_store_path
+    from ..sweeps._store import default_store_path
 
     if not str(args.out).endswith(".csv"):
         raise InputError(f"--out: must be a .csv path, got {args.out!r}")

@@ -12,6 +12,7 @@ from ._scene_file import parameters_used as parameters_used
 from ._scene_file import parse_scene as parse_scene
 from ._scene_file import why_unused as why_unused
 from ._traces import atomic_outputs as atomic_outputs
+from ._traces import check_writable as check_writable
 from ._traces import column_name as column_name
 from ._traces import trace_columns as trace_columns
 from ._traces import trace_sidecar as trace_sidecar
@@ -21,6 +22,7 @@ from ._traces import write_trace as write_trace
 __all__ = [
     "SceneFile",
     "atomic_outputs",
+    "check_writable",
     "column_name",
     "load_scene",
     "parameters_used",

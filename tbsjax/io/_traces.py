@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._errors import InputError
 from ..model._scene import UNITS
 
 
@@ -28,6 +29,32 @@ def column_name(observable: str) -> str:
         str: e.g. ``'y3_ddot' -> 'y3_ddot_m_s2'``.
     """
     return f"{observable}_{UNITS[observable]}"
+
+
+def check_writable(path, field: str) -> None:
+    """Refuse, before any work, an output file that cannot be written.
+
+    Missing folders below an existing writable one are fine:
+    [`atomic_outputs`][tbsjax.io.atomic_outputs] creates them.
+
+    Args:
+        path: the output file.
+        field: the option or argument that named it, for the message (``"--out"``).
+
+    Raises:
+        InputError: the path is a directory, or its nearest existing parent is not a
+            directory (``notadir.csv/r.json``) or is not writable.
+    """
+    target = Path(path)
+    if target.is_dir():
+        raise InputError(f"{field}: {str(target)!r} is a directory; give a file path")
+    parent = target.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{field}: cannot write {str(target)!r}: {str(parent)!r} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{field}: cannot write {str(target)!r}: {str(parent)!r} is not writable")
 
 
 @contextlib.contextmanager

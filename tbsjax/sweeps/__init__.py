@@ -22,7 +22,6 @@ from ._result import gradient_column as gradient_column
 from ._result import swept_column as swept_column
 from ._result import write_columns as write_columns
 from ._steady import STEADY as STEADY
-from ._store import check_writable as check_writable
 from ._store import default_store_path as default_store_path
 from ._store import remove_store as remove_store
 from ._sweep import sweep as sweep
@@ -38,7 +37,6 @@ __all__ = [
     "SWEEP_OUTPUTS",
     "SweepResult",
     "check_name",
-    "check_writable",
     "default_store_path",
     "expand_grid",
     "gradient_column",

@@ -68,29 +68,6 @@ def default_store_path(out) -> Path:
     return out.with_name(out.stem + ".store")
 
 
-def check_writable(path, what: str) -> None:
-    """Refuse, before any member runs, an output path that cannot be written.
-
-    Args:
-        path: the output file (its missing parent folders are allowed: they are created).
-        what: the field's name for the message (``"out"``, ``"plots"``).
-
-    Raises:
-        InputError: the path is a folder, or its nearest existing parent is a file or is
-            not writable.
-    """
-    path = Path(path)
-    if path.is_dir():
-        raise InputError(f"{what}: {path} is a folder, not a file")
-    parent = path.parent
-    while not parent.exists():  # atomic_outputs creates missing folders
-        parent = parent.parent
-    if not parent.is_dir():
-        raise InputError(f"{what}: cannot write {path}: {parent} is not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(f"{what}: cannot write {path}: {parent} is not writable")
-
-
 def refuse_unfinished(path, resume: bool) -> None:
     """Without resume, refuse a store that holds finished chunks (before any engine
     starts; ChunkStore checks the same, and the hashes, once the plan is known)."""
