@@ -410,7 +410,21 @@ def apply(m: Mutant) -> str:
 
 def run_tests(selection, marker: str, timeout: float):
     env = dict(os.environ)
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-m", marker, *selection]
+    # one process (-n 0): -x then stops at the first failure, which names the killing test
+    cmd = [
+        sys.executable,
+        "-m",
+        "pytest",
+        "-x",
+        "-q",
+        "-n",
+        "0",
+        "-p",
+        "no:cacheprovider",
+        "-m",
+        marker,
+        *selection,
+    ]
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
