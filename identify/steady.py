@@ -170,25 +170,27 @@ class SteadyModel:
 
         @jax.jit
         @traced_without_callbacks
-        def period_map(base, z, y0):
-            """P(y0), Φ = ∂P/∂y0 (n, n), ∂P/∂z (n, 2), ok: one augmented revolution."""
-            ys, Ss, ok = _solve(base, z, y0, period(base), cfg, S_map, E_map)
+        def period_map(base, z, y0, cycles):
+            """P^N(y0), Φ = ∂P^N/∂y0 (n, n), ∂P^N/∂z (n, 2), ok: one augmented solve over
+            N = `cycles` revolutions (traced: a period-N orbit does not recompile)."""
+            ys, Ss, ok = _solve(base, z, y0, cycles * period(base), cfg, S_map, E_map)
             return ys[-1], Ss[-1][:n].T, Ss[-1][n:].T, ok
 
         @jax.jit
         @traced_without_callbacks
-        def sample(base, z, y0, save_ts):
-            """Observables (3, N) at save_ts (sorted, < T) on the revolution from y0, y(T), ok."""
-            ts = jnp.concatenate([save_ts, period(base)])
+        def sample(base, z, y0, save_ts, cycles):
+            """Observables (3, N) at save_ts (sorted, < N·T) over the `cycles` revolutions
+            from y0, y(N·T), ok."""
+            ts = jnp.concatenate([save_ts, cycles * period(base)])
             ys, _, ok = _solve(base, z, y0, ts, cfg)
             return _observe_many(base, z, save_ts, ys[:-1], cfg), ys[-1], ok
 
         @jax.jit
         @traced_without_callbacks
-        def sample_tangent(base, z, y0, dy0, save_ts):
+        def sample_tangent(base, z, y0, dy0, save_ts, cycles):
             """As sample, with derivatives along the tangents (dy0[:, k], e_k), k = 0, 1:
-            observables (3, N), their derivatives (3, N, 2), y(T), dy(T) (n, 2), ok."""
-            ts = jnp.concatenate([save_ts, period(base)])
+            observables (3, N), their derivatives (3, N, 2), y(N·T), dy(N·T) (n, 2), ok."""
+            ts = jnp.concatenate([save_ts, cycles * period(base)])
             ys, Ss, ok = _solve(base, z, y0, ts, cfg, dy0.T, jnp.eye(2))
 
             def obs_of(yy, zz):
@@ -228,7 +230,8 @@ class SteadyRecord:
     wrapped); every point at which the sensor chain needs the model (the record's fine
     ADC grid and, when the chain filters, one revolution before it to warm the filter's
     periodic state) is a phase in [0, T) of the orbit; the distinct phases, sorted and
-    padded to SAVE_BUCKET, are the save times of one solve over one revolution."""
+    padded to SAVE_BUCKET, are the save times of one solve over one revolution. For a
+    period-N orbit (``period`` = N) the phases are taken modulo N revolutions."""
 
     def __init__(
         self,
@@ -236,6 +239,7 @@ class SteadyRecord:
         noise_std: dict,
         chain: SensorChain | None = None,
         base: Params | None = None,
+        period: int = 1,
     ):
         self.trace = trace
         self.chain = trace.chain if chain is None else chain
@@ -243,6 +247,8 @@ class SteadyRecord:
         omega = trace.rpm * tbsjax.RPM
         T = 2.0 * math.pi / omega
         self.period_s = T
+        self.period = int(period)
+        T_orbit = self.period * T
         if trace.t[-1] - trace.t[0] < T * (1.0 - 1e-9):
             raise InputError(
                 f"{trace.path}: the record spans {trace.t[-1] - trace.t[0]:.4g} s, "
@@ -265,11 +271,11 @@ class SteadyRecord:
         self.n_warm = int(math.ceil(T / self.dt_fine)) if filters else 0
         warm = fine[0] - self.dt_fine * np.arange(self.n_warm, 0, -1)
         ext = np.concatenate([warm, fine])
-        phase = np.mod(ext, T)
-        phase = np.where(phase >= T * (1 - 1e-12), 0.0, phase)
-        key = np.round(phase / T * 2**40)  # distinct phases to 1e-12 of the period
+        phase = np.mod(ext, T_orbit)
+        phase = np.where(phase >= T_orbit * (1 - 1e-12), 0.0, phase)
+        key = np.round(phase / T_orbit * 2**40)  # distinct phases to 1e-12 of the period
         uniq, inverse = np.unique(key, return_inverse=True)
-        ts = uniq / 2**40 * T
+        ts = uniq / 2**40 * T_orbit
         n_pad = int(math.ceil(len(ts) / SAVE_BUCKET) * SAVE_BUCKET)
         self.n_phases = len(ts)
         self.save_ts = jnp.asarray(np.concatenate([ts, np.full(n_pad - len(ts), ts[-1])]))
@@ -337,6 +343,7 @@ class PeriodicRecordModel:
         self.m = model
         self.tol = tbsjax.periodic.default_tol(model.cfg.solver) if tol is None else tol
         self.scale = np.asarray(state_scale(model.cfg.scene, record.base))
+        self.N = record.period
         self.state: OrbitState | None = None
         self.stats = {"revolutions": 0, "newton": 0, "tangent_solves": 0}
         self._last = None  # (z bytes, y0) of the last residual evaluation
@@ -345,12 +352,14 @@ class PeriodicRecordModel:
     def _newton(self, z, y):
         """Newton with the full monodromy from y (periodic_orbit's fixed-period core)."""
         p = _params(self.rec.base, jnp.asarray(z))
-        orbit = _fixed_orbit(self.m.cfg)(p, jnp.asarray(y))
+        orbit = _fixed_orbit(self.m.cfg, self.N)(p, jnp.asarray(y))
         self.stats["newton"] += 1
         return orbit
 
     def _first_orbit(self, z):
         p = _params(self.rec.base, jnp.asarray(z))
+        if self.N > 1:
+            return self._first_orbit_n(z, p)
         orbit = tbsjax.periodic_orbit(
             p, scene=self.m.cfg.scene, solver=self.m.cfg.solver, settle_cycles=SETTLE_CYCLES, max_period=1
         )
@@ -368,8 +377,33 @@ class PeriodicRecordModel:
             self.stats["newton"] += 1
         return orbit
 
+    def _first_orbit_n(self, z, p):
+        """Newton on P^N for the record's N > 1 from 5, then 30 settled revolutions (from the
+        centred start). A fixed point of P is one of P^N too: the orbit found must not
+        repeat after fewer revolutions (its P^k(y*) ≠ y* for the divisors k of N)."""
+        y = tbsjax.solve.initial_y(p, self.m.cfg.scene)
+        orbit = None
+        for cycles in (SETTLE_CYCLES, SETTLE_MORE):
+            y, st = _settle(self.m.cfg)(p, y, float(cycles))
+            if int(st) != 0:
+                break
+            orbit = jax.tree_util.tree_map(np.asarray, _fixed_orbit(self.m.cfg, self.N)(p, y))
+            self.stats["newton"] += 1
+            if bool(orbit.ok) and self._minimal_period(z, orbit.y0) == self.N:
+                return orbit
+        return orbit if orbit is not None else _no_orbit(self.m.n)
+
+    def _minimal_period(self, z, y0) -> int:
+        """The smallest k ≤ N with P^k(y0) = y0 (to 100× Newton's tolerance)."""
+        y = np.asarray(y0)
+        for k in range(1, self.N + 1):
+            yk, ok = self.m.advance(self.rec.base, jnp.asarray(z), jnp.asarray(y0), float(k))
+            if bool(ok) and np.max(np.abs((np.asarray(yk) - y) / self.scale)) <= 100 * self.tol:
+                return k
+        return self.N
+
     def _monodromy(self, z, y0):
-        yT, Phi, Sz, ok = self.m.period_map(self.rec.base, jnp.asarray(z), jnp.asarray(y0))
+        yT, Phi, Sz, ok = self.m.period_map(self.rec.base, jnp.asarray(z), jnp.asarray(y0), float(self.N))
         self.stats["tangent_solves"] += 1
         return np.asarray(yT), np.asarray(Phi), np.asarray(Sz), bool(ok)
 
@@ -392,7 +426,7 @@ class PeriodicRecordModel:
         A = np.eye(len(y)) - st.monodromy
         prev = math.inf
         for it in range(MAX_NEWTON):
-            yT, ok = self.m.advance(self.rec.base, jnp.asarray(z), jnp.asarray(y), 1.0)
+            yT, ok = self.m.advance(self.rec.base, jnp.asarray(z), jnp.asarray(y), float(self.N))
             self.stats["revolutions"] += 1
             g = np.asarray(yT) - y
             err = float(np.max(np.abs(g / self.scale))) if bool(ok) else math.inf
@@ -420,7 +454,9 @@ class PeriodicRecordModel:
         y = self.orbit(z)
         if y is None:
             return np.full(3 * self.rec.trace.n, np.nan)
-        obs, yT, ok = self.m.sample(self.rec.base, jnp.asarray(z), jnp.asarray(y), self.rec.save_ts)
+        obs, yT, ok = self.m.sample(
+            self.rec.base, jnp.asarray(z), jnp.asarray(y), self.rec.save_ts, float(self.N)
+        )
         self.stats["revolutions"] += 1
         model, _ = self.rec.chain_apply(obs)
         return self.rec.residuals(model)
@@ -439,7 +475,7 @@ class PeriodicRecordModel:
         A = np.eye(len(y)) - st.monodromy
         for _ in range(3):
             obs, dobs, yT, DT, ok = self.m.sample_tangent(
-                self.rec.base, jnp.asarray(z), jnp.asarray(y), jnp.asarray(D), self.rec.save_ts
+                self.rec.base, jnp.asarray(z), jnp.asarray(y), jnp.asarray(D), self.rec.save_ts, float(self.N)
             )
             self.stats["tangent_solves"] += 1
             corr = np.linalg.solve(A, np.asarray(DT) - D)  # chord on (I − Φ) D = ∂P/∂z
@@ -452,13 +488,30 @@ class PeriodicRecordModel:
 
 
 @functools.cache
-def _fixed_orbit(cfg: SteadyConfig):
+def _fixed_orbit(cfg: SteadyConfig, period: int = 1):
     from tbsjax.periodic import default_tol, periodic_orbit_fixed
 
     return jax.jit(
         functools.partial(
-            periodic_orbit_fixed, period=1, scene=cfg.scene, solver=cfg.solver, tol=default_tol(cfg.solver)
+            periodic_orbit_fixed, period=period, scene=cfg.scene, solver=cfg.solver, tol=default_tol(cfg.solver)
         )
+    )
+
+
+@functools.cache
+def _settle(cfg: SteadyConfig):
+    return jax.jit(functools.partial(tbsjax.periodic.settle, scene=cfg.scene, solver=cfg.solver))
+
+
+def _no_orbit(n):
+    return tbsjax.PeriodicOrbit(
+        y0=np.full(n, np.nan),
+        period=np.asarray(0, np.int32),
+        multipliers=np.full(n, np.nan + 0j),
+        status=np.asarray(tbsjax.ORBIT_STATUS["solver_failed"], np.int32),
+        ok=np.asarray(False),
+        residual=np.asarray(np.nan),
+        newton_iterations=np.asarray(0, np.int32),
     )
 
 
@@ -469,12 +522,13 @@ def _fixed_orbit(cfg: SteadyConfig):
 REPEAT_SPREAD_MAX = 2.0
 
 
-def cycle_spread(trace: MeasuredTrace, noise_std: dict) -> dict:
-    """{channel: rms(x(t + T) − x(t)) / (√2 σ)} over the samples one period apart (x(t + T)
-    linearly interpolated): ≈ 1 for a periodic record (noise only), ≫ 1 when the cycles
-    differ (rattling). α and M_d only when present (the filtered ÿ3 spikes are not
-    interpolable at the sampling rate); ÿ3 when it is the only channel."""
-    T = 2.0 * math.pi / (trace.rpm * tbsjax.RPM)
+def cycle_spread(trace: MeasuredTrace, noise_std: dict, lag: int = 1) -> dict:
+    """{channel: rms(x(t + N·T) − x(t)) / (√2 σ)} over the samples `lag` = N revolutions
+    apart (x(t + N·T) linearly interpolated): ≈ 1 for a record that repeats every N
+    revolutions (noise only), ≫ 1 when it does not. α and M_d only when present (the
+    filtered ÿ3 spikes are not interpolable at the sampling rate); ÿ3 when it is the only
+    channel. Empty when the record is too short for the lag (< 8 sample pairs)."""
+    T = lag * 2.0 * math.pi / (trace.rpm * tbsjax.RPM)
     t = trace.t
     later = t + T
     use = later <= t[-1]
@@ -490,6 +544,25 @@ def cycle_spread(trace: MeasuredTrace, noise_std: dict) -> dict:
         d = d[np.isfinite(d)]
         out[c] = float(np.sqrt(np.mean(d * d)) / (math.sqrt(2.0) * noise_std[c]))
     return out
+
+
+#: the longest repetition looked for, in revolutions (the model's multipliers confirm it)
+MAX_PERIOD = 4
+
+
+def repeat_period(trace: MeasuredTrace, noise_std: dict, max_period: int = MAX_PERIOD):
+    """(N, {lag: spread}) : the smallest N ≤ max_period at which the record repeats
+    (its worst channel's :func:`cycle_spread` at lag N ≤ REPEAT_SPREAD_MAX), or None when
+    it repeats at no lag the record is long enough to test; spread per lag tested."""
+    spreads = {}
+    for lag in range(1, max_period + 1):
+        sp = cycle_spread(trace, noise_std, lag)
+        if not sp:
+            break
+        spreads[lag] = sp
+        if max(sp.values()) <= REPEAT_SPREAD_MAX:
+            return lag, spreads
+    return None, spreads
 
 
 # --- statistics of a record that does not repeat -------------------------------------------
@@ -670,35 +743,42 @@ class SteadyProblem:
             if any(c not in std for c in tr.present):
                 std = {**estimate_noise(tr), **std}
                 self.noise_source = "estimated from the data (sidecar has no noise_std)"
-            rec = SteadyRecord(tr, std, base=base)
-            self.records.append(rec)
-            spread = cycle_spread(tr, std)
-            worst = max(spread.values()) if spread else math.nan
-            if force_method == "statistics" or (force_method is None and worst > REPEAT_SPREAD_MAX):
+            label = tr.label if hasattr(tr, "label") else str(tr.path)
+            N, spreads = repeat_period(tr, std)
+            spread = spreads.get(1, {})
+            if force_method == "statistics" or (force_method is None and N is None):
+                rec = SteadyRecord(tr, std, base=base)
+                worst = max(spread.values()) if spread else math.nan
+                tested = ", ".join(f"{k}: {max(v.values()):.3g}" for k, v in spreads.items())
                 why = (
-                    f"the record does not repeat: its cycle-to-cycle spread is {worst:.3g}× what "
-                    f"its noise explains (> {REPEAT_SPREAD_MAX:g}); fitted by the statistics of "
-                    f"its {cycle_statistics(tr.t, tr.channels, rec.period_s).shape[0]} cycles"
+                    f"the record does not repeat: its spread after N revolutions over what its "
+                    f"noise explains is ({tested}) for N = 1…{max(spreads) if spreads else 0} "
+                    f"(> {REPEAT_SPREAD_MAX:g}); fitted by the statistics of its "
+                    f"{cycle_statistics(tr.t, tr.channels, rec.period_s).shape[0]} cycles"
                     if force_method is None
                     else "statistics requested"
                 )
+                self.records.append(rec)
                 self.parts.append(StatisticsRecordModel(rec, self.model.cfg))
-                self.methods.append(
-                    RecordMethod(
-                        tr.label if hasattr(tr, "label") else str(tr.path), "statistics", why, spread
-                    )
-                )
+                self.methods.append(RecordMethod(label, "statistics", why, spread))
             else:
-                why = (
-                    f"the record repeats (cycle-to-cycle spread {worst:.3g}× its noise, "
-                    f"≤ {REPEAT_SPREAD_MAX:g})"
-                    if spread
-                    else "one cycle only: its repetition cannot be checked"
-                )
+                N = N or 1
+                rec = SteadyRecord(tr, std, base=base, period=N)
+                worst = max(spreads[N].values()) if spreads else math.nan
+                if not spreads:
+                    why = "one cycle only: its repetition cannot be checked"
+                elif N == 1:
+                    why = f"the record repeats (cycle-to-cycle spread {worst:.3g}× its noise, ≤ {REPEAT_SPREAD_MAX:g})"
+                else:
+                    before = ", ".join(f"{max(spreads[k].values()):.3g}" for k in range(1, N))
+                    why = (
+                        f"the record repeats every {N} revolutions (spread after {N}: {worst:.3g}× its "
+                        f"noise, ≤ {REPEAT_SPREAD_MAX:g}; after 1…{N - 1}: {before}): a period-{N} orbit"
+                    )
+                self.records.append(rec)
                 self.parts.append(PeriodicRecordModel(rec, self.model))
-                self.methods.append(
-                    RecordMethod(tr.label if hasattr(tr, "label") else str(tr.path), "periodic", why, spread)
-                )
+                method = "periodic" if N == 1 else f"period-{N}"
+                self.methods.append(RecordMethod(label, method, why, spread))
 
     def _each(self, z, jac: bool, exact=False):
         """Per-record residuals (and Jacobians). A periodic record whose model has no stable
