@@ -19,17 +19,18 @@ import numpy as np
 import tbsjax
 
 tbsjax.configure()
-from tbsjax.identify import fitting as F  # noqa: E402
-from tbsjax.identify import loss as L  # noqa: E402
+from tbsjax.identify import coords as L  # noqa: E402
 from tbsjax.identify import optimize as O  # noqa: E402
+from tbsjax.identify.fit_runup import runup_problem  # noqa: E402
+from tbsjax.identify.records import read_trace  # noqa: E402
 from tbsjax.identify.report import common_truth  # noqa: E402
-from tbsjax.identify.traces import read_trace  # noqa: E402
+from tbsjax.identify.runup import CompiledRunup  # noqa: E402
 
 
 def handwritten_lm(
     problem, z0, *, window_s=None, max_iter=30, xtol=1e-4, loss_tol=0.05, max_step=1.0, max_rejections=3
 ):
-    """identify's former numpy LM (identify/fit.py before the split): Marquardt scaling,
+    """identify's former numpy LM (before optimistix): Marquardt scaling,
     trust bound |Δz|∞ ≤ max_step, residual-only trial steps, r + J on acceptance."""
     z = np.clip(np.asarray(z0, float), L.Z_LOWER, L.Z_UPPER)
     r, J = problem.evaluate(z, window_s)
@@ -69,7 +70,7 @@ def main():
     window = 0.03 if quick else None
     truth = common_truth(traces)
     Kt, mt = truth["K"], truth["mu"]
-    problem = F.Problem(traces, model=L.CompiledModel())
+    problem = runup_problem(traces, model=CompiledRunup())
     starts = [(1.10, 0.90), (0.85, 1.25)]
     # warm-up: compile residuals, Jacobian and the optimistix step
     z_w = L.from_physical(Kt, mt)
