@@ -80,7 +80,9 @@ def main(argv=None):
         med = np.median(gs, axis=0)
         p90 = np.quantile(gs, 0.9, axis=0)
         lam = np.log(med) / taus
-        print(f"\n{label}: {len(gs)} start points over one revolution ({T * 1e3:.1f} ms), settled {SETTLE} cycles")
+        print(
+            f"\n{label}: {len(gs)} start points over one revolution ({T * 1e3:.1f} ms), settled {SETTLE} cycles"
+        )
         print(f"{'tau ms':>8} {'median growth':>14} {'90% growth':>12} {'lambda 1/s':>11}")
         for k, tau in enumerate(TAUS_MS):
             print(f"{tau:8.1f} {med[k]:14.3g} {p90[k]:12.3g} {lam[k]:11.1f}")

@@ -1,20 +1,28 @@
 """What an interval must also hold, and where the information came from.
 
 * **The solver's own error.** An estimate is a function of the solver that made the
-  model: at the optimum the residuals are evaluated once more with the tolerance 10×
-  tighter, and the Gauss–Newton step those residuals call for,
+  model. At the optimum each record's residuals are evaluated once more with the
+  solver's tolerances TIGHTER × smaller, and the Gauss–Newton step those residuals call
+  for,
 
-      δz = −(PᵀP)⁻¹ Pᵀ (r_tight − r_fit),
+      δz = −(JᵀJ)⁻¹ Jᵀ (r_tight − r_fit),
 
-  (P the Jacobian with every nuisance state profiled out, the same reduction as the
-  covariance) is the estimate's shift with the solver: with a global error ∝ the
-  tolerance, the fit's own error is δz / (1 − 0.1). Where it is not small against the
-  statistical sd (> SHIFT_NOTICE sd in ln K or ln μ) the interval is widened by it in
-  quadrature (cov += εεᵀ) and the report says so; ``solver_error_rel`` (in ln K, ln μ,
-  i.e. relative) is reported always.
+  is the estimate's shift with the solver. With a global error proportional to the
+  tolerance, the fit's own error is δz / (1 − TIGHTER). ``solver_error_rel`` (the error
+  in ln K, ln μ: relative) is reported always; where it exceeds SHIFT_NOTICE of the
+  statistical sd the interval is widened by it in quadrature (cov += εεᵀ) and the
+  reason is said.
+* **Cycle statistics do not give an interval that holds.** The statistics of a
+  rattling record's cycles are fitted against a model run of a few cycles whose own
+  cycle-to-cycle sampling spread, and the noise of the central difference of its
+  averages, are not in the covariance; on the shipped stand-ins μ came out 6 % off with
+  a 95 % interval [1.028, 1.093]× the truth. A parameter that draws more than
+  STATISTICS_SHARE_MAX of its information from such records is therefore reported not
+  identifiable, with that reason (the estimate is still printed).
 * **Where each parameter's information comes from**: each record's share of the Fisher
-  information of ln K and ln μ (the diagonal of its own profiled information over the
-  total's; these add to 1 because records share only K and μ).
+  information of ln K and ln μ, the diagonal of its own block JᵢᵀJᵢ over the total's.
+  Records share only K and μ (a periodic orbit's state is fixed by the orbit condition,
+  already inside J), so these add to 1.
 """
 
 from __future__ import annotations
@@ -25,17 +33,36 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import loss as L
+from . import coords as C
+from .problem import Problem, RecordModel
+from .uncertainty import Z95, Uncertainty, analyse, insensitivity_reasons
 
-#: the check solve's tolerance relative to the fit's
+__all__ = [
+    "SHIFT_NOTICE",
+    "STATISTICS_SHARE_MAX",
+    "TIGHTER",
+    "SolverError",
+    "assess",
+    "flag_statistics",
+    "information_shares",
+    "solver_error",
+    "solver_shift",
+    "tightened",
+    "widen",
+]
+
+#: the check solve's tolerances relative to the fit's
 TIGHTER = 0.1
-#: a solver shift above this many statistical sd (in ln K or ln μ) widens the interval and
-#: is said in the table (below it the quadrature sum changes the sd by < 2 %)
+#: a solver error above this many statistical sd (in ln K or ln μ) widens the interval
+#: (below it the quadrature sum changes the sd by < 2 %)
 SHIFT_NOTICE = 0.2
+#: a parameter drawing more than this share of its information from records fitted by
+#: cycle statistics is not identifiable
+STATISTICS_SHARE_MAX = 0.01
 
 
 def tighter(solver, factor: float = TIGHTER):
-    """The same solver at `factor` × its tolerances (and room for the extra steps)."""
+    """The same SolverConfig at `factor` × its tolerances, with room for the extra steps."""
     return dataclasses.replace(
         solver,
         rtol=solver.rtol * factor,
@@ -44,76 +71,190 @@ def tighter(solver, factor: float = TIGHTER):
     )
 
 
+def tightened(model: RecordModel, factor: float = TIGHTER) -> tuple[RecordModel | None, float]:
+    """The same record model with its solver `factor` × tighter.
+
+    Returns:
+        (model or None, the fit's rtol): None for cycle statistics (a chaotic run's
+        averages move with any change of the solver by their sampling spread, not by the
+        solver's error; those records are flagged by :func:`flag_statistics` instead).
+    """
+    from .runup import ModelConfig, RunupRecordModel, compiled_runup
+    from .steady import PeriodicRecordModel
+
+    if isinstance(model, RunupRecordModel):
+        cfg = model.model.cfg
+        tight = compiled_runup(dataclasses.replace(cfg, solver=tighter(cfg.solver, factor)))
+        assert isinstance(tight.cfg, ModelConfig)
+        return RunupRecordModel(model.record, base=model.base, model=tight), cfg.solver.rtol
+    if isinstance(model, PeriodicRecordModel):
+        cfg = model.cfg
+        out = PeriodicRecordModel(
+            model.steady,
+            dataclasses.replace(cfg, solver=tighter(cfg.solver, factor)),
+            model.reason,
+            model.spread,
+        )
+        out.state = None if model.state is None else model.state.copy()  # warm start
+        return out, cfg.solver.rtol
+    return None, math.nan
+
+
 @dataclass
 class SolverError:
-    """The estimate's shift when the model is solved 10× more tightly.
+    """The estimate's shift when every record is solved TIGHTER × more tightly.
 
-    shift_z (2,) in the fit coordinates; shift_log (2,) in (ln K, ln μ) (= relative);
-    rtol_fit, rtol_check: the two tolerances."""
+    Attributes:
+        shift_z: (2,) the Gauss–Newton shift of the fit coordinates.
+        factor: the check's tolerance over the fit's.
+        rtol_fit: the fit's relative tolerance (the loosest over records).
+        skipped: labels of records not re-solved (cycle statistics).
+    """
 
     shift_z: np.ndarray
+    factor: float
     rtol_fit: float
-    rtol_check: float
+    skipped: list[str]
+
+    @property
+    def error_z(self) -> np.ndarray:
+        """(2,) the fit's own solver error in z: the shift over (1 − factor)."""
+        return self.shift_z / (1.0 - self.factor)
 
     @property
     def error_log(self) -> np.ndarray:
-        """The fit's own solver error in (ln K, ln μ): the shift over (1 − factor)."""
-        return L.LOG_JACOBIAN @ self.shift_z / (1.0 - self.rtol_check / self.rtol_fit)
-
-    @property
-    def cov_z(self) -> np.ndarray:
-        e = self.shift_z / (1.0 - self.rtol_check / self.rtol_fit)
-        return np.outer(e, e)
+        """(2,) the fit's own solver error in (ln K, ln μ)."""
+        return C.LOG_JACOBIAN @ self.error_z
 
 
-def solver_shift(P_z: np.ndarray, dr_reduced: np.ndarray) -> np.ndarray:
-    """δz = −(PᵀP)⁻¹Pᵀ Δr: the Gauss–Newton shift of z (2,) for a change Δr of the reduced
-    residuals (nuisance states eliminated, identify.shooting.eliminate)."""
-    return -np.linalg.lstsq(P_z, dr_reduced, rcond=None)[0]
+def solver_shift(J: np.ndarray, dr: np.ndarray) -> np.ndarray:
+    """δz = −(JᵀJ)⁻¹Jᵀ Δr (2,): the Gauss–Newton shift of z for a change Δr (R,) of the
+    weighted residuals, J (R, 2)."""
+    return -np.linalg.lstsq(J, dr, rcond=None)[0]
 
 
-def widen(unc, err: SolverError | None):
-    """Fold the solver error into an identify.uncertainty.Uncertainty in place: each
-    parameter gets ``solver_error_rel`` and, where the error exceeds SHIFT_NOTICE of its
-    sd, an interval widened in quadrature with the reason."""
-    from .uncertainty import Z95
+def solver_error(problem: Problem, z, J: np.ndarray, r: np.ndarray, factor: float = TIGHTER) -> SolverError:
+    """Re-solve every record at `factor` × the tolerance at z and the estimate's shift.
 
-    for i, est in enumerate((unc.K, unc.mu)):
-        if err is None:
-            est.solver_error_rel = None
+    Args:
+        problem: the fitted problem.
+        z: (2,) the optimum.
+        J: (n_used, 2) the Jacobian there, weighted rows only (FitResult.jacobian).
+        r: (n_used,) the residuals there, weighted rows only.
+        factor: the check's tolerance over the fit's.
+
+    Returns:
+        SolverError (shift 0 and a note when no record could be re-solved).
+    """
+    z = np.asarray(z, float)
+    pieces, skipped, rtols = [], [], []
+    k = 0
+    for m in problem.models:
+        used = m.used()
+        n = int(used.sum())
+        r_fit = r[k : k + n]
+        k += n
+        tight, rtol = tightened(m, factor)
+        if tight is None:
+            skipped.append(m.record.label)
+            pieces.append(np.zeros(n))
             continue
-        e = float(abs(err.error_log[i]))
+        rtols.append(rtol)
+        r_tight = np.asarray(tight.residuals(z))[used]
+        if not np.all(np.isfinite(r_tight)):
+            raise RuntimeError(f"{m.record.label}: the model failed at {factor:g} × the fit's tolerance")
+        pieces.append(r_tight - r_fit)
+    dr = np.concatenate(pieces) if pieces else np.zeros(0)
+    shift = solver_shift(J, dr) if rtols else np.zeros(2)
+    return SolverError(shift, factor, max(rtols) if rtols else math.nan, skipped)
+
+
+def widen(unc: Uncertainty, err: SolverError) -> Uncertainty:
+    """Fold the solver error into unc (in place): each parameter gets
+    ``solver_error_rel`` and, where the error exceeds SHIFT_NOTICE of its sd, an interval
+    widened in quadrature and the reason (``widened``)."""
+    e_log = err.error_log
+    for i, est in enumerate((unc.K, unc.mu)):
+        e = float(abs(e_log[i]))
         est.solver_error_rel = e
-        est.widened = False
         sd = est.sd_log
         if math.isfinite(sd) and e > SHIFT_NOTICE * sd:
             total = math.hypot(sd, e)
             est.ci95 = (est.estimate * math.exp(-Z95 * total), est.estimate * math.exp(Z95 * total))
-            est.sd_log = total
-            est.widened = True
-            note = (
-                f"interval widened by the solver's error: the estimate moves {e:.2g} (relative) when "
-                f"the model is solved at rtol {err.rtol_check:g} instead of {err.rtol_fit:g}, "
-                f"{e / sd:.2g}× its statistical sd {sd:.2g}"
+            est.widened = (
+                f"interval widened by the solver's own error {e:.2g} (relative; the estimate "
+                f"moved {e * (1 - err.factor):.2g} when re-solved at {err.factor:g} × the fit's "
+                f"rtol {err.rtol_fit:g}), {e / sd:.2g}× its statistical sd {sd:.2g}"
             )
-            est.notes = [*getattr(est, "notes", []), note]
-    unc.cov_log = unc.cov_log + (L.LOG_JACOBIAN @ err.cov_z @ L.LOG_JACOBIAN.T if err is not None else 0.0)
+            est.sd_log = total
+    unc.cov_z = unc.cov_z + np.outer(err.error_z, err.error_z)
+    unc.cov_log = C.LOG_JACOBIAN @ unc.cov_z @ C.LOG_JACOBIAN.T
     return unc
 
 
-def information_shares(per_record: list[np.ndarray], labels: list[str]) -> list[dict]:
-    """[{"record", "K", "mu"}]: each record's share of the Fisher information of ln K and
-    ln μ (per_record: its information on z (2, 2), nuisance states profiled out)."""
-    Ainv = np.linalg.inv(L.LOG_JACOBIAN)
-    logs = [Ainv.T @ F @ Ainv for F in per_record]
-    total = sum(logs)
-    out = []
-    for lab, F in zip(labels, logs):
-        out.append(
-            {
-                "record": lab,
-                "K": float(F[0, 0] / total[0, 0]) if total[0, 0] > 0 else float("nan"),
-                "mu": float(F[1, 1] / total[1, 1]) if total[1, 1] > 0 else float("nan"),
-            }
-        )
+def information_shares(problem: Problem, J: np.ndarray) -> list[dict]:
+    """Each record's share of the Fisher information of ln K and ln μ.
+
+    Args:
+        problem: the fitted problem (its models in the order of J's rows).
+        J: (n_used, 2) the Jacobian at the optimum, weighted rows only.
+
+    Returns:
+        [{"record", "method", "K", "mu"}]: shares in [0, 1] summing to 1 over records
+        (NaN when the total is 0).
+    """
+    J_log = J @ np.linalg.inv(C.LOG_JACOBIAN)  # columns ∂r/∂ln K, ∂r/∂ln μ
+    total = np.sum(J_log**2, axis=0)
+    out, k = [], 0
+    for m in problem.models:
+        n = int(m.used().sum())
+        own = np.sum(J_log[k : k + n] ** 2, axis=0)
+        k += n
+        share = [float(own[i] / total[i]) if total[i] > 0 else math.nan for i in range(2)]
+        out.append({"record": m.record.label, "method": m.method, "K": share[0], "mu": share[1]})
     return out
+
+
+def flag_statistics(unc: Uncertainty, shares: list[dict]) -> Uncertainty:
+    """Flag not identifiable (in place) each parameter drawing more than
+    STATISTICS_SHARE_MAX of its information from records fitted by cycle statistics."""
+    for name, est in (("K", unc.K), ("mu", unc.mu)):
+        s = sum(d[name] for d in shares if d["method"] == "statistics" and math.isfinite(d[name]))
+        if s > STATISTICS_SHARE_MAX:
+            who = ", ".join(d["record"] for d in shares if d["method"] == "statistics")
+            why = (
+                f"{s:.0%} of its information comes from the cycle statistics of {who}, whose "
+                f"interval is not shown to hold (the model's own cycle-to-cycle spread is not "
+                f"in it: on stand-ins of known truth its 95% interval excluded the truth); "
+                f"fit records that repeat, or run-ups, for an interval that holds"
+            )
+            est.identifiable = False
+            est.reason = f"{est.reason}; {why}" if est.reason else why
+    return unc
+
+
+def assess(result, *, budget: bool = True) -> Uncertainty:
+    """The analysis a fit is reported with: intervals and identifiability
+    (identify.uncertainty.analyse, with the words of insensitivity_reasons), the
+    statistics rule, the information shares and the solver's error budget.
+
+    Args:
+        result: an identify.fitting.FitResult.
+        budget: re-solve at TIGHTER × the tolerance (one more solve per record; compiles
+            the tighter model once per configuration).
+
+    Returns:
+        Uncertainty, with ``information_shares`` set and each parameter's
+        ``solver_error_rel`` (None when budget is False).
+    """
+    J, r, problem = result.jacobian, result.residuals, result.problem
+    unc = analyse(result.z, J, r)
+    words = insensitivity_reasons(problem, J, unc)
+    for name, est in (("K", unc.K), ("mu", unc.mu)):
+        if name in words:
+            est.reason = f"{est.reason}; {words[name]}" if est.reason else words[name]
+    unc.information_shares = information_shares(problem, J)
+    flag_statistics(unc, unc.information_shares)
+    if budget:
+        widen(unc, solver_error(problem, result.z, J, r))
+    return unc

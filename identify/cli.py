@@ -167,11 +167,11 @@ def check_writable(path, flag: str) -> None:
 def run_fit(args) -> int:
     from tbsjax.io import atomic_outputs
 
+    from .budget import assess
     from .fitting import fit
     from .optimize import text_progress
     from .records import read_trace
     from .report import plot_fit, result_dict, table
-    from .uncertainty import analyse, insensitivity_reasons
 
     for name, path, suffix in (("--json", args.json_out, ".json"), ("--plot", args.plot, ".png")):
         if path is not None and not str(path).endswith(suffix):
@@ -190,11 +190,7 @@ def run_fit(args) -> int:
         if str(exc).startswith("optimizer:"):
             raise InputError(f"--{exc}") from None
         raise
-    unc = analyse(result.z, result.jacobian, result.residuals)
-    words = insensitivity_reasons(result.problem, result.jacobian, unc)
-    for name, est in (("K", unc.K), ("mu", unc.mu)):
-        if name in words:
-            est.reason = f"{est.reason}; {words[name]}" if est.reason else words[name]
+    unc = assess(result)
     out = result_dict(result, unc, traces)
     print(table(out))
     for m in out["methods"]:

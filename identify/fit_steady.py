@@ -17,6 +17,8 @@ import sys
 
 import numpy as np
 
+import tbsjax
+
 from . import coords as C
 from .optimize import cost, levenberg_marquardt
 from .prepare import prepare, screen_records
@@ -25,7 +27,15 @@ from .records import CHANNELS, MeasuredTrace
 from .statistics import REPEAT_SPREAD_MAX, StatisticsRecordModel, cycle_spread, cycle_statistics
 from .steady import PeriodicRecordModel, SteadyConfig, SteadyRecord
 
-__all__ = ["SCAN_ZK", "fit_quasi_steady", "quasi_steady_problem", "scan_records", "start_scan"]
+__all__ = [
+    "MAX_PERIOD",
+    "SCAN_ZK",
+    "fit_quasi_steady",
+    "quasi_steady_problem",
+    "repeat_period",
+    "scan_records",
+    "start_scan",
+]
 
 #: the start scan: offsets in z_K (factors e in K) from the start, walked in this order so
 #: each orbit continues from its neighbour's. None in z_D: at the scan's best z_K
@@ -37,6 +47,34 @@ SCAN_ZK = (0.0, -1.0, -2.0, -3.0, -4.0, -5.0, -6.0)
 #: the orbit at a K far from the truth may be unstable, and NaN there would make every
 #: scan point infinite
 SCAN_MAX_RPM = 350.0
+#: the longest orbit period tried (revolutions): a record that does not repeat after
+#: one revolution but does after N ≤ MAX_PERIOD is fitted by the period-N orbit
+MAX_PERIOD = 4
+
+
+def repeat_period(trace: MeasuredTrace, std: dict) -> tuple[int, dict, dict]:
+    """The smallest lag N ≤ MAX_PERIOD (revolutions) after which the record repeats
+    (its spread at that lag ≤ REPEAT_SPREAD_MAX), tried where the record spans N + 1
+    revolutions (one revolution of overlap at least).
+
+    Returns:
+        (N, or 0 when it repeats at no lag tried; the spread at one revolution; the
+        worst channel's spread at each lag tried).
+    """
+    T = 2.0 * math.pi / (trace.rpm * tbsjax.RPM)
+    span = float(trace.t[-1] - trace.t[0])
+    first = cycle_spread(trace, std)
+    worst = {}
+    for N in range(1, MAX_PERIOD + 1):
+        if N > 1 and span < 0.99 * (N + 1) * T:
+            break
+        spread = first if N == 1 else cycle_spread(trace, std, lag=N)
+        if not spread:
+            break
+        worst[N] = max(spread.values())
+        if worst[N] <= REPEAT_SPREAD_MAX:
+            return N, first, worst
+    return 0, first, worst
 
 
 def quasi_steady_problem(
@@ -56,23 +94,32 @@ def quasi_steady_problem(
     """
     models = []
     for tr in traces:
-        rec = SteadyRecord(prepare(tr, noise_std), base=base)
-        std = dict(zip(CHANNELS, rec.prepared.sigma))
-        spread = cycle_spread(tr, std)
-        worst = max(spread.values()) if spread else math.nan
-        if force_method == "statistics" or (force_method is None and worst > REPEAT_SPREAD_MAX):
+        prepared = prepare(tr, noise_std)
+        rec = SteadyRecord(prepared, base=base)
+        std = dict(zip(CHANNELS, prepared.sigma))
+        N, spread, worst = repeat_period(tr, std)
+        lags = ", ".join(f"{v:.3g}× after {k}" for k, v in worst.items())
+        if force_method == "statistics" or (force_method is None and N == 0 and worst):
             why = (
-                f"the record does not repeat: its cycle-to-cycle spread is {worst:.3g}× what "
-                f"its noise explains (> {REPEAT_SPREAD_MAX:g}); fitted by the statistics of "
-                f"its {cycle_statistics(tr.t, tr.channels, rec.period_s).shape[0]} cycles"
+                f"the record does not repeat: its cycle-to-cycle spread is {lags} revolution(s), "
+                f"in units of what its noise explains (> {REPEAT_SPREAD_MAX:g}); fitted by the "
+                f"statistics of its {cycle_statistics(tr.t, tr.channels, rec.period_s).shape[0]} cycles"
                 if force_method is None
                 else "statistics requested"
             )
             models.append(StatisticsRecordModel(rec, cfg, why, spread))
+        elif N > 1:
+            why = (
+                f"the record repeats every {N} revolutions (cycle-to-cycle spread {lags} "
+                f"revolution(s), in units of its noise; ≤ {REPEAT_SPREAD_MAX:g} first at {N}): "
+                f"fitted by the period-{N} orbit"
+            )
+            rec = SteadyRecord(prepared, base=base, period=N)
+            models.append(PeriodicRecordModel(rec, cfg, why, spread))
         else:
             why = (
-                f"the record repeats (cycle-to-cycle spread {worst:.3g}× its noise, ≤ {REPEAT_SPREAD_MAX:g})"
-                if spread
+                f"the record repeats (cycle-to-cycle spread {worst[1]:.3g}× its noise, ≤ {REPEAT_SPREAD_MAX:g})"
+                if worst
                 else "one cycle only: its repetition cannot be checked"
             )
             models.append(PeriodicRecordModel(rec, cfg, why, spread))
@@ -160,7 +207,7 @@ def _statistics_where_no_orbit(problem: Problem, z, cfg: SteadyConfig) -> None:
         if isinstance(part, PeriodicRecordModel) and not np.all(np.isfinite(part.residuals(z))):
             K, mu = (float(v) for v in C.to_physical(z))
             why = part.reason + (
-                f"; but the model has no stable period-1 orbit at the other records' "
+                f"; but the model has no stable period-{part.N} orbit at the other records' "
                 f"optimum (K = {K:.3g}, μ = {mu:.3g}: Newton failed or |multiplier| ≥ 1), "
                 f"so it is fitted by the statistics of its cycles"
             )

@@ -101,6 +101,7 @@ def result_dict(result, unc, traces) -> dict:
         "units": {"K": "N/m^1.5", "mu": "N*s/m^2 (damping exponent n = 1)"},
         "faults": [{"file": str(t.path), **f} for t, f in zip(traces, result.faults)],
         "methods": result.problem.methods() if result.problem is not None else [],
+        "information_shares": list(unc.information_shares),
     }
 
 
@@ -140,6 +141,16 @@ def table(out: dict) -> str:
     for name in ("K", "mu"):
         if out[name].get("reason"):
             lines.append(f"{name} not identifiable: {out[name]['reason']}")
+        if out[name].get("widened"):
+            lines.append(f"{name}: {out[name]['widened']}")
+    errs = [(n, out[n].get("solver_error_rel")) for n in ("K", "mu")]
+    if all(e is not None for _, e in errs):
+        lines.append(
+            "solver error (relative, from a re-solve at 10× tighter tolerance): "
+            + ", ".join(f"{n} {e:.2g}" for n, e in errs)
+        )
+    for d in out.get("information_shares", []):
+        lines.append(f"information share {d['record']} ({d['method']}): K {d['K']:.1%}, mu {d['mu']:.1%}")
     for f in out.get("faults", []):
         if f.get("rejected_samples") or f.get("encoder_slips"):
             lines.append(

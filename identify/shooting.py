@@ -34,7 +34,6 @@ import dataclasses
 import functools
 import math
 import sys
-import time
 from dataclasses import dataclass
 
 import jax
@@ -84,7 +83,9 @@ class ShootingConfig:
         """(channel index, cut-off Hz) of each first-order filter of the chain: its output
         at a segment's start is an unknown of the segment."""
         ch = self.chain
-        return tuple((i, fc) for i, fc in ((1, ch.accel_cutoff_hz), (2, ch.torque_cutoff_hz)) if fc is not None)
+        return tuple(
+            (i, fc) for i, fc in ((1, ch.accel_cutoff_hz), (2, ch.torque_cutoff_hz)) if fc is not None
+        )
 
 
 def _channels(t, y, p, scene):
@@ -384,7 +385,9 @@ class SegmentBatch:
 
     def primal(self, z, ws):
         """[(model, u_end)] per record, or None if a segment's solve failed."""
-        out = self.model.primal(self.base, jnp.asarray(z), self.r0, self.omega, self.theta10, *self._u0(ws), self.t_rel)
+        out = self.model.primal(
+            self.base, jnp.asarray(z), self.r0, self.omega, self.theta10, *self._u0(ws), self.t_rel
+        )
         self.stats["primal"] += 1
         if np.any(np.asarray(out[-1])[: self.B] != 0):
             return None
@@ -392,7 +395,9 @@ class SegmentBatch:
 
     def tangent(self, z, ws):
         """[(model, dmodel, u_end, dend)] per record, or None if a segment's solve failed."""
-        out = self.model.tangent(self.base, jnp.asarray(z), self.r0, self.omega, self.theta10, *self._u0(ws), self.t_rel)
+        out = self.model.tangent(
+            self.base, jnp.asarray(z), self.r0, self.omega, self.theta10, *self._u0(ws), self.t_rel
+        )
         self.stats["tangent"] += 1
         if np.any(np.asarray(out[-1])[: self.B] != 0):
             return None
@@ -804,14 +809,25 @@ def fit_records(
             rec.continuity_rel = rel
         if k == 0 and fit_states_first:
             st, blocks, c, it, conv = solve_joint(
-                problem, z, ws, max_iter=max_iter, fix_z=True, progress=progress,
-                tag=f"states (σc {rel:g})", history=history,
+                problem,
+                z,
+                ws,
+                max_iter=max_iter,
+                fix_z=True,
+                progress=progress,
+                tag=f"states (σc {rel:g})",
+                history=history,
             )
             ws, its = st.ws, its + it
             if progress:
                 sys.stderr.write("\n")
         st, blocks, c, it, conv = solve_joint(
-            problem, z, ws, max_iter=max_iter, progress=progress, tag=f"joint (σc {rel:g})",
+            problem,
+            z,
+            ws,
+            max_iter=max_iter,
+            progress=progress,
+            tag=f"joint (σc {rel:g})",
             history=history,
         )
         z, ws, its = st.z, st.ws, its + it

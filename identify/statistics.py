@@ -43,10 +43,10 @@ STAT_SETTLE = 4
 STAT_FD_STEP = 0.05  # central differences in z (the averages of a chaotic motion)
 
 
-def cycle_spread(trace: MeasuredTrace, noise_std: dict) -> dict:
-    """How far a record is from repeating itself.
+def cycle_spread(trace: MeasuredTrace, noise_std: dict, lag: int = 1) -> dict:
+    """How far a record is from repeating itself after `lag` revolutions.
 
-    rms(x(t + T) − x(t)) / (√2 σ) over the samples one period apart (x(t + T) linearly
+    rms(x(t + L) − x(t)) / (√2 σ) over the samples L = lag periods apart (x(t + L) linearly
     interpolated): ≈ 1 for a periodic record (noise only), ≫ 1 when the cycles differ
     (rattling). α and M_d only when present (the filtered ÿ3 spikes are not
     interpolable at the sampling rate); ÿ3 when it is the only channel.
@@ -54,11 +54,12 @@ def cycle_spread(trace: MeasuredTrace, noise_std: dict) -> dict:
     Args:
         trace: the record.
         noise_std: {channel: σ}.
+        lag: revolutions (1: does it repeat every revolution).
 
     Returns:
         {channel: spread} (empty when the record is too short to tell).
     """
-    T = 2.0 * math.pi / (trace.rpm * tbsjax.RPM)
+    T = lag * 2.0 * math.pi / (trace.rpm * tbsjax.RPM)
     t = trace.t
     later = t + T
     use = later <= t[-1]

@@ -84,9 +84,10 @@ class SteadyConfig:
 
 
 @functools.cache
-def _compiled(cfg: SteadyConfig):
-    """The compiled pieces of the periodic model for one configuration (shared by all
-    records; changing K, μ, clearance, speed, phase or data never recompiles)."""
+def _compiled(cfg: SteadyConfig, period: int = 1):
+    """The compiled pieces of the periodic model for one configuration and orbit period N
+    (revolutions; shared by all records; changing K, μ, clearance, speed, phase or data
+    never recompiles)."""
     kw = dict(scene=cfg.scene, solver=cfg.solver)
 
     def observables(p, ts, ys):
@@ -95,18 +96,19 @@ def _compiled(cfg: SteadyConfig):
 
     @jax.jit
     def sample(base, z, y0, save_ts):
-        """Observables (3, P) at save_ts (sorted, < T) on the revolution from y0, y(T), status."""
+        """Observables (3, P) at save_ts (sorted, < N·T) on the N revolutions from y0,
+        y(N·T), status."""
         p = params_at(base, z)
-        ts = jnp.concatenate([save_ts, p.period[None]])
+        ts = jnp.concatenate([save_ts, period * p.period[None]])
         ys, status = flow(p, y0, ts, **kw)
         return observables(p, save_ts, ys[:-1]), ys[-1], status
 
     @jax.jit
     def sample_tangent(base, z, y0, dy0, save_ts):
         """As sample, with derivatives along the tangents (dy0[:, k], e_k), k = 0, 1:
-        observables (3, P), their derivatives (3, P, 2), y(T), dy(T) (n, 2), status."""
+        observables (3, P), their derivatives (3, P, 2), y(N·T), dy(N·T) (n, 2), status."""
         p = params_at(base, z)
-        ts = jnp.concatenate([save_ts, p.period[None]])
+        ts = jnp.concatenate([save_ts, period * p.period[None]])
         dtheta = tangent_directions(z)
         ys, dys, status = flow_with_tangents(p, y0, ts, dy0.T, dtheta, **kw)
         theta = {k: getattr(p, k) for k in dtheta}
@@ -121,14 +123,15 @@ def _compiled(cfg: SteadyConfig):
 
     @jax.jit
     def period_map(base, z, y0):
-        """P(y0), Φ = ∂P/∂y0 (n, n), ∂P/∂z (n, 2), status: one solve with n + 2 tangents."""
-        return monodromy(params_at(base, z), y0, tangent_directions(z), **kw)
+        """P^N(y0), Φ = ∂P^N/∂y0 (n, n), ∂P^N/∂z (n, 2), status: one solve with n + 2
+        tangents."""
+        return monodromy(params_at(base, z), y0, tangent_directions(z), period=period, **kw)
 
     tol = default_tol(cfg.solver)
     chord = jax.jit(
         functools.partial(
             periodic_orbit_fixed,
-            period=1,
+            period=period,
             tol=tol,
             max_newton=MAX_CHORD,
             method="chord",
@@ -165,18 +168,21 @@ class SteadyRecord:
     ADC grid and, when the chain filters, one revolution before it to warm the filters'
     periodic state, in whole samples) is a phase in [0, T) of the orbit; the distinct
     phases, sorted and padded to SAVE_BUCKET, are the save times of one solve over one
-    revolution.
+    revolution. For a motion that repeats every N revolutions (``period`` = N) the
+    phases are taken modulo N revolutions and one solve spans N.
 
     Args:
         record: the prepared record.
         base: Params of the mechanism (clearance, speed and θ10 come from the record).
+        period: N, the revolutions after which the record repeats.
 
     Raises:
         InputError: the record spans less than one crank cycle.
     """
 
-    def __init__(self, record: PreparedRecord, base: Params | None = None):
+    def __init__(self, record: PreparedRecord, base: Params | None = None, period: int = 1):
         self.prepared = record
+        self.period = int(period)
         trace = record.trace
         self.trace = trace
         self.chain = trace.chain
@@ -203,11 +209,12 @@ class SteadyRecord:
         filters = ch.accel_cutoff_hz is not None or ch.torque_cutoff_hz is not None
         self.n_warm = int(math.ceil(math.ceil(T / self.dt_fine) / m)) if filters else 0  # samples
         warm = fine[0] - self.dt_fine * np.arange(m * self.n_warm, 0, -1)
-        phase = np.mod(np.concatenate([warm, fine]), T)
-        phase = np.where(phase >= T * (1 - 1e-12), 0.0, phase)
-        key = np.round(phase / T * 2**40)  # distinct phases to 1e-12 of the period
+        T_orbit = self.period * T
+        phase = np.mod(np.concatenate([warm, fine]), T_orbit)
+        phase = np.where(phase >= T_orbit * (1 - 1e-12), 0.0, phase)
+        key = np.round(phase / T_orbit * 2**40)  # distinct phases to 1e-12 of the period
         uniq, inverse = np.unique(key, return_inverse=True)
-        ts = uniq / 2**40 * T
+        ts = uniq / 2**40 * T_orbit
         n_pad = int(math.ceil(len(ts) / SAVE_BUCKET) * SAVE_BUCKET)
         self.n_phases = len(ts)
         self.save_ts = jnp.asarray(np.concatenate([ts, np.full(n_pad - len(ts), ts[-1])]))
@@ -276,7 +283,8 @@ class PeriodicRecordModel(RecordModel):
         self.scale = np.asarray(state_scale(cfg.scene, record.base))
         self.state: OrbitState | None = None
         self.stats = {"revolutions": 0, "newton": 0, "tangent_solves": 0}
-        self._sample, self._sample_tangent, self._period_map, self._chord = _compiled(cfg)
+        self.N = record.period
+        self._sample, self._sample_tangent, self._period_map, self._chord = _compiled(cfg, self.N)
 
     # the orbit ----------------------------------------------------------------------------
     def _params(self, z):
@@ -289,14 +297,19 @@ class PeriodicRecordModel(RecordModel):
             solver=self.cfg.solver,
             y_guess=y,
             settle_cycles=settle_cycles,
-            max_period=1,
+            max_period=self.N,
         )
         self.stats["newton"] += 1
         return orbit
 
+    def _found(self, orbit) -> bool:
+        """A stable orbit that is a fixed point of P^N: one of period k, k dividing N
+        (periodic_orbit returns the first stable one of N = 1, 2, ..., self.N)."""
+        return bool(orbit.ok) and self.N % max(int(orbit.period), 1) == 0
+
     def _first_orbit(self, z):
         orbit = self._newton(z, None, SETTLE_CYCLES)
-        if not bool(orbit.ok) and np.all(np.isfinite(np.asarray(orbit.y0))):
+        if not self._found(orbit) and np.all(np.isfinite(np.asarray(orbit.y0))):
             # slow settling (e.g. 429 rpm): Newton from 5 cycles may diverge; settle longer
             orbit = self._newton(z, orbit.y0, SETTLE_MORE)
         return orbit
@@ -317,7 +330,7 @@ class PeriodicRecordModel(RecordModel):
         st = self.state
         if st is None:
             orb = self._first_orbit(z)
-            return self._fresh_state(z, orb) if bool(orb.ok) else None
+            return self._fresh_state(z, orb) if self._found(orb) else None
         y = st.y0 + (st.dy0_dz @ (z - st.z) if st.dy0_dz is not None else 0.0)
         orb = self._chord(self._params(z), jnp.asarray(y), monodromy_guess=jnp.asarray(st.monodromy))
         iterations = int(orb.newton_iterations)
@@ -329,9 +342,9 @@ class PeriodicRecordModel(RecordModel):
         # the chord stalled (or the solver failed): a fresh Newton, from where it stopped
         stalled = int(orb.status) == tbsjax.solve.NOT_CONVERGED
         orb = self._newton(z, np.asarray(orb.y0) if stalled else st.y0)
-        if not bool(orb.ok):  # last resort: settle from the nominal start
+        if not self._found(orb):  # last resort: settle from the nominal start
             orb = self._first_orbit(z)
-        return self._fresh_state(z, orb, iterations) if bool(orb.ok) else None
+        return self._fresh_state(z, orb, iterations) if self._found(orb) else None
 
     # residuals and Jacobian ------------------------------------------------------------------
     def residuals(self, z, window_s=None):
@@ -384,7 +397,7 @@ class PeriodicRecordModel(RecordModel):
             return np.where(w > 0, rec.measured - r / w, np.nan)
 
     def info(self):
-        out = {**super().info(), "cycle_spread_over_noise": self.spread}
+        out = {**super().info(), "period_revolutions": self.N, "cycle_spread_over_noise": self.spread}
         if self.state is not None and self.state.multipliers is not None:
             out["floquet_multipliers_abs"] = [round(float(abs(v)), 4) for v in self.state.multipliers[:4]]
         return out

@@ -22,7 +22,7 @@ energy that impact loses (tbsjax.model.energy_loss).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -68,7 +68,11 @@ class ParameterEstimate:
         ci95: the 95% interval, symmetric in the log.
         identifiable: False when a rule of :func:`analyse` flags it.
         reason: why not (empty when identifiable).
-        sd_log: standard deviation of ln(parameter).
+        sd_log: standard deviation of ln(parameter) (with the solver's error once
+            identify.budget.widen folded it in).
+        solver_error_rel: the estimate's own solver error, relative (None: not
+            assessed; identify.budget).
+        widened: why the interval was widened by the solver's error (empty: it was not).
     """
 
     name: str
@@ -77,6 +81,8 @@ class ParameterEstimate:
     identifiable: bool
     reason: str
     sd_log: float
+    solver_error_rel: float | None = None
+    widened: str = ""
 
     def to_dict(self, truth: float | None = None):
         """JSON-ready fields; with a truth also its relative error and coverage."""
@@ -88,6 +94,10 @@ class ParameterEstimate:
         }
         if self.reason:
             d["reason"] = self.reason
+        if self.solver_error_rel is not None:
+            d["solver_error_rel"] = self.solver_error_rel
+        if self.widened:
+            d["widened"] = self.widened
         if truth is not None:
             d["truth"] = truth
             d["relative_error"] = self.estimate / truth - 1.0
@@ -109,6 +119,8 @@ class Uncertainty:
         scale: s² = max(1, χ²_red) applied to F⁻¹.
         condition: condition number of F = JᵀJ.
         energy_loss_1cm_s: energy fraction a 1 cm/s impact loses at the estimate.
+        information_shares: per record {"record", "method", "K", "mu"}: its share of
+            the information of ln K and ln μ (identify.budget; empty: not assessed).
     """
 
     K: ParameterEstimate
@@ -120,6 +132,7 @@ class Uncertainty:
     scale: float
     condition: float
     energy_loss_1cm_s: float
+    information_shares: list = field(default_factory=list)
 
 
 def damping_force(K, mu, n=1.0):

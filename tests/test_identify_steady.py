@@ -187,13 +187,66 @@ def test_fit_75_183_300_rpm_finds_the_truth():
     assert all(m["method"] == "periodic" for m in prob.methods())
 
 
+def test_a_record_that_repeats_at_no_lag_is_fitted_by_statistics():
+    """Cycles that differ by more than the noise after 1, 2 and 3 revolutions: statistics,
+    with the spread at each lag in the reason (no solve: the model is built only)."""
+    rng = np.random.default_rng(1)
+    rpm = 300.0
+    w = rpm * tbsjax.RPM
+    t = 4.0 + np.arange(900) / 1000.0  # 4.5 cycles
+    sd = 0.02
+    x = np.sin(w * t) + 0.2 * np.sin(2.3 * w * t) + sd * rng.standard_normal(t.size)
+    tr = _trace(t, {"alpha": x}, rpm=rpm, noise={"alpha": sd})
+    N, first, worst = FS.repeat_period(tr, {"alpha": sd})
+    assert N == 0 and set(worst) == {1, 2, 3} and min(worst.values()) > ST.REPEAT_SPREAD_MAX
+    m = FS.quasi_steady_problem([tr]).methods()[0]
+    assert m["method"] == "statistics" and "does not repeat" in m["reason"] and "after 3" in m["reason"]
+
+
+def test_a_record_that_repeats_every_two_revolutions_gets_period_two():
+    """A signal of period 2T (a subharmonic) does not repeat after one revolution but does
+    after two: the period-2 orbit, its phases taken modulo 2T."""
+    rng = np.random.default_rng(2)
+    rpm = 300.0
+    w = rpm * tbsjax.RPM
+    t = 4.0 + np.arange(700) / 1000.0  # 3.5 cycles
+    sd = 0.02
+    x = np.sin(w * t) + 0.3 * np.sin(0.5 * w * t) + sd * rng.standard_normal(t.size)
+    tr = _trace(t, {"alpha": x}, rpm=rpm, noise={"alpha": sd})
+    N, first, worst = FS.repeat_period(tr, {"alpha": sd})
+    assert N == 2 and worst[1] > 3 * ST.REPEAT_SPREAD_MAX and worst[2] < 1.3
+    rec = S.SteadyRecord(prepare(tr), period=2)
+    T = 2 * np.pi / w
+    assert float(np.max(rec.save_ts)) > 1.5 * T and float(np.max(rec.save_ts)) < 2 * T
+    # every fine point's phase is its time modulo 2T (ideal chain: one point per sample)
+    ph = np.asarray(rec.save_ts)[np.asarray(rec.inverse)]
+    np.testing.assert_allclose(ph, np.mod(t - t[0], 2 * T), atol=1e-9 * T)
+
+
 @pytest.mark.stress
-def test_rattling_record_is_fitted_by_statistics():
-    """data/qs_130um_429rpm never settles (its own sidecar: settled false): the record's
-    cycle-to-cycle spread says so, and the method is statistics, with the reason."""
+def test_the_130um_429rpm_stand_in_is_a_period_two_orbit():
+    """data/qs_130um_429rpm never settled by its generator's cycle-to-cycle criterion
+    (sidecar: settled false, 30–50 σ between successive cycles), but it repeats after two
+    revolutions (spread ≈ 0.9): the period-2 orbit of the model, at the truth, leaves
+    residuals of the stated noise (the record was made by Kvaerno5 at 1e-9, not by this
+    code), its multipliers (of P²) are inside the unit circle, and its Jacobian agrees
+    with central differences."""
     tr = read_trace(DATA / "qs_130um_429rpm.csv")
     prob = FS.quasi_steady_problem([tr])
-    m = prob.methods()[0]
-    assert m["method"] == "statistics" and "does not repeat" in m["reason"]
-    r = prob.residuals(L.from_physical(TRUE_K, TRUE_MU))
-    assert r.shape == (3,) and np.all(np.abs(r) < 4.0)
+    part = prob.models[0]
+    assert part.method == "periodic" and part.N == 2 and "every 2 revolutions" in part.reason
+    z = L.from_physical(TRUE_K, TRUE_MU)
+    r, J = part.residuals_and_jacobian(z, exact=True)
+    n_used = part.record.mask.sum()
+    assert 0.8 < r @ r / n_used < 1.3
+    assert np.abs(part.state.multipliers).max() < 1.0
+    r5 = part.residuals(z + np.array([np.log(1.05), 0.0]))
+    assert r5 @ r5 / n_used > 1.5
+    h = 1e-2
+    n = tr.n
+    for k in range(2):
+        e = np.zeros(2)
+        e[k] = h
+        fd = (part.residuals(z + e) - part.residuals(z - e)) / (2 * h)
+        a = J[:n, k]
+        assert np.linalg.norm(fd[:n] - a) <= 0.05 * np.linalg.norm(a)

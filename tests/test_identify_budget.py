@@ -1,0 +1,182 @@
+"""The error budget and the information shares (identify.budget), against independent
+computations: the solver shift against the exact refit of a linear model, the shares
+against finite differences of the coordinates, the widening on a run-up whose noise is
+far below the solver's error (truth from a 1e5× tighter solve), and the statistics rule
+on the shipped rattling stand-in."""
+
+import math
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import tbsjax
+from tbsjax import SolverConfig
+from tbsjax.identify import budget as B
+from tbsjax.identify import coords as C
+from tbsjax.identify import fit
+from tbsjax.identify import uncertainty as U
+from tbsjax.identify.prepare import prepare
+from tbsjax.identify.records import MeasuredTrace, read_trace
+from tbsjax.identify.runup import CompiledRunup, ModelConfig, RunupRecordModel
+
+K_TRUE, MU_TRUE = 2.0e9, 7.83e7
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+class _Block:
+    """A stand-in record model: only what the shares need (its rows and method)."""
+
+    def __init__(self, n, method, label):
+        self._n, self.method = n, method
+        self.record = SimpleNamespace(label=label)
+
+    def used(self):
+        return np.ones(self._n, bool)
+
+
+def test_solver_shift_is_the_exact_refit_of_a_linear_model():
+    # r(z) = J z − y is linear: the least-squares optimum moves exactly by the shift
+    rng = np.random.default_rng(0)
+    J = rng.standard_normal((40, 2))
+    y = rng.standard_normal(40)
+    dr = 1e-3 * rng.standard_normal(40)
+    z0 = np.linalg.lstsq(J, y, rcond=None)[0]
+    z1 = np.linalg.lstsq(J, y - dr, rcond=None)[0]  # r + Δr = J z − (y − Δr)
+    np.testing.assert_allclose(B.solver_shift(J, dr), z1 - z0, rtol=1e-10, atol=1e-15)
+
+
+def test_information_shares_against_finite_differences_in_ln_k_and_ln_mu():
+    rng = np.random.default_rng(1)
+    sizes, methods = (30, 5, 12), ("periodic", "statistics", "periodic")
+    J = rng.standard_normal((sum(sizes), 2)) * np.array([1.0, 0.01])
+    problem = SimpleNamespace(
+        models=[_Block(n, m, f"rec{k}") for k, (n, m) in enumerate(zip(sizes, methods))]
+    )
+    shares = B.information_shares(problem, J)
+    # ∂r/∂ln K and ∂r/∂ln μ of r(z) = J z by differences of the coordinates themselves
+    h = 1e-6
+    z0 = C.from_physical(K_TRUE, MU_TRUE)
+    dK = (C.from_physical(K_TRUE * math.exp(h), MU_TRUE) - z0) / h
+    dmu = (C.from_physical(K_TRUE, MU_TRUE * math.exp(h)) - z0) / h
+    cols = np.stack([J @ dK, J @ dmu], axis=1)
+    edges = np.cumsum((0, *sizes))
+    for k, d in enumerate(shares):
+        own = np.sum(cols[edges[k] : edges[k + 1]] ** 2, axis=0) / np.sum(cols**2, axis=0)
+        assert d["record"] == f"rec{k}" and d["method"] == methods[k]
+        assert d["K"] == pytest.approx(own[0], rel=1e-6)
+        assert d["mu"] == pytest.approx(own[1], rel=1e-6)
+    assert sum(d["K"] for d in shares) == pytest.approx(1.0, rel=1e-12)
+    assert sum(d["mu"] for d in shares) == pytest.approx(1.0, rel=1e-12)
+
+
+def _analysed(sd=(0.01, 0.02)):
+    J = np.diag(1.0 / np.asarray(sd)) @ np.linalg.inv(C.LOG_JACOBIAN).T  # F_log = diag(1/sd²)
+    J = np.vstack([J, np.zeros((48, 2))])
+    r = np.random.default_rng(2).standard_normal(50) * 0.9
+    return U.analyse(C.from_physical(K_TRUE, MU_TRUE), J, r)
+
+
+def test_widen_adds_the_solver_error_in_quadrature_and_says_so():
+    unc = _analysed()
+    sd0 = (unc.K.sd_log, unc.mu.sd_log)
+    # an error of 3 sd in ln μ, 0.1 sd in ln K: only μ is widened
+    e_log = np.array([0.1 * sd0[0], 3.0 * sd0[1]])
+    err = B.SolverError(np.linalg.solve(C.LOG_JACOBIAN, e_log) * (1 - B.TIGHTER), B.TIGHTER, 1e-6, [])
+    B.widen(unc, err)
+    assert unc.K.solver_error_rel == pytest.approx(e_log[0], rel=1e-9)
+    assert unc.mu.solver_error_rel == pytest.approx(e_log[1], rel=1e-9)
+    assert not unc.K.widened and unc.K.sd_log == sd0[0]
+    assert "solver's own error" in unc.mu.widened and "rtol 1e-06" in unc.mu.widened
+    assert unc.mu.sd_log == pytest.approx(math.hypot(sd0[1], e_log[1]), rel=1e-12)
+    lo, hi = unc.mu.ci95
+    assert math.log(hi / lo) == pytest.approx(2 * U.Z95 * math.hypot(sd0[1], e_log[1]), rel=1e-9)
+    d = unc.mu.to_dict(MU_TRUE)
+    assert d["solver_error_rel"] == unc.mu.solver_error_rel and d["widened"] == unc.mu.widened
+    # the covariance carries it too (ln μ variance grew by e²)
+    assert unc.cov_log[1, 1] == pytest.approx(sd0[1] ** 2 + e_log[1] ** 2, rel=1e-9)
+
+
+def test_a_parameter_resting_on_cycle_statistics_is_not_identifiable():
+    unc = _analysed()
+    assert unc.mu.identifiable and unc.K.identifiable
+    shares = [
+        {"record": "a", "method": "periodic", "K": 0.999, "mu": 0.5},
+        {"record": "b", "method": "statistics", "K": 0.001, "mu": 0.5},
+    ]
+    B.flag_statistics(unc, shares)
+    assert unc.K.identifiable  # 0.1 % of K's information: below STATISTICS_SHARE_MAX
+    assert not unc.mu.identifiable and "cycle statistics of b" in unc.mu.reason
+
+
+# -- the run-up of the issue: noise far below the solver's error --------------------------
+
+N = 30
+RPM = 183.0
+LOOSE = SolverConfig(name="Tsit5", rtol=1e-4, atol=1e-4, max_steps=200_000)
+TIGHT = SolverConfig(name="Tsit5", rtol=1e-10, atol=1e-10, max_steps=2_000_000)
+
+
+def _trace(channels, std):
+    t = np.arange(1, N + 1) * 1e-3
+    return MeasuredTrace(
+        path=Path("synthetic_budget.csv"),
+        t=t,
+        theta1=RPM * tbsjax.RPM * t,
+        channels=channels,
+        clearance_mm=0.07,
+        rpm=RPM,
+        sidecar={
+            "noise_std": {"alpha_rad": std["alpha"], "y3_ddot_m_s2": std["y3_ddot"], "Md_Nm": std["Md"]},
+            "start": "paper §5",
+        },
+    )
+
+
+def test_runup_interval_below_the_solver_error_is_widened_and_holds():
+    # truth channels from a solve 1e6× tighter than the fit's; noise 1e-6 of each range
+    ones = {"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0}
+    zeros = {c: np.zeros(N) for c in ones}
+    truth_model = RunupRecordModel(
+        prepare(_trace(zeros, ones)), model=CompiledRunup(ModelConfig(solver=TIGHT))
+    )
+    clean = -truth_model.residuals(C.from_physical(K_TRUE, MU_TRUE)).reshape(3, N)
+    std = {c: 1e-6 * float(np.ptp(clean[i])) for i, c in enumerate(ones)}
+    rng = np.random.default_rng(5)
+    trace = _trace({c: clean[i] + std[c] * rng.standard_normal(N) for i, c in enumerate(ones)}, std)
+    loose = CompiledRunup(ModelConfig(solver=LOOSE))
+    res = fit(
+        [trace], starts=[(1.1 * K_TRUE, 0.8 * MU_TRUE)], windows_s=(), model=loose, lattice=False, max_iter=30
+    )
+    bare = U.analyse(res.z, res.jacobian, res.residuals)
+    unc = B.assess(res)
+    # the noise-limited interval alone excludes the truth (the solver's error dominates) ...
+    assert not bare.mu.ci95[0] <= MU_TRUE <= bare.mu.ci95[1]
+    # ... the reported one holds it, and says why it is wider
+    assert unc.mu.ci95[0] <= MU_TRUE <= unc.mu.ci95[1]
+    assert unc.K.ci95[0] <= K_TRUE <= unc.K.ci95[1]
+    assert "solver's own error" in unc.mu.widened
+    assert unc.mu.solver_error_rel > 3 * bare.mu.sd_log
+    assert unc.information_shares[0]["mu"] == pytest.approx(1.0)
+
+
+# -- the shipped rattling stand-in ---------------------------------------------------------
+
+
+def test_shipped_rattling_record_is_never_reported_identifiable_by_cycle_statistics():
+    from tbsjax.identify.fit_steady import quasi_steady_problem
+
+    # the 0.07 mm 429 rpm stand-in repeats, but the model has no stable period-1 orbit
+    # near the truth, so a fit falls back to the statistics of its cycles
+    tr = read_trace(DATA / "qs_070um_429rpm.csv")
+    problem = quasi_steady_problem([tr], force_method="statistics")
+    assert [m.method for m in problem.models] == ["statistics"]
+    z = C.from_physical(tr.truth["K"], tr.truth["mu"])
+    r, J = problem.evaluate(z, exact=True)
+    used = problem.used()
+    res = SimpleNamespace(z=z, jacobian=J[used], residuals=r[used], problem=problem)
+    unc = B.assess(res, budget=False)
+    assert unc.information_shares[0]["method"] == "statistics"
+    for est in (unc.K, unc.mu):
+        assert not est.identifiable and "cycle statistics" in est.reason
