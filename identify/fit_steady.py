@@ -47,13 +47,17 @@ SCAN_ZK = (0.0, -1.0, -2.0, -3.0, -4.0, -5.0, -6.0)
 #: the orbit at a K far from the truth may be unstable, and NaN there would make every
 #: scan point infinite
 SCAN_MAX_RPM = 350.0
-#: the longest orbit period tried (revolutions): a record that does not repeat after
-#: one revolution but does after N ≤ MAX_PERIOD is fitted by the period-N orbit
-MAX_PERIOD = 4
+#: the longest orbit period (revolutions) quasi_steady_problem tries by default. 1: the
+#: period-N model (max_period > 1) is not chosen automatically yet: on the stand-in
+#: that repeats after two revolutions (data/qs_130um_429rpm, spread 0.91 after two, 4.4
+#: after one) Newton on P² from 5 to 80 settled revolutions at the truth did not
+#: converge (scaled residual 1.4e-3 after 80; docs/identify.md), so such a record
+#: still goes to cycle statistics, whose K and μ are flagged (identify.budget)
+MAX_PERIOD = 1
 
 
-def repeat_period(trace: MeasuredTrace, std: dict) -> tuple[int, dict, dict]:
-    """The smallest lag N ≤ MAX_PERIOD (revolutions) after which the record repeats
+def repeat_period(trace: MeasuredTrace, std: dict, max_period: int = MAX_PERIOD) -> tuple[int, dict, dict]:
+    """The smallest lag N ≤ max_period (revolutions) after which the record repeats
     (its spread at that lag ≤ REPEAT_SPREAD_MAX), tried where the record spans N + 1
     revolutions (one revolution of overlap at least).
 
@@ -65,7 +69,7 @@ def repeat_period(trace: MeasuredTrace, std: dict) -> tuple[int, dict, dict]:
     span = float(trace.t[-1] - trace.t[0])
     first = cycle_spread(trace, std)
     worst = {}
-    for N in range(1, MAX_PERIOD + 1):
+    for N in range(1, max_period + 1):
         if N > 1 and span < 0.99 * (N + 1) * T:
             break
         spread = first if N == 1 else cycle_spread(trace, std, lag=N)
@@ -78,7 +82,7 @@ def repeat_period(trace: MeasuredTrace, std: dict) -> tuple[int, dict, dict]:
 
 
 def quasi_steady_problem(
-    traces, *, cfg=SteadyConfig(), base=None, noise_std=None, force_method=None
+    traces, *, cfg=SteadyConfig(), base=None, noise_std=None, force_method=None, max_period=MAX_PERIOD
 ) -> Problem:
     """The quasi-steady models of records, each chosen by whether the record repeats.
 
@@ -88,6 +92,7 @@ def quasi_steady_problem(
         base: Params of the mechanism (default Params()).
         noise_std: {channel: σ} overriding the sidecars'.
         force_method: "statistics" for every record (None: chosen per record).
+        max_period: the longest orbit period tried (revolutions; see MAX_PERIOD).
 
     Returns:
         Problem of PeriodicRecordModels and StatisticsRecordModels.
@@ -97,7 +102,7 @@ def quasi_steady_problem(
         prepared = prepare(tr, noise_std)
         rec = SteadyRecord(prepared, base=base)
         std = dict(zip(CHANNELS, prepared.sigma))
-        N, spread, worst = repeat_period(tr, std)
+        N, spread, worst = repeat_period(tr, std, max_period)
         lags = ", ".join(f"{v:.3g}× after {k}" for k, v in worst.items())
         if force_method == "statistics" or (force_method is None and N == 0 and worst):
             why = (
