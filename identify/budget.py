@@ -172,7 +172,10 @@ def solver_error(problem: Problem, z, J: np.ndarray, r: np.ndarray, factor: floa
 def widen(unc: Uncertainty, err: SolverError) -> Uncertainty:
     """Fold the solver error into unc (in place): each parameter gets
     ``solver_error_rel`` and, where the error exceeds SHIFT_NOTICE of its sd, an interval
-    widened in quadrature and the reason (``widened``)."""
+    widened in quadrature and the reason (``widened``). Nothing is set when no record
+    could be re-solved (all cycle statistics): their parameters are flagged instead."""
+    if not math.isfinite(err.rtol_fit):
+        return unc
     e_log = err.error_log
     for i, est in enumerate((unc.K, unc.mu)):
         e = float(abs(e_log[i]))

@@ -3,7 +3,9 @@ statistics of a record's cycles.
 
 A record whose cycle-to-cycle spread exceeds what its noise explains (rattling) has no
 pointwise model worth fitting; it is fitted by per-cycle statistics (δ_α, the rms of ÿ3
-and of M_d), three residuals per record that constrain K and μ weakly and honestly.
+and of M_d), three residuals per record that constrain K and μ weakly. Their interval
+is not shown to hold (the model run's own sampling spread is not in it), so a parameter
+they inform is reported not identifiable (identify.budget.flag_statistics).
 """
 
 from __future__ import annotations

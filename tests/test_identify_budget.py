@@ -180,3 +180,23 @@ def test_shipped_rattling_record_is_never_reported_identifiable_by_cycle_statist
     assert unc.information_shares[0]["method"] == "statistics"
     for est in (unc.K, unc.mu):
         assert not est.identifiable and "cycle statistics" in est.reason
+
+
+def test_interval_coverage_of_a_linear_gaussian_model_where_the_truth_is_known():
+    """r(z) = (y − X z)/σ with known z_true and Gaussian noise: over 400 noise draws the
+    exact least-squares estimate's 95 % intervals (analyse, then widen with a zero solver
+    error) cover each parameter's truth 95 % of the time (binomial sd 1.1 %)."""
+    rng = np.random.default_rng(7)
+    z_true = C.from_physical(K_TRUE, MU_TRUE)
+    X = rng.standard_normal((60, 2)) * np.array([0.05, 0.02]) * 60  # sd of ln K, ln μ ~ few %
+    covered = np.zeros(2)
+    draws = 400
+    for _ in range(draws):
+        y = X @ z_true + rng.standard_normal(60)
+        z = np.linalg.lstsq(X, y, rcond=None)[0]
+        unc = U.analyse(z, -X, y - X @ z)
+        B.widen(unc, B.SolverError(np.zeros(2), B.TIGHTER, 1e-7, []))
+        covered += [unc.K.ci95[0] <= K_TRUE <= unc.K.ci95[1], unc.mu.ci95[0] <= MU_TRUE <= unc.mu.ci95[1]]
+        assert not unc.K.widened and unc.K.solver_error_rel == 0.0
+    frac = covered / draws
+    assert np.all((frac > 0.92) & (frac < 0.99)), frac
