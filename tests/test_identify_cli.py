@@ -74,6 +74,10 @@ def test_optimizer_flag_reaches_fit_and_report(tmp_path, monkeypatch, capsys, ar
 
     _, optimizers, default = F.KINDS["runup"]
     monkeypatch.setitem(F.KINDS, "runup", (stub, optimizers, default))
+    from tbsjax.identify import budget as B
+
+    # no solve here: the error budget's re-solve is replaced by a zero error
+    monkeypatch.setattr(B, "solver_error", lambda *a, **k: B.SolverError(np.zeros(2), B.TIGHTER, 1e-6, []))
     out = tmp_path / "result.json"
     record = DATA / "rig_070um_75rpm.csv"
     assert read_trace(record).kind == "runup"
