@@ -1,23 +1,33 @@
-"""Settled behaviour by shooting (sweep steady='periodic') against settling by
-simulation, and the bifurcation diagram (docs/sweeps.md, issue 14 §1).
+"""The steady sweep (sweep steady='periodic') against settling, and the bifurcation
+diagram (docs/sweeps.md). Public API only.
 
+    python benchmarks/sweep_steady.py speed      # 2 clearances x 8 speeds: vs settling 8 cycles
+    python benchmarks/sweep_steady.py near       # |m| >= 0.8 (near a period doubling): vs
+                                                 # settling to the same accuracy
     python benchmarks/sweep_steady.py diagram --mu 3.5e7 --out /tmp/bif_damped.npz
-    python benchmarks/sweep_steady.py diagram --mu 2 --out /tmp/bif_paper.npz
     python benchmarks/sweep_steady.py plot /tmp/bif_damped.npz /tmp/bif_paper.npz \
         --png docs/figures/bifurcation.png
-    python benchmarks/sweep_steady.py compare      # shooting vs settling, equal accuracy
 
-diagram: steady='periodic' over 0.07 and 0.13 mm x --rpm (log-spaced), continuation
-along rpm, --last revolutions observed; saves the result's columns (npz).
-compare: on --rpm at 0.07 mm, mu = 3.5e7: a tight settled reference (Tsit5 1e-9, 25
-revolutions), then the shooting sweep and settling sweeps of increasing revolutions
-(Tsit5 1e-6, the pool), timing each and the error of delta_alpha and eta_Md on the
-members shooting found periodic.
+speed: 0.07 and 0.13 mm x 60-240 rpm (8 speeds), mu = 3.5e7, Tsit5 1e-6 (the periodic
+default solver), 90 samples. First each command once through the CLI in a fresh process
+(wall time of the whole run: start, persistent-cache loads, solve, files), then both
+in this process, compiles done, best of --rounds interleaved rounds; the figures'
+differences on the members reported periodic; the paths the members took; and the cost
+of one batched fixed-point step (a sensitivity revolution of every member, the core of
+periodic_orbit_fixed) against a settled revolution in the pool.
+near: 0.07 mm x 342-342.5 rpm (|m|max 0.88-0.965, the period-doubling at ~343 rpm):
+reference orbits by tbsjax.periodic_orbit at Tsit5 1e-9 observed by solve_cycles; the
+steady sweep's error and time; the revolutions settling needs for the same error and
+the time of that settling sweep.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -26,6 +36,13 @@ import numpy as np
 def _args(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("speed")
+    s.add_argument("--rounds", type=int, default=2)
+    s.add_argument("--cycles", type=int, default=8, help="revolutions of the settling sweep")
+    n = sub.add_parser("near")
+    n.add_argument("--rpm", default="342:342.5:6")
+    n.add_argument("--clearance-mm", type=float, default=0.07)
+    n.add_argument("--max-revolutions", type=int, default=600)
     d = sub.add_parser("diagram")
     d.add_argument("--mu", type=float, default=3.5e7)
     d.add_argument("--clearance-mm", default="0.07,0.13")
@@ -33,20 +50,190 @@ def _args(argv=None):
     d.add_argument("--last", type=int, default=8)
     d.add_argument("--max-period", type=int, default=2)
     d.add_argument("--samples", type=int, default=90)
-    d.add_argument(
-        "--max-newton",
-        type=int,
-        default=10,
-        help="Newton iterations per try (from 5 settled revolutions it converges in 3-4)",
-    )
+    d.add_argument("--max-newton", type=int, default=10)
     d.add_argument("--out", required=True)
     p = sub.add_parser("plot")
     p.add_argument("npz", nargs="+")
     p.add_argument("--png", required=True)
-    c = sub.add_parser("compare")
-    c.add_argument("--rpm", default="270:330:7")
-    c.add_argument("--samples", type=int, default=90)
     return ap.parse_args(argv)
+
+
+SPEED_GRID = {"clearance_mm": [0.07, 0.13], "rpm": "60:240:8"}
+SPEED_ARGV = ["sweep", "--clearance-mm", "0.07,0.13", "--rpm", "60:240:8", "--mu", "3.5e7"]
+SPEED_ARGV += ["--solver", "Tsit5", "--rtol", "1e-6", "--atol", "1e-6", "--max-steps", "200000"]
+SPEED_ARGV += ["--samples", "90", "--quiet"]
+
+
+def _cli(argv) -> float:
+    """Wall seconds of one `tbsjax ...` run in a fresh process."""
+    exe = os.path.join(os.path.dirname(sys.executable), "tbsjax")
+    t0 = time.perf_counter()
+    subprocess.run([exe, *argv], check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
+def _rel(a, b):
+    return np.abs(np.asarray(a) / np.asarray(b) - 1)
+
+
+def speed(a):
+    import jax
+    import jax.numpy as jnp
+
+    import tbsjax
+    from tbsjax.periodic import DEFAULT_SOLVER, flow_with_sensitivities
+
+    print(f"load average {os.getloadavg()[0]:.1f}", flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        w_settle = _cli(SPEED_ARGV + ["--cycles", str(a.cycles), "--out", f"{tmp}/s.csv"])
+        w_steady = _cli(SPEED_ARGV + ["--steady", "periodic", "--out", f"{tmp}/p.csv"])
+    print(
+        f"CLI, one fresh process each: settling {a.cycles} cycles {w_settle:.2f} s, "
+        f"--steady periodic {w_steady:.2f} s: {w_steady / w_settle:.2f}x",
+        flush=True,
+    )
+    base = tbsjax.Params.paper(mu=3.5e7)
+    kw = dict(grid=SPEED_GRID, solver=DEFAULT_SOLVER, samples=90)
+    settle = tbsjax.sweep(base, cycles=a.cycles, **kw)  # compiles
+    steady = tbsjax.sweep(base, steady="periodic", **kw)
+    ts, tp = [], []
+    for _ in range(a.rounds):
+        t0 = time.perf_counter()
+        settle = tbsjax.sweep(base, cycles=a.cycles, **kw)
+        ts.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        steady = tbsjax.sweep(base, steady="periodic", **kw)
+        tp.append(time.perf_counter() - t0)
+    st = steady.steady
+    per = st["label"] == "periodic"
+    print(
+        f"in process, compiled, best of {a.rounds}: settling {min(ts):.2f} s "
+        f"({int(settle.steps.sum())} steps), steady {min(tp):.2f} s ({int(steady.steps.sum())} steps): "
+        f"{min(tp) / min(ts):.2f}x"
+    )
+    print(f"paths: {steady.timing['paths']}; Newton tried on {steady.timing['newton_tried']}")
+    print(f"revolutions of settling per member: {st['revolutions'].tolist()}")
+    print(f"contraction per revolution: {np.round(st['contraction'], 3).tolist()}")
+    print(
+        f"{per.sum()} of {len(steady)} periodic; |steady / settled {a.cycles} - 1|: delta_alpha max "
+        f"{_rel(steady.delta_alpha, settle.delta_alpha)[per].max():.1e}, eta_Md max "
+        f"{_rel(steady.eta_Md, settle.eta_Md)[per].max():.1e}"
+    )
+    # one batched fixed-point step for every member: the sensitivity revolution that
+    # periodic_orbit_fixed pays per Newton iteration (and once more for the multipliers),
+    # from the settled states, against a plain revolution in the pool from the same states
+    ps = [steady.member_params(i) for i in range(len(steady))]
+    P = jax.tree.map(lambda *x: jnp.stack(x), *ps)
+    ys, _ = jax.jit(
+        jax.vmap(lambda p: tbsjax.periodic.settle(p, tbsjax.solve.initial_y(p, tbsjax.Scene()), 8.0))
+    )(P)
+    sens = jax.jit(
+        jax.vmap(lambda p, y: flow_with_sensitivities(p, y, p.period[None], solver=DEFAULT_SOLVER, wrt=()))
+    )
+    jax.block_until_ready(sens(P, ys))
+    t0 = time.perf_counter()
+    jax.block_until_ready(sens(P, ys))
+    t_sens = time.perf_counter() - t0
+    one = tbsjax.sweep(base, cycles=1, **kw)
+    t0 = time.perf_counter()
+    one = tbsjax.sweep(base, cycles=1, **kw)
+    t_rev = time.perf_counter() - t0
+    print(
+        f"a batched fixed-point step (jit(vmap) sensitivity revolution of all {len(ps)} members, "
+        f"from settled states): {t_sens:.2f} s = {t_sens / t_rev:.1f} pool revolutions "
+        f"({t_rev:.2f} s, {int(one.steps.sum())} steps) = {t_sens / min(ts):.2f}x the whole settling "
+        f"sweep of {a.cycles} cycles"
+    )
+    # continuation: how far a neighbour's orbit is, against the settled state's distance
+    scale = np.asarray(jax.vmap(lambda p: tbsjax.model.state_scale(tbsjax.Scene(), p))(P))
+    y = np.asarray(ys).reshape(2, -1, ys.shape[-1])
+    d = np.max(np.abs(np.diff(y, axis=1)) / scale.reshape(y.shape)[:, 1:], axis=-1)
+    print(
+        f"neighbour's settled state (next speed, 26 rpm apart) from a member's: "
+        f"{d.min():.2f}-{d.max():.2f} state scales (Newton's basin ~1e-2; a settled member is "
+        f"within {steady.timing['settle_tol']:g} of its own)"
+    )
+    print(f"load average {os.getloadavg()[0]:.1f}")
+
+
+def near(a):
+    import jax
+    import jax.numpy as jnp
+
+    import tbsjax
+    from tbsjax.periodic import DEFAULT_SOLVER
+
+    print(f"load average {os.getloadavg()[0]:.1f}", flush=True)
+    base = tbsjax.Params.paper(mu=3.5e7)
+    grid = {"clearance_mm": [a.clearance_mm], "rpm": a.rpm}
+    kw = dict(grid=grid, solver=DEFAULT_SOLVER, samples=90)
+    # the reference: tight orbits (Tsit5 1e-9), one member at a time, observed by solve_cycles
+    tight = tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000)
+    first = tbsjax.sweep(base, steady="periodic", max_period=1, **kw)  # compiles
+    ref_da, ref_eta, mult = [], [], []
+    for i in range(len(first)):
+        p = first.member_params(i)
+        orbit = tbsjax.periodic_orbit(p, solver=tight, max_period=1, settle_cycles=60)
+        assert orbit.status_name == "periodic", orbit.status_name
+        raw = tbsjax.solve_cycles(p, 1.0, solver=tight, samples=90, y0=orbit.y0, adjoint="forward")
+        ref_da.append(float(raw.merit["delta_alpha"]))
+        ref_eta.append(float(raw.merit["eta_Md"]))
+        mult.append(float(orbit.max_multiplier))
+    ref_da, ref_eta = np.array(ref_da), np.array(ref_eta)
+    print(f"|m|max of the reference orbits: {np.round(mult, 3).tolist()}")
+
+    def err(da, eta):
+        return float(max(_rel(da, ref_da).max(), _rel(eta, ref_eta).max()))
+
+    t0 = time.perf_counter()
+    steady = tbsjax.sweep(base, steady="periodic", max_period=1, **kw)
+    t_steady = time.perf_counter() - t0
+    e_steady = err(steady.delta_alpha, steady.eta_Md)
+    st = steady.steady
+    print(
+        f"steady: {t_steady:.2f} s, error {e_steady:.1e}; paths {steady.timing['paths']}; "
+        f"revolutions of settling {st['revolutions'].tolist()}; Newton iterations "
+        f"{st['newton_iterations'].tolist()}; |m|max {np.round(st['max_multiplier'], 3).tolist()}"
+    )
+    # settling: the state after each revolution (vmapped), then one observed revolution
+    # from some of them, to find how many revolutions reach the steady sweep's error
+    ps = [steady.member_params(i) for i in range(len(steady))]
+    P = jax.tree.map(lambda *x: jnp.stack(x), *ps)
+    n = a.max_revolutions
+    ys, _ = jax.jit(
+        jax.vmap(
+            lambda p: tbsjax.periodic.settle(
+                p, tbsjax.solve.initial_y(p, tbsjax.Scene()), n, solver=DEFAULT_SOLVER, save_each=True
+            )
+        )
+    )(P)
+    observe = jax.jit(
+        jax.vmap(
+            lambda p, y: (
+                tbsjax.solve_cycles(p, 1.0, solver=DEFAULT_SOLVER, samples=90, y0=y, adjoint="forward").merit
+            )
+        )
+    )
+    need = None
+    for c in sorted({10, 20, 40, 60, 80, 100, 150, 200, 300, 400, 500, n} & set(range(1, n + 1))):
+        m = observe(P, ys[:, c - 1])
+        e = err(np.asarray(m["delta_alpha"]), np.asarray(m["eta_Md"]))
+        print(f"settling {c:4d} revolutions, then one observed: error {e:.1e}", flush=True)
+        if e <= e_steady:
+            need = c + 1
+            break
+    if need is None:
+        print(f"settling does not reach the steady sweep's error within {n} revolutions")
+        need = n + 1
+    settle = tbsjax.sweep(base, cycles=need, **kw)  # compiles the pool for `need` cycles
+    t0 = time.perf_counter()
+    settle = tbsjax.sweep(base, cycles=need, **kw)
+    t_settle = time.perf_counter() - t0
+    print(
+        f"settling sweep of {need} cycles (the same error, {err(settle.delta_alpha, settle.eta_Md):.1e}): "
+        f"{t_settle:.2f} s; steady {t_steady:.2f} s: {t_settle / t_steady:.2f}x faster"
+    )
+    print(f"load average {os.getloadavg()[0]:.1f}")
 
 
 def diagram(a):
@@ -55,23 +242,20 @@ def diagram(a):
 
     base = tbsjax.Params.paper(mu=a.mu)
     t0 = time.perf_counter()
-    from tbsjax.sweeps import SWEEP_OUTPUTS
-    from tbsjax.sweeps._steady import steady_sweep
-
-    r = steady_sweep(
+    r = tbsjax.sweep(
         base,
-        {"clearance_mm": a.clearance_mm, "rpm": a.rpm},
-        scene=tbsjax.Scene(outputs=SWEEP_OUTPUTS),
+        grid={"clearance_mm": a.clearance_mm, "rpm": a.rpm},
         solver=DEFAULT_SOLVER,
         samples=a.samples,
+        steady="periodic",
         last=a.last,
+        settle_cycles=max(20, a.last + 1),
         max_period=a.max_period,
         max_newton=a.max_newton,
         progress=True,
     )
     print(
-        f"mu={a.mu:g}: {len(r)} members in {time.perf_counter() - t0:.1f} s; "
-        f"warm starts {r.timing['warm_starts']}",
+        f"mu={a.mu:g}: {len(r)} members in {time.perf_counter() - t0:.1f} s; paths {r.timing['paths']}",
         flush=True,
     )
     cols = {k: np.asarray(v) for k, v in r.columns().items()}
@@ -81,37 +265,16 @@ def diagram(a):
     for i in range(len(r)):
         print(
             f"  {r.swept['clearance_mm'][i]:.2f} mm {r.swept['rpm'][i]:7.1f} rpm  "
-            f"{r.steady['label'][i]:13s} |m| {r.steady['max_multiplier'][i]:.3f}  "
+            f"{r.steady['label'][i]:13s} {r.steady['path'][i]:9s} |m| {r.steady['max_multiplier'][i]:.3f}  "
             f"d_alpha {r.delta_alpha[i]:.3e} ± {r.steady['delta_alpha_spread'][i]:.1e}  "
             f"eta {r.eta_Md[i]:.3e} ± {r.steady['eta_Md_spread'][i]:.1e}"
         )
 
 
-def _labels(d, n):
-    """The steady labels, recomputed from the strobe samples with the library's rule
-    (tbsjax.sweeps._steady.minimal_period), so files written before that rule agree."""
-    from tbsjax.sweeps._steady import SETTLED_RTOL, SHOT_RTOL, minimal_period, period_label
-
-    out = []
-    for i in range(len(d["rpm"])):
-        sa = [d[f"alpha_strobe_{k + 1}_rad"][i] for k in range(n)]
-        sd = [d[f"Md_dev_strobe_{k + 1}_Nm"][i] for k in range(n)]
-        shot = (
-            int(d["period_rev"][i])
-            if str(d.get("steady_source", ["shooting"] * len(d["rpm"]))[i]) == "shooting"
-            else 0
-        )
-        if "steady_source" not in d and not np.isfinite(d["max_abs_multiplier"][i]):
-            shot = 0
-        out.append(period_label(minimal_period(sa, sd, 4, SHOT_RTOL if shot else SETTLED_RTOL, shot)))
-    return np.array(out)
-
-
 def plot(a):
     from matplotlib.figure import Figure
 
-    # files of this script's own `diagram` (trusted); older ones hold object columns
-    data = [dict(np.load(p, allow_pickle=True)) for p in a.npz]
+    data = [dict(np.load(p)) for p in a.npz]  # this script's own `diagram` files
     fig = Figure(figsize=(5.2 * len(data), 6.4), layout="constrained")
     axes = fig.subplots(2, len(data), squeeze=False, sharex=True)
     paper_rpm = (60, 75, 183, 429, 1500)
@@ -120,7 +283,7 @@ def plot(a):
         for c, col in zip(sorted(set(d["clearance_mm"].tolist())), ("tab:blue", "tab:red")):
             s = d["clearance_mm"] == c
             x = np.repeat(d["rpm"][s], n)
-            per = np.repeat(_labels(d, n)[s] != "not periodic", n)
+            per = np.repeat(d["steady"][s] != "not periodic", n)
             for row, stem, scale in ((0, "alpha_strobe_{}_rad", 1e3), (1, "Md_dev_strobe_{}_Nm", 1.0)):
                 y = np.stack([d[stem.format(k + 1)][s] for k in range(n)], 1).reshape(-1) * scale
                 ax = axes[row, j]
@@ -134,11 +297,10 @@ def plot(a):
                     alpha=0.6,
                     label=f"{c:g} mm: not periodic" if row == 0 else None,
                 )
-        labels = _labels(d, n)
         print(
             f"mu = {d['mu'][0]:g}: "
             + ", ".join(
-                f"{c:g} mm {r:.0f} rpm {lab}" for c, r, lab in zip(d["clearance_mm"], d["rpm"], labels)
+                f"{c:g} mm {r:.0f} rpm {lab}" for c, r, lab in zip(d["clearance_mm"], d["rpm"], d["steady"])
             )
         )
         axes[0, j].set_title(f"μ = {d['mu'][0]:g} N·s/m^(1+n)")
@@ -159,67 +321,12 @@ def plot(a):
     print("wrote", a.png)
 
 
-def compare(a):
-    import tbsjax
-    from tbsjax.periodic import DEFAULT_SOLVER
-
-    base = tbsjax.Params.paper(mu=3.5e7)
-    grid = {"clearance_mm": [0.07], "rpm": a.rpm}
-    # the reference: settled 25 revolutions at 1e-9 (|m| <= 0.3: 0.3^25 ~ 1e-13 left)
-    tight = tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000)
-    ref = tbsjax.sweep(base, grid=grid, solver=tight, samples=a.samples, cycles=25)
-    assert ref.ok.all(), ref.status_names
-    tbsjax.sweep(
-        base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, steady="periodic", last=1, max_period=1
-    )  # compiles
-    t0 = time.process_time()
-    w0 = time.perf_counter()
-    sh = tbsjax.sweep(
-        base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, steady="periodic", last=1, max_period=1
-    )
-    sh_cpu, sh_wall = time.process_time() - t0, time.perf_counter() - w0
-    per = sh.steady["label"] == "periodic"
-
-    def err(r):
-        return max(
-            np.max(np.abs(r.delta_alpha[per] / ref.delta_alpha[per] - 1)),
-            np.max(np.abs(r.eta_Md[per] / ref.eta_Md[per] - 1)),
-        )
-
-    print(
-        f"{len(sh)} members, {per.sum()} periodic; shooting: CPU {sh_cpu:.2f} s, wall "
-        f"{sh_wall:.2f} s, max rel. error of d_alpha, eta_Md on periodic members {err(sh):.2e}"
-    )
-    # errors of settling after C revolutions: the lockstep takes C as an argument (one
-    # compile for every C); its figures equal the pool's (tests/test_sweep.py)
-    need = None
-    for cycles in (3, 6, 9, 12, 16, 20, 25, 30):
-        st = tbsjax.sweep(
-            base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, cycles=cycles, schedule="lockstep"
-        )
-        e = err(st)
-        print(f"settling {cycles:2d} revolutions: error {e:.2e}", flush=True)
-        if need is None and e <= err(sh):
-            need = cycles
-    for cycles in sorted({6, need or 30}):
-        tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, cycles=cycles)
-        t0, w0 = time.process_time(), time.perf_counter()
-        st = tbsjax.sweep(base, grid=grid, solver=DEFAULT_SOLVER, samples=a.samples, cycles=cycles)
-        cpu, wall = time.process_time() - t0, time.perf_counter() - w0
-        print(
-            f"settling (pool) {cycles} revolutions: CPU {cpu:.2f} s, wall {wall:.2f} s, "
-            f"error {err(st):.2e}; shooting CPU / settling CPU = {sh_cpu / cpu:.2f}"
-            + (" (equal accuracy)" if cycles == need else ""),
-            flush=True,
-        )
-
-
 def main(argv=None):
     a = _args(argv)
     import tbsjax
 
     tbsjax.configure()
-    {"diagram": diagram, "plot": plot, "compare": compare}[a.cmd](a)
+    {"speed": speed, "near": near, "diagram": diagram, "plot": plot}[a.cmd](a)
 
 
 if __name__ == "__main__":

@@ -67,6 +67,22 @@ def damped_reference(damped_params):
 #: Small Tsit5 sweeps of the store and cluster tests (one compile shared by both files)
 SWEEP_SOLVER = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=5000)
 SWEEP_KW = dict(solver=SWEEP_SOLVER, cycles=1, samples=36, chunk_size=4, slots=2)
+#: Small steady sweeps (steady='periodic') of the store, cluster and steady tests: the
+#: executable of one revolution per pass shared by all three files. 60 rpm needs ~8.7k
+#: steps per revolution (out of this budget: a failed member); 240-300 rpm settle to
+#: 1e-3 in ~8-12 revolutions, so no member is sent to Newton (no Newton compile here).
+STEADY_GRID = {"clearance_mm": "0.07,0.13", "rpm": [60, 240, 270, 300]}
+STEADY_KW = dict(
+    solver=SWEEP_SOLVER,
+    samples=36,
+    chunk_size=4,
+    slots=2,
+    steady="periodic",
+    settle_tol=1e-3,
+    settle_cycles=16,
+    last=2,
+    max_period=2,
+)
 #: every per-member figure of a SweepResult
 SWEEP_FIGURES = (
     "delta_alpha",
@@ -82,8 +98,12 @@ SWEEP_FIGURES = (
 
 
 def assert_same_sweep(a, b):
-    """Two SweepResults equal member by member, bit for bit, in every figure."""
+    """Two SweepResults equal member by member, bit for bit, in every figure (and every
+    steady column of a steady sweep)."""
     import numpy as np
 
     for name in SWEEP_FIGURES:
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert set(a.steady) == set(b.steady)
+    for name in a.steady:
+        np.testing.assert_array_equal(a.steady[name], b.steady[name], err_msg=name)

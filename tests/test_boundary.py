@@ -27,10 +27,6 @@ KNOWN = {
         "benchmarks/accuracy.py",
         "private name tbsjax.model._equations",
     ): "times the vector field with its 3x3 mass-matrix solve swapped at trace time",
-    (
-        "benchmarks/sweep_steady.py",
-        "private module tbsjax.sweeps._steady",
-    ): "drives the steady sweep with options sweep() does not take yet (max_newton)",
 }
 
 

@@ -6,6 +6,7 @@ Compile budget: one sweep executable (Tsit5, 1 cycle, 36 samples, chunks of 4), 
 simulate() executable with the same solver, one gradient executable."""
 
 import csv
+import functools
 import json
 import math
 import os
@@ -123,24 +124,22 @@ def test_pool_equals_lockstep_and_wastes_less(result, lockstep):
     assert result.lockstep_efficiency > lockstep.lockstep_efficiency + 0.1
 
 
-def test_pool_figures_of_a_failed_member_and_padding():
-    """Pool internals: padding (valid False) takes no steps; a member out of budget keeps
-    max_steps_reached and NaN figures; the others are unaffected; every real member is
-    harvested exactly once (the output row order is the queue's)."""
+#: a pool queue: the last member is padding (valid False)
+POOL_RPM = [1500.0, 60.0, 429.0, 1500.0, 1500.0]
+
+
+@functools.cache
+def _pool():
+    """run_pool of POOL_RPM with 2 slots, the budget an argument (one compile)."""
     import jax
-    import jax.numpy as jnp
 
     from tbsjax.solve import run_pool
     from tbsjax.sweeps import SWEEP_OUTPUTS
     from tbsjax.sweeps._chunk import kept_figures
 
     scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
-    rpm = np.array([1500.0, 60.0, 429.0, 1500.0, 1500.0])  # the last one is padding
-    ps = [tbsjax.Params.paper(mu=MU_DAMPED, rpm=r, clearance_mm=0.13) for r in rpm]
-    queue = jax.tree.map(lambda *xs: jnp.stack(xs), *ps)
-    valid = jnp.array([True, True, True, True, False])
-    out, stats = jax.jit(
-        lambda q, v: run_pool(
+    return jax.jit(
+        lambda q, v, budget: run_pool(
             q,
             v,
             1.0,
@@ -149,19 +148,99 @@ def test_pool_figures_of_a_failed_member_and_padding():
             samples=36,
             slots=SLOTS,
             figures=lambda raw: kept_figures(raw, ("alpha",)),
+            budget=budget,
         )
-    )(queue, valid)
-    steps = np.asarray(out["steps"])
-    from tbsjax.solve import status_name
+    )
 
+
+def _run_pool(budget):
+    import jax
+    import jax.numpy as jnp
+
+    ps = [tbsjax.Params.paper(mu=MU_DAMPED, rpm=r, clearance_mm=0.13) for r in POOL_RPM]
+    queue = jax.tree.map(lambda *xs: jnp.stack(xs), *ps)
+    valid = jnp.array([True, True, True, True, False])
+    out, stats = _pool()(queue, valid, jnp.asarray(budget, jnp.int32))
+    return jax.tree.map(np.asarray, out), {k: int(v) for k, v in stats.items()}
+
+
+def test_pool_figures_of_a_failed_member_and_padding():
+    """Pool internals: padding (valid False) takes no steps; a member out of budget keeps
+    max_steps_reached and NaN figures; the others are unaffected; every real member is
+    harvested exactly once (the output row order is the queue's), and the pool ends by
+    itself, well inside its default budget (a pool that refills a slot with the same
+    queued member again, or never reaches the end of its queue, fails here: a member
+    never started is reported budget_exhausted with 0 steps)."""
+    from tbsjax.solve import BUDGET_EXHAUSTED, status_name
+    from tbsjax.solve._pool import default_budget
+
+    budget = default_budget(5, SLOTS, SOLVER.max_steps)
+    out, stats = _run_pool(budget)
+    steps = out["steps"]
     assert steps[4] == 0  # padding
-    assert status_name(np.asarray(out["status"])[1]) == "max_steps_reached"
+    assert status_name(out["status"][1]) == "max_steps_reached"
     assert steps[1] == SOLVER.max_steps and np.isnan(float(out["eta_Md"][1]))
     assert steps[0] == steps[3] > 0  # the same member twice: the same steps
-    assert np.all(np.asarray(out["ok"])[[0, 2, 3]])
-    assert np.all(np.isfinite(np.asarray(out["traces"]["alpha"])[[0, 2, 3]]))
+    assert np.all(out["ok"][[0, 2, 3]])
+    assert np.all(np.isfinite(out["traces"]["alpha"][[0, 2, 3]]))
     # every live slot-step is one member step
-    assert int(stats["live"]) == int(steps[:4].sum())
+    assert stats["live"] == int(steps[:4].sum())
+    # each of the 5 queued members (padding included) harvested once, none by the budget
+    assert stats["harvests"] == 5 and BUDGET_EXHAUSTED not in out["status"]
+    assert stats["iterations"] < budget
+
+
+def test_pool_budget_stops_a_member_that_cannot_finish():
+    """A budget of batched steps that ends the pool part-way: the member that finished
+    keeps its figures bit for bit, the two still running (60 rpm needs 5000 steps, 429 rpm
+    is cut half-way) are written with status budget_exhausted, the steps they took and
+    NaN figures, and the member never started with that status and 0 steps."""
+    from tbsjax._compat import RESULT_NAMES
+    from tbsjax.solve import BUDGET_EXHAUSTED, STATUS_NAMES
+    from tbsjax.solve._pool import default_budget
+
+    full, _ = _run_pool(default_budget(5, SLOTS, SOLVER.max_steps))
+    s0, s2 = int(full["steps"][0]), int(full["steps"][2])
+    budget = s0 + s2 // 2  # member 2 starts in member 0's slot at s0
+    out, stats = _run_pool(budget)
+    assert STATUS_NAMES[BUDGET_EXHAUSTED] == "budget_exhausted" and BUDGET_EXHAUSTED not in RESULT_NAMES
+    assert stats["iterations"] == budget and stats["harvests"] == 3
+    assert out["status"][0] == 0 and out["ok"][0]
+    for k in ("delta_alpha", "eta_Md", "steps"):
+        assert out[k][0] == full[k][0]
+    np.testing.assert_array_equal(out["status"][1:4], [BUDGET_EXHAUSTED] * 3)
+    np.testing.assert_array_equal(out["steps"][1:4], [budget, budget - s0, 0])
+    assert not np.any(out["ok"][1:4]) and np.all(np.isnan(out["eta_Md"][1:4]))
+
+
+def test_chunk_budget_marks_unfinished_members_and_the_sweep_goes_on(base, result, tmp_path, capsys):
+    """chunk_steps=3000: in the first chunk (the cost order puts the two 60 rpm and the two
+    429 rpm members there, 60 rpm first) the 60 rpm members are stopped at 3000 steps and
+    the 429 rpm members never start; the second chunk (1500 rpm, ~1k steps) finishes and
+    equals the unbudgeted sweep bit for bit. The CLI's --chunk-steps writes the status."""
+    budgeted = tbsjax.sweep(base, grid=GRID, chunk_size=CHUNK, slots=SLOTS, chunk_steps=3000, **RUN)
+    assert budgeted.timing["compile_s"] == 0.0  # the budget is an argument, not compiled in
+    rpm = budgeted.swept["rpm"]
+    names = np.array(budgeted.status_names)
+    assert list(names[rpm == 60]) == list(names[rpm == 429]) == ["budget_exhausted"] * 2
+    assert np.all(budgeted.steps[rpm == 60] == 3000) and np.all(budgeted.steps[rpm == 429] == 0)
+    assert np.all(np.isnan(budgeted.eta_Md[rpm < 1000]))
+    fast = rpm == 1500
+    assert np.all(budgeted.ok[fast])
+    for name in ("delta_alpha", "eta_Md", "steps", "status"):
+        np.testing.assert_array_equal(getattr(budgeted, name)[fast], getattr(result, name)[fast])
+    out = tmp_path / "b.csv"
+    argv = ["sweep", "--clearance-mm", "0.07,0.13", "--rpm", "60,429,1500", "--mu", "3.5e7"]
+    argv += ["--solver", "Tsit5", "--rtol", "1e-6", "--atol", "1e-6", "--max-steps", "5000"]
+    argv += ["--cycles", "1", "--samples", "36", "--chunk-size", str(CHUNK), "--slots", str(SLOTS)]
+    assert main(argv + ["--chunk-steps", "3000", "--quiet", "--out", str(out)]) == 0
+    assert "failed members: 4 (budget_exhausted)" in capsys.readouterr().err
+    with open(out) as fh:
+        assert [r["status"] for r in csv.DictReader(fh)] == list(names)
+    with pytest.raises(tbsjax.InputError, match="^chunk_steps: the chunk budget is the pool's"):
+        tbsjax.sweep(base, grid=GRID, schedule="lockstep", chunk_steps=10, **RUN)
+    with pytest.raises(tbsjax.InputError, match=r"^chunk_steps: must be an integer in \[1, "):
+        tbsjax.sweep(base, grid=GRID, chunk_steps=0, **RUN)
 
 
 def test_sweep_schedule_and_slots_are_checked(base):

@@ -15,7 +15,7 @@ import threading
 import time
 
 import pytest
-from conftest import SWEEP_KW, SWEEP_SOLVER, assert_same_sweep
+from conftest import STEADY_GRID, STEADY_KW, SWEEP_KW, SWEEP_SOLVER, assert_same_sweep
 
 import tbsjax
 from tbsjax.sweeps._store import ChunkStore
@@ -81,22 +81,8 @@ def test_two_workers_equal_the_single_process_sweep(cluster, base, reference):
 def test_worker_killed_mid_sweep_is_rescheduled(cluster, base, reference, tmp_path):
     """SIGKILL a worker process while it holds a chunk, after the first chunk landed."""
     c, client = cluster
-    store = tmp_path / "k.store"
-    pids = client.run(os.getpid)  # {worker address: pid}
-    killed = {}
-
-    def killer():
-        deadline = time.time() + 300
-        while time.time() < deadline and not killed:
-            if list(store.glob("chunk-*.npz")):
-                for addr, keys in client.processing().items():
-                    if keys and addr in pids:
-                        killed["pid"], killed["keys"] = pids[addr], list(keys)
-                        os.kill(pids[addr], signal.SIGKILL)
-                        return
-            time.sleep(0.02)
-
-    t = threading.Thread(target=killer, daemon=True)
+    store, killed = tmp_path / "k.store", {}
+    t = threading.Thread(target=_kill_a_busy_worker, args=(client, store, killed), daemon=True)
     t.start()
     res = tbsjax.sweep(base, grid=GRID, scheduler=c.scheduler_address, store=store, **KW)
     t.join(timeout=10)
@@ -171,6 +157,67 @@ def test_interrupted_cluster_sweep_resumes_only_the_rest(base, reference, tmp_pa
     a, b = (json.loads(p.with_suffix(".json").read_text()) for p in (full, cut))
     a.pop("timing"), b.pop("timing")
     assert a == b
+
+
+@pytest.fixture(scope="module")
+def steady_reference(base):
+    return tbsjax.sweep(base, grid=STEADY_GRID, **STEADY_KW)
+
+
+def test_steady_sweep_on_two_workers_equals_the_single_process_sweep(cluster, base, steady_reference):
+    """steady='periodic' chunks as Dask tasks: every figure and steady column bit for bit."""
+    c, _ = cluster
+    res = tbsjax.sweep(base, grid=STEADY_GRID, scheduler=c.scheduler_address, **STEADY_KW)
+    assert res.timing["engine"] == "dask" and res.timing["chunks"] == 2
+    assert_same(res, steady_reference)
+
+
+def _kill_a_busy_worker(client, store, killed):
+    """SIGKILL the worker holding a chunk, once the first chunk is in the store."""
+    pids = client.run(os.getpid)  # {worker address: pid}
+    deadline = time.time() + 300
+    while time.time() < deadline and not killed:
+        if list(store.glob("chunk-*.npz")):
+            for addr, keys in client.processing().items():
+                if keys and addr in pids:
+                    killed["pid"], killed["keys"] = pids[addr], list(keys)
+                    os.kill(pids[addr], signal.SIGKILL)
+                    return
+        time.sleep(0.02)
+
+
+@pytest.mark.stress
+def test_steady_worker_killed_mid_sweep_is_rescheduled(cluster, base, steady_reference, tmp_path):
+    """A steady chunk's worker SIGKILLed while it settles its members: the chunk is solved
+    again on the other worker from its inputs, so the sweep equals the reference."""
+    c, client = cluster
+    store, killed = tmp_path / "k.store", {}
+    t = threading.Thread(target=_kill_a_busy_worker, args=(client, store, killed), daemon=True)
+    t.start()
+    res = tbsjax.sweep(base, grid=STEADY_GRID, scheduler=c.scheduler_address, store=store, **STEADY_KW)
+    t.join(timeout=10)
+    assert killed and any(str(k).startswith("tbsjax-chunk-") for k in killed["keys"])
+    with pytest.raises(ProcessLookupError):
+        os.kill(killed["pid"], 0)
+    assert_same(res, steady_reference)
+    client.wait_for_workers(2, timeout=120)  # the nanny's new process, for the next test
+
+
+@pytest.mark.stress
+def test_cli_steady_with_two_workers_writes_the_single_process_bytes(tmp_path):
+    """`tbsjax sweep --steady periodic --workers 2` (a LocalCluster of its own) against the
+    same command in one process: the same CSV bytes and sidecar but for the timing."""
+    from test_sweep_store import STEADY_ARGV
+
+    from tbsjax.cli import main
+
+    one, two = tmp_path / "one.csv", tmp_path / "two.csv"
+    assert main(STEADY_ARGV + ["--out", str(one)]) == 0
+    assert main(STEADY_ARGV + ["--workers", "2", "--out", str(two)]) == 0
+    assert two.read_bytes() == one.read_bytes()
+    a, b = (json.loads(p.with_suffix(".json").read_text()) for p in (one, two))
+    ta, tb = a.pop("timing"), b.pop("timing")
+    assert a == b and ta["paths"] == tb["paths"] and tb["engine"] == "dask" and tb["workers"] == 2
 
 
 def test_engine_arguments_are_checked(base):

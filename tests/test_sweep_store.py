@@ -206,3 +206,83 @@ def test_progress_is_a_bar_on_a_terminal_and_lines_otherwise(base, reference):
     tbsjax.sweep(base, grid=GRID, progress=bar, **KW)
     out = bar.getvalue()
     assert "\r" in out and "12/12" in out and "member/s" in out  # tqdm redraws in place
+
+
+#: the steady sweep of conftest's STEADY_GRID / STEADY_KW on the command line
+STEADY_ARGV = [
+    "sweep",
+    "--clearance-mm",
+    "0.07,0.13",
+    "--rpm",
+    "60,240,270,300",
+    "--mu",
+    "3.5e7",
+    "--solver",
+    "Tsit5",
+    "--rtol",
+    "1e-6",
+    "--atol",
+    "1e-6",
+    "--max-steps",
+    "5000",
+    "--samples",
+    "36",
+    "--chunk-size",
+    "4",
+    "--slots",
+    "2",
+    "--steady",
+    "periodic",
+    "--settle-tol",
+    "1e-3",
+    "--settle-cycles",
+    "16",
+    "--last",
+    "2",
+    "--max-period",
+    "2",
+    "--quiet",
+]
+
+
+def test_steady_sweep_interrupted_by_sigint_resumes_byte_identical(tmp_path, monkeypatch, capsys):
+    """A steady sweep's chunks go to the store like any sweep's: a real SIGINT sent to
+    this process right after the first of 2 chunks is stored ends the CLI with 130 and no
+    outputs; --resume solves only the second chunk and writes the uninterrupted run's
+    bytes (CSV with every steady column, and the sidecar but for its timing)."""
+    import os
+    import signal
+
+    full, cut = tmp_path / "full.csv", tmp_path / "cut.csv"
+    assert main(STEADY_ARGV + ["--out", str(full)]) == 0
+    hook = Interrupt(monkeypatch)
+    put = ChunkStore.put
+
+    def sigint_put(store, c, res):
+        put(store, c, res)
+        os.kill(os.getpid(), signal.SIGINT)  # Python raises KeyboardInterrupt here
+
+    monkeypatch.setattr(ChunkStore, "put", sigint_put)
+    assert main(STEADY_ARGV + ["--out", str(cut)]) == 130
+    assert not cut.exists() and not cut.with_suffix(".json").exists()
+    store = default_store_path(cut)
+    assert sorted(p.name for p in store.glob("chunk-*.npz")) == ["chunk-000000.npz"]
+    monkeypatch.setattr(ChunkStore, "put", put)
+    hook.solved = []
+    capsys.readouterr()
+    assert main(STEADY_ARGV + ["--out", str(cut), "--resume"]) == 0
+    assert len(hook.solved) == 1 and "1 chunk(s) from the store" in capsys.readouterr().out
+    assert cut.read_bytes() == full.read_bytes()
+    a, b = (json.loads(p.with_suffix(".json").read_text()) for p in (full, cut))
+    ta, tb = a.pop("timing"), b.pop("timing")
+    assert a == b and ta["paths"] == tb["paths"]
+    assert (tb["chunks_run"], tb["chunks_resumed"]) == (1, 1)
+    assert "steady,period_rev,steady_source,steady_path" in full.read_text().splitlines()[0]
+    # a store made for another settling tolerance is refused
+    hook.after = 1
+    assert main(STEADY_ARGV + ["--out", str(cut)]) == 130
+    argv = list(STEADY_ARGV)
+    argv[argv.index("--settle-tol") + 1] = "1e-4"
+    capsys.readouterr()
+    assert main(argv + ["--out", str(cut), "--resume"]) == 2
+    assert "was made for another solver" in capsys.readouterr().err

@@ -116,28 +116,42 @@ def add_parser(sub):
         choices=("settle", "periodic"),
         default="settle",
         help="'settle' (default): --cycles revolutions from the centred start; "
-        "'periodic': each member's periodic orbit by shooting, warm-started from "
-        "its neighbour along --along, with period, Floquet multipliers and a "
-        "'steady' column (periodic / period-N / not periodic); explicit solvers only",
+        "'periodic': settle each member until its motion repeats, or shoot its periodic "
+        "orbit (batched Newton) where settling does not pay, with period, Floquet "
+        "multipliers and a 'steady' column (periodic / period-N / not periodic); "
+        "explicit solvers only",
     )
     st.add_argument(
         "--last",
         type=int,
-        default=4,
-        help="--steady periodic: revolutions observed after the orbit (or settling): "
-        "figures are their mean, with the spread (default 4)",
-    )
-    st.add_argument(
-        "--along",
-        default=None,
-        metavar="NAME",
-        help="--steady periodic: continuation axis (default: the last swept parameter)",
+        default=2,
+        help="--steady periodic: revolutions reported per member: figures are their "
+        "mean, with the spread (default 2)",
     )
     st.add_argument(
         "--max-period",
         type=int,
         default=4,
         help="--steady periodic: longest orbit looked for, in revolutions (default 4)",
+    )
+    st.add_argument(
+        "--settle-cycles",
+        type=int,
+        default=20,
+        help="--steady periodic: revolutions of settling before a member is shot (default 20)",
+    )
+    st.add_argument(
+        "--settle-tol",
+        type=finite_float,
+        default=1e-4,
+        help="--steady periodic: settled when the state at a revolution's start repeats "
+        "to this, in state scales (0.1 mm at the lever arms; default 1e-4)",
+    )
+    st.add_argument(
+        "--max-newton",
+        type=int,
+        default=10,
+        help="--steady periodic: Newton iterations per period tried (default 10)",
     )
     k = p.add_argument_group("nothing lost, many machines")
     k.add_argument(
@@ -146,6 +160,15 @@ def add_parser(sub):
         help="finish an interrupted sweep: keep the finished chunks of <stem>.store "
         "(written as chunks finish; removed once the outputs are written) and "
         "compute only the rest",
+    )
+    k.add_argument(
+        "--chunk-steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="the chunk budget: at most N batched steps per device per chunk; members "
+        "it stops get status budget_exhausted and the sweep goes on (default: more than "
+        "a correct pool takes)",
     )
     k.add_argument(
         "--workers",
@@ -226,11 +249,16 @@ def run(args) -> int:
     for target in paths + [p for p, _ in plots]:
         check_writable(target, "--out")
     periodic = args.steady == "periodic"
-    if periodic and args.resume:
-        raise InputError("--resume: not available with --steady periodic (no chunk store)")
-    store = None if periodic else default_store_path(args.out)
+    store = default_store_path(args.out)
     steady = (
-        dict(steady="periodic", last=args.last, along=args.along, max_period=args.max_period)
+        dict(
+            steady="periodic",
+            last=args.last,
+            max_period=args.max_period,
+            settle_cycles=args.settle_cycles,
+            settle_tol=args.settle_tol,
+            max_newton=args.max_newton,
+        )
         if periodic
         else {}
     )
@@ -251,6 +279,7 @@ def run(args) -> int:
         resume=args.resume,
         workers=args.workers,
         scheduler=args.scheduler,
+        chunk_steps=args.chunk_steps,
         **steady,
     )
     # CSV, sidecar and figures appear together or not at all
@@ -262,18 +291,8 @@ def run(args) -> int:
     paths += [p for p, _ in plots]
     from ..sweeps._store import remove_store
 
-    if store is not None:
-        remove_store(store)  # its results are in the outputs now
+    remove_store(store)  # its results are in the outputs now
     t = result.timing
-    if periodic:
-        labels = list(result.steady["label"])
-        kinds = ", ".join(f"{labels.count(k)} {k}" for k in dict.fromkeys(labels))
-        print(
-            f"{len(result)} members ({result.n_failed} failed) by shooting along "
-            f"{t['along']}: {kinds}; {t['warm_starts']} warm starts; run {t['run_s']:.1f} s"
-        )
-        print("wrote " + ", ".join(map(str, paths)))
-        return 0
     print(
         f"{len(result)} members ({result.n_failed} failed) on {t['devices']} device(s), "
         f"{t['chunks']} chunk(s) of {t['chunk_size']}, "
@@ -283,6 +302,14 @@ def run(args) -> int:
         + (f"; {t['chunks_resumed']} chunk(s) from the store" if t["chunks_resumed"] else "")
         + (f"; {t['workers']} Dask worker(s)" if t["engine"] == "dask" else "")
     )
+    if periodic:
+        labels = list(result.steady["label"])
+        kinds = ", ".join(f"{labels.count(k)} {k}" for k in dict.fromkeys(labels))
+        paths_taken = ", ".join(f"{n} {k}" for k, n in t["paths"].items() if n)
+        print(
+            f"steady: {kinds}; paths: {paths_taken}; Newton tried on {t['newton_tried']}, "
+            f"{t['settling_revolutions']} revolutions of settling"
+        )
     if result.n_failed:
         names = sorted(set(n for n, ok in zip(result.status_names, result.ok) if not ok))
         print(

@@ -8,6 +8,7 @@ from ._factory import make_solver as make_solver
 from ._factory import stepping as stepping
 from ._fused_kvaerno import FusedKvaerno as FusedKvaerno
 from ._pool import run_pool as run_pool
+from ._simulate import BUDGET_EXHAUSTED as BUDGET_EXHAUSTED
 from ._simulate import STATUS_NAMES as STATUS_NAMES
 from ._simulate import RawSolution as RawSolution
 from ._simulate import SolveStats as SolveStats
@@ -21,6 +22,7 @@ from ._simulate import solve_cycles as solve_cycles
 from ._simulate import status_name as status_name
 
 __all__ = [
+    "BUDGET_EXHAUSTED",
     "FusedKvaerno",
     "NEWTONS",
     "RawSolution",

@@ -25,6 +25,12 @@ those are the cheapest. The stats' ``live / (iterations × slots)`` (the sweep's
 ``lockstep_efficiency``) is the measured fraction of useful slot work: 0.92 on the
 issue's 80-member grid with 32 slots, against 0.46–0.77 for the lockstep.
 
+A pool always ends: it takes at most ``budget`` batched steps (default more than a
+correct pool can take, ``(⌈Q/slots⌉ + 1) × max_steps``) and harvests each queued member
+at most once. What the budget stops is reported, not lost: a member still running has
+status ``budget_exhausted`` (:data:`tbsjax.solve.BUDGET_EXHAUSTED`) with its steps so
+far and NaN figures, a member not yet started the same status with 0 steps.
+
 Primal only (no derivatives: the gradients of a sweep take the vmapped path).
 """
 
@@ -48,7 +54,7 @@ from ..model._params import Params
 from ..model._scene import Scene
 from ._config import SolverConfig
 from ._factory import stepping
-from ._simulate import finish, initial_y, sample_times
+from ._simulate import BUDGET_EXHAUSTED, finish, initial_y, sample_times
 
 
 class Motion(eqx.Module):
@@ -85,12 +91,13 @@ def _machinery(p: Params, scene: Scene, solver: SolverConfig):
     return diffrax.ODETerm(vector_field), controller, stepper
 
 
-def start(p: Params, member, cycles, *, scene: Scene, solver: SolverConfig, samples: int) -> Slot:
-    """Member `member` (parameters p) at t = 0, set up as diffeqsolve sets it up."""
+def start(p: Params, member, cycles, *, scene: Scene, solver: SolverConfig, samples: int, y0=None) -> Slot:
+    """Member `member` (parameters p) at t = 0 from y0 (default the paper's centred
+    start), set up as diffeqsolve sets it up."""
     terms, controller, stepper = _machinery(p, scene, solver)
     args = (p, scene)
     t_end = jnp.asarray(cycles * p.period, jnp.float64)
-    y0 = initial_y(p, scene)
+    y0 = initial_y(p, scene) if y0 is None else jnp.asarray(y0, jnp.float64)
     t0 = jnp.zeros((), jnp.float64)
     tnext, cstate = controller.init(
         terms, t0, t_end, y0, solver.dt0, args, stepper.func, stepper.error_order(terms)
@@ -185,50 +192,94 @@ def step_slots(sl: Slot, live, *, scene: Scene, solver: SolverConfig) -> Slot:
     )
 
 
+def default_budget(members: int, slots: int, max_steps: int) -> int:
+    """More batched steps than a correct pool of `members` in `slots` can take: while the
+    queue lasts every slot steps a member (≤ members × max_steps / slots iterations), then
+    the last members finish (≤ max_steps more). Clipped to int32."""
+    b = max(1, min(int(slots), int(members)))
+    return int(min((-(-int(members) // b) + 1) * int(max_steps), 2**31 - 1))
+
+
 @traced_without_callbacks
 def run_pool(
-    queue: Params, valid, cycles, *, scene: Scene, solver: SolverConfig, samples: int, slots: int, figures
+    queue: Params,
+    valid,
+    cycles,
+    *,
+    scene: Scene,
+    solver: SolverConfig,
+    samples: int,
+    slots: int,
+    figures,
+    y0=None,
+    budget=None,
+    end_state: bool = False,
 ):
     """Solve every member of `queue` (Params with a leading axis Q) with `slots` slots.
 
-    valid    (Q,) bool: False marks padding (finished at once, no steps; its output row
-             is garbage for the caller to drop)
-    figures  raw: RawSolution -> dict of per-member arrays (what the caller keeps)
+    valid      (Q,) bool: False marks padding (finished at once, no steps; its output row
+               is garbage for the caller to drop)
+    figures    raw: RawSolution -> dict of per-member arrays (what the caller keeps)
+    y0         (Q, n_states) start states (default: each member's centred start)
+    budget     () int, traced: at most this many batched steps (default
+               :func:`default_budget`, which a correct pool never reaches); members it
+               stops get status BUDGET_EXHAUSTED (see the module docstring)
+    end_state  static: also return each member's state at its end as out["y_end"]
+               (Q, n_states), NaN unless it finished successfully
 
     Returns (figures with a leading axis Q in queue order, stats): stats holds
-    ``iterations`` (steps of the batch) and ``live`` (Σ live slots over them, i.e. the
-    members' steps). Pure and jit-able; Q and slots are static (shapes)."""
+    ``iterations`` (steps of the batch), ``live`` (Σ live slots over them, i.e. the
+    members' steps) and ``harvests`` (members harvested, Q unless the budget stopped the
+    pool first). Pure and jit-able; Q and slots are static (shapes)."""
     q = jax.tree.leaves(queue)[0].shape[0]
     b = min(int(slots), q)
     max_steps = solver.max_steps
+    budget = default_budget(q, b, max_steps) if budget is None else budget
+    budget = jnp.asarray(budget, jnp.int32)
     rows = jnp.arange(b)
     take = lambda tree, i: jax.tree.map(lambda a: a[i], tree)  # noqa: E731
 
     def begin(j):
-        sl = start(take(queue, j), j, cycles, scene=scene, solver=solver, samples=samples)
+        sl = start(
+            take(queue, j),
+            j,
+            cycles,
+            scene=scene,
+            solver=solver,
+            samples=samples,
+            y0=None if y0 is None else y0[j],
+        )
         # padding: at its end already, so the next harvest frees the slot
         return eqx.tree_at(lambda s: s.motion.tprev, sl, jnp.where(valid[j], sl.motion.tprev, sl.t_end))
 
-    def harvest_figures(sl):
+    def harvest_figures(sl, code, steps, accepted):
+        raw = finish(sl.p, scene, sl.ts, sl.ys, sl.y_start, code, steps, accepted)
+        out = figures(raw)
+        if end_state:
+            out = dict(out, y_end=jnp.where(code == SUCCESSFUL, sl.motion.y, jnp.nan))
+        return out
+
+    def member_figures(sl, stopped):
+        """A harvested slot's figures; `stopped`: the budget ended it while it ran."""
         m = sl.motion
-        raw = finish(
-            sl.p, scene, sl.ts, sl.ys, sl.y_start, status(m, sl.t_end, max_steps), m.steps, m.accepted
-        )
-        return figures(raw)
+        code = jnp.where(stopped, BUDGET_EXHAUSTED, status(m, sl.t_end, max_steps))
+        return harvest_figures(sl, code, m.steps, m.accepted)
 
     first = jax.vmap(begin)(rows.astype(jnp.int32))
-    shape = jax.eval_shape(harvest_figures, take(first, 0))
-    out0 = jax.tree.map(lambda s: jnp.zeros((q,) + s.shape, s.dtype), shape)
     zero = jnp.zeros((), jnp.int32)
+    # every row starts as "not started before the budget ran out" (0 steps, NaN figures);
+    # a harvest overwrites it
+    unstarted = harvest_figures(take(first, 0), jnp.asarray(BUDGET_EXHAUSTED, jnp.int32), zero, zero)
+    out0 = jax.tree.map(lambda v: jnp.broadcast_to(v, (q,) + v.shape), unstarted)
 
-    def harvest(sl, out, nxt, fin):
+    def harvest(sl, out, nxt, nh, fin):
         """Write the first finished slot's figures; start the next queued member there."""
         i = jnp.argmax(fin)
         done = take(sl, i)
-        out = jax.tree.map(lambda o, v: o.at[done.member].set(v), out, harvest_figures(done))
+        out = jax.tree.map(lambda o, v: o.at[done.member].set(v), out, member_figures(done, False))
         fresh = eqx.tree_at(lambda s: s.occupied, begin(jnp.minimum(nxt, q - 1)), nxt < q)
         sl = jax.tree.map(lambda a, v: a.at[i].set(v), sl, fresh)
-        return sl, out, jnp.minimum(nxt + 1, q)
+        return sl, out, jnp.minimum(nxt + 1, q), nh + 1
 
     def finished(sl):
         return sl.occupied & ~running(sl.motion, sl.t_end, max_steps)
@@ -237,9 +288,10 @@ def run_pool(
         return sl.occupied & running(sl.motion, sl.t_end, max_steps)
 
     def stepping_phase(sl, iters, live_sum):
-        """Step every live slot until some slot's member finishes. This is the hot loop;
-        its carry is the slots alone (measured: carrying the output buffers and testing
-        for a harvest in every step cost ~70 µs per step of 32 slots, ~2× the solve)."""
+        """Step every live slot until some slot's member finishes or the budget is spent.
+        This is the hot loop; its carry is the slots alone (measured: carrying the output
+        buffers and testing for a harvest in every step cost ~70 µs per step of 32
+        slots, ~2× the solve)."""
 
         def body(z):
             sl, iters, live_sum = z
@@ -248,19 +300,38 @@ def run_pool(
             return sl, iters + 1, live_sum + jnp.sum(live).astype(jnp.int32)
 
         return jax.lax.while_loop(
-            lambda z: jnp.any(live_slots(z[0])) & ~jnp.any(finished(z[0])), body, (sl, iters, live_sum)
+            lambda z: jnp.any(live_slots(z[0])) & ~jnp.any(finished(z[0])) & (z[1] < budget),
+            body,
+            (sl, iters, live_sum),
         )
 
     def outer(c):
-        sl, out, nxt, iters, live_sum = c
-        # harvest every finished slot (refilling each from the queue), then step
-        sl, out, nxt = jax.lax.while_loop(
-            lambda z: jnp.any(finished(z[0])), lambda z: harvest(*z, finished(z[0])), (sl, out, nxt)
+        sl, out, nxt, nh, iters, live_sum = c
+        # harvest every finished slot (refilling each from the queue), then step; no member
+        # is harvested twice, so at most q harvests whatever the slots hold
+        sl, out, nxt, nh = jax.lax.while_loop(
+            lambda z: jnp.any(finished(z[0])) & (z[3] < q),
+            lambda z: harvest(*z, finished(z[0])),
+            (sl, out, nxt, nh),
         )
         sl, iters, live_sum = stepping_phase(sl, iters, live_sum)
-        return sl, out, nxt, iters, live_sum
+        return sl, out, nxt, nh, iters, live_sum
 
-    _, out, _, iters, live_sum = jax.lax.while_loop(
-        lambda c: jnp.any(c[0].occupied), outer, (first, out0, jnp.asarray(b, jnp.int32), zero, zero)
+    sl, out, _, nh, iters, live_sum = jax.lax.while_loop(
+        lambda c: jnp.any(c[0].occupied) & (c[3] < q) & (c[4] < budget),
+        outer,
+        (first, out0, jnp.asarray(b, jnp.int32), zero, zero, zero),
     )
-    return out, {"iterations": iters, "live": live_sum}
+
+    # the budget ran out (or a harvest bound was hit): every slot still occupied is
+    # written with what it has — its own status if it finished, BUDGET_EXHAUSTED if not
+    def cut(z):
+        sl, out, nh = z
+        i = jnp.argmax(sl.occupied)
+        done = take(sl, i)
+        stopped = running(done.motion, done.t_end, max_steps)
+        out = jax.tree.map(lambda o, v: o.at[done.member].set(v), out, member_figures(done, stopped))
+        return eqx.tree_at(lambda s: s.occupied, sl, sl.occupied.at[i].set(False)), out, nh + 1
+
+    _, out, nh = jax.lax.while_loop(lambda z: jnp.any(z[0].occupied) & (z[2] < q), cut, (sl, out, nh))
+    return out, {"iterations": iters, "live": live_sum, "harvests": nh}

@@ -33,7 +33,10 @@ from ..model._scene import Scene
 from ._config import SolverConfig
 from ._factory import stepping
 
-STATUS_NAMES = RESULT_NAMES  # int code -> diffrax RESULTS name
+#: status of a sweep member whose chunk ran out of its step budget before the member
+#: finished (tbsjax.solve.run_pool's `budget`); not a diffrax code
+BUDGET_EXHAUSTED = 64
+STATUS_NAMES = {**RESULT_NAMES, BUDGET_EXHAUSTED: "budget_exhausted"}  # int code -> name
 _ADVICE = {
     "max_steps_reached": "raise SolverConfig(max_steps=...) or loosen rtol/atol; stiff contact "
     "(large K) and many cycles need more steps",

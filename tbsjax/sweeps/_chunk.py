@@ -18,7 +18,7 @@ from .._errors import InputError
 from ..model._params import Params
 from ..model._scene import Scene
 from ..solve._config import SolverConfig
-from ..solve._pool import run_pool
+from ..solve._pool import default_budget, run_pool
 from ..solve._simulate import solve_cycles
 
 #: observables every sweep needs to compute its per-member figures
@@ -33,7 +33,10 @@ SCHEDULES = ("pool", "lockstep")
 class ChunkSpec:
     """The static set-up of every chunk of one sweep (one compiled executable per spec
     and device set). `wrt` are SI fields; `of` is empty without `wrt`; `slots` is None
-    for the lockstep."""
+    for the lockstep. `budget`: the pool's batched steps per device per chunk (None: the
+    pool's default, which only a bug reaches); passed to the executable, not compiled
+    in. `steady`: the settings of a steady sweep (tbsjax.sweeps (steady)), None for a
+    settling sweep."""
 
     scene: Scene
     solver: SolverConfig
@@ -45,6 +48,8 @@ class ChunkSpec:
     keep: tuple = ()
     wrt: tuple = ()
     of: tuple = ()
+    budget: int | None = None
+    steady: object = None
 
     @property
     def pool(self) -> bool:
@@ -164,7 +169,7 @@ def _pool_function(mesh: Mesh, *, scene, solver, samples, keep, slots, cycles):
     `cycles` is compiled in (a constant): measured 15-20% faster per sweep than passing
     it as an argument, for a recompile when it changes."""
 
-    def run(p, valid):
+    def run(p, valid, budget):
         out, stats = run_pool(
             p,
             valid,
@@ -174,19 +179,26 @@ def _pool_function(mesh: Mesh, *, scene, solver, samples, keep, slots, cycles):
             samples=samples,
             slots=slots,
             figures=lambda raw: kept_figures(raw, keep),
+            budget=budget[0],
         )
         return out, jax.tree.map(lambda x: x[None], stats)  # (1,) per device
 
+    return shard_members(mesh, solver, run, 3)
+
+
+def shard_members(mesh: Mesh, solver: SolverConfig, fn, n_args: int):
+    """jit of fn(*member-axis arrays) -> (member-axis outputs, per-device stats), each
+    device running its own loops over its share (shard_map; one device: plain jit)."""
     if mesh.devices.size == 1:
-        return jax.jit(run)
+        return jax.jit(fn)
+    member = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
     if solver.implicit and solver.newton != "fused":  # see _chunk_function
-        member = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
         return jax.jit(
-            run, in_shardings=(member, member), out_shardings=(member, NamedSharding(mesh, PartitionSpec()))
+            fn, in_shardings=(member,) * n_args, out_shardings=(member, NamedSharding(mesh, PartitionSpec()))
         )
     spec = PartitionSpec(MESH_AXIS)
     return jax.jit(
-        jax.shard_map(run, mesh=mesh, in_specs=(spec, spec), out_specs=(spec, spec), check_vma=False)
+        jax.shard_map(fn, mesh=mesh, in_specs=(spec,) * n_args, out_specs=(spec, spec), check_vma=False)
     )
 
 
@@ -212,8 +224,9 @@ def _to_host(tree):
 def compiled_chunk(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid) -> tuple:
     """(executable, compile seconds) for `spec` on `mesh`; 0 s when already compiled in
     this process. The chunk's arrays only give the shapes (every chunk has the same)."""
-    # the lockstep takes the cycles as an argument: one executable serves any count
-    key = (spec if spec.pool else replace(spec, cycles=0), tuple(mesh.devices.flat))
+    # the lockstep takes the cycles as an argument: one executable serves any count;
+    # the budget is an argument of the pool's
+    key = (replace(spec, budget=None) if spec.pool else replace(spec, cycles=0), tuple(mesh.devices.flat))
     fn = _COMPILED.get(key)
     if fn is not None:
         return fn, 0.0
@@ -243,17 +256,35 @@ def compiled_chunk(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid) -> tu
     return fn, time.perf_counter() - t0
 
 
-def _call_args(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid):
+def chunk_budget(spec: ChunkSpec, n_dev: int) -> np.ndarray:
+    """(n_dev,) int32: the pool's batched steps each device may take in one chunk."""
+    per_dev = spec.chunk // n_dev
+    b = spec.budget if spec.budget is not None else default_budget(per_dev, spec.slots, spec.solver.max_steps)
+    return np.full(n_dev, min(int(b), 2**31 - 1), np.int32)
+
+
+def member_arrays(mesh: Mesh, *arrays):
+    """Host arrays with a leading member (or device) axis, placed along the mesh."""
     sharding = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
-    p = _put(Params(**fields_chunk), sharding)
+    return tuple(_put(a, sharding) for a in arrays)
+
+
+def _call_args(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid):
     if spec.pool:
-        return p, _put(np.asarray(valid), sharding)
-    return p, jnp.asarray(float(spec.cycles))
+        return member_arrays(
+            mesh, Params(**fields_chunk), np.asarray(valid), chunk_budget(spec, mesh.devices.size)
+        )
+    return member_arrays(mesh, Params(**fields_chunk))[0], jnp.asarray(float(spec.cycles))
 
 
 def run_chunk(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid) -> dict:
     """Solve one chunk: {figure: (chunk, ...) numpy} in the chunk's slot order, plus
-    "_capacity" (the pool's slot-steps; 0 for the lockstep) and "_compile_s"."""
+    "_capacity" (the pool's slot-steps; 0 for the lockstep) and "_compile_s". A steady
+    sweep's chunk is run by tbsjax.sweeps (steady)."""
+    if spec.steady is not None:
+        from ._steady import run_steady_chunk
+
+        return run_steady_chunk(spec, mesh, fields_chunk, valid)
     fn, compile_s = compiled_chunk(spec, mesh, fields_chunk, valid)
     res = _to_host(jax.block_until_ready(fn(*_call_args(spec, mesh, fields_chunk, valid))))
     capacity = 0

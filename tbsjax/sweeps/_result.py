@@ -35,6 +35,10 @@ class SweepResult:
     gradients          {(figure, wrt): (M,)} derivatives, per unit of `wrt` as named
     traces             name -> (M, samples) kept observables;  t (M, samples) s
     timing             compile_s, run_s, chunks, chunk_size, devices, order, ...
+    steady             steady='periodic' only: name -> (M, ...) label, period, source,
+                       path, max_multiplier, contraction, orbit_status,
+                       newton_iterations, revolutions, spreads, strobe samples
+                       (tbsjax.sweeps (steady))
     """
 
     swept: dict[str, np.ndarray]
@@ -101,7 +105,10 @@ class SweepResult:
             cols["steady"] = st["label"]
             cols["period_rev"] = st["period"]
             cols["steady_source"] = st["source"]
+            cols["steady_path"] = st["path"]
             cols["max_abs_multiplier"] = st["max_multiplier"]
+            cols["contraction"] = st["contraction"]
+            cols["settling_revolutions"] = st["revolutions"]
             cols["delta_alpha_spread_rad"] = st["delta_alpha_spread"]
             cols["eta_Md_spread_Nm"] = st["eta_Md_spread"]
             for k in range(st["strobe_alpha"].shape[1]):

@@ -104,7 +104,7 @@ from ._grid import (
 )
 from ._progress import Progress
 from ._result import SweepResult
-from ._steady import STEADY, steady_sweep
+from ._steady import PATHS, STEADY, SteadySettings, orbit_status_names, period_label
 from ._store import ChunkStore, digest, refuse_unfinished
 
 DEFAULT_SLOTS = 32
@@ -162,6 +162,8 @@ class SweepPlan:
                 list(s.keep),
                 list(s.wrt),
                 list(s.of),
+                s.budget,
+                None if s.steady is None else asdict(s.steady),
             ),
             "code": digest(
                 __version__,
@@ -193,6 +195,8 @@ def _validate(
     workers,
     scheduler,
     devices,
+    steady,
+    chunk_steps,
 ):
     """Check every argument; return the normalised ones (InputError names the field)."""
     base = Params.paper() if base is None else base
@@ -227,8 +231,29 @@ def _validate(
     # SI fields to differentiate by, each once (r0 and clearance_mm share one JVP)
     wrt_field = [RIG_UNITS[w][0] if w in RIG_UNITS else check_name(w) for w in wrt]
     wrt_si = tuple(dict.fromkeys(wrt_field))
+    if steady is not None:
+        for name, v in (("wrt", wrt_si), ("keep_traces", keep)):
+            if v:
+                raise InputError(f"{name}: not available with steady='periodic'")
+        if schedule == "lockstep":
+            raise InputError("schedule: steady='periodic' settles in the pool; leave schedule unset")
+        if solver.implicit:
+            raise InputError(
+                "solver: steady='periodic' needs an explicit solver (e.g. Tsit5): "
+                "the orbit's Jacobian comes from forward sensitivities"
+            )
     if schedule is None:
         schedule = "lockstep" if wrt_si else "pool"
+    if chunk_steps is not None:
+        if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, (int, np.integer)):
+            raise InputError(f"chunk_steps: must be an integer in [1, 2147483647], got {chunk_steps!r}")
+        if not 1 <= chunk_steps <= 2**31 - 1:
+            raise InputError(f"chunk_steps: must be an integer in [1, 2147483647], got {chunk_steps!r}")
+        if schedule != "pool":
+            raise InputError(
+                "chunk_steps: the chunk budget is the pool's; the lockstep is bounded by "
+                "solver.max_steps per member"
+            )
     if schedule == "pool" and wrt_si:
         raise InputError(
             "schedule: 'pool' computes no derivatives; use schedule='lockstep' "
@@ -260,6 +285,8 @@ def _validate(
         of=of,
         wrt_field=wrt_field,
         wrt_si=wrt_si,
+        steady=steady,
+        chunk_steps=None if chunk_steps is None else int(chunk_steps),
     )
 
 
@@ -293,12 +320,16 @@ def plan_sweep(
     wrt_field,
     wrt_si,
     n_dev,
+    steady=None,
+    chunk_steps=None,
 ) -> SweepPlan:
     """The members (grid_members) cost-ordered into chunks of a multiple of n_dev."""
     names, values, shape, fields_si = members
     m = values.shape[0]
     chunk = min(int(chunk_size), m)
     chunk = -(-chunk // n_dev) * n_dev
+    if steady is not None:  # revolutions from a start, one at a time: the count is the pool's
+        cycles = 1
     cost = expected_cost(fields_si, float(cycles)) if order == "cost" else None
     plan, valid = execution_plan(cost, m, chunk, n_dev, return_valid=True)
     pool = schedule == "pool"
@@ -318,6 +349,8 @@ def plan_sweep(
         keep=keep,
         wrt=wrt_si,
         of=of if wrt_si else (),
+        budget=chunk_steps,
+        steady=steady,
     )
     return SweepPlan(
         base=base,
@@ -453,6 +486,10 @@ def assemble(plan: SweepPlan, results: dict[int, dict], timing: dict) -> SweepRe
             for w, fld in zip(plan.wrt, plan.wrt_field):
                 scale = RIG_UNITS[w][1] if w in RIG_UNITS else 1.0  # chain rule to rig units
                 gradients[(fig, w)] = jac[:, i, spec.wrt.index(fld)] * scale
+    steady = {}
+    if spec.steady is not None:
+        steady, extra = _steady_columns(spec.steady, out["steady"], out["ok"])
+        timing.update(extra)
     swept = {n: plan.values[:, j].copy() for j, n in enumerate(plan.names)}
     return SweepResult(
         swept=swept,
@@ -475,7 +512,38 @@ def assemble(plan: SweepPlan, results: dict[int, dict], timing: dict) -> SweepRe
         traces=out["traces"],
         t=out.get("t"),
         timing=timing,
+        steady=steady,
     )
+
+
+def _steady_columns(settings, st: dict, ok) -> tuple[dict, dict]:
+    """SweepResult.steady and the timing entries of a steady sweep from its chunks'
+    "steady" outputs (grid order)."""
+    path = np.array([PATHS[i] for i in st["path"]], dtype=object)
+    source = np.where(path == "newton", "shooting", np.where(path == "failed", "", "settling")).astype(object)
+    steady = {
+        "label": np.array([period_label(int(n)) for n in st["period"]], dtype=object),
+        "period": st["period"].astype(np.int64),
+        "source": source,
+        "path": path,
+        "max_multiplier": st["max_multiplier"],
+        "contraction": st["contraction"],
+        "orbit_status": orbit_status_names(st["orbit_status"]),
+        "newton_iterations": st["newton_iterations"].astype(np.int64),
+        "revolutions": st["revolutions"].astype(np.int64),
+        "delta_alpha_spread": st["delta_alpha_spread"],
+        "eta_Md_spread": st["eta_Md_spread"],
+        "strobe_alpha": st["strobe_alpha"],
+        "strobe_Md_dev": st["strobe_Md_dev"],
+    }
+    timing = {
+        "steady": "periodic",
+        **asdict(settings),
+        "paths": {name: int(np.sum(path == name)) for name in PATHS},
+        "newton_tried": int(np.sum(st["orbit_status"] >= 0)),
+        "settling_revolutions": int(st["revolutions"].sum()),
+    }
+    return steady, timing
 
 
 def _empty_like(res, m):
@@ -517,10 +585,13 @@ def sweep(
     resume: bool = False,
     workers: int | None = None,
     scheduler: str | None = None,
+    chunk_steps: int | None = None,
     steady: str = "settle",
-    last: int = 4,
-    along: str | None = None,
+    last: int = 2,
     max_period: int = 4,
+    settle_cycles: int = 20,
+    settle_tol: float = 1e-4,
+    max_newton: int = 10,
 ) -> SweepResult:
     """Run the Cartesian grid of parameters as vmapped, chunked, sharded solves.
 
@@ -558,18 +629,38 @@ def sweep(
                  processes (tbsjax.sweeps (Dask); needs the `cluster` extra). Default: none,
                  every chunk in this process
     scheduler    address of an existing Dask scheduler ('tcp://host:8786') to run on
+    chunk_steps  the chunk budget (pool only): at most this many batched steps (each
+                 advances every busy slot by one step) per device per chunk, over all of
+                 a steady chunk's revolutions; members it stops are reported with status
+                 'budget_exhausted' and NaN figures, and the sweep goes on with the next
+                 chunk. Default: (⌈members per device / slots⌉ + 1) × max_steps per pool
+                 call, which only a bug reaches (a pool always ends)
     steady       'settle' (default): simulate `cycles` revolutions from the centred start
-                 and observe the last; 'periodic': each member's settled motion by
-                 shooting (tbsjax.periodic_orbit) warm-started from its neighbour along
-                 `along` (default the grid's last key), with Floquet multipliers, period
-                 and a `steady` label (periodic / period-N / not periodic; the latter
-                 settled by simulation), figures as mean and spread over the `last`
-                 revolutions; orbits of up to `max_period` revolutions are looked for
-                 (tbsjax.sweeps (steady)). Needs an explicit solver; no wrt/store/Dask
+                 and observe the last; 'periodic': each member's settled motion, found by
+                 settling in the pool until its state repeats (period ≤ `max_period`, to
+                 `settle_tol` in state scales) and, where that does not pay (not settled
+                 within `settle_cycles` revolutions, or a contraction per revolution near
+                 1), by batched Newton on the N-revolution map (tbsjax.periodic_orbit_fixed)
+                 with Floquet multipliers; a `steady` label (periodic / period-N / not
+                 periodic), figures as mean and spread over the `last` reported
+                 revolutions (tbsjax.sweeps (steady)). Needs an explicit solver; no
+                 wrt/keep_traces. Runs on the store, --resume and Dask like any sweep
+    max_newton   Newton iterations per period tried (steady='periodic')
 
     Raises InputError for a bad grid or bad values; never raises for a member that
     fails to solve (see SweepResult.status / ok).
     """
+    if steady not in STEADY:
+        raise InputError(f"steady: must be one of {', '.join(map(repr, STEADY))}, got {steady!r}")
+    settings = None
+    if steady == "periodic":
+        settings = SteadySettings(
+            last=last,
+            max_period=max_period,
+            settle_cycles=settle_cycles,
+            settle_tol=settle_tol,
+            max_newton=max_newton,
+        ).check()
     kw = _validate(
         base,
         scene,
@@ -586,30 +677,9 @@ def sweep(
         workers,
         scheduler,
         devices,
+        settings,
+        chunk_steps,
     )
-    if steady not in STEADY:
-        raise InputError(f"steady: must be one of {', '.join(map(repr, STEADY))}, got {steady!r}")
-    if steady == "periodic":
-        for name, v in (
-            ("wrt", kw["wrt"]),
-            ("store", store),
-            ("workers", workers),
-            ("scheduler", scheduler),
-            ("keep_traces", kw["keep"]),
-        ):
-            if v:
-                raise InputError(f"{name}: not available with steady='periodic'")
-        return steady_sweep(
-            kw["base"],
-            grid,
-            scene=kw["scene"],
-            solver=kw["solver"],
-            samples=samples,
-            last=last,
-            along=along,
-            max_period=max_period,
-            progress=progress,
-        )
     members = grid_members(kw["base"], grid)  # every member valid before an engine starts
     if store:
         refuse_unfinished(store, resume)
@@ -631,6 +701,8 @@ def sweep(
             wrt_field=kw["wrt_field"],
             wrt_si=kw["wrt_si"],
             n_dev=engine.devices_per_worker,
+            steady=kw["steady"],
+            chunk_steps=kw["chunk_steps"],
         )
         results, timing = run_sweep(plan, engine, store=store, resume=resume, progress=progress)
     return assemble(plan, results, timing)
