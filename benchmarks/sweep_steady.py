@@ -15,7 +15,8 @@ in this process, compiles done, best of --rounds interleaved rounds; the figures
 differences on the members reported periodic; the paths the members took; and the cost
 of one batched fixed-point step (a sensitivity revolution of every member, the core of
 periodic_orbit_fixed) against a settled revolution in the pool.
-near: 0.07 mm x 342-342.5 rpm (|m|max 0.88-0.965, the period-doubling at ~343 rpm):
+near: 0.07 mm x 342, 342.1, 342.4, 342.5 rpm (|m|max 0.88-0.965, below the period
+doubling at ~343 rpm; at 342.2-342.3 the centred start settles on another attractor):
 reference orbits by tbsjax.periodic_orbit at Tsit5 1e-9 observed by solve_cycles; the
 steady sweep's error and time; the revolutions settling needs for the same error and
 the time of that settling sweep.
@@ -40,7 +41,7 @@ def _args(argv=None):
     s.add_argument("--rounds", type=int, default=2)
     s.add_argument("--cycles", type=int, default=8, help="revolutions of the settling sweep")
     n = sub.add_parser("near")
-    n.add_argument("--rpm", default="342:342.5:6")
+    n.add_argument("--rpm", default="342,342.1,342.4,342.5")
     n.add_argument("--clearance-mm", type=float, default=0.07)
     n.add_argument("--max-revolutions", type=int, default=600)
     d = sub.add_parser("diagram")

@@ -250,7 +250,6 @@ def test_steady_sweep_interrupted_by_sigint_resumes_byte_identical(tmp_path, mon
     this process right after the first of 2 chunks is stored ends the CLI with 130 and no
     outputs; --resume solves only the second chunk and writes the uninterrupted run's
     bytes (CSV with every steady column, and the sidecar but for its timing)."""
-    import os
     import signal
 
     full, cut = tmp_path / "full.csv", tmp_path / "cut.csv"
@@ -260,7 +259,9 @@ def test_steady_sweep_interrupted_by_sigint_resumes_byte_identical(tmp_path, mon
 
     def sigint_put(store, c, res):
         put(store, c, res)
-        os.kill(os.getpid(), signal.SIGINT)  # Python raises KeyboardInterrupt here
+        # to this thread (os.kill may hand it to one of XLA's threads, and the main
+        # thread then sees it only once it is back in Python, a chunk later)
+        signal.raise_signal(signal.SIGINT)  # Python's handler raises KeyboardInterrupt
 
     monkeypatch.setattr(ChunkStore, "put", sigint_put)
     assert main(STEADY_ARGV + ["--out", str(cut)]) == 130

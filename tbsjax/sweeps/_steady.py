@@ -65,6 +65,8 @@ NEAR_ONE = 0.8
 #: ... once the state moves by at most this per revolution (scaled; Newton's basin is
 #: ~1e-2 state scales, docs/periodic.md)
 NEWTON_BASIN = 1e-2
+#: revolutions of a period-p motion differ by more than this × settle_tol (p > 1)
+DISTINCT = 100.0
 #: members per batched Newton solve (a static shape: padded with copies)
 NEWTON_BATCH = 8
 
@@ -239,7 +241,6 @@ class _Chunk:
         self.early_ok = np.ones(q, bool)  # may still be shot before settle_cycles
         self.period = np.zeros(q, np.int64)
         self.shot_period = np.zeros(q, np.int64)
-        self.tries = np.zeros(q, np.int64)  # Newton periods tried in the current round
         self.newton_next = np.ones(q, np.int64)
         self.max_multiplier = np.full(q, np.nan)
         self.orbit_status = np.full(q, -1, np.int64)
@@ -278,13 +279,22 @@ class _Chunk:
         self.revs[sett] += 1
         self.starts[sett] = np.roll(self.starts[sett], -1, axis=1)
         self.starts[sett, -1] = self.y[sett]
+        d = {
+            p: np.max(np.abs(self.starts[:, -1] - self.starts[:, -1 - p]) / self.scale, axis=-1)
+            for p in range(1, st.max_period + 1)
+        }
         for p in range(1, st.max_period + 1):
-            d = np.max(np.abs(self.starts[:, -1] - self.starts[:, -1 - p]) / self.scale, axis=-1)
-            same = d <= st.settle_tol  # NaN (too few revolutions yet) is not
+            same = d[p] <= st.settle_tol  # NaN (too few revolutions yet) is not
+            # a period p > 1 only where its revolutions differ clearly: near a period
+            # doubling (m ≈ −1) a period-1 orbit's transient alternates, so p = 2 would
+            # repeat long before p = 1 (it settles on, or is shot)
+            for q in range(1, p):
+                if p % q == 0:
+                    same &= d[q] > DISTINCT * st.settle_tol
             self.counts[sett, p] = np.where(same[sett], self.counts[sett, p] + 1, 0)
             if p == 1:
                 self.change[sett] = np.roll(self.change[sett], -1, axis=1)
-                self.change[sett, -1] = d[sett]
+                self.change[sett, -1] = d[1][sett]
                 # the contraction as the change first drops below settle_tol: the mean
                 # ratio over the last three revolutions (a complex pair of multipliers
                 # turns the change, so one ratio scatters), above the map's noise floor
