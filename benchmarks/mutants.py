@@ -1,4 +1,4 @@
-"""Mutation check: do the tests catch realistic bugs? (issue 16)
+"""Mutation check: do the tests catch realistic bugs?
 
 Each mutant is one deliberate bug — (file, exact original snippet, replacement) — applied
 alone to the source; the tests that should catch it run (a short pytest selection,
@@ -51,6 +51,46 @@ SYNTH = [
     "tests/test_synth_reproducible.py::test_sensor_chain_against_closed_forms",
 ]
 CLI = ["tests/test_core.py::test_cli_simulate_writes_trace_sidecar_plot"]
+OBSERVED = ["tests/test_observables.py"]
+CHAIN = ["tests/test_sensor_chain.py"] + SYNTH
+
+_FINISH_MASK = "obs = {k: jnp.where(ok, v, nan) for k, v in obs.items()}"
+
+
+def _shifted(name: str) -> str:
+    """The saved-sample mask of `finish` with channel `name` moved one sample late."""
+    return f"obs = {{k: jnp.where(ok, jnp.roll(v, 1) if k == {name!r} else v, nan) for k, v in obs.items()}}"
+
+
+def _channel_mutants(channel: str, snippet: str, value: str):
+    """Scale 1 %, sign and one-sample shift of one observed channel (`snippet` sets it to
+    `value` in tbsjax/model/_observe.py)."""
+    return [
+        Mutant(
+            f"observe-{channel}-scale-1pc",
+            "tbsjax/model/_observe.py",
+            snippet,
+            snippet.replace(f"= {value}", f"= 1.01 * {value}", 1),
+            OBSERVED,
+            what=f"{channel} 1 % too large",
+        ),
+        Mutant(
+            f"observe-{channel}-sign",
+            "tbsjax/model/_observe.py",
+            snippet,
+            snippet.replace(f"= {value}", f"= -{value}", 1),
+            OBSERVED,
+            what=f"{channel} with the wrong sign",
+        ),
+        Mutant(
+            f"observe-{channel}-shift",
+            "tbsjax/solve/_simulate.py",
+            _FINISH_MASK,
+            _shifted(channel),
+            OBSERVED,
+            what=f"{channel} saved one sample late",
+        ),
+    ]
 
 
 @dataclass
@@ -85,8 +125,8 @@ MUTANTS = [
     Mutant(
         "kinematics-slider-bias",
         "tbsjax/model/_kinematics.py",
-        "- p.rho3 * u3**2 * jnp.stack([cg, sg])),",
-        "+ p.rho3 * u3**2 * jnp.stack([cg, sg])),",
+        "- p.rho3 * u3**2 * jnp.stack([cg, sg])",
+        "+ p.rho3 * u3**2 * jnp.stack([cg, sg])",
         PHYSICS,
         what="sign of the slider's centripetal term about the tilt axis",
     ),
@@ -231,6 +271,77 @@ MUTANTS = [
         SWEEP,
         what="the batch's status codes lost in the per-member figures",
     ),
+    # --- observed channels and figures of merit ------------------------------------------
+    *_channel_mutants(
+        "alpha", 'out["alpha"] = q[2]\n    if "beta" in want:\n        out["beta"] = q[3]\n    ev', "q[2]"
+    ),
+    *_channel_mutants("y3_ddot", 'out["y3_ddot"] = a3[1]', "a3[1]"),
+    *_channel_mutants("Md", 'out["Md"] = ev.Md', "ev.Md"),
+    Mutant(
+        "merit-delta-alpha-scale-1pc",
+        "tbsjax/model/_observe.py",
+        'out["delta_alpha"] = jnp.max(obs["alpha"], axis=-1) - jnp.min(obs["alpha"], axis=-1)',
+        'out["delta_alpha"] = 1.01 * (jnp.max(obs["alpha"], axis=-1) - jnp.min(obs["alpha"], axis=-1))',
+        OBSERVED,
+        what="δ_α 1 % too large",
+    ),
+    Mutant(
+        "merit-eta-md-sign",
+        "tbsjax/model/_observe.py",
+        'jnp.max(jnp.abs(obs["Md"] - obs["Md0"]), axis=-1)',
+        'jnp.max(obs["Md"] - obs["Md0"], axis=-1)',
+        OBSERVED,
+        what="η_Md = max (M_d − M_d0): the deviation of one sign only",
+    ),
+    Mutant(
+        "observe-Fa-scale-1pc",
+        "tbsjax/model/_observe.py",
+        'out[f"Fa_{i + 1}"] = c.force[2 * i] + c.force[2 * i + 1]',
+        'out[f"Fa_{i + 1}"] = 1.01 * (c.force[2 * i] + c.force[2 * i + 1])',
+        OBSERVED,
+        what="roller groups' contact forces Fa_i 1 % too large",
+    ),
+    Mutant(
+        "observe-Fy-sign",
+        "tbsjax/model/_observe.py",
+        "f_station = -c.force[:, None] * c.normal",
+        "f_station = c.force[:, None] * c.normal",
+        OBSERVED,
+        what="Fy (and F1y, φ_i) from the force on the groove instead of on the shaft",
+    ),
+    Mutant(
+        "observe-F1y-shift",
+        "tbsjax/solve/_simulate.py",
+        _FINISH_MASK,
+        _shifted("F1y"),
+        OBSERVED,
+        what="F1y saved one sample late",
+    ),
+    # --- sensor chain --------------------------------------------------------------------
+    Mutant(
+        "lowpass-cutoff-as-rad-per-s",
+        "identify/sensors.py",
+        "a = jnp.exp(-2.0 * jnp.pi * cutoff_hz * dt)",
+        "a = jnp.exp(-cutoff_hz * dt)",
+        CHAIN,
+        what="low-pass cutoff in Hz used as rad/s (τ 2π× too long)",
+    ),
+    Mutant(
+        "adc-window-shifted",
+        "identify/sensors.py",
+        "offs = -dt * (oversample - 1 - jnp.arange(oversample)) / oversample",
+        "offs = -dt * (oversample - jnp.arange(oversample)) / oversample",
+        CHAIN,
+        what="ADC points over [t_i − Δ, t_i) instead of (t_i − Δ, t_i]",
+    ),
+    Mutant(
+        "adc-block-order",
+        "identify/sensors.py",
+        "return x_fine.reshape(-1, oversample).mean(axis=1)",
+        "return x_fine.reshape(oversample, -1).mean(axis=0)",
+        CHAIN,
+        what="ADC means over strided points instead of each sample's block",
+    ),
     # --- identify ------------------------------------------------------------------------
     Mutant(
         "uncertainty-no-chi2-rule",
@@ -259,7 +370,7 @@ MUTANTS = [
     Mutant(
         "uncertainty-no-box-rule",
         "identify/uncertainty.py",
-        "at_bound = (np.asarray(z) <= L.Z_LOWER + 1e-6) | (np.asarray(z) >= L.Z_UPPER - 1e-6)",
+        "at_bound = (np.asarray(z) <= C.Z_LOWER + 1e-6) | (np.asarray(z) >= C.Z_UPPER - 1e-6)",
         "at_bound = np.zeros(2, bool)",
         UNCERTAINTY,
         what="box-edge rule deleted",
@@ -274,7 +385,7 @@ MUTANTS = [
     ),
     Mutant(
         "loss-dissipation-coordinate-sign",
-        "identify/loss.py",
+        "identify/coords.py",
         "mu = MU_REF * jnp.exp(z[1] + DISSIPATION_EXPONENT * z[0])",
         "mu = MU_REF * jnp.exp(z[1] - DISSIPATION_EXPONENT * z[0])",
         UNCERTAINTY,
@@ -303,10 +414,15 @@ def run_tests(selection, marker: str, timeout: float):
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
-        rc, tail = proc.returncode, (proc.stdout + proc.stderr).strip().splitlines()[-1:]
+        lines = (proc.stdout + proc.stderr).strip().splitlines()
+        rc, tail = proc.returncode, lines[-1:]
+        # the test that failed (-x: the first), from pytest's short summary
+        failed = [
+            ln.split()[1] for ln in lines if ln.startswith(("FAILED ", "ERROR ")) and len(ln.split()) > 1
+        ]
     except subprocess.TimeoutExpired:
-        rc, tail = "timeout", ["timeout"]
-    return rc, time.perf_counter() - t0, (tail[0] if tail else "")
+        rc, tail, failed = "timeout", ["timeout"], []
+    return rc, time.perf_counter() - t0, (tail[0] if tail else ""), (failed[0] if failed else "")
 
 
 def verdict(rc) -> str:
@@ -353,7 +469,7 @@ def main(argv=None) -> int:
     if args.baseline:
         sels = {tuple(m.tests) for m in mutants}
         for sel in sels:
-            rc, dt, tail = run_tests(list(sel), "not stress and not timing", args.timeout)
+            rc, dt, tail, _ = run_tests(list(sel), "not stress and not timing", args.timeout)
             print(f"baseline {dt:6.1f} s rc={rc} {' '.join(sel)[:90]} :: {tail}", flush=True)
             if rc != 0:
                 raise SystemExit("baseline selection fails on unmutated code: fix that first")
@@ -362,10 +478,10 @@ def main(argv=None) -> int:
     for m in mutants:
         original = apply(m)
         try:
-            rc, dt, tail = run_tests(m.tests, "not stress and not timing", args.timeout)
+            rc, dt, tail, test = run_tests(m.tests, "not stress and not timing", args.timeout)
             v, by = verdict(rc), "default"
             if v == "survived" and m.stress and not args.no_stress:
-                rc, dt2, tail = run_tests(m.stress, "stress", args.timeout)
+                rc, dt2, tail, test = run_tests(m.stress, "stress", args.timeout)
                 v, by, dt = verdict(rc), "stress", dt + dt2
         finally:
             (ROOT / m.path).write_text(original)
@@ -376,11 +492,12 @@ def main(argv=None) -> int:
                 "what": m.what,
                 "verdict": v,
                 "by": by,
+                "test": test,
                 "seconds": round(dt, 1),
                 "tail": tail,
             }
         )
-        print(f"{m.name:36s} {v:8s} ({by}, {dt:6.1f} s)  {tail[:70]}", flush=True)
+        print(f"{m.name:36s} {v:8s} ({by}, {dt:6.1f} s)  {test or tail[:70]}", flush=True)
     files = sorted({m.path for m in mutants})
     diff = subprocess.run(
         ["git", "diff", "--stat", "--", *files], cwd=ROOT, capture_output=True, text=True

@@ -10,23 +10,23 @@ The assumptions:
   ``equinox._errors.branched_error_if_impl_jit``, looked up at call time, a jit of
   ``branched_error_if_impl(x, pred, index, msgs, on_error=...)`` whose
   ``on_error="nan"`` is a plain ``lax.cond``, no host callback
-  (:func:`equinox_checks_as_nan`);
+  (``equinox_checks_as_nan``);
 * a diffrax ``RESULTS`` item carries its integer code in ``._value`` and the
-  enumeration lists its items in ``._name_to_item`` (:func:`result_code`,
-  :data:`RESULT_NAMES`); diffrax has no public integer code, and a vmapped batch of
+  enumeration lists its items in ``._name_to_item`` (``result_code``,
+  [`RESULT_NAMES`][tbsjax.solve.STATUS_NAMES]); diffrax has no public integer code, and a vmapped batch of
   statuses is best kept as plain int32 arrays;
 * diffrax's integration loop (``diffrax._integrate.loop``), restated by
-  :mod:`tbsjax.solve` (the pool): ``t1`` minus 100 ULP is the threshold above which a proposed
-  ``tnext`` is rounded to ``t1`` (:func:`t1_clip_floor`, :func:`clip_to_end`); a NaN
+  the pool (``tbsjax/solve/_pool.py``): ``t1`` minus 100 ULP is the threshold above which a proposed
+  ``tnext`` is rounded to ``t1`` (``t1_clip_floor``, ``clip_to_end``); a NaN
   error estimate is +inf; the first unsuccessful result is kept, the solver's (of a
-  kept step) before the controller's (:func:`merge_results`); the loop runs while
+  kept step) before the controller's (``merge_results``); the loop runs while
   ``tprev < t1`` and the result is successful;
 * the Butcher tableaus of diffrax's Kvaerno3/4/5 (class attribute ``tableau``: the
   fields ``c``, ``a_lower``, ``a_diagonal``, ``a_predictor``, ``b_sol``, ``b_error``),
-  which :class:`tbsjax.solve.FusedKvaerno` steps with (:func:`kvaerno_tableau`);
+  which [`tbsjax.solve.FusedKvaerno`][tbsjax.solve.FusedKvaerno] steps with (``kvaerno_tableau``);
 * ``equinox.internal.while_loop`` with ``kind="lax"`` (forward-mode differentiable) or
   ``kind="bounded"`` (reverse-mode differentiable) and ``equinox.internal.prevbefore``
-  (re-exported as :func:`while_loop`, :func:`prevbefore`).
+  (re-exported as ``while_loop``, ``prevbefore``).
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ def equinox_checks_as_nan():
     (A cache one level up is shared all the same: a *jitted* library call with no
     function of ours among its arguments, e.g. ``lineax.linear_solve`` on a matrix of
     the same shape, traced first by us, is re-used by a user's identical call. The
-    default solver, :class:`tbsjax.solve.FusedKvaerno`, makes no such call.)
+    default solver, [`tbsjax.solve.FusedKvaerno`][tbsjax.solve.FusedKvaerno], makes no such call.)
     """
     old = _eqx_errors.branched_error_if_impl_jit
     _eqx_errors.branched_error_if_impl_jit = _nan_mode_impl_jit
@@ -95,7 +95,7 @@ def equinox_checks_as_nan():
 
 
 def traced_without_callbacks(fn):
-    """Decorator: trace `fn` under :func:`equinox_checks_as_nan`."""
+    """Decorator: trace `fn` under ``equinox_checks_as_nan``."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
@@ -108,11 +108,13 @@ def traced_without_callbacks(fn):
 # --- diffrax's RESULTS codes ------------------------------------------------------------
 
 #: int code -> name of every diffrax RESULTS item (0 = "successful").
+# equinox's Enumeration declares its members (RESULTS.successful, ...) as str for type
+# checkers; at runtime each is an _EnumerationItem holding its int code in ``_value``
 RESULT_NAMES = {int(item._value): name for name, item in diffrax.RESULTS._name_to_item.items()}
 #: The code of diffrax.RESULTS.successful.
-SUCCESSFUL = int(diffrax.RESULTS.successful._value)
+SUCCESSFUL = int(diffrax.RESULTS.successful._value)  # type: ignore[attr-defined]
 #: The code of diffrax.RESULTS.max_steps_reached.
-MAX_STEPS_REACHED = int(diffrax.RESULTS.max_steps_reached._value)
+MAX_STEPS_REACHED = int(diffrax.RESULTS.max_steps_reached._value)  # type: ignore[attr-defined]
 
 
 def result_code(result):
@@ -120,7 +122,7 @@ def result_code(result):
     return jnp.asarray(result._value, jnp.int32)
 
 
-# --- diffrax's integration loop, restated by tbsjax.solve (the pool) ----------------------------------
+# --- diffrax's integration loop, restated by the pool, tbsjax/solve/_pool.py ----------------------------------
 
 #: How far below t1 a proposed step end is rounded to t1, in ULP
 #: (``diffrax._integrate.loop``: "so we don't end up with too-small intervals").
@@ -148,10 +150,13 @@ def merge_results(previous, solver_result, controller_result, keep):
     return jnp.where(out == SUCCESSFUL, result_code(controller_result), out).astype(jnp.int32)
 
 
-# --- the Kvaerno tableaus, stepped by tbsjax.solve (fused Kvaerno) ---------------------------------------
+# --- the Kvaerno tableaus, stepped by the fused Kvaerno, tbsjax/solve/_fused_kvaerno.py ---------------------------------------
 
 
 def kvaerno_tableau(order: int) -> diffrax.ButcherTableau:
     """diffrax's Butcher tableau of Kvaerno3, 4 or 5 (an ESDIRK with an explicit first
     stage, one diagonal coefficient γ, a stage predictor and an embedded error estimate)."""
-    return {3: diffrax.Kvaerno3, 4: diffrax.Kvaerno4, 5: diffrax.Kvaerno5}[order].tableau
+    tableau = {3: diffrax.Kvaerno3, 4: diffrax.Kvaerno4, 5: diffrax.Kvaerno5}[order].tableau
+    if not isinstance(tableau, diffrax.ButcherTableau):  # a MultiButcherTableau is for IMEX methods
+        raise TypeError(f"diffrax.Kvaerno{order}.tableau is a {type(tableau).__name__}, not a ButcherTableau")
+    return tableau

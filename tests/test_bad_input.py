@@ -1,4 +1,4 @@
-"""Bad input gets a one-line error naming the field and what is allowed (issue 7).
+"""Bad input gets a one-line error naming the field and what is allowed.
 
 Three doors: the Python API (an :class:`tbsjax.InputError`, a ``ValueError``), the
 ``tbsjax`` command line (exit status 2, one ``error:`` line, no traceback, the output
@@ -246,13 +246,13 @@ def test_cli_stand_in_trace_is_written(tmp_path, capsys, monkeypatch):
     assert side["rpm"] == pytest.approx(75.0) and side["samples"] == 8
 
 
-# --- trace files (identify.traces.read_trace) ----------------------------------------------
+# --- trace files (identify.records.read_trace) ---------------------------------------------
 
 
 @pytest.fixture(scope="module")
 def traces():
-    """tbsjax.identify.traces (a broken import fails these tests, it does not skip them)."""
-    import tbsjax.identify.traces as traces
+    """tbsjax.identify.records (a broken import fails these tests, it does not skip them)."""
+    import tbsjax.identify.records as traces
 
     return traces
 

@@ -9,7 +9,10 @@ from ._factory import stepping as stepping
 from ._fused_kvaerno import FusedKvaerno as FusedKvaerno
 from ._pool import run_pool as run_pool
 from ._simulate import BUDGET_EXHAUSTED as BUDGET_EXHAUSTED
+from ._simulate import NOT_CONVERGED as NOT_CONVERGED
+from ._simulate import STATUS as STATUS
 from ._simulate import STATUS_NAMES as STATUS_NAMES
+from ._simulate import UNSTABLE as UNSTABLE
 from ._simulate import RawSolution as RawSolution
 from ._simulate import SolveStats as SolveStats
 from ._simulate import Trace as Trace
@@ -25,13 +28,16 @@ __all__ = [
     "BUDGET_EXHAUSTED",
     "FusedKvaerno",
     "NEWTONS",
+    "NOT_CONVERGED",
     "RawSolution",
     "SOLVERS_EXPLICIT",
     "SOLVERS_IMPLICIT",
+    "STATUS",
     "STATUS_NAMES",
     "SolveStats",
     "SolverConfig",
     "Trace",
+    "UNSTABLE",
     "check_run_args",
     "finish",
     "initial_y",

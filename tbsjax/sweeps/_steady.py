@@ -2,9 +2,9 @@
 
 A steady sweep's chunk runs in the same run phase as any sweep's (the store and
 ``--resume``, Dask workers, the progress bar, the chunk budget); inside the chunk
-(:func:`run_steady_chunk`), two batched paths:
+(``run_steady_chunk``), two batched paths:
 
-1. **Settling in the pool.** The pool (:func:`tbsjax.solve.run_pool`) integrates one
+1. **Settling in the pool.** The pool ([`run_pool`][tbsjax.solve.run_pool]) integrates one
    revolution of every unfinished member per *pass*, from where its previous revolution
    ended (the first from the paper's centred start), and returns that revolution's
    figures, its strobe samples (α and Md − Md0 at the revolution's start, crank angle
@@ -25,7 +25,7 @@ A steady sweep's chunk runs in the same run phase as any sweep's (the store and
 
 What is left (no stable orbit within the budget of revolutions: rattling, chaos, an
 unstable orbit) is reported from its last `last` settling revolutions, labelled by
-whether they repeat (:func:`minimal_period`, to SETTLED_RTOL).
+whether they repeat (``minimal_period``, to SETTLED_RTOL).
 
 Every member's figures are the mean over its `last` reported revolutions (the spread,
 max − min, beside them), its strobe samples those revolutions' (the bifurcation diagram's
@@ -48,12 +48,14 @@ from .._errors import InputError
 from ..model._equations import state_scale
 from ..model._params import Params
 from ..model._scene import OBSERVABLES
-from ..periodic import ORBIT_STATUS, periodic_orbit_fixed
+from ..periodic import periodic_orbit_fixed
 from ..solve._pool import default_budget, run_pool
-from ..solve._simulate import BUDGET_EXHAUSTED, initial_y
+from ..solve._simulate import BUDGET_EXHAUSTED, STATUS_NAMES, initial_y
 from ._chunk import member_arrays, member_figures, shard_members
 
 STEADY = ("settle", "periodic")
+"""The allowed ``sweep(steady=...)`` values: simulate and observe the last cycles, or
+find each member's settled motion (settled in the pool, shot where that does not pay)."""
 #: how a member's steady state was found (the path it took), in chunk results as an index
 PATHS = ("settled", "newton", "unsettled", "failed")
 #: strobe samples of a shot orbit repeat to this (relative to their largest magnitude)
@@ -231,7 +233,7 @@ class _Chunk:
         self.path = np.full(q, PATHS.index("failed"))
         self.revs = np.zeros(q, np.int64)  # revolutions of settling done
         self.observed = np.zeros(q, np.int64)  # revolutions in the ring since its reset
-        self.ring = None  # name -> (Q, last, ...)
+        self.ring: dict[str, np.ndarray] = {}  # name -> (Q, last, ...), from the first record
         # start states of the last max_period + 1 revolutions; column -1 the latest
         self.starts = np.full((q, st.max_period + 1, n), np.nan)
         self.starts[:, -1] = y0
@@ -251,7 +253,7 @@ class _Chunk:
 
     def record(self, rows, figs):
         """Put one revolution's figures of `rows` into their rings."""
-        if self.ring is None:
+        if not self.ring:
             self.ring = {k: np.full((self.q, self.st.last) + np.shape(figs[k])[1:], np.nan) for k in _RING}
         slot = self.observed[rows] % self.st.last
         for k in _RING:
@@ -397,11 +399,11 @@ def run_steady_chunk(spec, mesh, fields_chunk: dict, valid) -> dict:
     valid = np.asarray(valid, bool)
     n_dev = mesh.devices.size
     per_dev = spec.chunk // n_dev
-    p_host = Params(**{k: np.asarray(v) for k, v in fields_chunk.items()})
+    p_host = Params(**{k: jnp.asarray(v) for k, v in fields_chunk.items()})
     y0, scale = (np.asarray(a) for a in _member_setup(scene)(p_host))
     box = _Chunk(spec, valid, y0, scale)
     devices = tuple(mesh.devices.flat)
-    per_pass = default_budget(per_dev, spec.slots, solver.max_steps)
+    per_pass = default_budget(per_dev, spec.slots or 1, solver.max_steps)
     left = np.full(n_dev, spec.budget if spec.budget is not None else per_pass, np.int64)
     compile_s, capacity = 0.0, 0
 
@@ -472,6 +474,5 @@ def run_steady_chunk(spec, mesh, fields_chunk: dict, valid) -> dict:
 
 
 def orbit_status_names(codes) -> np.ndarray:
-    """ORBIT_STATUS names of orbit status codes ('' where Newton was not tried)."""
-    names = {v: k for k, v in ORBIT_STATUS.items()}
-    return np.array([names.get(int(c), "") for c in codes], dtype=object)
+    """STATUS_NAMES of the last Newton try's status codes ('' where Newton was not tried)."""
+    return np.array([STATUS_NAMES.get(int(c), "") if c >= 0 else "" for c in codes], dtype=object)
