@@ -175,7 +175,7 @@ def near(a):
     for i in range(len(first)):
         p = first.member_params(i)
         orbit = tbsjax.periodic_orbit(p, solver=tight, max_period=1, settle_cycles=60)
-        assert orbit.status_name == "periodic", orbit.status_name
+        assert bool(orbit.ok), orbit.status_name
         raw = tbsjax.solve_cycles(p, 1.0, solver=tight, samples=90, y0=orbit.y0, adjoint="forward")
         ref_da.append(float(raw.merit["delta_alpha"]))
         ref_eta.append(float(raw.merit["eta_Md"]))
