@@ -144,7 +144,7 @@ def test_members_sent_to_newton_are_shot_batched(base, settled):
     np.testing.assert_allclose(res.eta_Md[:2], settled.eta_Md[:2], rtol=2e-5)
     for i in range(2):
         orbit = tbsjax.periodic_orbit(res.member_params(i), max_period=1)
-        assert orbit.status_name == "periodic"
+        assert orbit.status_name == "successful"
         np.testing.assert_allclose(st["max_multiplier"][i], float(orbit.max_multiplier), rtol=1e-3)
     assert np.all(st["delta_alpha_spread"][:2] < 1e-6 * res.delta_alpha[:2])
 

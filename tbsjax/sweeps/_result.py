@@ -53,7 +53,7 @@ class SweepResult:
         timing: how the sweep ran: ``compile_s``, ``run_s``, chunks, devices, order,
             schedule, slots, ``lockstep_efficiency``, ...
         steady: with ``steady="periodic"``: per-member label, period, source, largest
-            multiplier, contraction, orbit_status, path (settled / shot / newton /
+            multiplier, contraction, orbit_status, path (settled / newton / unsettled /
             failed), Newton iterations, revolutions, spreads and strobe samples; else
             empty.
     """
