@@ -175,6 +175,17 @@ def near(a):
     for i in range(len(first)):
         p = first.member_params(i)
         orbit = tbsjax.periodic_orbit(p, solver=tight, max_period=1, settle_cycles=60)
+        if not bool(orbit.ok):  # |m| ~ 0.96: 60 revolutions may leave it outside Newton's basin
+            long = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=4_000_000)
+            guess = tbsjax.periodic_orbit(p, solver=long, max_period=1, settle_cycles=300, max_newton=20)
+            print(
+                f"member {i}: tight orbit from 60 revolutions {orbit.status_name}; from the 1e-6 "
+                f"orbit after 300: {guess.status_name}",
+                flush=True,
+            )
+            orbit = tbsjax.periodic_orbit(
+                p, solver=tight, max_period=1, y_guess=guess.y0, settle_cycles=0, max_newton=20
+            )
         assert bool(orbit.ok), orbit.status_name
         raw = tbsjax.solve_cycles(p, 1.0, solver=tight, samples=90, y0=orbit.y0, adjoint="forward")
         ref_da.append(float(raw.merit["delta_alpha"]))
