@@ -174,6 +174,7 @@ def near(a):
     ref_da, ref_eta, mult = [], [], []
     for i in range(len(first)):
         p = first.member_params(i)
+        ref_solver = tight
         orbit = tbsjax.periodic_orbit(p, solver=tight, max_period=1, settle_cycles=60)
         if not bool(orbit.ok):  # |m| ~ 0.96: 60 revolutions may leave it outside Newton's basin
             long = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=4_000_000)
@@ -186,8 +187,11 @@ def near(a):
             orbit = tbsjax.periodic_orbit(
                 p, solver=tight, max_period=1, y_guess=guess.y0, settle_cycles=0, max_newton=20
             )
+            if not bool(orbit.ok):  # the reference is then the 1e-6 orbit (the sweep's solver)
+                print(f"member {i}: tight Newton from it {orbit.status_name}; reference at 1e-6", flush=True)
+                orbit, ref_solver = guess, long
         assert bool(orbit.ok), orbit.status_name
-        raw = tbsjax.solve_cycles(p, 1.0, solver=tight, samples=90, y0=orbit.y0, adjoint="forward")
+        raw = tbsjax.solve_cycles(p, 1.0, solver=ref_solver, samples=90, y0=orbit.y0, adjoint="forward")
         ref_da.append(float(raw.merit["delta_alpha"]))
         ref_eta.append(float(raw.merit["eta_Md"]))
         mult.append(float(orbit.max_multiplier))
@@ -212,10 +216,12 @@ def near(a):
     ps = [steady.member_params(i) for i in range(len(steady))]
     P = jax.tree.map(lambda *x: jnp.stack(x), *ps)
     n = a.max_revolutions
+    # one solve over all n revolutions: its step budget must cover them (~5k steps each)
+    long_settle = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=8000 * n)
     ys, _ = jax.jit(
         jax.vmap(
             lambda p: tbsjax.periodic.settle(
-                p, tbsjax.solve.initial_y(p, tbsjax.Scene()), n, solver=DEFAULT_SOLVER, save_each=True
+                p, tbsjax.solve.initial_y(p, tbsjax.Scene()), n, solver=long_settle, save_each=True
             )
         )
     )(P)
