@@ -243,9 +243,12 @@ def near(a):
     if need is None:
         print(f"settling does not reach the steady sweep's error within {n} revolutions")
         need = n + 1
-    settle = tbsjax.sweep(base, cycles=need, **kw)  # compiles the pool for `need` cycles
+    kw_settle = dict(
+        kw, solver=tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=8000 * need)
+    )
+    settle = tbsjax.sweep(base, cycles=need, **kw_settle)  # compiles the pool for `need` cycles
     t0 = time.perf_counter()
-    settle = tbsjax.sweep(base, cycles=need, **kw)
+    settle = tbsjax.sweep(base, cycles=need, **kw_settle)
     t_settle = time.perf_counter() - t0
     print(
         f"settling sweep of {need} cycles (the same error, {err(settle.delta_alpha, settle.eta_Md):.1e}): "
