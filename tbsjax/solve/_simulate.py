@@ -42,10 +42,19 @@ NOT_CONVERGED = 64
 (clear of diffrax's codes 0–13 and of any it adds)."""
 UNSTABLE = 65
 """Status code of a fixed point found with a Floquet multiplier on or outside the unit circle."""
-STATUS_NAMES = {**RESULT_NAMES, NOT_CONVERGED: "not_converged", UNSTABLE: "unstable"}
+BUDGET_EXHAUSTED = 66
+"""Status code of a sweep member whose chunk ran out of its step budget before the member
+finished (the `budget` of tbsjax.solve.run_pool); not a diffrax code."""
+STATUS_NAMES = {
+    **RESULT_NAMES,
+    NOT_CONVERGED: "not_converged",
+    UNSTABLE: "unstable",
+    BUDGET_EXHAUSTED: "budget_exhausted",
+}
 """The one status enumeration of tbsjax: int code -> name. Every status in tbsjax is an
 int32 code of this map (0 = ``"successful"``; 1–13 diffrax's RESULTS, e.g.
-``"max_steps_reached"``; 64 ``"not_converged"``, 65 ``"unstable"``); containers add ``ok``
+``"max_steps_reached"``; 64 ``"not_converged"``, 65 ``"unstable"``,
+66 ``"budget_exhausted"``); containers add ``ok``
 (bool, status == 0)."""
 STATUS = {name: code for code, name in STATUS_NAMES.items()}
 """Name -> int code, the inverse of STATUS_NAMES."""

@@ -84,6 +84,8 @@ class SweepPlan:
                 list(s.keep),
                 list(s.wrt),
                 list(s.of),
+                s.budget,
+                None if s.steady is None else asdict(s.steady),
             ),
             "code": digest(
                 __version__,
@@ -112,6 +114,8 @@ def validate(
     workers,
     scheduler,
     devices,
+    steady=None,
+    chunk_steps=None,
 ):
     """Check every argument; return the normalised ones (InputError names the field)."""
     base = Params.paper() if base is None else base
@@ -146,8 +150,31 @@ def validate(
     # SI fields to differentiate by, each once (r0 and clearance_mm share one JVP)
     wrt_field = [RIG_UNITS[w][0] if w in RIG_UNITS else check_name(w) for w in wrt]
     wrt_si = tuple(dict.fromkeys(wrt_field))
+    if steady is not None:
+        for name, v in (("wrt", wrt_si), ("keep_traces", keep)):
+            if v:
+                raise InputError(f"{name}: not available with steady='periodic'")
+        if schedule == "lockstep":
+            raise InputError("schedule: steady='periodic' settles in the pool; leave schedule unset")
+        if solver.implicit:
+            raise InputError(
+                "solver: steady='periodic' needs an explicit solver (e.g. Tsit5): "
+                "the orbit's Jacobian comes from forward sensitivities"
+            )
     if schedule is None:
         schedule = "lockstep" if wrt_si else "pool"
+    if chunk_steps is not None:
+        if (
+            isinstance(chunk_steps, bool)
+            or not isinstance(chunk_steps, (int, np.integer))
+            or not 1 <= chunk_steps <= 2**31 - 1
+        ):
+            raise InputError(f"chunk_steps: must be an integer in [1, 2147483647], got {chunk_steps!r}")
+        if schedule != "pool":
+            raise InputError(
+                "chunk_steps: the chunk budget is the pool's; the lockstep is bounded by "
+                "solver.max_steps per member"
+            )
     if schedule == "pool" and wrt_si:
         raise InputError(
             "schedule: 'pool' computes no derivatives; use schedule='lockstep' "
@@ -178,6 +205,8 @@ def validate(
         of=of,
         wrt_field=wrt_field,
         wrt_si=wrt_si,
+        steady=steady,
+        chunk_steps=None if chunk_steps is None else int(chunk_steps),
     )
 
 
@@ -208,12 +237,16 @@ def plan_sweep(
     wrt_field,
     wrt_si,
     n_dev,
+    steady=None,
+    chunk_steps=None,
 ) -> SweepPlan:
     """The members (grid_members) cost-ordered into chunks of a multiple of n_dev."""
     names, values, shape, fields_si = members
     m = values.shape[0]
     chunk = min(int(chunk_size), m)
     chunk = -(-chunk // n_dev) * n_dev
+    if steady is not None:  # revolutions from a start, one at a time: the count is the pool's
+        cycles = 1
     cost = expected_cost(fields_si, float(cycles)) if order == "cost" else None
     plan, valid = execution_plan(cost, m, chunk, n_dev, return_valid=True)
     pool = schedule == "pool"
@@ -233,6 +266,8 @@ def plan_sweep(
         keep=keep,
         wrt=wrt_si,
         of=of if wrt_si else (),
+        budget=chunk_steps,
+        steady=steady,
     )
     return SweepPlan(
         base=base,

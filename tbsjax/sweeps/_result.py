@@ -53,7 +53,9 @@ class SweepResult:
         timing: how the sweep ran: ``compile_s``, ``run_s``, chunks, devices, order,
             schedule, slots, ``lockstep_efficiency``, ...
         steady: with ``steady="periodic"``: per-member label, period, source, largest
-            multiplier, spreads and strobe samples; else empty.
+            multiplier, contraction, orbit_status, path (settled / newton / unsettled /
+            failed), Newton iterations, revolutions, spreads and strobe samples; else
+            empty.
     """
 
     swept: dict[str, np.ndarray]
@@ -141,7 +143,10 @@ class SweepResult:
             cols["steady"] = st["label"]
             cols["period_rev"] = st["period"]
             cols["steady_source"] = st["source"]
+            cols["steady_path"] = st["path"]
             cols["max_abs_multiplier"] = st["max_multiplier"]
+            cols["contraction"] = st["contraction"]
+            cols["settling_revolutions"] = st["revolutions"]
             cols["delta_alpha_spread_rad"] = st["delta_alpha_spread"]
             cols["eta_Md_spread_Nm"] = st["eta_Md_spread"]
             for j in range(st["strobe_alpha"].shape[1]):

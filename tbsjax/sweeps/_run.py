@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import asdict
 from typing import Protocol
 
 import numpy as np
@@ -17,6 +18,7 @@ from ._grid import RIG_UNITS
 from ._plan import SweepPlan
 from ._progress import Progress
 from ._result import SweepResult
+from ._steady import PATHS, orbit_status_names, period_label
 from ._store import ChunkStore
 
 
@@ -145,6 +147,10 @@ def assemble(plan: SweepPlan, results: dict[int, dict], timing: dict) -> SweepRe
             for w, fld in zip(plan.wrt, plan.wrt_field):
                 scale = RIG_UNITS[w][1] if w in RIG_UNITS else 1.0  # chain rule to rig units
                 gradients[(fig, w)] = jac[:, i, spec.wrt.index(fld)] * scale
+    steady: dict = {}
+    if spec.steady is not None:
+        steady, extra = _steady_columns(spec.steady, out["steady"])
+        timing.update(extra)
     swept = {n: plan.values[:, j].copy() for j, n in enumerate(plan.names)}
     return SweepResult(
         swept=swept,
@@ -167,7 +173,38 @@ def assemble(plan: SweepPlan, results: dict[int, dict], timing: dict) -> SweepRe
         traces=out["traces"],
         t=out.get("t"),
         timing=timing,
+        steady=steady,
     )
+
+
+def _steady_columns(settings, st: dict) -> tuple[dict, dict]:
+    """SweepResult.steady and the timing entries of a steady sweep from its chunks'
+    "steady" outputs (grid order)."""
+    path = np.array([PATHS[i] for i in st["path"]], dtype=object)
+    source = np.where(path == "newton", "shooting", np.where(path == "failed", "", "settling")).astype(object)
+    steady = {
+        "label": np.array([period_label(int(n)) for n in st["period"]], dtype=object),
+        "period": st["period"].astype(np.int64),
+        "source": source,
+        "path": path,
+        "max_multiplier": st["max_multiplier"],
+        "contraction": st["contraction"],
+        "orbit_status": orbit_status_names(st["orbit_status"]),
+        "newton_iterations": st["newton_iterations"].astype(np.int64),
+        "revolutions": st["revolutions"].astype(np.int64),
+        "delta_alpha_spread": st["delta_alpha_spread"],
+        "eta_Md_spread": st["eta_Md_spread"],
+        "strobe_alpha": st["strobe_alpha"],
+        "strobe_Md_dev": st["strobe_Md_dev"],
+    }
+    timing = {
+        "steady": "periodic",
+        **asdict(settings),
+        "paths": {name: int(np.sum(path == name)) for name in PATHS},
+        "newton_tried": int(np.sum(st["orbit_status"] >= 0)),
+        "settling_revolutions": int(st["revolutions"].sum()),
+    }
+    return steady, timing
 
 
 def _empty_like(res, m):

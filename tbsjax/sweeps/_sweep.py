@@ -81,7 +81,7 @@ from ..solve._config import SolverConfig
 from ._plan import grid_members, plan_sweep, validate
 from ._result import SweepResult
 from ._run import assemble, engine, run_sweep
-from ._steady import STEADY, steady_sweep
+from ._steady import STEADY, SteadySettings
 from ._store import refuse_unfinished
 
 
@@ -106,10 +106,13 @@ def sweep(
     resume: bool = False,
     workers: int | None = None,
     scheduler: str | None = None,
+    chunk_steps: int | None = None,
     steady: str = "settle",
-    last: int = 4,
-    along: str | None = None,
+    last: int = 2,
     max_period: int = 4,
+    settle_cycles: int = 20,
+    settle_tol: float = 1e-4,
+    max_newton: int = 10,
 ) -> SweepResult:
     """Run the Cartesian grid of parameters as chunked, sharded, batched solves.
 
@@ -156,18 +159,31 @@ def sweep(
             process.
         scheduler: address of an existing Dask scheduler (``'tcp://host:8786'``) to run
             on.
+        chunk_steps: the chunk budget (pool only): at most this many batched steps
+            (each advances every busy slot by one step) per device per chunk, over all
+            of a steady chunk's revolutions; the members it stops are reported with
+            status ``'budget_exhausted'`` and NaN figures, and the sweep goes on with
+            the next chunk. Default: (⌈members per device / slots⌉ + 1) × max_steps
+            per pool call, which only a bug reaches (a pool always ends).
         steady: ``'settle'`` (default): simulate ``cycles`` revolutions from the centred
-            start and observe the last; ``'periodic'``: each member's settled motion by
-            shooting ([`tbsjax.periodic_orbit`][tbsjax.periodic.periodic_orbit]) warm-started from its neighbour
-            along ``along``, with Floquet multipliers, period and a ``steady`` label
-            (periodic / period-N / not periodic, the latter settled by simulation).
-            Needs an explicit solver; no ``wrt``, store or Dask.
-        last: with ``steady='periodic'``: revolutions observed after the orbit; the
-            figures are their mean, with the spread.
-        along: with ``steady='periodic'``: the grid key to continue along (default the
-            grid's last key).
-        max_period: with ``steady='periodic'``: the longest orbit looked for
+            start and observe the last; ``'periodic'``: each member's settled motion,
+            found by settling in the pool until its state repeats (period ≤
+            ``max_period``, to ``settle_tol`` in state scales) and, where that does not
+            pay (not settled within ``settle_cycles`` revolutions, or a contraction per
+            revolution near 1), by batched Newton on the N-revolution map
+            ([`tbsjax.periodic_orbit_fixed`][tbsjax.periodic.periodic_orbit_fixed]) with
+            Floquet multipliers; a ``steady`` label (periodic / period-N / not
+            periodic). Needs an explicit solver; no ``wrt`` or ``keep_traces``. Runs on
+            the store, ``resume`` and Dask like any sweep.
+        last: with ``steady='periodic'``: revolutions reported per member; the figures
+            are their mean, with the spread.
+        max_period: with ``steady='periodic'``: the longest period looked for
             (revolutions).
+        settle_cycles: with ``steady='periodic'``: revolutions of settling before a
+            member is shot.
+        settle_tol: with ``steady='periodic'``: a member is settled when its state
+            repeats to this (max norm in state scales).
+        max_newton: with ``steady='periodic'``: Newton iterations per period tried.
 
     Returns:
         SweepResult: per-member figures, steps and status in grid order.
@@ -177,6 +193,17 @@ def sweep(
             made for another sweep. A member that fails to solve raises nothing: see
             ``SweepResult.status`` / ``ok``.
     """
+    if steady not in STEADY:
+        raise InputError(f"steady: must be one of {', '.join(map(repr, STEADY))}, got {steady!r}")
+    settings = None
+    if steady == "periodic":
+        settings = SteadySettings(
+            last=last,
+            max_period=max_period,
+            settle_cycles=settle_cycles,
+            settle_tol=settle_tol,
+            max_newton=max_newton,
+        ).check()
     kw = validate(
         base,
         scene,
@@ -193,30 +220,9 @@ def sweep(
         workers,
         scheduler,
         devices,
+        settings,
+        chunk_steps,
     )
-    if steady not in STEADY:
-        raise InputError(f"steady: must be one of {', '.join(map(repr, STEADY))}, got {steady!r}")
-    if steady == "periodic":
-        for name, v in (
-            ("wrt", kw["wrt"]),
-            ("store", store),
-            ("workers", workers),
-            ("scheduler", scheduler),
-            ("keep_traces", kw["keep"]),
-        ):
-            if v:
-                raise InputError(f"{name}: not available with steady='periodic'")
-        return steady_sweep(
-            kw["base"],
-            grid,
-            scene=kw["scene"],
-            solver=kw["solver"],
-            samples=samples,
-            last=last,
-            along=along,
-            max_period=max_period,
-            progress=progress,
-        )
     members = grid_members(kw["base"], grid)  # every member valid before an engine starts
     if store:
         refuse_unfinished(store, resume)
@@ -238,6 +244,8 @@ def sweep(
             wrt_field=kw["wrt_field"],
             wrt_si=kw["wrt_si"],
             n_dev=eng.devices_per_worker,
+            steady=kw["steady"],
+            chunk_steps=kw["chunk_steps"],
         )
         results, timing = run_sweep(plan, eng, store=store, resume=resume, progress=progress)
     return assemble(plan, results, timing)
