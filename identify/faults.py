@@ -1,78 +1,135 @@
-"""Rig faults in a record, found and handled before and after a fit (functions the fit
-loop calls on each record; the quasi-steady fit calls them too).
+"""Rig faults in a record: what is found, from the arrays alone (the reader,
+:mod:`identify.records`, and the fit's preparation, :mod:`identify.prepare`, call these
+and act on what they return).
 
-* **Encoder slips** (:func:`encoder_slips`, :func:`correct_encoder`): an encoder that
-  drops (or gains) a few counts shifts every later θ1 by those counts. At constant
-  speed each sampling interval advances θ1 by nearly the same increment, so a slip is a
-  single increment that differs from the running median of its neighbours by more than
-  ENCODER_SLIP_COUNTS encoder counts (the count is the spacing of the increments' values
-  for a quantised θ1 column; for an unquantised one, ENCODER_SLIP_SIGMA robust sd): a
-  slip of ≥ 3 counts is always found, of 2 counts about half the time (the increments
-  themselves differ by one count), of 1 count never (it is within the encoder's own
-  resolution, 0.09° at 4096 counts/rev). The lost angle is added back to every later
-  sample; more than MAX_SLIPS_ANY slips and more than MAX_SLIP_FRACTION of the increments
-  is an error (the encoder is broken, the record is not usable).
-* **Electrical spikes** in a measured channel: single samples far off the signal.
-  Before the fit (:func:`data_spikes`, α and M_d only): a sample whose distance from the
-  mean of its two neighbours exceeds SPIKE_SIGMA_DATA noise sd while the neighbours agree
-  with each other — physically impossible for the shaft's tilt and the 25 Hz-filtered
-  torque. ÿ3 is not screened from the data (a real impact can be one sample wide). After
-  the fit (:func:`residual_outliers`, all channels): a sample whose weighted residual
-  exceeds OUTLIER_SIGMA (and OUTLIER_SIGMA robust sd of all residuals) is masked and the
-  fit's last stage is repeated; for Gaussian noise P(|r| > 8) ≈ 1e-15 per sample, so a
-  good fit rejects nothing real.
+* **Encoder slips** (:func:`encoder_slips`): an encoder that drops or gains a few counts
+  shifts every later θ1 by whole counts, forwards or backwards (a drop larger than one
+  sample's advance makes θ1 step back). The crank turns at constant speed, so
+  φ = θ1 − ω̂t follows a smooth trend and a slip is a step in it. A candidate is an
+  increment of θ1 that differs from the advance the local speed gives (the slope of θ1
+  over ±SLIP_WINDOW samples) by more than ENCODER_SLIP_COUNTS counts; its size is the
+  step of a straight line with a jump fitted to φ over up to SLIP_WINDOW samples on each
+  side (one slope: the trend), in counts. It is a slip when that is within
+  SLIP_WHOLE_TOL of a whole, non-zero number of counts, at most MAX_SLIP_REV of a
+  revolution, and each side has at least SLIP_MIN_SIDE samples (θ1 off at one sample and
+  back is a glitch, not a slip). The count is 2π / the sidecar's
+  ``encoder_counts_per_rev``, else the θ1 column's quantum (:func:`encoder_quantum`).
+  Found: every slip of ≥ 3 counts, most of the 2-count ones; a 1-count slip is within
+  the encoder's own resolution (0.09° at 4096 counts/rev) and left alone. An
+  unquantised θ1 without a stated count: a step above ENCODER_SLIP_SIGMA robust sd of
+  the increments' deviations (and ENCODER_SLIP_MIN_RAD) is undone as measured.
+* **Spikes** (:func:`data_spikes`): a sample whose distance from the mean of its two
+  neighbours exceeds SPIKE_SIGMA_DATA noise sd while the neighbours agree with each
+  other. In α (the shaft's tilt) and M_d (a drive torque) that is physically impossible,
+  so the sample is masked. In ÿ3 a real impact can be one sample wide and look the same,
+  so there it is only *held out* (SUSPECT_CHANNELS): not fitted, and judged after the fit
+  by the model, which knows where the impacts are.
+* **Residual outliers** (:func:`residual_outliers`): after the fit, a sample whose
+  weighted residual exceeds OUTLIER_SIGMA (and OUTLIER_SIGMA robust sd of all residuals)
+  is a spike; a held-out sample within it is real and goes back into the fit. For
+  Gaussian noise P(|r| > 8) ≈ 1e-15 per sample, so a good fit rejects nothing real.
 
-Masked samples (NaN) carry weight 0 in the residuals (identify.prepare).
+Masked samples (NaN) carry weight 0 in the residuals (:mod:`identify.prepare`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from .records import MeasuredTrace, TraceError
+__all__ = [
+    "DATA_SCREENED",
+    "SUSPECT_CHANNELS",
+    "FaultReport",
+    "data_spikes",
+    "encoder_quantum",
+    "encoder_slips",
+    "residual_outliers",
+    "too_many_slips",
+    "undo_slips",
+]
 
 ENCODER_SLIP_COUNTS = 1.5
 ENCODER_SLIP_SIGMA = 8.0
-#: a slip smaller than this is left alone (0.006°: a phase error far below anything a fit
-#: sees; also above the printing noise of a θ1 column written with 7 digits)
+#: a step smaller than this is left alone in an unquantised θ1 (0.006°: a phase error
+#: far below anything a fit sees; above the printing noise of a θ1 written with 7 digits)
 ENCODER_SLIP_MIN_RAD = 1e-4
+#: samples on each side of a candidate that the step's line fit uses, at most / at least
+SLIP_WINDOW = 32
+SLIP_MIN_SIDE = 4
+#: a step within this many counts of a whole number of counts is a slip: the line fit
+#: over 2 × 32 samples of a quantised θ1 gives the step to ~0.12 counts (1 sd)
+SLIP_WHOLE_TOL = 0.35
+#: the largest slip: 1/64 revolution (64 counts of 4096); more is not an encoder that
+#: lost counts (a wrapped angle drops by a whole revolution and is refused)
+MAX_SLIP_REV = 1.0 / 64.0
 MAX_SLIP_FRACTION = 0.01
 MAX_SLIPS_ANY = 5  # a few slips are fine in any record, however short
 SPIKE_SIGMA_DATA = 20.0
 OUTLIER_SIGMA = 8.0
-#: channels screened from the data alone (smooth by physics or by their filter)
+#: channels screened from the data alone (smooth by physics or by their filter): a spike
+#: found there is masked
 DATA_SCREENED = ("alpha", "Md")
+#: channels where a spike and a real impact look alike in the data: held out of the fit
+#: and judged by the fitted model
+SUSPECT_CHANNELS = ("y3_ddot",)
 
 
 @dataclass
 class FaultReport:
-    """What screening found in one record."""
+    """What screening and the fit found in one record.
 
-    encoder_slips: list[tuple[int, float]] = field(default_factory=list)  # (row, angle added, rad)
-    spikes_data: dict[str, int] = field(default_factory=dict)  # channel -> samples masked
-    outliers_fit: dict[str, int] = field(default_factory=dict)  # channel -> samples masked
+    Attributes:
+        encoder_slips: [(sample k, angle added to θ1[k:], rad)].
+        counts_per_rev: the encoder's counts per revolution used (None: unquantised θ1).
+        slip_times_s: t_s of each slip's sample.
+        missing_rows: [(sample k, rows missing before it)]: gaps in t_s, filled with
+            masked samples.
+        spikes_data: channel -> samples masked as spikes before the fit (and, for the
+            held-out channels, confirmed by the fit).
+        outliers_fit: channel -> samples masked as outliers after the fit.
+        kept_after_fit: channel -> held-out samples the fitted model explains (real
+            impacts: fitted again).
+    """
+
+    encoder_slips: list[tuple[int, float]] = field(default_factory=list)
+    counts_per_rev: int | None = None
+    slip_times_s: list[float] = field(default_factory=list)
+    missing_rows: list[tuple[int, int]] = field(default_factory=list)
+    spikes_data: dict[str, int] = field(default_factory=dict)
+    outliers_fit: dict[str, int] = field(default_factory=dict)
+    kept_after_fit: dict[str, int] = field(default_factory=dict)
 
     @property
     def rejected(self) -> int:
+        """Samples not fitted because of a fault (spikes and outliers)."""
         return sum(self.spikes_data.values()) + sum(self.outliers_fit.values())
 
     def to_dict(self) -> dict:
+        """JSON-ready: counts per channel, the slips (sample, t_s, counts) and gaps."""
+        q = None if self.counts_per_rev is None else 2.0 * math.pi / self.counts_per_rev
         return {
             "encoder_slips": len(self.encoder_slips),
             "encoder_angle_restored_rad": float(sum(a for _, a in self.encoder_slips)),
+            "encoder_counts_per_rev": self.counts_per_rev,
+            "slips": [
+                {
+                    "sample": int(k),
+                    "t_s": float(t),
+                    "angle_rad": float(a),
+                    "counts": None if q is None else int(round(a / q)),
+                }
+                for (k, a), t in zip(self.encoder_slips, self.slip_times_s)
+            ],
+            "missing_rows": int(sum(m for _, m in self.missing_rows)),
+            "gaps": [{"sample": int(k), "rows": int(m)} for k, m in self.missing_rows],
             "spikes_before_fit": dict(self.spikes_data),
             "outliers_after_fit": dict(self.outliers_fit),
+            "kept_after_fit": dict(self.kept_after_fit),
             "rejected_samples": self.rejected,
         }
-
-
-def _running_median(x, half=4):
-    n = len(x)
-    pad = np.pad(x, half, mode="edge")
-    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1)
-    return np.median(win, axis=1)[:n]
 
 
 def encoder_quantum(theta1) -> float:
@@ -90,54 +147,100 @@ def encoder_quantum(theta1) -> float:
     return float(np.min(np.diff(levels)))
 
 
-def encoder_slips(theta1) -> list[tuple[int, float]]:
-    """[(k, angle)]: sample k (0-based) follows an increment off by `angle` rad (> 0:
-    counts were lost, so `angle` must be added to θ1[k:]) — see the module docstring."""
+def _count(theta1, counts_per_rev) -> tuple[float, int | None]:
+    """(one count in rad, counts per revolution or None): the stated count, else the
+    column's quantum (snapped to 2π/N when within 1e-3 of a whole N)."""
+    if counts_per_rev:
+        return 2.0 * math.pi / counts_per_rev, int(counts_per_rev)
+    q = encoder_quantum(theta1)
+    if q <= 0:
+        return 0.0, None
+    n = 2.0 * math.pi / q
+    if abs(n - round(n)) <= 1e-3 * n:
+        return 2.0 * math.pi / round(n), int(round(n))
+    return q, None
+
+
+def _step_at(phi, t, k, lo, hi) -> float | None:
+    """The jump of φ at sample k: a line with one slope and a step fitted to φ[lo:hi]
+    (k in (lo, hi)); None when a side has fewer than SLIP_MIN_SIDE samples."""
+    if k - lo < SLIP_MIN_SIDE or hi - k < SLIP_MIN_SIDE:
+        return None
+    tt = t[lo:hi] - t[k]
+    after = (np.arange(lo, hi) >= k).astype(float)
+    A = np.stack([np.ones_like(tt), tt, after], axis=1)
+    coef = np.linalg.lstsq(A, phi[lo:hi], rcond=None)[0]
+    return float(coef[2])
+
+
+def encoder_slips(theta1, t=None, *, counts_per_rev: int | None = None):
+    """The encoder slips of a θ1 column (see the module docstring).
+
+    Args:
+        theta1: (N,) the encoder's unwrapped crank angle, rad.
+        t: (N,) sample times, s (may have gaps); None: evenly spaced.
+        counts_per_rev: the encoder's counts per revolution (None: from the column).
+
+    Returns:
+        (slips, counts): slips [(k, angle)]: sample k follows a slip; `angle` rad (> 0:
+        counts were lost) must be added to θ1[k:]; counts: the counts per revolution
+        used, or None (unquantised θ1).
+    """
     th = np.asarray(theta1, float)
+    n = th.size
+    t = np.arange(n, dtype=float) if t is None else np.asarray(t, float)
+    q, counts = _count(th, counts_per_rev)
+    if n < 2 * SLIP_MIN_SIDE:
+        return [], counts
+    dt = np.diff(t)
     d = np.diff(th)
-    if d.size < 5:
-        return []
-    dev = _running_median(d) - d
-    q = encoder_quantum(th)
-    s = 1.4826 * float(np.median(np.abs(dev - np.median(dev))))
-    thr = max(ENCODER_SLIP_COUNTS * q, ENCODER_SLIP_SIGMA * s, ENCODER_SLIP_MIN_RAD)
-    ks = [int(i) + 1 for i in np.flatnonzero(np.abs(dev) > thr)]
-    # the angle lost at each slip: the step of φ = θ1 − (mean increment)·k between the
-    # samples before and after it (means over up to 20 samples average the quantisation
-    # out), rounded to whole counts
-    normal = np.ones(d.size, bool)
-    normal[[k - 1 for k in ks]] = False
-    phi = th - float(np.mean(d[normal])) * np.arange(th.size)
+    # the local speed: θ1's slope over ±SLIP_WINDOW samples (a slip inside moves it by
+    # its size / the window: a tenth of a count for 3 counts)
+    idx = np.arange(n - 1)
+    a = np.clip(idx - SLIP_WINDOW, 0, n - 1)
+    b = np.clip(idx + 1 + SLIP_WINDOW, 0, n - 1)
+    speed = (th[b] - th[a]) / (t[b] - t[a])
+    dev = d - speed * dt
+    if q > 0:
+        thr = ENCODER_SLIP_COUNTS * q
+    else:
+        s = 1.4826 * float(np.median(np.abs(dev - np.median(dev))))
+        thr = max(ENCODER_SLIP_SIGMA * s, ENCODER_SLIP_MIN_RAD)
+    cand = [int(i) + 1 for i in np.flatnonzero(np.abs(dev) > thr)]
+    if not cand:
+        return [], counts
+    normal = np.ones(n - 1, bool)
+    normal[[k - 1 for k in cand]] = False
+    omega = float(np.median(d[normal] / dt[normal])) if normal.any() else 0.0
+    phi = th - omega * (t - t[0])
+    edges = [0] + cand + [n]
     out = []
-    edges = [0] + ks + [th.size]
-    for j, k in enumerate(ks):
-        w_before = min(20, k - edges[j])
-        w_after = min(20, edges[j + 2] - k)
-        step = float(np.mean(phi[k - w_before : k]) - np.mean(phi[k : k + w_after]))
-        angle = float(np.round(step / q) * q) if q > 0 else step
-        if angle != 0.0:
-            out.append((k, angle))
-    return out
+    for j, k in enumerate(cand):
+        lo, hi = max(edges[j], k - SLIP_WINDOW), min(edges[j + 2], k + SLIP_WINDOW)
+        step = _step_at(phi, t, k, lo, hi)
+        if step is None or abs(step) > MAX_SLIP_REV * 2.0 * math.pi:
+            continue
+        if q > 0:
+            m = round(-step / q)
+            if m != 0 and abs(-step / q - m) <= SLIP_WHOLE_TOL:
+                out.append((k, m * q))
+        elif abs(step) > thr:
+            out.append((k, -step))
+    return out, counts
 
 
-def correct_encoder(trace: MeasuredTrace) -> tuple[MeasuredTrace, list[tuple[int, float]]]:
-    """The record with its encoder slips undone (θ1 restored), and the slips. Raises
-    TraceError (naming file, row, column) when more than MAX_SLIPS_ANY and more than
-    MAX_SLIP_FRACTION of the increments slip."""
-    slips = encoder_slips(trace.theta1)
-    if not slips:
-        return trace, []
-    if len(slips) > max(MAX_SLIPS_ANY, MAX_SLIP_FRACTION * (trace.n - 1)):
-        k = slips[0][0]
-        raise TraceError(
-            f"{trace.path}: row {k + 2}, column 'theta1_rad': the encoder slips at "
-            f"{len(slips)} of {trace.n - 1} samples (more than "
-            f"{MAX_SLIPS_ANY} and {100 * MAX_SLIP_FRACTION:g}%): the crank angle is not usable"
-        )
-    th = np.array(trace.theta1, float)
+def undo_slips(theta1, slips) -> np.ndarray:
+    """θ1 (N,) with each slip's angle added back to every later sample."""
+    th = np.array(theta1, float)
     for k, angle in slips:
         th[k:] += angle
-    return replace(trace, theta1=th), slips
+    return th
+
+
+def too_many_slips(n_slips: int, n: int) -> bool:
+    """More than MAX_SLIPS_ANY slips and more than MAX_SLIP_FRACTION of the n − 1
+    increments: the encoder is broken, the crank angle not usable."""
+    return n_slips > max(MAX_SLIPS_ANY, MAX_SLIP_FRACTION * (n - 1))
 
 
 def data_spikes(x, sigma, threshold=SPIKE_SIGMA_DATA) -> np.ndarray:
@@ -158,33 +261,6 @@ def data_spikes(x, sigma, threshold=SPIKE_SIGMA_DATA) -> np.ndarray:
     return flag & np.isfinite(x)
 
 
-def screen(trace: MeasuredTrace, noise_std: dict) -> tuple[MeasuredTrace, FaultReport]:
-    """Before the fit: undo encoder slips, mask data spikes in α and M_d (set to NaN).
-
-    Args:
-        trace: the record.
-        noise_std: channel -> sd (SI) for the channels the record has.
-
-    Returns:
-        (the screened record, its FaultReport).
-
-    Raises:
-        TraceError: the encoder slips too often to be usable.
-    """
-    trace, slips = correct_encoder(trace)
-    report = FaultReport(encoder_slips=slips)
-    channels = dict(trace.channels)
-    for c in DATA_SCREENED:
-        if c in channels and c in noise_std:
-            flag = data_spikes(channels[c], noise_std[c])
-            if flag.any():
-                x = np.array(channels[c], float)
-                x[flag] = np.nan
-                channels[c] = x
-            report.spikes_data[c] = int(flag.sum())
-    return replace(trace, channels=channels), report
-
-
 def residual_outliers(r, mask, threshold=OUTLIER_SIGMA) -> np.ndarray:
     """(3, N) bool: samples (currently fitted, mask True) whose weighted residual r (3, N)
     exceeds `threshold` and `threshold` robust sd of the fitted residuals."""
@@ -196,14 +272,3 @@ def residual_outliers(r, mask, threshold=OUTLIER_SIGMA) -> np.ndarray:
     s = 1.4826 * float(np.median(np.abs(ru - np.median(ru))))
     lim = threshold * max(1.0, s)
     return used & (np.abs(r) > lim)
-
-
-__all__ = [
-    "FaultReport",
-    "correct_encoder",
-    "data_spikes",
-    "encoder_quantum",
-    "encoder_slips",
-    "residual_outliers",
-    "screen",
-]

@@ -82,9 +82,10 @@ def fit_runup(
     2. the optimizer over the shortest window from each start; the best continues.
     3. the optimizer over each longer window and finally the whole records, each from the
        last optimum (L-BFGS carries its memory along).
-    4. (reject_outliers) samples whose residual at the optimum is an outlier
-       (identify.faults.residual_outliers) are masked and the last stage is repeated
-       from the optimum, at most max_rejection_passes times.
+    4. (reject_outliers) the held-out samples are judged and samples whose residual at
+       the optimum is an outlier are masked (identify.prepare.reject_outliers); if that
+       changed the fitted samples the last stage is repeated from the optimum, at most
+       max_rejection_passes times.
 
     Args:
         traces: run-up records.
@@ -93,7 +94,7 @@ def fit_runup(
         max_iter: optimizer iterations per stage.
         progress: a progress callback (identify.optimize.text_progress) or None.
         noise_std: {channel: σ} overriding the sidecars'.
-        screen: screen each record for rig faults first (identify.faults.screen).
+        screen: screen each record for rig faults first (identify.prepare.screen).
         windows_s: the window sequence, s.
         lattice: score the start lattice first.
         n_refine: lattice points the optimizer starts from.
@@ -157,7 +158,7 @@ def fit_runup(
         total_it += it
         stages.append((w if w else longest, it, c))
     for _ in range(max_rejection_passes if reject_outliers else 0):
-        if not P.reject_outliers(problem.records, r, reports):
+        if not P.reject_outliers(problem, z, r, reports):
             break
         z, r, J, c, it, conv = run(z, None, "after rejection", carry, 0.05)
         total_it += it

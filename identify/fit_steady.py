@@ -18,6 +18,8 @@ import sys
 import numpy as np
 
 from . import coords as C
+from . import faults as FA
+from . import prepare as P
 from .optimize import cost, levenberg_marquardt
 from .prepare import prepare, screen_records
 from .problem import Problem
@@ -92,9 +94,14 @@ def fit_quasi_steady(
     force_method: str | None = None,
     problem: Problem | None = None,
     scan_start: bool = True,
+    reject_outliers: bool = True,
+    max_rejection_passes: int = 2,
 ) -> dict:
     """The quasi-steady strategy (called by :func:`identify.fit`, which validates):
-    start scan, then LM from the first start's best scan point.
+    start scan, then LM from the first start's best scan point; then the held-out
+    samples are judged and outliers rejected (identify.prepare.reject_outliers) and, if
+    that changed the fitted samples, LM again from the optimum (at most
+    max_rejection_passes times).
 
     Args:
         traces: quasi-steady records.
@@ -108,14 +115,15 @@ def fit_quasi_steady(
         force_method: "statistics" for every record (None: chosen per record).
         problem: a problem built already (its orbit states are reused; no screening).
         scan_start: scan z_K from the start first.
+        reject_outliers: judge held-out samples and reject outliers after the fit.
+        max_rejection_passes: rejection passes at most.
 
     Returns:
         The fields of the FitResult this strategy decides.
     """
-    reports = []
+    reports = [FA.FaultReport() for _ in traces]
     if screen and problem is None:
-        traces, reps = screen_records(traces, noise_std)
-        reports = [rep.to_dict() for rep in reps]
+        traces, reports = screen_records(traces, noise_std)
     problem = problem or quasi_steady_problem(traces, cfg=cfg, noise_std=noise_std, force_method=force_method)
     z0 = C.from_physical(*starts[0])
     history: list[dict] = []
@@ -138,19 +146,32 @@ def fit_quasi_steady(
     if progress:
         sys.stderr.write("\n")
     r, J = problem.evaluate(z, exact=True)
+    stages = [(float("nan"), it, 0.5 * float(r @ r))]
+    for _ in range(max_rejection_passes if reject_outliers else 0):
+        if not P.reject_outliers(problem, z, r, reports):
+            break
+        z, r, J, c, more, conv = levenberg_marquardt(
+            problem, z, max_iter=max_iter, history=history, progress=progress, tag="after rejection"
+        )
+        if progress:
+            sys.stderr.write("\n")
+        r, J = problem.evaluate(z, exact=True)
+        it += more
+        stages.append((float("nan"), more, 0.5 * float(r @ r)))
     used = problem.used()
     return dict(
         z=np.asarray(z),
         loss=0.5 * float(r @ r),
         iterations=it,
         history=history,
-        stages=[(float("nan"), it, 0.5 * float(r @ r))],
+        stages=stages,
         starts=[{"K0": starts[0][0], "mu0": starts[0][1], "scan": scan}],
         jacobian=J[used],
         residuals=r[used],
         converged=conv,
         problem=problem,
-        faults=reports,
+        masked=[rec.masked_counts() for rec in problem.records],
+        faults=[rep.to_dict() for rep in reports],
     )
 
 

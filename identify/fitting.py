@@ -80,7 +80,7 @@ class FitResult:
         lattice: {"points", "best_loss"} of the run-up start lattice.
         optimizer: "lbfgs" (optax) or "lm" (optimistix).
         evaluations: {"residuals": n (no Jacobian), "jacobian": n (r and J)}.
-        masked: per run-up record, samples masked per channel.
+        masked: per record, samples not fitted per channel.
         faults: per record, identify.faults.FaultReport.to_dict().
     """
 
@@ -147,11 +147,11 @@ def fit(
         max_iter: optimizer iterations per stage.
         progress: a progress callback (identify.optimize.text_progress) or None.
         noise_std: {channel: σ} overriding the sidecars'.
-        screen: screen each record for rig faults first (identify.faults.screen).
+        screen: screen each record for rig faults first (identify.prepare.screen).
         **options: options of the kind's strategy (:func:`identify.fit_runup.fit_runup`:
             windows_s, lattice, n_refine, model, reject_outliers, max_rejection_passes;
             :func:`identify.fit_steady.fit_quasi_steady`: cfg, force_method, problem,
-            scan_start).
+            scan_start, reject_outliers, max_rejection_passes).
 
     Returns:
         FitResult.

@@ -1,20 +1,24 @@
 """A record prepared for a fit, the one path every record model takes: its noise std
 (the sidecar's, else estimated), screening for rig faults, the measured channels as
-arrays with a mask, and, after a fit, the rejection of outlying samples.
+arrays with a mask, and, after a fit, the judgement of held-out samples and the
+rejection of outlying ones.
 
-A channel the record lacks, and a sample that is NaN (a dropout, or a spike rejected
-by :mod:`identify.faults`), has weight 0: it is not fitted.
+A channel the record lacks, a sample that is NaN (a dropout, a missing row put back by
+the reader, or a spike masked by :func:`screen`) and a held-out sample (a possible spike
+in ÿ3, where a real impact looks the same) have weight 0: they are not fitted. After the
+fit, :func:`reject_outliers` puts back the held-out samples the fitted model explains,
+masks the ones it does not and any other outlier, and says whether to refit.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from . import faults as FA
-from .records import CHANNELS, MeasuredTrace
+from .records import CHANNELS, MeasuredTrace, restore_encoder
 
 __all__ = [
     "ESTIMATED",
@@ -24,6 +28,7 @@ __all__ = [
     "noise_std",
     "prepare",
     "reject_outliers",
+    "screen",
     "screen_records",
 ]
 
@@ -79,10 +84,12 @@ class PreparedRecord:
     Attributes:
         trace: the record.
         measured: (3, N) channels in CHANNELS order, 0 where not fitted.
-        mask: (3, N) bool, True where a sample is fitted (present channel, not NaN);
-            outlier rejection clears entries.
+        mask: (3, N) bool, True where a sample is fitted (present channel, not NaN,
+            not held out); outlier rejection clears entries.
         sigma: (3,) noise std per channel (1.0 for an absent one).
         noise_source: SIDECAR or ESTIMATED.
+        held_out: (3, N) bool, samples kept in `measured` but not fitted until the
+            fitted model judges them (:func:`reject_outliers`).
     """
 
     trace: MeasuredTrace
@@ -90,6 +97,7 @@ class PreparedRecord:
     mask: np.ndarray
     sigma: np.ndarray
     noise_source: str
+    held_out: np.ndarray
 
     @property
     def weight(self) -> np.ndarray:
@@ -109,7 +117,7 @@ def prepare(trace: MeasuredTrace, given_noise: dict | None = None) -> PreparedRe
     """The record's arrays for its residuals (see :class:`PreparedRecord`).
 
     Args:
-        trace: the record (screened already, if it is to be).
+        trace: the record (screened already, if it is to be: its ``held_out``).
         given_noise: {channel: σ} overriding the sidecar's.
 
     Returns:
@@ -122,14 +130,59 @@ def prepare(trace: MeasuredTrace, given_noise: dict | None = None) -> PreparedRe
             for c in CHANNELS
         ]
     )
-    mask = np.isfinite(raw)
+    finite = np.isfinite(raw)
+    held = np.stack([np.asarray(trace.held_out.get(c, np.zeros(trace.n, bool)), bool) for c in CHANNELS])
+    held &= finite
     sigma = np.array([std.get(c, 1.0) for c in CHANNELS])
-    return PreparedRecord(trace, np.where(mask, raw, 0.0), mask, sigma, source)
+    return PreparedRecord(trace, np.where(finite, raw, 0.0), finite & ~held, sigma, source, held)
+
+
+def screen(trace: MeasuredTrace, noise_std: dict) -> tuple[MeasuredTrace, FA.FaultReport]:
+    """Before the fit: encoder slips undone (a record read from a file had them undone
+    by the reader; both are reported), spikes in α and M_d masked (NaN), possible spikes
+    in ÿ3 held out (:mod:`identify.faults`).
+
+    Args:
+        trace: the record.
+        noise_std: channel -> sd (SI) for the channels the record has.
+
+    Returns:
+        (the screened record, its FaultReport).
+
+    Raises:
+        TraceError: the encoder slips too often to be usable.
+    """
+    theta1, slips, counts = restore_encoder(trace.path, trace.t, trace.theta1, trace.sidecar)
+    slips = list(trace.encoder_slips) + slips
+    counts = trace.encoder_counts if counts is None else counts
+    report = FA.FaultReport(
+        encoder_slips=slips,
+        counts_per_rev=counts,
+        slip_times_s=[float(trace.t[k]) for k, _ in slips],
+        missing_rows=list(trace.gaps),
+    )
+    channels = dict(trace.channels)
+    held = {}
+    for c in FA.DATA_SCREENED + FA.SUSPECT_CHANNELS:
+        if c not in channels or c not in noise_std:
+            continue
+        flag = FA.data_spikes(channels[c], noise_std[c])
+        report.spikes_data[c] = int(flag.sum())
+        if c in FA.SUSPECT_CHANNELS:
+            held[c] = flag
+        elif flag.any():
+            x = np.array(channels[c], float)
+            x[flag] = np.nan
+            channels[c] = x
+    screened = replace(
+        trace, theta1=theta1, channels=channels, encoder_slips=slips, encoder_counts=counts, held_out=held
+    )
+    return screened, report
 
 
 def screen_records(traces, given_noise: dict | None = None):
-    """:func:`identify.faults.screen` on every record with its noise std (the sidecar's,
-    else estimated): encoder slips undone, data spikes in α and M_d masked.
+    """:func:`screen` on every record with its noise std (the sidecar's, else
+    estimated).
 
     Args:
         traces: records.
@@ -141,35 +194,56 @@ def screen_records(traces, given_noise: dict | None = None):
     out, reports = [], []
     for tr in traces:
         std = {**estimate_noise(tr), **dict(given_noise or tr.noise_std or {})}
-        tr, rep = FA.screen(tr, std)
+        tr, rep = screen(tr, std)
         out.append(tr)
         reports.append(rep)
     return out, reports
 
 
-def reject_outliers(records: list[PreparedRecord], r, reports) -> bool:
-    """Mask the samples whose weighted residual is an outlier
-    (:func:`identify.faults.residual_outliers`) and count them in each record's report.
+def reject_outliers(problem, z, r, reports) -> bool:
+    """After a fit at z: judge the held-out samples and reject outliers, per record.
+
+    A record model with pointwise residuals is evaluated once more with its held-out
+    samples included (only when it has any); a held-out sample whose weighted residual
+    is not an outlier (:func:`identify.faults.residual_outliers`) is real (an impact the
+    model has) and is fitted again (``kept_after_fit``), one that is stays masked
+    (``spikes_before_fit``), and any other outlier is masked (``outliers_after_fit``).
+    A model without pointwise residuals (cycle statistics, which use every sample)
+    keeps its held-out samples.
 
     Args:
-        records: the prepared records of a run-up fit (their masks are updated).
-        r: all records' (3, N) residuals flattened and stacked, as Problem.evaluate
-            returns them.
+        problem: the fitted Problem (its records' masks are updated).
+        z: (2,) the optimum.
+        r: the stacked residuals at z (Problem.evaluate).
         reports: one FaultReport per record.
 
     Returns:
-        True if any sample was masked (the caller refits).
+        True if the fitted samples changed (the caller refits).
     """
-    found = False
-    start = 0
-    for rec, rep in zip(records, reports):
-        size = rec.mask.size
-        flag = FA.residual_outliers(r[start : start + size].reshape(rec.mask.shape), rec.mask)
-        start += size
-        if flag.any():
-            found = True
-            rec.mask &= ~flag
-            for i, ch in enumerate(CHANNELS):
-                if flag[i].any():
-                    rep.outliers_fit[ch] = rep.outliers_fit.get(ch, 0) + int(flag[i].sum())
-    return found
+    changed = False
+    for m, (a, b), rep in zip(problem.models, problem.blocks(), reports):
+        rec = m.record
+        held = rec.held_out.copy()
+        rec.held_out[:] = False
+        rec.mask |= held
+        if b - a != rec.mask.size:  # no pointwise residuals: nothing judges a sample
+            _move(rep.spikes_data, rep.kept_after_fit, held)
+            continue
+        rr = np.asarray(m.residuals(z) if held.any() else r[a:b]).reshape(rec.mask.shape)
+        flag = FA.residual_outliers(rr, rec.mask)
+        rec.mask &= ~flag
+        _move(rep.spikes_data, rep.kept_after_fit, held & ~flag)
+        for i, ch in enumerate(CHANNELS):
+            if (flag[i] & ~held[i]).any():
+                rep.outliers_fit[ch] = rep.outliers_fit.get(ch, 0) + int((flag[i] & ~held[i]).sum())
+        changed = changed or bool((held & ~flag).any() or (flag & ~held).any())
+    return changed
+
+
+def _move(found: dict, kept: dict, flags) -> None:
+    """Count flagged samples per channel out of `found` and into `kept`."""
+    for i, ch in enumerate(CHANNELS):
+        k = int(flags[i].sum())
+        if k:
+            found[ch] -= k
+            kept[ch] = kept.get(ch, 0) + k

@@ -18,11 +18,20 @@ accepted. A measured cell that is empty or ``nan`` is a **masked sample** (a dro
 it is not fitted; a channel that is masked everywhere is an error. ``t_s`` and
 ``theta1_rad`` must be complete.
 
+Rig faults the reader repairs (MODEL.md; :mod:`identify.faults` finds them, the
+:class:`MeasuredTrace` records what was done): **missing rows** (a step in t of a whole
+number k ≥ 2 of sampling intervals) are put back as masked samples (θ1 interpolated), so
+the record stays on one even grid; **encoder slips** (θ1 shifted by whole counts,
+forwards or backwards; the optional sidecar integer ``encoder_counts_per_rev`` gives
+the count, else the column's quantisation) are undone *before* θ1 is checked.
+
 Checks (each a :class:`TraceError`, an :class:`tbsjax.InputError`, whose one-line
 message names the file, and the row (1 = header line) and column where it applies):
-columns and units; numbers; t strictly increasing, evenly sampled, without gaps; θ1
-never decreasing; a record without ``start`` spanning at least one crank cycle; the
-crank speed over each cycle within RPM_DRIFT_RTOL of the sidecar's rpm.
+columns and units; numbers; t strictly increasing and evenly sampled (jitter within
+SPACING_RTOL of the step; a gap a whole number of steps, shorter than the rows recorded);
+θ1 never decreasing once slips are undone; a record without ``start`` whose recorded rows
+span at least one crank cycle; the crank speed over each cycle within RPM_DRIFT_RTOL of
+the sidecar's rpm.
 """
 
 from __future__ import annotations
@@ -40,12 +49,15 @@ import tbsjax
 from tbsjax import InputError
 from tbsjax.io import atomic_outputs
 
+from . import faults as FA
+
 __all__ = [
     "CHANNELS",
     "REQUIRED",
     "MeasuredTrace",
     "TraceError",
     "read_trace",
+    "restore_encoder",
     "sidecar_path",
     "write_trace",
 ]
@@ -66,7 +78,7 @@ MIN_ROWS = 8
 #: relative tolerance on equal spacing of t and on sidecar/CSV agreement
 SPACING_RTOL = 1e-3
 RPM_RTOL = 0.01
-#: a step in t longer than this many sampling intervals is a gap (missing samples)
+#: a step in t longer than this many sampling intervals is a gap (missing rows)
 GAP_FACTOR = 1.5
 #: the crank speed over any one cycle (least-squares slope of θ1 over that cycle's rows)
 #: may differ from the sidecar's rpm by at most this fraction: a rig at constant speed
@@ -95,6 +107,13 @@ class MeasuredTrace:
         rpm: the crank speed, rpm (the sidecar's).
         sidecar: the JSON sidecar.
         extra: other ``name_unit`` columns (kept, not used).
+        encoder_slips: [(sample k, angle added to θ1[k:], rad)]: the slips undone.
+        encoder_counts: the encoder's counts per revolution those were counted in (None:
+            an unquantised θ1 without ``encoder_counts_per_rev``).
+        gaps: [(sample k, rows missing before it)]: missing rows put back as masked
+            samples (NaN in every channel, θ1 and t interpolated).
+        held_out: {channel: (N,) bool}: samples a screen holds out of the fit until the
+            fitted model judges them (identify.prepare.screen; empty when unscreened).
     """
 
     path: Path
@@ -105,6 +124,10 @@ class MeasuredTrace:
     rpm: float
     sidecar: dict = field(repr=False, default_factory=dict)
     extra: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
+    encoder_slips: list[tuple[int, float]] = field(repr=False, default_factory=list)
+    encoder_counts: int | None = field(repr=False, default=None)
+    gaps: list[tuple[int, int]] = field(repr=False, default_factory=list)
+    held_out: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -243,7 +266,11 @@ def _read_csv(path: Path):
     return header, data, [r for r, _ in body]
 
 
-def _check_time(path, t, row_nos):
+def _check_time(path, t, row_nos) -> list[tuple[int, int]]:
+    """Strictly increasing, evenly sampled t; returns the gaps [(row index k, rows
+    missing before it)]: a step of a whole number m ≥ 2 of the usual steps (within
+    SPACING_RTOL of one step) is m − 1 missing rows. Missing rows in all more than the
+    rows recorded, or a step off the grid, is an error."""
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0)
     if bad.size:
@@ -254,22 +281,91 @@ def _check_time(path, t, row_nos):
             f"{t[k - 1]:.9g} s); time must be strictly increasing"
         )
     step = float(np.median(dt))  # the rate most samples follow; the odd one is named
-    gaps = np.flatnonzero(dt > GAP_FACTOR * step)
-    if gaps.size:
-        k = gaps[0] + 1
-        raise TraceError(
-            f"{path}: row {row_nos[k]}, column 't_s': gap in time: "
-            f"{dt[k - 1]:.6g} s after {t[k - 1]:.9g} s (about "
-            f"{round(dt[k - 1] / step) - 1} samples missing at the usual step "
-            f"{step:.6g} s); a record must be evenly sampled without gaps"
-        )
-    uneven = np.flatnonzero(np.abs(dt - step) > SPACING_RTOL * step)
+    m = np.maximum(np.round(dt / step), 1.0)
+    uneven = np.flatnonzero(np.abs(dt - m * step) > SPACING_RTOL * step)
     if uneven.size:
         k = uneven[0] + 1
+        what = "a gap that is not a whole number of steps" if m[k - 1] > 1 else "uneven sampling"
         raise TraceError(
-            f"{path}: row {row_nos[k]}, column 't_s': uneven sampling (step "
+            f"{path}: row {row_nos[k]}, column 't_s': {what} (step "
             f"{dt[k - 1]:.6g} s, usual step {step:.6g} s); one sampling rate is required"
         )
+    gaps = [(int(i) + 1, int(m[i]) - 1) for i in np.flatnonzero(dt > GAP_FACTOR * step)]
+    missing = sum(g for _, g in gaps)
+    if missing > len(t):
+        k = gaps[0][0]
+        raise TraceError(
+            f"{path}: row {row_nos[k]}, column 't_s': gap in time: {dt[k - 1]:.6g} s after "
+            f"{t[k - 1]:.9g} s; {missing} rows missing in all at the usual step {step:.6g} s, "
+            f"more than the {len(t)} recorded (two records, not one)"
+        )
+    return gaps
+
+
+def _counts_per_rev(jpath, side) -> int | None:
+    """The sidecar's ``encoder_counts_per_rev`` (an integer ≥ 2), or None."""
+    v = side.get("encoder_counts_per_rev")
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v) or not 2 <= v <= 1e9:
+        raise TraceError(
+            f"{jpath}: key 'encoder_counts_per_rev': must be an integer in [2, 1e9] (the "
+            f"encoder's counts per revolution), got {v!r}"
+        )
+    return int(v)
+
+
+def restore_encoder(path, t, theta1, sidecar: dict, row_nos=None):
+    """θ1 with its encoder slips undone (:func:`identify.faults.encoder_slips`).
+
+    Args:
+        path: the record's file (for messages).
+        t: (N,) sample times, s (gaps allowed).
+        theta1: (N,) the encoder's angle, rad.
+        sidecar: the record's sidecar (its ``encoder_counts_per_rev``, if any).
+        row_nos: the CSV row of each sample (None: sample k is row k + 2).
+
+    Returns:
+        (θ1 (N,), slips [(k, angle)], counts per revolution or None).
+
+    Raises:
+        TraceError: a malformed ``encoder_counts_per_rev``, or slips at more than
+            MAX_SLIPS_ANY and MAX_SLIP_FRACTION of the increments (a broken encoder),
+            naming the row of the first.
+    """
+    counts = _counts_per_rev(sidecar_path(path), sidecar)
+    slips, counts = FA.encoder_slips(theta1, t, counts_per_rev=counts)
+    n = len(theta1)
+    if FA.too_many_slips(len(slips), n):
+        k = slips[0][0]
+        row = row_nos[k] if row_nos is not None else k + 2
+        raise TraceError(
+            f"{path}: row {row}, column 'theta1_rad': the encoder slips at "
+            f"{len(slips)} of {n - 1} samples (more than {FA.MAX_SLIPS_ANY} and "
+            f"{100 * FA.MAX_SLIP_FRACTION:g}%): the crank angle is not usable"
+        )
+    return FA.undo_slips(theta1, slips), slips, counts
+
+
+def _fill_gaps(t, theta1, cols: dict, gaps):
+    """Arrays on the full grid: each gap's missing rows put back, t and θ1 interpolated
+    linearly between the rows around it, every other column NaN there. Returns
+    (t, θ1, {name: column}, index in the full grid of each recorded row)."""
+    n = len(t)
+    shift = np.zeros(n, int)
+    for k, m in gaps:
+        shift[k:] += m
+    where = np.arange(n) + shift
+    full = n + int(shift[-1]) if n else 0
+    grid = np.arange(full, dtype=float)
+    t_full = np.interp(grid, where, t)
+    th_full = np.interp(grid, where, theta1)
+    out = {}
+    for name, x in cols.items():
+        y = np.full(full, np.nan)
+        y[where] = x
+        out[name] = y
+    return t_full, th_full, out, where
 
 
 def _check_speed(path, t, theta1, rpm, row_nos):
@@ -314,7 +410,9 @@ def sidecar_path(csv_path) -> Path:
 def read_trace(csv_path) -> MeasuredTrace:
     """Read and validate one trace CSV and its same-stem JSON sidecar.
 
-    Single NaN or empty cells of a measured channel are masked samples (not fitted).
+    Single NaN or empty cells of a measured channel are masked samples (not fitted);
+    missing rows are put back as masked samples and encoder slips undone (the module
+    docstring), both recorded in the MeasuredTrace.
 
     Args:
         csv_path: the CSV file.
@@ -327,17 +425,19 @@ def read_trace(csv_path) -> MeasuredTrace:
             missing t_s/theta1_rad or no measured channel, a wrong unit in the header
             (e.g. ``alpha_deg``), non-numeric or infinite cells, NaN in t_s or
             theta1_rad, a channel NaN everywhere, time that is not strictly increasing,
-            not evenly spaced or has gaps, a decreasing θ1, a missing or malformed
-            sidecar (``sensors`` included), a sidecar that does not match the CSV (rpm
-            against the slope of θ1, ``samples``, ``sample_rate_hz``), a record without
-            ``start`` shorter than one crank cycle, and a crank speed over any cycle more
-            than RPM_DRIFT_RTOL off the sidecar's rpm.
+            not evenly spaced, or with more rows missing than recorded, a θ1 that
+            decreases where no encoder slip explains it, a broken encoder, a missing or
+            malformed sidecar (``sensors`` and ``encoder_counts_per_rev`` included), a
+            sidecar that does not match the CSV (rpm against the slope of θ1,
+            ``samples``, ``sample_rate_hz``), a record without ``start`` whose rows span
+            less than one crank cycle, and a crank speed over any cycle more than
+            RPM_DRIFT_RTOL off the sidecar's rpm.
     """
     path = Path(csv_path)
     header, data, row_nos = _read_csv(path)
     col = {h: data[:, j] for j, h in enumerate(header)}
     t = col["t_s"]
-    _check_time(path, t, row_nos)
+    gaps = _check_time(path, t, row_nos)
 
     jpath = sidecar_path(path)
     try:
@@ -351,16 +451,18 @@ def read_trace(csv_path) -> MeasuredTrace:
     clearance_mm = _number(jpath, side, "clearance_mm", 0.0, 100.0, "mm")
     rpm = _number(jpath, side, "rpm", 0.0, 1.0e5, "rpm")
 
-    # The crank-angle column must turn at the sidecar's speed (constant-speed drive).
-    theta1 = col["theta1_rad"]
+    # Encoder slips undone first: a slip larger than one sample's advance makes θ1 step
+    # back, and the checks below are about the crank, not the encoder's lost counts.
+    theta1, slips, counts = restore_encoder(path, t, col["theta1_rad"], side, row_nos)
     back = np.flatnonzero(np.diff(theta1) < 0)
     if back.size:
         k = back[0] + 1
         raise TraceError(
             f"{path}: row {row_nos[k]}, column 'theta1_rad': crank angle decreases "
-            f"({theta1[k]:.9g} rad after {theta1[k - 1]:.9g} rad); the encoder's "
-            f"angle must be unwrapped and increasing"
+            f"({col['theta1_rad'][k]:.9g} rad after {col['theta1_rad'][k - 1]:.9g} rad); the "
+            f"encoder's angle must be unwrapped and increasing"
         )
+    # The crank-angle column must turn at the sidecar's speed (constant-speed drive).
     _check_speed(path, t, theta1, rpm, row_nos)  # per cycle, when it spans one (names rows)
     slope = np.polyfit(t - t[0], theta1, 1)[0] / tbsjax.RPM
     if not abs(slope - rpm) <= RPM_RTOL * rpm:
@@ -369,12 +471,13 @@ def read_trace(csv_path) -> MeasuredTrace:
             f"'theta1_rad', whose slope gives {slope:.6g} rpm"
         )
     n = len(t)
-    if "samples" in side and side["samples"] != n:
+    n_full = n + sum(m for _, m in gaps)
+    if "samples" in side and side["samples"] not in (n, n_full):
         raise TraceError(
             f"{jpath}: key 'samples' = {side['samples']!r} does not match "
             f"{path.name}, which has {n} data rows"
         )
-    fs = (n - 1) / (t[-1] - t[0])
+    fs = (n_full - 1) / (t[-1] - t[0])
     rate = side.get("sample_rate_hz")
     if rate is not None and not (isinstance(rate, (int, float)) and abs(rate - fs) <= RPM_RTOL * fs):
         raise TraceError(
@@ -399,11 +502,12 @@ def read_trace(csv_path) -> MeasuredTrace:
         except InputError as exc:
             raise TraceError(f"{jpath}: key 'sensors': {exc}") from None
     step = float(np.median(np.diff(t)))
-    cycles = n * step * rpm / 60.0  # n samples cover n sampling intervals
+    cycles = n * step * rpm / 60.0  # n recorded samples cover n sampling intervals
     if "start" not in side and cycles < 1.0 - 1e-6:
+        missing = f", {n_full - n} rows missing" if n_full > n else ""
         raise TraceError(
             f"{path}: row {row_nos[-1]}, column 't_s': too short: the record covers "
-            f"{cycles:.3g} crank cycles ({n} samples at {1 / step:.6g} Hz, {rpm:g} rpm); "
+            f"{cycles:.3g} crank cycles ({n} samples at {1 / step:.6g} Hz, {rpm:g} rpm{missing}); "
             f"a quasi-steady record needs at least one whole cycle (a run-up from a "
             f"known state says so with a sidecar 'start')"
         )
@@ -414,9 +518,23 @@ def read_trace(csv_path) -> MeasuredTrace:
                 f"{path}: rows {row_nos[0]}-{row_nos[-1]}, column {name!r}: every "
                 f"sample is NaN or empty (no data in this channel: drop the column)"
             )
-    channels = {c: col[REQUIRED[c]] for c in CHANNELS if REQUIRED[c] in col}
-    extra = {h: v for h, v in col.items() if h not in REQUIRED.values()}
-    return MeasuredTrace(path, t, theta1, channels, clearance_mm, rpm, side, extra)
+    others = {h: v for h, v in col.items() if h not in ALWAYS}
+    t, theta1, others, where = _fill_gaps(t, theta1, others, gaps)
+    channels = {c: others[REQUIRED[c]] for c in CHANNELS if REQUIRED[c] in others}
+    extra = {h: v for h, v in others.items() if h not in REQUIRED.values()}
+    return MeasuredTrace(
+        path,
+        t,
+        theta1,
+        channels,
+        clearance_mm,
+        rpm,
+        side,
+        extra,
+        encoder_slips=[(int(where[k]), a) for k, a in slips],
+        encoder_counts=counts,
+        gaps=[(int(where[k]), m) for k, m in gaps],
+    )
 
 
 def write_trace(

@@ -141,13 +141,9 @@ def table(out: dict) -> str:
         if out[name].get("reason"):
             lines.append(f"{name} not identifiable: {out[name]['reason']}")
     for f in out.get("faults", []):
-        if f.get("rejected_samples") or f.get("encoder_slips"):
-            lines.append(
-                f"{f['file']}: {f['rejected_samples']} samples rejected as spikes/outliers "
-                f"(before fit {sum(f['spikes_before_fit'].values())}, after fit "
-                f"{sum(f['outliers_after_fit'].values())}); {f['encoder_slips']} encoder "
-                f"slips undone ({f['encoder_angle_restored_rad']:+.4g} rad)"
-            )
+        line = _fault_line(f)
+        if line:
+            lines.append(line)
     lines.append(
         f"corr(ln K, ln mu) = {out['correlation_lnK_lnmu']:.3f}; loss {out['loss']:.6g} "
         f"(reduced chi2 {out['chi2_reduced']:.3f}, {out['n_residuals']} residuals); "
@@ -155,6 +151,39 @@ def table(out: dict) -> str:
         f"iterations in {out['seconds']:.1f} s"
     )
     return "\n".join(lines)
+
+
+_CHANNEL_NAMES = {"alpha": "α", "y3_ddot": "ÿ3", "Md": "M_d"}
+
+
+def _fault_line(f: dict) -> str | None:
+    """One line per record of what screening and the fit found (None: nothing)."""
+    before = {c: n for c, n in f.get("spikes_before_fit", {}).items() if n}
+    after = {c: n for c, n in f.get("outliers_after_fit", {}).items() if n}
+    kept = {c: n for c, n in f.get("kept_after_fit", {}).items() if n}
+    if not (before or after or kept or f.get("encoder_slips") or f.get("missing_rows")):
+        return None
+
+    def per(d):
+        return ", ".join(f"{_CHANNEL_NAMES.get(c, c)} {n}" for c, n in d.items()) or "0"
+
+    parts = [
+        f"{f['rejected_samples']} samples rejected as spikes/outliers (before fit {per(before)}; "
+        f"after fit {per(after)})"
+    ]
+    if kept:
+        parts.append(f"held out and kept (the model explains them) {per(kept)}")
+    slips = f.get("slips") or []
+    if f.get("encoder_slips"):
+        at = ", ".join(
+            f"t = {s['t_s']:.6g} s" + ("" if s["counts"] is None else f" {s['counts']:+d} counts")
+            for s in slips
+        )
+        of = f" of {f['encoder_counts_per_rev']}/rev" if f.get("encoder_counts_per_rev") else ""
+        parts.append(f"{f['encoder_slips']} encoder slips undone ({at}{of})")
+    if f.get("missing_rows"):
+        parts.append(f"{f['missing_rows']} missing rows masked")
+    return f"{f['file']}: " + "; ".join(parts)
 
 
 def fitted_channels(result):

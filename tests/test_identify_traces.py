@@ -100,12 +100,17 @@ def test_atomic_write_leaves_nothing_on_error(tmp_path):
             r"row 12, column 't_s': time not increasing \(0.01 s after 0.011 s\)",
         ),
         (
-            lambda L: L[:20] + L[21:],
-            r"row 21, column 't_s': gap in time: 0.002 s after 0.019 s \(about 1 samples missing",
-        ),
-        (
             lambda L: L[:20] + [L[20].replace(L[20].split(",")[0], "0.0203", 1)] + L[21:],
             r"row 21, column 't_s': uneven sampling",
+        ),
+        (
+            lambda L: L[:20] + [L[20].replace(L[20].split(",")[0], "0.0215", 1)] + L[22:],
+            r"row 21, column 't_s': a gap that is not a whole number of steps \(step 0.0025 s",
+        ),
+        (
+            lambda L: L[:5] + L[40:],
+            r"row 6, column 't_s': gap in time: 0.035 s after 0.005 s; 34 rows missing in all .*"
+            r"more than the 16 recorded",
         ),
         (lambda L: L[:3] + [L[3] + ",1"] + L[4:], r"row 4: has 6 cells, the header has 5"),
         (lambda L: L[:4], r"has 3 data rows, needs at least 8"),
@@ -270,8 +275,9 @@ def test_channel_subset_and_masked_samples(tmp_path):
 QS_RPM, QS_FS = 300.0, 200.0  # 40 samples per cycle
 
 
-def _write_qs(tmp_path, cycles=2.0, theta_fn=None, t_fn=None, name="qs.csv", **side):
-    """A quasi-steady record (no `start`) on a rig clock with an arbitrary origin."""
+def _write_qs(tmp_path, cycles=2.0, theta_fn=None, t_fn=None, name="qs.csv", drop=(), **side):
+    """A quasi-steady record (no `start`) on a rig clock with an arbitrary origin; the
+    samples `drop` are left out (missing rows)."""
     n = int(round(cycles * 60 / QS_RPM * QS_FS))
     t = 1234.5 + np.arange(n) / QS_FS
     theta1 = 500.0 + QS_RPM * tbsjax.RPM * (t - t[0])
@@ -280,6 +286,8 @@ def _write_qs(tmp_path, cycles=2.0, theta_fn=None, t_fn=None, name="qs.csv", **s
     if t_fn:
         t = t_fn(t)
     ch = {"alpha": 1e-3 * np.sin(theta1), "y3_ddot": np.cos(theta1), "Md": 0.1 + 0.01 * np.sin(theta1)}
+    keep = np.setdiff1d(np.arange(n), drop)
+    t, theta1, ch = t[keep], theta1[keep], {c: x[keep] for c, x in ch.items()}
     write_trace(
         tmp_path / name,
         t=t,
@@ -317,8 +325,9 @@ def _drift(frac):
     [
         (dict(cycles=0.9), r"row 37, column 't_s': too short: the record covers 0.9 crank cycles"),
         (
-            dict(t_fn=lambda t: np.where(np.arange(t.size) >= 50, t + 3 / QS_FS, t)),
-            r"row 52, column 't_s': gap in time: 0.02 s after .* \(about 3 samples missing",
+            dict(cycles=1.1, drop=np.arange(20, 26)),
+            r"row 39, column 't_s': too short: the record covers 0.95 crank cycles \(38 samples "
+            r"at 200 Hz, 300 rpm, 6 rows missing\)",
         ),
         (
             dict(theta_fn=lambda t, th: np.where(np.arange(t.size) == 30, th - 0.2, th)),
@@ -337,6 +346,22 @@ def test_quasi_steady_record_errors(tmp_path, kw, pattern):
     with pytest.raises(TraceError, match=pattern) as info:
         read_trace(path)
     assert "\n" not in str(info.value) and path.stem in str(info.value)
+
+
+def test_missing_rows_are_put_back_masked(tmp_path):
+    # 3 rows missing after sample 49 and 1 after sample 70 of a 2-cycle record: read on
+    # the full grid, the missing samples NaN in every channel, t and θ1 on the line
+    tr = read_trace(_write_qs(tmp_path, drop=[50, 51, 52, 71]))
+    assert tr.n == 80 and tr.gaps == [(50, 3), (71, 1)]
+    np.testing.assert_allclose(tr.t, 1234.5 + np.arange(80) / QS_FS, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(tr.theta1, 500.0 + QS_RPM * tbsjax.RPM * np.arange(80) / QS_FS, atol=1e-7)
+    for c in ("alpha", "y3_ddot", "Md"):
+        assert set(np.flatnonzero(np.isnan(tr.channels[c]))) == {50, 51, 52, 71}
+    from tbsjax.identify.prepare import prepare, screen
+
+    rec = prepare(screen(tr, {"alpha": 1e-5, "y3_ddot": 1e-2, "Md": 1e-3})[0])
+    assert rec.masked_counts() == {"alpha": 4, "y3_ddot": 4, "Md": 4}
+    assert screen(tr, {"alpha": 1e-5})[1].to_dict()["missing_rows"] == 4
 
 
 def test_speed_within_tolerance_and_one_cycle_are_accepted(tmp_path):
@@ -375,32 +400,104 @@ def _encoder(n=2000, rpm=183.0, fs=1000.0, counts=4096, seed=0):
     return t, np.round(th / q) * q, q
 
 
-def test_encoder_slips_found_and_undone():
+@pytest.mark.parametrize(
+    "rpm, fs",
+    [
+        (183.0, 1000.0),  # 12.5 counts per sample
+        (300.0, 1000.0),  # 20.48: the increments split ~50/50 between 20 and 21 counts
+        (75.0, 2000.0),  # 2.56: a 3-count drop makes θ1 step back
+        (75.0, 10000.0),  # 0.256: most increments are 0 counts
+    ],
+)
+def test_encoder_slips_found_and_undone(rpm, fs):
     from tbsjax.identify import faults
 
-    t, th, q = _encoder()
+    t, th, q = _encoder(rpm=rpm, fs=fs)
     assert faults.encoder_quantum(th) == pytest.approx(q, rel=1e-6)
-    assert faults.encoder_slips(th) == []  # quantisation alone is no slip
+    assert faults.encoder_slips(th, t) == ([], 4096)  # quantisation alone is no slip
     bad = th.copy()
-    for k, m in ((300, 3), (1100, 5), (1700, 4)):
-        bad[k:] -= m * q  # the encoder dropped m counts before sample k
-    slips = faults.encoder_slips(bad)
-    assert [k for k, _ in slips] == [300, 1100, 1700]
-    np.testing.assert_allclose([a for _, a in slips], [3 * q, 5 * q, 4 * q], rtol=1e-6)
+    for k, m in ((300, 3), (1100, -5), (1700, 4)):
+        bad[k:] -= m * q  # the encoder dropped (gained) m counts before sample k
+    slips, counts = faults.encoder_slips(bad, t)
+    assert counts == 4096 and [k for k, _ in slips] == [300, 1100, 1700]
+    np.testing.assert_allclose([a for _, a in slips], [3 * q, -5 * q, 4 * q], rtol=1e-9)
+    np.testing.assert_allclose(faults.undo_slips(bad, slips), th, atol=1e-9)
+    # the same with the count stated (the sidecar's encoder_counts_per_rev) and with
+    # rows missing around the slips (φ = θ1 − ω̂t does not care)
+    keep = np.setdiff1d(np.arange(th.size), np.r_[290:296, 1102:1110])
+    got, _ = faults.encoder_slips(bad[keep], t[keep], counts_per_rev=4096)
+    assert [(int(keep[k]), round(a / q)) for k, a in got] == [(300, 3), (1100, -5), (1700, 4)]
     one = th.copy()
     one[500:] -= q  # one count: within the encoder's own resolution, left alone
-    assert faults.encoder_slips(one) == []
+    assert faults.encoder_slips(one, t)[0] == []
+
+
+def test_what_is_not_a_slip():
+    from tbsjax.identify import faults
+
+    t, th, q = _encoder(rpm=75.0, fs=2000.0)
+    glitch = th.copy()
+    glitch[400] -= 3 * q  # one sample off and back: a glitch, not a slip
+    assert faults.encoder_slips(glitch, t)[0] == []
+    half = th.copy()
+    half[400:] -= 3.5 * q  # not a whole number of counts: not an encoder's slip
+    assert faults.encoder_slips(half, t)[0] == []
+    wrapped = np.mod(th, 2 * np.pi)  # a wrapped angle falls by a revolution, not by counts
+    assert faults.encoder_slips(wrapped, t)[0] == []
+    # an unquantised θ1 (no counts known): a clear step is undone as measured
+    smooth = 7.3 + 75.0 * tbsjax.RPM * t
+    step = smooth.copy()
+    step[900:] -= 0.004
+    (k, a), *rest = faults.encoder_slips(step, t)[0]
+    assert not rest and k == 900 and a == pytest.approx(0.004, rel=1e-6)
+
+
+def test_broken_encoder_is_refused():
     from pathlib import Path
 
-    from tbsjax.identify.records import MeasuredTrace
+    from tbsjax.identify.records import restore_encoder
 
-    tr = MeasuredTrace(Path("enc.csv"), t, bad, {"alpha": np.zeros_like(t)}, 0.07, 183.0)
-    fixed, _ = faults.correct_encoder(tr)
-    np.testing.assert_allclose(fixed.theta1, th, atol=1e-9)
-    # a broken encoder (slips at > 1% of samples and > 5) is refused, naming row and column
+    t, th, q = _encoder()
+    # slips at > 1% of samples and > 5: refused, naming row and column
     broken = th - q * 3 * np.cumsum(np.arange(th.size) % 50 == 0)
-    with pytest.raises(TraceError, match=r"enc.csv: row \d+, column 'theta1_rad': the encoder slips"):
-        faults.correct_encoder(MeasuredTrace(Path("enc.csv"), t, broken, {}, 0.07, 183.0))
+    with pytest.raises(TraceError, match=r"enc.csv: row 52, column 'theta1_rad': the encoder slips at 39"):
+        restore_encoder(Path("enc.csv"), t, broken, {})
+    fixed, slips, counts = restore_encoder(Path("enc.csv"), t, th - 3 * q * (t > 1.0), {})
+    assert len(slips) == 1 and counts == 4096
+    np.testing.assert_allclose(fixed, th, atol=1e-9)
+
+
+def _write_encoder(tmp_path, theta1, t, name="enc.csv", **side):
+    ch = {"alpha": 1e-3 * np.sin(theta1), "y3_ddot": np.cos(theta1), "Md": 0.1 + 0 * t}
+    write_trace(
+        tmp_path / name,
+        t=1500.0 + t,
+        theta1=theta1,
+        channels=ch,
+        clearance_mm=0.07,
+        rpm=75.0,
+        sidecar=side,
+        digits_time=12,
+    )
+    return tmp_path / name
+
+
+def test_reader_undoes_a_slip_that_makes_theta1_step_back(tmp_path):
+    # 75 rpm at 2 kHz: 2.56 counts per sample, so dropping 3 counts makes θ1 step back;
+    # the reader undoes it before checking θ1 (with and without the stated count)
+    t, th, q = _encoder(n=3201, rpm=75.0, fs=2000.0)
+    bad = th - 3 * q * (np.arange(th.size) >= 1600)
+    assert np.diff(bad).min() < 0
+    for side in ({}, {"encoder_counts_per_rev": 4096}):
+        tr = read_trace(_write_encoder(tmp_path, bad, t, **side))
+        assert tr.encoder_slips == [(1600, pytest.approx(3 * q, rel=1e-9))] and tr.encoder_counts == 4096
+        np.testing.assert_allclose(tr.theta1, th, atol=1e-8)
+    # a fall that is not a whole-count slip is refused with the message of today
+    for fall, row in ((3.5 * q, 1602), (0.2, 1602)):
+        with pytest.raises(TraceError, match=rf"row {row}, column 'theta1_rad': crank angle decreases"):
+            read_trace(_write_encoder(tmp_path, th - fall * (np.arange(th.size) >= 1600), t))
+    with pytest.raises(TraceError, match=r"key 'encoder_counts_per_rev': must be an integer"):
+        read_trace(_write_encoder(tmp_path, th, t, encoder_counts_per_rev=40.5))
 
 
 def test_data_spikes_in_smooth_channels():
