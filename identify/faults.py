@@ -9,10 +9,11 @@ and act on what they return).
   increment of θ1 that differs from the advance the local speed gives (the slope of θ1
   over ±SLIP_WINDOW samples) by more than ENCODER_SLIP_COUNTS counts; its size is the
   step of a straight line with a jump fitted to φ over up to SLIP_WINDOW samples on each
-  side (one slope: the trend), in counts. It is a slip when that is within
-  SLIP_WHOLE_TOL of a whole, non-zero number of counts, at most MAX_SLIP_REV of a
-  revolution, and each side has at least SLIP_MIN_SIDE samples (θ1 off at one sample and
-  back is a glitch, not a slip). The count is 2π / the sidecar's
+  side (one slope: the trend), rounded to whole counts. It is a slip when that is not
+  zero, at most MAX_SLIP_REV of a revolution, each side has at least SLIP_MIN_SIDE
+  samples (θ1 off at one sample and back is a glitch, not a slip) and, for a quantised
+  column, θ1 after it is still on the count grid of θ1 before it (within SLIP_GRID_TOL
+  counts: a step of 3.5 counts is no encoder's). The count is 2π / the sidecar's
   ``encoder_counts_per_rev``, else the θ1 column's quantum (:func:`encoder_quantum`).
   Found: every slip of ≥ 3 counts, most of the 2-count ones; a 1-count slip is within
   the encoder's own resolution (0.09° at 4096 counts/rev) and left alone. An
@@ -59,9 +60,9 @@ ENCODER_SLIP_MIN_RAD = 1e-4
 #: samples on each side of a candidate that the step's line fit uses, at most / at least
 SLIP_WINDOW = 32
 SLIP_MIN_SIDE = 4
-#: a step within this many counts of a whole number of counts is a slip: the line fit
-#: over 2 × 32 samples of a quantised θ1 gives the step to ~0.12 counts (1 sd)
-SLIP_WHOLE_TOL = 0.35
+#: a quantised θ1 stays on its count grid across a slip of whole counts: the samples
+#: after it must lie within this many counts of the grid of the samples before it
+SLIP_GRID_TOL = 0.1
 #: the largest slip: 1/64 revolution (64 counts of 4096); more is not an encoder that
 #: lost counts (a wrapped angle drops by a whole revolution and is refused)
 MAX_SLIP_REV = 1.0 / 64.0
@@ -85,7 +86,7 @@ class FaultReport:
         encoder_slips: [(sample k, angle added to θ1[k:], rad)].
         counts_per_rev: the encoder's counts per revolution used (None: unquantised θ1).
         slip_times_s: t_s of each slip's sample.
-        missing_rows: [(sample k, rows missing before it)]: gaps in t_s, filled with
+        missing_rows: [(first missing sample k, rows missing)]: gaps in t_s, filled with
             masked samples.
         spikes_data: channel -> samples masked as spikes before the fit (and, for the
             held-out channels, confirmed by the fit).
@@ -143,7 +144,10 @@ def encoder_quantum(theta1) -> float:
     breaks = np.flatnonzero(np.diff(d) > tol)
     if breaks.size == 0 or breaks.size + 1 > 0.5 * d.size:
         return 0.0
-    levels = np.array([c.mean() for c in np.split(d, breaks + 1)])
+    # a level a single increment takes is a slip or a glitch, not the encoder's counts
+    levels = np.array([c.mean() for c in np.split(d, breaks + 1) if c.size >= 2])
+    if levels.size < 2:
+        return 0.0
     return float(np.min(np.diff(levels)))
 
 
@@ -173,6 +177,12 @@ def _step_at(phi, t, k, lo, hi) -> float | None:
     return float(coef[2])
 
 
+def _on_grid(th, k, hi, q) -> bool:
+    """θ1[k:hi] on the count grid (spacing q) through θ1[k − 1], within SLIP_GRID_TOL."""
+    r = (th[k:hi] - th[k - 1]) / q
+    return bool(np.all(np.abs(r - np.round(r)) <= SLIP_GRID_TOL))
+
+
 def encoder_slips(theta1, t=None, *, counts_per_rev: int | None = None):
     """The encoder slips of a θ1 column (see the module docstring).
 
@@ -190,6 +200,7 @@ def encoder_slips(theta1, t=None, *, counts_per_rev: int | None = None):
     n = th.size
     t = np.arange(n, dtype=float) if t is None else np.asarray(t, float)
     q, counts = _count(th, counts_per_rev)
+    quantised = encoder_quantum(th) > 0
     if n < 2 * SLIP_MIN_SIDE:
         return [], counts
     dt = np.diff(t)
@@ -221,8 +232,11 @@ def encoder_slips(theta1, t=None, *, counts_per_rev: int | None = None):
         if step is None or abs(step) > MAX_SLIP_REV * 2.0 * math.pi:
             continue
         if q > 0:
+            # the size: the fitted step to the nearest count (a least-squares step over
+            # ±SLIP_WINDOW samples of a quantised θ1 is good to a few tenths of a count);
+            # whole: θ1 after it is still on the count grid of θ1 before it
             m = round(-step / q)
-            if m != 0 and abs(-step / q - m) <= SLIP_WHOLE_TOL:
+            if m != 0 and (not quantised or _on_grid(th, k, hi, q)):
                 out.append((k, m * q))
         elif abs(step) > thr:
             out.append((k, -step))

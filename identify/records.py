@@ -110,7 +110,7 @@ class MeasuredTrace:
         encoder_slips: [(sample k, angle added to θ1[k:], rad)]: the slips undone.
         encoder_counts: the encoder's counts per revolution those were counted in (None:
             an unquantised θ1 without ``encoder_counts_per_rev``).
-        gaps: [(sample k, rows missing before it)]: missing rows put back as masked
+        gaps: [(first missing sample k, rows missing)]: missing rows put back as masked
             samples (NaN in every channel, θ1 and t interpolated).
         held_out: {channel: (N,) bool}: samples a screen holds out of the fit until the
             fitted model judges them (identify.prepare.screen; empty when unscreened).
@@ -533,7 +533,7 @@ def read_trace(csv_path) -> MeasuredTrace:
         extra,
         encoder_slips=[(int(where[k]), a) for k, a in slips],
         encoder_counts=counts,
-        gaps=[(int(where[k]), m) for k, m in gaps],
+        gaps=[(int(where[k]) - m, m) for k, m in gaps],
     )
 
 
@@ -584,7 +584,8 @@ def write_trace(
         "clearance_mm": float(clearance_mm),
         "rpm": float(rpm),
         "samples": n,
-        "sample_rate_hz": float((n - 1) / (cols["t_s"][-1] - cols["t_s"][0])),
+        # the usual step, not the span: a record with missing rows keeps its rate
+        "sample_rate_hz": float(1.0 / np.median(np.diff(cols["t_s"]))),
     }
     side.update(sidecar or {})
     names = list(cols)

@@ -109,8 +109,8 @@ def test_atomic_write_leaves_nothing_on_error(tmp_path):
         ),
         (
             lambda L: L[:5] + L[40:],
-            r"row 6, column 't_s': gap in time: 0.035 s after 0.005 s; 34 rows missing in all .*"
-            r"more than the 16 recorded",
+            r"row 6, column 't_s': gap in time: 0.036 s after 0.004 s; 35 rows missing in all .*"
+            r"more than the 15 recorded",
         ),
         (lambda L: L[:3] + [L[3] + ",1"] + L[4:], r"row 4: has 6 cells, the header has 5"),
         (lambda L: L[:4], r"has 3 data rows, needs at least 8"),
@@ -460,7 +460,9 @@ def test_broken_encoder_is_refused():
     t, th, q = _encoder()
     # slips at > 1% of samples and > 5: refused, naming row and column
     broken = th - q * 3 * np.cumsum(np.arange(th.size) % 50 == 0)
-    with pytest.raises(TraceError, match=r"enc.csv: row 52, column 'theta1_rad': the encoder slips at 39"):
+    with pytest.raises(
+        TraceError, match=r"enc.csv: row 52, column 'theta1_rad': the encoder slips at 39 of 1999"
+    ):
         restore_encoder(Path("enc.csv"), t, broken, {})
     fixed, slips, counts = restore_encoder(Path("enc.csv"), t, th - 3 * q * (t > 1.0), {})
     assert len(slips) == 1 and counts == 4096
@@ -486,16 +488,17 @@ def test_reader_undoes_a_slip_that_makes_theta1_step_back(tmp_path):
     # 75 rpm at 2 kHz: 2.56 counts per sample, so dropping 3 counts makes θ1 step back;
     # the reader undoes it before checking θ1 (with and without the stated count)
     t, th, q = _encoder(n=3201, rpm=75.0, fs=2000.0)
-    bad = th - 3 * q * (np.arange(th.size) >= 1600)
+    k = 1600 + int(np.flatnonzero(np.round(np.diff(th)[1599:] / q) == 2)[0])  # a 2-count step
+    bad = th - 3 * q * (np.arange(th.size) >= k)
     assert np.diff(bad).min() < 0
     for side in ({}, {"encoder_counts_per_rev": 4096}):
         tr = read_trace(_write_encoder(tmp_path, bad, t, **side))
-        assert tr.encoder_slips == [(1600, pytest.approx(3 * q, rel=1e-9))] and tr.encoder_counts == 4096
+        assert tr.encoder_slips == [(k, pytest.approx(3 * q, rel=1e-9))] and tr.encoder_counts == 4096
         np.testing.assert_allclose(tr.theta1, th, atol=1e-8)
     # a fall that is not a whole-count slip is refused with the message of today
-    for fall, row in ((3.5 * q, 1602), (0.2, 1602)):
-        with pytest.raises(TraceError, match=rf"row {row}, column 'theta1_rad': crank angle decreases"):
-            read_trace(_write_encoder(tmp_path, th - fall * (np.arange(th.size) >= 1600), t))
+    for fall in (3.5 * q, 0.2):
+        with pytest.raises(TraceError, match=rf"row {k + 2}, column 'theta1_rad': crank angle decreases"):
+            read_trace(_write_encoder(tmp_path, th - fall * (np.arange(th.size) >= k), t))
     with pytest.raises(TraceError, match=r"key 'encoder_counts_per_rev': must be an integer"):
         read_trace(_write_encoder(tmp_path, th, t, encoder_counts_per_rev=40.5))
 
