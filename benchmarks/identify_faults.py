@@ -112,7 +112,11 @@ def qs_records(out: Path, rpm: float, seed: int):
         spikes[c] = k
     q = 2 * np.pi / QS_COUNTS
     th = np.array(tr.theta1, float)
+    # half-way, at the first increment shorter than the slip when there is one: the slip
+    # then makes θ1 step back (as a rig's encoder does when it drops more than a sample's advance)
     half = tr.n // 2
+    short = np.flatnonzero(np.diff(th)[half - 1 :] < (QS_SLIP_COUNTS - 0.5) * q)
+    half += int(short[0]) if short.size and short[0] < tr.n // 10 else 0
     th[half:] -= QS_SLIP_COUNTS * q
     faulty = out / f"faulty_070um_{int(rpm):03d}rpm.csv"
     side = json.loads(clean.with_suffix(".json").read_text())

@@ -66,6 +66,9 @@ SLIP_GRID_TOL = 0.1
 #: the largest slip: 1/64 revolution (64 counts of 4096); more is not an encoder that
 #: lost counts (a wrapped angle drops by a whole revolution and is refused)
 MAX_SLIP_REV = 1.0 / 64.0
+#: a level of θ1's increments is one of the encoder's counts when at least this share
+#: of the increments take it; as many may be off the count lattice (slips, gaps)
+QUANTUM_MIN_SHARE = 0.01
 MAX_SLIP_FRACTION = 0.01
 MAX_SLIPS_ANY = 5  # a few slips are fine in any record, however short
 SPIKE_SIGMA_DATA = 20.0
@@ -136,7 +139,9 @@ class FaultReport:
 def encoder_quantum(theta1) -> float:
     """The θ1 column's resolution (rad): the common spacing of its increments' values
     if it is quantised (an encoder's counts), else 0. Increments within 1e-4 of the
-    median increment of each other are one value (a CSV's printed digits)."""
+    median increment of each other are one value (a CSV's printed digits); levels taken
+    by fewer than QUANTUM_MIN_SHARE of the increments do not count, and all but that
+    share must lie on the lattice of the spacing."""
     d = np.sort(np.diff(np.asarray(theta1, float)))
     if d.size < 4:
         return 0.0
@@ -144,11 +149,15 @@ def encoder_quantum(theta1) -> float:
     breaks = np.flatnonzero(np.diff(d) > tol)
     if breaks.size == 0 or breaks.size + 1 > 0.5 * d.size:
         return 0.0
-    # a level a single increment takes is a slip or a glitch, not the encoder's counts
-    levels = np.array([c.mean() for c in np.split(d, breaks + 1) if c.size >= 2])
+    # a level few increments take is a slip, a glitch or a gap's interpolated rows, not
+    # the encoder's counts; the counts are a lattice every other increment sits on
+    few = max(2, int(QUANTUM_MIN_SHARE * d.size))
+    levels = np.array([c.mean() for c in np.split(d, breaks + 1) if c.size >= few])
     if levels.size < 2:
         return 0.0
-    return float(np.min(np.diff(levels)))
+    q = float(np.min(np.diff(levels)))
+    off = np.abs(d / q - np.round(d / q))
+    return q if np.mean(off <= 0.05) >= 1.0 - QUANTUM_MIN_SHARE else 0.0
 
 
 def _count(theta1, counts_per_rev) -> tuple[float, int | None]:
