@@ -217,6 +217,17 @@ def _drop_theta(lines):
     return lines[:31] + [",".join(cells)] + lines[32:]
 
 
+def _off_grid_gap(lines):
+    """3 rows missing and the rest half a step late (a gap of whole steps is masked)."""
+    dt = float(lines[2].split(",")[0]) - float(lines[1].split(",")[0])
+    later = []
+    for ln in lines[43:]:
+        cells = ln.split(",")
+        cells[0] = repr(float(cells[0]) + 0.5 * dt)
+        later.append(",".join(cells))
+    return lines[:40] + later
+
+
 def _all_nan_md(lines):
     return [lines[0]] + [",".join(ln.split(",")[:4] + ["nan"]) for ln in lines[1:]]
 
@@ -225,7 +236,7 @@ def _all_nan_md(lines):
     "edit, needles",
     [
         (lambda L: L[:31], ("rig.csv", "row 31", "'t_s'", "too short", "0.75 crank cycles")),
-        (lambda L: L[:40] + L[43:], ("rig.csv", "row 41", "'t_s'", "gap in time", "3 samples missing")),
+        (_off_grid_gap, ("rig.csv", "row 41", "'t_s'", "a gap that is not a whole number of steps")),
         (_drop_theta, ("rig.csv", "row 32", "'theta1_rad'", "decreases")),
         (_all_nan_md, ("rig.csv", "rows 2-81", "'Md_Nm'", "NaN")),
     ],
