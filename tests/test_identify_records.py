@@ -101,7 +101,9 @@ def test_spikes_are_rejected_and_counted(ideal_clean):
     res = fit([spiky], **kw)
     f = res.faults[0]
     assert f["spikes_before_fit"] == {"alpha": 1, "Md": 0, "y3_ddot": 2}
-    assert f["outliers_after_fit"] == {} and f["kept_after_fit"] == {}
+    # one real impact (one sample wide under ideal sensors) looks like a spike to the
+    # screen: held out, then put back by the fitted model
+    assert f["outliers_after_fit"] == {} and f["kept_after_fit"] == {"y3_ddot": 1}
     assert f["rejected_samples"] == 3 and res.n_residuals == 3 * N - 3
     unc = analyse(res.z, res.jacobian, res.residuals)
     assert res.K == pytest.approx(K_TRUE, rel=0.05) and res.mu == pytest.approx(MU_TRUE, rel=0.20)
