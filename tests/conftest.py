@@ -67,6 +67,8 @@ def damped_reference(damped_params):
 #: Small Tsit5 sweeps of the store and cluster tests (one compile shared by both files)
 SWEEP_SOLVER = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=5000)
 SWEEP_KW = dict(solver=SWEEP_SOLVER, cycles=1, samples=36, chunk_size=4, slots=2)
+# the same solver on the command line
+SWEEP_SOLVER_FLAGS = ("--solver", "Tsit5", "--rtol", "1e-6", "--atol", "1e-6", "--max-steps", "5000")
 #: Small steady sweeps (steady='periodic') of the store, cluster and steady tests: the
 #: executable of one revolution per pass shared by all three files. 60 rpm needs ~8.7k
 #: steps per revolution (out of this budget: a failed member); 240-300 rpm settle to

@@ -16,6 +16,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from conftest import SWEEP_SOLVER_FLAGS
 
 import tbsjax
 from tbsjax.cli import main
@@ -276,14 +277,7 @@ def test_cli_writes_csv_with_the_sweep_values(tmp_path, result, capsys):
             "60,429,1500",
             "--mu",
             "3.5e7",
-            "--solver",
-            "Tsit5",
-            "--rtol",
-            "1e-6",
-            "--atol",
-            "1e-6",
-            "--max-steps",
-            "5000",
+            *SWEEP_SOLVER_FLAGS,
             "--cycles",
             "1",
             "--samples",

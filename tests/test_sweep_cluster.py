@@ -15,7 +15,7 @@ import threading
 import time
 
 import pytest
-from conftest import STEADY_GRID, STEADY_KW, SWEEP_KW, SWEEP_SOLVER, assert_same_sweep
+from conftest import STEADY_GRID, STEADY_KW, SWEEP_KW, SWEEP_SOLVER, SWEEP_SOLVER_FLAGS, assert_same_sweep
 
 import tbsjax
 from tbsjax.sweeps._store import ChunkStore
@@ -108,14 +108,7 @@ def test_interrupted_cluster_sweep_resumes_only_the_rest(base, reference, tmp_pa
         "60,429,900,1500",
         "--mu",
         "3.5e7",
-        "--solver",
-        "Tsit5",
-        "--rtol",
-        "1e-6",
-        "--atol",
-        "1e-6",
-        "--max-steps",
-        "5000",
+        *SWEEP_SOLVER_FLAGS,
         "--cycles",
         "1",
         "--samples",

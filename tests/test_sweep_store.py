@@ -12,7 +12,7 @@ import io
 import json
 
 import pytest
-from conftest import SWEEP_KW, SWEEP_SOLVER, assert_same_sweep
+from conftest import SWEEP_KW, SWEEP_SOLVER, SWEEP_SOLVER_FLAGS, assert_same_sweep
 
 import tbsjax
 import tbsjax.sweeps._run as sweeps_mod  # the engine that calls run_chunk
@@ -32,14 +32,7 @@ ARGV = [
     "60,429,900,1500",
     "--mu",
     "3.5e7",
-    "--solver",
-    "Tsit5",
-    "--rtol",
-    "1e-6",
-    "--atol",
-    "1e-6",
-    "--max-steps",
-    "5000",
+    *SWEEP_SOLVER_FLAGS,
     "--cycles",
     "1",
     "--samples",
@@ -217,14 +210,7 @@ STEADY_ARGV = [
     "60,240,270,300",
     "--mu",
     "3.5e7",
-    "--solver",
-    "Tsit5",
-    "--rtol",
-    "1e-6",
-    "--atol",
-    "1e-6",
-    "--max-steps",
-    "5000",
+    *SWEEP_SOLVER_FLAGS,
     "--samples",
     "36",
     "--chunk-size",
