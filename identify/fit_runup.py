@@ -106,7 +106,7 @@ def fit_runup(
         The fields of the FitResult this strategy decides (z, loss, stages, ...).
     """
     if screen:
-        traces, reports = P.screen_records(traces, noise_std)
+        traces, reports = P.screen_records(traces, noise_std, hold_suspects=False)
     else:
         reports = [FA.FaultReport() for _ in traces]
     problem = runup_problem(traces, model=model, noise_std=noise_std)

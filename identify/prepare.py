@@ -137,7 +137,9 @@ def prepare(trace: MeasuredTrace, given_noise: dict | None = None) -> PreparedRe
     return PreparedRecord(trace, np.where(finite, raw, 0.0), finite & ~held, sigma, source, held)
 
 
-def screen(trace: MeasuredTrace, noise_std: dict) -> tuple[MeasuredTrace, FA.FaultReport]:
+def screen(
+    trace: MeasuredTrace, noise_std: dict, *, hold_suspects: bool = True
+) -> tuple[MeasuredTrace, FA.FaultReport]:
     """Before the fit: encoder slips undone (a record read from a file had them undone
     by the reader; both are reported), spikes in α and M_d masked (NaN), possible spikes
     in ÿ3 held out (:mod:`identify.faults`).
@@ -145,6 +147,9 @@ def screen(trace: MeasuredTrace, noise_std: dict) -> tuple[MeasuredTrace, FA.Fau
     Args:
         trace: the record.
         noise_std: channel -> sd (SI) for the channels the record has.
+        hold_suspects: hold out possible ÿ3 spikes; False leaves ÿ3 to the post-fit
+            outlier pass alone (the run-up fit: holding them out and putting them back
+            moves its L-BFGS path, measured to an interval that missed K).
 
     Returns:
         (the screened record, its FaultReport).
@@ -163,7 +168,7 @@ def screen(trace: MeasuredTrace, noise_std: dict) -> tuple[MeasuredTrace, FA.Fau
     )
     channels = dict(trace.channels)
     held = {}
-    for c in FA.DATA_SCREENED + FA.SUSPECT_CHANNELS:
+    for c in FA.DATA_SCREENED + (FA.SUSPECT_CHANNELS if hold_suspects else ()):
         if c not in channels or c not in noise_std:
             continue
         flag = FA.data_spikes(channels[c], noise_std[c])
@@ -180,13 +185,14 @@ def screen(trace: MeasuredTrace, noise_std: dict) -> tuple[MeasuredTrace, FA.Fau
     return screened, report
 
 
-def screen_records(traces, given_noise: dict | None = None):
+def screen_records(traces, given_noise: dict | None = None, *, hold_suspects: bool = True):
     """:func:`screen` on every record with its noise std (the sidecar's, else
     estimated).
 
     Args:
         traces: records.
         given_noise: {channel: σ} overriding the sidecars'.
+        hold_suspects: passed to :func:`screen`.
 
     Returns:
         ([screened records], [FaultReport]).
@@ -194,7 +200,7 @@ def screen_records(traces, given_noise: dict | None = None):
     out, reports = [], []
     for tr in traces:
         std = {**estimate_noise(tr), **dict(given_noise or tr.noise_std or {})}
-        tr, rep = screen(tr, std)
+        tr, rep = screen(tr, std, hold_suspects=hold_suspects)
         out.append(tr)
         reports.append(rep)
     return out, reports

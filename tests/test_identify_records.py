@@ -90,7 +90,8 @@ def test_spikes_are_rejected_and_counted(ideal_clean):
     tr = _record(ideal_clean, None, seed=5)
     std = tr.noise_std
     ch = {c: np.array(v) for c, v in tr.channels.items()}
-    ch["y3_ddot"][[7, 21]] += 50 * std["y3_ddot"] * np.array([1.0, -1.0])  # held out, judged by the fit
+    # a run-up leaves ÿ3 to the post-fit outlier pass (identify.prepare.screen's hold_suspects)
+    ch["y3_ddot"][[7, 21]] += 50 * std["y3_ddot"] * np.array([1.0, -1.0])  # found after the fit
     ch["alpha"][12] -= 50 * std["alpha"]  # found from the data alone
     from dataclasses import replace
 
@@ -100,10 +101,8 @@ def test_spikes_are_rejected_and_counted(ideal_clean):
     )
     res = fit([spiky], **kw)
     f = res.faults[0]
-    assert f["spikes_before_fit"] == {"alpha": 1, "Md": 0, "y3_ddot": 2}
-    # one real impact (one sample wide under ideal sensors) looks like a spike to the
-    # screen: held out, then put back by the fitted model
-    assert f["outliers_after_fit"] == {} and f["kept_after_fit"] == {"y3_ddot": 1}
+    assert f["spikes_before_fit"] == {"alpha": 1, "Md": 0}
+    assert f["outliers_after_fit"] == {"y3_ddot": 2}
     assert f["rejected_samples"] == 3 and res.n_residuals == 3 * N - 3
     unc = analyse(res.z, res.jacobian, res.residuals)
     assert res.K == pytest.approx(K_TRUE, rel=0.05) and res.mu == pytest.approx(MU_TRUE, rel=0.20)
