@@ -23,13 +23,12 @@ compiled beforehand; the machine is shared, so the ratios are the result.
 
 from __future__ import annotations
 
-import time
-
 import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
+from periodic import interleaved  # benchmarks/periodic.py: the side-by-side timer
 
 import tbsjax
 from tbsjax import periodic as per
@@ -40,18 +39,6 @@ SCENE = tbsjax.Scene(outputs=("alpha", "y3_ddot", "Md"))
 STEADY = tbsjax.SolverConfig(name="Tsit5", rtol=1e-7, atol=1e-7, max_steps=400_000)
 RUNUP = tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=200_000)
 K, MU = 2.0e9, 7.83e7
-
-
-def interleaved(fns, reps=7):
-    for fn, args in fns.values():
-        jax.block_until_ready(fn(*args))
-    ts = {k: [] for k in fns}
-    for _ in range(reps):
-        for k, (fn, args) in fns.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(fn(*args))
-            ts[k].append(time.perf_counter() - t0)
-    return {k: min(v) for k, v in ts.items()}
 
 
 def augmented(p, y0, ts, S0, E, solver):
@@ -122,7 +109,7 @@ def steady_case(label, clearance_mm, rpm, n_save=2048):
             (p, y0),
         ),
     }
-    t = interleaved(fns)
+    t = interleaved(fns, reps=7)
     scale = np.asarray(state_scale(SCENE, p))
     a = np.asarray(fns["map_aug"][0](p, y0)[1])[0]  # (n + 2, n)
     b = np.asarray(fns["map_jvp"][0](p, y0)[1])[0]
@@ -172,7 +159,7 @@ def runup_case(label, clearance_mm, rpm, n_samples=150, oversample=4):
         "jac_diffrax": (jax.jit(jax.jacfwd(obs_diffrax)), (z0,)),
         "jac_flow": (jax.jit(jax.jacfwd(obs_flow)), (z0,)),
     }
-    tm = interleaved(fns)
+    tm = interleaved(fns, reps=7)
     scale = np.asarray(state_scale(SCENE, p))
     a = np.asarray(fns["jac_diffrax"][0](z0))
     b = np.asarray(fns["jac_flow"][0](z0))
