@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import coords as C
-from .problem import Problem, RecordModel
+from .problem import Problem, RecordModel, map_records
 from .uncertainty import Z95, Uncertainty, analyse, insensitivity_reasons
 
 __all__ = [
@@ -147,26 +147,41 @@ def solver_error(problem: Problem, z, J: np.ndarray, r: np.ndarray, factor: floa
         SolverError (shift 0 and a note when no record could be re-solved).
     """
     z = np.asarray(z, float)
-    pieces, skipped, rtols = [], [], []
-    k = 0
-    for m in problem.models:
-        used = m.used()
-        n = int(used.sum())
-        r_fit = r[k : k + n]
-        k += n
+
+    def one(m):
         tight, rtol = tightened(m, factor)
         if tight is None:
-            skipped.append(m.record.label)
-            pieces.append(np.zeros(n))
-            continue
-        rtols.append(rtol)
-        r_tight = np.asarray(tight.residuals(z))[used]
+            return None, rtol
+        r_tight = np.asarray(tight.residuals(z))[m.used()]
         if not np.all(np.isfinite(r_tight)):
             raise RuntimeError(f"{m.record.label}: the model failed at {factor:g} × the fit's tolerance")
-        pieces.append(r_tight - r_fit)
+        return r_tight, rtol
+
+    pieces, skipped, rtols = [], [], []
+    for m, (r_tight, rtol), (a, b) in zip(
+        problem.models,
+        map_records(one, problem.models, getattr(problem, "threads", None)),
+        _used_blocks(problem),
+    ):
+        if r_tight is None:
+            skipped.append(m.record.label)
+            pieces.append(np.zeros(b - a))
+            continue
+        rtols.append(rtol)
+        pieces.append(r_tight - r[a:b])
     dr = np.concatenate(pieces) if pieces else np.zeros(0)
     shift = solver_shift(J, dr) if rtols else np.zeros(2)
     return SolverError(shift, factor, max(rtols) if rtols else math.nan, skipped)
+
+
+def _used_blocks(problem: Problem) -> list[tuple[int, int]]:
+    """(start, stop) of each model's weighted rows in the fit's used-rows-only vectors."""
+    out, k = [], 0
+    for m in problem.models:
+        n = int(m.used().sum())
+        out.append((k, k + n))
+        k += n
+    return out
 
 
 def widen(unc: Uncertainty, err: SolverError) -> Uncertainty:

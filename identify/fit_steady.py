@@ -24,7 +24,7 @@ from . import faults as FA
 from . import prepare as P
 from .optimize import cost, levenberg_marquardt
 from .prepare import prepare, screen_records
-from .problem import Problem
+from .problem import Problem, map_records
 from .records import CHANNELS, MeasuredTrace
 from .statistics import REPEAT_SPREAD_MAX, StatisticsRecordModel, cycle_spread, cycle_statistics
 from .steady import PeriodicRecordModel, SteadyConfig, SteadyRecord
@@ -45,6 +45,10 @@ __all__ = [
 #: and its "best" z_D sent LM to μ = 3.9 × the truth, 131 above the optimum that LM from
 #: the physics z_D reaches (docs/identify.md)
 SCAN_ZK = (0.0, -1.0, -2.0, -3.0, -4.0, -5.0, -6.0)
+#: the scan also stops one point past the minimum when that point's loss is this many
+#: times the minimum's (or not finite): the walk is past the basin (on the README's
+#: records the point after the minimum is 49× it, the next 350×)
+SCAN_STEEP = 10.0
 #: the scan uses periodic records at or below this speed when there are any: at 429 rpm
 #: the orbit at a K far from the truth may be unstable, and NaN there would make every
 #: scan point infinite
@@ -259,7 +263,7 @@ def start_scan(problem: Problem, z0, *, progress=None):
 
     Args:
         problem: the quasi-steady problem (its periodic models keep the best point's
-            orbits as their warm start).
+            settled states as their warm start).
         z0: (2,) the start.
         progress: a progress callback or None.
 
@@ -271,10 +275,18 @@ def start_scan(problem: Problem, z0, *, progress=None):
     best = (math.inf, z0)
     saved: dict = {}
     use = scan_records(problem)
+    periodic = {k for k in use if isinstance(problem.models[k], PeriodicRecordModel)}
 
     def visit(z):
         nonlocal best
-        c = cost(np.concatenate([problem.models[k].residuals(z) for k in use]))
+        parts = map_records(
+            lambda k: (
+                problem.models[k].scan_residuals(z) if k in periodic else problem.models[k].residuals(z)
+            ),
+            use,
+            problem.threads,
+        )
+        c = cost(np.concatenate(parts))
         pts.append((float(z[0]), float(z[1]), c))
         if progress:
             K, mu = (float(v) for v in C.to_physical(z))
@@ -282,23 +294,18 @@ def start_scan(problem: Problem, z0, *, progress=None):
         if c < best[0]:
             best = (c, np.asarray(z, float))
             saved.clear()
-            saved.update(
-                {
-                    k: (None if m.state is None else m.state.copy())
-                    for k, m in enumerate(problem.models)
-                    if isinstance(m, PeriodicRecordModel)
-                }
-            )
+            saved.update({k: problem.models[k].scan_y for k in periodic})
 
     rising = 0
     for d in SCAN_ZK:  # downhill from the start; stop two points past the minimum
         before = best[0]
         visit(np.clip(z0 + np.array([d, 0.0]), C.Z_LOWER, C.Z_UPPER))
         rising = rising + 1 if best[0] >= before else 0
-        if rising >= 2 or (rising >= 1 and not math.isfinite(pts[-1][2])):
+        if rising >= 2 or (rising >= 1 and not pts[-1][2] < SCAN_STEEP * best[0]):
             break
-    for k, st in saved.items():  # the optimizer starts from the best point's orbits
-        problem.models[k].state = st
+    for k, y in saved.items():  # the fit's first orbits start from the best point's states
+        problem.models[k].scan_y = y
+        problem.models[k].state = None
     if progress:
         sys.stderr.write("\n")
     return best[1], pts

@@ -387,6 +387,7 @@ def levenberg_marquardt(
     ftol=0.0,
     loss_tol=0.05,
     max_rejections=6,
+    jitter_decrement=2.0,
     history=None,
     progress=None,
     tag="",
@@ -405,7 +406,12 @@ def levenberg_marquardt(
     a trust region's short steps meet that early: from K×0.85, μ×1.25 it stopped 0.5 in
     ½χ² above the optimum, benchmarks/identify_lm.py.) xtol, ftol: also stop when an
     accepted step moves |Δz|∞ < xtol *and* the decrement is below 10·loss_tol, or
-    lowers the cost by less than ftol relative (0: off).
+    lowers the cost by less than ftol relative (0: off). And two rejected steps in a row
+    once the decrement left is below jitter_decrement: the adaptive solve's cost
+    jitters by ~1 in ½χ² between tolerances and phases (on the README's records the
+    loss at one point moved by 0.6 when only the save-time padding changed), so a
+    decrement that small is inside the jitter, and the rejected steps that follow each
+    cost an evaluation without moving z (the README fit spent 6 of 12 that way).
 
     Args:
         problem: anything with ``evaluate(z, window_s) -> (r, J)`` (an identify Problem).
@@ -416,6 +422,7 @@ def levenberg_marquardt(
         ftol: see above.
         loss_tol: the Gauss–Newton decrement that counts as converged.
         max_rejections: rejected steps in a row that end the minimisation.
+        jitter_decrement: the decrement below which two rejections in a row end it.
         history: a list the iterations are appended to (None: none kept).
         progress: a progress callback (:func:`text_progress`) or None.
         tag: the stage's name in the history and the progress bar.
@@ -458,7 +465,8 @@ def levenberg_marquardt(
             if accepted and (predicted < loss_tol or rel < ftol or (dz < xtol and predicted < 10 * loss_tol)):
                 converged = True
                 break
-            if rejected_in_row >= max_rejections:
+            at_floor = predicted is not None and predicted < jitter_decrement and rejected_in_row >= 2
+            if rejected_in_row >= max_rejections or at_floor:
                 converged = True  # at the cost's jitter floor: no descent left to find
                 break
         z = np.asarray(zj, float)

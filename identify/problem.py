@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import abc
 import copy
+import functools
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -21,7 +24,7 @@ from tbsjax import InputError
 
 from .prepare import ESTIMATED, SIDECAR, PreparedRecord
 
-__all__ = ["METHODS", "Problem", "RecordModel"]
+__all__ = ["METHODS", "THREADS", "Problem", "RecordModel", "map_records"]
 
 #: the record models, by their ``method``
 METHODS = ("runup", "periodic", "statistics")
@@ -74,19 +77,49 @@ def check_whole(window_s, method: str) -> None:
         raise InputError(f"window_s: the {method} model fits whole records, got window_s = {window_s!r}")
 
 
+#: records of one problem evaluated at once, on threads (None: one per CPU core)
+THREADS: int | None = None
+
+
+@functools.cache
+def _executor(workers: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=workers, thread_name_prefix="identify-record")
+
+
+def map_records(fn, items, threads: int | None = None) -> list:
+    """[fn(item) for item in items], the items on threads at once (a compiled solve
+    releases the GIL while it runs, so each record gets a core). Each record model
+    keeps its own state and compiled calls, so the results are those of the loop.
+
+    Args:
+        fn: called once per item.
+        items: the records' models (or anything fn takes).
+        threads: at most this many at once (None: THREADS, else the CPU cores; 1: the
+            plain loop in this thread).
+    """
+    items = list(items)
+    n = threads or THREADS or os.cpu_count() or 1
+    n = min(n, len(items))
+    if n <= 1:
+        return [fn(x) for x in items]
+    return list(_executor(n).map(fn, items))
+
+
 class Problem:
     """A joint fit of one (K, μ) to several records: their models' residuals stacked.
 
     Attributes:
         models: the record models, one per record.
         evaluations: {"residuals": n, "jacobian": n} evaluations over all records.
+        threads: records evaluated at once (None: one per CPU core; 1: one at a time).
     """
 
-    def __init__(self, models: list[RecordModel]):
+    def __init__(self, models: list[RecordModel], threads: int | None = None):
         if not models:
             raise InputError("traces: need at least one record to fit")
         self.models = list(models)
         self.evaluations = {"residuals": 0, "jacobian": 0}
+        self.threads = threads
 
     @property
     def records(self) -> list[PreparedRecord]:
@@ -100,12 +133,14 @@ class Problem:
     def residuals(self, z, window_s: float | None = None) -> np.ndarray:
         """Stacked weighted residuals (R,), no Jacobian."""
         self.evaluations["residuals"] += 1
-        return np.concatenate([m.residuals(z, window_s) for m in self.models])
+        return np.concatenate(map_records(lambda m: m.residuals(z, window_s), self.models, self.threads))
 
     def evaluate(self, z, window_s: float | None = None, exact: bool = False):
         """Stacked weighted residuals (R,) and Jacobian (R, 2)."""
         self.evaluations["jacobian"] += 1
-        rs, Js = zip(*(m.residuals_and_jacobian(z, window_s, exact) for m in self.models))
+        rs, Js = zip(
+            *map_records(lambda m: m.residuals_and_jacobian(z, window_s, exact), self.models, self.threads)
+        )
         return np.concatenate(rs), np.concatenate(Js)
 
     def used(self) -> np.ndarray:
@@ -123,7 +158,7 @@ class Problem:
 
     def predictions(self, z) -> list[np.ndarray | None]:
         """Each model's prediction at z (see RecordModel.prediction)."""
-        return [m.prediction(z) for m in self.models]
+        return map_records(lambda m: m.prediction(z), self.models, self.threads)
 
     def methods(self) -> list[dict]:
         """Each model's info: which method and why."""

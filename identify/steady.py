@@ -10,15 +10,19 @@ and compared channel by channel: r = (measured − model)/σ.
 
 Derivatives without ``jax.jacfwd`` of Newton: the orbit y*(z) is tracked from the
 previous evaluation's (warm start moved by dy*/dz Δz, then chord steps with the last
-monodromy Φ, a fresh Newton when they stall); dy*/dz = (I − Φ)⁻¹ ∂P/∂z (implicit
+monodromy Φ; when they stall, a fresh Φ and ∂P/∂z from one solve with n + 2 tangents at
+a looser tolerance, then chord steps again); dy*/dz = (I − Φ)⁻¹ ∂P/∂z (implicit
 function theorem) is kept by chord steps on the tangent's own periodicity; the sampled
 orbit's derivative is one solve from y* with the two tangents (dy*/dz_k, e_k)
-(:func:`tbsjax.periodic.flow_with_tangents`). Records that do not repeat are fitted by
+(:func:`tbsjax.periodic.flow_with_tangents`). The first orbit starts from a settled
+state (the start scan's, :meth:`PeriodicRecordModel.scan_residuals`, or the nominal
+start after a few revolutions). Records that do not repeat are fitted by
 the statistics of their cycles instead (:mod:`identify.statistics`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -35,9 +39,10 @@ from tbsjax.periodic import (
     flow,
     flow_with_tangents,
     monodromy,
-    periodic_orbit,
     periodic_orbit_fixed,
+    settle,
 )
+from tbsjax.solve import initial_y
 
 from .coords import params_at, tangent_directions
 from .prepare import PreparedRecord
@@ -56,11 +61,24 @@ __all__ = [
 
 #: saved phases are padded to a multiple of this, so records of similar length share
 #: one compiled solve
-SAVE_BUCKET = 2048
-#: chord iterations at most before a fresh Newton
+SAVE_BUCKET = 8192
+#: chord iterations at most before a fresh monodromy
 MAX_CHORD = 10
+#: the monodromy Φ and ∂P/∂z are solved at this many times the model's tolerance: Φ only
+#: preconditions the chord (its rate is ~ the error of Φ, 1e-3 is plenty) and ∂P/∂z only
+#: starts dy*/dz, which the tangent passes correct on the accurate solve; the Floquet
+#: multipliers are reported to 4 decimals. A solve with 8 tangents costs 10–17 plain
+#: revolutions at the model's tolerance, ~2.5× fewer steps at 100× it.
+MONODROMY_LOOSER = 100.0
 SETTLE_CYCLES = 5
 SETTLE_MORE = 25  # a second try after SETTLE_CYCLES + this
+#: the start scan settles each point this many revolutions from its neighbour's state
+#: (settling contracts the offset ~4× per revolution at |m| ≤ 0.25), and at most
+#: SCAN_SETTLE_MAX while the state still moves by more than SCAN_SETTLED (scaled) per
+#: revolution: the scan ranks losses that differ by factors, it needs no orbit to 1e-8
+SCAN_SETTLE = 4
+SCAN_SETTLE_MAX = 16
+SCAN_SETTLED = 1e-3
 
 #: Tsit5 at 1e-7, tighter than the run-up fit's 1e-6: at 75 rpm the settled slider's
 #: lateral acceleration ÿ3 spans only ~4e-4 m/s² (noise 7e-6), and at 1e-6 the solver's
@@ -121,11 +139,22 @@ def _compiled(cfg: SteadyConfig, period: int = 1):
         )(dys[:-1], dtheta)
         return obs_of(ys[:-1], theta), dobs, ys[-1], dys[-1].T, status
 
+    loose = dataclasses.replace(
+        cfg.solver, rtol=cfg.solver.rtol * MONODROMY_LOOSER, atol=cfg.solver.atol * MONODROMY_LOOSER
+    )
+
     @jax.jit
     def period_map(base, z, y0):
-        """P^N(y0), Φ = ∂P^N/∂y0 (n, n), ∂P^N/∂z (n, 2), status: one solve with n + 2
-        tangents."""
-        return monodromy(params_at(base, z), y0, tangent_directions(z), period=period, **kw)
+        """Φ = ∂P^N/∂y0 (n, n), ∂P^N/∂z (n, 2) at y0 (one solve with n + 2 tangents, at
+        MONODROMY_LOOSER × the tolerance), P^N(y0) of that solve, status."""
+        return monodromy(
+            params_at(base, z), y0, tangent_directions(z), period=period, scene=cfg.scene, solver=loose
+        )
+
+    @jax.jit
+    def settle_from(base, z, y0, cycles):
+        """y after `cycles` revolutions from y0 (plain simulation), status."""
+        return settle(params_at(base, z), y0, cycles, **kw)
 
     tol = default_tol(cfg.solver)
     chord = jax.jit(
@@ -139,7 +168,7 @@ def _compiled(cfg: SteadyConfig, period: int = 1):
             **kw,
         )
     )
-    return sample, sample_tangent, period_map, chord
+    return sample, sample_tangent, period_map, chord, settle_from
 
 
 @functools.partial(jax.jit, static_argnames=("chain", "n_warm"))
@@ -284,53 +313,72 @@ class PeriodicRecordModel(RecordModel):
         self.state: OrbitState | None = None
         self.stats = {"revolutions": 0, "newton": 0, "tangent_solves": 0}
         self.N = record.period
-        self._sample, self._sample_tangent, self._period_map, self._chord = _compiled(cfg, self.N)
+        self._sample, self._sample_tangent, self._period_map, self._chord, self._settle = _compiled(
+            cfg, self.N
+        )
+        self.scan_y: np.ndarray | None = None
 
     # the orbit ----------------------------------------------------------------------------
     def _params(self, z):
         return params_at(self.steady.base, jnp.asarray(z))
 
-    def _newton(self, z, y, settle_cycles=0):
-        orbit = periodic_orbit(
-            self._params(z),
-            scene=self.cfg.scene,
-            solver=self.cfg.solver,
-            y_guess=y,
-            settle_cycles=settle_cycles,
-            max_period=self.N,
-        )
-        self.stats["newton"] += 1
-        return orbit
+    def _settled(self, z, y, cycles):
+        """The state `cycles` revolutions after y (None if the solve fails)."""
+        y1, status = self._settle(self.steady.base, jnp.asarray(z), jnp.asarray(y), float(cycles))
+        self.stats["revolutions"] += int(cycles) * self.N
+        return np.asarray(y1) if int(status) == 0 else None
 
-    def _found(self, orbit) -> bool:
-        """A stable orbit that is a fixed point of P^N: one of period k, k dividing N
-        (periodic_orbit returns the first stable one of N = 1, 2, ..., self.N)."""
-        return bool(orbit.ok) and self.N % max(int(orbit.period), 1) == 0
-
-    def _first_orbit(self, z):
-        orbit = self._newton(z, None, SETTLE_CYCLES)
-        if not self._found(orbit) and np.all(np.isfinite(np.asarray(orbit.y0))):
-            # slow settling (e.g. 429 rpm): Newton from 5 cycles may diverge; settle longer
-            orbit = self._newton(z, orbit.y0, SETTLE_MORE)
-        return orbit
-
-    def _fresh_state(self, z, orbit, iterations=0):
-        y = np.asarray(orbit.y0)
-        _, Phi, dP_dz, _ = self._period_map(self.steady.base, jnp.asarray(z), jnp.asarray(y))
+    def _fresh(self, z, y, iterations=0):
+        """The orbit from a settled state y: Φ and ∂P/∂z at y (one solve with n + 2
+        tangents), then chord iterations with that Φ (Newton's first step, then chord:
+        one plain revolution per iteration); the state with dy*/dz = (I − Φ)⁻¹ ∂P/∂z.
+        y0, or None when the chord does not converge or |multiplier| ≥ 1."""
+        zj, base = jnp.asarray(z), self.steady.base
+        _, Phi, dP_dz, status = self._period_map(base, zj, jnp.asarray(y))
         self.stats["tangent_solves"] += 1
+        self.stats["newton"] += 1
+        if int(status) != 0:
+            return None
         Phi, dP_dz = np.asarray(Phi), np.asarray(dP_dz)
+        mult = np.linalg.eigvals(Phi)
+        mult = mult[np.argsort(-np.abs(mult))]
+        if not np.all(np.isfinite(Phi)) or np.max(np.abs(mult)) >= 1.0:
+            return None
+        orb = self._chord(self._params(z), jnp.asarray(y), monodromy_guess=jnp.asarray(Phi))
+        self.stats["revolutions"] += int(orb.newton_iterations)
+        if not bool(orb.ok):
+            return None
+        y = np.asarray(orb.y0)
         D = np.linalg.solve(np.eye(len(y)) - Phi, dP_dz)
-        self.state = OrbitState(z, y, D, Phi, np.asarray(orbit.multipliers), iterations)
+        self.state = OrbitState(z, y, D, Phi, mult, iterations + int(orb.newton_iterations))
         return y
+
+    def _first_orbit(self, z, y=None):
+        """The orbit from y (default: the scan's state, else the nominal start) after
+        SETTLE_CYCLES revolutions, then after SETTLE_MORE more if that fails."""
+        if y is None:
+            y = (
+                self.scan_y
+                if self.scan_y is not None
+                else np.asarray(initial_y(self._params(z), self.cfg.scene))
+            )
+        cycles = 1 if y is self.scan_y else SETTLE_CYCLES
+        for extra in (cycles, SETTLE_MORE):
+            y = self._settled(z, y, extra)
+            if y is None:
+                return None
+            found = self._fresh(z, y)
+            if found is not None:
+                return found
+        return None
 
     def orbit(self, z):
         """y*(z) by chord iterations (the last monodromy) from the warm start, falling back
-        to Newton; y0 (n,), or None when no stable period-1 orbit is found."""
+        to a fresh monodromy; y0 (n,), or None when no stable orbit is found."""
         z = np.asarray(z, float)
         st = self.state
         if st is None:
-            orb = self._first_orbit(z)
-            return self._fresh_state(z, orb) if self._found(orb) else None
+            return self._first_orbit(z)
         y = st.y0 + (st.dy0_dz @ (z - st.z) if st.dy0_dz is not None else 0.0)
         orb = self._chord(self._params(z), jnp.asarray(y), monodromy_guess=jnp.asarray(st.monodromy))
         iterations = int(orb.newton_iterations)
@@ -339,12 +387,42 @@ class PeriodicRecordModel(RecordModel):
             y = np.asarray(orb.y0)
             self.state = OrbitState(z, y, st.dy0_dz, st.monodromy, st.multipliers, iterations)
             return y
-        # the chord stalled (or the solver failed): a fresh Newton, from where it stopped
+        # the chord stalled (or the solver failed): a fresh monodromy where it stopped
         stalled = int(orb.status) == tbsjax.solve.NOT_CONVERGED
-        orb = self._newton(z, np.asarray(orb.y0) if stalled else st.y0)
-        if not self._found(orb):  # last resort: settle from the nominal start
-            orb = self._first_orbit(z)
-        return self._fresh_state(z, orb, iterations) if self._found(orb) else None
+        found = self._fresh(z, np.asarray(orb.y0) if stalled else st.y0, iterations)
+        return found if found is not None else self._first_orbit(z, st.y0)
+
+    def scan_residuals(self, z):
+        """Residuals at z from a settled state instead of the orbit (the start scan's
+        ranking): from the previous scan point's state (or the nominal start), SCAN_SETTLE
+        revolutions, more while the state still moves; the state is kept for the next
+        point and for the first orbit after the scan."""
+        z = np.asarray(z, float)
+        rec = self.record
+        first = self.scan_y is None
+        y = np.asarray(initial_y(self._params(z), self.cfg.scene)) if first else self.scan_y
+        y = self._settled(z, y, SETTLE_CYCLES if first else SCAN_SETTLE)
+        done = 0 if y is None else SETTLE_CYCLES if first else SCAN_SETTLE
+        while y is not None:
+            obs, yT, status = self._sample(
+                self.steady.base, jnp.asarray(z), jnp.asarray(y), self.steady.save_ts
+            )
+            self.stats["revolutions"] += self.N
+            if int(status) != 0:
+                y = None
+                break
+            yT = np.asarray(yT)
+            moved = float(np.max(np.abs((yT - y) / self.scale)))
+            if moved <= SCAN_SETTLED or done >= SCAN_SETTLE_MAX:
+                break
+            y, done = yT, done + self.N
+        if y is None:
+            self.scan_y = None
+            return np.full(rec.mask.size, np.nan)
+        self.scan_y = y
+        self.state = None  # the fit's first evaluation finds the orbit from scan_y
+        model, _ = self.steady.chain_apply(obs)
+        return (rec.weight * (rec.measured - model)).reshape(-1)
 
     # residuals and Jacobian ------------------------------------------------------------------
     def residuals(self, z, window_s=None):

@@ -13,9 +13,11 @@ per stage: CVODES's simultaneous corrector for explicit solvers). The step-size
 controller measures the primal's error only (:func:`tbsjax.solve.primal_norm`), so the
 steps and the states are exactly those of a plain solve, and the rule differentiates f
 with respect to exactly the inputs that carry a tangent (symbolic zeros tell which).
-Under ``jax.vmap`` of ``jax.jvp`` (``jax.jacfwd``, :func:`flow_with_tangents`) only the
-tangents are batched: one solve carries all directions. Everything else here is this
-flow under JAX's forward mode:
+Under ``jax.vmap`` of ``jax.jvp`` (``jax.jacfwd``, optimistix's Newton) the rule's tangent
+solve has its own batching rule (``jax.custom_batching.custom_vmap``): one solve carries
+all directions, with the field linearised once per stage; :func:`flow_with_tangents` and
+:func:`monodromy` call that solve directly. Everything else here is this flow under
+JAX's forward mode:
 
 * :func:`flow_with_tangents` — states and their derivatives along m caller-given
   directions in the initial state and any ``Params`` fields;
@@ -102,21 +104,88 @@ def _solve(p: Params, saveat, t1, state, *, scene, solver, term=None, args=None)
     )
 
 
+#: up to this many tangents ride as a tuple of (n,) vectors, more as one (m, n) array
+TUPLE_TANGENTS = 2
+
+
 def _tangent_term(names: tuple[str, ...], scene: Scene):
-    """ODETerm of (y, s): ds/dt = J s + (∂f/∂θ) dθ for the Params fields `names`.
-    args = (params, scene, dθ {name: ()})."""
+    """ODETerm of (y, S), S the m tangents: ds_j/dt = J s_j + (∂f/∂θ) dθ_j for the Params
+    fields `names`. The field is linearised once per stage (``jax.linearize``) and the
+    linear map applied to every direction. args = (params, scene, dθ {name: (m,)}).
+
+    S is a tuple of m vectors (n,) for m ≤ TUPLE_TANGENTS, else one (m, n) array: on CPU
+    the solve with two tangents as a tuple took 2.6× a plain solve, as an (m, n) array
+    (what batching a solve over its tangents makes) 5–8×, while from four tangents on the
+    array was the faster (``benchmarks/identify_jacobian.py``)."""
 
     def field(t, state, args):
         p, _, dtheta = args
-        y, s = state
+        y, S = state
         theta = {k: getattr(p, k) for k in names}
 
         def f(yy, th):
             return vector_field(t, yy, (p.replace(**th) if th else p, scene))
 
-        return jax.jvp(f, (y, theta), (s, dtheta))
+        fy, lin = jax.linearize(f, y, theta)
+        if isinstance(S, tuple):
+            return fy, tuple(jax.vmap(lin)(jnp.stack(S), dtheta))
+        return fy, jax.vmap(lin)(S, dtheta)
 
     return diffrax.ODETerm(field)
+
+
+def _solve_tangents(p, y0, ts, S0, dtheta, *, names, scene, solver):
+    """One solve of the primal with m tangents S0 (m, n): ys (M, n), dys (m, M, n),
+    status; NaN outputs unless the status is 0."""
+    S = tuple(S0) if S0.shape[0] <= TUPLE_TANGENTS else S0
+    sol = _solve(
+        p,
+        diffrax.SaveAt(ts=ts),
+        ts[-1],
+        (y0, S),
+        scene=scene,
+        solver=solver,
+        term=_tangent_term(names, scene),
+        args=(p, scene, dtheta),
+    )
+    status = result_code(sol.result)
+    ys, dys = sol.ys
+    dys = jnp.stack(dys) if isinstance(dys, tuple) else jnp.swapaxes(dys, 0, 1)
+    bad = status != 0
+    return jnp.where(bad, jnp.nan, ys), jnp.where(bad, jnp.nan, dys), status
+
+
+@functools.cache
+def _tangent_fn(names: tuple[str, ...], scene: Scene, solver: SolverConfig):
+    """(p, y0, ts, s0 (n,), dθ {name: ()}) -> (ys, dys (M, n), status): the solve with one
+    tangent, whose batching over tangents (``jax.vmap`` of ``jax.jvp``: jacfwd,
+    :func:`flow_with_tangents`, Newton's Jacobian) is one solve with all of them as a
+    tuple (:func:`_solve_tangents`) instead of JAX's batched while loop, which carries an
+    (m, n) array. A batched primal (vmap over parameter sets) falls back to one solve
+    per set."""
+    many = functools.partial(_solve_tangents, names=names, scene=scene, solver=solver)
+
+    def one(p, y0, ts, s0, dtheta):
+        ys, dys, status = many(p, y0, ts, s0[None], {k: v[None] for k, v in dtheta.items()})
+        return ys, dys[0], status
+
+    fn = jax.custom_batching.custom_vmap(one)
+
+    @fn.def_vmap
+    def _rule(axis_size, in_batched, p, y0, ts, s0, dtheta):
+        p_b, y_b, t_b, s_b, d_b = in_batched
+
+        def full(x, b):
+            return x if b else jnp.broadcast_to(x, (axis_size, *jnp.shape(x)))
+
+        if any(jax.tree_util.tree_leaves((p_b, y_b, t_b))):
+            args = jax.tree_util.tree_map(full, (p, y0, ts, s0, dtheta), tuple(in_batched))
+            return jax.vmap(one)(*args), (True, True, True)
+        S = full(s0, s_b)
+        D = {k: full(v, d_b[k]) for k, v in dtheta.items()}
+        return many(p, y0, ts, S, D), (False, True, False)
+
+    return fn
 
 
 def _check_explicit(solver: SolverConfig):
@@ -145,17 +214,6 @@ def _float0_zero():
     return np.zeros((), dtype=jax.dtypes.float0)
 
 
-def _along(fn, primals, directions):
-    """(fn(*primals), its JVP along each direction): ``jax.vmap`` of ``jax.jvp`` over the
-    leading axis of `directions` (a tuple like `primals`), fn returning (value, status);
-    the value and status stay unbatched (one solve carries every direction), the
-    tangents come back with the direction on axis 1."""
-    (value, status), (tangent, _) = jax.vmap(
-        lambda *d: jax.jvp(fn, primals, d), out_axes=((None, None), (1, None))
-    )(*directions)
-    return value, tangent, status
-
-
 @functools.cache
 def _flow_fn(scene: Scene, solver: SolverConfig):
     """(params, y0, t_save) -> (ys (M, n), status () int32) for static (scene, solver),
@@ -180,23 +238,15 @@ def _flow_fn(scene: Scene, solver: SolverConfig):
         names = tuple(k for k in Params.__dataclass_fields__ if not _is_zero(getattr(dp, k)))
         dtheta = {k: getattr(dp, k) for k in names}
         s0 = jnp.zeros_like(y0) if _is_zero(dy0) else dy0
-        sol = _solve(
-            p,
-            diffrax.SaveAt(ts=ts),
-            ts[-1],
-            (y0, s0),
-            scene=scene,
-            solver=solver,
-            term=_tangent_term(names, scene),
-            args=(p, scene, dtheta),
-        )
-        status = result_code(sol.result)
-        ys, dys = sol.ys  # (M, n), (M, n)
+        # the primal by its own solve: under jax.linearize (optimistix's Newton) the
+        # primal outputs must not depend on the tangent solve, which is staged out and
+        # then batched over every direction at once (_tangent_fn)
+        ys, status = primal(p, y0, ts)
+        dys = _tangent_fn(names, scene, solver)(p, y0, ts, s0, dtheta)[1]
         if not _is_zero(dts):
             rates = jax.vmap(lambda t, y: vector_field(t, y, (p, scene)))(ts, ys)
             dys = dys + rates * dts[:, None]
-        bad = status != 0
-        return (jnp.where(bad, jnp.nan, ys), status), (jnp.where(bad, jnp.nan, dys), _float0_zero())
+        return (ys, status), (dys, _float0_zero())
 
     return mapped
 
@@ -269,9 +319,10 @@ def flow_with_tangents(
         if v.shape != (dy0.shape[0],):
             raise InputError(f"dtheta.{k}: must have shape ({dy0.shape[0]},), got {tuple(v.shape)}")
     ts = jnp.asarray(t_save, jnp.float64)
-    fn = _flow_fn(scene, solver)
-    theta = {k: getattr(params, k) for k in dtheta}
-    return _along(lambda y, th: fn(params.replace(**th), y, ts), (y0, theta), (dy0, dtheta))
+    ys, dys, status = _solve_tangents(
+        params, y0, ts, dy0, dtheta, names=tuple(dtheta), scene=scene, solver=solver
+    )
+    return ys, jnp.swapaxes(dys, 0, 1), status
 
 
 @traced_without_callbacks
@@ -378,10 +429,17 @@ def monodromy(
     directions_p = {name: jnp.concatenate([jnp.zeros(n), v]) for name, v in dtheta.items()}
     theta = {name: getattr(params, name) for name in dtheta}
 
-    def one_map(y, th):
-        return revolution_map(params.replace(**th), y, period=period, scene=scene, solver=solver)
+    def end(th):
+        return int(period) * params.replace(**th).period
 
-    y1, dy1, status = _along(one_map, (y0, theta), (directions_y, directions_p))
+    T = end(theta)
+    ys, dys, status = _solve_tangents(
+        params, y0, T[None], directions_y, directions_p, names=tuple(dtheta), scene=scene, solver=solver
+    )
+    y1, dy1 = ys[0], dys[:, 0, :].T  # (n,), (n, n + k)
+    if dtheta:  # the end time N·2π/ω moves with ω
+        dT = jax.vmap(lambda d: jax.jvp(end, (theta,), (d,))[1])(directions_p)
+        dy1 = dy1 + vector_field(T, y1, (params, scene))[:, None] * dT[None, :]
     return y1, dy1[:, :n], dy1[:, n:], status
 
 
