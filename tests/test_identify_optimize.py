@@ -102,3 +102,31 @@ def test_closed_objective_is_an_error():
     assert v == pytest.approx(0.5 * np.sum(Quadratic(0).b ** 2))
     with pytest.raises(Exception, match="not open"):
         float(O.objective(jnp.zeros(2), h))
+
+
+class Jittery(Quadratic):
+    """The linear model whose residuals jitter like an adaptive solve's: a deterministic
+    pseudo-random offset per z (a solve's accept/reject pattern changes with z), of a size
+    that moves ½‖r‖² by ~1, with the smooth model's J."""
+
+    def evaluate(self, z, window_s=None):
+        r, J = super().evaluate(z)
+        seed = int.from_bytes(np.asarray(z, float).tobytes()[:8], "little") % (2**32)
+        return r + 0.12 * np.random.default_rng(seed).standard_normal(r.size), J
+
+
+def test_lm_stops_at_the_jitter_floor_without_waiting_for_six_rejections():
+    # from far away LM descends to the smooth optimum's neighbourhood (the jitter moves
+    # the optimum by ~0.02 sd here), then the trust region rejects step after step;
+    # with the jitter rule it stops after two, without it only after six
+    runs = {}
+    for decrement in (2.0, 0.0):
+        p = Quadratic.__new__(Jittery)
+        Quadratic.__init__(p, 3)
+        z, r, J, c, it, conv = O.levenberg_marquardt(
+            p, np.array([2.0, -2.0]), max_iter=40, loss_tol=1e-12, xtol=0.0, jitter_decrement=decrement
+        )
+        sd = np.sqrt(np.diag(np.linalg.inv(p.A.T @ p.A)))
+        assert np.all(np.abs(z - p.solution) < 0.5 * sd), decrement
+        runs[decrement] = p.calls
+    assert runs[2.0] <= runs[0.0] - 3, runs
