@@ -21,6 +21,7 @@ energy that impact loses (tbsjax.model.energy_loss).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -141,11 +142,19 @@ def damping_force(K, mu, n=1.0):
     return mu * delta**n * IMPACT_SPEED
 
 
-def energy_loss_of(K, mu):
-    """Energy fraction a 1 cm/s impact of the slider loses at (K, μ) (tbsjax.model)."""
+@functools.cache
+def _energy_loss_fn():
+    import jax
+
     from tbsjax.model import energy_loss
 
-    return float(energy_loss(Params(K=K, mu=mu)))
+    # compiled once (K, μ traced): eagerly, each call traced its impact solve anew
+    return jax.jit(lambda K, mu: energy_loss(Params(K=K, mu=mu)))
+
+
+def energy_loss_of(K, mu):
+    """Energy fraction a 1 cm/s impact of the slider loses at (K, μ) (tbsjax.model)."""
+    return float(_energy_loss_fn()(float(K), float(mu)))
 
 
 def covariance(J: np.ndarray, r: np.ndarray):
