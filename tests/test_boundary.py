@@ -24,6 +24,10 @@ KNOWN = {
         "benchmarks/accuracy.py",
         "private name tbsjax.model._equations",
     ): "times the vector field with its 3x3 mass-matrix solve swapped at trace time",
+    (
+        "benchmarks/identify_jacobian.py",
+        "private name tbsjax.periodic._flow",
+    ): "times the Jacobian with the tangents' storage layout swapped at trace time",
 }
 
 
