@@ -421,8 +421,7 @@ class PeriodicRecordModel(RecordModel):
             return np.full(rec.mask.size, np.nan)
         self.scan_y = y
         self.state = None  # the fit's first evaluation finds the orbit from scan_y
-        model, _ = self.steady.chain_apply(obs)
-        return (rec.weight * (rec.measured - model)).reshape(-1)
+        return self._weighted(obs)
 
     # residuals and Jacobian ------------------------------------------------------------------
     def residuals(self, z, window_s=None):
@@ -433,6 +432,11 @@ class PeriodicRecordModel(RecordModel):
             return np.full(rec.mask.size, np.nan)
         obs, _, _ = self._sample(self.steady.base, jnp.asarray(z), jnp.asarray(y), self.steady.save_ts)
         self.stats["revolutions"] += 1
+        return self._weighted(obs)
+
+    def _weighted(self, obs):
+        """The weighted residuals (R,) of the orbit's observables at the sorted phases."""
+        rec = self.record
         model, _ = self.steady.chain_apply(obs)
         return (rec.weight * (rec.measured - model)).reshape(-1)
 
