@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import threading
 
 import diffrax
 import equinox as eqx
@@ -61,6 +62,25 @@ def _nan_mode_impl(x, pred, index, msgs, *, on_error):
 _nan_mode_impl_jit = eqx.filter_jit(_nan_mode_impl)
 
 
+#: Guards the swap of equinox's global: records are fitted on threads, each entering
+#: the context while it traces; unguarded, two overlapping entries restore in the wrong
+#: order and leave the NaN mode installed for the whole process.
+_swap_lock = threading.Lock()
+_swap_depth = 0
+_original_impl_jit = None
+#: Per thread: how deep this thread is inside the context.
+_inside = threading.local()
+
+
+def _routed_impl_jit(*args, **kwargs):
+    """Installed while any thread is inside the context: that thread's checks go to the
+    NaN-mode jit, every other thread's to equinox's own (which raises)."""
+    if getattr(_inside, "depth", 0) > 0:
+        return _nan_mode_impl_jit(*args, **kwargs)
+    assert _original_impl_jit is not None
+    return _original_impl_jit(*args, **kwargs)
+
+
 @contextlib.contextmanager
 def equinox_checks_as_nan():
     """While tracing inside this context, equinox's runtime checks (``eqx.error_if``, used
@@ -76,22 +96,35 @@ def equinox_checks_as_nan():
     mode here would not do: the jit's trace cache keeps the mode of a check's first
     trace for every later check of the same shapes and messages, so a user's check
     traced after ours would come back as NaN instead of raising (and ours as a callback
-    after theirs). Here the global is swapped, while our functions trace, for a
-    separate jit of the same function whose default mode is "nan", with a cache of its
-    own; a user's checks (traced outside) keep equinox's default (raise), unlike with a
-    process-wide ``EQX_ON_ERROR``.
+    after theirs). Here the global is swapped, while our functions trace, for a router
+    that sends the checks of the threads inside the context to a separate jit of the
+    same function whose default mode is "nan", with a cache of its own, and every other
+    thread's to equinox's; a user's checks (traced outside, in any thread) keep
+    equinox's default (raise), unlike with a process-wide ``EQX_ON_ERROR``. The swap is
+    counted under a lock, so threads entering and leaving in any order restore
+    equinox's global when the last one leaves.
 
     (A cache one level up is shared all the same: a *jitted* library call with no
     function of ours among its arguments, e.g. ``lineax.linear_solve`` on a matrix of
     the same shape, traced first by us, is re-used by a user's identical call. The
     default solver, [`tbsjax.solve.FusedKvaerno`][tbsjax.solve.FusedKvaerno], makes no such call.)
     """
-    old = _eqx_errors.branched_error_if_impl_jit
-    _eqx_errors.branched_error_if_impl_jit = _nan_mode_impl_jit
+    global _swap_depth, _original_impl_jit
+    with _swap_lock:
+        if _swap_depth == 0:
+            _original_impl_jit = _eqx_errors.branched_error_if_impl_jit
+            _eqx_errors.branched_error_if_impl_jit = _routed_impl_jit
+        _swap_depth += 1
+    _inside.depth = getattr(_inside, "depth", 0) + 1
     try:
         yield
     finally:
-        _eqx_errors.branched_error_if_impl_jit = old
+        _inside.depth -= 1
+        with _swap_lock:
+            _swap_depth -= 1
+            if _swap_depth == 0:
+                _eqx_errors.branched_error_if_impl_jit = _original_impl_jit
+                _original_impl_jit = None
 
 
 def traced_without_callbacks(fn):

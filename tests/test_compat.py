@@ -85,6 +85,50 @@ def test_same_check_raises_outside_after_nan_inside():
         jax.block_until_ready(jax.jit(make_check())(x))
 
 
+def test_overlapping_threads_restore_equinoxs_check_and_keep_others_raising():
+    """Records are fitted on threads: A enters, B enters, A leaves, B leaves (the order
+    a naive save-and-restore gets wrong, leaving the NaN mode installed for the whole
+    process). While both are inside, a third thread's check still has its callback; after
+    both, equinox's global is its own again and a user's throw=True solve raises."""
+    import threading
+
+    import equinox._errors as eqx_errors
+
+    original = eqx_errors.branched_error_if_impl_jit
+    a_in, b_in, a_out = threading.Event(), threading.Event(), threading.Event()
+    texts = {}
+
+    def a():
+        with _compat.equinox_checks_as_nan():
+            texts["a"] = jax.jit(lambda: _user_solve(True).ys).lower().as_text()
+            a_in.set()
+            b_in.wait(30)
+        a_out.set()
+
+    def b():
+        a_in.wait(30)
+        with _compat.equinox_checks_as_nan():
+            b_in.set()
+            texts["other"] = jax.jit(lambda: _user_solve(True).ys).lower().as_text()
+            a_out.wait(30)
+            texts["b"] = jax.jit(lambda: _user_solve(True).ys).lower().as_text()
+
+    def other():  # outside the context while both threads are inside it
+        b_in.wait(30)
+        texts["outside"] = jax.jit(lambda: _user_solve(True).ys).lower().as_text()
+
+    threads = [threading.Thread(target=f) for f in (a, b, other)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert eqx_errors.branched_error_if_impl_jit is original
+    assert not _has_callback(texts["a"]) and not _has_callback(texts["b"])
+    assert not _has_callback(texts["other"])
+    assert _has_callback(texts["outside"])
+    assert _has_callback(jax.jit(lambda: _user_solve(True).ys).lower().as_text())
+
+
 def test_traced_without_callbacks_restores_the_mode_on_error():
     @_compat.traced_without_callbacks
     def bad():
