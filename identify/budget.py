@@ -34,8 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import coords as C
+from .free import LOCAL
 from .problem import Problem, RecordModel, map_records
-from .uncertainty import Z95, Uncertainty, analyse, insensitivity_reasons
+from .uncertainty import Z95, Uncertainty, analyse, analyse_free, insensitivity_reasons, profiled_jacobian
 
 __all__ = [
     "SHIFT_NOTICE",
@@ -94,6 +95,7 @@ def tightened(model: RecordModel, factor: float = TIGHTER) -> tuple[RecordModel 
             dataclasses.replace(cfg, solver=tighter(cfg.solver, factor)),
             model.reason,
             model.spread,
+            model.free,
         )
         out.state = None if model.state is None else model.state.copy()  # warm start
         return out, cfg.solver.rtol
@@ -105,7 +107,8 @@ class SolverError:
     """The estimate's shift when every record is solved TIGHTER × more tightly.
 
     Attributes:
-        shift_z: (2,) the Gauss–Newton shift of the fit coordinates.
+        shift_z: (P,) the Gauss–Newton shift of the fit coordinates θ (z_K, z_D, then
+            any per-record parameters).
         factor: the check's tolerance over the fit's.
         rtol_fit: the fit's relative tolerance (the loosest over records).
         skipped: labels of records not re-solved (cycle statistics).
@@ -118,18 +121,18 @@ class SolverError:
 
     @property
     def error_z(self) -> np.ndarray:
-        """(2,) the fit's own solver error in z: the shift over (1 − factor)."""
+        """(P,) the fit's own solver error in θ: the shift over (1 − factor)."""
         return self.shift_z / (1.0 - self.factor)
 
     @property
     def error_log(self) -> np.ndarray:
         """(2,) the fit's own solver error in (ln K, ln μ)."""
-        return C.LOG_JACOBIAN @ self.error_z
+        return C.LOG_JACOBIAN @ self.error_z[:2]
 
 
 def solver_shift(J: np.ndarray, dr: np.ndarray) -> np.ndarray:
-    """δz = −(JᵀJ)⁻¹Jᵀ Δr (2,): the Gauss–Newton shift of z for a change Δr (R,) of the
-    weighted residuals, J (R, 2)."""
+    """δz = −(JᵀJ)⁻¹Jᵀ Δr (P,): the Gauss–Newton shift of z for a change Δr (R,) of the
+    weighted residuals, J (R, P)."""
     return -np.linalg.lstsq(J, dr, rcond=None)[0]
 
 
@@ -138,8 +141,8 @@ def solver_error(problem: Problem, z, J: np.ndarray, r: np.ndarray, factor: floa
 
     Args:
         problem: the fitted problem.
-        z: (2,) the optimum.
-        J: (n_used, 2) the Jacobian there, weighted rows only (FitResult.jacobian).
+        z: (P,) the optimum θ.
+        J: (n_used, P) the Jacobian there, weighted rows only (FitResult.jacobian).
         r: (n_used,) the residuals there, weighted rows only.
         factor: the check's tolerance over the fit's.
 
@@ -148,11 +151,12 @@ def solver_error(problem: Problem, z, J: np.ndarray, r: np.ndarray, factor: floa
     """
     z = np.asarray(z, float)
 
-    def one(m):
+    def one(km):
+        k, m = km
         tight, rtol = tightened(m, factor)
         if tight is None:
             return None, rtol
-        r_tight = np.asarray(tight.residuals(z))[m.used()]
+        r_tight = np.asarray(tight.residuals(problem.model_z(k, z)))[m.used()]
         if not np.all(np.isfinite(r_tight)):
             raise RuntimeError(f"{m.record.label}: the model failed at {factor:g} × the fit's tolerance")
         return r_tight, rtol
@@ -160,7 +164,7 @@ def solver_error(problem: Problem, z, J: np.ndarray, r: np.ndarray, factor: floa
     pieces, skipped, rtols = [], [], []
     for m, (r_tight, rtol), (a, b) in zip(
         problem.models,
-        map_records(one, problem.models, getattr(problem, "threads", None)),
+        map_records(one, list(enumerate(problem.models)), getattr(problem, "threads", None)),
         _used_blocks(problem),
     ):
         if r_tight is None:
@@ -170,7 +174,7 @@ def solver_error(problem: Problem, z, J: np.ndarray, r: np.ndarray, factor: floa
         rtols.append(rtol)
         pieces.append(r_tight - r[a:b])
     dr = np.concatenate(pieces) if pieces else np.zeros(0)
-    shift = solver_shift(J, dr) if rtols else np.zeros(2)
+    shift = solver_shift(J, dr) if rtols else np.zeros(J.shape[1])
     return SolverError(shift, factor, max(rtols) if rtols else math.nan, skipped)
 
 
@@ -205,8 +209,14 @@ def widen(unc: Uncertainty, err: SolverError) -> Uncertainty:
                 f"rtol {err.rtol_fit:g}), {e / sd:.2g}× its statistical sd {sd:.2g}"
             )
             est.sd_log = total
-    unc.cov_z = unc.cov_z + np.outer(err.error_z, err.error_z)
+    e2 = err.error_z[:2]
+    unc.cov_z = unc.cov_z + np.outer(e2, e2)
     unc.cov_log = C.LOG_JACOBIAN @ unc.cov_z @ C.LOG_JACOBIAN.T
+    for k, est in enumerate(unc.local, start=2):  # per-record parameters: in quadrature
+        e = float(abs(err.error_z[k])) * LOCAL[est.name.split("@")[0]].scale
+        if e > SHIFT_NOTICE * est.sd:
+            est.sd = math.hypot(est.sd, e)
+            est.ci95 = (est.estimate - Z95 * est.sd, est.estimate + Z95 * est.sd)
     return unc
 
 
@@ -265,8 +275,13 @@ def assess(result, *, budget: bool = True) -> Uncertainty:
         Uncertainty, with ``information_shares`` set and each parameter's
         ``solver_error_rel`` (None when budget is False).
     """
-    J, r, problem = result.jacobian, result.residuals, result.problem
-    unc = analyse(result.z, J, r)
+    J_full, r, problem = result.jacobian, result.residuals, result.problem
+    if np.size(result.z) > 2:  # per-record parameters free: K and μ with them profiled out
+        unc = analyse_free(problem, result.z, J_full, r)
+        J = profiled_jacobian(J_full[:, :2], J_full[:, 2:])
+    else:
+        J = J_full
+        unc = analyse(result.z, J, r)
     words = insensitivity_reasons(problem, J, unc)
     for name, est in (("K", unc.K), ("mu", unc.mu)):
         if name in words:
@@ -274,5 +289,5 @@ def assess(result, *, budget: bool = True) -> Uncertainty:
     unc.information_shares = information_shares(problem, J)
     flag_statistics(unc, unc.information_shares)
     if budget:
-        widen(unc, solver_error(problem, result.z, J, r))
+        widen(unc, solver_error(problem, result.z, J_full, r))
     return unc

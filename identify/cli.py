@@ -1,5 +1,5 @@
-"""The `identify` command line: `identify fit TRACES...` (through :func:`identify.fit`)
-and `identify synth`.
+"""The `identify` command line: `identify fit TRACES...` (through :func:`identify.fit`),
+`identify design` (which record to take next, :mod:`identify.design`) and `identify synth`.
 
 Bad input prints one line ``identify: error: ...`` and exits with status 2 (no
 traceback, no partial output files)."""
@@ -11,7 +11,10 @@ import glob
 import json
 import math
 import sys
+import time
 from pathlib import Path
+
+import numpy as np
 
 from tbsjax import InputError
 from tbsjax.cli import run_cli
@@ -44,7 +47,7 @@ def _start(text):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The `identify` argument parser (commands fit and synth)."""
+    """The `identify` argument parser (commands fit, design and synth)."""
     parser = argparse.ArgumentParser(
         prog="identify",
         description="Fit the TBS joint's contact stiffness K and damping μ to "
@@ -86,6 +89,34 @@ def build_parser() -> argparse.ArgumentParser:
         "records are fitted by lm only)",
     )
     f.add_argument("--max-iter", type=int, default=30, help="optimizer iterations per stage (default 30)")
+    from .free import LOCAL
+
+    f.add_argument(
+        "--free",
+        default=None,
+        metavar="NAMES",
+        help="parameters to fit, comma-separated (quasi-steady records; default K,mu): K and mu "
+        "(shared) and per record "
+        + "; ".join(f"{p.name}: {p.help}" for p in LOCAL.values())
+        + ". Reported per record as NAME@<record stem>, SI, with the correlation matrix",
+    )
+    f.add_argument(
+        "--profile",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="after the fit, the profile likelihood of this parameter (K, mu or a per-record "
+        "NAME@<record stem>; repeat for several): its 95%% interval beside the Gauss-Newton one",
+    )
+    f.add_argument(
+        "--profile-plot", default=None, help="with --profile: write a PNG of the profiles (Δ½χ² vs the value)"
+    )
+    f.add_argument(
+        "--r0-tol-um",
+        type=float,
+        default=10.0,
+        help="with --free ...,r0: each record's r0 within ± this of its sidecar's clearance_mm (µm; default 10)",
+    )
     f.add_argument("--quiet", action="store_true", help="no progress bar")
     f.set_defaults(_run=run_fit)
 
@@ -119,6 +150,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sample-rate-hz", type=_positive, default=None, help="DAQ rate, Hz (default 1000)")
     s.add_argument("--prefix", default=None, help="file name prefix (default rig; qs with --quasi-steady)")
     s.add_argument(
+        "--stated-clearance-offset-um",
+        type=float,
+        default=0.0,
+        help="with --quasi-steady: the sidecar states the clearance this much off the simulated one "
+        "(µm; its name too; truth.clearance_mm keeps the simulated one)",
+    )
+    s.add_argument(
         "--quasi-steady",
         action="store_true",
         help="write quasi-steady records as a rig records them (settled motion, "
@@ -126,6 +164,41 @@ def build_parser() -> argparse.ArgumentParser:
         "0.13 mm at 75, 183, 300, 429 rpm) instead of run-ups (data/README.md)",
     )
     s.set_defaults(_run=run_synth)
+
+    d = sub.add_parser(
+        "design",
+        help="predict the 95%% intervals of K and μ per candidate record and choose the best ones",
+        description="Fisher information of K and μ per candidate condition (clearance × speed), "
+        "from the orbit's sensitivities at a guess of (K, μ), the stand-ins' noise (2/2/4 %% of "
+        "each channel's range); the best k conditions by greedy D- and A-optimal selection, "
+        "added to the records you have (--have).",
+    )
+    d.add_argument("--K", type=_positive, default=None, help="guess of K, N/m^1.5 (or --from-fit)")
+    d.add_argument("--mu", type=_positive, default=None, help="guess of μ, N·s/m² (or --from-fit)")
+    d.add_argument("--from-fit", default=None, help="take the guess from an `identify fit --json` result")
+    d.add_argument(
+        "--clearance-mm",
+        type=_positive,
+        action="append",
+        default=None,
+        help="candidate clearance(s), mm (default 0.07, 0.13)",
+    )
+    d.add_argument("--rpm", type=_positive, action="append", default=None, help="candidate speed(s), rpm")
+    d.add_argument(
+        "--rpm-range",
+        default=None,
+        metavar="LO:HI:N",
+        help="N speeds evenly from LO to HI rpm (default 75:429:8 when no --rpm)",
+    )
+    d.add_argument("--cycles", type=_positive, default=3.0, help="revolutions per record (default 3)")
+    d.add_argument("--best", type=int, default=3, help="conditions to choose (default 3)")
+    d.add_argument(
+        "--free", default=None, metavar="NAMES", help="as identify fit --free: per-record r0 profiled out"
+    )
+    d.add_argument("--have", nargs="*", default=None, help="records you have (CSV with sidecar; globs)")
+    d.add_argument("--json", dest="json_out", default=None, help="write the design as JSON here")
+    d.add_argument("--plot", default=None, help="write a PNG heat map of the predicted intervals")
+    d.set_defaults(_run=run_design)
     return parser
 
 
@@ -149,33 +222,59 @@ def run_fit(args) -> int:
 
     from .budget import assess
     from .fitting import fit
+    from .free import parse_free
     from .optimize import text_progress
+    from .profile_likelihood import profile
     from .records import read_trace
-    from .report import plot_fit, result_dict, table
+    from .report import plot_fit, plot_profiles, result_dict, table
 
-    for name, path, suffix in (("--json", args.json_out, ".json"), ("--plot", args.plot, ".png")):
+    outputs = (("--json", args.json_out, ".json"), ("--plot", args.plot, ".png"))
+    for name, path, suffix in (*outputs, ("--profile-plot", args.profile_plot, ".png")):
         if path is not None and not str(path).endswith(suffix):
             raise InputError(f"{name}: must be a {suffix} path, got {path!r}")
         if path is not None:
             check_writable(path, name)
     if not 1 <= args.max_iter <= 1000:
         raise InputError(f"--max-iter: must be in [1, 1000], got {args.max_iter}")
-    traces = [read_trace(p) for p in expand(args.traces)]
+    free = parse_free(args.free, args.r0_tol_um)
+    if args.free is None and args.r0_tol_um != 10.0:
+        raise InputError("--r0-tol-um: applies with --free ...,r0 only")
+    files = expand(args.traces)
+    if args.profile_plot is not None and not args.profile:
+        raise InputError("--profile-plot: applies with --profile NAME only")
+    fitted = ["K", "mu"] + [f"{n}@{Path(f).stem}" for f in files for n in free.local]
+    for name in args.profile or ():
+        if name not in fitted:
+            raise InputError(f"--profile: {name!r} is not fitted here; fitted: {', '.join(fitted)}")
+    traces = [read_trace(p) for p in files]
     progress = None if args.quiet else text_progress()
+    extra = {"free": free} if free.local else {}
     try:
         result = fit(
-            traces, starts=args.start, max_iter=args.max_iter, optimizer=args.optimizer, progress=progress
+            traces,
+            starts=args.start,
+            max_iter=args.max_iter,
+            optimizer=args.optimizer,
+            progress=progress,
+            **extra,
         )
     except InputError as exc:
-        if str(exc).startswith("optimizer:"):
+        if str(exc).startswith(("optimizer:", "free:")):
             raise InputError(f"--{exc}") from None
         raise
     unc = assess(result)
     out = result_dict(result, unc, traces)
+    profiles = []
+    for name in args.profile or ():
+        t0 = time.perf_counter()
+        prof = profile(result.problem, result.z, result.jacobian, result.residuals, name, progress=progress)
+        profiles.append({**prof.to_dict(), "seconds": time.perf_counter() - t0})
+    if profiles:
+        out["profiles"] = profiles
     print(table(out))
     for m in out["methods"]:
         print(f"{m['record']}: {m['method']} ({m['reason']})")
-    paths = [p for p in (args.json_out, args.plot) if p]
+    paths = [p for p in (args.json_out, args.plot, args.profile_plot) if p]
     if paths:
         with atomic_outputs(*paths) as tmp:
             tmp_map = dict(zip(paths, tmp))
@@ -183,6 +282,8 @@ def run_fit(args) -> int:
                 tmp_map[args.json_out].write_text(json.dumps(out, indent=2) + "\n")
             if args.plot:
                 plot_fit(result, traces, tmp_map[args.plot])
+            if args.profile_plot:
+                plot_profiles(profiles, tmp_map[args.profile_plot])
         print("wrote " + ", ".join(paths))
     return 0
 
@@ -204,12 +305,17 @@ def run_synth(args) -> int:
     if args.quasi_steady:
         if args.window_s is not None:
             raise InputError("--window-s: not used with --quasi-steady (records span 2-4 cycles)")
+        if not (math.isfinite(args.stated_clearance_offset_um) and abs(args.stated_clearance_offset_um) < 50):
+            raise InputError(
+                f"--stated-clearance-offset-um: must be in (-50, 50) µm, got {args.stated_clearance_offset_um}"
+            )
         speeds = args.rpm or (75.0, 183.0, 300.0, 429.0)
         S.make_quasi_steady_files(
             args.out,
             conditions=[(c, r) for c in (args.clearance_mm or (0.07, 0.13)) for r in speeds],
             prefix=args.prefix or "qs",
             sample_rate_hz=args.sample_rate_hz or S.SAMPLE_RATE_HZ,
+            stated_clearance_offset_mm=args.stated_clearance_offset_um * 1e-3,
             **common,
         )
         return 0
@@ -226,6 +332,63 @@ def run_synth(args) -> int:
         **common,
         **kw,
     )
+    return 0
+
+
+def _rpm_range(text: str) -> list[float]:
+    try:
+        lo, hi, n = text.split(":")
+        lo_f, hi_f, n_i = float(lo), float(hi), int(n)
+    except ValueError:
+        raise InputError(f"--rpm-range: expected LO:HI:N (e.g. 75:429:16), got {text!r}") from None
+    if not (0 < lo_f <= hi_f and 1 <= n_i <= 200):
+        raise InputError(f"--rpm-range: need 0 < LO <= HI and 1 <= N <= 200, got {text!r}")
+    return np.linspace(lo_f, hi_f, n_i).tolist()
+
+
+def run_design(args) -> int:
+    from tbsjax.io import atomic_outputs, check_writable
+
+    from .design import Condition, design
+    from .free import parse_free
+    from .records import read_trace
+    from .report import design_table, plot_design
+
+    for name, path, suffix in (("--json", args.json_out, ".json"), ("--plot", args.plot, ".png")):
+        if path is not None and not str(path).endswith(suffix):
+            raise InputError(f"{name}: must be a {suffix} path, got {path!r}")
+        if path is not None:
+            check_writable(path, name)
+    K, mu = args.K, args.mu
+    if args.from_fit is not None:
+        if K is not None or mu is not None:
+            raise InputError("--from-fit: give either it or --K and --mu")
+        try:
+            fitted = json.loads(Path(args.from_fit).read_text())
+            K, mu = float(fitted["K"]["estimate"]), float(fitted["mu"]["estimate"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise InputError(f"--from-fit: {args.from_fit}: not an identify fit result ({exc})") from None
+    if K is None or mu is None:
+        raise InputError("--K, --mu: the guess is needed (or --from-fit RESULT.json)")
+    if args.rpm and args.rpm_range:
+        raise InputError("--rpm-range: give either it or --rpm")
+    speeds = args.rpm or _rpm_range(args.rpm_range or "75:429:8")
+    conds = [Condition(c, r, args.cycles) for c in (args.clearance_mm or (0.07, 0.13)) for r in speeds]
+    free = parse_free(args.free)
+    have = [read_trace(p) for p in expand(args.have)] if args.have else None
+    t0 = time.perf_counter()
+    d = design(conds, K, mu, k=args.best, free=free if free.local else None, have=have)
+    out = {**d.to_dict(), "seconds": time.perf_counter() - t0}
+    print(design_table(out))
+    paths = [p for p in (args.json_out, args.plot) if p]
+    if paths:
+        with atomic_outputs(*paths) as tmp:
+            tmp_map = dict(zip(paths, tmp))
+            if args.json_out:
+                tmp_map[args.json_out].write_text(json.dumps(out, indent=2) + "\n")
+            if args.plot:
+                plot_design(out, tmp_map[args.plot])
+        print("wrote " + ", ".join(paths))
     return 0
 
 

@@ -22,6 +22,7 @@ import tbsjax
 from . import coords as C
 from . import faults as FA
 from . import prepare as P
+from .free import FreeSet
 from .optimize import cost, levenberg_marquardt
 from .prepare import prepare, screen_records
 from .problem import Problem, map_records
@@ -31,6 +32,7 @@ from .steady import PeriodicRecordModel, SteadyConfig, SteadyRecord
 
 __all__ = [
     "MAX_PERIOD",
+    "R0_SCAN_STEP_UM",
     "SCAN_ZK",
     "fit_quasi_steady",
     "quasi_steady_problem",
@@ -49,6 +51,8 @@ SCAN_ZK = (0.0, -1.0, -2.0, -3.0, -4.0, -5.0, -6.0)
 #: times the minimum's (or not finite): the walk is past the basin (on the README's
 #: records the point after the minimum is 49× it, the next 350×)
 SCAN_STEEP = 10.0
+#: a free r0 is profiled at each scan point by a parabola through points this far apart (µm)
+R0_SCAN_STEP_UM = 2.0
 #: the scan uses periodic records at or below this speed when there are any: at 429 rpm
 #: the orbit at a K far from the truth may be unstable, and NaN there would make every
 #: scan point infinite
@@ -88,7 +92,14 @@ def repeat_period(trace: MeasuredTrace, std: dict, max_period: int = MAX_PERIOD)
 
 
 def quasi_steady_problem(
-    traces, *, cfg=SteadyConfig(), base=None, noise_std=None, force_method=None, max_period=MAX_PERIOD
+    traces,
+    *,
+    cfg=SteadyConfig(),
+    base=None,
+    noise_std=None,
+    force_method=None,
+    max_period=MAX_PERIOD,
+    free: FreeSet | None = None,
 ) -> Problem:
     """The quasi-steady models of records, each chosen by whether the record repeats.
 
@@ -99,6 +110,9 @@ def quasi_steady_problem(
         noise_std: {channel: σ} overriding the sidecars'.
         force_method: "statistics" for every record (None: chosen per record).
         max_period: the longest orbit period tried (revolutions; see MAX_PERIOD).
+        free: per-record parameters each periodic record fits beside K and μ
+            (identify.free; None: none). A record fitted by statistics takes none (said
+            in its reason).
 
     Returns:
         Problem of PeriodicRecordModels and StatisticsRecordModels.
@@ -118,6 +132,8 @@ def quasi_steady_problem(
                 if force_method is None
                 else "statistics requested"
             )
+            if free is not None and free.local:
+                why += f"; its {', '.join(free.local)} not fitted (cycle statistics cannot tell them)"
             models.append(StatisticsRecordModel(rec, cfg, why, spread))
         elif N > 1:
             why = (
@@ -126,14 +142,14 @@ def quasi_steady_problem(
                 f"fitted by the period-{N} orbit"
             )
             rec = SteadyRecord(prepared, base=base, period=N)
-            models.append(PeriodicRecordModel(rec, cfg, why, spread))
+            models.append(PeriodicRecordModel(rec, cfg, why, spread, free))
         else:
             why = (
                 f"the record repeats (cycle-to-cycle spread {worst[1]:.3g}× its noise, ≤ {REPEAT_SPREAD_MAX:g})"
                 if worst
                 else "one cycle only: its repetition cannot be checked"
             )
-            models.append(PeriodicRecordModel(rec, cfg, why, spread))
+            models.append(PeriodicRecordModel(rec, cfg, why, spread, free))
     return Problem(models)
 
 
@@ -152,6 +168,7 @@ def fit_quasi_steady(
     scan_start: bool = True,
     reject_outliers: bool = True,
     max_rejection_passes: int = 2,
+    free: FreeSet | None = None,
 ) -> dict:
     """The quasi-steady strategy (called by :func:`identify.fit`, which validates):
     start scan, then LM from the first start's best scan point; then the held-out
@@ -173,6 +190,9 @@ def fit_quasi_steady(
         scan_start: scan z_K from the start first.
         reject_outliers: judge held-out samples and reject outliers after the fit.
         max_rejection_passes: rejection passes at most.
+        free: per-record parameters fitted beside K and μ (identify.free.parse_free;
+            None: K and μ only). The scan is in (z_K, z_D) with them at their stated
+            values; LM frees them.
 
     Returns:
         The fields of the FitResult this strategy decides.
@@ -180,7 +200,9 @@ def fit_quasi_steady(
     reports = [FA.FaultReport() for _ in traces]
     if screen and problem is None:
         traces, reports = screen_records(traces, noise_std)
-    problem = problem or quasi_steady_problem(traces, cfg=cfg, noise_std=noise_std, force_method=force_method)
+    problem = problem or quasi_steady_problem(
+        traces, cfg=cfg, noise_std=noise_std, force_method=force_method, free=free
+    )
     z0 = C.from_physical(*starts[0])
     history: list[dict] = []
     scan = []
@@ -190,12 +212,18 @@ def fit_quasi_steady(
             # a record's model fails at the scan's best point (at 429 rpm the orbit may not
             # exist 25 % off in K): fit the scanned records first, then all from there
             sub = problem.subset(scan_records(problem))
+            scanned = problem.extend(z0)[2:]
             z0 = levenberg_marquardt(
-                sub, z0, max_iter=max_iter, loss_tol=0.5, progress=progress, tag="scanned records"
-            )[0]
+                sub, z0[:2], max_iter=max_iter, loss_tol=0.5, progress=progress, tag="scanned records"
+            )[0][:2]
+            z0 = np.concatenate([z0, scanned])
             if progress:
                 sys.stderr.write("\n")
-            _statistics_where_no_orbit(problem, z0, cfg)
+            _statistics_where_no_orbit(problem, z0[:2], cfg)
+    z0 = np.asarray(z0, float)
+    if z0.size not in (2, problem.n_params):  # a record went to statistics: its r0 with it
+        z0 = z0[:2]
+    z0 = problem.extend(z0)
     z, r, J, c, it, conv = levenberg_marquardt(
         problem, z0, max_iter=max_iter, history=history, progress=progress, tag="quasi-steady"
     )
@@ -259,7 +287,12 @@ def start_scan(problem: Problem, z0, *, progress=None):
     """Residual-only costs along z_K from the start (physics' Hertz K is an upper bound:
     pins and bearings add compliance), walking down and stopping two points past the
     minimum. Every orbit is continued from the previous point's (warm start), so the
-    scan costs a few revolutions per point and record.
+    scan costs a few revolutions per point and record. A record whose r0 is free has it
+    profiled at each point: K and r0 trade against each other (on data/qsr0_070um_075rpm,
+    whose sidecar is 6 µm short, the best r0 is the truth at the true K and the sidecar's
+    at a K 4.7× too low, where a scan with r0 fixed ends), and the loss is a parabola in
+    r0 over ±10 µm, so a parabola through three settled points (R0_SCAN_STEP_UM apart)
+    and a check at its vertex finds it.
 
     Args:
         problem: the quasi-steady problem (its periodic models keep the best point's
@@ -268,31 +301,62 @@ def start_scan(problem: Problem, z0, *, progress=None):
         progress: a progress callback or None.
 
     Returns:
-        (best z (2,), [(z_K, z_D, cost)] of the points visited).
+        (best point: (2,) z, or the problem's θ when a record's r0 is free, with those
+        r0 at their profiled values; [(z_K, z_D, cost)] of the points visited).
     """
     z0 = np.asarray(z0, float)
     pts = []
-    best = (math.inf, z0)
+    best: tuple = (math.inf, z0, {})
     saved: dict = {}
     use = scan_records(problem)
     periodic = {k for k in use if isinstance(problem.models[k], PeriodicRecordModel)}
+    # records with r0 free: the index of r0 in their model's z
+    with_r0 = {
+        k: 2 + problem.models[k].local.index("r0") for k in periodic if "r0" in problem.models[k].local
+    }
+    u_now = dict.fromkeys(with_r0, 0.0)
+
+    def record_cost(k, z):
+        """(cost, r0 coordinate) of record k at z = (z_K, z_D), r0 profiled if free."""
+        m = problem.models[k]
+        if k not in periodic:
+            return cost(m.residuals(z)), None
+        if k not in with_r0:
+            return cost(m.scan_residuals(z)), None
+        j = with_r0[k]
+        lo, hi = (b[j - 2] for b in m.local_bounds())
+
+        def at(u):
+            zz = np.zeros(2 + len(m.local))
+            zz[:2], zz[j] = z, u
+            return cost(m.scan_residuals(zz))
+
+        u0 = float(np.clip(u_now[k], lo + R0_SCAN_STEP_UM, hi - R0_SCAN_STEP_UM))
+        us = [u0 - R0_SCAN_STEP_UM, u0, u0 + R0_SCAN_STEP_UM]
+        cs = [at(u) for u in us]
+        curv = cs[0] + cs[2] - 2.0 * cs[1]
+        if not (np.all(np.isfinite(cs)) and curv > 0):
+            i = int(np.nanargmin(np.where(np.isfinite(cs), cs, np.nan))) if np.any(np.isfinite(cs)) else 1
+            return cs[i], us[i]
+        u = float(np.clip(u0 - 0.5 * R0_SCAN_STEP_UM * (cs[2] - cs[0]) / curv, lo, hi))
+        c = at(u)
+        if not c <= min(cs):
+            i = int(np.argmin(cs))
+            return cs[i], us[i]
+        return c, u
 
     def visit(z):
         nonlocal best
-        parts = map_records(
-            lambda k: (
-                problem.models[k].scan_residuals(z) if k in periodic else problem.models[k].residuals(z)
-            ),
-            use,
-            problem.threads,
-        )
-        c = cost(np.concatenate(parts))
+        parts = map_records(lambda k: record_cost(k, z), use, problem.threads)
+        c = float(sum(p[0] for p in parts))
+        found = {k: p[1] for k, p in zip(use, parts) if p[1] is not None}
+        u_now.update(found)
         pts.append((float(z[0]), float(z[1]), c))
         if progress:
             K, mu = (float(v) for v in C.to_physical(z))
             progress("start scan", len(pts), len(SCAN_ZK), c, K, mu)
         if c < best[0]:
-            best = (c, np.asarray(z, float))
+            best = (c, np.asarray(z, float), dict(found))
             saved.clear()
             saved.update({k: problem.models[k].scan_y for k in periodic})
 
@@ -308,4 +372,10 @@ def start_scan(problem: Problem, z0, *, progress=None):
         problem.models[k].state = None
     if progress:
         sys.stderr.write("\n")
-    return best[1], pts
+    if not with_r0:
+        return best[1], pts
+    theta = problem.extend(best[1])
+    cols = problem.columns()
+    for k, u in best[2].items():
+        theta[cols[k][with_r0[k]]] = u
+    return theta, pts

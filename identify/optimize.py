@@ -106,6 +106,9 @@ class HostObjective:
         self.evaluations = 0
         self.cache: dict[bytes, tuple] = {}
         self.handle = None
+        # a Problem's θ may carry per-record parameters with boxes of their own
+        bounds = getattr(problem, "bounds", None)
+        self.lower, self.upper = bounds() if bounds is not None else (C.Z_LOWER, C.Z_UPPER)
 
     def __enter__(self):
         with _LOCK:
@@ -119,8 +122,14 @@ class HostObjective:
         self.handle = None
         return False
 
+    def theta(self, z) -> np.ndarray:
+        """The problem's full coordinates of z (a problem that holds some fixed maps its
+        free ones through ``theta``), for the history and the progress bar."""
+        to_theta = getattr(self.problem, "theta", None)
+        return np.asarray(z if to_theta is None else to_theta(np.asarray(z)), float)
+
     def inside(self, z) -> bool:
-        return bool(np.all(np.isfinite(z)) and np.all(z >= C.Z_LOWER) and np.all(z <= C.Z_UPPER))
+        return bool(np.all(np.isfinite(z)) and np.all(z >= self.lower) and np.all(z <= self.upper))
 
     def evaluate(self, z):
         """(r, J, cost) at z (cost = inf and r = J = None outside the box / on failure)."""
@@ -143,13 +152,13 @@ class HostObjective:
     def value_and_grad(self, z):
         r, J, c = self.evaluate(z)
         if not math.isfinite(c):
-            return np.float64(math.inf), np.zeros(2)
+            return np.float64(math.inf), np.zeros(np.size(z))
         return np.float64(c), np.asarray(J.T @ r, np.float64)
 
     def residual_and_jacobian(self, z, n: int):
         r, J, c = self.evaluate(z)
         if not math.isfinite(c):
-            return np.full(n, OUTSIDE), np.zeros((n, 2))
+            return np.full(n, OUTSIDE), np.zeros((n, np.size(z)))
         return np.asarray(r, np.float64), np.asarray(J, np.float64)
 
 
@@ -161,8 +170,11 @@ def _lookup(handle) -> HostObjective:
 
 
 def _first(host: HostObjective, z0):
-    """The start clipped to the box and its evaluation: (z, r, J, cost)."""
-    z = np.clip(np.asarray(z0, float), C.Z_LOWER, C.Z_UPPER)
+    """The start (a Problem's θ from a (z_K, z_D) alone) clipped to the box and its
+    evaluation: (z, r, J, cost)."""
+    extend = getattr(host.problem, "extend", None)
+    z = np.asarray(z0 if extend is None else extend(z0), float)
+    z = np.clip(z, host.lower, host.upper)
     r, J, c = host.evaluate(z)
     if not math.isfinite(c):
         raise tbsjax.SimulationError(f"fit: the model failed at the start K = {C.to_physical(z)[0]:.3g}")
@@ -195,7 +207,7 @@ def _report(history, progress, where, z, c, accepted, predicted, details):
 
 
 def _value_and_grad_callback(z, handle):
-    shapes = (jax.ShapeDtypeStruct((), jnp.float64), jax.ShapeDtypeStruct((2,), jnp.float64))
+    shapes = (jax.ShapeDtypeStruct((), jnp.float64), jax.ShapeDtypeStruct(z.shape, jnp.float64))
     return jax.pure_callback(lambda zz, h: _lookup(h).value_and_grad(zz), shapes, z, handle)
 
 
@@ -314,7 +326,7 @@ def lbfgs(
                 state = optax.tree.set(opt.init(zj), value=jnp.asarray(c), grad=jnp.asarray(J.T @ r))
                 fresh = restart = True
             step = {"linesearch_steps": int(n_ls), "evaluations": host.evaluations, "restart": restart}
-            _report(history, progress, (tag, it, max_iter), zj, c, accepted, predicted, step)
+            _report(history, progress, (tag, it, max_iter), host.theta(zj), c, accepted, predicted, step)
             if (not accepted and not restart) or (accepted and predicted < loss_tol):
                 converged = True
         if carry is not None:
@@ -330,7 +342,7 @@ def lbfgs(
 def _rj_callback(z, args):
     handle, template = args
     n = template.shape[0]
-    shapes = (jax.ShapeDtypeStruct((n,), jnp.float64), jax.ShapeDtypeStruct((n, 2), jnp.float64))
+    shapes = (jax.ShapeDtypeStruct((n,), jnp.float64), jax.ShapeDtypeStruct((n, z.shape[0]), jnp.float64))
     return jax.pure_callback(lambda zz, h: _lookup(h).residual_and_jacobian(zz, n), shapes, z, handle)
 
 
@@ -369,12 +381,12 @@ _LM_INIT: dict = {}
 def _lm_init(z, args):
     """optimistix's initial LM state at z. The state holds the linearisation's jaxpr as a
     static field, compared by identity in filter_jit's cache: one initial state per
-    residual length is kept and reused (with y_eval = z) so the step compiles once."""
-    n = args[1].shape[0]
-    if n not in _LM_INIT:
-        f_struct = jax.ShapeDtypeStruct((n,), jnp.float64)
-        _LM_INIT[n] = _LM.init(_residual_fn, z, args, {}, f_struct, None, frozenset())
-    return eqx.tree_at(lambda s: s.y_eval, _LM_INIT[n], z)
+    residual length and parameter count is kept and reused (with y_eval = z) so the step compiles once."""
+    key = (args[1].shape[0], z.shape[0])
+    if key not in _LM_INIT:
+        f_struct = jax.ShapeDtypeStruct((key[0],), jnp.float64)
+        _LM_INIT[key] = _LM.init(_residual_fn, z, args, {}, f_struct, None, frozenset())
+    return eqx.tree_at(lambda s: s.y_eval, _LM_INIT[key], z)
 
 
 def levenberg_marquardt(
@@ -415,7 +427,7 @@ def levenberg_marquardt(
 
     Args:
         problem: anything with ``evaluate(z, window_s) -> (r, J)`` (an identify Problem).
-        z0: (2,) start (clipped to the box).
+        z0: (2,) start, or a Problem's θ (clipped to the box).
         window_s: passed to the problem (run-up windows; None: whole records).
         max_iter: steps at most.
         xtol: see above.
@@ -461,7 +473,7 @@ def levenberg_marquardt(
             else:
                 rejected_in_row += 1
             step = {"evaluations": host.evaluations}
-            _report(history, progress, (tag, it, max_iter), zj, c, accepted, predicted, step)
+            _report(history, progress, (tag, it, max_iter), host.theta(zj), c, accepted, predicted, step)
             if accepted and (predicted < loss_tol or rel < ftol or (dz < xtol and predicted < 10 * loss_tol)):
                 converged = True
                 break

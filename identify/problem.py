@@ -22,6 +22,7 @@ import numpy as np
 
 from tbsjax import InputError
 
+from . import coords as C
 from .prepare import ESTIMATED, SIDECAR, PreparedRecord
 
 __all__ = ["METHODS", "THREADS", "Problem", "RecordModel", "map_records"]
@@ -42,6 +43,17 @@ class RecordModel(abc.ABC):
     record: PreparedRecord
     method: str
     reason: str
+    #: per-record parameters it fits beside (z_K, z_D) (identify.free; its z is
+    #: (z_K, z_D, u_1 … u_L) in this order)
+    local: tuple[str, ...] = ()
+
+    def local_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) fit coordinates of its per-record parameters."""
+        return np.zeros(0), np.zeros(0)
+
+    def local_values(self, z) -> dict:
+        """{name: SI value} of its per-record parameters at z."""
+        return {}
 
     @abc.abstractmethod
     def residuals(self, z, window_s: float | None = None) -> np.ndarray:
@@ -108,6 +120,10 @@ def map_records(fn, items, threads: int | None = None) -> list:
 class Problem:
     """A joint fit of one (K, μ) to several records: their models' residuals stacked.
 
+    Its coordinates θ are (z_K, z_D) followed by each record's per-record parameters
+    (``RecordModel.local``) in record order; a (z_K, z_D) alone stands for them all at
+    their stated values. Record k sees ``model_z(k, θ)``.
+
     Attributes:
         models: the record models, one per record.
         evaluations: {"residuals": n, "jacobian": n} evaluations over all records.
@@ -130,18 +146,77 @@ class Problem:
         """SIDECAR when every record states its noise, else ESTIMATED."""
         return ESTIMATED if any(r.noise_source != SIDECAR for r in self.records) else SIDECAR
 
+    # the coordinates ---------------------------------------------------------------------
+    def columns(self) -> list[np.ndarray]:
+        """Per record, the indices into θ of its model's z."""
+        out, k = [], 2
+        for m in self.models:
+            n = len(m.local)
+            out.append(np.concatenate([[0, 1], np.arange(k, k + n)]).astype(int))
+            k += n
+        return out
+
+    @property
+    def n_params(self) -> int:
+        return 2 + sum(len(m.local) for m in self.models)
+
+    def names(self) -> list[str]:
+        """θ's names: "K", "mu", then "name@record stem" per record."""
+        return ["K", "mu"] + [f"{n}@{m.record.trace.path.stem}" for m in self.models for n in m.local]
+
+    def extend(self, z) -> np.ndarray:
+        """θ of a (z_K, z_D) (per-record parameters at their stated values), or θ itself."""
+        z = np.asarray(z, float)
+        return np.concatenate([z, np.zeros(self.n_params - 2)]) if z.size == 2 else z
+
+    def model_z(self, k: int, theta) -> np.ndarray:
+        """Record k's z from θ."""
+        return self.extend(theta)[self.columns()[k]]
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) of θ: identify.coords' box, then each record's own."""
+        parts = [m.local_bounds() for m in self.models]
+        lo = np.concatenate([C.Z_LOWER, *[p[0] for p in parts]])
+        hi = np.concatenate([C.Z_UPPER, *[p[1] for p in parts]])
+        return lo, hi
+
+    def local_values(self, theta) -> dict:
+        """{"name@record stem": SI value} of the per-record parameters at θ."""
+        out = {}
+        for k, m in enumerate(self.models):
+            for n, v in m.local_values(self.model_z(k, theta)).items():
+                out[f"{n}@{m.record.trace.path.stem}"] = v
+        return out
+
+    # evaluations -----------------------------------------------------------------------------
     def residuals(self, z, window_s: float | None = None) -> np.ndarray:
         """Stacked weighted residuals (R,), no Jacobian."""
         self.evaluations["residuals"] += 1
-        return np.concatenate(map_records(lambda m: m.residuals(z, window_s), self.models, self.threads))
+        items = list(enumerate(self.models))
+        return np.concatenate(
+            map_records(lambda km: km[1].residuals(self.model_z(km[0], z), window_s), items, self.threads)
+        )
 
     def evaluate(self, z, window_s: float | None = None, exact: bool = False):
-        """Stacked weighted residuals (R,) and Jacobian (R, 2)."""
+        """Stacked weighted residuals (R,) and Jacobian (R, n_params)."""
         self.evaluations["jacobian"] += 1
+        items = list(enumerate(self.models))
         rs, Js = zip(
-            *map_records(lambda m: m.residuals_and_jacobian(z, window_s, exact), self.models, self.threads)
+            *map_records(
+                lambda km: km[1].residuals_and_jacobian(self.model_z(km[0], z), window_s, exact),
+                items,
+                self.threads,
+            )
         )
-        return np.concatenate(rs), np.concatenate(Js)
+        P = self.n_params
+        if P == 2:
+            return np.concatenate(rs), np.concatenate(Js)
+        full = []
+        for cols, J in zip(self.columns(), Js):
+            Jk = np.zeros((J.shape[0], P))
+            Jk[:, cols] = J
+            full.append(Jk)
+        return np.concatenate(rs), np.concatenate(full)
 
     def used(self) -> np.ndarray:
         """(R,) bool: the stacked rows that carry weight."""
@@ -158,7 +233,8 @@ class Problem:
 
     def predictions(self, z) -> list[np.ndarray | None]:
         """Each model's prediction at z (see RecordModel.prediction)."""
-        return map_records(lambda m: m.prediction(z), self.models, self.threads)
+        items = list(enumerate(self.models))
+        return map_records(lambda km: km[1].prediction(self.model_z(km[0], z)), items, self.threads)
 
     def methods(self) -> list[dict]:
         """Each model's info: which method and why."""

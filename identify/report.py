@@ -8,10 +8,13 @@ from .records import CHANNELS
 
 __all__ = [
     "common_truth",
+    "design_table",
     "fitted_channels",
     "load_truthful_campaign",
     "offset_starts",
+    "plot_design",
     "plot_fit",
+    "plot_profiles",
     "result_dict",
     "table",
 ]
@@ -102,7 +105,30 @@ def result_dict(result, unc, traces) -> dict:
         "faults": [{"file": str(t.path), **f} for t, f in zip(traces, result.faults)],
         "methods": result.problem.methods() if result.problem is not None else [],
         "information_shares": list(unc.information_shares),
+        **_free_dict(unc, traces),
     }
+
+
+def _free_dict(unc, traces) -> dict:
+    """The per-record parameters (``"r0@<record stem>"``, SI), the correlation matrix of
+    all fitted parameters and the confounded pairs in words; empty when K and μ alone
+    were fitted."""
+    if not unc.local:
+        return {}
+    truths = {}
+    for t in traces:
+        c = t.sidecar.get("truth", {}).get("clearance_mm")
+        if c is not None:
+            truths[f"r0@{t.path.stem}"] = float(c) * 1e-3
+        elif "truth" in t.sidecar:  # a stand-in whose sidecar states the true clearance
+            truths[f"r0@{t.path.stem}"] = float(t.clearance_mm) * 1e-3
+    out = {est.name: est.to_dict(truths.get(est.name)) for est in unc.local}
+    out["correlation"] = {
+        "names": list(unc.names),
+        "matrix": [[float(v) for v in row] for row in unc.correlation_matrix],
+    }
+    out["confounded"] = list(unc.confounded)
+    return out
 
 
 _OPTIMIZER_NAMES = {"lbfgs": "L-BFGS (optax)", "lm": "LM"}  # LM: optimistix
@@ -135,6 +161,19 @@ def table(out: dict) -> str:
                 "yes" if d["identifiable"] else "NO",
             )
         )
+    for name, d in out.items():
+        if "@" in name and isinstance(d, dict):
+            k = 1e6 if name.startswith("r0@") else 1.0  # r0 printed in µm
+            unit = "µm" if k == 1e6 else d["unit"]
+            rows.append(
+                (
+                    f"{name} ({unit})",
+                    f"{d['estimate'] * k:.6g}",
+                    f"[{d['ci95'][0] * k:.6g}, {d['ci95'][1] * k:.6g}]",
+                    f"{d['truth'] * k:.6g}" if "truth" in d else "-",
+                    "yes" if d["identifiable"] else "NO",
+                )
+            )
     widths = [max(len(r[i]) for r in rows) for i in range(5)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
@@ -151,6 +190,20 @@ def table(out: dict) -> str:
         )
     for d in out.get("information_shares", []):
         lines.append(f"information share {d['record']} ({d['method']}): K {d['K']:.1%}, mu {d['mu']:.1%}")
+    for name, d in out.items():
+        if "@" in name and isinstance(d, dict) and d.get("reason"):
+            lines.append(f"{name} not identifiable: {d['reason']}")
+    if out.get("confounded"):
+        lines.append("confounded (|corr| ≥ 0.9): " + "; ".join(out["confounded"]))
+    for p in out.get("profiles", []):
+        lo, hi = p["ci95_profile"]
+        glo, ghi = p["ci95_gauss_newton"]
+        verdict = "agrees with" if p["agrees"] else f"differs from ({p['words']})"
+        lines.append(
+            f"profile {p['parameter']}: 95% [{lo:.6g}, {hi:.6g}] {verdict} Gauss–Newton "
+            f"[{glo:.6g}, {ghi:.6g}]; {len(p['values'])} points, jitter {p['jitter']:.2g} in ½χ² "
+            f"(threshold {p['threshold']:.3g}), {p['evaluations']} evaluations in {p['seconds']:.0f} s"
+        )
     for f in out.get("faults", []):
         line = _fault_line(f)
         if line:
@@ -254,3 +307,98 @@ def plot_fit(result, traces, path):
     fig.suptitle(f"K = {result.K:.4g} N/m^1.5, μ = {result.mu:.4g} N·s/m²", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100, format="png")
+
+
+def plot_profiles(profiles: list[dict], path) -> None:
+    """A PNG of profile likelihoods: Δ½χ² against each parameter, with the threshold, the
+    parabola's 95 % interval and the Gauss–Newton one."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(profiles), figsize=(4.5 * len(profiles), 3.6), squeeze=False)
+    for ax, p in zip(axes[0], profiles):
+        ax.plot(p["values"], p["delta_loss"], "o-", label="profile")
+        ax.axhline(p["threshold"], color="k", lw=0.8, ls=":", label="95% threshold")
+        for (lo, hi), style, label in (
+            (p["ci95_profile"], "-", "profile 95%"),
+            (p["ci95_gauss_newton"], "--", "Gauss–Newton 95%"),
+        ):
+            for i, v in enumerate((lo, hi)):
+                if v == v and abs(v) != float("inf"):
+                    ax.axvline(
+                        v,
+                        color="C3" if style == "-" else "C2",
+                        ls=style,
+                        lw=1,
+                        label=label if i == 0 else None,
+                    )
+        ax.set_xlabel(p["parameter"])
+        ax.set_ylabel("Δ ½χ²")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def design_table(out: dict) -> str:
+    """The printed design: each condition's predicted relative 95 % half-widths, then the
+    D- and A-optimal choices."""
+    g = out["guess"]
+    lines = [f"predicted 95% intervals (relative half-width) at K = {g['K']:.4g}, mu = {g['mu']:.4g}:"]
+    lines.append(f"{'clearance mm':>12}  {'rpm':>7}  {'cycles':>6}  {'K':>9}  {'mu':>9}")
+    for c in out["conditions"]:
+        ci = c["ci95_rel"]
+        tail = (
+            f"{ci['K']:9.3g}  {ci['mu']:9.3g}"
+            if ci
+            else f"{'-':>9}  {'-':>9}  excluded: {c.get('excluded', '')}"
+        )
+        lines.append(f"{c['clearance_mm']:12g}  {c['rpm']:7.1f}  {c['cycles']:6g}  {tail}")
+    if out.get("have"):
+        h = out["have"]["ci95_rel"]
+        lines.append(f"the records you have: K ±{h['K']:.3g}, mu ±{h['mu']:.3g}")
+    for kind in ("D", "A"):
+        b = out["best"][kind]
+        picks = ", ".join(f"{c:g} mm {r:g} rpm" for c, r in zip(b["conditions"], b["rpm"]))
+        ci = b["ci95_rel"]
+        what = f": K ±{ci['K']:.3g}, mu ±{ci['mu']:.3g}" if ci else ""
+        lines.append(f"{kind}-optimal {len(b['indices'])}: {picks}{what}")
+    lines.append(f"{len(out['conditions'])} conditions in {out['seconds']:.1f} s")
+    return "\n".join(lines)
+
+
+def plot_design(out: dict, path) -> None:
+    """A PNG heat map per parameter: the predicted relative 95 % half-width over clearance
+    × speed (log colour scale; excluded conditions blank)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+
+    conds = out["conditions"]
+    cl = sorted({c["clearance_mm"] for c in conds})
+    rp = sorted({c["rpm"] for c in conds})
+    fig, axes = plt.subplots(1, 2, figsize=(10, 1.2 + 0.6 * len(cl)), squeeze=False)
+    for ax, name in zip(axes[0], ("K", "mu")):
+        grid = np.full((len(cl), len(rp)), np.nan)
+        for c in conds:
+            if c["ci95_rel"]:
+                grid[cl.index(c["clearance_mm"]), rp.index(c["rpm"])] = c["ci95_rel"][name]
+        finite = grid[np.isfinite(grid) & (grid > 0)]
+        norm = LogNorm(vmin=finite.min(), vmax=finite.max()) if finite.size else None
+        im = ax.imshow(grid, aspect="auto", origin="lower", norm=norm, cmap="viridis_r")
+        ax.set_xticks(range(len(rp)), [f"{r:.0f}" for r in rp], rotation=60, fontsize=7)
+        ax.set_yticks(range(len(cl)), [f"{c:g}" for c in cl])
+        ax.set_xlabel("rpm")
+        ax.set_ylabel("clearance, mm")
+        ax.set_title(f"{name}: predicted 95% half-width (relative)", fontsize=9)
+        fig.colorbar(im, ax=ax)
+        for i in out["best"]["D"]["indices"]:
+            c = conds[i]
+            ax.plot(rp.index(c["rpm"]), cl.index(c["clearance_mm"]), "r*", ms=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

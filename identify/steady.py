@@ -45,6 +45,7 @@ from tbsjax.periodic import (
 from tbsjax.solve import initial_y
 
 from .coords import params_at, tangent_directions
+from .free import LOCAL, FreeSet, local_bounds
 from .prepare import PreparedRecord
 from .problem import RecordModel, check_whole
 from .records import CHANNELS
@@ -101,12 +102,32 @@ class SteadyConfig:
     solver: SolverConfig = STEADY_SOLVER
 
 
+def _solve_params(base, z, fields):
+    """Params at model coordinates z = (z_K, z_D, u_1 … u_L): K and μ from (z_K, z_D), each
+    of `fields` ((Params field, SI per unit) pairs) its base value + u·scale."""
+    p = params_at(base, z[:2])
+    return p.replace(**{f: getattr(base, f) + z[2 + i] * scale for i, (f, scale) in enumerate(fields)})
+
+
+def _solve_directions(z, fields):
+    """The model coordinates' axes as directions in Params (column k = ∂θ/∂z_k)."""
+    m = 2 + len(fields)
+    pad = [jnp.zeros(len(fields))]
+    out = {k: jnp.concatenate([v, *pad]) for k, v in tangent_directions(z[:2]).items()}
+    for i, (f, scale) in enumerate(fields):
+        out[f] = jnp.zeros(m).at[2 + i].set(scale)
+    return out
+
+
 @functools.cache
-def _compiled(cfg: SteadyConfig, period: int = 1):
-    """The compiled pieces of the periodic model for one configuration and orbit period N
-    (revolutions; shared by all records; changing K, μ, clearance, speed, phase or data
-    never recompiles)."""
+def _compiled(cfg: SteadyConfig, period: int = 1, fields: tuple = ()):
+    """The compiled pieces of the periodic model for one configuration, orbit period N
+    (revolutions) and the free Params fields beside K and μ (((field, SI per unit), …);
+    shared by all records; changing K, μ, clearance, speed, phase or data never
+    recompiles)."""
     kw = dict(scene=cfg.scene, solver=cfg.solver)
+    params_of = functools.partial(_solve_params, fields=fields)
+    directions = functools.partial(_solve_directions, fields=fields)
 
     def observables(p, ts, ys):
         obs = jax.vmap(lambda t, y: observe(t, y, p, cfg.scene))(ts, ys)
@@ -116,18 +137,18 @@ def _compiled(cfg: SteadyConfig, period: int = 1):
     def sample(base, z, y0, save_ts):
         """Observables (3, P) at save_ts (sorted, < N·T) on the N revolutions from y0,
         y(N·T), status."""
-        p = params_at(base, z)
+        p = params_of(base, z)
         ts = jnp.concatenate([save_ts, period * p.period[None]])
         ys, status = flow(p, y0, ts, **kw)
         return observables(p, save_ts, ys[:-1]), ys[-1], status
 
     @jax.jit
     def sample_tangent(base, z, y0, dy0, save_ts):
-        """As sample, with derivatives along the tangents (dy0[:, k], e_k), k = 0, 1:
-        observables (3, P), their derivatives (3, P, 2), y(N·T), dy(N·T) (n, 2), status."""
-        p = params_at(base, z)
+        """As sample, with derivatives along the tangents (dy0[:, k], e_k), k < m = len(z):
+        observables (3, P), their derivatives (3, P, m), y(N·T), dy(N·T) (n, m), status."""
+        p = params_of(base, z)
         ts = jnp.concatenate([save_ts, period * p.period[None]])
-        dtheta = tangent_directions(z)
+        dtheta = directions(z)
         ys, dys, status = flow_with_tangents(p, y0, ts, dy0.T, dtheta, **kw)
         theta = {k: getattr(p, k) for k in dtheta}
 
@@ -145,16 +166,14 @@ def _compiled(cfg: SteadyConfig, period: int = 1):
 
     @jax.jit
     def period_map(base, z, y0):
-        """Φ = ∂P^N/∂y0 (n, n), ∂P^N/∂z (n, 2) at y0 (one solve with n + 2 tangents, at
+        """Φ = ∂P^N/∂y0 (n, n), ∂P^N/∂z (n, m) at y0 (one solve with n + m tangents, at
         MONODROMY_LOOSER × the tolerance), P^N(y0) of that solve, status."""
-        return monodromy(
-            params_at(base, z), y0, tangent_directions(z), period=period, scene=cfg.scene, solver=loose
-        )
+        return monodromy(params_of(base, z), y0, directions(z), period=period, scene=cfg.scene, solver=loose)
 
     @jax.jit
     def settle_from(base, z, y0, cycles):
         """y after `cycles` revolutions from y0 (plain simulation), status."""
-        return settle(params_at(base, z), y0, cycles, **kw)
+        return settle(params_of(base, z), y0, cycles, **kw)
 
     tol = default_tol(cfg.solver)
     chord = jax.jit(
@@ -168,7 +187,7 @@ def _compiled(cfg: SteadyConfig, period: int = 1):
             **kw,
         )
     )
-    return sample, sample_tangent, period_map, chord, settle_from
+    return sample, sample_tangent, period_map, chord, settle_from, params_of
 
 
 @functools.partial(jax.jit, static_argnames=("chain", "n_warm"))
@@ -300,12 +319,19 @@ class PeriodicRecordModel(RecordModel):
         record: the record's phases (:class:`SteadyRecord`).
         cfg: the static configuration.
         reason: why the record is fitted pointwise (printed with the fit).
+        spread: its cycle-to-cycle spread (identify.statistics.cycle_spread).
+        free: the per-record parameters it fits beside K and μ (identify.free; None: none).
     """
 
     method = "periodic"
 
     def __init__(
-        self, record: SteadyRecord, cfg: SteadyConfig = SteadyConfig(), reason: str = "", spread=None
+        self,
+        record: SteadyRecord,
+        cfg: SteadyConfig = SteadyConfig(),
+        reason: str = "",
+        spread=None,
+        free: FreeSet | None = None,
     ):
         bind(self, record, cfg, reason, spread)
         self.tol = default_tol(cfg.solver)
@@ -313,27 +339,59 @@ class PeriodicRecordModel(RecordModel):
         self.state: OrbitState | None = None
         self.stats = {"revolutions": 0, "newton": 0, "tangent_solves": 0}
         self.N = record.period
-        self._sample, self._sample_tangent, self._period_map, self._chord, self._settle = _compiled(
-            cfg, self.N
-        )
+        # per-record parameters: those the solve sees first, then the channels' (model z
+        # = (z_K, z_D, solve's …, channels' …))
+        self.free = free or FreeSet()
+        local = self.free.local
+        solve = tuple(n for n in local if LOCAL[n].kind == "params")
+        self.local = solve + tuple(n for n in local if LOCAL[n].kind != "params")
+        self.ms = 2 + len(solve)
+        fields = tuple((LOCAL[n].field, LOCAL[n].scale) for n in solve)
+        (
+            self._sample,
+            self._sample_tangent,
+            self._period_map,
+            self._chord,
+            self._settle,
+            self._params_of,
+        ) = _compiled(cfg, self.N, fields)
         self.scan_y: np.ndarray | None = None
 
     # the orbit ----------------------------------------------------------------------------
+    def _full(self, z) -> np.ndarray:
+        """z as (2 + len(local),): a (z_K, z_D) alone has its per-record parameters at
+        their stated values."""
+        z = np.asarray(z, float)
+        return np.concatenate([z, np.zeros(2 + len(self.local) - z.size)]) if z.size == 2 else z
+
+    def local_bounds(self):
+        return local_bounds(self.free, self.local, float(self.steady.base.r0))
+
+    def local_values(self, z) -> dict:
+        """{name: SI value} of the per-record parameters at model coordinates z."""
+        u = self._full(z)[2:]
+        stated = {"r0": float(self.steady.base.r0)}
+        return {n: LOCAL[n].value(stated.get(n, 0.0), float(u[i])) for i, n in enumerate(self.local)}
+
+    def _zs(self, z):
+        """The coordinates the solve sees (z_K, z_D, r0's …), traced-ready."""
+        return jnp.asarray(self._full(z)[: self.ms])
+
     def _params(self, z):
-        return params_at(self.steady.base, jnp.asarray(z))
+        return self._params_of(self.steady.base, self._zs(z))
 
     def _settled(self, z, y, cycles):
         """The state `cycles` revolutions after y (None if the solve fails)."""
-        y1, status = self._settle(self.steady.base, jnp.asarray(z), jnp.asarray(y), float(cycles))
+        y1, status = self._settle(self.steady.base, self._zs(z), jnp.asarray(y), float(cycles))
         self.stats["revolutions"] += int(cycles) * self.N
         return np.asarray(y1) if int(status) == 0 else None
 
     def _fresh(self, z, y, iterations=0):
-        """The orbit from a settled state y: Φ and ∂P/∂z at y (one solve with n + 2
+        """The orbit from a settled state y: Φ and ∂P/∂z at y (one solve with n + m
         tangents), then chord iterations with that Φ (Newton's first step, then chord:
         one plain revolution per iteration); the state with dy*/dz = (I − Φ)⁻¹ ∂P/∂z.
         y0, or None when the chord does not converge or |multiplier| ≥ 1."""
-        zj, base = jnp.asarray(z), self.steady.base
+        zj, base = self._zs(z), self.steady.base
         _, Phi, dP_dz, status = self._period_map(base, zj, jnp.asarray(y))
         self.stats["tangent_solves"] += 1
         self.stats["newton"] += 1
@@ -350,7 +408,7 @@ class PeriodicRecordModel(RecordModel):
             return None
         y = np.asarray(orb.y0)
         D = np.linalg.solve(np.eye(len(y)) - Phi, dP_dz)
-        self.state = OrbitState(z, y, D, Phi, mult, iterations + int(orb.newton_iterations))
+        self.state = OrbitState(np.asarray(zj), y, D, Phi, mult, iterations + int(orb.newton_iterations))
         return y
 
     def _first_orbit(self, z, y=None):
@@ -379,13 +437,14 @@ class PeriodicRecordModel(RecordModel):
         st = self.state
         if st is None:
             return self._first_orbit(z)
-        y = st.y0 + (st.dy0_dz @ (z - st.z) if st.dy0_dz is not None else 0.0)
+        zs = np.asarray(self._zs(z))
+        y = st.y0 + (st.dy0_dz @ (zs - st.z) if st.dy0_dz is not None else 0.0)
         orb = self._chord(self._params(z), jnp.asarray(y), monodromy_guess=jnp.asarray(st.monodromy))
         iterations = int(orb.newton_iterations)
         self.stats["revolutions"] += iterations
         if bool(orb.ok):
             y = np.asarray(orb.y0)
-            self.state = OrbitState(z, y, st.dy0_dz, st.monodromy, st.multipliers, iterations)
+            self.state = OrbitState(zs, y, st.dy0_dz, st.monodromy, st.multipliers, iterations)
             return y
         # the chord stalled (or the solver failed): a fresh monodromy where it stopped
         stalled = int(orb.status) == tbsjax.solve.NOT_CONVERGED
@@ -404,9 +463,7 @@ class PeriodicRecordModel(RecordModel):
         y = self._settled(z, y, SETTLE_CYCLES if first else SCAN_SETTLE)
         done = 0 if y is None else SETTLE_CYCLES if first else SCAN_SETTLE
         while y is not None:
-            obs, yT, status = self._sample(
-                self.steady.base, jnp.asarray(z), jnp.asarray(y), self.steady.save_ts
-            )
+            obs, yT, status = self._sample(self.steady.base, self._zs(z), jnp.asarray(y), self.steady.save_ts)
             self.stats["revolutions"] += self.N
             if int(status) != 0:
                 y = None
@@ -421,7 +478,7 @@ class PeriodicRecordModel(RecordModel):
             return np.full(rec.mask.size, np.nan)
         self.scan_y = y
         self.state = None  # the fit's first evaluation finds the orbit from scan_y
-        return self._weighted(obs)
+        return self._weighted(obs, z)
 
     # residuals and Jacobian ------------------------------------------------------------------
     def residuals(self, z, window_s=None):
@@ -430,14 +487,37 @@ class PeriodicRecordModel(RecordModel):
         rec = self.record
         if y is None:
             return np.full(rec.mask.size, np.nan)
-        obs, _, _ = self._sample(self.steady.base, jnp.asarray(z), jnp.asarray(y), self.steady.save_ts)
+        obs, _, _ = self._sample(self.steady.base, self._zs(z), jnp.asarray(y), self.steady.save_ts)
         self.stats["revolutions"] += 1
-        return self._weighted(obs)
+        return self._weighted(obs, z)
 
-    def _weighted(self, obs):
+    def _channels(self, model, z):
+        """The channels (3, N) with the per-record sensor offsets and gains at z, and a
+        function that carries a derivative (3, N, k) of the unscaled channels through them."""
+        u = self._full(z)[self.ms :]
+        gain, offset = np.ones(3), np.zeros(3)
+        for i, name in enumerate(self.local[self.ms - 2 :]):
+            lp = LOCAL[name]
+            if lp.kind == "gain":
+                gain[lp.field] = lp.value(0.0, u[i])
+            else:
+                offset[lp.field] = lp.value(0.0, u[i])
+        return gain[:, None] * model + offset[:, None], lambda d: gain[:, None, None] * d
+
+    def _channel_columns(self, model):
+        """∂(channels)/∂u (3, N, L_out) of the offsets and gains (closed form)."""
+        names = self.local[self.ms - 2 :]
+        out = np.zeros(model.shape + (len(names),))
+        for i, name in enumerate(names):
+            lp = LOCAL[name]
+            out[lp.field, :, i] = lp.scale * (model[lp.field] if lp.kind == "gain" else 1.0)
+        return out
+
+    def _weighted(self, obs, z):
         """The weighted residuals (R,) of the orbit's observables at the sorted phases."""
         rec = self.record
         model, _ = self.steady.chain_apply(obs)
+        model, _ = self._channels(model, z)
         return (rec.weight * (rec.measured - model)).reshape(-1)
 
     def residuals_and_jacobian(self, z, window_s=None, exact: bool = False):
@@ -445,18 +525,19 @@ class PeriodicRecordModel(RecordModel):
         on (I − Φ) D = ∂P/∂z per tangent solve; exact=True repeats until the correction is
         < 1e-4 of D (the covariance at the optimum), else one pass unless it is > 1e-2."""
         check_whole(window_s, self.method)
-        z = np.asarray(z, float)
+        z = self._full(z)
         rec = self.record
+        n_z = z.size
         y = self.orbit(z)
         if y is None:
             n = rec.mask.size
-            return np.full(n, np.nan), np.full((n, 2), np.nan)
+            return np.full(n, np.nan), np.full((n, n_z), np.nan)
         st = self.state
         D = st.dy0_dz
         A = np.eye(len(y)) - st.monodromy
         for _ in range(3):
             obs, dobs, _, DT, _ = self._sample_tangent(
-                self.steady.base, jnp.asarray(z), jnp.asarray(y), jnp.asarray(D), self.steady.save_ts
+                self.steady.base, self._zs(z), jnp.asarray(y), jnp.asarray(D), self.steady.save_ts
             )
             self.stats["tangent_solves"] += 1
             corr = np.linalg.solve(A, np.asarray(DT) - D)  # chord on (I − Φ) D = ∂P/∂z
@@ -464,9 +545,11 @@ class PeriodicRecordModel(RecordModel):
             if np.max(np.abs(corr)) <= (1e-4 if exact else 1e-2) * max(np.max(np.abs(D)), 1e-300):
                 break
         st.dy0_dz = D
-        model, dmodel = self.steady.chain_apply(obs, dobs)
+        raw, draw = self.steady.chain_apply(obs, dobs)
+        model, carry = self._channels(raw, z)
+        dmodel = np.concatenate([carry(draw), self._channel_columns(raw)], axis=-1)
         r = (rec.weight * (rec.measured - model)).reshape(-1)
-        return r, (-rec.weight[:, :, None] * dmodel).reshape(-1, 2)
+        return r, (-rec.weight[:, :, None] * dmodel).reshape(-1, n_z)
 
     def used(self):
         return np.asarray(self.record.mask, bool).reshape(-1)

@@ -11,6 +11,7 @@ clean range. The truth and the noise levels are written into the sidecar.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -347,13 +348,22 @@ def make_quasi_steady_files(
     prefix="qs",
     command=None,
     progress=print,
+    stated_clearance_offset_mm: float = 0.0,
 ) -> list[Path]:
     """Write one quasi-steady stand-in per (clearance_mm, rpm) into out_dir:
     {prefix}_{clearance µm:03d}um_{rpm:03d}rpm.csv + .json. A record draws from
     default_rng([seed, k]), k = its condition's index in QS_CONDITIONS (others: 8, 9, …
     in order), so each record regenerates alone with the same bytes:
-    ``identify synth --quasi-steady --out DIR --clearance-mm 0.13 --rpm 300``."""
+    ``identify synth --quasi-steady --out DIR --clearance-mm 0.13 --rpm 300``.
+
+    stated_clearance_offset_mm: the sidecar states the true clearance plus this (a ball
+    set whose clearance is not what its drawing says; the name and ``clearance_mm`` are
+    the stated one, ``truth.clearance_mm`` the simulated one)."""
     _check_seed(seed)
+    if not (math.isfinite(stated_clearance_offset_mm) and abs(stated_clearance_offset_mm) < 0.05):
+        raise InputError(
+            f"stated_clearance_offset_mm: must be in (-0.05, 0.05) mm, got {stated_clearance_offset_mm!r}"
+        )
     out = Path(out_dir)
     written = []
     extra = itertools.count(len(QS_CONDITIONS))
@@ -362,8 +372,12 @@ def make_quasi_steady_files(
         k = QS_CONDITIONS.index(cond) if cond in QS_CONDITIONS else next(extra)
         spec = SynthSpec(*cond, float(K), float(mu), sample_rate_hz=float(sample_rate_hz), chain=chain)
         t, theta1, noisy, std, info = quasi_steady_record(spec, seed=seed, index=k, progress=progress)
+        stated = _stated(chain, std, clearance_mm, rpm, K, mu)
+        if stated_clearance_offset_mm:
+            stated["truth"]["clearance_mm"] = float(clearance_mm)
+        said = round(float(clearance_mm) + float(stated_clearance_offset_mm), 9)
         sidecar = {
-            **_stated(chain, std, clearance_mm, rpm, K, mu),
+            **stated,
             "generator": {
                 "command": command or f"identify synth --quasi-steady --out {out_dir} --seed {seed}",
                 "seed": seed,
@@ -380,8 +394,10 @@ def make_quasi_steady_files(
                 **info,
             },
         }
-        name = f"{prefix}_{int(round(clearance_mm * 1000)):03d}um_{int(round(rpm)):03d}rpm.csv"
-        path = _write(out / name, t, theta1, noisy, (clearance_mm, rpm), sidecar, digits_time=12)
+        if stated_clearance_offset_mm:
+            sidecar["generator"]["stated_clearance_offset_mm"] = float(stated_clearance_offset_mm)
+        name = f"{prefix}_{int(round(said * 1000)):03d}um_{int(round(rpm)):03d}rpm.csv"
+        path = _write(out / name, t, theta1, noisy, (said, rpm), sidecar, digits_time=12)
         progress(
             f"wrote {path} ({len(t)} samples, {info['record_cycles']:g} cycles after "
             f"{info['settle_cycles']} settling cycles{'' if info['settled'] else ' (not settled to the margin: recorded after the most cycles)'})"

@@ -30,21 +30,26 @@ import numpy as np
 from tbsjax import Params
 
 from . import coords as C
+from .free import LOCAL
 
 __all__ = [
+    "CONFOUNDED",
     "MAX_CHI2_REDUCED",
     "MAX_CONDITION",
     "MAX_RATIO",
     "MIN_ENERGY_LOSS",
     "Z95",
+    "LocalEstimate",
     "ParameterEstimate",
     "Uncertainty",
     "analyse",
+    "analyse_free",
     "covariance",
     "damping_force",
     "energy_loss_of",
     "insensitivity_reasons",
     "profiled_information",
+    "profiled_jacobian",
 ]
 
 Z95 = 1.959963984540054
@@ -122,6 +127,10 @@ class Uncertainty:
         energy_loss_1cm_s: energy fraction a 1 cm/s impact loses at the estimate.
         information_shares: per record {"record", "method", "K", "mu"}: its share of
             the information of ln K and ln μ (identify.budget; empty: not assessed).
+        local: LocalEstimate of each per-record parameter fitted (identify.free).
+        names: the fitted parameters, "K", "mu", then "name@record stem".
+        correlation_matrix: correlations of (ln K, ln μ, the per-record parameters).
+        confounded: words for each pair with |corr| ≥ CONFOUNDED.
     """
 
     K: ParameterEstimate
@@ -134,6 +143,10 @@ class Uncertainty:
     condition: float
     energy_loss_1cm_s: float
     information_shares: list = field(default_factory=list)
+    local: list = field(default_factory=list)
+    names: list = field(default_factory=lambda: ["K", "mu"])
+    correlation_matrix: np.ndarray | None = None
+    confounded: list = field(default_factory=list)
 
 
 def damping_force(K, mu, n=1.0):
@@ -157,19 +170,20 @@ def energy_loss_of(K, mu):
     return float(_energy_loss_fn()(float(K), float(mu)))
 
 
-def covariance(J: np.ndarray, r: np.ndarray):
+def covariance(J: np.ndarray, r: np.ndarray, n_params: int | None = None):
     """The Gauss–Newton covariance of the fit coordinates.
 
     Args:
-        J: (R, 2) weighted Jacobian at the optimum.
+        J: (R, p) weighted Jacobian at the optimum.
         r: (R,) weighted residuals there.
+        n_params: parameters fitted, for χ²'s degrees of freedom (None: p).
 
     Returns:
         (cov_z (2, 2), chi2_reduced, scale, condition): a near-singular F gets an
         infinite variance along its null direction.
     """
     F = J.T @ J
-    n = r.size - 2
+    n = r.size - (J.shape[1] if n_params is None else n_params)
     chi2_red = float(r @ r) / max(n, 1)
     scale = max(1.0, chi2_red)
     w = np.linalg.eigvalsh(F)
@@ -184,18 +198,28 @@ def covariance(J: np.ndarray, r: np.ndarray):
     return cov, chi2_red, scale, cond
 
 
-def analyse(z, J, r) -> Uncertainty:
-    """Intervals and identifiability at an optimum (the rules of the module docstring).
+def analyse(z, J, r, n_params: int | None = None) -> Uncertainty:
+    """Intervals and identifiability of K and μ at an optimum (the rules of the module
+    docstring).
 
     Args:
-        z: (2,) fit coordinates at the optimum.
-        J: (R, 2) weighted Jacobian there (rows that carry weight).
+        z: (2,) fit coordinates at the optimum, or a fit's (P,) θ with per-record
+            parameters after them (identify.free): their columns of J are profiled out
+            (:func:`profiled_jacobian`), so K's and μ's intervals are the marginal ones
+            (their own estimates: :func:`analyse_free`).
+        J: (R, 2) or (R, P) weighted Jacobian there (rows that carry weight).
         r: (R,) weighted residuals there.
+        n_params: parameters fitted (χ²'s degrees of freedom; None: J's columns).
 
     Returns:
         Uncertainty.
     """
-    cov_z, chi2_red, scale, cond = covariance(J, r)
+    J = np.asarray(J, float)
+    n_params = J.shape[1] if n_params is None else n_params
+    if J.shape[1] > 2:
+        J = profiled_jacobian(J[:, :2], J[:, 2:])
+        z = np.asarray(z, float)[:2]
+    cov_z, chi2_red, scale, cond = covariance(J, r, n_params)
     A = C.LOG_JACOBIAN
     # the weakest direction of the information in (ln K, ln μ): who is near-singular
     J_log = J @ np.linalg.inv(A)
@@ -261,15 +285,22 @@ def profiled_information(J_theta: np.ndarray, J_states: np.ndarray) -> np.ndarra
     Returns:
         (p, p) the profiled information.
     """
+    P = profiled_jacobian(J_theta, J_states)
+    return P.T @ P
+
+
+def profiled_jacobian(J_theta: np.ndarray, J_states: np.ndarray) -> np.ndarray:
+    """The part of J_θ (R, p) orthogonal to the columns of J_s (R, q): its Gram matrix is
+    the information on θ with s profiled out (:func:`profiled_information`), so the
+    analysis of θ alone (:func:`analyse`) on it gives θ's marginal intervals."""
     J_theta = np.asarray(J_theta, float)
     J_states = np.asarray(J_states, float)
     if J_states.size == 0:
-        return J_theta.T @ J_theta
+        return J_theta
     Q, R = np.linalg.qr(J_states)
     keep = np.abs(np.diag(R)) > 1e-12 * max(np.max(np.abs(np.diag(R))), 1e-300)
     Q = Q[:, keep]
-    P = J_theta - Q @ (Q.T @ J_theta)
-    return P.T @ P
+    return J_theta - Q @ (Q.T @ J_theta)
 
 
 #: a record alone that leaves a parameter's ln-sd above half of ln(MAX_RATIO)/1.96 is
@@ -312,3 +343,109 @@ def insensitivity_reasons(problem, J: np.ndarray, unc: Uncertainty) -> dict:
         if parts:
             out[name] = f"{'μ' if name == 'mu' else name}: " + "; ".join(parts)
     return out
+
+
+#: a pair of fitted parameters this correlated is named as confounded
+CONFOUNDED = 0.9
+
+
+@dataclass
+class LocalEstimate:
+    """A per-record parameter's estimate (identify.free), SI.
+
+    Attributes:
+        name: "name@record stem".
+        unit: its SI unit.
+        estimate: the value (r0: m; an offset: its channel's unit; a gain: 1 + …).
+        ci95: estimate ± 1.96 sd.
+        sd: its standard deviation (with the solver's error once widened).
+        stated: the sidecar's value (r0), 0 (an offset) or 1 (a gain).
+        identifiable: False when its interval is wider than half its box or it sits on
+            the box's edge.
+        reason: why not.
+    """
+
+    name: str
+    unit: str
+    estimate: float
+    ci95: tuple[float, float]
+    sd: float
+    stated: float
+    identifiable: bool
+    reason: str = ""
+
+    def to_dict(self, truth: float | None = None) -> dict:
+        d = {
+            "estimate": self.estimate,
+            "ci95": list(self.ci95),
+            "sd": self.sd,
+            "stated": self.stated,
+            "unit": self.unit,
+            "identifiable": self.identifiable,
+        }
+        if self.reason:
+            d["reason"] = self.reason
+        if truth is not None:
+            d["truth"] = truth
+            d["covers_truth"] = bool(self.ci95[0] <= truth <= self.ci95[1])
+        return d
+
+
+def analyse_free(problem, theta, J: np.ndarray, r: np.ndarray) -> Uncertainty:
+    """:func:`analyse` of a fit whose θ carries per-record parameters (identify.free):
+    K's and μ's intervals with those profiled out (the Schur complement of the
+    information, :func:`profiled_jacobian`: their marginal intervals), each per-record
+    parameter's from the full covariance, and the correlation matrix with the pairs that
+    are confounded in words.
+
+    Args:
+        problem: the fitted identify.problem.Problem (θ's layout).
+        theta: (P,) the optimum.
+        J: (R, P) weighted Jacobian there (rows that carry weight).
+        r: (R,) weighted residuals there.
+    """
+    theta = np.asarray(theta, float)
+    P = theta.size
+    unc = analyse(theta, J, r)
+    cov, _, _, _ = covariance(J, r)
+    lo, hi = problem.bounds()
+    names = problem.names()
+    values = problem.local_values(theta)
+    scales = np.ones(P)
+    for k, name in enumerate(names[2:], start=2):
+        lp = LOCAL[name.split("@")[0]]
+        scales[k] = lp.scale
+        sd = math.sqrt(max(cov[k, k], 0.0)) * lp.scale
+        est = values[name]
+        u = theta[k]
+        stated = est - u * lp.scale
+        reasons = []
+        if 2 * Z95 * sd > 0.5 * (hi[k] - lo[k]) * lp.scale:
+            reasons.append(f"95% interval ±{Z95 * sd:.3g} {lp.unit} wider than half its box")
+        if u <= lo[k] + 1e-6 or u >= hi[k] - 1e-6:
+            reasons.append("estimate on its box's edge (widen the bound, e.g. --r0-tol-um)")
+        unc.local.append(
+            LocalEstimate(
+                name,
+                lp.unit,
+                est,
+                (est - Z95 * sd, est + Z95 * sd),
+                sd,
+                stated,
+                not reasons,
+                "; ".join(reasons),
+            )
+        )
+    T = np.diag(scales)
+    T[:2, :2] = C.LOG_JACOBIAN
+    cov_phys = T @ cov @ T.T
+    sd = np.sqrt(np.maximum(np.diag(cov_phys), 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corr = cov_phys / np.outer(sd, sd)
+    unc.names = ["ln K", "ln mu"] + names[2:]
+    unc.correlation_matrix = corr
+    for i in range(P):
+        for j in range(i + 1, P):
+            if np.isfinite(corr[i, j]) and abs(corr[i, j]) >= CONFOUNDED:
+                unc.confounded.append(f"{unc.names[i]} and {unc.names[j]}: corr {corr[i, j]:.3f}")
+    return unc

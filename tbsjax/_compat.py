@@ -123,6 +123,7 @@ def equinox_checks_as_nan():
         with _swap_lock:
             _swap_depth -= 1
             if _swap_depth == 0:
+                assert _original_impl_jit is not None
                 _eqx_errors.branched_error_if_impl_jit = _original_impl_jit
                 _original_impl_jit = None
 
