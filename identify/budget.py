@@ -156,7 +156,13 @@ def solver_error(problem: Problem, z, J: np.ndarray, r: np.ndarray, factor: floa
         tight, rtol = tightened(m, factor)
         if tight is None:
             return None, rtol
-        r_tight = np.asarray(tight.residuals(problem.model_z(k, z)))[m.used()]
+        zk = problem.model_z(k, z)
+        r_tight = np.asarray(tight.residuals(zk))[m.used()]
+        if not np.all(np.isfinite(r_tight)) and getattr(tight, "state", None) is not None:
+            # the fit's orbit as the warm start did not converge at the tighter tolerance
+            # (the chord stalls where the map is stiff): find the orbit afresh
+            tight.state = None
+            r_tight = np.asarray(tight.residuals(zk))[m.used()]
         if not np.all(np.isfinite(r_tight)):
             raise RuntimeError(f"{m.record.label}: the model failed at {factor:g} × the fit's tolerance")
         return r_tight, rtol

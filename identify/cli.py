@@ -217,8 +217,32 @@ def expand(patterns) -> list[Path]:
     return out
 
 
+def _check_outputs(*outputs) -> None:
+    """Refuse, before any work, an output (flag, path or None, suffix) with the wrong
+    suffix or in a folder that cannot be written."""
+    from tbsjax.io import check_writable
+
+    for name, path, suffix in outputs:
+        if path is not None and not str(path).endswith(suffix):
+            raise InputError(f"{name}: must be a {suffix} path, got {path!r}")
+        if path is not None:
+            check_writable(path, name)
+
+
+def _write_outputs(writers: dict) -> None:
+    """Write every output {path or None: writer(tmp path)} at once or none of them."""
+    from tbsjax.io import atomic_outputs
+
+    paths = [p for p in writers if p]
+    if not paths:
+        return
+    with atomic_outputs(*paths) as tmp:
+        for path, t in zip(paths, tmp):
+            writers[path](t)
+    print("wrote " + ", ".join(paths))
+
+
 def run_fit(args) -> int:
-    from tbsjax.io import atomic_outputs, check_writable
 
     from .budget import assess
     from .fitting import fit
@@ -228,12 +252,11 @@ def run_fit(args) -> int:
     from .records import read_trace
     from .report import plot_fit, plot_profiles, result_dict, table
 
-    outputs = (("--json", args.json_out, ".json"), ("--plot", args.plot, ".png"))
-    for name, path, suffix in (*outputs, ("--profile-plot", args.profile_plot, ".png")):
-        if path is not None and not str(path).endswith(suffix):
-            raise InputError(f"{name}: must be a {suffix} path, got {path!r}")
-        if path is not None:
-            check_writable(path, name)
+    _check_outputs(
+        ("--json", args.json_out, ".json"),
+        ("--plot", args.plot, ".png"),
+        ("--profile-plot", args.profile_plot, ".png"),
+    )
     if not 1 <= args.max_iter <= 1000:
         raise InputError(f"--max-iter: must be in [1, 1000], got {args.max_iter}")
     free = parse_free(args.free, args.r0_tol_um)
@@ -274,17 +297,13 @@ def run_fit(args) -> int:
     print(table(out))
     for m in out["methods"]:
         print(f"{m['record']}: {m['method']} ({m['reason']})")
-    paths = [p for p in (args.json_out, args.plot, args.profile_plot) if p]
-    if paths:
-        with atomic_outputs(*paths) as tmp:
-            tmp_map = dict(zip(paths, tmp))
-            if args.json_out:
-                tmp_map[args.json_out].write_text(json.dumps(out, indent=2) + "\n")
-            if args.plot:
-                plot_fit(result, traces, tmp_map[args.plot])
-            if args.profile_plot:
-                plot_profiles(profiles, tmp_map[args.profile_plot])
-        print("wrote " + ", ".join(paths))
+    _write_outputs(
+        {
+            args.json_out: lambda p: p.write_text(json.dumps(out, indent=2) + "\n"),
+            args.plot: lambda p: plot_fit(result, traces, p),
+            args.profile_plot: lambda p: plot_profiles(profiles, p),
+        }
+    )
     return 0
 
 
@@ -347,18 +366,13 @@ def _rpm_range(text: str) -> list[float]:
 
 
 def run_design(args) -> int:
-    from tbsjax.io import atomic_outputs, check_writable
 
     from .design import Condition, design
     from .free import parse_free
     from .records import read_trace
     from .report import design_table, plot_design
 
-    for name, path, suffix in (("--json", args.json_out, ".json"), ("--plot", args.plot, ".png")):
-        if path is not None and not str(path).endswith(suffix):
-            raise InputError(f"{name}: must be a {suffix} path, got {path!r}")
-        if path is not None:
-            check_writable(path, name)
+    _check_outputs(("--json", args.json_out, ".json"), ("--plot", args.plot, ".png"))
     K, mu = args.K, args.mu
     if args.from_fit is not None:
         if K is not None or mu is not None:
@@ -380,15 +394,12 @@ def run_design(args) -> int:
     d = design(conds, K, mu, k=args.best, free=free if free.local else None, have=have)
     out = {**d.to_dict(), "seconds": time.perf_counter() - t0}
     print(design_table(out))
-    paths = [p for p in (args.json_out, args.plot) if p]
-    if paths:
-        with atomic_outputs(*paths) as tmp:
-            tmp_map = dict(zip(paths, tmp))
-            if args.json_out:
-                tmp_map[args.json_out].write_text(json.dumps(out, indent=2) + "\n")
-            if args.plot:
-                plot_design(out, tmp_map[args.plot])
-        print("wrote " + ", ".join(paths))
+    _write_outputs(
+        {
+            args.json_out: lambda p: p.write_text(json.dumps(out, indent=2) + "\n"),
+            args.plot: lambda p: plot_design(out, p),
+        }
+    )
     return 0
 
 

@@ -10,9 +10,11 @@ Each point is a Levenberg–Marquardt fit of the other parameters (identify.opti
 with the orbits warm-started from the neighbouring point's; the walk goes outward from
 the optimum in steps of the Gauss–Newton sd until the profile rises past the threshold
 on each side. The adaptive solve makes the loss jitter by ~1 in ½χ² between nearby
-points (docs/identify.md), which is of the order of the 95 % threshold (1.92): so the
-interval is read off a parabola fitted to each side's points by least squares, and the
-jitter (the points' scatter about it) is reported beside it.
+points (docs/identify.md), which is of the order of the 95 % threshold (1.92): the
+interval's ends are where the walk first crosses the threshold (linear between the
+points), and the jitter (the points' rms about a parabola through them) is reported
+beside it; a profile whose jitter is a quarter of the threshold or more is said to be
+at the solve's resolution.
 """
 
 from __future__ import annotations
@@ -102,7 +104,7 @@ class Profile:
         values: ψ at the points (SI: K, μ in their units, r0 in m, ...).
         delta_loss: PL(ψ) − ½χ²(θ̂) at them (½χ² units, optimum included at 0).
         threshold: ½ · 3.84 · s².
-        ci95_profile: the interval from the parabolas (SI).
+        ci95_profile: where the profile crosses the threshold (SI; ±inf: open there).
         ci95_gauss_newton: the ellipse's (SI).
         jitter: rms of the points about their parabolas (½χ²).
         evaluations: residual-and-Jacobian evaluations the profile cost.
@@ -208,23 +210,25 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
     y = np.array([p[1] for p in pts])
     out.values = [_to_si(name, psi_hat + v * sd, problem, theta_hat, index) for v in x]
     out.delta_loss = y.tolist()
-    ends, misfit = [], []
+    # each side's end: where the profile first crosses the threshold, linear between the
+    # neighbouring points (Kreutz et al.); no crossing within the walk: open on that side
+    ends = []
     for side in (-1.0, 1.0):
         m = (x * side) >= 0
-        xs, ys = x[m], y[m]
-        # Δ = a ψ² + b ψ through the optimum's neighbourhood (least squares; the optimum's
-        # own point is one of them): the interval's end where it meets the threshold
-        X = np.stack([xs**2, xs], axis=1)
-        (a, b), *_ = np.linalg.lstsq(X, ys, rcond=None)
-        misfit.extend((ys - X @ np.array([a, b])).tolist())
-        disc = b * b + 4 * a * out.threshold
-        if a > 0 and disc >= 0:
-            roots = [(-b + q * math.sqrt(disc)) / (2 * a) for q in (-1, 1)]
-            end = max(roots) if side > 0 else min(roots)
-        else:
-            end = side * math.inf  # flat or falling: the profile does not close on this side
+        order = np.argsort(np.abs(x[m]))
+        xs, ys = x[m][order], y[m][order]
+        end = side * math.inf
+        for k in range(1, xs.size):
+            if ys[k] >= out.threshold:
+                span = ys[k] - ys[k - 1]
+                frac = (out.threshold - ys[k - 1]) / span if span > 0 else 1.0
+                end = xs[k - 1] + frac * (xs[k] - xs[k - 1])
+                break
         ends.append(end)
-    out.jitter = float(np.sqrt(np.mean(np.square(misfit)))) if misfit else math.nan
+    # the loss's own jitter: the points' rms about a parabola through the optimum
+    X = np.stack([x**2, x], axis=1)
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    out.jitter = float(np.sqrt(np.mean(np.square(y - X @ coef)))) if x.size > 2 else math.nan
     lo, hi = (
         _to_si(name, psi_hat + e * sd, problem, theta_hat, index) if math.isfinite(e) else e * math.inf
         for e in ends
@@ -233,9 +237,18 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
     words = []
     for label, e in (("lower", ends[0]), ("upper", ends[1])):
         if not math.isfinite(e):
-            words.append(f"the profile does not reach the threshold on the {label} side (unbounded there)")
+            words.append(
+                f"the profile stays below the threshold on the {label} side within "
+                f"{PROFILE_STEPS[-1]:g} sd (the interval is open there)"
+            )
         elif abs(abs(e) - Z95) > DISAGREE * Z95:
             words.append(f"{label} end at {abs(e):.3g} sd of the Gauss–Newton ellipse (1.96 there)")
+    if out.jitter >= 0.25 * out.threshold:
+        words.append(
+            f"the loss jitters by {out.jitter:.2g} in ½χ² about a parabola (≥ a quarter of the "
+            f"threshold {out.threshold:.3g}): the profile is at the adaptive solve's resolution "
+            f"and does not sharpen the Gauss–Newton interval"
+        )
     out.agrees = not words
     out.words = "; ".join(words)
     return out

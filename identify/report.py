@@ -149,31 +149,24 @@ def table(out: dict) -> str:
     """The printed result: estimates, 95% intervals, truth, identifiability, the reasons,
     the rejected samples and the fit's figures, from a :func:`result_dict`."""
     rows = [("parameter", "estimate", "95% interval", "truth", "identifiable")]
+
+    def row(label, d, g, k=1.0):
+        lo, hi = d["ci95"]
+        return (
+            label,
+            f"{d['estimate'] * k:.{g}g}",
+            f"[{lo * k:.{g}g}, {hi * k:.{g}g}]",
+            f"{d['truth'] * k:.{g}g}" if "truth" in d else "-",
+            "yes" if d["identifiable"] else "NO",
+        )
+
     for name, unit in (("K", "N/m^1.5"), ("mu", "N·s/m²")):
         d = out[name]
-        g = _digits(d["estimate"], d["ci95"])
-        rows.append(
-            (
-                f"{name} ({unit})",
-                f"{d['estimate']:.{g}g}",
-                f"[{d['ci95'][0]:.{g}g}, {d['ci95'][1]:.{g}g}]",
-                f"{d['truth']:.{g}g}" if "truth" in d else "-",
-                "yes" if d["identifiable"] else "NO",
-            )
-        )
+        rows.append(row(f"{name} ({unit})", d, _digits(d["estimate"], d["ci95"])))
     for name, d in out.items():
         if "@" in name and isinstance(d, dict):
-            k = 1e6 if name.startswith("r0@") else 1.0  # r0 printed in µm
-            unit = "µm" if k == 1e6 else d["unit"]
-            rows.append(
-                (
-                    f"{name} ({unit})",
-                    f"{d['estimate'] * k:.6g}",
-                    f"[{d['ci95'][0] * k:.6g}, {d['ci95'][1] * k:.6g}]",
-                    f"{d['truth'] * k:.6g}" if "truth" in d else "-",
-                    "yes" if d["identifiable"] else "NO",
-                )
-            )
+            r0 = name.startswith("r0@")  # r0 printed in µm
+            rows.append(row(f"{name} ({'µm' if r0 else d['unit']})", d, 6, 1e6 if r0 else 1.0))
     widths = [max(len(r[i]) for r in rows) for i in range(5)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
