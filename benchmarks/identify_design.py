@@ -61,14 +61,18 @@ def cost():
     print(f"--- cost: {len(conds)} conditions (2 × 16) in {dt:.1f} s ({excluded} excluded: no stable orbit)")
     for kind in ("D", "A"):
         b = d.best[kind]
-        print(f"{kind}-optimal 3: {list(zip(b['conditions'], [round(r) for r in b['rpm']]))} -> {b['ci95_rel']}")
+        print(
+            f"{kind}-optimal 3: {list(zip(b['conditions'], [round(r) for r in b['rpm']]))} -> {b['ci95_rel']}"
+        )
 
 
 def compare():
     conds = [Condition(c, r, CYCLES.get(r, 3.0)) for c, r in SHIPPED]
     d = design(conds, TRUE_K, TRUE_MU, k=3)
     print("--- prediction vs a fit of the stand-in alone (relative 95% half-widths, ln scale)")
-    print(f"{'condition':>22}  {'K pred':>9} {'K fit':>9} {'ratio':>6}  {'mu pred':>9} {'mu fit':>9} {'ratio':>6}  covers")
+    print(
+        f"{'condition':>22}  {'K pred':>9} {'K fit':>9} {'ratio':>6}  {'mu pred':>9} {'mu fit':>9} {'ratio':>6}  covers"
+    )
     for (c, r), row in zip(SHIPPED, d.conditions):
         res, unc, dt = fitted([path(c, r)])
         pred = row["ci95_rel"]
