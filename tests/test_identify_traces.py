@@ -1,4 +1,4 @@
-"""Trace I/O and validation (identify.traces) and the sensor chain (identify.sensors).
+"""Trace I/O and validation (identify.records) and the sensor chain (identify.sensors).
 
 No ODE solves here: these run in well under a second."""
 
