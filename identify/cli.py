@@ -246,7 +246,7 @@ def run_fit(args) -> int:
 
     from .budget import assess
     from .fitting import fit
-    from .free import parse_free
+    from .free import local_name, parse_free
     from .optimize import text_progress
     from .profile_likelihood import profile
     from .records import read_trace
@@ -265,7 +265,7 @@ def run_fit(args) -> int:
     files = expand(args.traces)
     if args.profile_plot is not None and not args.profile:
         raise InputError("--profile-plot: applies with --profile NAME only")
-    fitted = ["K", "mu"] + [f"{n}@{Path(f).stem}" for f in files for n in free.local]
+    fitted = ["K", "mu"] + [local_name(n, f) for f in files for n in free.local]
     for name in args.profile or ():
         if name not in fitted:
             raise InputError(f"--profile: {name!r} is not fitted here; fitted: {', '.join(fitted)}")

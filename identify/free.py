@@ -26,12 +26,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from tbsjax import InputError
 
-__all__ = ["LOCAL", "SHARED", "FreeSet", "LocalParam", "local_bounds", "parse_free"]
+__all__ = ["LOCAL", "SHARED", "FreeSet", "LocalParam", "local_bounds", "local_name", "parse_free"]
 
 #: always fitted, one value for all records
 SHARED = ("K", "mu")
@@ -115,6 +116,12 @@ def parse_free(text: str | None, r0_tol_um: float = 10.0) -> FreeSet:
             f"got {text!r}, e.g. --free K,mu,r0"
         )
     return FreeSet(tuple(n for n in LOCAL if n in names), r0_tol_um)
+
+
+def local_name(name: str, record_path) -> str:
+    """How a per-record parameter is named in the JSON, the table and ``--profile``:
+    ``name@<record stem>`` (e.g. ``r0@qs_070um_075rpm``)."""
+    return f"{name}@{Path(record_path).stem}"
 
 
 def local_bounds(free: FreeSet, names: tuple[str, ...], stated_r0_m: float) -> tuple[np.ndarray, np.ndarray]:

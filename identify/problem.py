@@ -23,6 +23,7 @@ import numpy as np
 from tbsjax import InputError
 
 from . import coords as C
+from .free import local_name
 from .prepare import ESTIMATED, SIDECAR, PreparedRecord
 
 __all__ = ["METHODS", "THREADS", "Problem", "RecordModel", "map_records"]
@@ -162,7 +163,7 @@ class Problem:
 
     def names(self) -> list[str]:
         """θ's names: "K", "mu", then "name@record stem" per record."""
-        return ["K", "mu"] + [f"{n}@{m.record.trace.path.stem}" for m in self.models for n in m.local]
+        return ["K", "mu"] + [local_name(n, m.record.trace.path) for m in self.models for n in m.local]
 
     def extend(self, z) -> np.ndarray:
         """θ of a (z_K, z_D) (per-record parameters at their stated values), or θ itself."""
@@ -185,7 +186,7 @@ class Problem:
         out = {}
         for k, m in enumerate(self.models):
             for n, v in m.local_values(self.model_z(k, theta)).items():
-                out[f"{n}@{m.record.trace.path.stem}"] = v
+                out[local_name(n, m.record.trace.path)] = v
         return out
 
     # evaluations -----------------------------------------------------------------------------

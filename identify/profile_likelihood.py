@@ -31,7 +31,7 @@ from . import coords as C
 from .optimize import levenberg_marquardt
 from .uncertainty import Z95, covariance
 
-__all__ = ["PROFILE_STEPS", "Profile", "profile", "profile_names"]
+__all__ = ["PROFILE_STEPS", "Profile", "profile"]
 
 #: the walk's points on each side, in Gauss–Newton sd of ψ: past 2.8 sd the quadratic
 #: profile is at 3.9 > the threshold 1.92 · 2
@@ -39,11 +39,6 @@ PROFILE_STEPS = (1.0, 2.0, 3.0)
 #: a side whose parabola's interval end differs from the ellipse's by more than this
 #: (relative to the ellipse's half-width) is reported as disagreeing
 DISAGREE = 0.2
-
-
-def profile_names(problem) -> list[str]:
-    """The names ``--profile`` takes: "K", "mu" and the per-record ones."""
-    return list(problem.names())
 
 
 def _transform(P: int) -> np.ndarray:
@@ -163,7 +158,7 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
     Raises:
         InputError: a name the fit does not have.
     """
-    names = profile_names(problem)
+    names = list(problem.names())
     if name not in names:
         raise InputError(f"--profile: {name!r} is not fitted here; fitted: {', '.join(names)}")
     theta_hat = np.asarray(theta_hat, float)

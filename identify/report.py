@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .free import local_name
 from .records import CHANNELS
 
 __all__ = [
@@ -119,9 +120,9 @@ def _free_dict(unc, traces) -> dict:
     for t in traces:
         c = t.sidecar.get("truth", {}).get("clearance_mm")
         if c is not None:
-            truths[f"r0@{t.path.stem}"] = float(c) * 1e-3
+            truths[local_name("r0", t.path)] = float(c) * 1e-3
         elif "truth" in t.sidecar:  # a stand-in whose sidecar states the true clearance
-            truths[f"r0@{t.path.stem}"] = float(t.clearance_mm) * 1e-3
+            truths[local_name("r0", t.path)] = float(t.clearance_mm) * 1e-3
     out = {est.name: est.to_dict(truths.get(est.name)) for est in unc.local}
     out["correlation"] = {
         "names": list(unc.names),
