@@ -7,10 +7,9 @@ site_name: tbsjax
 site_description: Differentiable JAX simulator of a crank-slider with a clearance TBS joint, and K/mu identification
 repo_url: ""
 docs_dir: docs
-# working notes (docs/notes/) are kept in the repository, not published; the API coverage
-# hook is a script, not a page
+# the API coverage hook is a script, not a page; docs/runs/*.txt (benchmark outputs the
+# pages cite) are copied as static files
 exclude_docs: |
-  notes/
   api_faces.py
   __pycache__/
 not_in_nav: |
@@ -49,6 +48,7 @@ nav:
       - "Simulate, sweep, find the orbit": tutorials/simulate.py
       - "Identify K and μ from rig records": tutorials/identify.py
   - Guides:
+      - "Conventions: the model and its records": conventions.md
       - The model: model.md
       - Effects and scenes: effects.md
       - Accuracy and the solver: accuracy.md

@@ -4,13 +4,13 @@ For one record (its conditions, times, crank angles and stated noise), the clean
 channels are the fit's own model at the record's truth (the method the fit chooses for
 it: run-up or periodic orbit); each seed adds fresh white noise of the stated σ, and
 the record is refitted by ``identify.fit`` from the default start (not from the truth),
-then reported by ``identify.budget.assess`` (intervals, identifiability, the solver's
+then reported by ``identify.analysis.assess`` (intervals, identifiability, the solver's
 error budget). The table gives each seed's relative errors and whether each reported
 interval covers the truth; the summary the coverage of K and μ (a 95 % interval should
 cover 95 % of the time; over n seeds the binomial sd is √(0.05·0.95/n)).
 
 A record fitted by cycle statistics is refused here: its K and μ are reported not
-identifiable (identify.budget), so there is no interval to cover.
+identifiable (identify.analysis), so there is no interval to cover.
 
 Usage:
     python benchmarks/coverage.py data/qs_070um_183rpm.csv --seeds 20
@@ -29,9 +29,8 @@ import numpy as np
 import tbsjax
 from tbsjax.identify import coords as C
 from tbsjax.identify import fit, read_trace
-from tbsjax.identify.budget import assess
-from tbsjax.identify.fit_runup import runup_problem
-from tbsjax.identify.fit_steady import quasi_steady_problem
+from tbsjax.identify.analysis import assess
+from tbsjax.identify.fitting import quasi_steady_problem, runup_problem
 from tbsjax.identify.records import CHANNELS
 
 

@@ -2,8 +2,8 @@
 
 One roller impact (m_eff = 1.05 kg, the slider) at approach speed v, solved exactly by
 tbsjax.model.restitution for each law, next to the closed-form calibrations
-(tbsjax.model.damping_factor). Prints the tables of docs/effects.md; with ``--plot`` also draws e against v for each law (the
-figure at the top of docs/effects.md).
+(tbsjax.model.damping_factor). Prints the tables of docs/effects.md; with ``--plot`` also
+draws e against v for each law (the figure at the top of docs/effects.md).
 
     python benchmarks/damping_laws.py
     python benchmarks/damping_laws.py --plot docs/img/restitution.png
@@ -73,7 +73,13 @@ def main():
     p = Params.paper()
     if args.plot:
         plot(args.plot, p)
-    table("paper law K δ^1.5 + μ δ^n δ̇, n = 1 (MODEL.md)", "paper", p, "mu", [2.0, 1e6, 1e7, 3.5e7, 1e8])
+    table(
+        "paper law K δ^1.5 + μ δ^n δ̇, n = 1 (docs/conventions.md)",
+        "paper",
+        p,
+        "mu",
+        [2.0, 1e6, 1e7, 3.5e7, 1e8],
+    )
     chi_hc = float(damping_factor(0.9, 0.01, "hunt_crossley"))
     chi_ln = float(damping_factor(0.9, 0.01, "lankarani_nikravesh"))
     table(

@@ -28,9 +28,8 @@ tbsjax.configure()
 
 from tbsjax.identify import fit, read_trace, write_trace  # noqa: E402
 from tbsjax.identify import synth as S  # noqa: E402
-from tbsjax.identify.budget import assess  # noqa: E402
-from tbsjax.identify.design import Condition, design  # noqa: E402
-from tbsjax.identify.records import CHANNELS  # noqa: E402
+from tbsjax.identify.analysis import Condition, assess, design
+from tbsjax.identify.records import CHANNELS
 
 TRUE_K, TRUE_MU = S.TRUE_K, S.TRUE_MU
 

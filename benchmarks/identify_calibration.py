@@ -21,12 +21,12 @@ import numpy as np
 import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-from tbsjax.identify import MeasuredTrace, analyse, fit
+from tbsjax.identify import MeasuredTrace, fit
 from tbsjax.identify import synth as S
-from tbsjax.identify.fit_runup import runup_problem
-from tbsjax.identify.optimize import levenberg_marquardt
+from tbsjax.identify.analysis import analyse
+from tbsjax.identify.fitting import levenberg_marquardt, runup_problem
+from tbsjax.identify.models import CompiledRunup
 from tbsjax.identify.records import CHANNELS, REQUIRED
-from tbsjax.identify.runup import CompiledRunup
 
 
 def noisy_traces(cleans, seed):

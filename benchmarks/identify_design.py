@@ -26,8 +26,7 @@ import tbsjax
 tbsjax.configure()
 
 from tbsjax.identify import fit, read_trace  # noqa: E402
-from tbsjax.identify.budget import assess  # noqa: E402
-from tbsjax.identify.design import Condition, design  # noqa: E402
+from tbsjax.identify.analysis import Condition, assess, design
 
 TRUE_K, TRUE_MU = 2.0e9, 7.83e7
 SHIPPED = [(c, r) for c in (0.07, 0.13) for r in (75.0, 183.0, 300.0)]

@@ -31,9 +31,9 @@ tbsjax.configure()
 from dataclasses import replace  # noqa: E402
 
 from tbsjax.identify import fit  # noqa: E402
-from tbsjax.identify.records import CHANNELS, read_trace, write_trace  # noqa: E402
-from tbsjax.identify.report import common_truth  # noqa: E402
-from tbsjax.identify.uncertainty import analyse  # noqa: E402
+from tbsjax.identify.analysis import analyse
+from tbsjax.identify.cli import common_truth
+from tbsjax.identify.records import CHANNELS, read_trace, write_trace
 
 SPIKE_FRACTION = 0.005
 SPIKE_SIGMA = 50.0
@@ -84,7 +84,7 @@ QS_COUNTS = 4096
 def qs_records(out: Path, rpm: float, seed: int):
     """(clean path, faulty path, what was injected): the clean record made once by
     identify.synth (cached), the faulty copy written next to it."""
-    from tbsjax.identify.sensors import IDEAL
+    from tbsjax.identify.records import IDEAL
     from tbsjax.identify.synth import make_quasi_steady_files
 
     out.mkdir(parents=True, exist_ok=True)

@@ -27,10 +27,10 @@ import tbsjax
 tbsjax.configure()
 
 from tbsjax.identify import fit  # noqa: E402
-from tbsjax.identify.budget import assess  # noqa: E402
-from tbsjax.identify.free import parse_free  # noqa: E402
-from tbsjax.identify.records import read_trace  # noqa: E402
-from tbsjax.identify.report import result_dict  # noqa: E402
+from tbsjax.identify.analysis import assess
+from tbsjax.identify.cli import result_dict
+from tbsjax.identify.models import parse_free
+from tbsjax.identify.records import read_trace
 
 README = ["data/qs_070um_075rpm.csv", "data/qs_070um_183rpm.csv", "data/qs_070um_300rpm.csv"]
 OFFSET = ["data/qsr0_070um_075rpm.csv", "data/qs_070um_183rpm.csv", "data/qs_070um_300rpm.csv"]

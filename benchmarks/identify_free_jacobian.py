@@ -21,9 +21,9 @@ import tbsjax
 
 tbsjax.configure()
 
-from tbsjax.identify import coords as C  # noqa: E402
+from tbsjax.identify import coords as C
 from tbsjax.identify import parse_free, read_trace  # noqa: E402
-from tbsjax.identify.fit_steady import quasi_steady_problem  # noqa: E402
+from tbsjax.identify.fitting import quasi_steady_problem
 
 FILES = ["data/qs_070um_075rpm.csv", "data/qs_070um_183rpm.csv", "data/qs_070um_300rpm.csv"]
 

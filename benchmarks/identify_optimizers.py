@@ -15,18 +15,17 @@ import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 from tbsjax.identify import fit
-from tbsjax.identify import optimize as O
-from tbsjax.identify.report import load_truthful_campaign, offset_starts
-from tbsjax.identify.runup import CompiledRunup
-from tbsjax.identify.start import physics_start
-from tbsjax.identify.uncertainty import analyse
+from tbsjax.identify.analysis import analyse
+from tbsjax.identify.cli import load_truthful_campaign, offset_starts
+from tbsjax.identify.fitting import OPTIMIZERS, physics_start
+from tbsjax.identify.models import CompiledRunup
 
 
 def main(argv):
     traces, Kt, mt = load_truthful_campaign(argv)
     model = CompiledRunup()
     t0 = time.perf_counter()
-    for opt in O.OPTIMIZERS:  # warm-up: compiles residuals, Jacobian and the optax step
+    for opt in OPTIMIZERS:  # warm-up: compiles residuals, Jacobian and the optax step
         fit(
             traces[:1],
             starts=[physics_start()],
@@ -45,9 +44,9 @@ def main(argv):
         f"{'start':<23} {'opt':<6} {'K/K_true':>9} {'μ/μ_true':>9} {'K 95% CI / truth':>18} "
         f"{'μ 95% CI / truth':>18} {'loss':>9} {'iters':>5} {'res':>4} {'r+J':>4} {'s':>6}"
     )
-    total = {opt: 0.0 for opt in O.OPTIMIZERS}
+    total = {opt: 0.0 for opt in OPTIMIZERS}
     for name, s in starts:
-        for opt in O.OPTIMIZERS:
+        for opt in OPTIMIZERS:
             t1 = time.perf_counter()
             res = fit(traces, starts=[s], model=model, optimizer=opt)
             unc = analyse(res.z, res.jacobian, res.residuals)

@@ -18,11 +18,11 @@ import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 from tbsjax.identify import coords as L
-from tbsjax.identify import optimize as O
-from tbsjax.identify.fit_runup import runup_problem
+from tbsjax.identify.cli import common_truth
+from tbsjax.identify.fitting import cost as half_chi2
+from tbsjax.identify.fitting import levenberg_marquardt, runup_problem
+from tbsjax.identify.models import CompiledRunup
 from tbsjax.identify.records import read_trace
-from tbsjax.identify.report import common_truth
-from tbsjax.identify.runup import CompiledRunup
 
 
 def main():
@@ -48,7 +48,7 @@ def main():
 
     def report(name, z, seconds, evals):
         K, mu = (float(v) for v in L.to_physical(z))
-        cost = O.cost(problem.residuals(z))
+        cost = half_chi2(problem.residuals(z))
         print(
             f"{name:<44} {seconds:7.1f} s  {evals:>4}  cost {cost:10.3f}  "
             f"K/K_true−1 {K / Kt - 1:+.5f}  μ/μ_true−1 {mu / mt - 1:+.5f}",
@@ -58,7 +58,7 @@ def main():
 
     print(f"{'method':<44} {'time':>9}  {'evals':>4}")
     t0 = time.perf_counter()
-    z, r, J, cost, it, conv = O.levenberg_marquardt(problem, z0, max_iter=30)
+    z, r, J, cost, it, conv = levenberg_marquardt(problem, z0, max_iter=30)
     ours = report("identify LM + jacfwd (res+Jacobian evals)", z, time.perf_counter() - t0, it + 1)
 
     out = {}

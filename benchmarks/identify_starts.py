@@ -13,10 +13,10 @@ import tbsjax  # noqa: E402
 
 tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
 from tbsjax.identify import fit
-from tbsjax.identify.report import load_truthful_campaign, offset_starts
-from tbsjax.identify.runup import CompiledRunup
-from tbsjax.identify.start import physics_start
-from tbsjax.identify.uncertainty import analyse
+from tbsjax.identify.analysis import analyse
+from tbsjax.identify.cli import load_truthful_campaign, offset_starts
+from tbsjax.identify.fitting import physics_start
+from tbsjax.identify.models import CompiledRunup
 
 
 def main(argv):

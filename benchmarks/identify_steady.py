@@ -1,4 +1,4 @@
-"""Quasi-steady fit (identify.fit_steady): speed against scipy.optimize.least_squares, and
+"""Quasi-steady fit (identify.fitting): speed against scipy.optimize.least_squares, and
 coverage of its 95 % intervals over noise seeds. Loaded machine: ratios are measured side
 by side in one run.
 
@@ -44,7 +44,7 @@ def _records(args):
 
 def ratio(paths):
     from tbsjax.identify import coords as L
-    from tbsjax.identify.fit_steady import quasi_steady_problem
+    from tbsjax.identify.fitting import quasi_steady_problem
 
     trs = _records(paths)
     prob = quasi_steady_problem(trs)
@@ -72,9 +72,8 @@ def compare(paths):
     from scipy.optimize import least_squares
 
     from tbsjax.identify import coords as L
-    from tbsjax.identify import optimize as O
-    from tbsjax.identify.fit_steady import quasi_steady_problem
-    from tbsjax.identify.steady import PeriodicRecordModel
+    from tbsjax.identify.fitting import levenberg_marquardt, quasi_steady_problem
+    from tbsjax.identify.models import PeriodicRecordModel
 
     trs = _records(paths)
     z_true = L.from_physical(TRUE_K, TRUE_MU)
@@ -94,7 +93,7 @@ def compare(paths):
     reset()
     n0 = dict(prob.evaluations)
     t = time.perf_counter()
-    z, r, J, c, it, _ = O.levenberg_marquardt(prob, z0, max_iter=30)
+    z, r, J, c, it, _ = levenberg_marquardt(prob, z0, max_iter=30)
     dt = time.perf_counter() - t
     ev = prob.evaluations["jacobian"] - n0["jacobian"]
     rows.append(("identify LM + sensitivities (r+J evals)", dt, ev, c, z))
@@ -130,8 +129,8 @@ def compare(paths):
 def _clean_channels(trs, z_true):
     """The periodic model at the truth at Tsit5 1e-9 through each record's chain: (3, N)
     per record (NaN where not fitted)."""
-    from tbsjax.identify.fit_steady import quasi_steady_problem
-    from tbsjax.identify.steady import SteadyConfig
+    from tbsjax.identify.fitting import quasi_steady_problem
+    from tbsjax.identify.models import SteadyConfig
 
     tight = SteadyConfig(solver=tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=2_000_000))
     return quasi_steady_problem(trs, cfg=tight).predictions(z_true)
@@ -141,11 +140,10 @@ def coverage(n_seeds, paths):
     from dataclasses import replace
 
     from tbsjax.identify import coords as L
-    from tbsjax.identify import optimize as O
-    from tbsjax.identify import uncertainty as U
-    from tbsjax.identify.fit_steady import quasi_steady_problem
+    from tbsjax.identify.analysis import analyse
+    from tbsjax.identify.fitting import levenberg_marquardt, quasi_steady_problem
+    from tbsjax.identify.models import PeriodicRecordModel
     from tbsjax.identify.records import CHANNELS
-    from tbsjax.identify.steady import PeriodicRecordModel
 
     trs = _records(paths)
     z_true = L.from_physical(TRUE_K, TRUE_MU)
@@ -172,10 +170,10 @@ def coverage(n_seeds, paths):
                 if isinstance(p, PeriodicRecordModel) and st is not None:
                     p.state = st
         t = time.perf_counter()
-        z, r, J, c, it, _ = O.levenberg_marquardt(prob, z_true + np.array([0.02, -0.02]), max_iter=20)
+        z, r, J, c, it, _ = levenberg_marquardt(prob, z_true + np.array([0.02, -0.02]), max_iter=20)
         r, J = prob.evaluate(z, exact=True)
         used = prob.used()
-        unc = U.analyse(z, J[used], r[used])
+        unc = analyse(z, J[used], r[used])
         warm = [p.state if isinstance(p, PeriodicRecordModel) else None for p in prob.models]
         line = f"seed {seed:2d}:"
         for name, est, truth in (("K", unc.K, TRUE_K), ("mu", unc.mu, TRUE_MU)):
@@ -204,8 +202,8 @@ def coverage_linear(n_seeds, paths):
     is in r; the nonlinearity of the loss over ~1 sd is not (the full refit per seed is
     `coverage`)."""
     from tbsjax.identify import coords as L
-    from tbsjax.identify import uncertainty as U
-    from tbsjax.identify.fit_steady import quasi_steady_problem
+    from tbsjax.identify.analysis import analyse
+    from tbsjax.identify.fitting import quasi_steady_problem
 
     trs = _records(paths)
     z_true = L.from_physical(TRUE_K, TRUE_MU)
@@ -232,7 +230,7 @@ def coverage_linear(n_seeds, paths):
         r = b + rng.standard_normal(b.size)
         z = z_true - np.linalg.solve(H, J.T @ r)
         r1 = r + J @ (z - z_true)
-        unc = U.analyse(z, J, r1)
+        unc = analyse(z, J, r1)
         for name, est, truth in (("K", unc.K, TRUE_K), ("mu", unc.mu, TRUE_MU)):
             cover[name].append(est.ci95[0] <= truth <= est.ci95[1])
             pulls[name].append((np.log(est.estimate) - np.log(truth)) / est.sd_log)

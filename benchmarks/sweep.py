@@ -1,6 +1,6 @@
 """Sweep throughput, measured side by side in one run (docs/sweeps.md).
 
-    python benchmarks/sweep.py                      # the issue's grid, 1 cycle, Tsit5
+    python benchmarks/sweep.py                      # 80 members (16 × 5), 1 cycle, Tsit5
     python benchmarks/sweep.py --cycles 2 --chunk-size 8
 
 1. a Python loop of single jitted solves (tbsjax.solve_cycles, one member per call)

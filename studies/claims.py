@@ -27,7 +27,7 @@ def judge_claims(
 ) -> list[dict]:
     """The paper's claims with our numbers and verdicts.
 
-    runs: label -> Cycle (runs.main_runs); sweep: the MODEL.md geometry's speed sweep
+    runs: label -> Cycle (runs.main_runs); sweep: the default geometry's speed sweep
     (runs.speed_sweep); tuned: the tuned geometry; repeat: the elastic run's next-cycle
     check (claim 0, not the paper's); sim_scan: runs.geometry_sim_scan. Returns one dict
     per claim: claim, text, judged_on, verdict, numbers, reason."""
@@ -77,10 +77,10 @@ def judge_claims(
     )
     add(
         1,
-        "damped, MODEL.md and tuned geometry",
+        "damped, default and tuned geometry",
         verdict,
         nums,
-        f"MODEL.md geometry: the sleeve's load line stays at x_F ≈ −0.10 m, far outside the stations "
+        f"Default geometry: the sleeve's load line stays at x_F ≈ −0.10 m, far outside the stations "
         f"(±b = ±{float(pt.b) * 1e3:.0f} mm), so the shaft stays tilted and α is constant within "
         f"{md['delta_alpha_rad'] * 1e3:.3f} mrad: no change angle at all. Tuned geometry (ζg = {tuned['zeta_g']:g}, "
         f"l3 = {tuned['l3'] * 1e3:.1f} mm): change predicted at {', '.join(f'{a:.0f}°' for a in mt['predicted_change_deg'])} "
@@ -129,7 +129,7 @@ def judge_claims(
         else ("holds" if lead_d > 0 else "does not hold"),
         {k: {"lead_deg": v[0], "corr": v[1]} for k, v in leads.items()},
         f"Md with clearance matches Md0 (correlation {leads[key('model', 'damped')][1]:.4f}); its first "
-        f"harmonic leads by {lead_d:.3f}° (MODEL.md geometry) and "
+        f"harmonic leads by {lead_d:.3f}° (default geometry) and "
         f"{leads[key('tuned', 'damped')][0]:.3f}° (tuned). At constant crank speed Md is fixed by the "
         f"nominal inertia and gravity; the clearance motion (µm) changes it by η_Md = {md['eta_Md_Nm']:.2g} N·m, "
         f"too little to shift the phase. Elastic runs: lead {leads[key('model', 'elastic')][0]:+.1f}°, sign "
@@ -143,7 +143,7 @@ def judge_claims(
         v4 = "holds" if td["spearman"] < -0.7 else "does not hold"
         add(
             4,
-            "damped and elastic, 0.13 mm, MODEL.md geometry",
+            "damped and elastic, 0.13 mm, default geometry",
             v4,
             {
                 "damped": td,
@@ -160,7 +160,7 @@ def judge_claims(
         shape_ok = ed["fall_ratio"] > 2 and ed["rise_ratio"] > 1.2 and 250 <= ed["rpm_min"] <= 500
         add(
             5,
-            "damped and elastic, 0.13 mm, MODEL.md geometry",
+            "damped and elastic, 0.13 mm, default geometry",
             "holds" if shape_ok else "does not hold",
             {
                 "damped": ed,
@@ -200,10 +200,10 @@ def judge_claims(
     )
     add(
         6,
-        "damped, 183 rpm, MODEL.md and tuned geometry",
+        "damped, 183 rpm, default and tuned geometry",
         "holds only for some geometry" if ok6 else "does not hold",
         nums6,
-        f"MODEL.md geometry: α's tilt grows with the clearance (mean α ×{nums6['model']['alpha_mean_ratio']:.2f}) "
+        f"Default geometry: α's tilt grows with the clearance (mean α ×{nums6['model']['alpha_mean_ratio']:.2f}) "
         f"but δ_α only ×{nums6['model']['delta_alpha_ratio']:.2f}, Md rms ×{nums6['model']['Md_rms_ratio']:.5f}. "
         f"Tuned: δ_α ×{t6['delta_alpha_ratio']:.2f}, |ÿ3| near the change angle ×{t6['y3_ddot_near_change_ratio']:.2f}, "
         f"Md rms ×{t6['Md_rms_ratio']:.5f} (η_Md ×{t6['eta_ratio']:.2f}): the torque grows only in its deviation.",
@@ -227,7 +227,7 @@ def judge_claims(
         "damped (holds) vs elastic",
         "holds" if ok7 else "does not hold",
         r7,
-        f"Damped, MODEL.md: F1y deviates from nominal by {100 * f1['F1y']['rms_rel']:.1f}% rms "
+        f"Damped, default geometry: F1y deviates from nominal by {100 * f1['F1y']['rms_rel']:.1f}% rms "
         f"({100 * f1['F1y']['max_rel']:.1f}% max) of its peak, Fy by {100 * f1['Fy']['rms_rel']:.1f}% "
         f"({100 * f1['Fy']['max_rel']:.1f}%). Tuned: F1y {100 * ft['F1y']['max_rel']:.0f}% max, Fy "
         f"{100 * ft['Fy']['max_rel']:.0f}% max (the impacts of the rocking shaft reach Fy, barely F1y). "
@@ -256,7 +256,7 @@ def judge_claims(
             {
                 "claim": 0,
                 "text": "(not a paper claim) the quasi-steady cycle is unique",
-                "judged_on": "elastic (paper μ), MODEL.md geometry, 0.07 mm, 75 rpm",
+                "judged_on": "elastic (paper μ), default geometry, 0.07 mm, 75 rpm",
                 "verdict": "does not hold" if repeat["spread"] > 0.05 else "holds",
                 "numbers": repeat,
                 "reason": f"cycles {repeat['cycles'][0]:.0f} and {repeat['cycles'][1]:.0f}: δ_α = "

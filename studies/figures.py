@@ -4,7 +4,6 @@ panel layouts, and :func:`draw_figures`, which draws each figure from a report's
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -12,9 +11,7 @@ from tbsjax.io import save_figure, subplots
 
 from .loads import PAPER_CHANGE_ANGLE_DEG, load_line
 from .metrics import cycle_metrics
-
-if TYPE_CHECKING:
-    from .paper import Report
+from .runs import Report
 
 
 def paper_crank_panels(path, panels, *, title: str, marks=(), dpi: int = 100):
@@ -107,9 +104,9 @@ def paper_speed_figure(path, series, *, title: str, dpi: int = 100):
 
 
 FIGURE_RUNS = (
-    ("model/damped", "MODEL.md geometry, damped (μ = 3.5e7)", "C0"),
+    ("model/damped", "default geometry, damped (μ = 3.5e7)", "C0"),
     ("tuned/damped", "tuned geometry, damped", "C2"),
-    ("model/elastic", "MODEL.md geometry, paper μ = 2 (elastic)", "C1"),
+    ("model/elastic", "default geometry, paper μ = 2 (elastic)", "C1"),
 )
 
 
@@ -232,7 +229,7 @@ def draw_figures(rep: Report, out: Path) -> list[Path]:
         )
     )
     panels = []
-    for g, lab in (("model", "MODEL.md geometry"), ("tuned", "tuned geometry")):
+    for g, lab in (("model", "default geometry"), ("tuned", "tuned geometry")):
         ca = [
             {
                 "x": runs[f"{g}/damped/{r}mm/183rpm"].angle_deg,

@@ -29,7 +29,7 @@ from tbsjax.model import bodies as body_kinematics
 PAPER_CHANGE_ANGLE_DEG = 113.0
 """The crank angle of the paper's sudden change (deg)."""
 
-#: Geometry variants. 'model': MODEL.md's defaults (the project's). 'tuned': the mass
+#: Geometry variants. 'model': the conventions' defaults (the project's). 'tuned': the mass
 #: centre 17° off the shaft axis (ζg = 0.3 rad, the paper lists ξg among its parameters
 #: but gives no value) and l3 solved by :func:`tune_change_angle` so that the sleeve's
 #: load line reaches the rear bearing station at 113° at 75 rpm.

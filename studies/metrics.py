@@ -10,14 +10,30 @@ harmonics (which removes rocking and rattling between impacts), rises fastest
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 
+from tbsjax.model import Params
+
 from .loads import predicted_change_angles
 
-if TYPE_CHECKING:
-    from .runs import Cycle
+
+@dataclass
+class Cycle:
+    """One simulated quasi-steady crank cycle (numpy, SI) and its nominal counterpart."""
+
+    label: str
+    params: Params
+    angle_deg: np.ndarray  # (N,) crank angle in [0, 360), increasing
+    obs: dict  # name -> (N,): observables, 'alpha_dot', 'alpha_ddot'
+    nominal: dict  # 'Md0', 'F1y', 'Fy', 'y3', 'y3_ddot' of the ideal mechanism, (N,)
+    cycles: float
+    steps: int
+    ok: bool
+
+    def __getitem__(self, name):
+        return self.obs[name]
 
 
 def change_angle(angle_deg, alpha, harmonics: int = 6, direction: int = 0) -> float:

@@ -13,7 +13,7 @@ claims.md and the figures. The study is one module per job:
 * ``paper`` (this module): the report: what runs, in which order, and what is written.
 
 Two contact dampings are run everywhere (``runs``): ``damped`` (μ = 3.5e7) settles,
-``elastic`` is the paper's μ = 2, at which the shaft rattles. MODEL.md's tripod geometry
+``elastic`` is the paper's μ = 2, at which the shaft rattles. the default tripod geometry
 is used throughout, and beside it a geometry tuned so that the sudden change falls at
 the paper's 113° (``loads.tune_change_angle``).
 """
@@ -25,7 +25,6 @@ import os
 import shutil
 import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -38,23 +37,13 @@ from .runs import (
     DAMPINGS,
     REPORT_SOLVER,
     SWEEP_RPM,
+    Report,
     geometry_sim_scan,
     main_runs,
     paper_params,
     solve_batch,
     speed_sweep,
 )
-
-
-@dataclass
-class Report:
-    """What a report run holds: its runs, speed sweep, geometry study, claims, timing."""
-
-    runs: dict = field(default_factory=dict)  # name -> Cycle
-    sweep: dict = field(default_factory=dict)  # damping -> {'rpm','delta_alpha','eta_Md',...}
-    geometry: dict = field(default_factory=dict)
-    claims: list = field(default_factory=list)
-    timing: dict = field(default_factory=dict)
 
 
 def _jsonable(x):

@@ -11,7 +11,7 @@ energy) settles; ``elastic`` is the paper's μ.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 
 import jax
@@ -22,7 +22,7 @@ from tbsjax.model import Params, Scene, evaluate
 from tbsjax.solve import SolverConfig, solve_cycles
 
 from .loads import nominal_loads
-from .metrics import cycle_metrics
+from .metrics import Cycle, cycle_metrics
 
 MU_PAPER = 2.0
 #: impacts at 1 cm/s lose ~20 % of their energy (tests/conftest.py: MU_DAMPED)
@@ -32,23 +32,6 @@ DAMPINGS = {"damped": MU_DAMPED, "elastic": MU_PAPER}
 #: than a Kvaerno5 step (docs/paper.md)
 REPORT_SOLVER = SolverConfig(name="Tsit5", rtol=1e-7, atol=1e-7, max_steps=6_000_000)
 SWEEP_RPM = (60, 75, 100, 130, 183, 250, 300, 350, 380, 429, 500, 700, 1000, 1500)
-
-
-@dataclass
-class Cycle:
-    """One simulated quasi-steady crank cycle (numpy, SI) and its nominal counterpart."""
-
-    label: str
-    params: Params
-    angle_deg: np.ndarray  # (N,) crank angle in [0, 360), increasing
-    obs: dict  # name -> (N,): observables, 'alpha_dot', 'alpha_ddot'
-    nominal: dict  # 'Md0', 'F1y', 'Fy', 'y3', 'y3_ddot' of the ideal mechanism, (N,)
-    cycles: float
-    steps: int
-    ok: bool
-
-    def __getitem__(self, name):
-        return self.obs[name]
 
 
 def _one_cycle(p, cycles, scene, solver, samples):
@@ -90,7 +73,7 @@ def solve_batch(
     batched  True: one jax.vmap call (members step in lockstep, so it costs
              B × the slowest member's steps); False (default): a loop over one jitted
              solve, which costs the sum of the members' steps. On a CPU the loop is
-             the cheaper (benchmarks/paper_report.py measures both, docs/paper.md); a
+             the cheaper (tools/paper_report.py measures both, docs/paper.md); a
              batch pays where a step of B members costs about one member's
              (accelerators).
     Returns B :class:`Cycle`, each sorted by crank angle over the last cycle."""
@@ -193,3 +176,14 @@ def geometry_sim_scan(
             }
         )
     return rows
+
+
+@dataclass
+class Report:
+    """What a report run holds: its runs, speed sweep, geometry study, claims, timing."""
+
+    runs: dict = field(default_factory=dict)  # name -> Cycle
+    sweep: dict = field(default_factory=dict)  # damping -> {'rpm','delta_alpha','eta_Md',...}
+    geometry: dict = field(default_factory=dict)
+    claims: list = field(default_factory=list)
+    timing: dict = field(default_factory=dict)

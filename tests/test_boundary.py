@@ -24,10 +24,6 @@ KNOWN = {
         "benchmarks/accuracy.py",
         "private name tbsjax.model._equations",
     ): "times the vector field with its 3x3 mass-matrix solve swapped at trace time",
-    (
-        "benchmarks/identify_jacobian.py",
-        "private name tbsjax.periodic._flow",
-    ): "times the Jacobian with the tangents' storage layout swapped at trace time",
 }
 
 
@@ -146,10 +142,11 @@ def test_the_check_catches_private_and_unexported_names():
     assert _violation("tbsjax", "model.Params") is None
     assert _violation("tbsjax", "periodic.flow") is None
     assert _violation("tbsjax", "periodic._orbit") == "private name tbsjax.periodic._orbit"
-    assert _violation("tbsjax.identify.steady", "anything") is None
+    assert _violation("tbsjax.identify.models", "anything") is None
     assert _identify_violation("tbsjax.identify", "fit") is None  # in __all__
-    assert _identify_violation("tbsjax.identify", "coords") is None  # a public module
-    assert _identify_violation("tbsjax.identify.steady", "SAVE_BUCKET") is not None  # not exported
+    assert _identify_violation("tbsjax.identify", "records") is None  # a public subpackage
+    assert _identify_violation("tbsjax.identify.models._periodic", "SteadyConfig") is not None  # private
+    assert _identify_violation("tbsjax.identify.models", "SAVE_BUCKET") is not None  # not exported
     src = "import tbsjax\nfrom tbsjax.solve._pool import run_pool\nx = tbsjax.solve.stepping\n"
     uses = list(_uses(ast.parse(src)))
     assert (2, "tbsjax.solve._pool", "run_pool") in uses and (3, "tbsjax", "solve.stepping") in uses

@@ -1,7 +1,7 @@
 """tbsjax.solve.FusedKvaerno as a general diffrax solver, held to diffrax's own tests.
 
 Against things it did not make: scipy's Radau at rtol 1e-12 and diffrax's Kvaerno5 on
-classic stiff problems (benchmarks/stiff.py holds the problems and the reference),
+classic stiff problems (tests/stiff_problems.py holds the problems and the reference),
 closed-form solutions (convergence order of the step and of the dense output, the
 derivative of a linear stiff relaxation) and central finite differences (adjoints).
 
@@ -10,22 +10,14 @@ dense-output fits, adjoints on a one-state problem. Stress: Robertson against Kv
 HIRES and OREGO.
 """
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import stiff_problems as stiff  # the problems and their references, also a script
 
 from tbsjax.solve import FusedKvaerno
-
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "stiff.py"
-_spec = importlib.util.spec_from_file_location("stiff_benchmark", _PATH)
-stiff = sys.modules["stiff_benchmark"] = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(stiff)
 
 RTOL = 1e-6
 

@@ -1,4 +1,4 @@
-"""The error budget and the information shares (identify.budget), against independent
+"""The error budget and the information shares (identify.analysis), against independent
 computations: the solver shift against the exact refit of a linear model, the shares
 against finite differences of the coordinates, the widening on a run-up whose noise is
 far below the solver's error (truth from a 1e5× tighter solve), and the statistics rule
@@ -13,13 +13,12 @@ import pytest
 
 import tbsjax
 from tbsjax import SolverConfig
-from tbsjax.identify import budget as B
 from tbsjax.identify import coords as C
 from tbsjax.identify import fit
-from tbsjax.identify import uncertainty as U
-from tbsjax.identify.prepare import prepare
-from tbsjax.identify.records import MeasuredTrace, read_trace
-from tbsjax.identify.runup import CompiledRunup, ModelConfig, RunupRecordModel
+from tbsjax.identify.analysis import _assess as B
+from tbsjax.identify.analysis import _uncertainty as U
+from tbsjax.identify.models import CompiledRunup, ModelConfig, RunupRecordModel
+from tbsjax.identify.records import MeasuredTrace, prepare, read_trace
 
 K_TRUE, MU_TRUE = 2.0e9, 7.83e7
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -110,7 +109,7 @@ def test_a_parameter_resting_on_cycle_statistics_is_not_identifiable():
     assert not unc.mu.identifiable and "cycle statistics of b" in unc.mu.reason
 
 
-# -- the run-up of the issue: noise far below the solver's error --------------------------
+# -- a run-up whose noise is far below the solver's error --------------------------------
 
 N = 30
 RPM = 183.0
@@ -165,7 +164,7 @@ def test_runup_interval_below_the_solver_error_is_widened_and_holds():
 
 
 def test_shipped_rattling_record_is_never_reported_identifiable_by_cycle_statistics():
-    from tbsjax.identify.fit_steady import quasi_steady_problem
+    from tbsjax.identify.fitting import quasi_steady_problem
 
     # the 0.07 mm 429 rpm stand-in repeats, but the model has no stable period-1 orbit
     # near the truth, so a fit falls back to the statistics of its cycles

@@ -42,7 +42,7 @@ def test_argument_errors(tmp_path, monkeypatch, capsys, argv, pattern):
 def _fit_module():
     import importlib
 
-    return importlib.import_module("tbsjax.identify.fitting")
+    return importlib.import_module("tbsjax.identify.fitting._fit")
 
 
 @pytest.mark.parametrize(
@@ -58,7 +58,7 @@ def test_optimizer_flag_reaches_fit_and_report(tmp_path, monkeypatch, capsys, ar
     # from the command line through fit() to the JSON and the table, and the default
     import numpy as np
 
-    from tbsjax.identify.fit_runup import runup_problem
+    from tbsjax.identify.fitting import runup_problem
     from tbsjax.identify.records import read_trace
 
     F = _fit_module()
@@ -74,7 +74,7 @@ def test_optimizer_flag_reaches_fit_and_report(tmp_path, monkeypatch, capsys, ar
 
     _, optimizers, default = F.KINDS["runup"]
     monkeypatch.setitem(F.KINDS, "runup", (stub, optimizers, default))
-    from tbsjax.identify import budget as B
+    from tbsjax.identify.analysis import _assess as B
 
     # no solve here: the error budget's re-solve is replaced by a zero error
     monkeypatch.setattr(B, "solver_error", lambda *a, **k: B.SolverError(np.zeros(2), B.TIGHTER, 1e-6, []))
@@ -382,7 +382,7 @@ def test_quasi_steady_record_not_fitted_as_a_run_up(monkeypatch, capsys):
 
 def test_table_shows_narrow_intervals_with_enough_digits():
     """A 1e-4-wide interval must not print as [2e+09, 2e+09] (it did with 4 digits)."""
-    from tbsjax.identify.report import table
+    from tbsjax.identify.cli import table
 
     est = {"estimate": 2.000044e9, "ci95": [1.99988e9, 2.00021e9], "identifiable": True}
     wide = {"estimate": 8.238e7, "ci95": [7.22e7, 9.401e7], "identifiable": True}
@@ -400,3 +400,14 @@ def test_table_shows_narrow_intervals_with_enough_digits():
     lo, hi = row_K.split("[")[1].split("]")[0].split(", ")
     assert float(lo) == pytest.approx(1.99988e9, rel=1e-6) and lo != hi
     assert "[7.22e+07, 9.401e+07]" in table(out)
+
+
+@pytest.mark.parametrize("command", ["fit", "synth", "design"])
+def test_every_subcommands_help_prints(command, capsys):
+    """argparse formats help texts with %: a help built from the parameters' own texts
+    ("±20 %") once made `identify fit --help` raise instead of printing."""
+    with pytest.raises(SystemExit) as e:
+        main([command, "--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"usage: identify {command}") and "--" in out

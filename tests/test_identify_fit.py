@@ -15,13 +15,12 @@ import pytest
 import tbsjax
 from tbsjax.identify import coords as L
 from tbsjax.identify import fit
-from tbsjax.identify import optimize as O
-from tbsjax.identify import start as S
-from tbsjax.identify import uncertainty as U
-from tbsjax.identify.fit_runup import runup_problem
-from tbsjax.identify.prepare import estimate_noise, prepare
-from tbsjax.identify.records import MeasuredTrace
-from tbsjax.identify.runup import CompiledRunup, RunupRecordModel
+from tbsjax.identify.analysis import _uncertainty as U
+from tbsjax.identify.fitting import _optimize as O
+from tbsjax.identify.fitting import _start as S
+from tbsjax.identify.fitting import runup_problem
+from tbsjax.identify.models import CompiledRunup, RunupRecordModel
+from tbsjax.identify.records import MeasuredTrace, estimate_noise, prepare
 
 K_TRUE, MU_TRUE = 2.0e9, 7.83e7
 N = 30

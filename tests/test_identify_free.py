@@ -1,4 +1,4 @@
-"""Free parameters beside K and μ (identify.free): names and errors (fast), the profiled
+"""Free parameters beside K and μ (identify.models): names and errors (fast), the profiled
 analysis against closed forms (fast), and on shipped records the per-record columns of
 the Jacobian and the fit of a record whose sidecar states the wrong clearance (stress)."""
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import tbsjax
-from tbsjax.identify import free as F
-from tbsjax.identify import uncertainty as U
+from tbsjax.identify.analysis import _uncertainty as U
 from tbsjax.identify.cli import main
+from tbsjax.identify.models import _free as F
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 TRUE_K, TRUE_MU = 2.0e9, 7.83e7
@@ -130,10 +130,9 @@ def test_per_record_columns_agree_with_differences_and_with_the_base():
     the offset's and gain's columns on their own channels), and moving r0's coordinate by
     6 units gives the residuals of a model whose base clearance is 6 µm larger."""
     from tbsjax.identify import coords as L
-    from tbsjax.identify import steady as S
-    from tbsjax.identify.prepare import prepare
-    from tbsjax.identify.problem import Problem
-    from tbsjax.identify.records import read_trace
+    from tbsjax.identify.models import Problem
+    from tbsjax.identify.models import _periodic as S
+    from tbsjax.identify.records import prepare, read_trace
 
     tr = read_trace(DATA / "qs_070um_183rpm.csv")
     part = S.PeriodicRecordModel(
@@ -275,7 +274,7 @@ def test_greedy_d_optimal_matches_brute_force_on_a_first_pick_and_a_pair():
     picks reaches at least 90 % of the best pair's log-det gain on random information."""
     import itertools
 
-    from tbsjax.identify.design import greedy
+    from tbsjax.identify.analysis import greedy
 
     rng = np.random.default_rng(7)
     infos = []
@@ -319,7 +318,7 @@ def test_design_predicts_the_stand_ins_noise_and_the_readme_fits_interval(tmp_pa
     Kvaerno5 1e-9 solve; here from the fit's model through the sensor chain) to 0.5 %;
     the predicted μ interval of the README's three conditions is within 0.7–1.4 of the
     statistical interval the README's fit achieves (docs/identify.md)."""
-    from tbsjax.identify.design import Condition, design
+    from tbsjax.identify.analysis import Condition, design
 
     conds = [Condition(0.07, r, 2.0 if r == 75.0 else 3.0) for r in (75.0, 183.0, 300.0)]
     d = design(conds, TRUE_K, TRUE_MU, k=3)

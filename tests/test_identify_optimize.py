@@ -1,4 +1,4 @@
-"""identify.optimize on closed-form problems (no ODE solves): optimistix LM and optax
+"""identify.fitting on closed-form problems (no ODE solves): optimistix LM and optax
 L-BFGS reach the least-squares solution numpy computes, and two fits at once (threads)
 each reach their own objective."""
 
@@ -7,7 +7,7 @@ import threading
 import numpy as np
 import pytest
 
-from tbsjax.identify import optimize as O
+from tbsjax.identify.fitting import _optimize as O
 
 
 class Quadratic:

@@ -1,5 +1,5 @@
-"""Rig faults in quasi-steady records (identify.faults, identify.records, identify.prepare,
-through identify.fit_steady).
+"""Rig faults in quasi-steady records (identify.records, identify.records, identify.records,
+through identify.fitting).
 
 Independent references: the shipped stand-ins data/qs_* and records made here by
 identify.synth's quasi-steady generator (the fused Kvaerno5 at 1e-9, not the fit's
@@ -16,11 +16,20 @@ import pytest
 
 from tbsjax.identify import coords as L
 from tbsjax.identify import fit
-from tbsjax.identify.fit_steady import quasi_steady_problem
-from tbsjax.identify.prepare import prepare, reject_outliers, screen
-from tbsjax.identify.problem import Problem, RecordModel
-from tbsjax.identify.records import CHANNELS, REQUIRED, MeasuredTrace, TraceError, read_trace, write_trace
-from tbsjax.identify.uncertainty import analyse
+from tbsjax.identify.analysis import analyse
+from tbsjax.identify.fitting import quasi_steady_problem
+from tbsjax.identify.models import Problem, RecordModel
+from tbsjax.identify.records import (
+    CHANNELS,
+    REQUIRED,
+    MeasuredTrace,
+    TraceError,
+    prepare,
+    read_trace,
+    reject_outliers,
+    screen,
+    write_trace,
+)
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 TRUE_K, TRUE_MU = 2.0e9, 7.83e7
@@ -144,7 +153,7 @@ def test_held_out_impacts_kept_spikes_masked_without_a_solve():
     assert d["outliers_after_fit"] == {"y3_ddot": 2} and d["rejected_samples"] == 5
     assert set(np.flatnonzero(~problem.records[0].mask[1])) == set(spikes + [200, 201])
     assert problem.records[0].mask[[0, 2]].all()
-    from tbsjax.identify.report import _fault_line
+    from tbsjax.identify.cli._report import _fault_line
 
     assert _fault_line({"file": "k.csv", **d}) == (
         "k.csv: 5 samples rejected as spikes/outliers (before fit ÿ3 3; after fit ÿ3 2); "
@@ -193,7 +202,7 @@ def qs_ideal(tmp_path_factory):
     ideal sensors, 2 kHz, by identify.synth (Kvaerno5 at 1e-9); the faulty copy has 0.5 %
     of each channel's samples moved by ±50 σ and a 3-count slip half-way (at 75 rpm,
     2.56 counts per sample, one that makes θ1 step back)."""
-    from tbsjax.identify.sensors import IDEAL
+    from tbsjax.identify.records import IDEAL
     from tbsjax.identify.synth import make_quasi_steady_files
 
     out = tmp_path_factory.mktemp("qs_faults")

@@ -12,12 +12,11 @@ import pytest
 import tbsjax
 from tbsjax.identify import coords as L
 from tbsjax.identify import fit
-from tbsjax.identify import sensors as S
-from tbsjax.identify.fit_runup import runup_problem
-from tbsjax.identify.prepare import prepare
-from tbsjax.identify.records import CHANNELS, REQUIRED, MeasuredTrace
-from tbsjax.identify.runup import ModelConfig, RunupRecordModel, compiled_runup
-from tbsjax.identify.uncertainty import analyse
+from tbsjax.identify.analysis import analyse
+from tbsjax.identify.fitting import runup_problem
+from tbsjax.identify.models import ModelConfig, RunupRecordModel, compiled_runup
+from tbsjax.identify.records import CHANNELS, REQUIRED, MeasuredTrace, prepare
+from tbsjax.identify.records import _sensors as S
 
 K_TRUE, MU_TRUE = 2.0e9, 7.83e7
 N, RPM = 30, 183.0
@@ -90,7 +89,7 @@ def test_spikes_are_rejected_and_counted(ideal_clean):
     tr = _record(ideal_clean, None, seed=5)
     std = tr.noise_std
     ch = {c: np.array(v) for c, v in tr.channels.items()}
-    # a run-up leaves ÿ3 to the post-fit outlier pass (identify.prepare.screen's hold_suspects)
+    # a run-up leaves ÿ3 to the post-fit outlier pass (identify.records.screen's hold_suspects)
     ch["y3_ddot"][[7, 21]] += 50 * std["y3_ddot"] * np.array([1.0, -1.0])  # found after the fit
     ch["alpha"][12] -= 50 * std["alpha"]  # found from the data alone
     from dataclasses import replace

@@ -1,5 +1,5 @@
-"""The quasi-steady models and fit (identify.steady, identify.statistics,
-identify.fit_steady).
+"""The quasi-steady models and fit (identify.models, identify.models,
+identify.fitting).
 
 Independent references: the shipped stand-ins data/qs_* (made by identify.synth with the
 fused Kvaerno5 at 1e-9, not by this code), the sensor chain run over many revolutions
@@ -16,13 +16,11 @@ import pytest
 import tbsjax
 from tbsjax.identify import coords as L
 from tbsjax.identify import fit
-from tbsjax.identify import fit_steady as FS
-from tbsjax.identify import statistics as ST
-from tbsjax.identify import steady as S
-from tbsjax.identify import uncertainty as U
-from tbsjax.identify.prepare import prepare
-from tbsjax.identify.records import MeasuredTrace, read_trace
-from tbsjax.identify.sensors import SensorChain, measure
+from tbsjax.identify.analysis import _uncertainty as U
+from tbsjax.identify.fitting import _quasi_steady as FS
+from tbsjax.identify.models import _periodic as S
+from tbsjax.identify.models import _statistics as ST
+from tbsjax.identify.records import MeasuredTrace, SensorChain, measure, prepare, read_trace
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 TRUE_K, TRUE_MU = 2.0e9, 7.83e7
@@ -83,7 +81,7 @@ def test_cycle_spread_separates_repeating_from_rattling():
 
 def test_record_chain_matches_the_sensor_chain_on_a_periodic_signal():
     """SteadyRecord.chain_apply (the orbit's phases mapped onto the record's grid, the
-    filters warmed over one preceding revolution) against identify.sensors.measure run
+    filters warmed over one preceding revolution) against identify.records.measure run
     over 8 revolutions of the same periodic signal on the record's own time grid: the
     filters' periodic state agrees once the start-up transient is gone."""
     rpm = 183.0
@@ -235,3 +233,21 @@ def test_the_130um_429rpm_stand_in_repeats_after_two_revolutions_and_goes_to_sta
     assert m["method"] == "statistics" and "does not repeat" in m["reason"]
     part = FS.quasi_steady_problem([tr], max_period=4).models[0]
     assert part.method == "periodic" and part.N == 2 and "every 2 revolutions" in part.reason
+
+
+@pytest.mark.stress
+def test_period_two_model_follows_the_record_at_the_truth():
+    """data/qs_130um_429rpm repeats after two revolutions, not one. Its period-2 model
+    (first orbit by two shooting segments, branch chosen by χ²) at the generator's truth
+    reproduces the record made by the generator's own solver (Kvaerno5 1e-9) to its
+    noise; the wrong branch, or a period-1 orbit, would leave χ²/n ≈ 35."""
+    tr = read_trace(DATA / "qs_130um_429rpm.csv")
+    model = FS.quasi_steady_problem([tr], max_period=2).models[0]
+    assert model.method == "periodic" and model.N == 2
+    z = np.asarray(L.from_physical(2e9, 7.83e7), float)
+    r = model.residuals(z)
+    used = model.used()
+    assert np.isfinite(r).all()
+    assert np.sum(r[used] ** 2) / used.sum() < 1.3
+    assert model.state is not None and model.accepts(model.state.multipliers)
+    assert np.max(np.abs(model.state.multipliers)) > 1.0  # the orbit is unstable here

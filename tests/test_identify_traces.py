@@ -1,4 +1,4 @@
-"""Trace I/O and validation (identify.records) and the sensor chain (identify.sensors).
+"""Trace I/O and validation (identify.records) and the sensor chain (identify.records).
 
 No ODE solves here: these run in well under a second."""
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import tbsjax
-from tbsjax.identify import sensors
 from tbsjax.identify.records import TraceError, read_trace, write_trace
+from tbsjax.identify.records import _sensors as sensors
 
 RPM = 75.0
 
@@ -262,8 +262,8 @@ def test_channel_subset_and_masked_samples(tmp_path):
     assert np.isnan(tr.channels["alpha"][2]) and np.isnan(tr.channels["y3_ddot"][6])
     assert np.isfinite(tr.channels["alpha"]).sum() == tr.n - 1
     assert tr.noise_std == {"alpha": 1e-5, "y3_ddot": 0.01}
-    from tbsjax.identify.prepare import prepare
-    from tbsjax.identify.runup import RunupRecordModel
+    from tbsjax.identify.models import RunupRecordModel
+    from tbsjax.identify.records import prepare
 
     rec = prepare(tr)
     assert rec.mask.sum() == 2 * tr.n - 2 and not rec.mask[2].any()  # M_d row: not fitted
@@ -357,7 +357,7 @@ def test_missing_rows_are_put_back_masked(tmp_path):
     np.testing.assert_allclose(tr.theta1, 500.0 + QS_RPM * tbsjax.RPM * np.arange(80) / QS_FS, atol=1e-7)
     for c in ("alpha", "y3_ddot", "Md"):
         assert set(np.flatnonzero(np.isnan(tr.channels[c]))) == {50, 51, 52, 71}
-    from tbsjax.identify.prepare import prepare, screen
+    from tbsjax.identify.records import prepare, screen
 
     rec = prepare(screen(tr, {"alpha": 1e-5, "y3_ddot": 1e-2, "Md": 1e-3})[0])
     assert rec.masked_counts() == {"alpha": 4, "y3_ddot": 4, "Md": 4}
@@ -390,7 +390,7 @@ def test_ideal_chain_passes_signals_through():
     assert np.max(np.abs(np.asarray(lag["Md"]) - np.asarray(fine["Md"]))) > 0.1
 
 
-# --- rig faults (identify.faults) ---------------------------------------------------------
+# --- rig faults (identify.records) ---------------------------------------------------------
 
 
 def _encoder(n=2000, rpm=183.0, fs=1000.0, counts=4096, seed=0):
@@ -410,7 +410,7 @@ def _encoder(n=2000, rpm=183.0, fs=1000.0, counts=4096, seed=0):
     ],
 )
 def test_encoder_slips_found_and_undone(rpm, fs):
-    from tbsjax.identify import faults
+    from tbsjax.identify.records import _faults as faults
 
     t, th, q = _encoder(rpm=rpm, fs=fs)
     assert faults.encoder_quantum(th) == pytest.approx(q, rel=1e-6)
@@ -433,7 +433,7 @@ def test_encoder_slips_found_and_undone(rpm, fs):
 
 
 def test_what_is_not_a_slip():
-    from tbsjax.identify import faults
+    from tbsjax.identify.records import _faults as faults
 
     t, th, q = _encoder(rpm=75.0, fs=2000.0)
     glitch = th.copy()
@@ -504,7 +504,7 @@ def test_reader_undoes_a_slip_that_makes_theta1_step_back(tmp_path):
 
 
 def test_data_spikes_in_smooth_channels():
-    from tbsjax.identify import faults
+    from tbsjax.identify.records import _faults as faults
 
     rng = np.random.default_rng(4)
     n = 2000
@@ -520,7 +520,7 @@ def test_data_spikes_in_smooth_channels():
 
 
 def test_residual_outliers_against_robust_scale():
-    from tbsjax.identify import faults
+    from tbsjax.identify.records import _faults as faults
 
     rng = np.random.default_rng(1)
     r = rng.standard_normal((3, 500))

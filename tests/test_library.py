@@ -62,7 +62,7 @@ def test_import_changes_no_global_state():
 
 
 def test_user_throw_true_still_raises_after_tbsjax():
-    """The issue's check: after `import tbsjax` and after a tbsjax solve has traced and
+    """The check: after `import tbsjax` and after a tbsjax solve has traced and
     run in the same process, a user's diffeqsolve(max_steps=4, throw=True) raises."""
     out = _python("""
         import diffrax, jax.numpy as jnp

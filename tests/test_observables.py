@@ -1,6 +1,6 @@
 """Each channel the fit reads (α, ÿ3, M_d) and each figure of merit the docs quote (δ_α,
 η_Md, the contact forces Fa_i and Fy, F1y) against a computation that shares no code with
-tbsjax: the mechanism written out here from MODEL.md's formulas alone.
+tbsjax: the mechanism written out here from docs/conventions.md's formulas alone.
 
 The independent model (below, plain jax): positions of the mass centres and of the roller
 stations as functions of q; velocities and accelerations by differentiating them along
@@ -25,7 +25,7 @@ import pytest
 
 import tbsjax
 
-# --- the mechanism from MODEL.md, written out (no tbsjax code) ------------------------------
+# --- the mechanism from docs/conventions.md, written out (no tbsjax code) ------------------------------
 
 #: group angles γ_i and station offsets s_k = ∓b (k = 0 at −b), station j = 2(i−1) + k
 _GAMMA = np.repeat(np.deg2rad([0.0, 120.0, 240.0]), 2)
@@ -33,7 +33,7 @@ _SIDE = np.tile([-1.0, 1.0], 3)
 
 
 def _positions(q, p):
-    """Mass centres C1, C2, C3 (x, y) of crank, link and slider at q (MODEL.md)."""
+    """Mass centres C1, C2, C3 (x, y) of crank, link and slider at q (docs/conventions.md)."""
     th1, th2, th3 = q[0], q[1], q[2]
     e1 = jnp.array([jnp.cos(th1), jnp.sin(th1)])
     e2 = jnp.array([jnp.cos(th2), -jnp.sin(th2)])  # θ2 clockwise from +x

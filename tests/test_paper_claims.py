@@ -131,7 +131,7 @@ def test_damped_shaft_lies_across_its_clearance_with_all_groups_in_contact(dampe
     # tilted across the bearing stations: α ≈ (r0 + Hertz penetration)/b, a few % over r0/b
     ratio = m["alpha_mean_rad"] * float(c.params.b) / float(c.params.r0)
     assert 1.0 < ratio < 1.15
-    assert m["predicted_change_deg"] == []  # MODEL.md geometry at 75 rpm: no change angle
+    assert m["predicted_change_deg"] == []  # default geometry at 75 rpm: no change angle
 
 
 def test_alpha_ddot_from_the_equations_matches_differenced_alpha_dot(damped_cycle):

@@ -172,7 +172,7 @@ def test_fused_kvaerno_stage_retry_rescues_a_stale_jacobian():
 
 @pytest.mark.parametrize("mu", [2.0, 7.83e7, 3.0e8])
 def test_restitution_against_scipy_of_the_hertz_damped_impact(mu):
-    """m δ̈ = −K δ^1.5 − μ δ δ̇ (paper law, n = 1, MODEL.md) from δ = 0, δ̇ = v, until the
+    """m δ̈ = −K δ^1.5 − μ δ δ̇ (paper law, n = 1, docs/conventions.md) from δ = 0, δ̇ = v, until the
     force vanishes (scipy event); e = −δ̇_exit/v."""
     from tbsjax.model import restitution
 

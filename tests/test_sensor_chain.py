@@ -1,4 +1,4 @@
-"""The sensor chain (tbsjax.identify.sensors) and the identified parameters' units, against
+"""The sensor chain (tbsjax.identify.records) and the identified parameters' units, against
 closed forms written here.
 
 * Known inputs through ``measure`` — a ramp and a sine on each filtered channel, a ramp
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import tbsjax
-from tbsjax.identify import sensors as S
+from tbsjax.identify.records import _sensors as S
 
 CHAIN = S.SensorChain()  # 4 points per sample, 500 Hz accelerometer, 25 Hz torque, eddy pair
 M, N, DT = CHAIN.oversample, 40, 0.25e-3  # fine points per sample, samples, fine step (s)
@@ -137,8 +137,10 @@ def test_fit_json_and_table_state_K_and_mu_in_si(tmp_path):
     """A sidecar's truth (SI keys K, mu) read back, and the fit's JSON and table at an
     optimum z = (K, μ) in the fit coordinates: the numbers in N/m^1.5 and N·s/m², the
     units named, and μ's value tied to physics (a 1 cm/s impact then loses 25 %)."""
-    from tbsjax.identify import analyse, read_trace, report, write_trace
     from tbsjax.identify import coords as L
+    from tbsjax.identify import read_trace, write_trace
+    from tbsjax.identify.analysis import analyse
+    from tbsjax.identify.cli import _report as report
 
     t = 1e-3 * np.arange(1, 31)
     zeros = np.zeros_like(t)

@@ -1,6 +1,6 @@
 """Hard cases stay numerically stable, marker `stress` (CI runs it).
 
-The matrix and its checks live in benchmarks/stability.py (also the table of
+The matrix and its checks live in tests/stability_matrix.py (also the table of
 docs/stability.md); this module runs every case once (one compiled primal solve and
 one compiled forward-mode derivative serve them all) and asserts per case:
 
@@ -27,21 +27,14 @@ costs ~1500 steps.
 from __future__ import annotations
 
 import functools
-import importlib.util
 import math
 import os
-import sys
-from pathlib import Path
 
 import pytest
 
 pytestmark = pytest.mark.stress
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "stability.py"
-_spec = importlib.util.spec_from_file_location("tbsjax_stability_bench", _PATH)
-stability = importlib.util.module_from_spec(_spec)
-sys.modules[_spec.name] = stability  # dataclasses look their module up there
-_spec.loader.exec_module(stability)
+import stability_matrix as stability  # the matrix, also a script printing docs/stability.md's table
 
 CASES = stability.all_cases()
 

@@ -500,7 +500,7 @@ TWO_DEVICES_DEFAULT = textwrap.dedent("""
 def test_default_solver_on_two_devices(tmp_path):
     """The default fused Kvaerno5 runs under shard_map (each device its own loop); its
     members agree with one device's to what rounding can move them. A batched solve rounds
-    differently, and the adaptive steps drift with it: `python benchmarks/rounding_spread.py`
+    differently, and the adaptive steps drift with it: `python tools/rounding_spread.py`
     perturbs K in the 13th digit and measures, on these members, steps moving by up to 7.1 %
     (the 429 rpm members) and η_Md by up to 0.48 %. The bounds are ~3x those: a real fault
     (another tolerance or cycle count on one device, members swapped between devices) moves

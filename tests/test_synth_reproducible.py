@@ -1,4 +1,4 @@
-"""identify's data path against things it did not make (issue 16, finding 3).
+"""identify's data path against things it did not make (an independent solver, a finer ADC).
 
 * `identify synth` is byte-for-byte reproducible (data/README.md): one short record, twice.
 * its sample times and sensor chain are what data/README.md says (closed forms).
@@ -21,10 +21,10 @@ import pytest
 import tbsjax
 from tbsjax.identify import coords as L
 from tbsjax.identify import fit, synth
-from tbsjax.identify import sensors as S
 from tbsjax.identify.cli import main
+from tbsjax.identify.models import CompiledRunup
 from tbsjax.identify.records import MeasuredTrace
-from tbsjax.identify.runup import CompiledRunup
+from tbsjax.identify.records import _sensors as S
 
 K_TRUE, MU_TRUE = synth.TRUE_K, synth.TRUE_MU
 SYNTH_ARGS = ["--clearance-mm", "0.07", "--rpm", "183", "--window-s", "0.03"]
@@ -113,7 +113,7 @@ def _independent_trace(chain, seed=3):
 
 
 def _fit(trace):
-    from tbsjax.identify import uncertainty as U
+    from tbsjax.identify.analysis import _uncertainty as U
 
     model = CompiledRunup()  # the fit's own: Tsit5 1e-6, 4 points per sample
     res = fit(

@@ -1,8 +1,8 @@
-"""The identifiability rules of tbsjax.identify.uncertainty (docs/identify.md), one at a time.
+"""The identifiability rules of tbsjax.identify.analysis (docs/identify.md), one at a time.
 
 `analyse(z, J, r)` is called with hand-made Jacobians and residuals, independent of the
 fit code: each case switches exactly one rule on, so deleting that rule makes its test
-fail (benchmarks/mutants.py deletes each and checks). The intervals are checked against
+fail (tools/mutants.py deletes each and checks). The intervals are checked against
 a covariance computed another way (in log coordinates directly, scipy's normal quantile).
 """
 
@@ -14,7 +14,7 @@ import pytest
 from scipy import stats
 
 from tbsjax.identify import coords as L
-from tbsjax.identify import uncertainty as U
+from tbsjax.identify.analysis import _uncertainty as U
 
 R = 200  # residuals per case
 #: the stand-ins' truth (data/README.md): a 1 cm/s impact loses 25% of its energy
@@ -127,7 +127,7 @@ def test_box_edge_rule_flags_the_parameter_on_the_edge():
 
 def test_box_edge_of_K_coordinate_also_flags_mu():
     """z_D = ln(μ/μ_ref) − 0.8 z_K: with z_K pinned on the box, μ's estimate is pinned too
-    (issue 16, finding 2: the rule read at_bound[1] twice)."""
+    (μ's flag reads at_bound[0]; reading at_bound[1] twice would miss this)."""
     if "(i == 1 and at_bound[1])" in inspect.getsource(U.analyse):
         pytest.xfail("uncertainty.py still reads at_bound[1] for μ (finding 2, qsfit-model's fix)")
     ze = _z()

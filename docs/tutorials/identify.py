@@ -10,7 +10,7 @@
 #
 # Everything goes through `tbsjax.identify`'s public names (`read_trace`, `fit`,
 # `analyse`); the same fit from a shell is `identify fit FILES... --json result.json
-# --plot fit.png`. Swap in your own files: a CSV in MODEL.md's trace format with a
+# --plot fit.png`. Swap in your own files: a CSV in docs/conventions.md's trace format with a
 # same-stem JSON sidecar that holds at least `clearance_mm` and `rpm` (`data/README.md`
 # describes both).
 #
@@ -33,7 +33,8 @@ from IPython.display import Image
 
 import tbsjax
 import tbsjax.io
-from tbsjax.identify import analyse, fit, read_trace
+from tbsjax.identify import assess, fit, read_trace
+from tbsjax.identify.analysis import analyse
 
 tbsjax.configure()  # once per program: 64-bit mode, compilation cache
 here = Path.cwd()  # the checkout's root, or docs/tutorials/
@@ -121,14 +122,14 @@ print(f"{result.iterations} iterations in {result.seconds:.0f} s, loss {result.l
 # %% [markdown]
 # ## Read the table and the intervals
 #
-# `analyse` turns the optimum into intervals: a 95 % interval per parameter from the
+# `assess` turns the optimum into intervals (the analysis `identify fit` prints): a 95 % interval per parameter from the
 # Fisher information (Gauss–Newton, the residuals weighted by the stated noise), a
 # verdict (identifiable or not, and why not), the reduced χ² (≈ 1 when the residuals are
 # the size of the stated noise) and the correlation of ln K and ln μ (how much one can
 # trade for the other). The stand-ins carry their truth in the sidecar (yours will not):
 
 # %%
-unc = analyse(result.z, result.jacobian, result.residuals)
+unc = assess(result)
 truth = records[0].sidecar["truth"]
 for e in (unc.K, unc.mu):
     lo, hi = e.ci95
@@ -188,7 +189,7 @@ fig.tight_layout()
 identify("synth", "--out", "paper_mu", "--mu", 2, "--clearance-mm", 0.07, "--rpm", 183)
 elastic = read_trace(out / "paper_mu" / "rig_070um_183rpm.csv")
 flagged_fit = fit([elastic], max_iter=10)
-flagged = analyse(flagged_fit.z, flagged_fit.jacobian, flagged_fit.residuals)
+flagged = assess(flagged_fit)
 for e in (flagged.K, flagged.mu):
     lo, hi = e.ci95
     t = elastic.sidecar["truth"][e.name]

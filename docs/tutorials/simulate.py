@@ -84,7 +84,7 @@ ax[2].set_xlabel("crank angle θ1 (deg)")
 fig.tight_layout()
 
 # %% [markdown]
-# The same trace as files: MODEL.md's CSV, a JSON sidecar (scene, parameters, solver
+# The same trace as files: docs/conventions.md's CSV, a JSON sidecar (scene, parameters, solver
 # statistics), and the figure `tbsjax simulate` draws.
 
 # %%

@@ -14,7 +14,7 @@ def add_parser(sub):
         help="rerun the paper's §5 (Figs 5–15) and judge its claims",
         description="Run the model at the paper's conditions (r0 = 0.07 mm, 75 rpm; "
         "183 rpm for Fig. 14; 60–1500 rpm at 0.13 mm for Fig. 15) with the paper's "
-        "μ = 2 and a damped μ = 3.5e7, at MODEL.md's geometry and at a geometry tuned "
+        "μ = 2 and a damped μ = 3.5e7, at the default geometry and at a geometry tuned "
         "to put the sudden change at 113°; write PNG figures, claims.json and "
         "claims.md. The longest command: millions of Tsit5 steps at rtol = atol = 1e-7 "
         "(its cost is measured in docs/paper.md); --cache reuses the simulations.",

@@ -17,6 +17,7 @@ from ._traces import column_name as column_name
 from ._traces import trace_columns as trace_columns
 from ._traces import trace_sidecar as trace_sidecar
 from ._traces import write_csv as write_csv
+from ._traces import write_record as write_record
 from ._traces import write_trace as write_trace
 
 __all__ = [
@@ -37,5 +38,6 @@ __all__ = [
     "trace_sidecar",
     "why_unused",
     "write_csv",
+    "write_record",
     "write_trace",
 ]

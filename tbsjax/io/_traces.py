@@ -1,4 +1,4 @@
-"""Trace files (MODEL.md): CSV with unit-suffixed headers plus a JSON sidecar.
+"""Trace files (docs/conventions.md): CSV with unit-suffixed headers plus a JSON sidecar.
 
 Every writer is atomic: files are written under temporary names in the target
 directory and renamed only when all of them are complete, so a failed command never
@@ -20,7 +20,7 @@ from ..model._scene import UNITS
 
 
 def column_name(observable: str) -> str:
-    """The trace-file column of an observable (MODEL.md's ``name_unit`` headers).
+    """The trace-file column of an observable (docs/conventions.md's ``name_unit`` headers).
 
     Args:
         observable: a name of [`tbsjax.OBSERVABLES`][tbsjax.OBSERVABLES].
@@ -106,20 +106,53 @@ def atomic_outputs(*paths):
                 tmp.unlink()
 
 
-def write_csv(path, columns: dict[str, np.ndarray]):
-    """Write named columns as CSV (header = the keys) at full float64 precision.
+def write_csv(path, columns: dict[str, np.ndarray], *, digits: int = 17, time_digits: int | None = None):
+    """Write named columns as CSV (header = the keys).
 
     Args:
         path: the file to write (not atomically: wrap in [`atomic_outputs`][tbsjax.io.atomic_outputs]).
         columns: header name -> (N,) numbers, all of one length.
+        digits: significant digits (17: float64 exactly).
+        time_digits: significant digits of the first two columns (time and crank
+            angle: a rig clock and an unwrapped encoder angle need more than their
+            channels), default `digits`.
     """
     names = list(columns)
     data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
-    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    td = digits if time_digits is None else time_digits
+    fmt = [f"%.{td}g"] * min(2, len(names)) + [f"%.{digits}g"] * max(0, len(names) - 2)
+    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
+
+
+def write_record(csv_path, columns: dict[str, np.ndarray], sidecar: dict, *, extras=(), **csv_options):
+    """Write a record: its CSV and its same-stem JSON sidecar, all or nothing.
+
+    The one writer of the trace format (docs/conventions.md#records-csv-and-sidecar):
+    simulated traces and identify's records both go through it.
+
+    Args:
+        csv_path: the CSV; the sidecar gets its stem with ``.json``.
+        columns: header name -> (N,) numbers (``t_s`` first).
+        sidecar: the JSON sidecar (JSON-serialisable).
+        extras: (path, write(tmp_path)) pairs written in the same all-or-nothing step
+            (a figure beside the record).
+        **csv_options: ``digits`` and ``time_digits`` of :func:`write_csv`.
+
+    Returns:
+        list[Path]: the CSV, the sidecar, then the extras' paths.
+    """
+    csv_path = Path(csv_path)
+    paths = [csv_path, csv_path.with_suffix(".json"), *(Path(e[0]) for e in extras)]
+    with atomic_outputs(*paths) as tmp:
+        write_csv(tmp[0], columns, **csv_options)
+        tmp[1].write_text(json.dumps(sidecar, indent=2) + "\n")
+        for (_, write), t in zip(extras, tmp[2:]):
+            write(t)
+    return paths
 
 
 def trace_columns(trace) -> dict[str, np.ndarray]:
-    """The trace file's columns of a simulated trace (MODEL.md's trace format).
+    """The trace file's columns of a simulated trace (docs/conventions.md's trace format).
 
     Args:
         trace: a [`Trace`][tbsjax.Trace].
@@ -142,7 +175,7 @@ def trace_sidecar(trace) -> dict:
         trace: a [`Trace`][tbsjax.Trace].
 
     Returns:
-        dict: JSON-serialisable, with MODEL.md's ``clearance_mm`` and ``rpm`` at the top.
+        dict: JSON-serialisable, with docs/conventions.md's ``clearance_mm`` and ``rpm`` at the top.
     """
     from dataclasses import asdict
 
@@ -172,17 +205,12 @@ def write_trace(trace, csv_path, *, plot: bool = True, extra_sidecar: dict | Non
         list[Path]: the paths written.
     """
     csv_path = Path(csv_path)
-    json_path = csv_path.with_suffix(".json")
-    png_path = csv_path.with_suffix(".png")
-    paths = [csv_path, json_path] + ([png_path] if plot else [])
     side = trace_sidecar(trace)
     if extra_sidecar:
         side.update(extra_sidecar)
-    with atomic_outputs(*paths) as tmp:
-        write_csv(tmp[0], trace_columns(trace))
-        tmp[1].write_text(json.dumps(side, indent=2) + "\n")
-        if plot:
-            from ._plots import plot_trace
+    extras = []
+    if plot:
+        from ._plots import plot_trace
 
-            plot_trace(trace, tmp[2])
-    return paths
+        extras.append((csv_path.with_suffix(".png"), lambda tmp: plot_trace(trace, tmp)))
+    return write_record(csv_path, trace_columns(trace), side, extras=extras)

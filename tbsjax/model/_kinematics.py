@@ -1,4 +1,4 @@
-"""Positions and partial velocities of the bodies as functions of q (MODEL.md).
+"""Positions and partial velocities of the bodies as functions of q (docs/conventions.md).
 
 q = [θ1, θ2, θ3, θ4], u = q̇ (paper eq. 7–8). θ2 is measured clockwise (link
 direction e2 = (cos θ2, −sin θ2)); θ3 = α tilts the shaft about +z; θ4 = β turns the

@@ -5,7 +5,7 @@ generalized inertia is M_n(θ1) = Jᵀ M(q) J and, at constant speed ω,
 
     M_d0(θ1) = ½ M_n′(θ1) ω² + V′(θ1)
 
-(MODEL.md). M_n′ and V′ are exact derivatives of the closed forms (autodiff, no
+(docs/conventions.md). M_n′ and V′ are exact derivatives of the closed forms (autodiff, no
 differencing). Also the initial state of the clearance model (paper §5) and the
 nominal joint forces by Newton–Euler.
 """
@@ -96,7 +96,7 @@ def potential(theta1, p, gravity: bool = True):
 
 
 def input_torque(theta1, p, gravity: bool = True):
-    """The nominal input torque M_d0(θ1) = ½ M_n′ ω² + V′ at constant speed (MODEL.md).
+    """The nominal input torque M_d0(θ1) = ½ M_n′ ω² + V′ at constant speed (docs/conventions.md).
 
     Args:
         theta1: () crank angle (rad).

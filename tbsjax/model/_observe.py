@@ -1,4 +1,4 @@
-"""Observables (MODEL.md's table) and figures of merit (paper eq. 20–21).
+"""Observables (docs/conventions.md's table) and figures of merit (paper eq. 20–21).
 
 Every observable is computed from the state and the equations of motion at the saved
 time: ÿ3 from u̇ (Kane's equations), never by differencing samples. Only the names in

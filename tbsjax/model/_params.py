@@ -2,7 +2,7 @@
 
 A ``Params`` is a pytree of float64 scalars (SI units), so every value can be
 differentiated and vmapped; changing a value never recompiles. Table B1 of the
-paper gives masses, lengths and inertias; MODEL.md gives the tripod geometry
+paper gives masses, lengths and inertias; docs/conventions.md gives the tripod geometry
 defaults (l3, R_d, b, ζg, ζo) that the paper leaves out.
 
 Rig units (mm, rpm) appear only in constructor arguments that say so:
@@ -107,7 +107,7 @@ class Params(eqx.Module):
     be differentiated or vmapped (a field may hold a (B,) array under ``jax.vmap``).
     Construct with keyword SI values (``Params(K=2e9)``), or in the rig's units with
     [`paper`][tbsjax.Params.paper] / [`from_rig`][tbsjax.Params.from_rig]. The defaults are Table B1 of the paper plus
-    MODEL.md's tripod geometry.
+    the default tripod geometry.
 
     Attributes:
         m1: crank mass (kg).

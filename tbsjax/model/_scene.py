@@ -33,7 +33,7 @@ OBSERVABLES = (
     "lam_3",
     "F1y",
 )
-"""Every observable a solve can compute, in their canonical order (MODEL.md's names, SI):
+"""Every observable a solve can compute, in their canonical order (docs/conventions.md's names, SI):
 ``theta1`` crank angle (rad, unwrapped), ``alpha`` = θ3 and ``beta`` = θ4 (rad), ``y3``
 (m) and ``y3_ddot`` (m/s², from the equations of motion) of C3, ``Md`` the input torque
 and ``Md0`` the nominal mechanism's at the same crank angle (N·m), ``Fy`` the groove's
@@ -62,7 +62,7 @@ UNITS = {
     "lam_3": "bool",
     "F1y": "N",
 }
-"""Observable -> the SI unit suffix of its trace-file column (MODEL.md: ``name_unit``,
+"""Observable -> the SI unit suffix of its trace-file column (docs/conventions.md: ``name_unit``,
 e.g. ``y3_ddot_m_s2``)."""
 
 JOINTS = ("clearance", "ideal")
@@ -89,7 +89,7 @@ class Scene:
     every field.
 
     Attributes:
-        joint: ``'clearance'`` (the TBS model, MODEL.md) or ``'ideal'`` (the nominal 1-DOF
+        joint: ``'clearance'`` (the TBS model, docs/conventions.md) or ``'ideal'`` (the nominal 1-DOF
             mechanism in closed form; no ODE is solved).
         gravity: include gravity (g along −y).
         groove_rotation: the sleeve may rotate about x (θ4 = β is a state); off: a fixed
@@ -101,7 +101,7 @@ class Scene:
             ``'coulomb'`` (smoothed).
         drive: ``'constant_speed'`` (paper assumption 3) or ``'motor'`` (a DC-motor line
             through a flywheel; the crank speed is then a state).
-        outputs: observables to compute (names of MODEL.md); others are not computed. The
+        outputs: observables to compute (names of docs/conventions.md); others are not computed. The
             default, all of them, means all that the scene has (an ideal joint has no
             contact observables); naming one it lacks is an error.
         energy_audit: integrate the drive's work and the contact dissipation alongside the

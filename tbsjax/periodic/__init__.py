@@ -1,6 +1,6 @@
 """Periodic steady states, the one orbit and sensitivity engine of tbsjax: the flow with
 forward sensitivities integrated with the primal, the stroboscopic map and its
-monodromy, settling, Newton and chord fixed points, Floquet multipliers and the orbit's
+monodromy, settling, Newton and chord fixed points, period-N orbits by multiple shooting, Floquet multipliers and the orbit's
 derivative. Sweeps and :mod:`tbsjax.identify` call these; statuses are codes of
 :data:`tbsjax.solve.STATUS_NAMES`."""
 
@@ -19,11 +19,15 @@ from ._orbit import floquet_multipliers as floquet_multipliers
 from ._orbit import orbit_sensitivities as orbit_sensitivities
 from ._orbit import periodic_orbit as periodic_orbit
 from ._orbit import periodic_orbit_fixed as periodic_orbit_fixed
+from ._shooting import ShootingOrbit as ShootingOrbit
+from ._shooting import shooting_orbit as shooting_orbit
+from ._shooting import shooting_orbit_fixed as shooting_orbit_fixed
 
 __all__ = [
     "DEFAULT_SOLVER",
     "METHODS",
     "PeriodicOrbit",
+    "ShootingOrbit",
     "check_scene",
     "default_tol",
     "floquet_multipliers",
@@ -36,4 +40,6 @@ __all__ = [
     "periodic_orbit_fixed",
     "revolution_map",
     "settle",
+    "shooting_orbit",
+    "shooting_orbit_fixed",
 ]

@@ -1,6 +1,6 @@
 """The flow from a given state, and its forward sensitivities integrated with the primal.
-(About 420 lines, half of them the docstrings of six public functions that each state
-their arrays, shapes and statuses; the code is the one sensitivity rule and its uses.)
+(One module: six public functions whose docstrings state their arrays, shapes and
+statuses, and the one sensitivity rule they all use.)
 
 At constant crank speed the vector field is periodic in time with the crank period
 T = 2π/ω. Everything here starts from y(0) = y0 at t = 0 (crank angle θ10) and solves
@@ -116,7 +116,7 @@ def _tangent_term(names: tuple[str, ...], scene: Scene):
     S is a tuple of m vectors (n,) for m ≤ TUPLE_TANGENTS, else one (m, n) array: on CPU
     the solve with two tangents as a tuple took 2.6× a plain solve, as an (m, n) array
     (what batching a solve over its tangents makes) 5–8×, while from four tangents on the
-    array was the faster (``benchmarks/identify_jacobian.py``)."""
+    array was the faster (``tools/jacobian_layouts.py``)."""
 
     def field(t, state, args):
         p, _, dtheta = args

@@ -1,6 +1,6 @@
 """Periodic steady states: fixed points of the stroboscopic map, Floquet multipliers,
-the orbit's derivative, and the user's entry point. (About 440 lines, half of them
-docstrings; the fixed points and the driver that tries them are one job.)
+the orbit's derivative, and the user's entry point. (One module: the fixed
+points and the driver that tries them are one job.)
 
 At constant crank speed the vector field is periodic in time with the crank period
 T = 2π/ω (θ1 = θ10 + ωt enters only through sin and cos). The stroboscopic map

@@ -1,8 +1,8 @@
 """simulate(): the diffrax set-up, status checks and the quasi-steady cycle.
 
-(Over 400 lines with reason: the pure solve and its checked entry point are the two
+(One module: the pure solve and its checked entry point are the two
 halves of one job, and the contract between them (a status becomes an error with
-advice) reads in one place; most of the length is the two docstrings.)
+advice) reads in one place.)
 
 Two layers:
 
@@ -307,7 +307,7 @@ class Trace:
 
     Attributes:
         t: (N,) saved times, s.
-        observables: name -> (N,) observable (MODEL.md names and units).
+        observables: name -> (N,) observable (docs/conventions.md names and units).
         delta_alpha: δ_α, rad (paper eq. 20), None where the scene has no α.
         eta_Md: η_Md, N·m (paper eq. 21), None where the scene has no M_d.
         solver: the solver's name, tolerances, step counts, compile and run seconds and

@@ -7,7 +7,6 @@ that the command line and studies use (grid parsing, CSV columns, the store's pa
 from ._chunk import DIFFERENTIABLE as DIFFERENTIABLE
 from ._chunk import SCHEDULES as SCHEDULES
 from ._chunk import SWEEP_OUTPUTS as SWEEP_OUTPUTS
-from ._chunk import member_figures as member_figures
 from ._chunk import member_solve as member_solve
 from ._grid import ORDERS as ORDERS
 from ._grid import RIG_UNITS as RIG_UNITS
@@ -15,6 +14,7 @@ from ._grid import check_name as check_name
 from ._grid import expand_grid as expand_grid
 from ._grid import member_fields as member_fields
 from ._grid import parse_values as parse_values
+from ._members import member_figures as member_figures
 from ._plan import DEFAULT_SLOTS as DEFAULT_SLOTS
 from ._result import COLUMNS as COLUMNS
 from ._result import SweepResult as SweepResult

@@ -21,6 +21,7 @@ from ..model._scene import Scene
 from ..solve._config import SolverConfig
 from ..solve._pool import default_budget, run_pool
 from ..solve._simulate import solve_cycles
+from ._members import MESH_AXIS, member_arrays, member_figures, shard_members
 
 if TYPE_CHECKING:
     from ._steady import SteadySettings
@@ -30,7 +31,6 @@ SWEEP_OUTPUTS = ("alpha", "y3_ddot", "Md", "Md0", "Fa_1", "Fa_2", "Fa_3", "lam_1
 DIFFERENTIABLE = ("delta_alpha", "eta_Md", "max_abs_y3_ddot", "max_contact_force")
 """The per-member figures a sweep can differentiate (``of=``); contact fractions are
 piecewise constant and have no useful gradient."""
-MESH_AXIS = "members"
 SCHEDULES = ("pool", "lockstep")
 """The allowed ``sweep(schedule=...)`` values: the re-batching pool, or one vmapped solve
 per chunk (needed for gradients)."""
@@ -61,34 +61,6 @@ class ChunkSpec:
     @property
     def pool(self) -> bool:
         return self.schedule == "pool"
-
-
-def member_figures(raw) -> dict[str, jnp.ndarray]:
-    """The per-member figures of a sweep from one solve.
-
-    Args:
-        raw: a [`RawSolution`][tbsjax.RawSolution] whose scene computed [`SWEEP_OUTPUTS`][tbsjax.sweeps.SWEEP_OUTPUTS].
-
-    Returns:
-        dict[str, jax.Array]: ``delta_alpha`` (rad), ``eta_Md`` (N·m),
-        ``max_abs_y3_ddot`` (m/s²), ``max_contact_force`` (N) (NaN for a failed
-        member), ``contact_fraction`` (3,), ``steps``, ``rejected_steps``, ``status``,
-        ``ok``; all () but the fractions.
-    """
-    obs = raw.observables
-    force = jnp.stack([obs[f"Fa_{i}"] for i in (1, 2, 3)])  # (3, N)
-    lam = jnp.stack([obs[f"lam_{i}"] for i in (1, 2, 3)])
-    return {
-        "delta_alpha": raw.merit["delta_alpha"],
-        "eta_Md": raw.merit["eta_Md"],
-        "max_abs_y3_ddot": jnp.max(jnp.abs(obs["y3_ddot"])),
-        "max_contact_force": jnp.max(force),
-        "contact_fraction": jnp.mean(lam, axis=-1),  # (3,)
-        "steps": raw.steps,
-        "rejected_steps": raw.rejected_steps,
-        "status": raw.status,
-        "ok": raw.ok,
-    }
 
 
 def kept_figures(raw, keep: tuple = ()) -> dict:
@@ -219,33 +191,6 @@ def _pool_function(mesh: Mesh, *, scene, solver, samples, keep, slots, cycles):
     return shard_members(mesh, solver, run, 3)
 
 
-def shard_members(mesh: Mesh, solver: SolverConfig, fn, n_args: int):
-    """jit of fn(*member-axis arrays) -> (member-axis outputs, per-device stats), each
-    device running its own loops over its share (shard_map; one device: plain jit)."""
-    if mesh.devices.size == 1:
-        return jax.jit(fn)
-    member = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
-    if solver.implicit and solver.newton != "fused":  # see _chunk_function
-        return jax.jit(
-            fn, in_shardings=(member,) * n_args, out_shardings=(member, NamedSharding(mesh, PartitionSpec()))
-        )
-    spec = PartitionSpec(MESH_AXIS)
-    return jax.jit(
-        jax.shard_map(fn, mesh=mesh, in_specs=(spec,) * n_args, out_specs=(spec, spec), check_vma=False)
-    )
-
-
-def _put(tree, sharding):
-    """Place a host pytree (leading member axis) on the mesh; every process passes the
-    same full arrays and contributes its addressable shards (multi-host safe)."""
-
-    def one(x):
-        x = np.asarray(x)
-        return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
-
-    return jax.tree.map(one, tree)
-
-
 def _to_host(tree):
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils
@@ -298,12 +243,6 @@ def chunk_budget(spec: ChunkSpec, n_dev: int) -> np.ndarray:
         else default_budget(per_dev, spec.slots or 1, spec.solver.max_steps)
     )
     return np.full(n_dev, min(int(b), 2**31 - 1), np.int32)
-
-
-def member_arrays(mesh: Mesh, *arrays):
-    """Host arrays with a leading member (or device) axis, placed along the mesh."""
-    sharding = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
-    return tuple(_put(a, sharding) for a in arrays)
 
 
 def _call_args(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid):

@@ -51,7 +51,7 @@ from ..model._scene import OBSERVABLES
 from ..periodic import periodic_orbit_fixed
 from ..solve._pool import default_budget, run_pool
 from ..solve._simulate import BUDGET_EXHAUSTED, STATUS_NAMES, initial_y
-from ._chunk import member_arrays, member_figures, shard_members
+from ._members import member_arrays, member_figures, shard_members
 
 STEADY = ("settle", "periodic")
 """The allowed ``sweep(steady=...)`` values: simulate and observe the last cycles, or

@@ -1,4 +1,4 @@
-"""Gravity, g along −y (MODEL.md). Generalized force Q_r = Σ_i (−m_i g ŷ)·v_i^(r) (eq. 11)."""
+"""Gravity, g along −y (docs/conventions.md). Generalized force Q_r = Σ_i (−m_i g ŷ)·v_i^(r) (eq. 11)."""
 
 
 def gravity_force(bodies, p):

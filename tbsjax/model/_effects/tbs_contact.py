@@ -1,4 +1,4 @@
-"""The tripod-ball sliding (TBS) joint with clearance (MODEL.md, paper eq. 5–6, 15–18).
+"""The tripod-ball sliding (TBS) joint with clearance (docs/conventions.md, paper eq. 5–6, 15–18).
 
 Six roller stations ik (group i = 1..3 at γ_i = 120°(i−1), station k at s = ∓b along
 the shaft axis from the tripod plane). Station index j = 2(i−1) + k.
@@ -130,7 +130,7 @@ def contact_force(delta, delta_dot, p, damping: str):
     """The normal force of the contact law at each station (paper eq. 6).
 
     - ``'none'``: K δ^(3/2) (Hertz, no loss: e = 1);
-    - ``'paper'``: K δ^(3/2) + μ δ^n δ̇ (eq. 5–6, MODEL.md; n = 1 in the paper);
+    - ``'paper'``: K δ^(3/2) + μ δ^n δ̇ (eq. 5–6, docs/conventions.md; n = 1 in the paper);
     - ``'hunt_crossley'``, ``'lankarani_nikravesh'``: K δ^(3/2) (1 + χ δ̇).
 
     The last two are one force law. Lankarani–Nikravesh write χ = 3(1−e²)/(4 v⁻) with

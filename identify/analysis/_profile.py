@@ -1,0 +1,249 @@
+"""Profile likelihood of one fitted parameter (Kreutz et al., BMC Syst. Biol. 6 (2012) 120).
+
+The profile of ψ (ln K, ln μ, or a per-record parameter) is the loss minimised over all
+other parameters with ψ held fixed: PL(ψ) = min ½χ²(θ | ψ). Its 95 % interval is where
+PL − PL(ψ̂) ≤ ½ · 3.84 · s² (s² = max(1, χ²_red), the scale the Gauss–Newton interval
+uses too). Where the model is linear in θ near the optimum the two intervals agree; a
+profile that is asymmetric or flat on one side shows what the ellipse cannot.
+
+Each point is a Levenberg–Marquardt fit of the other parameters (identify.fitting)
+with the orbits warm-started from the neighbouring point's; the walk goes outward from
+the optimum in steps of the Gauss–Newton sd until the profile rises past the threshold
+on each side. The adaptive solve makes the loss jitter by ~1 in ½χ² between nearby
+points (docs/identify.md), which is of the order of the 95 % threshold (1.92): the
+interval's ends are where the walk first crosses the threshold (linear between the
+points), and the jitter (the points' rms about a parabola through them) is reported
+beside it; a profile whose jitter is a quarter of the threshold or more is said to be
+at the solve's resolution.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tbsjax import InputError, SimulationError
+
+from .. import coords as C
+from ..fitting import levenberg_marquardt
+from ._uncertainty import Z95, covariance
+
+__all__ = ["PROFILE_STEPS", "Profile", "profile"]
+
+#: the walk's points on each side, in Gauss–Newton sd of ψ: past 2.8 sd the quadratic
+#: profile is at 3.9 > the threshold 1.92 · 2
+PROFILE_STEPS = (1.0, 2.0, 3.0)
+#: a side whose parabola's interval end differs from the ellipse's by more than this
+#: (relative to the ellipse's half-width) is reported as disagreeing
+DISAGREE = 0.2
+
+
+def _transform(P: int) -> np.ndarray:
+    """θ' = A θ with θ' = (ln K, ln μ, the per-record parameters)."""
+    A = np.eye(P)
+    A[:2, :2] = C.LOG_JACOBIAN
+    return A
+
+
+class _Held:
+    """The problem in θ' with coordinate `index` held at a value: LM sees the others."""
+
+    def __init__(self, problem, theta_hat, index, value):
+        self.problem = problem
+        P = theta_hat.size
+        self.A = _transform(P)
+        self.A_inv = np.linalg.inv(self.A)
+        self.index = index
+        self.tp = self.A @ theta_hat
+        self.tp[index] = value
+        self.keep = np.arange(P) != index
+        lo, hi = problem.bounds()
+        # the box in θ': ln K, ln μ unbounded here (the problem's box is checked in θ by
+        # the model itself: a point outside it fails and LM shrinks its step)
+        lo_p, hi_p = lo.copy(), hi.copy()
+        lo_p[:2], hi_p[:2] = -np.inf, np.inf
+        self.lower, self.upper = lo_p[self.keep], hi_p[self.keep]
+        self.box = (lo, hi)
+        self.evaluations = problem.evaluations
+
+    def theta(self, rest) -> np.ndarray:
+        tp = self.tp.copy()
+        tp[self.keep] = rest
+        return self.A_inv @ tp
+
+    def bounds(self):
+        return self.lower, self.upper
+
+    def evaluate(self, rest, window_s=None, exact=False):
+        th = self.theta(np.asarray(rest, float))
+        lo, hi = self.box
+        if np.any(th < lo) or np.any(th > hi):
+            n = self.problem.used().size
+            return np.full(n, np.nan), np.full((n, self.keep.sum()), np.nan)
+        r, J = self.problem.evaluate(th, window_s, exact)
+        return r, (J @ self.A_inv)[:, self.keep]
+
+    def used(self):
+        return self.problem.used()
+
+
+@dataclass
+class Profile:
+    """A parameter's profile.
+
+    Attributes:
+        name: "K", "mu" or "name@record".
+        values: ψ at the points (SI: K, μ in their units, r0 in m, ...).
+        delta_loss: PL(ψ) − ½χ²(θ̂) at them (½χ² units, optimum included at 0).
+        threshold: ½ · 3.84 · s².
+        ci95_profile: where the profile crosses the threshold (SI; ±inf: open there).
+        ci95_gauss_newton: the ellipse's (SI).
+        jitter: rms of the points about their parabolas (½χ²).
+        evaluations: residual-and-Jacobian evaluations the profile cost.
+        agrees: both ends within DISAGREE of the ellipse's half-width.
+        words: where and how much they disagree (empty when they agree).
+    """
+
+    name: str
+    values: list = field(default_factory=list)
+    delta_loss: list = field(default_factory=list)
+    threshold: float = math.nan
+    ci95_profile: tuple = (math.nan, math.nan)
+    ci95_gauss_newton: tuple = (math.nan, math.nan)
+    jitter: float = math.nan
+    evaluations: int = 0
+    agrees: bool = True
+    words: str = ""
+
+    def to_dict(self) -> dict:
+        return {
+            "parameter": self.name,
+            "values": [float(v) for v in self.values],
+            "delta_loss": [float(v) for v in self.delta_loss],
+            "threshold": self.threshold,
+            "ci95_profile": list(self.ci95_profile),
+            "ci95_gauss_newton": list(self.ci95_gauss_newton),
+            "jitter": self.jitter,
+            "evaluations": self.evaluations,
+            "agrees": self.agrees,
+            "words": self.words,
+        }
+
+
+def _to_si(name: str, psi: float, problem, theta_hat, index) -> float:
+    """ψ (θ' coordinate) as the reported SI value."""
+    if index < 2:
+        ref = C.K_REF if index == 0 else C.MU_REF
+        return ref * math.exp(psi)
+    th = theta_hat.copy()
+    th[index] = psi
+    return problem.local_values(th)[name]
+
+
+def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress=None) -> Profile:
+    """The profile of `name` at the optimum θ̂ of `problem`.
+
+    Args:
+        problem: the fitted identify.models.Problem (its orbit states are the warm start).
+        theta_hat: (P,) the optimum.
+        J: (R, P) the Jacobian there (weighted rows only).
+        r: (R,) the residuals there (weighted rows only).
+        name: "K", "mu" or a per-record name ("r0@<record stem>").
+        max_iter: LM iterations per point.
+        progress: a progress callback or None.
+
+    Raises:
+        InputError: a name the fit does not have.
+    """
+    names = list(problem.names())
+    if name not in names:
+        raise InputError(f"--profile: {name!r} is not fitted here; fitted: {', '.join(names)}")
+    theta_hat = np.asarray(theta_hat, float)
+    P = theta_hat.size
+    index = names.index(name)
+    A = _transform(P)
+    cov, chi2_red, scale, _ = covariance(J, r)
+    cov_p = A @ cov @ A.T
+    sd = math.sqrt(max(cov_p[index, index], 0.0))
+    psi_hat = float((A @ theta_hat)[index])
+    loss_hat = 0.5 * float(r @ r)
+    out = Profile(name, threshold=0.5 * 3.841458820694124 * scale)
+    out.ci95_gauss_newton = tuple(
+        sorted(_to_si(name, psi_hat + s * Z95 * sd, problem, theta_hat, index) for s in (-1, 1))
+    )
+    start = problem.evaluations["jacobian"]
+    pts = [(0.0, 0.0)]  # (ψ − ψ̂ in sd, Δ loss)
+    others = np.arange(P) != index
+    # the other parameters' Gauss–Newton response to ψ, per sd of ψ: each point starts
+    # from its neighbour's optimum moved by it
+    response = cov_p[others, index] / cov_p[index, index] * sd if sd > 0 else np.zeros(P - 1)
+    for side in (1.0, -1.0):
+        rest, at = (A @ theta_hat)[others], 0.0
+        for step in PROFILE_STEPS:
+            held = _Held(problem, theta_hat, index, psi_hat + side * step * sd)
+            guess = rest + response * side * (step - at)
+            try:
+                rest, _, _, c, _, _ = levenberg_marquardt(
+                    held, guess, max_iter=max_iter, loss_tol=0.05, tag=f"profile {name}", progress=progress
+                )
+            except SimulationError as exc:  # the model fails at this ψ: the walk ends on this side
+                if progress:
+                    sys.stderr.write(f"\nprofile {name}: stopped at {side * step:+g} sd ({exc})\n")
+                break
+            at = step
+            pts.append((side * step, c - loss_hat))
+            if c - loss_hat > 2.0 * out.threshold:
+                break
+    if progress:
+        sys.stderr.write("\n")
+    out.evaluations = problem.evaluations["jacobian"] - start
+    pts.sort()
+    x = np.array([p[0] for p in pts])
+    y = np.array([p[1] for p in pts])
+    out.values = [_to_si(name, psi_hat + v * sd, problem, theta_hat, index) for v in x]
+    out.delta_loss = y.tolist()
+    # each side's end: where the profile first crosses the threshold, linear between the
+    # neighbouring points (Kreutz et al.); no crossing within the walk: open on that side
+    ends = []
+    for side in (-1.0, 1.0):
+        m = (x * side) >= 0
+        order = np.argsort(np.abs(x[m]))
+        xs, ys = x[m][order], y[m][order]
+        end = side * math.inf
+        for k in range(1, xs.size):
+            if ys[k] >= out.threshold:
+                span = ys[k] - ys[k - 1]
+                frac = (out.threshold - ys[k - 1]) / span if span > 0 else 1.0
+                end = xs[k - 1] + frac * (xs[k] - xs[k - 1])
+                break
+        ends.append(end)
+    # the loss's own jitter: the points' rms about a parabola through the optimum
+    X = np.stack([x**2, x], axis=1)
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    out.jitter = float(np.sqrt(np.mean(np.square(y - X @ coef)))) if x.size > 2 else math.nan
+    lo, hi = (
+        _to_si(name, psi_hat + e * sd, problem, theta_hat, index) if math.isfinite(e) else e * math.inf
+        for e in ends
+    )
+    out.ci95_profile = (lo, hi)
+    words = []
+    for label, e in (("lower", ends[0]), ("upper", ends[1])):
+        if not math.isfinite(e):
+            words.append(
+                f"the profile stays below the threshold on the {label} side within "
+                f"{PROFILE_STEPS[-1]:g} sd (the interval is open there)"
+            )
+        elif abs(abs(e) - Z95) > DISAGREE * Z95:
+            words.append(f"{label} end at {abs(e):.3g} sd of the Gauss–Newton ellipse (1.96 there)")
+    if out.jitter >= 0.25 * out.threshold:
+        words.append(
+            f"the loss jitters by {out.jitter:.2g} in ½χ² about a parabola (≥ a quarter of the "
+            f"threshold {out.threshold:.3g}): the profile is at the adaptive solve's resolution "
+            f"and does not sharpen the Gauss–Newton interval"
+        )
+    out.agrees = not words
+    out.words = "; ".join(words)
+    return out

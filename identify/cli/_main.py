@@ -1,0 +1,410 @@
+"""The `identify` command line: `identify fit TRACES...` (through :func:`identify.fit`),
+`identify design` (which record to take next, :mod:`identify.analysis`) and `identify synth`.
+
+Bad input prints one line ``identify: error: ...`` and exits with status 2 (no
+traceback, no partial output files)."""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tbsjax import InputError
+from tbsjax.cli import run_cli
+
+__all__ = [
+    "build_parser",
+    "expand",
+    "main",
+]
+
+
+def _positive(text):
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return x
+
+
+def _start(text):
+    try:
+        k, m = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected K,MU (two numbers), got {text!r}") from None
+    if not (math.isfinite(k) and k > 0 and math.isfinite(m) and m >= 0):
+        raise argparse.ArgumentTypeError(f"need K > 0 and MU >= 0, got {text!r}")
+    return (k, m)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The `identify` argument parser (commands fit, design and synth)."""
+    parser = argparse.ArgumentParser(
+        prog="identify",
+        description="Fit the TBS joint's contact stiffness K and damping μ to "
+        "measured α, ÿ3 and M_d traces (docs/conventions.md's CSV + JSON sidecar), with 95% intervals.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    f = sub.add_parser(
+        "fit",
+        help="fit K and μ to one or more traces (one K, μ shared)",
+        description="Fit one K and μ jointly to all traces (clearance and speed of "
+        "each from its sidecar). Prints a table and optionally writes JSON and a plot.",
+    )
+    f.add_argument(
+        "traces",
+        nargs="+",
+        help="trace CSV files (globs are expanded), each with a "
+        "same-stem .json sidecar holding at least clearance_mm and rpm",
+    )
+    f.add_argument("--json", dest="json_out", default=None, help="write the result as JSON here")
+    f.add_argument(
+        "--plot", default=None, help="write a PNG: measured vs fitted α, ÿ3, M_d and the loss history"
+    )
+    f.add_argument(
+        "--start",
+        type=_start,
+        action="append",
+        default=None,
+        metavar="K,MU",
+        help="a start (N/m^1.5, N·s/m²); repeat for several; a 9×9 lattice is scored "
+        "around each (default: Hertz's K at restitution 0.9)",
+    )
+    f.add_argument(
+        "--optimizer",
+        choices=("lbfgs", "lm"),
+        default=None,
+        help="lbfgs: optax L-BFGS with a zoom line search (the default for run-ups); lm: "
+        "optimistix Levenberg–Marquardt (docs/identify.md compares them; quasi-steady "
+        "records are fitted by lm only)",
+    )
+    f.add_argument("--max-iter", type=int, default=30, help="optimizer iterations per stage (default 30)")
+    from ..models import LOCAL
+
+    f.add_argument(
+        "--free",
+        default=None,
+        metavar="NAMES",
+        help="parameters to fit, comma-separated (quasi-steady records; default K,mu): K and mu "
+        "(shared) and per record "
+        + "; ".join(f"{p.name}: {p.help}" for p in LOCAL.values()).replace("%", "%%")  # argparse formats help
+        + ". Reported per record as NAME@<record stem>, SI, with the correlation matrix",
+    )
+    f.add_argument(
+        "--profile",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="after the fit, the profile likelihood of this parameter (K, mu or a per-record "
+        "NAME@<record stem>; repeat for several): its 95%% interval beside the Gauss-Newton one",
+    )
+    f.add_argument(
+        "--profile-plot", default=None, help="with --profile: write a PNG of the profiles (Δ½χ² vs the value)"
+    )
+    f.add_argument(
+        "--r0-tol-um",
+        type=float,
+        default=10.0,
+        help="with --free ...,r0: each record's r0 within ± this of its sidecar's clearance_mm (µm; default 10)",
+    )
+    f.add_argument("--quiet", action="store_true", help="no progress bar")
+    f.set_defaults(_run=run_fit)
+
+    s = sub.add_parser(
+        "synth",
+        help="write synthetic rig stand-ins (seeded, reproducible)",
+        description="Simulate the rig's conditions, pass them through the sensor "
+        "chain, add noise and write CSV + JSON sidecars with the truth.",
+    )
+    s.add_argument("--out", default="data", help="output folder (default data/)")
+    s.add_argument("--seed", type=int, default=0, help="noise seed (trace k uses rng([seed, k]))")
+    s.add_argument("--K", type=_positive, default=None, help="true K, N/m^1.5 (default 2e9)")
+    s.add_argument(
+        "--mu", type=float, default=None, help="true μ, N·s/m² (default 7.83e7: a 1 cm/s impact loses 25%%)"
+    )
+    s.add_argument(
+        "--clearance-mm",
+        type=_positive,
+        action="append",
+        default=None,
+        help="clearance(s), mm (default 0.07 and 0.13); repeat for several",
+    )
+    s.add_argument(
+        "--rpm",
+        type=_positive,
+        action="append",
+        default=None,
+        help="crank speed(s), rpm (default 75, 183, 429); repeat for several",
+    )
+    s.add_argument("--window-s", type=_positive, default=None, help="recorded window, s (default 0.15)")
+    s.add_argument("--sample-rate-hz", type=_positive, default=None, help="DAQ rate, Hz (default 1000)")
+    s.add_argument("--prefix", default=None, help="file name prefix (default rig; qs with --quasi-steady)")
+    s.add_argument(
+        "--stated-clearance-offset-um",
+        type=float,
+        default=0.0,
+        help="with --quasi-steady: the sidecar states the clearance this much off the simulated one "
+        "(µm; its name too; truth.clearance_mm keeps the simulated one)",
+    )
+    s.add_argument(
+        "--quasi-steady",
+        action="store_true",
+        help="write quasi-steady records as a rig records them (settled motion, "
+        "random crank phase and clock origin, 2-4 cycles; default conditions 0.07 and "
+        "0.13 mm at 75, 183, 300, 429 rpm) instead of run-ups (data/README.md)",
+    )
+    s.set_defaults(_run=run_synth)
+
+    d = sub.add_parser(
+        "design",
+        help="predict the 95%% intervals of K and μ per candidate record and choose the best ones",
+        description="Fisher information of K and μ per candidate condition (clearance × speed), "
+        "from the orbit's sensitivities at a guess of (K, μ), the stand-ins' noise (2/2/4 %% of "
+        "each channel's range); the best k conditions by greedy D- and A-optimal selection, "
+        "added to the records you have (--have).",
+    )
+    d.add_argument("--K", type=_positive, default=None, help="guess of K, N/m^1.5 (or --from-fit)")
+    d.add_argument("--mu", type=_positive, default=None, help="guess of μ, N·s/m² (or --from-fit)")
+    d.add_argument("--from-fit", default=None, help="take the guess from an `identify fit --json` result")
+    d.add_argument(
+        "--clearance-mm",
+        type=_positive,
+        action="append",
+        default=None,
+        help="candidate clearance(s), mm (default 0.07, 0.13)",
+    )
+    d.add_argument("--rpm", type=_positive, action="append", default=None, help="candidate speed(s), rpm")
+    d.add_argument(
+        "--rpm-range",
+        default=None,
+        metavar="LO:HI:N",
+        help="N speeds evenly from LO to HI rpm (default 75:429:8 when no --rpm)",
+    )
+    d.add_argument("--cycles", type=_positive, default=3.0, help="revolutions per record (default 3)")
+    d.add_argument("--best", type=int, default=3, help="conditions to choose (default 3)")
+    d.add_argument(
+        "--free", default=None, metavar="NAMES", help="as identify fit --free: per-record r0 profiled out"
+    )
+    d.add_argument("--have", nargs="*", default=None, help="records you have (CSV with sidecar; globs)")
+    d.add_argument("--json", dest="json_out", default=None, help="write the design as JSON here")
+    d.add_argument("--plot", default=None, help="write a PNG heat map of the predicted intervals")
+    d.set_defaults(_run=run_design)
+    return parser
+
+
+def expand(patterns) -> list[Path]:
+    """Record paths from command-line patterns (globs expanded, sorted).
+
+    Raises:
+        InputError: a pattern matches no file.
+    """
+    out = []
+    for pat in patterns:
+        hits = sorted(glob.glob(pat)) if any(ch in pat for ch in "*?[") else [pat]
+        if not hits:
+            raise InputError(f"traces: no file matches {pat!r}")
+        out.extend(Path(h) for h in hits)
+    return out
+
+
+def _check_outputs(*outputs) -> None:
+    """Refuse, before any work, an output (flag, path or None, suffix) with the wrong
+    suffix or in a folder that cannot be written."""
+    from tbsjax.io import check_writable
+
+    for name, path, suffix in outputs:
+        if path is not None and not str(path).endswith(suffix):
+            raise InputError(f"{name}: must be a {suffix} path, got {path!r}")
+        if path is not None:
+            check_writable(path, name)
+
+
+def _write_outputs(writers: dict) -> None:
+    """Write every output {path or None: writer(tmp path)} at once or none of them."""
+    from tbsjax.io import atomic_outputs
+
+    paths = [p for p in writers if p]
+    if not paths:
+        return
+    with atomic_outputs(*paths) as tmp:
+        for path, t in zip(paths, tmp):
+            writers[path](t)
+    print("wrote " + ", ".join(paths))
+
+
+def run_fit(args) -> int:
+
+    from ..analysis import assess, profile
+    from ..fitting import fit, text_progress
+    from ..models import local_name, parse_free
+    from ..records import read_trace
+    from ._report import plot_fit, plot_profiles, result_dict, table
+
+    _check_outputs(
+        ("--json", args.json_out, ".json"),
+        ("--plot", args.plot, ".png"),
+        ("--profile-plot", args.profile_plot, ".png"),
+    )
+    if not 1 <= args.max_iter <= 1000:
+        raise InputError(f"--max-iter: must be in [1, 1000], got {args.max_iter}")
+    free = parse_free(args.free, args.r0_tol_um)
+    if args.free is None and args.r0_tol_um != 10.0:
+        raise InputError("--r0-tol-um: applies with --free ...,r0 only")
+    files = expand(args.traces)
+    if args.profile_plot is not None and not args.profile:
+        raise InputError("--profile-plot: applies with --profile NAME only")
+    fitted = ["K", "mu"] + [local_name(n, f) for f in files for n in free.local]
+    for name in args.profile or ():
+        if name not in fitted:
+            raise InputError(f"--profile: {name!r} is not fitted here; fitted: {', '.join(fitted)}")
+    traces = [read_trace(p) for p in files]
+    progress = None if args.quiet else text_progress()
+    extra = {"free": free} if free.local else {}
+    try:
+        result = fit(
+            traces,
+            starts=args.start,
+            max_iter=args.max_iter,
+            optimizer=args.optimizer,
+            progress=progress,
+            **extra,
+        )
+    except InputError as exc:
+        if str(exc).startswith(("optimizer:", "free:")):
+            raise InputError(f"--{exc}") from None
+        raise
+    unc = assess(result)
+    out = result_dict(result, unc, traces)
+    profiles = []
+    for name in args.profile or ():
+        t0 = time.perf_counter()
+        prof = profile(result.problem, result.z, result.jacobian, result.residuals, name, progress=progress)
+        profiles.append({**prof.to_dict(), "seconds": time.perf_counter() - t0})
+    if profiles:
+        out["profiles"] = profiles
+    print(table(out))
+    for m in out["methods"]:
+        print(f"{m['record']}: {m['method']} ({m['reason']})")
+    _write_outputs(
+        {
+            args.json_out: lambda p: p.write_text(json.dumps(out, indent=2) + "\n"),
+            args.plot: lambda p: plot_fit(result, traces, p),
+            args.profile_plot: lambda p: plot_profiles(profiles, p),
+        }
+    )
+    return 0
+
+
+def run_synth(args) -> int:
+    from tbsjax.io import check_writable
+
+    from .. import synth as S
+
+    command = "identify synth " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["synth"] else None
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise InputError(f"--out: {args.out!r} is a file; give a folder")
+    check_writable(Path(args.out) / "x.csv", "--out")
+    if args.mu is not None and not (math.isfinite(args.mu) and args.mu >= 0):
+        raise InputError(f"--mu: must be a finite number >= 0, got {args.mu}")
+    common = dict(
+        seed=args.seed, K=args.K or S.TRUE_K, mu=S.TRUE_MU if args.mu is None else args.mu, command=command
+    )
+    if args.quasi_steady:
+        if args.window_s is not None:
+            raise InputError("--window-s: not used with --quasi-steady (records span 2-4 cycles)")
+        if not (math.isfinite(args.stated_clearance_offset_um) and abs(args.stated_clearance_offset_um) < 50):
+            raise InputError(
+                f"--stated-clearance-offset-um: must be in (-50, 50) µm, got {args.stated_clearance_offset_um}"
+            )
+        speeds = args.rpm or (75.0, 183.0, 300.0, 429.0)
+        S.make_quasi_steady_files(
+            args.out,
+            conditions=[(c, r) for c in (args.clearance_mm or (0.07, 0.13)) for r in speeds],
+            prefix=args.prefix or "qs",
+            sample_rate_hz=args.sample_rate_hz or S.SAMPLE_RATE_HZ,
+            stated_clearance_offset_mm=args.stated_clearance_offset_um * 1e-3,
+            **common,
+        )
+        return 0
+    kw = {}
+    if args.window_s is not None:
+        kw["window_s"] = args.window_s
+    if args.sample_rate_hz is not None:
+        kw["sample_rate_hz"] = args.sample_rate_hz
+    speeds = args.rpm or (75.0, 183.0, 429.0)
+    S.make_trace_files(
+        args.out,
+        conditions=[(c, r) for c in (args.clearance_mm or (0.07, 0.13)) for r in speeds],
+        prefix=args.prefix or "rig",
+        **common,
+        **kw,
+    )
+    return 0
+
+
+def _rpm_range(text: str) -> list[float]:
+    try:
+        lo, hi, n = text.split(":")
+        lo_f, hi_f, n_i = float(lo), float(hi), int(n)
+    except ValueError:
+        raise InputError(f"--rpm-range: expected LO:HI:N (e.g. 75:429:16), got {text!r}") from None
+    if not (0 < lo_f <= hi_f and 1 <= n_i <= 200):
+        raise InputError(f"--rpm-range: need 0 < LO <= HI and 1 <= N <= 200, got {text!r}")
+    return np.linspace(lo_f, hi_f, n_i).tolist()
+
+
+def run_design(args) -> int:
+
+    from ..analysis import Condition, design
+    from ..models import parse_free
+    from ..records import read_trace
+    from ._report import design_table, plot_design
+
+    _check_outputs(("--json", args.json_out, ".json"), ("--plot", args.plot, ".png"))
+    K, mu = args.K, args.mu
+    if args.from_fit is not None:
+        if K is not None or mu is not None:
+            raise InputError("--from-fit: give either it or --K and --mu")
+        try:
+            fitted = json.loads(Path(args.from_fit).read_text())
+            K, mu = float(fitted["K"]["estimate"]), float(fitted["mu"]["estimate"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise InputError(f"--from-fit: {args.from_fit}: not an identify fit result ({exc})") from None
+    if K is None or mu is None:
+        raise InputError("--K, --mu: the guess is needed (or --from-fit RESULT.json)")
+    if args.rpm and args.rpm_range:
+        raise InputError("--rpm-range: give either it or --rpm")
+    speeds = args.rpm or _rpm_range(args.rpm_range or "75:429:8")
+    conds = [Condition(c, r, args.cycles) for c in (args.clearance_mm or (0.07, 0.13)) for r in speeds]
+    free = parse_free(args.free)
+    have = [read_trace(p) for p in expand(args.have)] if args.have else None
+    t0 = time.perf_counter()
+    d = design(conds, K, mu, k=args.best, free=free if free.local else None, have=have)
+    out = {**d.to_dict(), "seconds": time.perf_counter() - t0}
+    print(design_table(out))
+    _write_outputs(
+        {
+            args.json_out: lambda p: p.write_text(json.dumps(out, indent=2) + "\n"),
+            args.plot: lambda p: plot_design(out, p),
+        }
+    )
+    return 0
+
+
+def main(argv=None) -> int:
+    """Run the `identify` command line; returns the exit status (2: bad input)."""
+    return run_cli(build_parser(), argv, prog="identify")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,26 @@
+"""Fitting: where a fit starts (the physics start, the lattice), the minimisers
+(optimistix Levenberg–Marquardt, optax L-BFGS), the two strategies (run-up records by
+growing windows, quasi-steady records by a start scan and LM) and the one entry point
+:func:`fit`. Uses records and models."""
+
+from ._fit import FitResult as FitResult
+from ._fit import fit as fit
+from ._optimize import OPTIMIZERS as OPTIMIZERS
+from ._optimize import cost as cost
+from ._optimize import levenberg_marquardt as levenberg_marquardt
+from ._optimize import text_progress as text_progress
+from ._quasi_steady import quasi_steady_problem as quasi_steady_problem
+from ._runup import runup_problem as runup_problem
+from ._start import physics_start as physics_start
+
+__all__ = [
+    "FitResult",
+    "fit",
+    "OPTIMIZERS",
+    "cost",
+    "levenberg_marquardt",
+    "physics_start",
+    "quasi_steady_problem",
+    "runup_problem",
+    "text_progress",
+]

@@ -1,0 +1,199 @@
+"""The one fit entry point: :func:`fit` chooses the model by the records' kind, and
+its result.
+
+A record from a known start (its sidecar has ``start``) is a **run-up**: fitted by the
+growing-window strategy of :mod:`identify.fitting` on the run-up model. A record of
+the settled motion from an unknown state is **quasi-steady**: fitted by the strategy of
+:mod:`identify.fitting` on its periodic orbit, or the statistics of its cycles when
+it does not repeat. One fit shares one (K, μ); records of both kinds in one fit are
+refused (their strategies differ). Options that apply to one kind only are refused for
+the other, with a one-line message.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tbsjax import InputError, Params
+
+from .. import coords as C
+from ..models import Problem
+from ..records import MeasuredTrace
+from ._optimize import DEFAULT_OPTIMIZER, OPTIMIZERS
+from ._quasi_steady import fit_quasi_steady
+from ._runup import fit_runup
+from ._start import physics_start
+
+__all__ = ["KINDS", "FitResult", "StageRecord", "fit", "record_kind"]
+
+#: record kind -> (strategy, its optimizers, the default)
+KINDS = {
+    "runup": (fit_runup, OPTIMIZERS, DEFAULT_OPTIMIZER),
+    "quasi_steady": (fit_quasi_steady, ("lm",), "lm"),
+}
+
+
+#: the kinds in messages
+WORDS = {"runup": "run-up", "quasi_steady": "quasi-steady"}
+
+
+@dataclass
+class StageRecord:
+    """One stage of a fit.
+
+    Attributes:
+        window_s: the fitted window, s (NaN: whole records).
+        iterations: optimizer iterations.
+        loss: ½Σr² at its end.
+    """
+
+    window_s: float
+    iterations: int
+    loss: float
+
+
+@dataclass(kw_only=True)
+class FitResult:
+    """Outcome of :func:`fit` (SI units). Built by keyword only.
+
+    Attributes:
+        z: (2,) fit coordinates at the optimum (identify.coords).
+        K: N/m^1.5.
+        mu: N·s/m² (n = 1).
+        loss: ½Σr² over all records, whole records.
+        n_residuals: residuals that carry weight (present channels, unmasked samples).
+        iterations: optimizer iterations over all stages and starts.
+        seconds: wall time of the fit.
+        kind: "runup" or "quasi_steady".
+        history: one entry per optimizer iteration.
+        stages: the stages, in order.
+        starts: the outcome of each start.
+        jacobian: (n_residuals, 2) at the optimum, weighted rows only.
+        residuals: (n_residuals,).
+        noise_source: where the noise std came from.
+        converged: the last stage met its stopping rule.
+        problem: the fitted Problem (predictions for the plot, methods).
+        lattice: {"points", "best_loss"} of the run-up start lattice.
+        optimizer: "lbfgs" (optax) or "lm" (optimistix).
+        evaluations: {"residuals": n (no Jacobian), "jacobian": n (r and J)}.
+        masked: per record, samples not fitted per channel.
+        faults: per record, identify.records.FaultReport.to_dict().
+    """
+
+    z: np.ndarray
+    K: float
+    mu: float
+    loss: float
+    n_residuals: int
+    iterations: int
+    seconds: float
+    kind: str = "runup"
+    history: list[dict] = field(default_factory=list)
+    stages: list[StageRecord] = field(default_factory=list)
+    starts: list[dict] = field(default_factory=list)
+    jacobian: np.ndarray | None = None
+    residuals: np.ndarray | None = None
+    noise_source: str = "sidecar"
+    converged: bool = True
+    problem: Problem | None = field(default=None, repr=False)
+    lattice: dict | None = None
+    optimizer: str = "lm"
+    evaluations: dict = field(default_factory=dict)
+    masked: list[dict] = field(default_factory=list)
+    faults: list[dict] = field(default_factory=list)
+
+
+def record_kind(traces: list[MeasuredTrace]) -> str:
+    """The kind all records share ("runup" or "quasi_steady").
+
+    Raises:
+        InputError: no records, or records of both kinds (the message names one).
+    """
+    if not traces:
+        raise InputError("traces: need at least one record to fit")
+    kinds = [tr.kind for tr in traces]
+    if len(set(kinds)) > 1:
+        tr = traces[kinds.index("runup")]
+        raise InputError(
+            f"{tr.path}: a run-up record (its sidecar has 'start') among quasi-steady "
+            f"ones; fit the two kinds separately"
+        )
+    return kinds[0]
+
+
+def fit(
+    traces: list[MeasuredTrace],
+    *,
+    starts: list[tuple[float, float]] | None = None,
+    optimizer: str | None = None,
+    max_iter: int = 30,
+    progress=None,
+    noise_std: dict | None = None,
+    screen: bool = True,
+    **options,
+) -> FitResult:
+    """Fit one (K, μ) to records, choosing the model by their kind.
+
+    Args:
+        traces: records of one kind (identify.records.read_trace).
+        starts: [(K N/m^1.5, μ N·s/m²)] starts (default: [physics_start()]; the
+            quasi-steady strategy uses the first).
+        optimizer: "lbfgs" (optax L-BFGS, the run-up default) or "lm" (optimistix
+            Levenberg–Marquardt, the only one for quasi-steady records).
+        max_iter: optimizer iterations per stage.
+        progress: a progress callback (identify.fitting.text_progress) or None.
+        noise_std: {channel: σ} overriding the sidecars'.
+        screen: screen each record for rig faults first (identify.records.screen).
+        **options: options of the kind's strategy (:func:`identify.fitting.fit_runup`:
+            windows_s, lattice, n_refine, model, reject_outliers, max_rejection_passes;
+            :func:`identify.fitting.fit_quasi_steady`: cfg, force_method, problem,
+            scan_start, reject_outliers, max_rejection_passes).
+
+    Returns:
+        FitResult.
+
+    Raises:
+        InputError: bad input, records of both kinds, or an option or optimizer that
+            does not apply to this kind of record.
+    """
+    kind = record_kind(traces)
+    strategy, optimizers, default = KINDS[kind]
+    optimizer = default if optimizer is None else optimizer
+    if optimizer not in optimizers:
+        if optimizer in OPTIMIZERS:
+            raise InputError(
+                f"optimizer: {optimizer!r} applies to run-up records only; these are "
+                f"quasi-steady (fitted by {', '.join(optimizers)})"
+            )
+        raise InputError(f"optimizer: must be one of {', '.join(optimizers)}, got {optimizer!r}")
+    accepted = set(inspect.signature(strategy).parameters)
+    for name in options:
+        if name not in accepted:
+            other = [k for k, (s, _, _) in KINDS.items() if name in inspect.signature(s).parameters]
+            what = f"applies to {WORDS[other[0]]} records only" if other else "unknown option"
+            raise InputError(f"{name}: {what}; these are {WORDS[kind]}")
+    starts = [physics_start()] if starts is None else list(starts)
+    for K, mu in starts:
+        Params.from_rig(K=K, mu=mu)  # validates (InputError names the field)
+    t0 = time.perf_counter()
+    common = dict(starts=starts, optimizer=optimizer, max_iter=max_iter, progress=progress)
+    out = strategy(traces, noise_std=noise_std, screen=screen, **common, **options)
+    problem = out["problem"]
+    stages = [StageRecord(*s) for s in out.pop("stages", [])]
+    K, mu = (float(v) for v in C.to_physical(out["z"]))
+    return FitResult(
+        **out,
+        K=K,
+        mu=mu,
+        n_residuals=int(problem.used().sum()),
+        seconds=time.perf_counter() - t0,
+        kind=kind,
+        stages=stages,
+        noise_source=problem.noise_source,
+        optimizer=optimizer,
+        evaluations=dict(problem.evaluations),
+    )

@@ -1,0 +1,26 @@
+"""Synthetic stand-ins for the rig's records, made by a solver of their own
+(fused Kvaerno5 at 1e-9, not the fit's), written in the record format."""
+
+from ._generate import SAMPLE_RATE_HZ as SAMPLE_RATE_HZ
+from ._generate import TRUE_K as TRUE_K
+from ._generate import TRUE_MU as TRUE_MU
+from ._generate import SynthSpec as SynthSpec
+from ._generate import clean_channels as clean_channels
+from ._generate import make_quasi_steady_files as make_quasi_steady_files
+from ._generate import make_trace_files as make_trace_files
+from ._generate import noise_levels as noise_levels
+from ._generate import quasi_steady_record as quasi_steady_record
+from ._generate import sample_times as sample_times
+
+__all__ = [
+    "SAMPLE_RATE_HZ",
+    "TRUE_K",
+    "SynthSpec",
+    "TRUE_MU",
+    "clean_channels",
+    "make_quasi_steady_files",
+    "make_trace_files",
+    "noise_levels",
+    "quasi_steady_record",
+    "sample_times",
+]
