@@ -30,6 +30,7 @@ from tbsjax.identify import fit, read_trace, write_trace  # noqa: E402
 from tbsjax.identify import synth as S  # noqa: E402
 from tbsjax.identify.analysis import Condition, assess, design
 from tbsjax.identify.records import CHANNELS
+from tbsjax.identify.synth import _generate as G
 
 TRUE_K, TRUE_MU = S.TRUE_K, S.TRUE_MU
 
@@ -37,19 +38,19 @@ TRUE_K, TRUE_MU = S.TRUE_K, S.TRUE_MU
 def clean_record(clearance_mm, rpm, folder):
     """The generator's record of the condition and its clean channels (before noise)."""
     kept = {}
-    add = S._add_noise
+    add = G._add_noise  # the generator's noise step, wrapped to keep the clean channels
 
     def keep(clean, std, rng):
         kept["clean"], kept["std"] = {c: np.asarray(clean[c]) for c in CHANNELS}, dict(std)
         return add(clean, std, rng)
 
-    S._add_noise = keep
+    G._add_noise = keep
     try:
         (path,) = S.make_quasi_steady_files(
             folder, conditions=[(clearance_mm, rpm)], progress=lambda *_: None
         )
     finally:
-        S._add_noise = add
+        G._add_noise = add
     return path, kept["clean"], kept["std"]
 
 

@@ -25,6 +25,13 @@ KNOWN = {
         "private name tbsjax.model._equations",
     ): "times the vector field with its 3x3 mass-matrix solve swapped at trace time",
 }
+#: the same for tbsjax.identify: (benchmark file name, violation) -> why it is allowed
+IDENTIFY_KNOWN = {
+    (
+        "design_coverage.py",
+        "private name tbsjax.identify.synth._generate",
+    ): "wraps the generator's noise step to keep each record's clean channels (no public hook yet)",
+}
 
 
 def _uses(tree):
@@ -129,7 +136,10 @@ def test_benchmarks_use_only_public_identify_names(path):
     bad = [
         f"{path.name}:{line}: {why}"
         for line, module, name in _uses(tree)
-        if module.startswith("tbsjax.identify") and name and (why := _identify_violation(module, name))
+        if module.startswith("tbsjax.identify")
+        and name
+        and (why := _identify_violation(module, name))
+        and (path.name, why) not in IDENTIFY_KNOWN
     ]
     assert not bad, "\n".join(bad)
 
