@@ -11,6 +11,7 @@ import pytest
 import tbsjax
 from tbsjax.identify.analysis import _uncertainty as U
 from tbsjax.identify.cli import main
+from tbsjax.identify.models import SteadyRecord
 from tbsjax.identify.models import _free as F
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -135,9 +136,7 @@ def test_per_record_columns_agree_with_differences_and_with_the_base():
     from tbsjax.identify.records import prepare, read_trace
 
     tr = read_trace(DATA / "qs_070um_183rpm.csv")
-    part = S.PeriodicRecordModel(
-        S.SteadyRecord(prepare(tr)), free=F.parse_free("K,mu,r0,alpha_offset,Md_gain")
-    )
+    part = S.PeriodicRecordModel(SteadyRecord(prepare(tr)), free=F.parse_free("K,mu,r0,alpha_offset,Md_gain"))
     prob = Problem([part], threads=1)
     assert prob.names()[2:] == [
         "r0@qs_070um_183rpm",
@@ -157,7 +156,7 @@ def test_per_record_columns_agree_with_differences_and_with_the_base():
     assert np.all(J[n : 3 * n, 3] == 0) and np.all(J[: 2 * n, 4] == 0)  # own channel only
     e = np.zeros(z.size)
     e[2] = 6.0
-    rec = S.SteadyRecord(prepare(tr))
+    rec = SteadyRecord(prepare(tr))
     rec.base = rec.base.replace(r0=rec.base.r0 + 6e-6)
     r_base = S.PeriodicRecordModel(rec).residuals(z[:2])
     r_u = prob.residuals(z + e)

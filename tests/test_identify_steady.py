@@ -18,6 +18,7 @@ from tbsjax.identify import coords as L
 from tbsjax.identify import fit
 from tbsjax.identify.analysis import _uncertainty as U
 from tbsjax.identify.fitting import _quasi_steady as FS
+from tbsjax.identify.models import SteadyRecord
 from tbsjax.identify.models import _periodic as S
 from tbsjax.identify.models import _statistics as ST
 from tbsjax.identify.records import MeasuredTrace, SensorChain, measure, prepare, read_trace
@@ -97,7 +98,7 @@ def test_record_chain_matches_the_sensor_chain_on_a_periodic_signal():
         noise={"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0},
     )
     tr.sidecar["sensors"] = chain.to_dict()
-    rec = S.SteadyRecord(prepare(tr))
+    rec = SteadyRecord(prepare(tr))
 
     def signal(tau):  # a T-periodic signal with sharp features, phase tau (s)
         ph = w * tau
@@ -132,7 +133,7 @@ def test_record_shorter_than_a_cycle_is_refused():
     t = 4.0 + np.arange(100) / 1000.0  # 0.1 s < 0.2 s at 300 rpm
     tr = _trace(t, {"alpha": 0 * t}, noise={"alpha": 1.0})
     with pytest.raises(tbsjax.InputError, match="less than one crank cycle"):
-        S.SteadyRecord(prepare(tr))
+        SteadyRecord(prepare(tr))
 
 
 # --- solves: on the shipped stand-ins (made by identify.synth, another solver) ------------
@@ -145,7 +146,7 @@ def test_periodic_model_reproduces_a_record_it_did_not_make():
     at K × 1.05 it does not. Its Jacobian agrees with central differences over ±0.01 in
     z on α (ÿ3's differences are dominated by the adaptive solver's jitter)."""
     tr = read_trace(DATA / "qs_070um_183rpm.csv")
-    rec = S.SteadyRecord(prepare(tr))
+    rec = SteadyRecord(prepare(tr))
     part = S.PeriodicRecordModel(rec)
     z = L.from_physical(TRUE_K, TRUE_MU)
     r, J = part.residuals_and_jacobian(z, exact=True)
@@ -213,7 +214,7 @@ def test_a_record_that_repeats_every_two_revolutions_gets_period_two():
     tr = _trace(t, {"alpha": x}, rpm=rpm, noise={"alpha": sd})
     N, first, worst = FS.repeat_period(tr, {"alpha": sd}, max_period=4)
     assert N == 2 and worst[1] > 3 * ST.REPEAT_SPREAD_MAX and worst[2] < 1.3
-    rec = S.SteadyRecord(prepare(tr), period=2)
+    rec = SteadyRecord(prepare(tr), period=2)
     T = 2 * np.pi / w
     assert float(np.max(rec.save_ts)) > 1.5 * T and float(np.max(rec.save_ts)) < 2 * T
     # every fine point's phase is its time modulo 2T (ideal chain: one point per sample)

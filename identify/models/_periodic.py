@@ -49,15 +49,9 @@ from ..records import CHANNELS
 from ._free import LOCAL, FreeSet, local_bounds
 from ._protocol import RecordModel, check_whole
 from ._runup import tighter
-from ._steady_record import STEADY_SOLVER, OrbitState, SteadyConfig, SteadyRecord, bind
+from ._steady_record import OrbitState, SteadyConfig, SteadyRecord, bind
 
-__all__ = [
-    "STEADY_SOLVER",
-    "OrbitState",
-    "PeriodicRecordModel",
-    "SteadyConfig",
-    "SteadyRecord",
-]
+__all__ = ["PeriodicRecordModel", "orbit_tol"]
 
 #: chord iterations at most before a fresh monodromy
 MAX_CHORD = 10

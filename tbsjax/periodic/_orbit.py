@@ -69,7 +69,26 @@ def default_tol(solver: SolverConfig) -> float:
     return 0.1 * max(solver.rtol, solver.atol)
 
 
-class PeriodicOrbit(eqx.Module):
+class AbstractOrbit(eqx.Module):
+    """What every orbit result reports beside its fields: its status as a word and its
+    largest multiplier (the fields are the concrete class's)."""
+
+    multipliers: eqx.AbstractVar[Array]
+    status: eqx.AbstractVar[Array]
+
+    @property
+    def status_name(self) -> str:
+        """The status as a word (unbatched orbits only)."""
+        return status_name(self.status)
+
+    @property
+    def max_multiplier(self):
+        """|m|max: the factor a deviation from the orbit grows (≥ 1) or contracts by per
+        N revolutions."""
+        return jnp.max(jnp.abs(self.multipliers), axis=-1)
+
+
+class PeriodicOrbit(AbstractOrbit):
     """A periodic steady state (arrays; batched by vmap; ``np.asarray`` works on fields).
 
     Attributes:
@@ -90,16 +109,6 @@ class PeriodicOrbit(eqx.Module):
     ok: Array
     residual: Array
     newton_iterations: Array
-
-    @property
-    def status_name(self) -> str:
-        """The status as a word (unbatched orbits only)."""
-        return status_name(self.status)
-
-    @property
-    def max_multiplier(self):
-        """|m|max, the contraction factor per N revolutions of a stable orbit."""
-        return jnp.max(jnp.abs(self.multipliers), axis=-1)
 
 
 def floquet_multipliers(jac):

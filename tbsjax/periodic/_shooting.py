@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import functools
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -42,9 +41,9 @@ from ..model._equations import n_states, state_scale
 from ..model._params import Params
 from ..model._scene import Scene
 from ..solve._config import SolverConfig
-from ..solve._simulate import NOT_CONVERGED, UNSTABLE, initial_y, status_name
+from ..solve._simulate import NOT_CONVERGED, UNSTABLE, initial_y
 from ._flow import DEFAULT_SOLVER, _check_explicit, check_scene, monodromy, revolution_map, settle
-from ._orbit import _check_count, default_tol, floquet_multipliers
+from ._orbit import AbstractOrbit, _check_count, default_tol, floquet_multipliers
 
 #: the longest period :func:`shooting_orbit` accepts: the condensed step multiplies N
 #: monodromies, whose product loses accuracy as fast as it grows along unstable
@@ -60,7 +59,7 @@ ARMIJO = 1e-4
 Array = jax.Array | np.ndarray
 
 
-class ShootingOrbit(eqx.Module):
+class ShootingOrbit(AbstractOrbit):
     """A period-N orbit found by multiple shooting (arrays; ``np.asarray`` works on fields).
 
     Attributes:
@@ -95,16 +94,6 @@ class ShootingOrbit(eqx.Module):
     def y0(self):
         """The state at t = 0, states[..., 0, :] (a fixed point of P^N)."""
         return self.states[..., 0, :]
-
-    @property
-    def status_name(self) -> str:
-        """The status as a word (unbatched orbits only)."""
-        return status_name(self.status)
-
-    @property
-    def max_multiplier(self):
-        """|m|max, the growth (≥ 1) or contraction factor per N revolutions."""
-        return jnp.max(jnp.abs(self.multipliers), axis=-1)
 
 
 def _condensed_step(jacs, c):
