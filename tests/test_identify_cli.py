@@ -411,3 +411,26 @@ def test_every_subcommands_help_prints(command, capsys):
     assert e.value.code == 0
     out = capsys.readouterr().out
     assert out.startswith(f"usage: identify {command}") and "--" in out
+
+
+def test_condition_flags_take_the_sweeps_lists_and_ranges():
+    """identify synth/design read --clearance-mm and --rpm as tbsjax sweep does: a
+    number, a list, a range (ends included), repeatable, concatenated in order."""
+    from tbsjax.identify.cli._main import _values
+
+    assert _values("--rpm", ["75:429:3", "500"], "75") == [75.0, 252.0, 429.0, 500.0]
+    assert _values("--clearance-mm", None, "0.07,0.13") == [0.07, 0.13]
+    assert _values("--rpm", ["100:1000:2:log"], "75") == pytest.approx([100.0, 1000.0])
+    with pytest.raises(tbsjax.InputError, match=r"^--rpm: must be positive"):
+        _values("--rpm", ["0,75"], "75")
+
+
+@pytest.mark.parametrize("program", ["identify", "tbsjax"])
+def test_both_programs_print_their_version(program, capsys):
+    from tbsjax.cli import main as tbsjax_main
+
+    run = main if program == "identify" else tbsjax_main
+    with pytest.raises(SystemExit) as e:
+        run(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out.strip() == f"{program} {tbsjax.__version__}"

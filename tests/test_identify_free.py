@@ -297,7 +297,12 @@ def test_greedy_d_optimal_matches_brute_force_on_a_first_pick_and_a_pair():
     "extra, needle",
     [
         ([], "--K, --mu: the guess is needed"),
-        (["--K", "2e9", "--mu", "7.83e7", "--rpm-range", "75:429"], "--rpm-range: expected LO:HI:N"),
+        (["--K", "2e9", "--mu", "7.83e7", "--rpm", "75:429"], "--rpm: a range must be start:stop:count"),
+        (
+            ["--K", "2e9", "--mu", "7.83e7", "--clearance-mm", "0.07,-0.13"],
+            "--clearance-mm: must be positive",
+        ),
+        (["--K", "2e9", "--mu", "7.83e7", "--rpm", "1:500:300"], "--rpm: at most 200 values"),
         (["--K", "2e9", "--mu", "7.83e7", "--best", "99"], "--best: must be in [1, 16]"),
         (["--K", "2e9", "--mu", "7.83e7", "--cycles", "0.5"], "cycles: must be in [1, 50]"),
         (["--K", "2e9", "--mu", "7.83e7", "--json", "x.txt"], "--json: must be a .json path"),

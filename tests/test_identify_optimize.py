@@ -2,6 +2,7 @@
 L-BFGS reach the least-squares solution numpy computes, and two fits at once (threads)
 each reach their own objective."""
 
+import io
 import threading
 
 import numpy as np
@@ -130,3 +131,30 @@ def test_lm_stops_at_the_jitter_floor_without_waiting_for_six_rejections():
         assert np.all(np.abs(z - p.solution) < 0.5 * sd), decrement
         runs[decrement] = p.calls
     assert runs[2.0] <= runs[0.0] - 3, runs
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_redraws_only_on_a_terminal():
+    """A log file gets one plain line per stage (no carriage returns, no redrawn bars);
+    a terminal gets the bar redrawn in place, and a new line when the stage ends."""
+    from tbsjax.identify.fitting import end_stage, text_progress
+
+    log, term = io.StringIO(), _Terminal()
+    for stream in (log, term):
+        show = text_progress(stream)
+        for it in (1, 2, 3):
+            show("stage A", it, 3, 10.0 / it, 2e9, 7.8e7)
+        end_stage(show)
+        show("stage B", 1, 5, float("nan"), float("nan"), float("nan"))
+        end_stage(show)
+        end_stage(show)  # a closed stage writes nothing more
+    lines = log.getvalue().splitlines()
+    assert "\r" not in log.getvalue() and len(lines) == 2
+    assert lines[0].startswith("stage A") and "3/3" in lines[0] and "loss      3.33333" in lines[0]
+    assert lines[1].startswith("stage B") and "1/5" in lines[1] and "loss" not in lines[1]
+    assert term.getvalue().count("\r") == 4 and term.getvalue().count("\n") == 2
+    end_stage(lambda *a: None)  # a plain callback has no stages

@@ -28,7 +28,7 @@ import numpy as np
 from tbsjax import InputError, SimulationError
 
 from .. import coords as C
-from ..fitting import levenberg_marquardt
+from ..fitting import end_stage, levenberg_marquardt
 from ._uncertainty import Z95, covariance
 
 __all__ = ["PROFILE_STEPS", "Profile", "profile"]
@@ -197,8 +197,7 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
             pts.append((side * step, c - loss_hat))
             if c - loss_hat > 2.0 * out.threshold:
                 break
-    if progress:
-        sys.stderr.write("\n")
+    end_stage(progress)
     out.evaluations = problem.evaluations["jacobian"] - start
     pts.sort()
     x = np.array([p[0] for p in pts])

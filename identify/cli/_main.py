@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from tbsjax import InputError
-from tbsjax.cli import run_cli
+from tbsjax.cli import add_version, run_cli
+from tbsjax.sweeps import parse_values
 
 __all__ = [
     "build_parser",
@@ -46,6 +47,9 @@ def _start(text):
     return (k, m)
 
 
+SPEC_HELP = "a number, a list a,b,c or a range start:stop:count[:log] (ends included), as in tbsjax sweep"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `identify` argument parser (commands fit, design and synth)."""
     parser = argparse.ArgumentParser(
@@ -53,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Fit the TBS joint's contact stiffness K and damping μ to "
         "measured α, ÿ3 and M_d traces (docs/conventions.md's CSV + JSON sidecar), with 95% intervals.",
     )
+    add_version(parser)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     f = sub.add_parser(
@@ -134,17 +139,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument(
         "--clearance-mm",
-        type=_positive,
         action="append",
         default=None,
-        help="clearance(s), mm (default 0.07 and 0.13); repeat for several",
+        metavar="SPEC",
+        help=f"clearance(s), mm (default 0.07,0.13): {SPEC_HELP}; repeatable",
     )
     s.add_argument(
         "--rpm",
-        type=_positive,
         action="append",
         default=None,
-        help="crank speed(s), rpm (default 75, 183, 429); repeat for several",
+        metavar="SPEC",
+        help=f"crank speed(s), rpm (default 75,183,429; 75,183,300,429 with --quasi-steady): {SPEC_HELP}; "
+        "repeatable",
     )
     s.add_argument("--window-s", type=_positive, default=None, help="recorded window, s (default 0.15)")
     s.add_argument("--sample-rate-hz", type=_positive, default=None, help="DAQ rate, Hz (default 1000)")
@@ -178,17 +184,17 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--from-fit", default=None, help="take the guess from an `identify fit --json` result")
     d.add_argument(
         "--clearance-mm",
-        type=_positive,
         action="append",
         default=None,
-        help="candidate clearance(s), mm (default 0.07, 0.13)",
+        metavar="SPEC",
+        help=f"candidate clearance(s), mm (default 0.07,0.13): {SPEC_HELP}; repeatable",
     )
-    d.add_argument("--rpm", type=_positive, action="append", default=None, help="candidate speed(s), rpm")
     d.add_argument(
-        "--rpm-range",
+        "--rpm",
+        action="append",
         default=None,
-        metavar="LO:HI:N",
-        help="N speeds evenly from LO to HI rpm (default 75:429:8 when no --rpm)",
+        metavar="SPEC",
+        help=f"candidate speed(s), rpm (default 75:429:8): {SPEC_HELP}; repeatable",
     )
     d.add_argument("--cycles", type=_positive, default=3.0, help="revolutions per record (default 3)")
     d.add_argument("--best", type=int, default=3, help="conditions to choose (default 3)")
@@ -326,10 +332,12 @@ def run_synth(args) -> int:
             raise InputError(
                 f"--stated-clearance-offset-um: must be in (-50, 50) µm, got {args.stated_clearance_offset_um}"
             )
-        speeds = args.rpm or (75.0, 183.0, 300.0, 429.0)
+        speeds = _values("--rpm", args.rpm, "75,183,300,429")
         S.make_quasi_steady_files(
             args.out,
-            conditions=[(c, r) for c in (args.clearance_mm or (0.07, 0.13)) for r in speeds],
+            conditions=[
+                (c, r) for c in _values("--clearance-mm", args.clearance_mm, "0.07,0.13") for r in speeds
+            ],
             prefix=args.prefix or "qs",
             sample_rate_hz=args.sample_rate_hz or S.SAMPLE_RATE_HZ,
             stated_clearance_offset_mm=args.stated_clearance_offset_um * 1e-3,
@@ -341,10 +349,12 @@ def run_synth(args) -> int:
         kw["window_s"] = args.window_s
     if args.sample_rate_hz is not None:
         kw["sample_rate_hz"] = args.sample_rate_hz
-    speeds = args.rpm or (75.0, 183.0, 429.0)
+    speeds = _values("--rpm", args.rpm, "75,183,429")
     S.make_trace_files(
         args.out,
-        conditions=[(c, r) for c in (args.clearance_mm or (0.07, 0.13)) for r in speeds],
+        conditions=[
+            (c, r) for c in _values("--clearance-mm", args.clearance_mm, "0.07,0.13") for r in speeds
+        ],
         prefix=args.prefix or "rig",
         **common,
         **kw,
@@ -352,15 +362,19 @@ def run_synth(args) -> int:
     return 0
 
 
-def _rpm_range(text: str) -> list[float]:
-    try:
-        lo, hi, n = text.split(":")
-        lo_f, hi_f, n_i = float(lo), float(hi), int(n)
-    except ValueError:
-        raise InputError(f"--rpm-range: expected LO:HI:N (e.g. 75:429:16), got {text!r}") from None
-    if not (0 < lo_f <= hi_f and 1 <= n_i <= 200):
-        raise InputError(f"--rpm-range: need 0 < LO <= HI and 1 <= N <= 200, got {text!r}")
-    return np.linspace(lo_f, hi_f, n_i).tolist()
+def _values(flag: str, specs, default) -> list[float]:
+    """The values of a repeatable condition flag: each occurrence a number, a list or a
+    range (tbsjax.sweeps.parse_values, the sweep's own grammar), all positive and finite;
+    `default` (a spec) when the flag is not given."""
+    out: list[float] = []
+    for spec in specs or [default]:
+        values = parse_values(flag, spec)
+        if not np.all(np.isfinite(values) & (values > 0)):
+            raise InputError(f"{flag}: must be positive, got {spec!r}")
+        out.extend(float(v) for v in values)
+    if len(out) > 200:
+        raise InputError(f"{flag}: at most 200 values, got {len(out)}")
+    return out
 
 
 def run_design(args) -> int:
@@ -382,10 +396,9 @@ def run_design(args) -> int:
             raise InputError(f"--from-fit: {args.from_fit}: not an identify fit result ({exc})") from None
     if K is None or mu is None:
         raise InputError("--K, --mu: the guess is needed (or --from-fit RESULT.json)")
-    if args.rpm and args.rpm_range:
-        raise InputError("--rpm-range: give either it or --rpm")
-    speeds = args.rpm or _rpm_range(args.rpm_range or "75:429:8")
-    conds = [Condition(c, r, args.cycles) for c in (args.clearance_mm or (0.07, 0.13)) for r in speeds]
+    speeds = _values("--rpm", args.rpm, "75:429:8")
+    clearances = _values("--clearance-mm", args.clearance_mm, "0.07,0.13")
+    conds = [Condition(c, r, args.cycles) for c in clearances for r in speeds]
     free = parse_free(args.free)
     have = [read_trace(p) for p in expand(args.have)] if args.have else None
     t0 = time.perf_counter()

@@ -6,7 +6,9 @@ growing windows, quasi-steady records by a start scan and LM) and the one entry 
 from ._fit import FitResult as FitResult
 from ._fit import fit as fit
 from ._optimize import OPTIMIZERS as OPTIMIZERS
+from ._optimize import TextProgress as TextProgress
 from ._optimize import cost as cost
+from ._optimize import end_stage as end_stage
 from ._optimize import levenberg_marquardt as levenberg_marquardt
 from ._optimize import text_progress as text_progress
 from ._quasi_steady import quasi_steady_problem as quasi_steady_problem
@@ -22,5 +24,7 @@ __all__ = [
     "physics_start",
     "quasi_steady_problem",
     "runup_problem",
+    "TextProgress",
+    "end_stage",
     "text_progress",
 ]

@@ -55,6 +55,8 @@ __all__ = [
     "levenberg_marquardt",
     "minimise",
     "objective",
+    "TextProgress",
+    "end_stage",
     "text_progress",
 ]
 
@@ -499,13 +501,45 @@ def minimise(optimizer, problem, z0, carry=None, **kw):
     raise InputError(f"optimizer: must be one of {', '.join(OPTIMIZERS)}, got {optimizer!r}")
 
 
-def text_progress(stream=sys.stderr, width=24):
-    """A one-line progress bar with the loss, redrawn in place."""
+class TextProgress:
+    """The fit's progress on a stream: on a terminal a one-line bar with the loss,
+    redrawn in place; elsewhere (a log file, CI, a batch job's output) one plain line per
+    stage, written when the stage ends, so a file holds no redrawn bars.
 
-    def show(tag, it, total, c, K, mu):
-        n = int(width * it / max(total, 1))
+    Called as ``progress(tag, it, total, loss, K, mu)`` after each iteration of a stage;
+    :func:`end_stage` closes the stage.
+    """
+
+    def __init__(self, stream=None, width: int = 24):
+        self.stream = sys.stderr if stream is None else stream
+        self.width = width
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._line: str | None = None
+
+    def __call__(self, tag, it, total, c, K, mu):
+        n = int(self.width * it / max(total, 1))
         tail = "" if math.isnan(c) else f" loss {c:12.6g}  K {K:9.3e}  mu {mu:9.3e}"
-        stream.write(f"\r{tag:<22} [{'#' * n}{'.' * (width - n)}] {it:>3}/{total}{tail}")
-        stream.flush()
+        self._line = f"{tag:<22} [{'#' * n}{'.' * (self.width - n)}] {it:>3}/{total}{tail}"
+        if self.tty:
+            self.stream.write("\r" + self._line)
+            self.stream.flush()
 
-    return show
+    def end(self) -> None:
+        """The stage is over: a new line on a terminal, the stage's last line elsewhere."""
+        if self._line is not None:
+            self.stream.write("\n" if self.tty else self._line + "\n")
+            self.stream.flush()
+        self._line = None
+
+
+def text_progress(stream=None, width=24) -> TextProgress:
+    """The fit's progress on `stream` (default stderr): see :class:`TextProgress`."""
+    return TextProgress(stream, width)
+
+
+def end_stage(progress) -> None:
+    """Close a stage of `progress` (a :class:`TextProgress`; a plain callback has no
+    stages and is left alone)."""
+    end = getattr(progress, "end", None)
+    if callable(end):
+        end()

@@ -13,7 +13,6 @@ the orbit tangents converged.
 from __future__ import annotations
 
 import math
-import sys
 
 import numpy as np
 
@@ -34,7 +33,7 @@ from ..models import (
 )
 from ..records import CHANNELS, FaultReport, MeasuredTrace, prepare, screen_records
 from ..records import reject_outliers as mask_outliers
-from ._optimize import cost, levenberg_marquardt
+from ._optimize import cost, end_stage, levenberg_marquardt
 
 __all__ = [
     "MAX_PERIOD",
@@ -224,8 +223,7 @@ def fit_quasi_steady(
                 sub, z0[:2], max_iter=max_iter, loss_tol=0.5, progress=progress, tag="scanned records"
             )[0][:2]
             z0 = np.concatenate([z0, scanned])
-            if progress:
-                sys.stderr.write("\n")
+            end_stage(progress)
             _statistics_where_no_orbit(problem, z0[:2], cfg)
     z0 = np.asarray(z0, float)
     if z0.size not in (2, problem.n_params):  # a record went to statistics: its r0 with it
@@ -234,8 +232,7 @@ def fit_quasi_steady(
     z, r, J, c, it, conv = levenberg_marquardt(
         problem, z0, max_iter=max_iter, history=history, progress=progress, tag="quasi-steady"
     )
-    if progress:
-        sys.stderr.write("\n")
+    end_stage(progress)
     r, J = problem.evaluate(z, exact=True)
     stages = [(float("nan"), it, 0.5 * float(r @ r))]
     for _ in range(max_rejection_passes if reject_outliers else 0):
@@ -244,8 +241,7 @@ def fit_quasi_steady(
         z, r, J, c, more, conv = levenberg_marquardt(
             problem, z, max_iter=max_iter, history=history, progress=progress, tag="after rejection"
         )
-        if progress:
-            sys.stderr.write("\n")
+        end_stage(progress)
         r, J = problem.evaluate(z, exact=True)
         it += more
         stages.append((float("nan"), more, 0.5 * float(r @ r)))
@@ -377,8 +373,7 @@ def start_scan(problem: Problem, z0, *, progress=None):
     for k, y in saved.items():  # the fit's first orbits start from the best point's states
         problem.models[k].scan_y = y
         problem.models[k].state = None
-    if progress:
-        sys.stderr.write("\n")
+    end_stage(progress)
     if not with_r0:
         return best[1], pts
     theta = problem.extend(best[1])

@@ -23,7 +23,6 @@ Why this shape (numbers in docs/identify.md):
 from __future__ import annotations
 
 import math
-import sys
 
 import numpy as np
 
@@ -31,7 +30,7 @@ from .. import coords as C
 from ..models import CompiledRunup, Problem, RunupRecordModel
 from ..records import FaultReport, MeasuredTrace, prepare, screen_records
 from ..records import reject_outliers as mask_outliers
-from ._optimize import cost, minimise
+from ._optimize import cost, end_stage, minimise
 from ._start import start_lattice
 
 __all__ = ["DEFAULT_WINDOWS_S", "fit_runup", "runup_problem"]
@@ -119,8 +118,7 @@ def fit_runup(
     def run(z0, w, tag, carry, loss_tol=0.5):
         kw = dict(carry=carry, window_s=w, max_iter=max_iter, loss_tol=loss_tol, tag=tag)
         out = minimise(optimizer, problem, z0, history=history, progress=progress, **kw)
-        if progress:
-            sys.stderr.write("\n")
+        end_stage(progress)
         return out
 
     lattice_info = None
@@ -132,8 +130,7 @@ def fit_runup(
                 for z in _iter_progress(pts, progress, f"lattice {tag_of(windows[0])}")
             ]
         )
-        if progress:
-            sys.stderr.write("\n")
+        end_stage(progress)
         order = np.argsort(costs)
         z_starts = [pts[k] for k in order[:n_refine] if np.isfinite(costs[k])] or z_starts
         lattice_info = {"points": int(len(pts)), "best_loss": float(costs[order[0]])}

@@ -260,7 +260,7 @@ class PeriodicRecordModel(RecordModel):
     def _settled(self, z, y, cycles):
         """The state `cycles` revolutions after y (None if the solve fails)."""
         y1, status = self._settle(self.steady.base, self._zs(z), jnp.asarray(y), float(cycles))
-        self.stats["revolutions"] += int(cycles) * self.N
+        self.stats["revolutions"] += int(cycles)
         return np.asarray(y1) if int(status) == 0 else None
 
     def _fresh(self, z, y, iterations=0, judged=False):

@@ -30,12 +30,24 @@ def build_parser(commands=COMMANDS) -> argparse.ArgumentParser:
         description="Crank–slider with a clearance tripod-ball sliding joint: "
         "simulate, sweep and report (SI units inside; mm and rpm at the edges).",
     )
+    add_version(parser)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in commands:
         mod = importlib.import_module(f"tbsjax.cli._{name}")
         p = mod.add_parser(sub)
         p.set_defaults(_run=mod.run)
     return parser
+
+
+def add_version(parser: argparse.ArgumentParser) -> None:
+    """Give a program's parser ``--version`` (the installed tbsjax's version).
+
+    Args:
+        parser: the program's top-level parser (``tbsjax``'s or ``identify``'s).
+    """
+    from .. import __version__
+
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
 
 
 def run_cli(parser: argparse.ArgumentParser, argv=None, prog="tbsjax") -> int:
