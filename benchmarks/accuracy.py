@@ -40,9 +40,9 @@ import json
 import math
 import os
 import sys
-import time
 
 import numpy as np
+from _timing import clock, fastest, interleaved
 
 import tbsjax  # noqa: E402
 
@@ -143,17 +143,17 @@ class DiffraxRunner:
             )
         )
         p = case_params("settled")
-        t0 = time.perf_counter()
+        t0 = clock()
         self.compiled = fn.lower(p, jnp.array([1e-6, 1e-6])).compile()
-        self.compile_s = time.perf_counter() - t0
+        self.compile_s = clock() - t0
         # one warm call (first-call allocations), not timed; later calls reuse it
         jax.block_until_ready(self.compiled(p, jnp.array([1e-3, 1e-3])))
 
     def run(self, p, rtol):
         tol = jnp.array([rtol, rtol])
-        t0 = time.perf_counter()
+        t0 = clock()
         raw = jax.block_until_ready(self.compiled(p, tol))
-        run_s = time.perf_counter() - t0
+        run_s = clock() - t0
         return dict(
             signals={k: np.asarray(raw.observables[k]) for k in SIGNALS + ("Md0",)},
             run_s=run_s,
@@ -179,10 +179,10 @@ class ScipyRunner:
         obs = jax.jit(jax.vmap(lambda t, y, p: observe(t, y, p, SCENE), in_axes=(0, 0, None)))
         p = case_params("settled")
         y0 = initial_y(p, SCENE)
-        t0 = time.perf_counter()
+        t0 = clock()
         self.rhs = rhs.lower(0.0, y0, p).compile()
         self.jac = jac.lower(0.0, y0, p).compile()
-        self.compile_s = time.perf_counter() - t0
+        self.compile_s = clock() - t0
         self.obs = obs.lower(jnp.zeros(SAMPLES), jnp.zeros((SAMPLES, y0.size)), p).compile()
 
     def run(self, method, p, rtol, time_limit):
@@ -190,26 +190,24 @@ class ScipyRunner:
         T = float(p.period)
         ts = T * np.arange(SAMPLES) / SAMPLES
         atol = rtol * np.asarray(state_scale(SCENE, p))
-        deadline = time.perf_counter() + time_limit
+        deadline = clock() + time_limit
 
         def fun(t, y):
-            if time.perf_counter() > deadline:
+            if clock() > deadline:
                 raise _TimeUp
             return np.asarray(self.rhs(t, y, p))
 
         def jac(t, y):
             return np.asarray(self.jac(t, y, p))
 
-        t0 = time.perf_counter()
+        t0 = clock()
         try:
             sol = solve_ivp(
                 fun, (0.0, T), y0, method=method, t_eval=ts, rtol=rtol, atol=atol, jac=jac, first_step=1e-5
             )
         except _TimeUp:
-            return dict(
-                signals=None, run_s=time.perf_counter() - t0, steps=None, rejected=None, status="timed out"
-            )
-        run_s = time.perf_counter() - t0
+            return dict(signals=None, run_s=clock() - t0, steps=None, rejected=None, status="timed out")
+        run_s = clock() - t0
         if not sol.success or sol.y.shape[1] != SAMPLES:
             return dict(signals=None, run_s=run_s, steps=None, rejected=None, status=f"failed: {sol.message}")
         out = self.obs(jnp.asarray(ts), jnp.asarray(sol.y.T), p)
@@ -594,18 +592,13 @@ def gradient_cost(case="settled", rtol=1e-6, repeats=3, solver=DEFAULT):
     }
     out = {}
     for name, fn in fns.items():
-        t0 = time.perf_counter()
+        t0 = clock()
         c = fn.lower(theta).compile()
-        comp = time.perf_counter() - t0
-        val = jax.block_until_ready(c(theta))
-        ts = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            val = jax.block_until_ready(c(theta))
-            ts.append(time.perf_counter() - t0)
+        comp = clock() - t0
+        val, run_s = fastest(c, theta, reps=repeats)
         out[name] = dict(
             compile_s=comp,
-            run_s=min(ts),
+            run_s=run_s,
             grad=None if name == "forward solve" else np.asarray(val[1]).tolist(),
         )
     base = out["forward solve"]["run_s"]
@@ -663,15 +656,10 @@ def per_evaluation_cost(n_loop=2000, repeats=5):
             throw=False,
         ).value.sum()
     )
-    times = {k: [] for k in fns}
-    for _ in range(repeats):
-        for k, c in fns.items():
-            t0 = time.perf_counter()
-            c(y0).block_until_ready()
-            times[k].append(1e6 * (time.perf_counter() - t0) / n_loop)
+    times = interleaved({k: (c, (y0,)) for k, c in fns.items()}, reps=repeats)
     print(f"## per-evaluation cost (µs, min of {repeats}, interleaved)")
     for k, v in times.items():
-        print(f"{k:34s} {min(v):8.2f}")
+        print(f"{k:34s} {1e6 * v / n_loop:8.2f}")
     return 0
 
 

@@ -1,4 +1,40 @@
-"""Coverage of the reported 95 % intervals over noise seeds, with full refits.
+"""Coverage of the 95 % intervals over noise seeds, with refits, one subcommand each.
+
+    python benchmarks/coverage.py record data/qs_070um_183rpm.csv --seeds 20   # one record, full refits
+    python benchmarks/coverage.py runup 20          # the six run-up conditions, LM refits
+    python benchmarks/coverage.py design            # `identify design`'s predicted intervals
+
+``python benchmarks/coverage.py SUBCOMMAND --help`` says what each measures. Every
+subcommand draws fresh noise per seed on clean channels and refits; they differ in where
+the clean channels come from and which interval is counted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from _timing import clock
+
+import tbsjax
+
+tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
+from tbsjax.identify import MeasuredTrace, fit, read_trace, write_trace
+from tbsjax.identify import coords as C
+from tbsjax.identify import synth as S
+from tbsjax.identify.analysis import Condition, analyse, assess, design
+from tbsjax.identify.fitting import levenberg_marquardt, quasi_steady_problem, runup_problem
+from tbsjax.identify.models import CompiledRunup
+from tbsjax.identify.records import CHANNELS, REQUIRED
+from tbsjax.identify.synth import _generate as G
+
+RECORD = """Coverage of the reported 95 % intervals over noise seeds, with full refits.
 
 For one record (its conditions, times, crank angles and stated noise), the clean
 channels are the fit's own model at the record's truth (the method the fit chooses for
@@ -12,36 +48,41 @@ cover 95 % of the time; over n seeds the binomial sd is √(0.05·0.95/n)).
 A record fitted by cycle statistics is refused here: its K and μ are reported not
 identifiable (identify.analysis), so there is no interval to cover.
 
-Usage:
-    python benchmarks/coverage.py data/qs_070um_183rpm.csv --seeds 20
-    python benchmarks/coverage.py data/rig_070um_183rpm.csv --seeds 20
-"""
+    python benchmarks/coverage.py record data/qs_070um_183rpm.csv --seeds 20
+    python benchmarks/coverage.py record data/rig_070um_183rpm.csv --seeds 20"""
 
-from __future__ import annotations
+RUNUP = """Calibration of the 95% intervals over noise seeds (coverage of the truth).
 
-import argparse
-import dataclasses
-import sys
-import time
+For each of the six rig conditions the noise-free channels are simulated once (the
+shipped stand-ins' generator: Tsit5 at rtol = atol = 1e-9, sensor chain); each seed
+draws fresh noise at the shipped noise levels and the fit is REDONE: Levenberg–
+Marquardt over the whole traces with its own Jacobian and covariance at its own
+optimum. The refits start from the seed-0 estimate of the full pipeline instead of
+rerunning the lattice and the short windows: those stages only bring the fit into
+the final basin, which extends at least 0.1–0.2 in the fit coordinates (docs/identify.md)
+— 100× the seed-to-seed scatter (sd ~1e-3) — so every seed's start is inside it.
 
-import numpy as np
+    python benchmarks/coverage.py runup [n_seeds]   (default 20)"""
 
-import tbsjax
-from tbsjax.identify import coords as C
-from tbsjax.identify import fit, read_trace
-from tbsjax.identify.analysis import assess
-from tbsjax.identify.fitting import quasi_steady_problem, runup_problem
-from tbsjax.identify.records import CHANNELS
+DESIGN = """Coverage of `identify design`'s predicted intervals over noise seeds, with full refits.
+
+For a condition, the stand-in generator (identify.synth, the fused Kvaerno5 at 1e-9 — not
+the fit's model) makes the settled record once; its clean channels are kept and 20 noise
+draws (the generator's noise levels) are added, each written as a record and fitted alone
+(the whole `fit` + `assess` path, statistical intervals). Counted per parameter: how
+often the truth lies inside estimate · exp(± the *predicted* relative half-width), and
+inside the fit's own interval; and the spread of the estimates against the prediction.
+
+    python benchmarks/coverage.py design                 # 0.13 mm and 0.07 mm at 300 rpm
+    python benchmarks/coverage.py design 0.13 300 20     # one condition, N seeds"""
+
+TRUE_K, TRUE_MU = S.TRUE_K, S.TRUE_MU
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("record")
-    ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--no-budget", action="store_true", help="skip the 10× tighter re-solve")
-    args = ap.parse_args(argv)
-    tbsjax.configure()
+# --- record --------------------------------------------------------------------------------
+
+
+def record(args) -> int:
     tr = read_trace(args.record)
     if tr.truth is None:
         print(f"{args.record}: its sidecar states no truth", file=sys.stderr)
@@ -68,10 +109,10 @@ def main(argv=None) -> int:
             if c in tr.channels
         }
         noisy = dataclasses.replace(tr, channels=channels)
-        t0 = time.perf_counter()
+        t0 = clock()
         res = fit([noisy])
         unc = assess(res, budget=not args.no_budget)
-        sec = time.perf_counter() - t0
+        sec = clock() - t0
         ck = unc.K.ci95[0] <= K <= unc.K.ci95[1]
         cm = unc.mu.ci95[0] <= mu <= unc.mu.ci95[1]
         cover += [ck, cm]
@@ -86,6 +127,194 @@ def main(argv=None) -> int:
     print(
         f"coverage over {n} seeds: K {cover[0] / n:.0%}, mu {cover[1] / n:.0%} (binomial sd at 95 %: {sd:.0%})"
     )
+    return 0
+
+
+# --- runup ---------------------------------------------------------------------------------
+
+
+def noisy_traces(cleans, seed):
+    out = []
+    for k, (spec, clean, theta1, std) in enumerate(cleans):
+        rng = np.random.default_rng([1000 + seed, k])
+        ch = {c: clean[c] + std[c] * rng.standard_normal(clean[c].shape) for c in CHANNELS}
+        side = {
+            "clearance_mm": spec.clearance_mm,
+            "rpm": spec.rpm,
+            "noise_std": {REQUIRED[c]: std[c] for c in CHANNELS},
+            "truth": {"K": spec.K, "mu": spec.mu},
+            "start": "paper §5 initial state at t = 0",
+        }
+        out.append(
+            MeasuredTrace(
+                Path(f"seed{seed}_{k}.csv"),
+                S.sample_times(spec),
+                theta1,
+                ch,
+                spec.clearance_mm,
+                spec.rpm,
+                side,
+            )
+        )
+    return out
+
+
+def runup(n_seeds):
+    t0 = clock()
+    cleans = []
+    for c, r in S.RIG_CONDITIONS:
+        spec = S.SynthSpec(c, r)
+        clean, theta1 = S.clean_channels(spec)
+        cleans.append((spec, clean, theta1, S.noise_levels(clean)))
+    print(f"clean channels of {len(cleans)} conditions: {clock() - t0:.1f} s")
+    Kt, mt = S.TRUE_K, S.TRUE_MU
+    model = CompiledRunup()
+    t0 = clock()
+    first = fit(noisy_traces(cleans, 0), model=model)
+    print(
+        f"seed 0 full pipeline: K/K_true = {first.K / Kt:.4f}, μ/μ_true = {first.mu / mt:.4f}, "
+        f"{first.iterations} iterations, {clock() - t0:.1f} s"
+    )
+    rows = []
+    t0 = clock()
+    for seed in range(n_seeds):
+        problem = runup_problem(noisy_traces(cleans, seed), model=model)
+        z, r, J, cost, it, conv = levenberg_marquardt(problem, first.z, max_iter=30)
+        u = analyse(z, J, r)
+        d = np.array([np.log(u.K.estimate / Kt), np.log(u.mu.estimate / mt)])
+        sd = np.sqrt(np.diag(u.cov_log))
+        cover = (u.K.ci95[0] <= Kt <= u.K.ci95[1], u.mu.ci95[0] <= mt <= u.mu.ci95[1])
+        rows.append((seed, *d, *(d / sd), *cover, u.chi2_reduced, it))
+        print(
+            f"seed {seed:2d}: K/K_true−1 = {u.K.estimate / Kt - 1:+.5f} (sd {sd[0]:.5f})  "
+            f"μ/μ_true−1 = {u.mu.estimate / mt - 1:+.5f} (sd {sd[1]:.5f})  covers K {cover[0]!s:5} "
+            f"μ {cover[1]!s:5}  χ²_red {u.chi2_reduced:.3f}  {it} it",
+            flush=True,
+        )
+    a = np.array(rows, dtype=float)
+    print(f"\n{n_seeds} refits in {clock() - t0:.1f} s")
+    print(
+        f"coverage of the 95% intervals: K {a[:, 5].mean() * 100:.0f}%, μ {a[:, 6].mean() * 100:.0f}%, "
+        f"both {(a[:, 5] * a[:, 6]).mean() * 100:.0f}%"
+    )
+    print(
+        f"pulls (ln est − ln true)/sd: K mean {a[:, 3].mean():+.2f} std {a[:, 3].std(ddof=1):.2f}; "
+        f"μ mean {a[:, 4].mean():+.2f} std {a[:, 4].std(ddof=1):.2f} (ideal 0, 1)"
+    )
+    print(
+        f"mean reduced χ² {a[:, 7].mean():.3f}; scatter of ln K {a[:, 1].std(ddof=1):.5f}, "
+        f"of ln μ {a[:, 2].std(ddof=1):.5f}"
+    )
+
+
+# --- design --------------------------------------------------------------------------------
+
+
+def clean_record(clearance_mm, rpm, folder):
+    """The generator's record of the condition and its clean channels (before noise)."""
+    kept = {}
+    add = G._add_noise  # the generator's noise step, wrapped to keep the clean channels
+
+    def keep(clean, std, rng):
+        kept["clean"], kept["std"] = {c: np.asarray(clean[c]) for c in CHANNELS}, dict(std)
+        return add(clean, std, rng)
+
+    G._add_noise = keep
+    try:
+        (path,) = S.make_quasi_steady_files(
+            folder, conditions=[(clearance_mm, rpm)], progress=lambda *_: None
+        )
+    finally:
+        G._add_noise = add
+    return path, kept["clean"], kept["std"]
+
+
+def design_condition(clearance_mm, rpm, n_seeds):
+    cycles = S.QS_RECORD_CYCLES.get(float(rpm), 3.0)
+    d = design([Condition(clearance_mm, rpm, cycles)], TRUE_K, TRUE_MU, k=1)
+    pred = d.conditions[0]["ci95_rel"]
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = clock()
+        path, clean, std = clean_record(clearance_mm, rpm, tmp)
+        gen_s = clock() - t0
+        base = read_trace(path)
+        sidecar = json.loads(Path(path).with_suffix(".json").read_text())
+        rows = []
+        t0 = clock()
+        for seed in range(n_seeds):
+            rng = np.random.default_rng([1000 + seed])
+            noisy = {c: clean[c] + std[c] * rng.standard_normal(clean[c].shape) for c in CHANNELS}
+            out = Path(tmp) / f"seed{seed:02d}.csv"
+            write_trace(
+                out,
+                t=base.t,
+                theta1=base.theta1,
+                channels=noisy,
+                clearance_mm=clearance_mm,
+                rpm=rpm,
+                sidecar=sidecar,
+                digits_time=12,
+            )
+            res = fit([read_trace(out)])
+            unc = assess(res, budget=False)
+            rows.append((unc.K, unc.mu))
+        fit_s = clock() - t0
+    print(
+        f"--- {clearance_mm:g} mm, {rpm:g} rpm, {cycles:g} cycles: {n_seeds} seeds "
+        f"(generator {gen_s:.0f} s, fits {fit_s:.0f} s)"
+    )
+    for i, (name, truth) in enumerate((("K", TRUE_K), ("mu", TRUE_MU))):
+        est = np.array([r[i].estimate for r in rows])
+        in_pred = sum(abs(math.log(e / truth)) <= pred[name] for e in est)
+        in_fit = sum(r[i].ci95[0] <= truth <= r[i].ci95[1] for r in rows)
+        flagged = sum(not r[i].identifiable for r in rows)
+        spread = 1.96 * float(np.std(np.log(est), ddof=1))
+        print(
+            f"{name:3s} predicted ±{pred[name]:.3g}; 1.96 × sd of ln estimates over seeds {spread:.3g} "
+            f"(ratio {spread / pred[name]:.2f}); truth inside predicted {in_pred}/{n_seeds}, "
+            f"inside the fit's own {in_fit}/{n_seeds}; flagged {flagged}"
+        )
+
+
+# --- command line --------------------------------------------------------------------------
+
+
+def parse_args(argv=None):
+    raw = argparse.RawDescriptionHelpFormatter
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=raw)
+    sub = ap.add_subparsers(dest="cmd", required=True, metavar="SUBCOMMAND")
+
+    def add(name, text):
+        return sub.add_parser(
+            name, help=text.splitlines()[0].replace("%", "%%"), description=text, formatter_class=raw
+        )
+
+    r = add("record", RECORD)
+    r.add_argument("record")
+    r.add_argument("--seeds", type=int, default=20)
+    r.add_argument("--first-seed", type=int, default=0)
+    r.add_argument("--no-budget", action="store_true", help="skip the 10× tighter re-solve")
+    add("runup", RUNUP).add_argument("n_seeds", nargs="?", type=int, default=20)
+    d = add("design", DESIGN)
+    d.add_argument("clearance_mm", nargs="?", type=float, help="one condition (default: 0.13 and 0.07 mm)")
+    d.add_argument("rpm", nargs="?", type=float, help="its speed (default: 300)")
+    d.add_argument("seeds", nargs="?", type=int, default=20)
+    return ap.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    a = parse_args(argv)
+    if a.cmd == "record":
+        return record(a)
+    if a.cmd == "runup":
+        runup(a.n_seeds)
+    elif a.clearance_mm is not None:
+        if a.rpm is None:
+            raise SystemExit("coverage.py design: a clearance needs its rpm")
+        design_condition(a.clearance_mm, a.rpm, a.seeds)
+    else:
+        for c in (0.13, 0.07):
+            design_condition(c, 300.0, 20)
     return 0
 
 

@@ -14,10 +14,10 @@ Jacobian evaluations per accepted step (from its solver state).
 from __future__ import annotations
 
 import argparse
-import time
 
 import diffrax
 import jax
+from _timing import interleaved
 
 import tbsjax  # noqa: E402
 
@@ -79,15 +79,9 @@ def main(argv=None):
             label: compiled_solve(tbsjax.SolverConfig(**kw), p, scene, args.rtol)
             for label, kw in SOLVERS.items()
         }
-        best = {label: float("inf") for label in runs}
-        sols = {}
-        for label, fn in runs.items():
-            jax.block_until_ready(fn(p))
-        for _ in range(args.repeats):
-            for label, fn in runs.items():
-                t0 = time.perf_counter()
-                sols[label] = jax.block_until_ready(fn(p))
-                best[label] = min(best[label], time.perf_counter() - t0)
+        best, sols = interleaved(
+            {label: (fn, (p,)) for label, fn in runs.items()}, reps=args.repeats, outputs=True
+        )
         for label, sol in sols.items():
             n = int(sol.stats["num_steps"])
             acc = int(sol.stats["num_accepted_steps"])

@@ -1,7 +1,28 @@
-"""Sweep throughput, measured side by side in one run (docs/sweeps.md).
+"""Sweeps: throughput, on Dask, and the steady sweep, one subcommand each (docs/sweeps.md).
 
-    python benchmarks/sweep.py                      # 80 members (16 × 5), 1 cycle, Tsit5
-    python benchmarks/sweep.py --cycles 2 --chunk-size 8
+    python benchmarks/sweep.py throughput --rounds 5    # loop vs pool vs lockstep; 2 devices vs 1
+    python benchmarks/sweep.py cluster --rounds 3       # in-process vs 1 and 2 Dask workers
+    python benchmarks/sweep.py steady speed             # steady='periodic' against settling
+    python benchmarks/sweep.py steady diagram --mu 3.5e7 --out /tmp/bif_damped.npz
+
+``python benchmarks/sweep.py SUBCOMMAND --help`` says what each measures. The bodies of
+``throughput`` and ``steady`` are in benchmarks/_sweep.py; ``cluster``'s is here (its
+worker probes must be pickled by value, from this script's ``__main__``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+
+from _timing import clock, cpu_clock, timed
+
+THROUGHPUT = """Sweep throughput, measured side by side in one run (docs/sweeps.md).
+
+    python benchmarks/sweep.py throughput           # 80 members (16 × 5), 1 cycle, Tsit5
+    python benchmarks/sweep.py throughput --cycles 2 --chunk-size 8
 
 1. a Python loop of single jitted solves (tbsjax.solve_cycles, one member per call)
    against the sweep over the same members: the default pool (the pool, tbsjax/solve/_pool.py: --slots
@@ -12,224 +33,261 @@
    XLA_FLAGS=--xla_force_host_platform_device_count=N, set before jax is imported).
 
 Compile times are excluded from the ratios and printed separately. CPU time per wall
-second is printed too: on a shared machine it shows whether the second core was free.
-"""
+second is printed too: on a shared machine it shows whether the second core was free."""
 
-from __future__ import annotations
+CLUSTER = """Sweeps on Dask, measured side by side in one run (docs/sweeps.md).
 
-import argparse
-import math
-import os
-import sys
-import time
+    python benchmarks/sweep.py cluster                 # 160 members, Tsit5 1e-6, 3 cycles
+    python benchmarks/sweep.py cluster --chunk-size 8 --rounds 3
+
+On the same members and chunks, best of --rounds interleaved rounds (compiles done
+before timing, each worker warmed by a first sweep):
+
+1. the in-process sweep (no Dask);
+2. a LocalCluster of 1 worker process;
+3. a LocalCluster of 2 worker processes.
+
+Prints wall seconds and CPU seconds of every worker (its process time, read in the
+worker before and after the sweep): on a machine shared with other jobs the wall ratio
+2-vs-1 measures what the machine gave, and the CPU-time ratio (1 worker's CPU s over
+the busier of the 2 workers' CPU s) what the engine would give with two free cores.
+The scheduling overhead per chunk is (1-worker wall − in-process wall) / chunks, and
+the round trip of an empty Dask task is printed beside it."""
+
+STEADY = """The steady sweep (sweep steady='periodic') against settling, and the bifurcation
+diagram (docs/sweeps.md). Public API only.
+
+    python benchmarks/sweep.py steady speed      # 2 clearances x 8 speeds: vs settling 8 cycles
+    python benchmarks/sweep.py steady near       # |m| >= 0.8 (near a period doubling): vs
+                                                 # settling to the same accuracy
+    python benchmarks/sweep.py steady diagram --mu 3.5e7 --out /tmp/bif_damped.npz
+    python benchmarks/sweep.py steady plot /tmp/bif_damped.npz /tmp/bif_paper.npz \
+        --png docs/figures/bifurcation.png
+
+speed: 0.07 and 0.13 mm x 60-240 rpm (8 speeds), mu = 3.5e7, Tsit5 1e-6 (the periodic
+default solver), 90 samples. First each command once through the CLI in a fresh process
+(wall time of the whole run: start, persistent-cache loads, solve, files), then both
+in this process, compiles done, best of --rounds interleaved rounds; the figures'
+differences on the members reported periodic; the paths the members took; and the cost
+of one batched fixed-point step (a sensitivity revolution of every member, the core of
+periodic_orbit_fixed) against a settled revolution in the pool.
+near: 0.07 mm x 342, 342.1, 342.4, 342.5 rpm (|m|max 0.88-0.965, below the period
+doubling at ~343 rpm; at 342.2-342.3 the centred start settles on another attractor):
+reference orbits by tbsjax.periodic_orbit at Tsit5 1e-9 observed by solve_cycles; the
+steady sweep's error and time; the revolutions settling needs for the same error and
+the time of that settling sweep."""
 
 
 def parse_args(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--clearance-mm", default="0.06:1.5:16")
-    ap.add_argument("--rpm", default="60,75,183,429,1500")
-    ap.add_argument(
+    raw = argparse.RawDescriptionHelpFormatter
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=raw)
+    sub = ap.add_subparsers(dest="cmd", required=True, metavar="SUBCOMMAND")
+
+    def add(name, text):
+        return sub.add_parser(
+            name, help=text.splitlines()[0].replace("%", "%%"), description=text, formatter_class=raw
+        )
+
+    t = add("throughput", THROUGHPUT)
+    t.add_argument("--clearance-mm", default="0.06:1.5:16")
+    t.add_argument("--rpm", default="60,75,183,429,1500")
+    t.add_argument(
         "--mu", type=float, default=3.5e7, help="contact damping (default: damped, settles at low speed)"
     )
-    ap.add_argument("--cycles", type=int, default=1)
-    ap.add_argument("--samples", type=int, default=90)
-    ap.add_argument("--chunk-size", type=int, default=16, help="lockstep chunk (members per vmapped solve)")
-    ap.add_argument(
+    t.add_argument("--cycles", type=int, default=1)
+    t.add_argument("--samples", type=int, default=90)
+    t.add_argument("--chunk-size", type=int, default=16, help="lockstep chunk (members per vmapped solve)")
+    t.add_argument(
         "--slots",
         type=int,
         default=None,
         help="pool: members stepped together per device (default: the sweep's)",
     )
-    ap.add_argument(
+    t.add_argument(
         "--pool-chunk-size",
         type=int,
         default=None,
         help="pool: members per compiled call (default: the sweep's, 256)",
     )
-    ap.add_argument("--solver", default="Tsit5")
-    ap.add_argument("--tol", type=float, default=1e-6, help="rtol = atol")
-    ap.add_argument("--devices", type=int, default=2, help="host devices to force for the sharding test")
-    ap.add_argument("--rounds", type=int, default=3, help="interleaved timing rounds (best is kept)")
-    ap.add_argument(
+    t.add_argument("--solver", default="Tsit5")
+    t.add_argument("--tol", type=float, default=1e-6, help="rtol = atol")
+    t.add_argument("--devices", type=int, default=2, help="host devices to force for the sharding test")
+    t.add_argument("--rounds", type=int, default=3, help="interleaved timing rounds (best is kept)")
+    t.add_argument(
         "--batch-scaling",
         action="store_true",
         help="only measure CPU time per member-step against batch size (identical "
         "members, so no lockstep waste): what batching alone buys on this CPU",
     )
+    c = add("cluster", CLUSTER)
+    c.add_argument("--clearance-mm", default="0.06:1.5:16")
+    c.add_argument("--rpm", default="60:1500:10", help="with the default clearances: 160 members")
+    c.add_argument("--mu", type=float, default=3.5e7)
+    c.add_argument("--cycles", type=int, default=3)
+    c.add_argument("--samples", type=int, default=90)
+    c.add_argument("--chunk-size", type=int, default=16)
+    c.add_argument("--tol", type=float, default=1e-6, help="Tsit5 rtol = atol")
+    c.add_argument("--rounds", type=int, default=2)
+    steady = add("steady", STEADY).add_subparsers(
+        dest="steady_cmd", required=True, metavar="speed|near|diagram|plot"
+    )
+    s = steady.add_parser("speed", help="2 clearances x 8 speeds: against settling 8 cycles")
+    s.add_argument("--rounds", type=int, default=2)
+    s.add_argument("--cycles", type=int, default=8, help="revolutions of the settling sweep")
+    n = steady.add_parser(
+        "near", help="|m| >= 0.8 (near a period doubling): against settling to the same accuracy"
+    )
+    n.add_argument("--rpm", default="342,342.1,342.4,342.5")
+    n.add_argument("--clearance-mm", type=float, default=0.07)
+    n.add_argument("--max-revolutions", type=int, default=600)
+    d = steady.add_parser("diagram", help="the bifurcation diagram's members, to an .npz")
+    d.add_argument("--mu", type=float, default=3.5e7)
+    d.add_argument("--clearance-mm", default="0.07,0.13")
+    d.add_argument("--rpm", default="60:1500:12:log")
+    d.add_argument("--last", type=int, default=8)
+    d.add_argument("--max-period", type=int, default=2)
+    d.add_argument("--samples", type=int, default=90)
+    d.add_argument("--max-newton", type=int, default=10)
+    d.add_argument("--out", required=True)
+    p = steady.add_parser("plot", help="the diagram from `diagram` files, to a PNG")
+    p.add_argument("npz", nargs="+")
+    p.add_argument("--png", required=True)
     return ap.parse_args(argv)
 
 
-args = parse_args()
-if "jax" in sys.modules:
-    raise SystemExit("benchmarks/sweep.py must set XLA_FLAGS before jax is imported")
-os.environ["XLA_FLAGS"] = (
-    os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={args.devices}"
-).strip()
-
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
-
-import tbsjax  # noqa: E402
-
-tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
-import tbsjax  # noqa: E402
-from tbsjax.sweeps import SWEEP_OUTPUTS, expand_grid, member_fields, member_figures  # noqa: E402
+# --- cluster -------------------------------------------------------------------------------
 
 
-def timed(fn):
-    w0, c0 = time.perf_counter(), time.process_time()
-    out = fn()
-    return out, time.perf_counter() - w0, time.process_time() - c0
+def _cpu():
+    return cpu_clock()
 
 
-def batch_scaling():
-    """CPU time per member-step of a vmapped solve of B identical members (1500 rpm, 0.13 mm)."""
-    from tbsjax.sweeps import member_solve
-
-    solver = tbsjax.SolverConfig(name=args.solver, rtol=args.tol, atol=args.tol)
-    scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
-    p = tbsjax.Params.paper(clearance_mm=0.13, rpm=1500, mu=args.mu)
-    f = lambda pp: member_solve(
-        pp,
-        float(args.cycles),
-        scene=scene,
-        solver=solver,  # noqa: E731
-        samples=args.samples,
-    )["steps"]
-    single = jax.jit(f)
-    steps1 = int(single(p))
-    print(
-        f"{solver.name} rtol=atol={args.tol:g}, {args.cycles} cycle(s) at 1500 rpm, 0.13 mm: "
-        f"{steps1} steps; best of 3, CPU time"
-    )
-    print(f"{'batch':>6s} {'us/member-step':>15s} {'single solve us/step':>21s} {'ratio':>6s}")
-    for b in (2, 4, 8, 16, 64, 256):
-        pb = jax.tree.map(lambda x: jax.numpy.broadcast_to(x, (b,)), p)
-        batched = jax.jit(jax.vmap(f))
-        steps = int(jax.block_until_ready(batched(pb)).max())
-        best_b = best_1 = math.inf
-        for _ in range(3):
-            best_b = min(best_b, timed(lambda: jax.block_until_ready(batched(pb)))[2])
-            best_1 = min(best_1, timed(lambda: jax.block_until_ready(single(p)))[2])
-        per_b, per_1 = best_b / b / steps * 1e6, best_1 / steps1 * 1e6
-        print(f"{b:6d} {per_b:15.2f} {per_1:21.2f} {per_1 / per_b:6.2f}", flush=True)
+def _noop(x):
+    return x
 
 
-def main():
-    if args.batch_scaling:
-        return batch_scaling()
-    solver = tbsjax.SolverConfig(name=args.solver, rtol=args.tol, atol=args.tol)
+def run_cluster(args):
+    import numpy as np
+    from distributed import Client, LocalCluster
+
+    import tbsjax
+
     base = tbsjax.Params.paper(mu=args.mu)
-    grid = {"clearance_mm": args.clearance_mm, "rpm": args.rpm}
-    run = dict(solver=solver, cycles=args.cycles, samples=args.samples)
-    lockstep = dict(run, schedule="lockstep", chunk_size=args.chunk_size)
-    pool = dict(run, schedule="pool", slots=args.slots, chunk_size=args.pool_chunk_size)
-    names, values, shape = expand_grid(grid)
-    fields = member_fields(base, names, values)
-    m = len(values)
-    devs = jax.devices()
-    print(
-        f"jax {jax.__version__}, {len(devs)} {devs[0].platform} devices, {os.cpu_count()} cores, "
-        f"load average {os.getloadavg()[0]:.1f}"
-    )
-    print(
-        f"grid clearance_mm={args.clearance_mm} x rpm={args.rpm}: {m} members, mu={args.mu:g}, "
-        f"{solver.name} rtol=atol={args.tol:g}, {args.cycles} cycle(s), {args.samples} samples, "
-        f"lockstep chunk {args.chunk_size}, pool slots {args.slots or 'auto'}"
+    kw = dict(
+        grid={"clearance_mm": args.clearance_mm, "rpm": args.rpm},
+        solver=tbsjax.SolverConfig(name="Tsit5", rtol=args.tol, atol=args.tol),
+        cycles=args.cycles,
+        samples=args.samples,
+        chunk_size=args.chunk_size,
     )
 
-    # --- 1. Python loop of single jitted solves (compile once, then one call per member)
-    scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
-    # cycles compiled in, as the pool does (a constant: 15-20% faster than an argument)
-    cyc = float(args.cycles)
-    single = jax.jit(
-        lambda p: member_figures(
-            tbsjax.solve_cycles(p, cyc, scene=scene, solver=solver, samples=args.samples, adjoint="forward")
+    clusters = {}
+    for n in (1, 2):
+        t0 = clock()
+        c = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            scheduler_port=0,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
         )
-    )
-    members = [tbsjax.Params(**{k: v[i] for k, v in fields.items()}) for i in range(m)]
-    t0 = time.perf_counter()
-    single_c = single.lower(members[0]).compile()
-    compile_single = time.perf_counter() - t0
-
-    def loop():
-        return [jax.block_until_ready(single_c(p)) for p in members]
-
-    configs = [
-        ("pool, cost order", "cost", devs[:1], pool),
-        ("lockstep, grid order", "given", devs[:1], lockstep),
-        ("lockstep, cost order", "cost", devs[:1], lockstep),
-        (f"pool, cost order, {len(devs)} devices", "cost", devs, pool),
-    ]
-    compiles = [f"single solve {compile_single:.1f} s"]
-    runs = {"Python loop of single jitted solves": loop}
-    for label, order, devices, kw in configs:
-        first = tbsjax.sweep(base, grid=grid, order=order, devices=devices, **kw)  # compiles
-        compiles.append(f"{label}: {first.timing['compile_s']:.1f} s")
-        runs[label] = lambda o=order, d=devices, kw=kw: tbsjax.sweep(
-            base, grid=grid, order=o, devices=d, **kw
-        )
-    # Interleave the configurations and keep each one's fastest round: on a shared machine
-    # the load changes from second to second, and the minimum is the least disturbed run.
-    best = {k: (math.inf, math.inf, None) for k in runs}
-    for _ in range(args.rounds):
-        for label, fn in runs.items():
-            out, wall, cpu = timed(fn)
-            if wall < best[label][0]:
-                best[label] = (wall, cpu, out)
-    loop_out = best["Python loop of single jitted solves"][2]
-    loop_steps = np.array([int(o["steps"]) for o in loop_out])
-    loop_eta = np.array([float(o["eta_Md"]) for o in loop_out])
-    # A batched implicit solve takes other step sequences than a single one (the fused
-    # Kvaerno re-linearises every step under vmap instead of when its iteration slows,
-    # see the fused Kvaerno, tbsjax/solve/_fused_kvaerno.py), so its members agree only to the tolerance's accuracy, and the
-    # rattling members (high speed) are chaotic: their η_Md agrees only to ~5%.
-    implicit = tbsjax.SolverConfig(name=args.solver).implicit
-    steps_rtol, eta_rtol = (None, 0.1) if implicit else (0.02, 1e-6)
-    for label, *_ in configs:
-        r = best[label][2]
-        if steps_rtol is not None:
-            assert np.allclose(r.steps, loop_steps, rtol=steps_rtol), "sweep and loop disagree on steps"
-        else:
-            print(
-                f"{label}: steps / loop's steps: median {np.median(r.steps / loop_steps):.3f}, "
-                f"range {np.min(r.steps / loop_steps):.3f}-{np.max(r.steps / loop_steps):.3f}"
-            )
-        np.testing.assert_allclose(r.eta_Md, loop_eta, rtol=eta_rtol, equal_nan=True)
-
-    total = loop_steps.sum()
-    print(
-        f"\nsteps per member: min {loop_steps.min()}, median {int(np.median(loop_steps))}, "
-        f"max {loop_steps.max()} (sum {total}); failed: {int(np.sum(np.isnan(loop_eta)))}"
-    )
-    print("compile: " + "; ".join(compiles))
-    print(f"best of {args.rounds} interleaved rounds:")
-    print(
-        f"{'run':44s} {'wall s':>7s} {'cpu s':>6s} {'cpu/wall':>8s} {'us/member-step':>14s} "
-        f"{'lockstep eff.':>13s} {'speed-up':>8s}"
-    )
-    lw, lc, _ = best["Python loop of single jitted solves"]
-    for label in runs:
-        wall, cpu, r = best[label]
-        eff = 1.0 if label.startswith("Python") else r.lockstep_efficiency
+        client = Client(c)
+        client.wait_for_workers(n)
+        start_s = clock() - t0
+        t0 = clock()
+        warm = tbsjax.sweep(base, scheduler=c.scheduler_address, **kw)  # each worker compiles
         print(
-            f"{label:44s} {wall:7.2f} {cpu:6.2f} {cpu / wall:8.2f} {wall / total * 1e6:14.1f} "
-            f"{eff:13.2f} {lw / wall:8.2f}"
+            f"{n} worker(s): cluster start {start_s:.1f} s, first sweep (compile) {clock() - t0:.1f} s",
+            flush=True,
         )
-    p1, g, c1, p2 = (best[label] for label, *_ in configs)
+        clusters[n] = (c, client, warm)
+
+    ref = tbsjax.sweep(base, **kw)  # compiles in this process
+    m, chunks = len(ref), ref.timing["chunks"]
     print(
-        f"\npool vs Python loop: {lw / p1[0]:.2f}x wall, {lc / p1[1]:.2f}x cpu time "
-        f"(efficiency {p1[2].lockstep_efficiency:.2f}, {p1[2].timing['slots']} slots)"
+        f"{m} members, {chunks} chunks of {ref.timing['chunk_size']}, "
+        f"{ref.timing['slots']} slots, {args.cycles} cycles, Tsit5 {args.tol:g}",
+        flush=True,
     )
-    print(f"lockstep (cost order) vs Python loop: {lw / c1[0]:.2f}x wall, {lc / c1[1]:.2f}x cpu time")
-    print(f"pool vs lockstep (cost order): {c1[0] / p1[0]:.2f}x wall, {c1[1] / p1[1]:.2f}x cpu time")
+    for n, (_, _, warm) in clusters.items():
+        for k in ("steps", "delta_alpha", "eta_Md", "status"):
+            np.testing.assert_array_equal(getattr(warm, k), getattr(ref, k))
+
+    best = {"local": (np.inf, np.inf), 1: (np.inf, np.inf, (), 0.0), 2: (np.inf, np.inf, (), 0.0)}
+    for r in range(args.rounds):
+        _, wall, cpu = timed(tbsjax.sweep, base, **kw)
+        best["local"] = min(best["local"], (wall, cpu))
+        line = [f"round {r + 1}: in-process {wall:.2f} s (CPU {cpu:.2f} s)"]
+        for n, (c, client, _) in clusters.items():
+            before = client.run(_cpu)
+            _, wall, here = timed(tbsjax.sweep, base, scheduler=c.scheduler_address, **kw)
+            after = client.run(_cpu)
+            cpus = tuple(sorted((after[a] - before[a] for a in after), reverse=True))
+            if wall < best[n][0]:
+                best[n] = (wall, max(cpus), cpus, here)
+            line.append(
+                f"{n} worker(s) {wall:.2f} s (worker CPU "
+                + " + ".join(f"{x:.2f}" for x in cpus)
+                + f" s, client+scheduler {here:.2f} s)"
+            )
+        print("; ".join(line), flush=True)
+
+    client = clusters[1][1]
+    client.submit(_noop, 0, pure=False).result()
+    t0 = clock()
+    for i in range(50):
+        client.submit(_noop, i, pure=False).result()
+    noop_ms = (clock() - t0) / 50 * 1e3
+    for c, client, _ in clusters.values():
+        client.close()
+        c.close()
+
+    w_local, c_local = best["local"]
+    w1, c1, _, h1 = best[1]
+    w2, c2max, c2, _ = best[2]
     print(
-        f"lockstep: cost order vs grid order: {g[0] / c1[0]:.2f}x wall, {g[1] / c1[1]:.2f}x cpu time "
-        f"(efficiency {c1[2].lockstep_efficiency:.2f} vs {g[2].lockstep_efficiency:.2f})"
+        f"best: in-process {w_local:.2f} s; 1 worker {w1:.2f} s (CPU {c1:.2f} s); "
+        f"2 workers {w2:.2f} s (CPU {' + '.join(f'{x:.2f}' for x in c2)} s)"
     )
-    print(f"{len(devs)} devices vs 1 (pool, cost order): {p1[0] / p2[0]:.2f}x wall")
-    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+    print(
+        f"2 workers vs 1: wall {w1 / w2:.2f}x; CPU-time {c1 / c2max:.2f}x "
+        f"(1 worker's CPU s / the busier of 2 workers' CPU s)"
+    )
+    print(
+        f"scheduling overhead per chunk: wall {(w1 - w_local) / chunks * 1e3:.0f} ms "
+        f"(1-worker wall − in-process wall, over {chunks} chunks); CPU "
+        f"{(c1 + h1 - c_local) / chunks * 1e3:.0f} ms (1 worker's + client's CPU s − "
+        f"in-process CPU s); empty task round trip {noop_ms:.1f} ms; a chunk's CPU "
+        f"{c_local / chunks * 1e3:.0f} ms"
+    )
+
+
+# --- command line --------------------------------------------------------------------------
+
+
+def main(argv=None):
+    a = parse_args(argv)
+    if a.cmd == "throughput":  # CPU host devices for the 2-device run: before jax is imported
+        if "jax" in sys.modules:
+            raise SystemExit("benchmarks/sweep.py must set XLA_FLAGS before jax is imported")
+        os.environ["XLA_FLAGS"] = (
+            os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={a.devices}"
+        ).strip()
+    import tbsjax
+
+    tbsjax.configure()  # an entry point: 64-bit mode, compilation cache
+    if a.cmd == "cluster":
+        return run_cluster(a)
+    import _sweep as B
+
+    if a.cmd == "throughput":
+        return B.run_throughput(a)
+    {"speed": B.steady_speed, "near": B.steady_near, "diagram": B.steady_diagram, "plot": B.steady_plot}[
+        a.steady_cmd
+    ](a)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,7 +1,8 @@
-"""identify: fit the TBS joint's contact stiffness K and damping μ to measured α, ÿ3 and
-M_d records, with 95% intervals that carry the solver's own error and identifiability
-flags (docs/identify.md). Built on tbsjax's public faces only. Installed as
-``tbsjax.identify``.
+"""identify: fit the TBS joint's contact stiffness K and damping μ to measured records.
+
+The records are of α, ÿ3 and M_d; the fit gives 95% intervals that carry the solver's
+own error and identifiability flags (docs/identify.md). Built on tbsjax's public faces
+only. Installed as ``tbsjax.identify``.
 
     from tbsjax.identify import assess, fit, read_trace
     records = [read_trace(p) for p in paths]   # CSV + JSON sidecar, validated
@@ -14,8 +15,8 @@ flags (docs/identify.md). Built on tbsjax's public faces only. Installed as
 Subpackages by job, each importing only those before it (docs/architecture.md):
 ``records`` (read, validate, faults, the sensor chain, a record prepared for a fit) <
 ``models`` (the record-model protocol; run-up, periodic and statistics models; free
-parameters) < ``fitting`` (starts, optimizers, the one :func:`fit`) < ``analysis``
-(covariance, the error budget of :func:`assess`, profiles, design) < ``synth`` (stand-ins)
+parameters) < ``fitting`` (starts, optimizers, the one [`fit`][identify.fit]) < ``analysis``
+(covariance, the error budget of [`assess`][identify.assess], profiles, design) < ``synth`` (stand-ins)
 < ``cli`` (the command line and the report). ``coords`` (z ↔ K, μ) is the base they share.
 """
 

@@ -6,7 +6,7 @@ Dimensionless and O(1). Dissipation per impact depends on μ/K^0.8 (Hertz scalin
 δ_max ~ (m v²/K)^{2/5} the damping-to-elastic force ratio of the paper law is
 ~ μ v^{3/5} / (K^{4/5} m^{1/5})), so z_D is the restitution coordinate: the start
 lattice and the first steps move along "same restitution, stiffer" and "more damping".
-z maps linearly to (ln K, ln μ) (:data:`LOG_JACOBIAN`), which carries covariances.
+z maps linearly to (ln K, ln μ) (`LOG_JACOBIAN`), which carries covariances.
 """
 
 from __future__ import annotations
@@ -72,7 +72,9 @@ def params_at(base: Params, z) -> Params:
 
 
 def tangent_directions(z) -> dict:
-    """The fit coordinates' axes as directions in Params: {"K": (2,), "mu": (2,)} with
-    column k = d(K, μ)/dz_k, for tangents along z (tbsjax.periodic.flow_with_tangents)."""
+    """The fit coordinates' axes as directions in Params: {"K": (2,), "mu": (2,)}.
+
+    Column k is d(K, μ)/dz_k, for tangents along z (tbsjax.periodic.flow_with_tangents).
+    """
     K, mu = to_physical(z)
     return {"K": jnp.stack([K, jnp.zeros_like(K)]), "mu": jnp.stack([DISSIPATION_EXPONENT * mu, mu])}

@@ -1,3 +1,4 @@
-"""Studies built on tbsjax's public API (installed as ``tbsjax.studies``; not part of the
-library's API): ``paper`` reruns the paper's §5 results and judges its claims
-(``tbsjax report``)."""
+"""Studies built on tbsjax's public API (installed as ``tbsjax.studies``; not part of its API).
+
+``paper`` reruns the paper's §5 results and judges its claims (``tbsjax report``).
+"""

@@ -1,5 +1,8 @@
-"""The paper's eight claims (§5), judged with numbers from our runs: each verdict with
-the run it was judged on, the numbers and the reason (docs/paper.md reads them)."""
+"""The paper's eight claims (§5), judged with numbers from our runs.
+
+Each verdict comes with the run it was judged on, the numbers and the reason
+(docs/paper.md reads them).
+"""
 
 from __future__ import annotations
 
@@ -27,10 +30,17 @@ def judge_claims(
 ) -> list[dict]:
     """The paper's claims with our numbers and verdicts.
 
-    runs: label -> Cycle (runs.main_runs); sweep: the default geometry's speed sweep
-    (runs.speed_sweep); tuned: the tuned geometry; repeat: the elastic run's next-cycle
-    check (claim 0, not the paper's); sim_scan: runs.geometry_sim_scan. Returns one dict
-    per claim: claim, text, judged_on, verdict, numbers, reason."""
+    Args:
+        runs: label -> Cycle (runs.main_runs).
+        sweep: the default geometry's speed sweep (runs.speed_sweep).
+        tuned: the tuned geometry's ``Params.paper`` keywords.
+        repeat: the elastic run's next-cycle check (claim 0, not the paper's; None: not
+            judged).
+        sim_scan: runs.geometry_sim_scan's rows (None: not reported).
+
+    Returns:
+        list[dict]: one dict per claim: claim, text, judged_on, verdict, numbers, reason.
+    """
     m = {k: cycle_metrics(c) for k, c in runs.items()}
     key = lambda g, d, r0=0.07, rpm=75: f"{g}/{d}/{r0:g}mm/{rpm:g}rpm"  # noqa: E731
     out = []
@@ -269,7 +279,14 @@ def judge_claims(
 
 
 def claims_markdown(claims: list[dict]) -> str:
-    """The verdict table (markdown) of judge_claims' output."""
+    """The verdict table (markdown) of judge_claims' output.
+
+    Args:
+        claims: judge_claims' output.
+
+    Returns:
+        str: a markdown table, one row per claim.
+    """
     lines = ["| # | claim (paper §5) | judged on | our result | why (numbers) |", "|---|---|---|---|---|"]
     for c in claims:
         lines.append(

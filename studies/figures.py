@@ -1,5 +1,7 @@
-"""The paper study's figures (Figs 5–15 of the paper, redrawn from our runs): the
-panel layouts, and :func:`draw_figures`, which draws each figure from a report's runs."""
+"""The paper study's figures: Figs 5–15 of the paper, redrawn from our runs.
+
+The panel layouts, and `draw_figures`, which draws each figure from a report's runs.
+"""
 
 from __future__ import annotations
 
@@ -17,9 +19,17 @@ from .runs import Report
 def paper_crank_panels(path, panels, *, title: str, marks=(), dpi: int = 100):
     """Stacked panels of quantities against crank angle (the paper's Figs 5–11, 14).
 
-    panels  list of (ylabel, curves); a curve is a dict with 'x' (deg), 'y', 'label' and
-            optional matplotlib keywords ('color', 'lw', 'ls', 'alpha')
-    marks   list of (angle_deg, label): dashed vertical lines (e.g. the change angle)"""
+    Args:
+        path: the PNG to write.
+        panels: list of (ylabel, curves); a curve is a dict with 'x' (deg), 'y', 'label'
+            and optional matplotlib keywords ('color', 'lw', 'ls', 'alpha').
+        title: the figure's title.
+        marks: list of (angle_deg, label): dashed vertical lines (e.g. the change angle).
+        dpi: the PNG's resolution.
+
+    Returns:
+        the path, as given.
+    """
     fig, axes = subplots(len(panels), 1, figsize=(7, 2.3 * len(panels) + 0.6), sharex=True, squeeze=False)
     for ax, (ylabel, curves) in zip(axes[:, 0], panels):
         for c in curves:
@@ -49,8 +59,19 @@ def paper_crank_panels(path, panels, *, title: str, marks=(), dpi: int = 100):
 
 
 def paper_polar_figure(path, runs, *, title: str, dpi: int = 100):
-    """The paper's Fig. 12: each roller group's contact force (radius, N) against its
-    direction φ_i (angle from +z toward +y). runs: list of (subtitle, [(phi, Fa, label)])."""
+    """The paper's Fig. 12: each roller group's contact force (radius, N) against its direction.
+
+    The direction φ_i is the angle from +z toward +y.
+
+    Args:
+        path: the PNG to write.
+        runs: list of (subtitle, [(phi (N,) rad, Fa (N,) N, label)]), one polar panel each.
+        title: the figure's title.
+        dpi: the PNG's resolution.
+
+    Returns:
+        the path, as given.
+    """
     fig, axes = subplots(
         1, len(runs), figsize=(4.2 * len(runs), 4.4), subplot_kw={"projection": "polar"}, squeeze=False
     )
@@ -65,8 +86,19 @@ def paper_polar_figure(path, runs, *, title: str, dpi: int = 100):
 
 
 def paper_contact_state_figure(path, runs, *, title: str, dpi: int = 100):
-    """The paper's Fig. 13: contact state λ_i of each roller group over one cycle; shaded
-    = separated. runs: list of (subtitle, angle_deg (N,), [lam_1, lam_2, lam_3])."""
+    """The paper's Fig. 13: contact state λ_i of each roller group over one cycle.
+
+    Separated stretches are shaded red, contact blue.
+
+    Args:
+        path: the PNG to write.
+        runs: list of (subtitle, angle_deg (N,), [lam_1, lam_2, lam_3]), one panel each.
+        title: the figure's title.
+        dpi: the PNG's resolution.
+
+    Returns:
+        the path, as given.
+    """
     fig, axes = subplots(len(runs), 1, figsize=(7, 1.5 * len(runs) + 0.8), squeeze=False, sharex=True)
     for ax, (sub, ang, lams) in zip(axes[:, 0], runs):
         ang = np.asarray(ang)
@@ -86,7 +118,15 @@ def paper_contact_state_figure(path, runs, *, title: str, dpi: int = 100):
 def paper_speed_figure(path, series, *, title: str, dpi: int = 100):
     """The paper's Fig. 15: δ_α (mrad) and η_Md (N·m) against crank speed (rpm).
 
-    series  list of (label, rpm (M,), delta_alpha_rad (M,), eta_Md_Nm (M,))"""
+    Args:
+        path: the PNG to write.
+        series: list of (label, rpm (M,), delta_alpha_rad (M,), eta_Md_Nm (M,)).
+        title: the figure's title.
+        dpi: the PNG's resolution.
+
+    Returns:
+        the path, as given.
+    """
     fig, axes = subplots(1, 2, figsize=(9, 3.6))
     for lab, rpm, da, eta in series:
         axes[0].plot(rpm, np.asarray(da) * 1e3, "s-", ms=3, lw=0.9, label=lab)
@@ -111,7 +151,15 @@ FIGURE_RUNS = (
 
 
 def draw_figures(rep: Report, out: Path) -> list[Path]:
-    """Every figure of the report into folder `out`; returns the PNG paths."""
+    """Every figure of the report into folder `out`.
+
+    Args:
+        rep: the report whose runs (and sweep) are drawn.
+        out: the folder written into.
+
+    Returns:
+        list[Path]: the PNG paths.
+    """
     runs = rep.runs
     base = "0.07mm/75rpm"
     cond = "r0 = 0.07 mm, 75 rpm"

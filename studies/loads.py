@@ -6,10 +6,10 @@ centre A. Their ratio is where the sleeve's resultant acts along the shaft axis,
 shaft lying flat on one side while |x_F| < b; beyond, one station unloads and the shaft
 tilts across the clearance (α ≈ ±r0/b). So the crank angles where x_F(θ1) of the
 *nominal* mechanism crosses ±b predict where the motion changes suddenly
-(:func:`load_line`, :func:`predicted_change_angles`); it depends on the linkage and
+(`load_line`, `predicted_change_angles`); it depends on the linkage and
 tripod geometry and speed but not on the clearance.
 
-The tripod geometry (l3, R_d, b, ζg, ζo) is not in the paper. :func:`tune_change_angle`
+The tripod geometry (l3, R_d, b, ζg, ζo) is not in the paper. `tune_change_angle`
 finds, with gradients of this closed-form model, a geometry whose sudden change falls
 at the paper's 113°.
 """
@@ -31,7 +31,7 @@ PAPER_CHANGE_ANGLE_DEG = 113.0
 
 #: Geometry variants. 'model': the conventions' defaults (the project's). 'tuned': the mass
 #: centre 17° off the shaft axis (ζg = 0.3 rad, the paper lists ξg among its parameters
-#: but gives no value) and l3 solved by :func:`tune_change_angle` so that the sleeve's
+#: but gives no value) and l3 solved by `tune_change_angle` so that the sleeve's
 #: load line reaches the rear bearing station at 113° at 75 rpm.
 TUNED_ZETA_G = 0.3
 
@@ -42,7 +42,16 @@ def nominal_loads(theta1, p, gravity: bool = True) -> dict:
     Md0 (N·m), F1y (crank on link at O2, N), Fy (sleeve on shaft, N), y3, y3_ddot of C3,
     and x_F: where the sleeve's resultant acts along the shaft axis, measured from the
     tripod centre A toward the sleeve (m) — the moment of everything else on B3 about A
-    (link force at O3, gravity and d'Alembert force at C3) divided by the sleeve's force."""
+    (link force at O3, gravity and d'Alembert force at C3) divided by the sleeve's force.
+
+    Args:
+        theta1: the crank angle θ1, rad (traced: jit-, vmap- and grad-able).
+        p: the mechanism's parameters (the crank speed ω among them).
+        gravity: whether gravity acts.
+
+    Returns:
+        dict: "Md0", "F1y", "Fy", "y3", "y3_ddot", "x_F", each a () array.
+    """
     q, u, ud = nominal.motion(theta1, p)
     _, _, slider, _ = body_kinematics(q, u, p)
     a3 = kane.mass_centre_acceleration(slider, ud)
@@ -74,12 +83,29 @@ def _load_line(p, theta):
 
 
 def load_line(p: Params, angles_deg) -> np.ndarray:
-    """x_F(θ1) of the nominal mechanism (m), (N,) for crank angles in degrees."""
+    """x_F(θ1) of the nominal mechanism (m), (N,) for crank angles in degrees.
+
+    Args:
+        p: the mechanism's parameters.
+        angles_deg: (N,) crank angles, deg.
+
+    Returns:
+        np.ndarray: (N,) x_F, m from the tripod centre A.
+    """
     return np.asarray(_load_line(p, jnp.deg2rad(jnp.asarray(angles_deg, jnp.float64))))
 
 
 def crossings_deg(angles_deg, values, level) -> list[float]:
-    """Crank angles (deg) where a periodic sampled signal crosses `level` (linear interp.)."""
+    """Crank angles (deg) where a periodic sampled signal crosses `level` (linear interp.).
+
+    Args:
+        angles_deg: (N,) increasing crank angles over one cycle, deg.
+        values: (N,) the signal at those angles.
+        level: the level crossed, in the signal's unit.
+
+    Returns:
+        list[float]: the crossing angles in [0, 360), deg, in sample order.
+    """
     a = np.asarray(angles_deg, float)
     v = np.asarray(values, float) - level
     v2 = np.roll(v, -1)
@@ -90,7 +116,15 @@ def crossings_deg(angles_deg, values, level) -> list[float]:
 
 
 def predicted_change_angles(p: Params, n: int = 1440) -> list[float]:
-    """Crank angles (deg) where the sleeve's load line x_F crosses a bearing station ±b."""
+    """Crank angles (deg) where the sleeve's load line x_F crosses a bearing station ±b.
+
+    Args:
+        p: the mechanism's parameters.
+        n: samples of the load line over one cycle.
+
+    Returns:
+        list[float]: the crossing angles, deg, sorted.
+    """
     ang = np.arange(n) * 360.0 / n
     x = load_line(p, ang)
     b = float(p.b)
@@ -109,8 +143,19 @@ def _angle_gradients(p, theta):
 def change_angle_sensitivity(
     p: Params, angle_deg: float, fields=("l3", "zeta_g", "b", "rho3", "l1", "l2")
 ) -> dict:
-    """d θ*/d field (deg per SI unit) of a predicted change angle θ* (where x_F = ±b),
-    by the implicit-function theorem on x_F(θ*, p) ∓ b = 0 with jax.grad."""
+    """The sensitivities dθ*/d(field) (deg per SI unit) of a predicted change angle θ*.
+
+    θ* is where x_F = ±b; by the implicit-function theorem on x_F(θ*, p) ∓ b = 0 with
+    jax.grad.
+
+    Args:
+        p: the mechanism's parameters.
+        angle_deg: θ*, a predicted change angle, deg.
+        fields: the Params fields to differentiate by.
+
+    Returns:
+        dict: field -> dθ*/d(field), deg per SI unit of the field.
+    """
     d_theta, d_p = _angle_gradients(p, jnp.deg2rad(jnp.asarray(angle_deg, jnp.float64)))
     return {f: float(-getattr(d_p, f) / d_theta * 180.0 / np.pi) for f in fields}
 
@@ -131,10 +176,21 @@ def tune_change_angle(
     station: float = -1.0,
     iterations: int = 20,
 ):
-    """Newton on one geometry field `name` so that x_F(target) = station·b (the load line reaches
-    a bearing station at the target crank angle), with d x_F/d(name) from jax.grad.
+    """Newton on one geometry field `name` so that x_F(target) = station·b.
 
-    Returns (Params, history of (value, x_F(target) − station·b))."""
+    The load line then reaches a bearing station at the target crank angle; d x_F/d(name)
+    from jax.grad.
+
+    Args:
+        p: the mechanism's parameters (the start of the Newton iteration).
+        target_deg: the target crank angle, deg.
+        name: the Params field solved for.
+        station: which bearing station, in units of b (−1: the rear one, +1: the front).
+        iterations: at most this many Newton steps (stops at |residual| < 1e-12 m).
+
+    Returns:
+        tuple: (Params with the solved field, history of (value, x_F(target) − station·b)).
+    """
     th = jnp.asarray(math.radians(target_deg))
     v = jnp.asarray(getattr(p, name), jnp.float64)
     hist = []
@@ -150,14 +206,26 @@ def tune_change_angle(
 def tuned_geometry() -> tuple[dict, list]:
     """The tuned geometry: ζg = TUNED_ZETA_G and the l3 that puts a change at 113°.
 
-    Returns (the geometry as Params keywords, tune_change_angle's Newton history)."""
+    Returns (the geometry as Params keywords, tune_change_angle's Newton history).
+    """
     p, hist = tune_change_angle(Params.paper(zeta_g=TUNED_ZETA_G))
     return {"zeta_g": TUNED_ZETA_G, "l3": float(p.l3)}, hist
 
 
 def geometry_scan(zeta_gs=(0.0, 0.15, 0.3, 0.5), l3_offsets_mm=(-3.0, 0.0, 3.0)) -> list[dict]:
-    """Closed-form scan: for each ζg, the l3 that puts a change at 113° (75 rpm), the
-    other predicted change angles, their sensitivities, and what ±3 mm of l3 does."""
+    """Closed-form scan: for each ζg, the l3 that puts a change at 113° (75 rpm), and more.
+
+    Also the other predicted change angles, their sensitivities, and what the l3 offsets
+    do.
+
+    Args:
+        zeta_gs: the mass-centre angles ζg scanned, rad.
+        l3_offsets_mm: offsets of the tuned l3 whose predicted change angles are listed,
+            mm.
+
+    Returns:
+        list[dict]: one row per ζg (the tuned l3 in m, predicted angles in deg, ...).
+    """
     rows = []
     for zg in zeta_gs:
         p, _ = tune_change_angle(Params.paper(zeta_g=zg))

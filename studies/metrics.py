@@ -1,11 +1,13 @@
-"""The claim metrics: small pure functions of numpy arrays (tested on synthetic signals
-in tests/test_paper_claims.py), so a verdict can be traced to a formula, and
-:func:`cycle_metrics`, every metric of one simulated cycle.
+"""The claim metrics: small pure functions of numpy arrays, and `cycle_metrics`.
+
+The functions are tested on synthetic signals in tests/test_paper_claims.py, so a
+verdict can be traced to a formula; `cycle_metrics` is every metric of one simulated
+cycle.
 
 The simulated sudden-change detector is the crank angle where α, low-passed to 6 crank
 harmonics (which removes rocking and rattling between impacts), rises fastest
-(:func:`change_angle` with direction=+1: a load line entering x_F < −b tilts α up);
-:func:`fastest_tilt_angle` (largest raw |α̇|) is reported beside it.
+(`change_angle` with direction=+1: a load line entering x_F < −b tilts α up);
+`fastest_tilt_angle` (largest raw |α̇|) is reported beside it.
 """
 
 from __future__ import annotations
@@ -21,7 +23,18 @@ from .loads import predicted_change_angles
 
 @dataclass
 class Cycle:
-    """One simulated quasi-steady crank cycle (numpy, SI) and its nominal counterpart."""
+    """One simulated quasi-steady crank cycle (numpy, SI) and its nominal counterpart.
+
+    Attributes:
+        label: the run's name (figure legends, claims).
+        params: the parameters it was simulated with.
+        angle_deg: (N,) crank angle in [0, 360), increasing.
+        obs: name -> (N,): the observables, and 'alpha_dot', 'alpha_ddot'.
+        nominal: 'Md0', 'F1y', 'Fy', 'y3', 'y3_ddot' of the ideal mechanism, (N,) each.
+        cycles: crank cycles simulated before this one was kept.
+        steps: solver steps taken.
+        ok: whether the solve succeeded.
+    """
 
     label: str
     params: Params
@@ -33,17 +46,27 @@ class Cycle:
     ok: bool
 
     def __getitem__(self, name):
+        """The observable `name`, (N,): ``cycle[name]`` is ``cycle.obs[name]``."""
         return self.obs[name]
 
 
 def change_angle(angle_deg, alpha, harmonics: int = 6, direction: int = 0) -> float:
-    """Simulated sudden-change angle (deg): where α, low-passed to its first `harmonics`
-    crank harmonics (which removes the rocking and rattling between impacts), changes
-    fastest: rising (direction = +1), falling (−1) or either (0). Uniformly sampled,
-    sorted crank angles.
+    """Simulated sudden-change angle (deg): where the low-passed α changes fastest.
 
-    A load line entering x_F < −b (behind the rear station) tilts the shaft to α > 0,
-    so the onset the predictor marks there is a rise (direction = +1)."""
+    α is low-passed to its first `harmonics` crank harmonics (which removes the rocking
+    and rattling between impacts). A load line entering x_F < −b (behind the rear
+    station) tilts the shaft to α > 0, so the onset the predictor marks there is a rise
+    (direction = +1).
+
+    Args:
+        angle_deg: (N,) uniformly sampled, sorted crank angles, deg.
+        alpha: (N,) the shaft's tilt α over one cycle, rad.
+        harmonics: crank harmonics kept by the low-pass.
+        direction: +1 the fastest rise, −1 the fastest fall, 0 either.
+
+    Returns:
+        float: the crank angle, deg.
+    """
     smooth = lowpass(alpha, harmonics)
     slope = np.gradient(np.concatenate([smooth[-1:], smooth, smooth[:1]]))[1:-1]
     score = np.abs(slope) if direction == 0 else direction * slope
@@ -51,12 +74,27 @@ def change_angle(angle_deg, alpha, harmonics: int = 6, direction: int = 0) -> fl
 
 
 def fastest_tilt_angle(angle_deg, alpha_dot) -> float:
-    """The crank angle (deg) of the largest |α̇| (a raw, rattling-sensitive detector)."""
+    """The crank angle (deg) of the largest |α̇| (a raw, rattling-sensitive detector).
+
+    Args:
+        angle_deg: (N,) crank angles, deg.
+        alpha_dot: (N,) α̇ at those angles, rad/s.
+
+    Returns:
+        float: the crank angle, deg.
+    """
     return float(np.asarray(angle_deg)[np.argmax(np.abs(alpha_dot))])
 
 
 def groups_in_contact(lams) -> dict:
-    """Σ λ_i over the cycle: minimum, fraction of the cycle with < 2 groups and with none."""
+    """Σ λ_i over the cycle: minimum, fraction of the cycle with < 2 groups and with none.
+
+    Args:
+        lams: the roller groups' contact states λ_1, λ_2, λ_3, each (N,) of 0/1.
+
+    Returns:
+        dict: "min_groups", "frac_below_two", "frac_breakaway".
+    """
     n = np.sum(np.stack(lams), axis=0)
     return {
         "min_groups": int(n.min()),
@@ -66,7 +104,16 @@ def groups_in_contact(lams) -> dict:
 
 
 def harmonic_phase_lead_deg(signal, reference, harmonic: int = 1) -> float:
-    """How far (crank degrees) `signal`'s k-th harmonic leads `reference`'s (>0: earlier)."""
+    """How far (crank degrees) `signal`'s k-th harmonic leads `reference`'s (>0: earlier).
+
+    Args:
+        signal: (N,) one uniformly sampled cycle.
+        reference: (N,) the reference, on the same samples.
+        harmonic: k, the crank harmonic compared.
+
+    Returns:
+        float: the lead, crank degrees.
+    """
     s = np.fft.rfft(np.asarray(signal, float))[harmonic]
     r = np.fft.rfft(np.asarray(reference, float))[harmonic]
     d = np.angle(s / r)  # a lead shifts the waveform to smaller angles: phase grows
@@ -74,8 +121,17 @@ def harmonic_phase_lead_deg(signal, reference, harmonic: int = 1) -> float:
 
 
 def xcorr_lead_deg(signal, reference) -> tuple[float, float]:
-    """(lead in crank degrees, peak correlation) from the circular cross-correlation of
-    two uniformly sampled periodic signals; lead > 0 when `signal` happens earlier."""
+    """(lead in crank degrees, peak correlation) of two periodic signals.
+
+    From the circular cross-correlation of two uniformly sampled periodic signals.
+
+    Args:
+        signal: (N,) one uniformly sampled cycle.
+        reference: (N,) the reference, on the same samples.
+
+    Returns:
+        tuple: (lead, deg: > 0 when `signal` happens earlier; the peak correlation).
+    """
     s = np.asarray(signal, float) - np.mean(signal)
     r = np.asarray(reference, float) - np.mean(reference)
     c = np.fft.irfft(np.fft.rfft(s) * np.conj(np.fft.rfft(r)), n=len(s))
@@ -86,15 +142,32 @@ def xcorr_lead_deg(signal, reference) -> tuple[float, float]:
 
 
 def lowpass(x, harmonics: int):
-    """Keep the mean and the first `harmonics` harmonics of a periodic sampled signal."""
+    """Keep the mean and the first `harmonics` harmonics of a periodic sampled signal.
+
+    Args:
+        x: (N,) one uniformly sampled period.
+        harmonics: the harmonics kept.
+
+    Returns:
+        np.ndarray: (N,) the low-passed signal.
+    """
     X = np.fft.rfft(np.asarray(x, float))
     X[harmonics + 1 :] = 0.0
     return np.fft.irfft(X, n=len(x))
 
 
 def ripple(signal, reference) -> dict:
-    """Deviation of a force from its nominal counterpart relative to the nominal's peak
-    magnitude: rms (the ripple) and max (a shock); plus the correlation of the two."""
+    """Deviation of a force from its nominal counterpart relative to the nominal's peak magnitude.
+
+    Its rms (the ripple) and max (a shock); plus the correlation of the two.
+
+    Args:
+        signal: (N,) the force, N.
+        reference: (N,) its nominal counterpart, N.
+
+    Returns:
+        dict: "rms_rel", "max_rel", "peak_nominal" (N) and "corr".
+    """
     x = np.asarray(signal, float)
     r = np.asarray(reference, float)
     d = x - r
@@ -109,7 +182,16 @@ def ripple(signal, reference) -> dict:
 
 
 def angular_extent_deg(phi, force, mass: float = 0.95) -> float:
-    """Smallest arc (deg) holding `mass` of the force-weighted directions φ (rad)."""
+    """Smallest arc (deg) holding `mass` of the force-weighted directions φ (rad).
+
+    Args:
+        phi: (N,) the force's directions, rad.
+        force: (N,) its magnitudes, N (the weights; negative counts as 0).
+        mass: the share of the weight the arc holds.
+
+    Returns:
+        float: the arc, deg (to 0.5°), NaN without any force.
+    """
     phi = np.mod(np.asarray(phi, float), 2 * np.pi)
     w = np.clip(np.asarray(force, float), 0.0, None)
     if w.sum() <= 0:
@@ -127,9 +209,20 @@ def angular_extent_deg(phi, force, mass: float = 0.95) -> float:
 
 
 def angular_support_deg(phi, force, mass: float = 0.95, bin_deg: float = 2.0) -> float:
-    """Total angle (deg) of the fewest `bin_deg` direction bins that hold `mass` of the
-    force-weighted directions φ (rad): small when the force acts in a few narrow regions,
-    even if they are far apart (e.g. straight up and straight down)."""
+    """Total angle (deg) of the fewest `bin_deg` direction bins holding `mass` of the force.
+
+    Of the force-weighted directions φ (rad): small when the force acts in a few narrow
+    regions, even if they are far apart (e.g. straight up and straight down).
+
+    Args:
+        phi: (N,) the force's directions, rad.
+        force: (N,) its magnitudes, N (the weights; negative counts as 0).
+        mass: the share of the weight the bins hold.
+        bin_deg: the bins' width, deg.
+
+    Returns:
+        float: the bins' total angle, deg, NaN without any force.
+    """
     phi = np.mod(np.asarray(phi, float), 2 * np.pi)
     w = np.clip(np.asarray(force, float), 0.0, None)
     if w.sum() <= 0:
@@ -141,7 +234,15 @@ def angular_support_deg(phi, force, mass: float = 0.95, bin_deg: float = 2.0) ->
 
 
 def trend(x, y) -> dict:
-    """Monotonicity of y(x): Spearman rank correlation and the share of falling steps."""
+    """Monotonicity of y(x): Spearman rank correlation and the share of falling steps.
+
+    Args:
+        x: (N,) abscissae (sorted here).
+        y: (N,) values at x.
+
+    Returns:
+        dict: "spearman" (NaN for fewer than 3 points) and "frac_falling".
+    """
     x = np.asarray(x, float)
     y = np.asarray(y, float)
     o = np.argsort(x)
@@ -153,7 +254,16 @@ def trend(x, y) -> dict:
 
 
 def eta_shape(rpm, eta) -> dict:
-    """Where η_Md(speed) has its minimum, and the ratios that test 'steep fall, level, rise'."""
+    """Where η_Md(speed) has its minimum, and the ratios that test 'steep fall, level, rise'.
+
+    Args:
+        rpm: (N,) crank speeds, rpm, increasing.
+        eta: (N,) η_Md at those speeds, N·m.
+
+    Returns:
+        dict: "rpm_min", "eta_min", "fall_ratio" (first / minimum) and "rise_ratio"
+        (last / minimum).
+    """
     rpm = np.asarray(rpm, float)
     eta = np.asarray(eta, float)
     k = int(np.nanargmin(eta))
@@ -166,14 +276,31 @@ def eta_shape(rpm, eta) -> dict:
 
 
 def impact_near(angle_deg, x, centre_deg, half_width_deg=10.0) -> float:
-    """max |x| within ±half_width of a crank angle (periodic)."""
+    """The largest |x| within ±half_width_deg of a crank angle (periodic).
+
+    Args:
+        angle_deg: (N,) crank angles, deg.
+        x: (N,) values at those angles.
+        centre_deg: the crank angle, deg.
+        half_width_deg: the half width of the window, deg.
+
+    Returns:
+        float: max |x| in the window, NaN if no sample is in it.
+    """
     d = np.abs((np.asarray(angle_deg) - centre_deg + 180.0) % 360.0 - 180.0)
     sel = d <= half_width_deg
     return float(np.max(np.abs(np.asarray(x)[sel]))) if sel.any() else float("nan")
 
 
 def cycle_metrics(c: Cycle) -> dict:
-    """Every metric of one simulated cycle the claims and the report use (plain floats)."""
+    """Every metric of one simulated cycle the claims and the report use (plain floats).
+
+    Args:
+        c: the simulated cycle.
+
+    Returns:
+        dict: metric name -> value (floats, or lists and dicts of floats).
+    """
     o, nm = c.obs, c.nominal
     ang = c.angle_deg
     out = {

@@ -1,6 +1,6 @@
 """The paper's results section (§5, Figs 5–15) reproduced with our model, claim by claim.
 
-:func:`build_report` runs the model at the paper's conditions, draws the analogues of
+`build_report` runs the model at the paper's conditions, draws the analogues of
 Figs 5–15 and judges the paper's eight claims with numbers, then writes claims.json,
 claims.md and the figures. The study is one module per job:
 
@@ -59,8 +59,11 @@ def _jsonable(x):
 
 
 def _simulate_all(rep: Report, *, quick: bool, samples: int, cycles: float, log) -> dict:
-    """The simulations of the report (the expensive part): fills rep.runs and rep.sweep and
-    returns the cycle-to-cycle repeat check of the elastic run."""
+    """The simulations of the report (the expensive part).
+
+    Fills rep.runs and rep.sweep and returns the cycle-to-cycle repeat check of the
+    elastic run.
+    """
     rpms = (75, 429, 1500) if quick else SWEEP_RPM
     t = time.perf_counter()
     rep.runs = main_runs({"model": {}, "tuned": rep.geometry["tuned"]}, cycles, samples)
@@ -92,9 +95,17 @@ def _simulate_all(rep: Report, *, quick: bool, samples: int, cycles: float, log)
 def build_report(out_dir, *, quick: bool = False, cache=None, log=print) -> Report:
     """Run everything, draw the figures into `out_dir`, write claims.json and claims.md.
 
-    quick  a smoke run (3 cycles, 360 samples, 3 speeds): same code paths, not the numbers
-    cache  optional pickle path: if it exists the simulations are loaded from it (to redo
-           figures and verdicts without simulating), else they are saved there"""
+    Args:
+        out_dir: the folder written into (made if missing).
+        quick: a smoke run (3 cycles, 360 samples, 3 speeds): same code paths, not the
+            numbers.
+        cache: optional pickle path: if it exists the simulations are loaded from it (to
+            redo figures and verdicts without simulating), else they are saved there.
+        log: called with one progress line per stage.
+
+    Returns:
+        Report: the runs, sweep, geometry study, claims and timing.
+    """
     import pickle
 
     from tbsjax.io import atomic_outputs

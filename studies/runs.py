@@ -1,5 +1,7 @@
-"""Running the model for the paper study: the conditions, the solver, batches of
-quasi-steady cycles and the runs each figure and claim reads.
+"""Running the model for the paper study: conditions, solver, batches and the runs read.
+
+The conditions, the solver, batches of quasi-steady cycles and the runs each figure and
+claim reads.
 
 Two contact dampings are run everywhere, because the paper's μ = 2 N·s/m (n = 1) is
 essentially elastic at K = 1e9 (an impact loses ~1e-7 of its energy): then the shaft
@@ -53,7 +55,14 @@ def _compiled(scene: Scene, solver: SolverConfig, samples: int, batched: bool):
 
 
 def stack_params(params: list[Params]) -> Params:
-    """B parameter sets as one Params with a leading axis B (for jax.vmap)."""
+    """B parameter sets as one Params with a leading axis B (for jax.vmap).
+
+    Args:
+        params: B parameter sets.
+
+    Returns:
+        Params: every field a (B,) array.
+    """
     return jax.tree.map(lambda *xs: jnp.stack(xs), *params)
 
 
@@ -69,14 +78,22 @@ def solve_batch(
 ) -> list[Cycle]:
     """Solve several parameter sets with one compiled function.
 
-    params   list of B Params; cycles: number or (B,) revolutions (the last is observed)
-    batched  True: one jax.vmap call (members step in lockstep, so it costs
-             B × the slowest member's steps); False (default): a loop over one jitted
-             solve, which costs the sum of the members' steps. On a CPU the loop is
-             the cheaper (tools/paper_report.py measures both, docs/paper.md); a
-             batch pays where a step of B members costs about one member's
-             (accelerators).
-    Returns B :class:`Cycle`, each sorted by crank angle over the last cycle."""
+    Args:
+        params: B parameter sets.
+        cycles: revolutions per set, a number or (B,) (the last one is observed).
+        labels: B names of the runs (None: their indices).
+        scene: what the solves model.
+        solver: the solver settings.
+        samples: saved samples over the observed revolution.
+        batched: True: one jax.vmap call (members step in lockstep, so it costs B × the
+            slowest member's steps); False (default): a loop over one jitted solve, which
+            costs the sum of the members' steps. On a CPU the loop is the cheaper
+            (tools/paper_report.py measures both, docs/paper.md); a batch pays where a
+            step of B members costs about one member's (accelerators).
+
+    Returns:
+        list[Cycle]: B cycles, each sorted by crank angle over the last revolution.
+    """
     B = len(params)
     cyc = np.broadcast_to(np.asarray(cycles, np.float64), (B,))
     fn = _compiled(scene, solver, samples, batched)
@@ -108,12 +125,29 @@ def solve_batch(
 
 
 def paper_params(damping: str, **kw) -> Params:
-    """The paper's parameters with one of the two dampings (``"damped"``, ``"elastic"``)."""
+    """The paper's parameters with one of the two dampings (``"damped"``, ``"elastic"``).
+
+    Args:
+        damping: a key of DAMPINGS.
+        **kw: further ``Params.paper`` keywords (clearance_mm, rpm, geometry, ...).
+
+    Returns:
+        Params: the paper's parameters with μ of that damping.
+    """
     return Params.paper(mu=DAMPINGS[damping], **kw)
 
 
 def main_runs(geometries: dict, cycles: float, samples: int) -> dict[str, Cycle]:
-    """Runs of Figs 5–14: each geometry × damping × (0.07 and 0.13 mm at 75 and 183 rpm)."""
+    """Runs of Figs 5–14: each geometry × damping × (0.07 and 0.13 mm at 75 and 183 rpm).
+
+    Args:
+        geometries: geometry name -> its ``Params.paper`` keywords.
+        cycles: revolutions per run (the last one is observed).
+        samples: saved samples over the observed revolution.
+
+    Returns:
+        dict: "geometry/damping/clearance/speed" label -> its Cycle.
+    """
     conds = [(0.07, 75.0), (0.13, 75.0), (0.07, 183.0), (0.13, 183.0)]
     params, labels = [], []
     for gname, geo in geometries.items():
@@ -126,9 +160,23 @@ def main_runs(geometries: dict, cycles: float, samples: int) -> dict[str, Cycle]
 
 
 def speed_sweep(rpms, geo: dict, samples: int, min_cycles: float = 6.0, clearance_mm: float = 0.13) -> dict:
-    """δ_α and η_Md against speed (Fig. 15), both dampings. Faster runs get more
-    revolutions (min_cycles·√(rpm/75), at most 30) so that they also settle: 6 cycles are
-    4.8 s of simulated time at 75 rpm, 27 cycles 1.1 s at 1500 rpm."""
+    """δ_α and η_Md against speed (Fig. 15), both dampings.
+
+    Faster runs get more revolutions (min_cycles·√(rpm/75), at most 30) so that they
+    also settle: 6 cycles are 4.8 s of simulated time at 75 rpm, 27 cycles 1.1 s at
+    1500 rpm.
+
+    Args:
+        rpms: the crank speeds, rpm.
+        geo: the geometry's ``Params.paper`` keywords.
+        samples: saved samples over the observed revolution.
+        min_cycles: revolutions at 75 rpm (and at least this many at any speed).
+        clearance_mm: the radial clearance, mm.
+
+    Returns:
+        dict: damping -> {"rpm", "delta_alpha" (rad), "eta_Md" (N·m), "cycles", "steps",
+        "ok", "min_groups"}, lists in speed order.
+    """
     params, cycles, keys = [], [], []
     for d in DAMPINGS:
         for rpm in rpms:
@@ -156,9 +204,20 @@ def speed_sweep(rpms, geo: dict, samples: int, min_cycles: float = 6.0, clearanc
 def geometry_sim_scan(
     tuned: dict, offsets_mm=(-2.0, -1.0, 1.0, 2.0), cycles: float = 8.0, samples: int = 1440
 ) -> list[dict]:
-    """Simulated check of the predictor's fragility: the tuned geometry with l3 moved by
-    a few mm (damped, 0.07 mm, 75 rpm): predicted change angles against the simulated
-    tilt onset and δ_α."""
+    """Simulated check of the predictor's fragility: the tuned geometry with l3 moved by a few mm.
+
+    Damped, 0.07 mm, 75 rpm: predicted change angles against the simulated tilt onset
+    and δ_α.
+
+    Args:
+        tuned: the tuned geometry's ``Params.paper`` keywords (l3 among them, m).
+        offsets_mm: the offsets of l3, mm.
+        cycles: revolutions per run (the last one is observed).
+        samples: saved samples over the observed revolution.
+
+    Returns:
+        list[dict]: one row per offset (predicted and simulated angles, deg; δ_α, mrad).
+    """
     ps = [paper_params("damped", **{**tuned, "l3": tuned["l3"] + o * 1e-3}) for o in offsets_mm]
     rows = []
     for off, c in zip(
@@ -180,7 +239,15 @@ def geometry_sim_scan(
 
 @dataclass
 class Report:
-    """What a report run holds: its runs, speed sweep, geometry study, claims, timing."""
+    """What a report run holds: its runs, speed sweep, geometry study, claims, timing.
+
+    Attributes:
+        runs: run name -> its Cycle.
+        sweep: damping -> the speed sweep's {"rpm", "delta_alpha", "eta_Md", ...}.
+        geometry: the geometry study (tuned geometry, scans).
+        claims: the judged claims, one dict each.
+        timing: what each part of the report took, s.
+    """
 
     runs: dict = field(default_factory=dict)  # name -> Cycle
     sweep: dict = field(default_factory=dict)  # damping -> {'rpm','delta_alpha','eta_Md',...}

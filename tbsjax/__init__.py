@@ -1,5 +1,6 @@
-"""tbsjax: a differentiable JAX simulator of a crank–slider mechanism whose
-tripod-ball sliding (TBS) joint has clearance (see docs/model.md).
+"""tbsjax: a differentiable JAX simulator of a crank–slider mechanism whose TBS joint has clearance.
+
+The TBS joint is a tripod-ball sliding joint (see docs/model.md).
 
 Importing tbsjax changes nothing global. Call [`tbsjax.configure`][tbsjax.configure] once at the
 start of a program (64-bit mode, persistent compilation cache); without 64-bit mode

@@ -73,8 +73,11 @@ _inside = threading.local()
 
 
 def _routed_impl_jit(*args, **kwargs):
-    """Installed while any thread is inside the context: that thread's checks go to the
-    NaN-mode jit, every other thread's to equinox's own (which raises)."""
+    """Route equinox's checks while any thread is inside the context.
+
+    That thread's checks go to the NaN-mode jit, every other thread's to equinox's own
+    (which raises).
+    """
     if getattr(_inside, "depth", 0) > 0:
         return _nan_mode_impl_jit(*args, **kwargs)
     assert _original_impl_jit is not None
@@ -83,8 +86,10 @@ def _routed_impl_jit(*args, **kwargs):
 
 @contextlib.contextmanager
 def equinox_checks_as_nan():
-    """While tracing inside this context, equinox's runtime checks (``eqx.error_if``, used
-    by diffrax and optimistix) resolve to NaN instead of a host callback that raises.
+    """Make equinox's runtime checks resolve to NaN while tracing inside this context.
+
+    The checks are ``eqx.error_if``, used by diffrax and optimistix; inside the context
+    they resolve to NaN instead of a host callback that raises.
 
     Why: JAX does not put executables with host callbacks into its persistent
     compilation cache, and tbsjax checks every solve's status itself (``throw=False``;
@@ -169,16 +174,22 @@ def t1_clip_floor(t1):
 
 
 def clip_to_end(tprev, tnext, t1, floor, keep):
-    """diffrax's ``_clip_to_end``: a ``tnext`` beyond `floor` becomes t1 after a kept
-    step, and half the remaining interval after a rejected one."""
+    """Clip the next step's end as diffrax's ``_clip_to_end`` does.
+
+    A ``tnext`` beyond `floor` becomes t1 after a kept step, and half the remaining
+    interval after a rejected one.
+    """
     return jnp.where(tnext > floor, jnp.where(keep, t1, tprev + 0.5 * (t1 - tprev)), tnext)
 
 
 def merge_results(previous, solver_result, controller_result, keep):
-    """One step's RESULTS code from the codes so far (`previous`, int32) and the step's
-    solver and controller RESULTS items: the first unsuccessful result is kept; a
+    """One step's RESULTS code from the codes so far and the step's solver and controller.
+
+    `previous` is the int32 code so far; the step's solver and controller give RESULTS
+    items. The first unsuccessful result is kept; a
     rejected step's solver result does not count; the solver's comes before the
-    controller's (diffrax's loop body)."""
+    controller's (diffrax's loop body).
+    """
     solver = jnp.where(keep, result_code(solver_result), SUCCESSFUL)
     out = jnp.where(previous == SUCCESSFUL, solver, previous)
     return jnp.where(out == SUCCESSFUL, result_code(controller_result), out).astype(jnp.int32)
@@ -188,8 +199,11 @@ def merge_results(previous, solver_result, controller_result, keep):
 
 
 def kvaerno_tableau(order: int) -> diffrax.ButcherTableau:
-    """diffrax's Butcher tableau of Kvaerno3, 4 or 5 (an ESDIRK with an explicit first
-    stage, one diagonal coefficient γ, a stage predictor and an embedded error estimate)."""
+    """The Butcher tableau of diffrax's Kvaerno3, 4 or 5.
+
+    An ESDIRK with an explicit first stage, one diagonal coefficient γ, a stage predictor
+    and an embedded error estimate.
+    """
     tableau = {3: diffrax.Kvaerno3, 4: diffrax.Kvaerno4, 5: diffrax.Kvaerno5}[order].tableau
     if not isinstance(tableau, diffrax.ButcherTableau):  # a MultiButcherTableau is for IMEX methods
         raise TypeError(f"diffrax.Kvaerno{order}.tableau is a {type(tableau).__name__}, not a ButcherTableau")

@@ -57,8 +57,11 @@ def configure(
 
 
 def require_x64() -> None:
-    """Raise InputError unless JAX's 64-bit mode is on (float32 would silently give
-    wrong contact forces: a 1e-7 m deflection is below float32's resolution of r0)."""
+    """Raise InputError unless JAX's 64-bit mode is on.
+
+    float32 would silently give wrong contact forces: a 1e-7 m deflection is below
+    float32's resolution of r0.
+    """
     if not jax.config.jax_enable_x64:  # type: ignore[attr-defined]  # jax.config declares no options
         raise InputError(
             "jax_enable_x64: tbsjax needs JAX's 64-bit mode (it computes in "

@@ -109,3 +109,31 @@ def assert_same_sweep(a, b):
     assert set(a.steady) == set(b.steady)
     for name in a.steady:
         np.testing.assert_array_equal(a.steady[name], b.steady[name], err_msg=name)
+
+
+def make_trace(
+    channels, noise=None, *, t=None, rpm=183.0, clearance_mm=0.07, theta0=0.0, start=None, path=None
+):
+    """An in-memory record (identify's MeasuredTrace; no file is written) for the identify
+    tests: the crank turning at `rpm` from `theta0` (θ1 = θ0 + ω t), its sidecar stating
+    the condition, `noise` ({channel: σ}, SI) as its noise_std when given, and `start`
+    when given (a run-up from that known state; without it the record is quasi-steady).
+    `t` defaults to the run-up tests' 1 kHz grid from 1 ms (t_k = k ms, k = 1..N, N the
+    channels' length); `path` to synthetic_<clearance_mm>.csv."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from tbsjax.identify.records import MeasuredTrace
+
+    if t is None:
+        t = np.arange(1, len(next(iter(channels.values()))) + 1) * 1e-3
+    side = {"clearance_mm": clearance_mm, "rpm": rpm}
+    if noise:
+        side["noise_std"] = {tbsjax.io.column_name(c): s for c, s in noise.items()}
+    if start is not None:
+        side["start"] = start
+    theta1 = theta0 + rpm * tbsjax.RPM * t
+    return MeasuredTrace(
+        Path(path or f"synthetic_{clearance_mm}.csv"), t, theta1, channels, clearance_mm, rpm, side
+    )

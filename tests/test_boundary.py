@@ -28,9 +28,9 @@ KNOWN = {
 #: the same for tbsjax.identify: (benchmark file name, violation) -> why it is allowed
 IDENTIFY_KNOWN = {
     (
-        "design_coverage.py",
+        "coverage.py",
         "private name tbsjax.identify.synth._generate",
-    ): "wraps the generator's noise step to keep each record's clean channels (no public hook yet)",
+    ): "coverage.py design wraps the generator's noise step to keep each record's clean channels (no public hook yet)",
 }
 
 

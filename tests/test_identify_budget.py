@@ -10,15 +10,15 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from conftest import make_trace
 
-import tbsjax
 from tbsjax import SolverConfig
 from tbsjax.identify import coords as C
 from tbsjax.identify import fit
 from tbsjax.identify.analysis import _assess as B
 from tbsjax.identify.analysis import _uncertainty as U
 from tbsjax.identify.models import CompiledRunup, ModelConfig, RunupRecordModel
-from tbsjax.identify.records import MeasuredTrace, prepare, read_trace
+from tbsjax.identify.records import prepare, read_trace
 
 K_TRUE, MU_TRUE = 2.0e9, 7.83e7
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -117,20 +117,8 @@ LOOSE = SolverConfig(name="Tsit5", rtol=1e-4, atol=1e-4, max_steps=200_000)
 TIGHT = SolverConfig(name="Tsit5", rtol=1e-10, atol=1e-10, max_steps=2_000_000)
 
 
-def _trace(channels, std):
-    t = np.arange(1, N + 1) * 1e-3
-    return MeasuredTrace(
-        path=Path("synthetic_budget.csv"),
-        t=t,
-        theta1=RPM * tbsjax.RPM * t,
-        channels=channels,
-        clearance_mm=0.07,
-        rpm=RPM,
-        sidecar={
-            "noise_std": {"alpha_rad": std["alpha"], "y3_ddot_m_s2": std["y3_ddot"], "Md_Nm": std["Md"]},
-            "start": "paper §5",
-        },
-    )
+#: the run-up record of these tests (make_trace's other defaults: 0.07 mm, 1 kHz from 1 ms)
+RECORD = dict(rpm=RPM, start="paper §5", path="synthetic_budget.csv")
 
 
 def test_runup_interval_below_the_solver_error_is_widened_and_holds():
@@ -138,12 +126,14 @@ def test_runup_interval_below_the_solver_error_is_widened_and_holds():
     ones = {"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0}
     zeros = {c: np.zeros(N) for c in ones}
     truth_model = RunupRecordModel(
-        prepare(_trace(zeros, ones)), model=CompiledRunup(ModelConfig(solver=TIGHT))
+        prepare(make_trace(zeros, ones, **RECORD)), model=CompiledRunup(ModelConfig(solver=TIGHT))
     )
     clean = -truth_model.residuals(C.from_physical(K_TRUE, MU_TRUE)).reshape(3, N)
     std = {c: 1e-6 * float(np.ptp(clean[i])) for i, c in enumerate(ones)}
     rng = np.random.default_rng(5)
-    trace = _trace({c: clean[i] + std[c] * rng.standard_normal(N) for i, c in enumerate(ones)}, std)
+    trace = make_trace(
+        {c: clean[i] + std[c] * rng.standard_normal(N) for i, c in enumerate(ones)}, std, **RECORD
+    )
     loose = CompiledRunup(ModelConfig(solver=LOOSE))
     res = fit(
         [trace], starts=[(1.1 * K_TRUE, 0.8 * MU_TRUE)], windows_s=(), model=loose, lattice=False, max_iter=30

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import make_trace
 
 import tbsjax
 from tbsjax.identify import coords as L
@@ -25,22 +26,8 @@ from tbsjax.identify.records import MeasuredTrace, estimate_noise, prepare
 K_TRUE, MU_TRUE = 2.0e9, 7.83e7
 N = 30
 RPM = 183.0
-
-
-def _trace(channels, std, clearance_mm=0.07):
-    t = np.arange(1, N + 1) * 1e-3
-    return MeasuredTrace(
-        path=Path(f"synthetic_{clearance_mm}.csv"),
-        t=t,
-        theta1=RPM * tbsjax.RPM * t,
-        channels=channels,
-        clearance_mm=clearance_mm,
-        rpm=RPM,
-        sidecar={
-            "noise_std": {"alpha_rad": std["alpha"], "y3_ddot_m_s2": std["y3_ddot"], "Md_Nm": std["Md"]},
-            "start": "paper §5",
-        },
-    )
+#: the run-up record of these tests (make_trace: 0.07 mm unless given, 1 kHz from 1 ms)
+RUNUP = dict(rpm=RPM, start="paper §5")
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +38,7 @@ def model():
 def _clean(model, K, mu, clearance_mm=0.07):
     """Noise-free model channels (3, N) from the compiled residuals (measured = 0, σ = 1)."""
     zeros = {c: np.zeros(N) for c in ("alpha", "y3_ddot", "Md")}
-    tr = _trace(zeros, {"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0}, clearance_mm)
+    tr = make_trace(zeros, {"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0}, clearance_mm=clearance_mm, **RUNUP)
     d = RunupRecordModel(prepare(tr), model=model)
     r, _ = d.residuals_and_jacobian(L.from_physical(K, mu))
     return -r.reshape(3, N)
@@ -68,7 +55,7 @@ def _noisy(clean, seed, frac=(0.02, 0.02, 0.04)):
 def truth_trace(model):
     clean = _clean(model, K_TRUE, MU_TRUE)
     ch, std = _noisy(clean, seed=3)
-    return _trace(ch, std)
+    return make_trace(ch, std, **RUNUP)
 
 
 @pytest.mark.parametrize("optimizer", ["lm", "lbfgs"])
@@ -168,7 +155,7 @@ def test_covariance_linear_model_closed_form():
 def test_paper_mu_flagged_not_identifiable(model):
     clean = _clean(model, 1.0e9, 2.0)
     ch, std = _noisy(clean, seed=5)
-    tr = _trace(ch, std)
+    tr = make_trace(ch, std, **RUNUP)
     problem = runup_problem([tr], model=model)
     z = L.from_physical(1.0e9, 2.0)
     r, J = problem.evaluate(z)

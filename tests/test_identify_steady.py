@@ -12,6 +12,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import make_trace
 
 import tbsjax
 from tbsjax.identify import coords as L
@@ -21,7 +22,7 @@ from tbsjax.identify.fitting import _quasi_steady as FS
 from tbsjax.identify.models import SteadyRecord
 from tbsjax.identify.models import _periodic as S
 from tbsjax.identify.models import _statistics as ST
-from tbsjax.identify.records import MeasuredTrace, SensorChain, measure, prepare, read_trace
+from tbsjax.identify.records import SensorChain, measure, prepare, read_trace
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 TRUE_K, TRUE_MU = 2.0e9, 7.83e7
@@ -56,12 +57,8 @@ def test_profiled_information_is_the_schur_complement():
     np.testing.assert_allclose(U.profiled_information(Jt, np.zeros((50, 0))), Jt.T @ Jt)
 
 
-def _trace(t, channels, rpm=300.0, noise=None):
-    side = {"clearance_mm": 0.07, "rpm": rpm}
-    if noise:
-        side["noise_std"] = {tbsjax.io.column_name(c): s for c, s in noise.items()}
-    th = 0.3 + rpm * tbsjax.RPM * t
-    return MeasuredTrace(Path("mem.csv"), t, th, channels, 0.07, rpm, side)
+#: the in-memory quasi-steady records of these tests (make_trace; 0.07 mm, no "start")
+QS = dict(theta0=0.3, path="mem.csv")
 
 
 def test_cycle_spread_separates_repeating_from_rattling():
@@ -73,10 +70,14 @@ def test_cycle_spread_separates_repeating_from_rattling():
     t = 4.0 + np.arange(600) / 1000.0  # 3 cycles at 1 kHz
     clean = np.sin(w * t) + 0.3 * np.sin(3 * w * t)
     sd = 0.02
-    rep = ST.cycle_spread(_trace(t, {"alpha": clean + sd * rng.standard_normal(t.size)}), {"alpha": sd})
+    rep = ST.cycle_spread(
+        make_trace({"alpha": clean + sd * rng.standard_normal(t.size)}, t=t, rpm=rpm, **QS), {"alpha": sd}
+    )
     assert 0.85 < rep["alpha"] < 1.25
     rattle = clean + 0.2 * np.sin(2.3 * w * t)  # not T-periodic
-    rat = ST.cycle_spread(_trace(t, {"alpha": rattle + sd * rng.standard_normal(t.size)}), {"alpha": sd})
+    rat = ST.cycle_spread(
+        make_trace({"alpha": rattle + sd * rng.standard_normal(t.size)}, t=t, rpm=rpm, **QS), {"alpha": sd}
+    )
     assert rat["alpha"] > 3 * ST.REPEAT_SPREAD_MAX
 
 
@@ -91,11 +92,12 @@ def test_record_chain_matches_the_sensor_chain_on_a_periodic_signal():
     chain = SensorChain()
     dt = 1e-3
     t = 4.0 + dt * np.arange(int(2.5 * T / dt))  # the record: 2.5 cycles
-    tr = _trace(
-        t,
+    tr = make_trace(
         {"alpha": 0 * t, "y3_ddot": 0 * t, "Md": 0 * t},
+        {"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0},
+        t=t,
         rpm=rpm,
-        noise={"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0},
+        **QS,
     )
     tr.sidecar["sensors"] = chain.to_dict()
     rec = SteadyRecord(prepare(tr))
@@ -131,7 +133,7 @@ def test_record_chain_matches_the_sensor_chain_on_a_periodic_signal():
 
 def test_record_shorter_than_a_cycle_is_refused():
     t = 4.0 + np.arange(100) / 1000.0  # 0.1 s < 0.2 s at 300 rpm
-    tr = _trace(t, {"alpha": 0 * t}, noise={"alpha": 1.0})
+    tr = make_trace({"alpha": 0 * t}, {"alpha": 1.0}, t=t, rpm=300.0, **QS)
     with pytest.raises(tbsjax.InputError, match="less than one crank cycle"):
         SteadyRecord(prepare(tr))
 
@@ -195,7 +197,7 @@ def test_a_record_that_repeats_at_no_lag_is_fitted_by_statistics():
     t = 4.0 + np.arange(900) / 1000.0  # 4.5 cycles
     sd = 0.02
     x = np.sin(w * t) + 0.2 * np.sin(2.3 * w * t) + sd * rng.standard_normal(t.size)
-    tr = _trace(t, {"alpha": x}, rpm=rpm, noise={"alpha": sd})
+    tr = make_trace({"alpha": x}, {"alpha": sd}, t=t, rpm=rpm, **QS)
     N, first, worst = FS.repeat_period(tr, {"alpha": sd}, max_period=4)
     assert N == 0 and set(worst) == {1, 2, 3} and min(worst.values()) > ST.REPEAT_SPREAD_MAX
     m = FS.quasi_steady_problem([tr], max_period=4).methods()[0]
@@ -211,7 +213,7 @@ def test_a_record_that_repeats_every_two_revolutions_gets_period_two():
     t = 4.0 + np.arange(700) / 1000.0  # 3.5 cycles
     sd = 0.02
     x = np.sin(w * t) + 0.3 * np.sin(0.5 * w * t) + sd * rng.standard_normal(t.size)
-    tr = _trace(t, {"alpha": x}, rpm=rpm, noise={"alpha": sd})
+    tr = make_trace({"alpha": x}, {"alpha": sd}, t=t, rpm=rpm, **QS)
     N, first, worst = FS.repeat_period(tr, {"alpha": sd}, max_period=4)
     assert N == 2 and worst[1] > 3 * ST.REPEAT_SPREAD_MAX and worst[2] < 1.3
     rec = SteadyRecord(prepare(tr), period=2)

@@ -12,9 +12,11 @@ errors per method and the time ratio. Usage: python tools/identify_lm.py [--quic
 
 import glob
 import sys
-import time
+from pathlib import Path
 
+sys.path.append(str(Path(__file__).resolve().parents[1] / "benchmarks"))  # benchmarks/_timing.py
 import numpy as np
+from _timing import clock
 
 import tbsjax
 
@@ -86,9 +88,9 @@ def main():
         z0 = L.from_physical(fk * Kt, fm * mt)
         for name, fn in (("hand-written", handwritten_lm), ("optimistix", levenberg_marquardt)):
             before = dict(problem.evaluations)
-            t0 = time.perf_counter()
+            t0 = clock()
             z, r, J, c, it, _ = fn(problem, z0, window_s=window, max_iter=30)
-            dt = time.perf_counter() - t0
+            dt = clock() - t0
             tot[name] += dt
             K, mu = (float(v) for v in L.to_physical(z))
             nj = problem.evaluations["jacobian"] - before["jacobian"]

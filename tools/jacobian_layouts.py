@@ -27,12 +27,13 @@ plain revolutions, each a separate solve).
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
+sys.path.append(str(Path(__file__).resolve().parents[1] / "benchmarks"))  # benchmarks/_timing.py
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _timing import interleaved
 
 import tbsjax
 
@@ -40,18 +41,6 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 DEFAULT = [DATA / f"qs_070um_{r:03d}rpm.csv" for r in (75, 183, 300)]
 TRUE_K, TRUE_MU = 2.0e9, 7.83e7
 ROUNDS = 5
-
-
-def _fastest(fns: dict, rounds=ROUNDS) -> dict:
-    for f in fns.values():
-        f()
-    best = {k: np.inf for k in fns}
-    for _ in range(rounds):
-        for k, f in fns.items():
-            t = time.perf_counter()
-            f()
-            best[k] = min(best[k], time.perf_counter() - t)
-    return best
 
 
 def records(paths):
@@ -83,7 +72,7 @@ def records(paths):
                 return out
 
             e = np.eye(2) * h
-            t = _fastest(
+            t = interleaved(
                 {
                     "r": lambda: m.residuals(z),
                     "rJ": lambda: m.residuals_and_jacobian(z),
@@ -93,7 +82,8 @@ def records(paths):
                     ),
                     "fwd": lambda: (m.residuals(z), fd([e[0], e[1]])),
                     "ctr": lambda: fd([e[0], -e[0], e[1], -e[1]]),
-                }
+                },
+                reps=ROUNDS,
             )
             print(
                 f"{m.record.label:40s} {t['r']:7.3f} {t['rJ']:7.3f} {t['rJ'] / t['r']:6.2f} "
@@ -135,7 +125,7 @@ def params():
                 outs.append(plain(p.replace(**{nm: getattr(p, nm) * (1 + 1e-6)}), y0))
             return jax.block_until_ready(outs)
 
-        t = _fastest({"sens": lambda: jax.block_until_ready(sens(p, y0)), "fd": fdiff}, rounds=3)
+        t = interleaved({"sens": lambda: jax.block_until_ready(sens(p, y0)), "fd": fdiff}, reps=3)
         print(f"{m:3d} {t['sens']:16.3f} {t['fd']:13.3f} {t['fd'] / t['sens']:10.2f}")
 
 

@@ -22,9 +22,11 @@ import json
 import os
 import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+sys.path.append(str(Path(__file__).resolve().parents[1] / "benchmarks"))  # benchmarks/_timing.py
+from _timing import clock
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -425,7 +427,7 @@ def run_tests(selection, marker: str, timeout: float):
         marker,
         *selection,
     ]
-    t0 = time.perf_counter()
+    t0 = clock()
     try:
         proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
         lines = (proc.stdout + proc.stderr).strip().splitlines()
@@ -436,7 +438,7 @@ def run_tests(selection, marker: str, timeout: float):
         ]
     except subprocess.TimeoutExpired:
         rc, tail, failed = "timeout", ["timeout"], []
-    return rc, time.perf_counter() - t0, (tail[0] if tail else ""), (failed[0] if failed else "")
+    return rc, clock() - t0, (tail[0] if tail else ""), (failed[0] if failed else "")
 
 
 def verdict(rc) -> str:
@@ -488,7 +490,7 @@ def main(argv=None) -> int:
             if rc != 0:
                 raise SystemExit("baseline selection fails on unmutated code: fix that first")
     results = []
-    t_all = time.perf_counter()
+    t_all = clock()
     for m in mutants:
         original = apply(m)
         try:
@@ -522,7 +524,7 @@ def main(argv=None) -> int:
         f"\n{killed}/{len(results)} killed ({by_default} by the default run, "
         f"{100 * by_default / len(results):.0f}%); survivors: "
         f"{', '.join(r['name'] for r in results if r['verdict'] == 'survived') or 'none'}; "
-        f"{time.perf_counter() - t_all:.0f} s"
+        f"{clock() - t_all:.0f} s"
     )
     print("git diff of the mutated files after restoring: " + (diff or "clean"))
     if args.json:

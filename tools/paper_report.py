@@ -13,9 +13,12 @@ CPU; a batch wins where a step of B members costs about one member's (accelerato
 from __future__ import annotations
 
 import argparse
-import time
+import sys
+from pathlib import Path
 
+sys.path.append(str(Path(__file__).resolve().parents[1] / "benchmarks"))  # benchmarks/_timing.py
 import jax
+from _timing import clock
 
 import tbsjax  # noqa: E402
 
@@ -38,9 +41,9 @@ def main():
     for batched in (False, True):
         # compile (and warm) first, then time a second call
         R.solve_batch(params, a.cycles, labels, samples=a.samples, batched=batched)
-        t = time.perf_counter()
+        t = clock()
         res = R.solve_batch(params, a.cycles, labels, samples=a.samples, batched=batched)
-        out[batched] = (time.perf_counter() - t, [c.steps for c in res], res)
+        out[batched] = (clock() - t, [c.steps for c in res], res)
     (t_loop, steps, loop_res), (t_vmap, _, vmap_res) = out[False], out[True]
     print(f"steps per member: {steps}  (sum {sum(steps)}, B x max {len(steps) * max(steps)})")
     print(f"loop  {t_loop:7.2f} s  ({1e6 * t_loop / sum(steps):.1f} us per member-step)")

@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import sys
 import tempfile
-import time
 from collections import defaultdict
 from pathlib import Path
 
+sys.path.append(str(Path(__file__).resolve().parents[1] / "benchmarks"))  # benchmarks/_timing.py
 import jax
+from _timing import clock
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 DEFAULT = [str(DATA / f"qs_070um_{r:03d}rpm.csv") for r in (75, 183, 300)]
@@ -39,19 +40,19 @@ def _timed(owner, attr, label):
         return
 
     def wrapper(*a, **k):
-        t = time.perf_counter()
+        t = clock()
         try:
             return fn(*a, **k)
         finally:
-            WALL[label] += time.perf_counter() - t
+            WALL[label] += clock() - t
             CALLS[label] += 1
-            EACH[label].append(time.perf_counter() - t)
+            EACH[label].append(clock() - t)
 
     setattr(owner, attr, wrapper)
 
 
 def main(argv):
-    t_start = time.perf_counter()
+    t_start = clock()
     import tbsjax
 
     tbsjax.configure()
@@ -64,7 +65,7 @@ def main(argv):
     from tbsjax.identify.models import _periodic as steady
     from tbsjax.identify.models import _protocol as problem
 
-    WALL["import tbsjax, tbsjax.identify"] = time.perf_counter() - t_start
+    WALL["import tbsjax, tbsjax.identify"] = clock() - t_start
     stages = [
         (fitting, "fit", "fit (all of it)"),
         (fit_steady, "screen_records", "  screen records"),
@@ -101,10 +102,10 @@ def main(argv):
     fit_steady.quasi_steady_problem = keep
     paths = [a for a in argv if not a.startswith("--")] or DEFAULT
     with tempfile.TemporaryDirectory() as d:
-        t = time.perf_counter()
+        t = clock()
         cli.main(["fit", *paths, "--json", f"{d}/r.json", "--plot", f"{d}/f.png", "--quiet"])
-        WALL["identify fit (the command)"] = time.perf_counter() - t
-    WALL["process total"] = time.perf_counter() - t_start
+        WALL["identify fit (the command)"] = clock() - t
+    WALL["process total"] = clock() - t_start
     print(f"\n{'stage':44s} {'wall s':>8s} {'calls':>6s}")
     for label in ["import tbsjax, tbsjax.identify", "identify fit (the command)"] + [s[2] for s in stages]:
         if label in WALL:

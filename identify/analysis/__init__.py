@@ -1,7 +1,10 @@
-"""Analysis of a fit: Gauss–Newton covariance and identifiability, the error
-budget every reported interval goes through (:func:`assess`: the solver's own error,
-the statistics rule, information shares per record), profile likelihood, and
-experiment design. Uses records, models and fitting."""
+"""Analysis of a fit: covariance, identifiability, the error budget, profiles and design.
+
+Gauss–Newton covariance and identifiability, the error budget every reported interval
+goes through ([`assess`][identify.assess]: the solver's own error, the statistics rule,
+information shares per record), profile likelihood, and experiment design. Uses
+records, models and fitting.
+"""
 
 from ._assess import assess as assess
 from ._design import Condition as Condition

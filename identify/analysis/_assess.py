@@ -61,9 +61,11 @@ STATISTICS_SHARE_MAX = 0.01
 
 
 def tightened(model: RecordModel, factor: float = TIGHTER) -> tuple[RecordModel | None, float]:
-    """The same record model with its solver `factor` × tighter, and the fit's rtol
-    (:meth:`RecordModel.tightened`; None for cycle statistics, flagged by
-    :func:`flag_statistics` instead)."""
+    """The same record model with its solver `factor` × tighter, and the fit's rtol.
+
+    See [`RecordModel.tightened`][identify.RecordModel.tightened]; None for cycle
+    statistics, flagged by `flag_statistics` instead.
+    """
     return model.tightened(factor), model.solver_rtol
 
 
@@ -96,8 +98,10 @@ class SolverError:
 
 
 def solver_shift(J: np.ndarray, dr: np.ndarray) -> np.ndarray:
-    """δz = −(JᵀJ)⁻¹Jᵀ Δr (P,): the Gauss–Newton shift of z for a change Δr (R,) of the
-    weighted residuals, J (R, P)."""
+    """δz = −(JᵀJ)⁻¹Jᵀ Δr (P,): the Gauss–Newton shift of z for a change Δr of the residuals.
+
+    Δr (R,) is the change of the weighted residuals, J (R, P) their Jacobian.
+    """
     return -np.linalg.lstsq(J, dr, rcond=None)[0]
 
 
@@ -160,10 +164,13 @@ def _used_blocks(problem: Problem) -> list[tuple[int, int]]:
 
 
 def widen(unc: Uncertainty, err: SolverError) -> Uncertainty:
-    """Fold the solver error into unc (in place): each parameter gets
-    ``solver_error_rel`` and, where the error exceeds SHIFT_NOTICE of its sd, an interval
+    """Fold the solver error into unc (in place).
+
+    Each parameter gets ``solver_error_rel`` and, where the error exceeds SHIFT_NOTICE
+    of its sd, an interval
     widened in quadrature and the reason (``widened``). Nothing is set when no record
-    could be re-solved (all cycle statistics): their parameters are flagged instead."""
+    could be re-solved (all cycle statistics): their parameters are flagged instead.
+    """
     if not math.isfinite(err.rtol_fit):
         return unc
     e_log = err.error_log
@@ -215,8 +222,11 @@ def information_shares(problem: Problem, J: np.ndarray) -> list[dict]:
 
 
 def flag_statistics(unc: Uncertainty, shares: list[dict]) -> Uncertainty:
-    """Flag not identifiable (in place) each parameter drawing more than
-    STATISTICS_SHARE_MAX of its information from records fitted by cycle statistics."""
+    """Flag not identifiable (in place) each parameter informed mostly by cycle statistics.
+
+    Mostly: more than STATISTICS_SHARE_MAX of its information comes from records fitted
+    by cycle statistics.
+    """
     for name, est in (("K", unc.K), ("mu", unc.mu)):
         s = sum(d[name] for d in shares if d["method"] == "statistics" and math.isfinite(d[name]))
         if s > STATISTICS_SHARE_MAX:
@@ -233,9 +243,11 @@ def flag_statistics(unc: Uncertainty, shares: list[dict]) -> Uncertainty:
 
 
 def assess(result, *, budget: bool = True) -> Uncertainty:
-    """The analysis a fit is reported with: intervals and identifiability
-    (identify.analysis.analyse, with the words of insensitivity_reasons), the
-    statistics rule, the information shares and the solver's error budget.
+    """The analysis a fit is reported with.
+
+    Intervals and identifiability (identify.analysis.analyse, with the words of
+    insensitivity_reasons), the statistics rule, the information shares and the
+    solver's error budget.
 
     Args:
         result: an identify.fitting.FitResult.

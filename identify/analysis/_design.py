@@ -77,8 +77,11 @@ class Condition:
 
 
 def virtual_trace(cond: Condition, chain: SensorChain = SensorChain()) -> MeasuredTrace:
-    """A record of `cond` with every sample present (values 0: the Jacobian does not
-    depend on them) and unit noise (rescaled by :func:`condition_information`)."""
+    """A record of `cond` with every sample present and unit noise.
+
+    Its values are 0 (the Jacobian does not depend on them) and its noise is rescaled by
+    `condition_information`.
+    """
     omega = cond.rpm * tbsjax.RPM
     n = int(round(cond.cycles * 2.0 * math.pi / omega * cond.sample_rate_hz)) + 1
     t = np.arange(n) / cond.sample_rate_hz
@@ -100,8 +103,10 @@ def virtual_trace(cond: Condition, chain: SensorChain = SensorChain()) -> Measur
 
 
 def _information(J: np.ndarray, free: FreeSet | None) -> np.ndarray:
-    """(2, 2) information of (ln K, ln μ) from a record's J in its model z, per-record
-    parameters profiled out."""
+    """(2, 2) information of (ln K, ln μ) from a record's J in its model z.
+
+    The per-record parameters are profiled out.
+    """
     A_inv = np.linalg.inv(C.LOG_JACOBIAN)
     J_log = J[:, :2] @ A_inv  # columns ∂r/∂ln K, ∂r/∂ln μ
     P = profiled_jacobian(J_log, J[:, 2:]) if J.shape[1] > 2 else J_log
@@ -169,8 +174,24 @@ def _criterion(F: np.ndarray, kind: str) -> float:
 
 
 def greedy(infos: list, k: int, kind: str = "D", have: np.ndarray | None = None) -> list[int]:
-    """Indices of k conditions chosen one by one, each the one that most improves the
-    criterion of the set with those chosen before it (and `have`)."""
+    """Indices of k conditions chosen one by one, each improving the criterion the most.
+
+    Each is the one that most improves the criterion of the set with those chosen before
+    it (and `have`).
+
+    Args:
+        infos: per candidate condition, its (2, 2) information of (ln K, ln μ), or None
+            for a condition whose model failed (never chosen).
+        k: how many to choose (fewer when fewer are usable).
+        kind: the criterion: "D" (minimise −ln det F) or "A" (minimise trace F⁻¹).
+        have: (2, 2) the information the records already in hand carry (None: none).
+
+    Returns:
+        list[int]: indices into `infos`, in the order chosen.
+
+    Raises:
+        InputError: a criterion other than D or A.
+    """
     if kind not in ("D", "A"):
         raise InputError(f"criterion: must be D or A, got {kind!r}")
     base = np.zeros((2, 2)) if have is None else np.asarray(have, float)
@@ -192,7 +213,7 @@ def greedy(infos: list, k: int, kind: str = "D", have: np.ndarray | None = None)
 
 @dataclass
 class Design:
-    """The outcome of :func:`design`.
+    """The outcome of `design`.
 
     Attributes:
         guess: (K, μ) the information is computed at.
@@ -242,6 +263,12 @@ def design(
         have: records one has (their information is added before choosing).
         noise_fraction: {channel: σ / range} (default NOISE_FRACTION).
         threads: conditions at once (identify.models.map_records).
+
+    Returns:
+        Design: every condition's predicted intervals and the best k by each criterion.
+
+    Raises:
+        InputError: a bad K or μ, no candidate, or k outside [1, len(conditions)].
     """
     tbsjax.Params.from_rig(K=K, mu=mu)  # validates (InputError names the field)
     if not conditions:

@@ -155,6 +155,9 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
         max_iter: LM iterations per point.
         progress: a progress callback or None.
 
+    Returns:
+        Profile: the profile's points and its 95% interval beside the Gauss–Newton one.
+
     Raises:
         InputError: a name the fit does not have.
     """

@@ -72,7 +72,7 @@ class ParameterEstimate:
         name: "K" or "mu".
         estimate: SI (N/m^1.5, N·s/m²).
         ci95: the 95% interval, symmetric in the log.
-        identifiable: False when a rule of :func:`analyse` flags it.
+        identifiable: False when a rule of `analyse` flags it.
         reason: why not (empty when identifiable).
         sd_log: standard deviation of ln(parameter) (with the solver's error once
             identify.analysis.widen folded it in).
@@ -113,7 +113,7 @@ class ParameterEstimate:
 
 @dataclass
 class Uncertainty:
-    """The analysis of a fit at its optimum (:func:`analyse`).
+    """The analysis of a fit at its optimum (`analyse`).
 
     Attributes:
         K: the stiffness estimate.
@@ -199,14 +199,13 @@ def covariance(J: np.ndarray, r: np.ndarray, n_params: int | None = None):
 
 
 def analyse(z, J, r, n_params: int | None = None) -> Uncertainty:
-    """Intervals and identifiability of K and μ at an optimum (the rules of the module
-    docstring).
+    """Intervals and identifiability of K and μ at an optimum (the rules of the module docstring).
 
     Args:
         z: (2,) fit coordinates at the optimum, or a fit's (P,) θ with per-record
             parameters after them (identify.models): their columns of J are profiled out
-            (:func:`profiled_jacobian`), so K's and μ's intervals are the marginal ones
-            (their own estimates: :func:`analyse_free`).
+            (`profiled_jacobian`), so K's and μ's intervals are the marginal ones
+            (their own estimates: `analyse_free`).
         J: (R, 2) or (R, P) weighted Jacobian there (rows that carry weight).
         r: (R,) weighted residuals there.
         n_params: parameters fitted (χ²'s degrees of freedom; None: J's columns).
@@ -290,9 +289,12 @@ def profiled_information(J_theta: np.ndarray, J_states: np.ndarray) -> np.ndarra
 
 
 def profiled_jacobian(J_theta: np.ndarray, J_states: np.ndarray) -> np.ndarray:
-    """The part of J_θ (R, p) orthogonal to the columns of J_s (R, q): its Gram matrix is
-    the information on θ with s profiled out (:func:`profiled_information`), so the
-    analysis of θ alone (:func:`analyse`) on it gives θ's marginal intervals."""
+    """The part of J_θ (R, p) orthogonal to the columns of J_s (R, q).
+
+    Its Gram matrix is the information on θ with s profiled out
+    (`profiled_information`), so the analysis of θ alone (`analyse`) on it gives θ's
+    marginal intervals.
+    """
     J_theta = np.asarray(J_theta, float)
     J_states = np.asarray(J_states, float)
     if J_states.size == 0:
@@ -309,8 +311,7 @@ MAX_RATIO_FOR_WORDS = 3.0
 
 
 def insensitivity_reasons(problem, J: np.ndarray, unc: Uncertainty) -> dict:
-    """Words for a parameter that is not identifiable: which records carry (almost) no
-    information on it.
+    """Words for a parameter that is not identifiable: which records carry (almost) no information on it.
 
     Args:
         problem: the fitted identify.models.Problem (its models in order).
@@ -392,9 +393,10 @@ class LocalEstimate:
 
 
 def analyse_free(problem, theta, J: np.ndarray, r: np.ndarray) -> Uncertainty:
-    """:func:`analyse` of a fit whose θ carries per-record parameters (identify.models):
+    """`analyse` of a fit whose θ carries per-record parameters (identify.models).
+
     K's and μ's intervals with those profiled out (the Schur complement of the
-    information, :func:`profiled_jacobian`: their marginal intervals), each per-record
+    information, `profiled_jacobian`: their marginal intervals), each per-record
     parameter's from the full covariance, and the correlation matrix with the pairs that
     are confounded in words.
 
@@ -403,6 +405,10 @@ def analyse_free(problem, theta, J: np.ndarray, r: np.ndarray) -> Uncertainty:
         theta: (P,) the optimum.
         J: (R, P) weighted Jacobian there (rows that carry weight).
         r: (R,) weighted residuals there.
+
+    Returns:
+        Uncertainty: K's and μ's marginal intervals, each per-record parameter's and the
+        correlations.
     """
     theta = np.asarray(theta, float)
     P = theta.size

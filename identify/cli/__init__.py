@@ -1,5 +1,7 @@
 """The `identify` command line and how a fit is presented (JSON, table, plot).
-The top layer: uses every other identify layer's face."""
+
+The top layer: uses every other identify layer's face.
+"""
 
 from ._main import main as main
 from ._report import common_truth as common_truth

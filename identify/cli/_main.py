@@ -1,8 +1,12 @@
-"""The `identify` command line: `identify fit TRACES...` (through :func:`identify.fit`),
-`identify design` (which record to take next, :mod:`identify.analysis`) and `identify synth`.
+"""The `identify` command line: fit, design, synth and inspect.
+
+`identify fit TRACES...` (through :func:`identify.fit`), `identify design` (which record to
+take next, :mod:`identify.analysis`), `identify synth` and `identify inspect` (what the
+reader understood of each record).
 
 Bad input prints one line ``identify: error: ...`` and exits with status 2 (no
-traceback, no partial output files)."""
+traceback, no partial output files).
+"""
 
 from __future__ import annotations
 
@@ -69,8 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument(
         "traces",
         nargs="+",
-        help="trace CSV files (globs are expanded), each with a "
-        "same-stem .json sidecar holding at least clearance_mm and rpm",
+        help="record files (globs are expanded): our CSV, or a rig's TDMS, MDF, MATLAB, HDF5 or CSV "
+        "file (docs/identify.md), each with a same-stem .json sidecar holding at least clearance_mm and rpm",
     )
     f.add_argument("--json", dest="json_out", default=None, help="write the result as JSON here")
     f.add_argument(
@@ -205,6 +209,21 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--json", dest="json_out", default=None, help="write the design as JSON here")
     d.add_argument("--plot", default=None, help="write a PNG heat map of the predicted intervals")
     d.set_defaults(_run=run_design)
+
+    i = sub.add_parser(
+        "inspect",
+        help="what the reader understood of each record (the first command on a new file)",
+        description="Read each record (our CSV, or a rig's TDMS, MDF, MATLAB, HDF5 or CSV file "
+        "with a sidecar 'channels' block) and print, per record: its source channels -> observables "
+        "with units, samples, sample rate, duration, revolutions, the measured speed against the "
+        "sidecar's, a noise estimate per channel and the faults found and repaired. No fit.",
+    )
+    i.add_argument(
+        "records", nargs="+", help="record files (globs are expanded), each with a same-stem .json sidecar"
+    )
+    i.add_argument("--json", dest="json_out", default=None, help="write the inspection as JSON here")
+    i.add_argument("--plot", default=None, help="write a PNG: the raw channels over crank angle")
+    i.set_defaults(_run=run_inspect)
     return parser
 
 
@@ -224,8 +243,11 @@ def expand(patterns) -> list[Path]:
 
 
 def _check_outputs(*outputs) -> None:
-    """Refuse, before any work, an output (flag, path or None, suffix) with the wrong
-    suffix or in a folder that cannot be written."""
+    """Refuse, before any work, an output with the wrong suffix or an unwritable folder.
+
+    Args:
+        *outputs: (flag, path or None, suffix) of each output.
+    """
     from tbsjax.io import check_writable
 
     for name, path, suffix in outputs:
@@ -311,6 +333,31 @@ def run_fit(args) -> int:
     return 0
 
 
+def run_inspect(args) -> int:
+    """`identify inspect`: read each record, print what was understood, write JSON/PNG.
+
+    Args:
+        args: the parsed arguments.
+
+    Returns:
+        0 (bad input raises InputError: exit 2, nothing written).
+    """
+    from ..records import describe, read_trace
+    from ._inspect import inspect_table, plot_inspect
+
+    _check_outputs(("--json", args.json_out, ".json"), ("--plot", args.plot, ".png"))
+    traces = [read_trace(p) for p in expand(args.records)]
+    records = [describe(t) for t in traces]
+    print(inspect_table(records))
+    _write_outputs(
+        {
+            args.json_out: lambda p: p.write_text(json.dumps({"records": records}, indent=2) + "\n"),
+            args.plot: lambda p: plot_inspect(traces, records, p),
+        }
+    )
+    return 0
+
+
 def run_synth(args) -> int:
     from tbsjax.io import check_writable
 
@@ -363,9 +410,11 @@ def run_synth(args) -> int:
 
 
 def _values(flag: str, specs, default) -> list[float]:
-    """The values of a repeatable condition flag: each occurrence a number, a list or a
-    range (tbsjax.sweeps.parse_values, the sweep's own grammar), all positive and finite;
-    `default` (a spec) when the flag is not given."""
+    """The values of a repeatable condition flag, all positive and finite.
+
+    Each occurrence is a number, a list or a range (tbsjax.sweeps.parse_values, the
+    sweep's own grammar); `default` (a spec) when the flag is not given.
+    """
     out: list[float] = []
     for spec in specs or [default]:
         values = parse_values(flag, spec)
@@ -415,7 +464,14 @@ def run_design(args) -> int:
 
 
 def main(argv=None) -> int:
-    """Run the `identify` command line; returns the exit status (2: bad input)."""
+    """Run the `identify` command line.
+
+    Args:
+        argv: the arguments (default ``sys.argv[1:]``).
+
+    Returns:
+        The exit status (2: bad input).
+    """
     return run_cli(build_parser(), argv, prog="identify")
 
 

@@ -17,12 +17,21 @@ __all__ = [
     "plot_fit",
     "plot_profiles",
     "result_dict",
+    "source_line",
+    "source_text",
     "table",
 ]
 
 
 def common_truth(traces):
-    """The truth {K, mu} if every trace's sidecar states the same one, else None."""
+    """The truth {K, mu} if every trace's sidecar states the same one, else None.
+
+    Args:
+        traces: MeasuredTraces.
+
+    Returns:
+        {"K", "mu"} or None.
+    """
     truths = [t.truth for t in traces]
     if not truths or any(t is None for t in truths):
         return None
@@ -36,8 +45,20 @@ def common_truth(traces):
 
 
 def load_truthful_campaign(files=None, pattern="data/rig_*.csv"):
-    """(traces, K_true, mu_true) of the synthetic traces `files` (default: the shipped
-    stand-ins); for benchmarks, which need a stated common truth to score against."""
+    """(traces, K_true, mu_true) of the synthetic traces `files`.
+
+    For benchmarks, which need a stated common truth to score against.
+
+    Args:
+        files: the record files (None: those `pattern` matches).
+        pattern: a glob (default: the shipped run-up stand-ins).
+
+    Returns:
+        (traces, K_true, mu_true).
+
+    Raises:
+        ValueError: the sidecars do not state one common truth.
+    """
     import glob
 
     from ..records import read_trace
@@ -50,13 +71,54 @@ def load_truthful_campaign(files=None, pattern="data/rig_*.csv"):
 
 
 def offset_starts(K_true, mu_true, *, physics_start, factors=(0.1, 10.0)):
-    """The benchmarks' start set: the physics start and the corners K·f × μ·f for f in
-    `factors` (10× too low / too high in each parameter). [(label, (K, μ))]"""
+    """The benchmarks' start set: [(label, (K, μ))].
+
+    The physics start and the corners K·f × μ·f for f in `factors` (10× too low / too
+    high in each parameter).
+
+    Args:
+        K_true: the true K, N/m^1.5.
+        mu_true: the true μ, N·s/m².
+        physics_start: (K, μ) of the physics start.
+        factors: the corners' factors.
+
+    Returns:
+        [(label, (K, μ))].
+    """
     starts = [("physics (Hertz, e=0.9)", physics_start)]
     for fk in factors:
         for fm in factors:
             starts.append((f"K×{fk:g}, μ×{fm:g}", (K_true * fk, mu_true * fm)))
     return starts
+
+
+def source_text(source: dict) -> str:
+    """A record's source channels in words: ``theta1 'Crank angle' [deg], ...; t: ...``.
+
+    Args:
+        source: MeasuredTrace.source (its ``channels`` and ``time``).
+
+    Returns:
+        The text (empty for a record without a source).
+    """
+    chans = source.get("channels", {})
+    parts = [f"{o} {d['name']!r} [{d['unit']}]" for o, d in chans.items() if d.get("name")]
+    if "t" in chans and not chans["t"].get("name") and source.get("time"):
+        parts.append(f"t from {source['time']}")
+    return ", ".join(parts)
+
+
+def source_line(trace) -> str:
+    """The table's line naming a record's file, its format and its channels.
+
+    Args:
+        trace: the MeasuredTrace.
+
+    Returns:
+        ``record <file> (<format>): <source_text>``.
+    """
+    src = trace.source or {}
+    return f"record {trace.path} ({src.get('format', 'CSV')}): {source_text(src)}"
 
 
 def result_dict(result, unc, traces) -> dict:
@@ -99,6 +161,8 @@ def result_dict(result, unc, traces) -> dict:
                 "samples": t.n,
                 "channels": list(t.present),
                 "sensors": "declared" if t.sidecar.get("sensors") else "ideal (no sensors block)",
+                "format": (t.source or {}).get("format", "CSV"),
+                "source": t.source or {},
             }
             for t in traces
         ],
@@ -111,9 +175,11 @@ def result_dict(result, unc, traces) -> dict:
 
 
 def _free_dict(unc, traces) -> dict:
-    """The per-record parameters (``"r0@<record stem>"``, SI), the correlation matrix of
-    all fitted parameters and the confounded pairs in words; empty when K and μ alone
-    were fitted."""
+    """The per-record parameters, the correlation matrix and the confounded pairs.
+
+    The parameters are named ``"r0@<record stem>"`` (SI), the confounded pairs in words;
+    empty when K and μ alone were fitted.
+    """
     if not unc.local:
         return {}
     truths = {}
@@ -147,8 +213,17 @@ def _digits(estimate, ci95) -> int:
 
 
 def table(out: dict) -> str:
-    """The printed result: estimates, 95% intervals, truth, identifiability, the reasons,
-    the rejected samples and the fit's figures, from a :func:`result_dict`."""
+    """The printed result, from a :func:`result_dict`.
+
+    Estimates, 95% intervals, truth, identifiability, the reasons, the records' sources,
+    the rejected samples and the fit's figures.
+
+    Args:
+        out: a :func:`result_dict`.
+
+    Returns:
+        The table's text.
+    """
     rows = [("parameter", "estimate", "95% interval", "truth", "identifiable")]
 
     def row(label, d, g, k=1.0):
@@ -198,6 +273,9 @@ def table(out: dict) -> str:
             f"[{glo:.6g}, {ghi:.6g}]; {len(p['values'])} points, jitter {p['jitter']:.2g} in ½χ² "
             f"(threshold {p['threshold']:.3g}), {p['evaluations']} evaluations in {p['seconds']:.0f} s"
         )
+    for tr in out.get("traces", []):
+        if tr.get("source"):
+            lines.append(f"record {tr['file']} ({tr['format']}): {source_text(tr['source'])}")
     for f in out.get("faults", []):
         line = _fault_line(f)
         if line:
@@ -245,16 +323,20 @@ def _fault_line(f: dict) -> str | None:
 
 
 def fitted_channels(result):
-    """[(trace, fitted (3, N) or None)] at the optimum: each record model's prediction
-    (identify.models.RecordModel.prediction; None for cycle statistics, which have no
-    pointwise model). Masked samples are NaN."""
+    """[(trace, fitted (3, N) or None)] at the optimum: each record model's prediction.
+
+    identify.models.RecordModel.prediction; None for cycle statistics, which have no
+    pointwise model. Masked samples are NaN.
+    """
     problem = result.problem
     return [(m.record.trace, m.prediction(np.asarray(result.z))) for m in problem.models]
 
 
 def plot_fit(result, traces, path):
-    """Measured vs fitted α, ÿ3, M_d per record (columns) and the loss history; writes a
-    PNG to path."""
+    """Measured vs fitted α, ÿ3, M_d per record (columns) and the loss history.
+
+    Writes a PNG to path.
+    """
     from tbsjax.io import subplots
 
     pairs = fitted_channels(result)
@@ -304,8 +386,10 @@ def plot_fit(result, traces, path):
 
 
 def plot_profiles(profiles: list[dict], path) -> None:
-    """A PNG of profile likelihoods: Δ½χ² against each parameter, with the threshold, the
-    parabola's 95 % interval and the Gauss–Newton one."""
+    """A PNG of profile likelihoods: Δ½χ² against each parameter.
+
+    With the threshold, the parabola's 95 % interval and the Gauss–Newton one.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -337,8 +421,10 @@ def plot_profiles(profiles: list[dict], path) -> None:
 
 
 def design_table(out: dict) -> str:
-    """The printed design: each condition's predicted relative 95 % half-widths, then the
-    D- and A-optimal choices."""
+    """The printed design: each condition's predicted relative 95 % half-widths.
+
+    Then the D- and A-optimal choices.
+    """
     g = out["guess"]
     lines = [f"predicted 95% intervals (relative half-width) at K = {g['K']:.4g}, mu = {g['mu']:.4g}:"]
     lines.append(f"{'clearance mm':>12}  {'rpm':>7}  {'cycles':>6}  {'K':>9}  {'mu':>9}")
@@ -364,8 +450,10 @@ def design_table(out: dict) -> str:
 
 
 def plot_design(out: dict, path) -> None:
-    """A PNG heat map per parameter: the predicted relative 95 % half-width over clearance
-    × speed (log colour scale; excluded conditions blank)."""
+    """A PNG heat map per parameter: the predicted relative 95 % half-width.
+
+    Over clearance × speed (log colour scale; excluded conditions blank).
+    """
     import matplotlib
 
     matplotlib.use("Agg")

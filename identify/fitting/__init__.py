@@ -1,7 +1,10 @@
-"""Fitting: where a fit starts (the physics start, the lattice), the minimisers
-(optimistix Levenberg–Marquardt, optax L-BFGS), the two strategies (run-up records by
-growing windows, quasi-steady records by a start scan and LM) and the one entry point
-:func:`fit`. Uses records and models."""
+"""Fitting: where a fit starts, the minimisers, the two strategies and the one entry point.
+
+Where a fit starts (the physics start, the lattice), the minimisers (optimistix
+Levenberg–Marquardt, optax L-BFGS), the two strategies (run-up records by growing
+windows, quasi-steady records by a start scan and LM) and the one entry point
+[`fit`][identify.fit]. Uses records and models.
+"""
 
 from ._fit import FitResult as FitResult
 from ._fit import fit as fit

@@ -1,10 +1,9 @@
-"""The one fit entry point: :func:`fit` chooses the model by the records' kind, and
-its result.
+"""The one fit entry point, and its result: [`fit`][identify.fit] chooses the model by the records' kind.
 
 A record from a known start (its sidecar has ``start``) is a **run-up**: fitted by the
-growing-window strategy of :mod:`identify.fitting` on the run-up model. A record of
+growing-window strategy of `identify.fitting` on the run-up model. A record of
 the settled motion from an unknown state is **quasi-steady**: fitted by the strategy of
-:mod:`identify.fitting` on its periodic orbit, or the statistics of its cycles when
+`identify.fitting` on its periodic orbit, or the statistics of its cycles when
 it does not repeat. One fit shares one (K, μ); records of both kinds in one fit are
 refused (their strategies differ). Options that apply to one kind only are refused for
 the other, with a one-line message.
@@ -58,7 +57,7 @@ class StageRecord:
 
 @dataclass(kw_only=True)
 class FitResult:
-    """Outcome of :func:`fit` (SI units). Built by keyword only.
+    """Outcome of [`fit`][identify.fit] (SI units). Built by keyword only.
 
     Attributes:
         z: (2,) fit coordinates at the optimum (identify.coords).
@@ -148,9 +147,9 @@ def fit(
         progress: a progress callback (identify.fitting.text_progress) or None.
         noise_std: {channel: σ} overriding the sidecars'.
         screen: screen each record for rig faults first (identify.records.screen).
-        **options: options of the kind's strategy (:func:`identify.fitting.fit_runup`:
+        **options: options of the kind's strategy (`identify.fitting.fit_runup`:
             windows_s, lattice, n_refine, model, reject_outliers, max_rejection_passes;
-            :func:`identify.fitting.fit_quasi_steady`: cfg, force_method, problem,
+            `identify.fitting.fit_quasi_steady`: cfg, force_method, problem,
             scan_start, reject_outliers, max_rejection_passes).
 
     Returns:

@@ -1,6 +1,7 @@
 """Minimisers of ½‖r(z)‖² for the fit loop: optimistix Levenberg–Marquardt and optax L-BFGS.
-(One module: the two optimizers and the host objective both reach through one
-handle registry; apart, each would import the other's half.)
+
+One module: the two optimizers and the host objective both reach through one handle
+registry; apart, each would import the other's half.
 
 Both take a *problem* with ``evaluate(z, window_s) -> (r, J)`` (weighted residuals and
 their forward-mode Jacobian, numpy) and return ``(z, r, J, cost, iterations, converged)``
@@ -10,7 +11,7 @@ jitted once per residual length and reaches the problem through ``jax.pure_callb
 
 **Which objective a compiled step calls.** The callback is a module function; the
 objective it evaluates is looked up by an integer *handle* that is a traced argument of
-the step (:class:`HostObjective` registers itself under a fresh handle and removes
+the step (`HostObjective` registers itself under a fresh handle and removes
 itself when closed). So two fits in one process, or in two threads, each reach their
 own objective through the same compiled step; no class-level "active" slot is shared.
 (A closure per fit would also work, but would recompile the step for every fit.)
@@ -60,7 +61,7 @@ __all__ = [
     "text_progress",
 ]
 
-#: optimizers of :func:`identify.fit` (``optimizer=``)
+#: optimizers of [`identify.fit`][identify.fit] (``optimizer=``)
 OPTIMIZERS = ("lbfgs", "lm")
 DEFAULT_OPTIMIZER = "lbfgs"
 #: L-BFGS memory (pairs) and trials per zoom line search. Each trial costs one residual +
@@ -73,13 +74,23 @@ OUTSIDE = 1.0e6
 
 
 def cost(r) -> float:
-    """½‖r‖², or inf if any residual is not finite."""
+    """½‖r‖², or inf if any residual is not finite.
+
+    Args:
+        r: (R,) weighted residuals.
+
+    Returns:
+        float: ½ rᵀr, or inf.
+    """
     return 0.5 * float(np.dot(r, r)) if np.all(np.isfinite(r)) else math.inf
 
 
 def gauss_newton_decrement(r, J) -> float:
-    """½ gᵀ(JᵀJ)⁻¹g with g = Jᵀr: the Gauss–Newton estimate of how far ½‖r‖² is above the
-    minimum of its local linearisation (the decrease one exact GN step would give)."""
+    """½ gᵀ(JᵀJ)⁻¹g with g = Jᵀr: the Gauss–Newton estimate of the decrease left.
+
+    How far ½‖r‖² is above the minimum of its local linearisation (the decrease one
+    exact GN step would give).
+    """
     g = J.T @ r
     H = J.T @ J
     try:
@@ -96,11 +107,16 @@ _HANDLES = itertools.count(1)
 
 
 class HostObjective:
-    """r(z), J(z) and ½‖r‖² of one window of a problem, evaluated on the host and cached
-    by z (the optimum's r and J come back without another solve).
+    """r(z), J(z) and ½‖r‖² of one window of a problem, evaluated on the host and cached by z.
 
-    Use as a context manager: it is reachable by compiled steps (through ``handle``)
-    only inside the ``with`` block."""
+    The optimum's r and J come back without another solve. Use as a context manager: it
+    is reachable by compiled steps (through ``handle``) only inside the ``with`` block.
+
+    Args:
+        problem: what is minimised: ``evaluate(z, window_s) -> (r, J)``, and optionally
+            ``bounds()``, ``extend(z)`` and ``theta(z)`` (a Problem has them).
+        window_s: the window passed to ``problem.evaluate``, s (None: whole records).
+    """
 
     def __init__(self, problem, window_s):
         self.problem = problem
@@ -125,8 +141,10 @@ class HostObjective:
         return False
 
     def theta(self, z) -> np.ndarray:
-        """The problem's full coordinates of z (a problem that holds some fixed maps its
-        free ones through ``theta``), for the history and the progress bar."""
+        """The problem's full coordinates of z, for the history and the progress bar.
+
+        A problem that holds some fixed maps its free ones through ``theta``.
+        """
         to_theta = getattr(self.problem, "theta", None)
         return np.asarray(z if to_theta is None else to_theta(np.asarray(z)), float)
 
@@ -172,8 +190,10 @@ def _lookup(handle) -> HostObjective:
 
 
 def _first(host: HostObjective, z0):
-    """The start (a Problem's θ from a (z_K, z_D) alone) clipped to the box and its
-    evaluation: (z, r, J, cost)."""
+    """The start clipped to the box and its evaluation: (z, r, J, cost).
+
+    A Problem's θ is made from a (z_K, z_D) alone.
+    """
     extend = getattr(host.problem, "extend", None)
     z = np.asarray(z0 if extend is None else extend(z0), float)
     z = np.clip(z, host.lower, host.upper)
@@ -184,8 +204,7 @@ def _first(host: HostObjective, z0):
 
 
 def _report(history, progress, where, z, c, accepted, predicted, details):
-    """One iteration, where = (stage tag, iteration, of max), into the history (if kept)
-    and the progress bar (if shown)."""
+    """One iteration into the history (if kept) and the progress bar (if shown); where = (tag, it, max)."""
     tag, it, max_iter = where
     K, mu = (float(v) for v in C.to_physical(np.asarray(z)))
     if history is not None:
@@ -242,8 +261,11 @@ def _lbfgs_optimizer():
 
 @jax.jit
 def _lbfgs_step(z, state, handle):
-    """One optax L-BFGS iteration (direction + zoom line search) from z with the value and
-    gradient the previous line search left in the state. Compiled once per process."""
+    """One optax L-BFGS iteration (direction + zoom line search) from z.
+
+    With the value and gradient the previous line search left in the state. Compiled
+    once per process.
+    """
     opt = _lbfgs_optimizer()
     value_fn = lambda zz: objective(zz, handle)  # noqa: E731
     value, grad = optax.value_and_grad_from_state(value_fn)(z, state=state)
@@ -282,7 +304,7 @@ def lbfgs(
     memory once and restarting from a gradient step; or max_iter iterations.
 
     Args:
-        problem: as :func:`levenberg_marquardt`; so are z0, window_s, max_iter, loss_tol,
+        problem: as `levenberg_marquardt`; so are z0, window_s, max_iter, loss_tol,
             history, progress, tag and what it returns and raises.
         z0: the start.
         window_s: the window.
@@ -295,6 +317,12 @@ def lbfgs(
             present and written back, so the next window starts with the curvature
             pairs of this one instead of a unit-length gradient step that its line
             search has to shrink.
+
+    Returns:
+        (z, r, J, cost, iterations, converged) with r, J at the returned z.
+
+    Raises:
+        SimulationError: the model fails at the start.
     """
     with HostObjective(problem, window_s) as host:
         z, r, J, c = _first(host, z0)
@@ -371,8 +399,10 @@ _LM = optx.LevenbergMarquardt(rtol=0.0, atol=0.0)
 
 @eqx.filter_jit
 def _lm_step(z, state, args):
-    """One optimistix LM step: evaluate r, J at state.y_eval, accept or reject it (trust
-    region), propose the next trial. Compiled once per residual length."""
+    """One optimistix LM step: evaluate r, J at state.y_eval, accept or reject it, propose the next.
+
+    Accepted or rejected by the trust region. Compiled once per residual length.
+    """
     z, state, _ = _LM.step(_residual_fn, z, args, {}, state, frozenset())
     return z, state
 
@@ -381,9 +411,12 @@ _LM_INIT: dict = {}
 
 
 def _lm_init(z, args):
-    """optimistix's initial LM state at z. The state holds the linearisation's jaxpr as a
-    static field, compared by identity in filter_jit's cache: one initial state per
-    residual length and parameter count is kept and reused (with y_eval = z) so the step compiles once."""
+    """The initial optimistix LM state at z.
+
+    The state holds the linearisation's jaxpr as a static field, compared by identity
+    in filter_jit's cache: one initial state per
+    residual length and parameter count is kept and reused (with y_eval = z) so the step compiles once.
+    """
     key = (args[1].shape[0], z.shape[0])
     if key not in _LM_INIT:
         f_struct = jax.ShapeDtypeStruct((key[0],), jnp.float64)
@@ -406,8 +439,9 @@ def levenberg_marquardt(
     progress=None,
     tag="",
 ):
-    """Minimise ½‖r(z)‖² from z0 with optimistix.LevenbergMarquardt; every step (trial)
-    costs one residual-and-Jacobian evaluation.
+    """Minimise ½‖r(z)‖² from z0 with optimistix.LevenbergMarquardt.
+
+    Every step (trial) costs one residual-and-Jacobian evaluation.
 
     Stopping rule (ours, checked on the host after each step), as L-BFGS's: the
     Gauss–Newton estimate of the remaining decrease ½gᵀ(JᵀJ)⁻¹g at the accepted point is
@@ -438,7 +472,7 @@ def levenberg_marquardt(
         max_rejections: rejected steps in a row that end the minimisation.
         jitter_decrement: the decrement below which two rejections in a row end it.
         history: a list the iterations are appended to (None: none kept).
-        progress: a progress callback (:func:`text_progress`) or None.
+        progress: a progress callback (`text_progress`) or None.
         tag: the stage's name in the history and the progress bar.
 
     Returns:
@@ -489,7 +523,7 @@ def levenberg_marquardt(
 
 
 def minimise(optimizer, problem, z0, carry=None, **kw):
-    """:func:`lbfgs` (carry: its memory) or :func:`levenberg_marquardt` by name.
+    """`lbfgs` (carry: its memory) or `levenberg_marquardt` by name.
 
     Raises:
         InputError: an optimizer not in OPTIMIZERS.
@@ -502,12 +536,19 @@ def minimise(optimizer, problem, z0, carry=None, **kw):
 
 
 class TextProgress:
-    """The fit's progress on a stream: on a terminal a one-line bar with the loss,
-    redrawn in place; elsewhere (a log file, CI, a batch job's output) one plain line per
-    stage, written when the stage ends, so a file holds no redrawn bars.
+    """The fit's progress on a stream.
+
+    On a terminal a one-line bar with the loss, redrawn in place; elsewhere (a log file,
+    CI, a batch job's output) one plain line per stage, written when the stage ends, so a
+    file holds no redrawn bars.
 
     Called as ``progress(tag, it, total, loss, K, mu)`` after each iteration of a stage;
-    :func:`end_stage` closes the stage.
+    `end_stage` closes the stage.
+
+    Args:
+        stream: a text stream (None: stderr); a bar is redrawn only where its
+            ``isatty()`` is true.
+        width: the bar's width in characters.
     """
 
     def __init__(self, stream=None, width: int = 24):
@@ -533,13 +574,25 @@ class TextProgress:
 
 
 def text_progress(stream=None, width=24) -> TextProgress:
-    """The fit's progress on `stream` (default stderr): see :class:`TextProgress`."""
+    """The fit's progress on `stream` (default stderr): see `TextProgress`.
+
+    Args:
+        stream: a text stream (None: stderr).
+        width: the bar's width in characters.
+
+    Returns:
+        TextProgress: the progress callback.
+    """
     return TextProgress(stream, width)
 
 
 def end_stage(progress) -> None:
-    """Close a stage of `progress` (a :class:`TextProgress`; a plain callback has no
-    stages and is left alone)."""
+    """Close a stage of `progress`.
+
+    Args:
+        progress: a `TextProgress`, or any other callback or None: one without an
+            ``end()`` has no stages and is left alone.
+    """
     end = getattr(progress, "end", None)
     if callable(end):
         end()

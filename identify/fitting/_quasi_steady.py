@@ -1,9 +1,10 @@
-"""The fit of one (K, μ) to quasi-steady records: the method per record, the start scan,
-Levenberg–Marquardt.
+"""The fit of one (K, μ) to quasi-steady records: the method per record, the start scan, LM.
 
-Each record gets the periodic model (:mod:`identify.models`) if it repeats (its
-cycle-to-cycle spread against its noise, :func:`identify.models.cycle_spread`), else
-the statistics of its cycles (:mod:`identify.models`); the reason is kept. The fit
+LM is Levenberg–Marquardt.
+
+Each record gets the periodic model (`identify.models`) if it repeats (its
+cycle-to-cycle spread against its noise, `identify.models.cycle_spread`), else
+the statistics of its cycles (`identify.models`); the reason is kept. The fit
 starts from a residual-only scan down z_K (Hertz's K is an upper bound), the orbits of
 each scan point warm-started from its neighbour's, then runs LM with every orbit
 warm-started from the previous iterate's; the Jacobian at the optimum is recomputed with
@@ -68,14 +69,15 @@ SCAN_MAX_RPM = 350.0
 #: (data/qs_130um_429rpm) the record follows its period-2 orbit at the truth (χ²/n 1.08;
 #: the orbit is unstable, |m| 1.65 per two revolutions), but a fit started at K 2.2e9,
 #: μ 7e7 (truth 2e9, 7.83e7) stops in a local minimum at χ²/n 4.16 (flagged), and from
-#: the start scan's K 3.1e10 no orbit is found (benchmarks/shooting.py, docs/identify.md)
+#: the start scan's K 3.1e10 no orbit is found (benchmarks/periodic.py shooting, docs/identify.md)
 MAX_PERIOD = 1
 
 
 def repeat_period(trace: MeasuredTrace, std: dict, max_period: int = MAX_PERIOD) -> tuple[int, dict, dict]:
-    """The smallest lag N ≤ max_period (revolutions) after which the record repeats
-    (its spread at that lag ≤ REPEAT_SPREAD_MAX), tried where the record spans N + 1
-    revolutions (one revolution of overlap at least).
+    """The smallest lag N ≤ max_period (revolutions) after which the record repeats.
+
+    It repeats when its spread at that lag is ≤ REPEAT_SPREAD_MAX; a lag is tried where
+    the record spans N + 1 revolutions (one revolution of overlap at least).
 
     Returns:
         (N, or 0 when it repeats at no lag tried; the spread at one revolution; the
@@ -176,8 +178,9 @@ def fit_quasi_steady(
     max_rejection_passes: int = 2,
     free: FreeSet | None = None,
 ) -> dict:
-    """The quasi-steady strategy (called by :func:`identify.fit`, which validates):
-    start scan, then LM from the first start's best scan point; then the held-out
+    """The quasi-steady strategy (called by [`identify.fit`][identify.fit], which validates).
+
+    Start scan, then LM from the first start's best scan point; then the held-out
     samples are judged and outliers rejected (identify.records.reject_outliers) and, if
     that changed the fitted samples, LM again from the optimum (at most
     max_rejection_passes times).
@@ -276,8 +279,7 @@ def _statistics_where_no_orbit(problem: Problem, z, cfg: SteadyConfig) -> None:
 
 
 def scan_records(problem: Problem) -> list[int]:
-    """The records the start scan uses: the periodic ones at or below SCAN_MAX_RPM if
-    any, else all."""
+    """The records the start scan uses: the periodic ones at or below SCAN_MAX_RPM if any, else all."""
     low = [
         k
         for k, m in enumerate(problem.models)
@@ -287,10 +289,11 @@ def scan_records(problem: Problem) -> list[int]:
 
 
 def start_scan(problem: Problem, z0, *, progress=None):
-    """Residual-only costs along z_K from the start (physics' Hertz K is an upper bound:
-    pins and bearings add compliance), walking down and stopping two points past the
-    minimum. Every orbit is continued from the previous point's (warm start), so the
-    scan costs a few revolutions per point and record. A record whose r0 is free has it
+    """Residual-only costs along z_K from the start, walking down to two points past the minimum.
+
+    Physics' Hertz K is an upper bound (pins and bearings add compliance). Every orbit is
+    continued from the previous point's (warm start), so the scan costs a few revolutions
+    per point and record. A record whose r0 is free has it
     profiled at each point: K and r0 trade against each other (on data/qsr0_070um_075rpm,
     whose sidecar is 6 µm short, the best r0 is the truth at the true K and the sidecar's
     at a K 4.7× too low, where a scan with r0 fixed ends), and the loss is a parabola in

@@ -72,7 +72,7 @@ def fit_runup(
     reject_outliers: bool = True,
     max_rejection_passes: int = 2,
 ) -> dict:
-    """The run-up strategy (called by :func:`identify.fit`, which validates).
+    """The run-up strategy (called by [`identify.fit`][identify.fit], which validates).
 
     1. lattice (if `lattice`): the loss over the shortest window at start_lattice() of
        each start (residuals only, no Jacobian); the n_refine best points become starts.
@@ -95,7 +95,7 @@ def fit_runup(
         windows_s: the window sequence, s.
         lattice: score the start lattice first.
         n_refine: lattice points the optimizer starts from.
-        model: one compiled model for every record (see :func:`runup_problem`).
+        model: one compiled model for every record (see `runup_problem`).
         reject_outliers: reject outliers after the fit and refit.
         max_rejection_passes: rejection passes at most.
 

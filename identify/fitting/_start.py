@@ -1,5 +1,8 @@
-"""Where a fit starts: the physics start (Hertz's K, μ at a target restitution) and
-the lattice of fit coordinates scored around it (docs/identify.md, "starts")."""
+"""Where a fit starts: the physics start and the lattice of fit coordinates scored around it.
+
+The physics start is Hertz's K and the μ of a target restitution (docs/identify.md,
+"starts").
+"""
 
 from __future__ import annotations
 
@@ -42,7 +45,8 @@ def hertz_stiffness(
 
     Principal relative radii R' = (1/R_b − 1/R_g)⁻¹ across the groove and R'' = R_b along
     it; K = (4/3) E* R_e^{1/2}, R_e = √(R'R''), E* = E / (2(1 − ν²)) for two equal materials
-    (the ellipticity correction, ~10% here, is ignored: this is only a start value)."""
+    (the ellipticity correction, ~10% here, is ignored: this is only a start value).
+    """
     if not groove_radius_m > ball_radius_m > 0:
         raise InputError("groove_radius_m: must exceed ball_radius_m > 0 for a conforming groove")
     e_star = young_pa / (2.0 * (1.0 - poisson**2))
@@ -59,8 +63,11 @@ def mu_for_start(K, restitution=START_RESTITUTION):
 
 
 def physics_start() -> tuple[float, float]:
-    """(K, μ): Hertz's K for the ball in its groove and the μ that gives
-    START_RESTITUTION at that K."""
+    """(K, μ): Hertz's K for the ball in its groove and the μ that gives START_RESTITUTION at that K.
+
+    Returns:
+        tuple: (K in N/m^1.5, μ in N·s/m^(1+n)).
+    """
     K = hertz_stiffness()
     return K, mu_for_start(K)
 
@@ -68,8 +75,11 @@ def physics_start() -> tuple[float, float]:
 def start_lattice(
     z_start, *, k_decades=LATTICE_K_DECADES, d_span=LATTICE_D_SPAN, shape=LATTICE_SHAPE
 ) -> np.ndarray:
-    """(M, 2) lattice of fit coordinates around a start: K from 10^k_decades[0] to
-    10^k_decades[1] times the start's, z_D (restitution coordinate) ± d_span."""
+    """(M, 2) lattice of fit coordinates around a start.
+
+    K from 10^k_decades[0] to 10^k_decades[1] times the start's, z_D (restitution
+    coordinate) ± d_span.
+    """
     a = np.linspace(k_decades[0] * math.log(10.0), k_decades[1] * math.log(10.0), shape[0])
     b = np.linspace(-d_span, d_span, shape[1])
     pts = np.stack(np.meshgrid(a, b, indexing="ij"), axis=-1).reshape(-1, 2) + np.asarray(z_start)

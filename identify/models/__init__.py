@@ -1,8 +1,10 @@
-"""Record models: the model of one prepared record in the fit coordinates z
-(docs/identify.md), all following one protocol (:class:`RecordModel`, stacked in a
-:class:`Problem`): the run-up from a known start, the periodic orbit of a quasi-steady
-record, and the statistics of its cycles where it does not repeat; and which
-parameters a fit frees beside K and μ. Uses records and tbsjax's public faces."""
+"""Record models: the model of one prepared record in the fit coordinates z (docs/identify.md).
+
+All follow one protocol ([`RecordModel`][identify.RecordModel], stacked in a
+[`Problem`][identify.Problem]): the run-up from a known start, the periodic orbit of a
+quasi-steady record, and the statistics of its cycles where it does not repeat; and
+which parameters a fit frees beside K and μ. Uses records and tbsjax's public faces.
+"""
 
 from ._free import LOCAL as LOCAL
 from ._free import FreeSet as FreeSet

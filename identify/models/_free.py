@@ -89,11 +89,27 @@ class FreeSet:
     r0_tol_um: float = 10.0
 
     def bound(self, name: str) -> float:
+        """The bound of one per-record parameter, ± fit units around its stated value.
+
+        Args:
+            name: a name of LOCAL.
+
+        Returns:
+            float: r0's from ``r0_tol_um`` (µm, 1 µm per fit unit), the others' LOCAL bound.
+        """
         return self.r0_tol_um if name == "r0" else LOCAL[name].bound
 
 
 def parse_free(text: str | None, r0_tol_um: float = 10.0) -> FreeSet:
     """The FreeSet of ``--free K,mu,r0,...``.
+
+    Args:
+        text: comma-separated parameter names (K and mu among them), or None (K and μ
+            only).
+        r0_tol_um: r0's bound, ± µm around each sidecar's clearance, in (0, 50].
+
+    Returns:
+        FreeSet: the per-record parameters named, in LOCAL's order.
 
     Raises:
         InputError: an unknown name, K or μ missing, a repeated name, or a bad r0 bound.
@@ -119,14 +135,23 @@ def parse_free(text: str | None, r0_tol_um: float = 10.0) -> FreeSet:
 
 
 def local_name(name: str, record_path) -> str:
-    """How a per-record parameter is named in the JSON, the table and ``--profile``:
-    ``name@<record stem>`` (e.g. ``r0@qs_070um_075rpm``)."""
+    """How a per-record parameter is named in the JSON, the table and ``--profile``.
+
+    Args:
+        name: the parameter's name (a name of LOCAL).
+        record_path: the record's file path (only its stem is used).
+
+    Returns:
+        str: ``name@<record stem>`` (e.g. ``r0@qs_070um_075rpm``).
+    """
     return f"{name}@{Path(record_path).stem}"
 
 
 def local_bounds(free: FreeSet, names: tuple[str, ...], stated_r0_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """(lower, upper) fit coordinates of a record's per-record parameters; r0 stays above
-    a tenth of the stated clearance."""
+    """(lower, upper) fit coordinates of a record's per-record parameters.
+
+    r0 stays above a tenth of the stated clearance.
+    """
     lo = np.array([-free.bound(n) for n in names], float)
     hi = np.array([free.bound(n) for n in names], float)
     for i, n in enumerate(names):

@@ -1,11 +1,11 @@
-"""The periodic model of a quasi-steady record, on :mod:`tbsjax.periodic`.
+"""The periodic model of a quasi-steady record, on `tbsjax.periodic`.
 
 A quasi-steady record starts at an unknown state of the settled motion. Its model is
 the **periodic orbit** of the mechanism at the record's clearance and speed, with
 t = 0 at the crank angle of the record's first sample, sampled at the record's crank
 angles over all its cycles (a period-1 orbit: one revolution is solved, every sample
 is a phase of it), passed through the record's sensor chain (a filter's state is
-periodic too: :func:`identify.records.measure` runs over one preceding revolution first)
+periodic too: `identify.records.measure` runs over one preceding revolution first)
 and compared channel by channel: r = (measured − model)/σ.
 
 Derivatives without ``jax.jacfwd`` of Newton: the orbit y*(z) is tracked from the
@@ -14,10 +14,10 @@ monodromy Φ; when they stall, a fresh Φ and ∂P/∂z from one solve with n + 
 a looser tolerance, then chord steps again); dy*/dz = (I − Φ)⁻¹ ∂P/∂z (implicit
 function theorem) is kept by chord steps on the tangent's own periodicity; the sampled
 orbit's derivative is one solve from y* with the two tangents (dy*/dz_k, e_k)
-(:func:`tbsjax.periodic.flow_with_tangents`). The first orbit starts from a settled
-state (the start scan's, :meth:`PeriodicRecordModel.scan_residuals`, or the nominal
+([`tbsjax.periodic.flow_with_tangents`][tbsjax.periodic.flow_with_tangents]). The first orbit starts from a settled
+state (the start scan's, `PeriodicRecordModel.scan_residuals`, or the nominal
 start after a few revolutions). Records that do not repeat are fitted by
-the statistics of their cycles instead (:mod:`identify.models`).
+the statistics of their cycles instead (`identify.models`).
 """
 
 from __future__ import annotations
@@ -90,8 +90,7 @@ MAX_GROWTH = 10.0
 
 
 def _solve_params(base, z, fields):
-    """Params at model coordinates z = (z_K, z_D, u_1 … u_L): K and μ from (z_K, z_D), each
-    of `fields` ((Params field, SI per unit) pairs) its base value + u·scale."""
+    """Params at z = (z_K, z_D, u_1 … u_L): K, μ from (z_K, z_D), each of `fields` at base + u·scale."""
     p = params_at(base, z[:2])
     return p.replace(**{f: getattr(base, f) + z[2 + i] * scale for i, (f, scale) in enumerate(fields)})
 
@@ -108,10 +107,12 @@ def _solve_directions(z, fields):
 
 @functools.cache
 def _compiled(cfg: SteadyConfig, period: int = 1, fields: tuple = ()):
-    """The compiled pieces of the periodic model for one configuration, orbit period N
-    (revolutions) and the free Params fields beside K and μ (((field, SI per unit), …);
-    shared by all records; changing K, μ, clearance, speed, phase or data never
-    recompiles)."""
+    """The compiled pieces of the periodic model for one configuration, period and fields.
+
+    The orbit period N is in revolutions; the free Params fields beside K and μ are
+    ((field, SI per unit), …). Shared by all records; changing K, μ, clearance, speed,
+    phase or data never recompiles.
+    """
     kw = dict(scene=cfg.scene, solver=cfg.solver)
     params_of = functools.partial(_solve_params, fields=fields)
     directions = functools.partial(_solve_directions, fields=fields)
@@ -122,8 +123,7 @@ def _compiled(cfg: SteadyConfig, period: int = 1, fields: tuple = ()):
 
     @jax.jit
     def sample(base, z, y0, save_ts):
-        """Observables (3, P) at save_ts (sorted, < N·T) on the N revolutions from y0,
-        y(N·T), status."""
+        """Observables (3, P) at save_ts (sorted, < N·T) on the N revolutions from y0, y(N·T), status."""
         p = params_of(base, z)
         ts = jnp.concatenate([save_ts, period * p.period[None]])
         ys, status = flow(p, y0, ts, **kw)
@@ -131,8 +131,11 @@ def _compiled(cfg: SteadyConfig, period: int = 1, fields: tuple = ()):
 
     @jax.jit
     def sample_tangent(base, z, y0, dy0, save_ts):
-        """As sample, with derivatives along the tangents (dy0[:, k], e_k), k < m = len(z):
-        observables (3, P), their derivatives (3, P, m), y(N·T), dy(N·T) (n, m), status."""
+        """As sample, with derivatives along the tangents (dy0[:, k], e_k), k < m = len(z).
+
+        Returns observables (3, P), their derivatives (3, P, m), y(N·T), dy(N·T) (n, m),
+        status.
+        """
         p = params_of(base, z)
         ts = jnp.concatenate([save_ts, period * p.period[None]])
         dtheta = directions(z)
@@ -153,13 +156,15 @@ def _compiled(cfg: SteadyConfig, period: int = 1, fields: tuple = ()):
 
     @jax.jit
     def period_map(base, z, y0):
-        """Φ = ∂P^N/∂y0 (n, n), ∂P^N/∂z (n, m) at y0 (one solve with n + m tangents, at
-        MONODROMY_LOOSER × the tolerance), P^N(y0) of that solve, status."""
+        """Φ = ∂P^N/∂y0 (n, n), ∂P^N/∂z (n, m) at y0, P^N(y0) of that solve, status.
+
+        One solve with n + m tangents, at MONODROMY_LOOSER × the tolerance.
+        """
         return monodromy(params_of(base, z), y0, directions(z), period=period, scene=cfg.scene, solver=loose)
 
     @jax.jit
     def settle_from(base, z, y0, cycles):
-        """y after `cycles` revolutions from y0 (plain simulation), status."""
+        """The state after `cycles` revolutions from y0 (plain simulation), and the status."""
         return settle(params_of(base, z), y0, cycles, **kw)
 
     tol = orbit_tol(cfg.solver, period)
@@ -179,18 +184,19 @@ def _compiled(cfg: SteadyConfig, period: int = 1, fields: tuple = ()):
 
 
 def orbit_tol(solver: SolverConfig, period: int) -> float:
-    """The orbit's tolerance (scaled state): the solver's default for period 1,
-    at least MULTI_TOL for a period-N ≥ 2 orbit (see MULTI_TOL)."""
+    """The orbit's tolerance (scaled state): the solver's default for period 1, ≥ MULTI_TOL for N ≥ 2."""
     tol = default_tol(solver)
     return tol if period == 1 else max(tol, MULTI_TOL)
 
 
 class PeriodicRecordModel(RecordModel):
-    """The periodic model of one record: orbit tracking (warm starts, chord/Newton),
-    residuals and the Jacobian by the implicit function theorem.
+    """The periodic model of one record.
+
+    Orbit tracking (warm starts, chord/Newton), residuals and the Jacobian by the
+    implicit function theorem.
 
     Args:
-        record: the record's phases (:class:`SteadyRecord`).
+        record: the record's phases (`SteadyRecord`).
         cfg: the static configuration.
         reason: why the record is fitted pointwise (printed with the fit).
         spread: its cycle-to-cycle spread (identify.models.cycle_spread).
@@ -236,8 +242,7 @@ class PeriodicRecordModel(RecordModel):
 
     # the orbit ----------------------------------------------------------------------------
     def _full(self, z) -> np.ndarray:
-        """z as (2 + len(local),): a (z_K, z_D) alone has its per-record parameters at
-        their stated values."""
+        """The full z (2 + len(local),): a (z_K, z_D) alone has its per-record parameters as stated."""
         z = np.asarray(z, float)
         return np.concatenate([z, np.zeros(2 + len(self.local) - z.size)]) if z.size == 2 else z
 
@@ -245,7 +250,14 @@ class PeriodicRecordModel(RecordModel):
         return local_bounds(self.free, self.local, float(self.steady.base.r0))
 
     def local_values(self, z) -> dict:
-        """{name: SI value} of the per-record parameters at model coordinates z."""
+        """{name: SI value} of the per-record parameters at model coordinates z.
+
+        Args:
+            z: (2 + len(local),) model coordinates, or (2,) (z_K, z_D) alone.
+
+        Returns:
+            dict: {per-record parameter name: SI value}.
+        """
         u = self._full(z)[2:]
         stated = {"r0": float(self.steady.base.r0)}
         return {n: LOCAL[n].value(stated.get(n, 0.0), float(u[i])) for i, n in enumerate(self.local)}
@@ -264,13 +276,16 @@ class PeriodicRecordModel(RecordModel):
         return np.asarray(y1) if int(status) == 0 else None
 
     def _fresh(self, z, y, iterations=0, judged=False):
-        """The orbit from a settled state y: Φ and ∂P/∂z at y (one solve with n + m
-        tangents), then chord iterations with that Φ (Newton's first step, then chord:
-        one plain revolution per iteration); the state with dy*/dz = (I − Φ)⁻¹ ∂P/∂z.
+        """The orbit from a settled state y, and its state with dy*/dz.
+
+        Φ and ∂P/∂z at y (one solve with n + m tangents), then chord iterations with
+        that Φ (Newton's first step, then chord: one plain revolution per iteration);
+        the state with dy*/dz = (I − Φ)⁻¹ ∂P/∂z.
         y0, or None when the chord does not converge or the multipliers are not
-        accepted (:meth:`accepts`; `judged`: already judged on an accurate monodromy —
+        accepted (`accepts`; `judged`: already judged on an accurate monodromy —
         this Φ, at MONODROMY_LOOSER × the tolerance, only preconditions: on a rattling
-        period-2 orbit it put |m| at 12–19 where the model's tolerance gives 1.4)."""
+        period-2 orbit it put |m| at 12–19 where the model's tolerance gives 1.4).
+        """
         zj, base = self._zs(z), self.steady.base
         _, Phi, dP_dz, status = self._period_map(base, zj, jnp.asarray(y))
         self.stats["tangent_solves"] += 1
@@ -292,9 +307,17 @@ class PeriodicRecordModel(RecordModel):
         return y
 
     def accepts(self, multipliers) -> bool:
-        """Whether an orbit with these Floquet multipliers models the record: a stable
-        one always; a period-N ≥ 2 orbit also when a deviation from it grows at most
-        MAX_GROWTH× over the record's revolutions (a record can shadow it that far)."""
+        """Whether an orbit with these Floquet multipliers models the record.
+
+        A stable one always; a period-N ≥ 2 orbit also when a deviation from it grows at
+        most MAX_GROWTH× over the record's revolutions (a record can shadow it that far).
+
+        Args:
+            multipliers: (n,) the orbit's Floquet multipliers (complex).
+
+        Returns:
+            bool: whether the orbit is accepted.
+        """
         m = float(np.max(np.abs(multipliers)))
         if m < 1.0:
             return True
@@ -310,8 +333,10 @@ class PeriodicRecordModel(RecordModel):
         return float(0.5 * np.sum(r**2))
 
     def _branch(self, z, states) -> np.ndarray:
-        """Of a period-N motion's N consecutive revolution states, the one that starts
-        the record: the record's first revolution may be any of the orbit's N."""
+        """Of a period-N motion's N consecutive revolution states, the one that starts the record.
+
+        The record's first revolution may be any of the orbit's N.
+        """
         costs = [self._cost(z, s) for s in states]
         return np.asarray(states[int(np.argmin(costs))])
 
@@ -326,9 +351,11 @@ class PeriodicRecordModel(RecordModel):
         return np.stack(out)
 
     def _first_orbit_shooting(self, z, y):
-        """A period-N ≥ 2 orbit by multiple shooting (tbsjax.periodic) from N
-        consecutive states of the motion settled from y, on the branch that starts the
-        record, then :meth:`_fresh` there (its Φ, dy*/dz)."""
+        """A period-N ≥ 2 orbit by multiple shooting (tbsjax.periodic).
+
+        From N consecutive states of the motion settled from y, on the branch that starts
+        the record, then `_fresh` there (its Φ, dy*/dz).
+        """
         for extra in SHOOT_SETTLE:
             y = self._settled(z, y, extra)
             S = None if y is None else self._consecutive(z, y)
@@ -346,8 +373,10 @@ class PeriodicRecordModel(RecordModel):
         return None
 
     def _first_orbit(self, z, y=None):
-        """The orbit from y (default: the scan's state, else the nominal start) after
-        SETTLE_CYCLES revolutions, then after SETTLE_MORE more if that fails."""
+        """The orbit from y after SETTLE_CYCLES revolutions, then after SETTLE_MORE more if that fails.
+
+        y defaults to the scan's state, else the nominal start.
+        """
         if y is None:
             y = (
                 self.scan_y
@@ -367,8 +396,15 @@ class PeriodicRecordModel(RecordModel):
         return None
 
     def orbit(self, z):
-        """y*(z) by chord iterations (the last monodromy) from the warm start, falling back
-        to a fresh monodromy; y0 (n,), or None when no stable orbit is found."""
+        """y*(z) by chord iterations from the warm start, falling back to a fresh monodromy.
+
+        Args:
+            z: (2 + len(local),) model coordinates, or (2,) (z_K, z_D) alone.
+
+        Returns:
+            np.ndarray | None: y0 (n,), the orbit's state at t = 0, or None when no stable
+            (or accepted) orbit is found.
+        """
         z = np.asarray(z, float)
         st = self.state
         if st is None:
@@ -388,10 +424,18 @@ class PeriodicRecordModel(RecordModel):
         return found if found is not None else self._first_orbit(z, st.y0)
 
     def scan_residuals(self, z):
-        """Residuals at z from a settled state instead of the orbit (the start scan's
-        ranking): from the previous scan point's state (or the nominal start), SCAN_SETTLE
+        """Residuals at z from a settled state instead of the orbit (the start scan's ranking).
+
+        From the previous scan point's state (or the nominal start), SCAN_SETTLE
         revolutions, more while the state still moves; the state is kept for the next
-        point and for the first orbit after the scan."""
+        point and for the first orbit after the scan.
+
+        Args:
+            z: (2 + len(local),) model coordinates, or (2,) (z_K, z_D) alone.
+
+        Returns:
+            np.ndarray: (R,) weighted residuals (all NaN when a solve failed).
+        """
         z = np.asarray(z, float)
         rec = self.record
         first = self.scan_y is None
@@ -436,8 +480,11 @@ class PeriodicRecordModel(RecordModel):
         return self._weighted(obs, z)
 
     def _channels(self, model, z):
-        """The channels (3, N) with the per-record sensor offsets and gains at z, and a
-        function that carries a derivative (3, N, k) of the unscaled channels through them."""
+        """The channels (3, N) with the per-record sensor offsets and gains at z.
+
+        Also a function that carries a derivative (3, N, k) of the unscaled channels
+        through them.
+        """
         u = self._full(z)[self.ms :]
         gain, offset = np.ones(3), np.zeros(3)
         for i, name in enumerate(self.local[self.ms - 2 :]):
@@ -465,9 +512,20 @@ class PeriodicRecordModel(RecordModel):
         return (rec.weight * (rec.measured - model)).reshape(-1)
 
     def residuals_and_jacobian(self, z, window_s=None, exact: bool = False):
-        """(r, J) at z. D = dy*/dz comes from the warm start corrected by one chord step
-        on (I − Φ) D = ∂P/∂z per tangent solve; exact=True repeats until the correction is
-        < 1e-4 of D (the covariance at the optimum), else one pass unless it is > 1e-2."""
+        """(r, J) at z.
+
+        D = dy*/dz comes from the warm start corrected by one chord step on
+        (I − Φ) D = ∂P/∂z per tangent solve; exact=True repeats until the correction is
+        < 1e-4 of D (the covariance at the optimum), else one pass unless it is > 1e-2.
+
+        Args:
+            z: (2 + len(local),) model coordinates, or (2,) (z_K, z_D) alone.
+            window_s: must be None (the periodic model fits whole records).
+            exact: converge D to 1e-4 instead of 1e-2 (the optimum's covariance).
+
+        Returns:
+            tuple: r (R,) and J (R, 2 + len(local)); NaN when no orbit is found.
+        """
         check_whole(window_s, self.method)
         z = self._full(z)
         rec = self.record
@@ -506,7 +564,14 @@ class PeriodicRecordModel(RecordModel):
             return np.where(w > 0, rec.measured - r / w, np.nan)
 
     def tightened(self, factor: float) -> PeriodicRecordModel:
-        """See :meth:`RecordModel.tightened` (warm-started from this model's orbit)."""
+        """See [`RecordModel.tightened`][identify.RecordModel.tightened] (warm-started from this model's orbit).
+
+        Args:
+            factor: the tolerance factor (< 1: tighter).
+
+        Returns:
+            PeriodicRecordModel: the same record on the tighter solver.
+        """
         cfg = self.cfg
         out = PeriodicRecordModel(
             self.steady,
@@ -520,7 +585,7 @@ class PeriodicRecordModel(RecordModel):
 
     @property
     def solver_rtol(self) -> float:
-        """See :attr:`RecordModel.solver_rtol`."""
+        """See [`RecordModel.solver_rtol`][identify.RecordModel.solver_rtol]."""
         return float(self.cfg.solver.rtol)
 
     def info(self):

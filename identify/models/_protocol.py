@@ -1,13 +1,13 @@
 """The one record-model protocol, and a fit problem as a stack of record models.
 
-A :class:`RecordModel` is the model of one prepared record in the fit coordinates z
-(:mod:`identify.coords`): its weighted residuals r = (measured − model)/σ and their
+A [`RecordModel`][identify.RecordModel] is the model of one prepared record in the fit coordinates z
+(`identify.coords`): its weighted residuals r = (measured − model)/σ and their
 Jacobian ∂r/∂z, its prediction of the channels (for the plot), which rows of r carry
 weight, and which method it is and why. Three kinds implement it: the run-up from a
-known start (:mod:`identify.models`), the periodic orbit of a quasi-steady record
-(:mod:`identify.models`) and the statistics of the cycles of one that does not repeat
-(:mod:`identify.models`). A :class:`Problem` stacks any of them for one (K, μ);
-the optimizers (:mod:`identify.fitting`) see only its ``residuals`` and ``evaluate``.
+known start (`identify.models`), the periodic orbit of a quasi-steady record
+(`identify.models`) and the statistics of the cycles of one that does not repeat
+(`identify.models`). A [`Problem`][identify.Problem] stacks any of them for one (K, μ);
+the optimizers (`identify.fitting`) see only its ``residuals`` and ``evaluate``.
 """
 
 from __future__ import annotations
@@ -53,7 +53,14 @@ class RecordModel(abc.ABC):
         return np.zeros(0), np.zeros(0)
 
     def local_values(self, z) -> dict:
-        """{name: SI value} of its per-record parameters at z."""
+        """{name: SI value} of its per-record parameters at z.
+
+        Args:
+            z: (2 + len(local),) the record's fit coordinates (z_K, z_D, u_1 … u_L).
+
+        Returns:
+            dict: {per-record parameter name: its SI value} (empty without ``local``).
+        """
         return {}
 
     @abc.abstractmethod
@@ -61,14 +68,26 @@ class RecordModel(abc.ABC):
         """(R,) weighted residuals at z (NaN where the model has no value there).
 
         Args:
-            z: (2,) fit coordinates.
-            window_s: fit only the samples with t ≤ window_s (run-ups; None: all).
+            z: (2 + len(local),) the record's fit coordinates.
+            window_s: fit only the samples with t ≤ window_s, s (run-ups; None: all).
+
+        Returns:
+            np.ndarray: (R,) weighted residuals weight·(measured − model)/σ.
         """
 
     @abc.abstractmethod
     def residuals_and_jacobian(self, z, window_s: float | None = None, exact: bool = False):
-        """(r (R,), J (R, 2)) at z. exact: converge any iterated part of J (the optimum's
-        covariance) instead of the cheaper pass an optimizer step needs."""
+        """(r (R,), J (R, len(z))) at z.
+
+        Args:
+            z: (2 + len(local),) the record's fit coordinates.
+            window_s: fit only the samples with t ≤ window_s, s (run-ups; None: all).
+            exact: converge any iterated part of J (the optimum's covariance) instead of
+                the cheaper pass an optimizer step needs.
+
+        Returns:
+            tuple: r (R,) the weighted residuals and J (R, len(z)) their Jacobian ∂r/∂z.
+        """
 
     @abc.abstractmethod
     def used(self) -> np.ndarray:
@@ -76,12 +95,21 @@ class RecordModel(abc.ABC):
 
     @abc.abstractmethod
     def prediction(self, z) -> np.ndarray | None:
-        """(3, N) model channels at the record's samples (NaN where not fitted), or None
-        for a model without a pointwise prediction (cycle statistics)."""
+        """(3, N) model channels at the record's samples, or None.
+
+        Args:
+            z: (2 + len(local),) the record's fit coordinates.
+
+        Returns:
+            np.ndarray | None: (3, N) the model's α, ÿ3 and M_d (SI) at the record's samples
+            (NaN where not fitted), or None for a model without a pointwise prediction
+            (cycle statistics).
+        """
 
     def tightened(self, factor: float) -> RecordModel | None:
-        """The same record model with its solver's tolerances `factor` × tighter (the
-        error budget's re-solve), or None for a model whose answer does not converge with
+        """The same record model with its solver's tolerances `factor` × tighter, or None.
+
+        The error budget's re-solve. None for a model whose answer does not converge with
         the solver (cycle statistics: its averages move with any change of the solver by
         their sampling spread, not by the solver's error).
 
@@ -119,15 +147,20 @@ def _executor(workers: int) -> ThreadPoolExecutor:
 
 
 def map_records(fn, items, threads: int | None = None) -> list:
-    """[fn(item) for item in items], the items on threads at once (a compiled solve
-    releases the GIL while it runs, so each record gets a core). Each record model
-    keeps its own state and compiled calls, so the results are those of the loop.
+    """[fn(item) for item in items], the items on threads at once.
+
+    A compiled solve releases the GIL while it runs, so each record gets a core. Each
+    record model keeps its own state and compiled calls, so the results are those of the
+    loop.
 
     Args:
         fn: called once per item.
         items: the records' models (or anything fn takes).
         threads: at most this many at once (None: THREADS, else the CPU cores; 1: the
             plain loop in this thread).
+
+    Returns:
+        list: fn(item) per item, in the items' order.
     """
     items = list(items)
     n = threads or THREADS or os.cpu_count() or 1
@@ -185,12 +218,27 @@ class Problem:
         return ["K", "mu"] + [local_name(n, m.record.trace.path) for m in self.models for n in m.local]
 
     def extend(self, z) -> np.ndarray:
-        """θ of a (z_K, z_D) (per-record parameters at their stated values), or θ itself."""
+        """θ of a (z_K, z_D) (per-record parameters at their stated values), or θ itself.
+
+        Args:
+            z: (2,) (z_K, z_D), or a full θ (n_params,).
+
+        Returns:
+            np.ndarray: (n_params,) θ.
+        """
         z = np.asarray(z, float)
         return np.concatenate([z, np.zeros(self.n_params - 2)]) if z.size == 2 else z
 
     def model_z(self, k: int, theta) -> np.ndarray:
-        """Record k's z from θ."""
+        """Record k's z from θ.
+
+        Args:
+            k: the record's index in ``models``.
+            theta: (n_params,) θ, or (2,) (z_K, z_D) alone.
+
+        Returns:
+            np.ndarray: (2 + L,) record k's z: (z_K, z_D) and its L per-record parameters.
+        """
         return self.extend(theta)[self.columns()[k]]
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -201,7 +249,14 @@ class Problem:
         return lo, hi
 
     def local_values(self, theta) -> dict:
-        """{"name@record stem": SI value} of the per-record parameters at θ."""
+        """{"name@record stem": SI value} of the per-record parameters at θ.
+
+        Args:
+            theta: (n_params,) θ, or (2,) (z_K, z_D) alone.
+
+        Returns:
+            dict: {"name@record stem": SI value} over every record's per-record parameters.
+        """
         out = {}
         for k, m in enumerate(self.models):
             for n, v in m.local_values(self.model_z(k, theta)).items():
@@ -210,7 +265,15 @@ class Problem:
 
     # evaluations -----------------------------------------------------------------------------
     def residuals(self, z, window_s: float | None = None) -> np.ndarray:
-        """Stacked weighted residuals (R,), no Jacobian."""
+        """Stacked weighted residuals (R,), no Jacobian.
+
+        Args:
+            z: (n_params,) θ, or (2,) (z_K, z_D) alone.
+            window_s: fit only the samples with t ≤ window_s, s (run-ups; None: all).
+
+        Returns:
+            np.ndarray: (R,) every record's weighted residuals, in record order.
+        """
         self.evaluations["residuals"] += 1
         items = list(enumerate(self.models))
         return np.concatenate(
@@ -218,7 +281,16 @@ class Problem:
         )
 
     def evaluate(self, z, window_s: float | None = None, exact: bool = False):
-        """Stacked weighted residuals (R,) and Jacobian (R, n_params)."""
+        """Stacked weighted residuals (R,) and Jacobian (R, n_params).
+
+        Args:
+            z: (n_params,) θ, or (2,) (z_K, z_D) alone.
+            window_s: fit only the samples with t ≤ window_s, s (run-ups; None: all).
+            exact: converge any iterated part of J (the optimum's covariance).
+
+        Returns:
+            tuple: r (R,) and J (R, n_params) = ∂r/∂θ, in record order.
+        """
         self.evaluations["jacobian"] += 1
         items = list(enumerate(self.models))
         rs, Js = zip(
@@ -252,7 +324,14 @@ class Problem:
         return out
 
     def predictions(self, z) -> list[np.ndarray | None]:
-        """Each model's prediction at z (see RecordModel.prediction)."""
+        """Each model's prediction at z (see RecordModel.prediction).
+
+        Args:
+            z: (n_params,) θ, or (2,) (z_K, z_D) alone.
+
+        Returns:
+            list: per record, (3, N) model channels or None.
+        """
         items = list(enumerate(self.models))
         return map_records(lambda km: km[1].prediction(self.model_z(km[0], z)), items, self.threads)
 
@@ -261,7 +340,14 @@ class Problem:
         return [m.info() for m in self.models]
 
     def subset(self, idx) -> Problem:
-        """A view on some records (the same model objects, shared counts)."""
+        """A view on some records (the same model objects, shared counts).
+
+        Args:
+            idx: indices into ``models`` of the records to keep, in that order.
+
+        Returns:
+            Problem: the problem of those records.
+        """
         sub = copy.copy(self)
         sub.models = [self.models[k] for k in idx]
         return sub

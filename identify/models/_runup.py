@@ -1,8 +1,9 @@
-"""The model of a run-up record: the motion from the paper's §5 initial state (shaft
-centred, nominal mechanism) at t = 0 over the record's window, through the record's
-sensor chain (:mod:`identify.records`).
+"""The model of a run-up record: the motion from the paper's §5 initial state at t = 0.
 
-The flow and its Jacobian in z come from :func:`tbsjax.periodic.flow` under
+The initial state is the shaft centred in the nominal mechanism; the motion runs over
+the record's window, through the record's sensor chain (`identify.records`).
+
+The flow and its Jacobian in z come from [`tbsjax.periodic.flow`][tbsjax.periodic.flow] under
 ``jax.jacfwd``: its forward sensitivities ride in the primal's steps (two tangents, the
 Gauss–Newton Jacobian directly). Residuals are weight·(measured − model)/σ per channel
 (α, ÿ3, M_d), weight 0/1 for the fitted window, present channels and unmasked samples.
@@ -68,7 +69,7 @@ def predict(z, base: Params, t_fine, cfg: ModelConfig):
     Args:
         z: (2,) fit coordinates.
         base: the record's Params (clearance, speed, θ10).
-        t_fine: (N·m,) the sensor chain's fine grid (:func:`identify.records.fine_times`).
+        t_fine: (N·m,) the sensor chain's fine grid (`identify.records.fine_times`).
         cfg: the static configuration.
 
     Returns:
@@ -84,7 +85,8 @@ def predict(z, base: Params, t_fine, cfg: ModelConfig):
 def weighted_residuals(z, base, t_fine, measured, sigma, weight, cfg: ModelConfig):
     """weight·(measured − model)/σ, flattened (3N,) channel-major; NaN if the solve failed.
 
-    measured (3, N), sigma (3,), weight (3, N) of 0/1."""
+    measured (3, N), sigma (3,), weight (3, N) of 0/1.
+    """
     model, status = predict(z, base, t_fine, cfg)
     r = weight * (measured - model) / sigma[:, None]
     return jnp.where(status == 0, r, jnp.nan).reshape(-1)
@@ -94,7 +96,11 @@ class CompiledRunup:
     """Jitted residuals and their forward-mode Jacobian for one ModelConfig.
 
     One compile per (config, number of samples); changing K, μ, clearance, speed or
-    data never recompiles."""
+    data never recompiles.
+
+    Args:
+        cfg: the static configuration (scene, explicit solver, sensor chain).
+    """
 
     def __init__(self, cfg: ModelConfig = ModelConfig()):
         self.cfg = cfg
@@ -111,9 +117,30 @@ class CompiledRunup:
         self._res_jac = jax.jit(res_and_jac)
 
     def residuals(self, z, args) -> np.ndarray:
+        """The weighted residuals at z.
+
+        Args:
+            z: (2,) fit coordinates.
+            args: (base Params, t_fine, measured (3, N), sigma (3,), weight (3, N)), as
+                ``RunupRecordModel.args`` makes them.
+
+        Returns:
+            np.ndarray: (3N,) weight·(measured − model)/σ, channel-major; NaN if the
+            solve failed.
+        """
         return np.asarray(self._res(jnp.asarray(z), *args))
 
     def residuals_and_jacobian(self, z, args):
+        """The weighted residuals at z and their forward-mode Jacobian.
+
+        Args:
+            z: (2,) fit coordinates.
+            args: (base Params, t_fine, measured (3, N), sigma (3,), weight (3, N)), as
+                ``RunupRecordModel.args`` makes them.
+
+        Returns:
+            tuple: r (3N,) and J (3N, 2) = ∂r/∂z (numpy).
+        """
         r, J = self._res_jac(jnp.asarray(z), *args)
         return np.asarray(r), np.asarray(J)
 
@@ -122,7 +149,14 @@ _COMPILED: dict = {}
 
 
 def compiled_runup(cfg: ModelConfig) -> CompiledRunup:
-    """The process's CompiledRunup for cfg (one per sensor chain / config)."""
+    """The process's CompiledRunup for cfg (one per sensor chain / config).
+
+    Args:
+        cfg: the static configuration.
+
+    Returns:
+        CompiledRunup: made on the first call for cfg, the same object afterwards.
+    """
     if cfg not in _COMPILED:
         _COMPILED[cfg] = CompiledRunup(cfg)
     return _COMPILED[cfg]
@@ -141,14 +175,21 @@ class RunupRecordModel(RecordModel):
     reason = "a run-up from the known start its sidecar states"
 
     def tightened(self, factor: float) -> RunupRecordModel:
-        """See :meth:`RecordModel.tightened`."""
+        """See [`RecordModel.tightened`][identify.RecordModel.tightened].
+
+        Args:
+            factor: the tolerance factor (< 1: tighter).
+
+        Returns:
+            RunupRecordModel: the same record on the tighter solver (`tighter`).
+        """
         cfg = self.model.cfg
         tight = compiled_runup(dataclasses.replace(cfg, solver=tighter(cfg.solver, factor)))
         return RunupRecordModel(self.record, base=self.base, model=tight)
 
     @property
     def solver_rtol(self) -> float:
-        """See :attr:`RecordModel.solver_rtol`."""
+        """See [`RecordModel.solver_rtol`][identify.RecordModel.solver_rtol]."""
         return float(self.model.cfg.solver.rtol)
 
     def __init__(
@@ -165,9 +206,17 @@ class RunupRecordModel(RecordModel):
         self._sigma = jnp.asarray(record.sigma)
 
     def args(self, window_s: float | None = None):
-        """Arguments of the compiled residuals for the samples with t ≤ window_s (all if
-        None). Later samples get weight 0 and their model times are clamped to the
-        window's end, so the solve stops there (same shapes: no recompile)."""
+        """Arguments of the compiled residuals for the samples with t ≤ window_s.
+
+        Later samples get weight 0 and their model times are clamped to the window's
+        end, so the solve stops there (same shapes: no recompile).
+
+        Args:
+            window_s: the window's end, s (None: every sample; at least two are used).
+
+        Returns:
+            tuple: (base Params, t_fine (N·m,), measured (3, N), sigma (3,), weight (3, N)).
+        """
         rec = self.record
         n = rec.mask.shape[1]
         used = n if window_s is None else int(np.searchsorted(rec.trace.t, window_s, "right"))

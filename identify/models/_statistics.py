@@ -1,5 +1,6 @@
-"""Quasi-steady records that do not repeat: the repetition test, and the model of the
-statistics of a record's cycles.
+"""Quasi-steady records that do not repeat: the repetition test, and their cycles' statistics.
+
+The model of a record that does not repeat is that of the statistics of its cycles.
 
 A record whose cycle-to-cycle spread exceeds what its noise explains (rattling) has no
 pointwise model worth fitting; it is fitted by per-cycle statistics (δ_α, the rms of ÿ3
@@ -79,8 +80,9 @@ def cycle_spread(trace: MeasuredTrace, noise_std: dict, lag: int = 1) -> dict:
 
 
 def cycle_statistics(t, channels: dict, period_s: float) -> np.ndarray:
-    """Per full crank cycle: δ_α = max − min of α, the rms of ÿ3 about its cycle mean and
-    the rms of M_d about its cycle mean (band power over the whole band).
+    """Per full crank cycle: δ_α = max − min of α, and the rms of ÿ3 and of M_d.
+
+    The rms of ÿ3 and of M_d are about their cycle means (band power over the whole band).
 
     Args:
         t: (N,) sample times, s.
@@ -135,10 +137,10 @@ class StatisticsRecordModel(RecordModel):
     no useful pointwise derivative; its averages vary smoothly).
 
     Args:
-        record: the record's phases and Params (:class:`identify.models.SteadyRecord`).
+        record: the record's phases and Params (`identify.models.SteadyRecord`).
         cfg: the static configuration.
         reason: why the record is fitted by statistics (printed with the fit).
-        spread: its :func:`cycle_spread`.
+        spread: its `cycle_spread`.
     """
 
     method = "statistics"
@@ -164,7 +166,14 @@ class StatisticsRecordModel(RecordModel):
         self._run = _stat_run(cfg)
 
     def model_stats(self, z):
-        """(cycles, 3) statistics of the model's cycles at z, or None if the solve failed."""
+        """(cycles, 3) statistics of the model's cycles at z, or None if the solve failed.
+
+        Args:
+            z: (2,) fit coordinates.
+
+        Returns:
+            np.ndarray | None: (cycles, 3) in STAT_NAMES order, or None.
+        """
         obs, status = self._run(self.steady.base, jnp.asarray(z), self.t_fine)
         self.stats["solves"] += 1
         if int(status) != 0:

@@ -1,7 +1,9 @@
-"""A quasi-steady record prepared for its orbit models (shared by the periodic and the
-statistics model): the static configuration, the record's crank phases (the save times
+"""A quasi-steady record prepared for its orbit models (the periodic and the statistics model).
+
+The static configuration, the record's crank phases (the save times
 of one solve over N revolutions), its sensor chain over them, and the orbit state a
-model carries from one evaluation to the next."""
+model carries from one evaluation to the next.
+"""
 
 from __future__ import annotations
 
@@ -48,9 +50,11 @@ class SteadyConfig:
 
 @functools.partial(jax.jit, static_argnames=("chain", "n_warm"))
 def _chain(x_phase, inverse, dt_fine, *, chain: SensorChain, n_warm: int):
-    """The sensor chain over the record's extended fine grid: x_phase (3, P) signals at
-    the sorted phases, inverse (M,) the phase of each fine point → channels (3, N)
-    after dropping the n_warm warm-up samples."""
+    """The sensor chain over the record's extended fine grid.
+
+    x_phase (3, P) signals at the sorted phases, inverse (M,) the phase of each fine
+    point → channels (3, N) after dropping the n_warm warm-up samples.
+    """
     x = x_phase[:, inverse]
     out = measure({c: x[i] for i, c in enumerate(CHANNELS)}, dt_fine, chain)
     return jnp.stack([out[c] for c in CHANNELS])[:, n_warm:]
@@ -58,7 +62,7 @@ def _chain(x_phase, inverse, dt_fine, *, chain: SensorChain, n_warm: int):
 
 @functools.partial(jax.jit, static_argnames=("chain", "n_warm"))
 def _chain_with_tangents(x_phase, dx_phase, inverse, dt_fine, *, chain: SensorChain, n_warm: int):
-    """:func:`_chain` and its derivative along dx_phase (3, P, k): (3, N), (3, N, k)."""
+    """`_chain` and its derivative along dx_phase (3, P, k): (3, N), (3, N, k)."""
     run = functools.partial(_chain, inverse=inverse, dt_fine=dt_fine, chain=chain, n_warm=n_warm)
     dy = jax.vmap(lambda d: jax.jvp(run, (x_phase,), (d,))[1], in_axes=-1, out_axes=-1)(dx_phase)
     return run(x_phase), dy
@@ -125,8 +129,18 @@ class SteadyRecord:
         self.inverse = jnp.asarray(inverse.reshape(-1))
 
     def chain_apply(self, obs_phase, dobs_phase=None):
-        """Model channels (3, N) (and their derivatives (3, N, k)) from the orbit's
-        observables at the padded sorted phases (3, P[, k]), through the sensor chain."""
+        """Model channels (3, N) and their derivatives (3, N, k) through the sensor chain.
+
+        From the orbit's observables at the padded sorted phases.
+
+        Args:
+            obs_phase: (3, P) the orbit's α, ÿ3 and M_d (SI) at ``save_ts``.
+            dobs_phase: (3, P, k) their derivatives along k directions, or None.
+
+        Returns:
+            tuple: channels (3, N) at the record's samples, and their derivatives
+            (3, N, k) or None (numpy).
+        """
         kw = dict(chain=self.chain, n_warm=self.n_warm)
         if dobs_phase is None:
             return np.asarray(_chain(obs_phase, self.inverse, self.dt_fine, **kw)), None
@@ -161,7 +175,10 @@ class OrbitState:
 
 
 def bind(model, record: SteadyRecord, cfg: SteadyConfig, reason: str, spread) -> None:
-    """Set the fields every quasi-steady record model has: its record (phases and
-    prepared arrays), configuration, the reason for its method and its cycle spread."""
+    """Set the fields every quasi-steady record model has.
+
+    Its record (phases and prepared arrays), configuration, the reason for its method and
+    its cycle spread.
+    """
     model.steady, model.record, model.cfg = record, record.prepared, cfg
     model.reason, model.spread = reason, dict(spread or {})

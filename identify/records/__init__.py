@@ -1,16 +1,21 @@
-"""Records: the rig's files read and validated (the CSV + JSON sidecar format of
-docs/model.md#records), the rig's faults found in them (encoder slips, spikes, gaps), the
-sensor chain that turns a motion into samples, and a record prepared for a fit (noise,
-screening, masks). The bottom layer of identify: it uses tbsjax's public faces only."""
+"""Records: the rig's files read and validated, their faults, the sensor chain.
+
+The CSV + JSON sidecar format of docs/conventions.md and the rig's own files (TDMS,
+MDF, MATLAB, HDF5, CSV with any headers, mapped by the sidecar's ``channels`` block),
+the rig's faults found in them (encoder slips, spikes, gaps), the sensor chain that
+turns a motion into samples, what a reader understood of a record (``describe``), and a
+record prepared for a fit (noise, screening, masks). The bottom layer of identify: it
+uses tbsjax's public faces only.
+"""
 
 from ._faults import FaultReport as FaultReport
 from ._format import CHANNELS as CHANNELS
 from ._format import REQUIRED as REQUIRED
 from ._format import MeasuredTrace as MeasuredTrace
 from ._format import TraceError as TraceError
-from ._format import read_trace as read_trace
 from ._format import restore_encoder as restore_encoder
 from ._format import write_trace as write_trace
+from ._inspect import describe as describe
 from ._prepare import ESTIMATED as ESTIMATED
 from ._prepare import SIDECAR as SIDECAR
 from ._prepare import PreparedRecord as PreparedRecord
@@ -19,6 +24,8 @@ from ._prepare import prepare as prepare
 from ._prepare import reject_outliers as reject_outliers
 from ._prepare import screen as screen
 from ._prepare import screen_records as screen_records
+from ._read import FORMATS as FORMATS
+from ._read import read_trace as read_trace
 from ._sensors import IDEAL as IDEAL
 from ._sensors import SensorChain as SensorChain
 from ._sensors import fine_times as fine_times
@@ -27,6 +34,7 @@ from ._sensors import measure as measure
 __all__ = [
     "CHANNELS",
     "ESTIMATED",
+    "FORMATS",
     "FaultReport",
     "IDEAL",
     "MeasuredTrace",
@@ -35,6 +43,7 @@ __all__ = [
     "SIDECAR",
     "SensorChain",
     "TraceError",
+    "describe",
     "estimate_noise",
     "fine_times",
     "measure",

@@ -1,6 +1,7 @@
-"""Rig faults in a record: what is found, from the arrays alone (the reader,
-:mod:`identify.records`, and the fit's preparation, :mod:`identify.records`, call these
-and act on what they return).
+"""Rig faults in a record: what is found, from the arrays alone.
+
+The reader and the fit's preparation (:mod:`identify.records`) call these and act on
+what they return.
 
 * **Encoder slips** (:func:`encoder_slips`): an encoder that drops or gains a few counts
   shifts every later θ1 by whole counts, forwards or backwards (a drop larger than one
@@ -137,11 +138,14 @@ class FaultReport:
 
 
 def encoder_quantum(theta1) -> float:
-    """The θ1 column's resolution (rad): the common spacing of its increments' values
-    if it is quantised (an encoder's counts), else 0. Increments within 1e-4 of the
-    median increment of each other are one value (a CSV's printed digits); levels taken
-    by fewer than QUANTUM_MIN_SHARE of the increments do not count, and all but that
-    share must lie on the lattice of the spacing."""
+    """The θ1 column's resolution (rad), 0 if it is not quantised.
+
+    The common spacing of its increments' values if it is quantised (an encoder's
+    counts). Increments within 1e-4 of the median increment of each other are one value
+    (a CSV's printed digits); levels taken by fewer than QUANTUM_MIN_SHARE of the
+    increments do not count, and all but that share must lie on the lattice of the
+    spacing.
+    """
     d = np.sort(np.diff(np.asarray(theta1, float)))
     if d.size < 4:
         return 0.0
@@ -161,8 +165,11 @@ def encoder_quantum(theta1) -> float:
 
 
 def _count(theta1, counts_per_rev) -> tuple[float, int | None]:
-    """(one count in rad, counts per revolution or None): the stated count, else the
-    column's quantum (snapped to 2π/N when within 1e-3 of a whole N)."""
+    """(one count in rad, counts per revolution or None).
+
+    The stated count, else the column's quantum (snapped to 2π/N when within 1e-3 of a
+    whole N).
+    """
     if counts_per_rev:
         return 2.0 * math.pi / counts_per_rev, int(counts_per_rev)
     q = encoder_quantum(theta1)
@@ -175,8 +182,10 @@ def _count(theta1, counts_per_rev) -> tuple[float, int | None]:
 
 
 def _step_at(phi, t, k, lo, hi) -> float | None:
-    """The jump of φ at sample k: a line with one slope and a step fitted to φ[lo:hi]
-    (k in (lo, hi)); None when a side has fewer than SLIP_MIN_SIDE samples."""
+    """The jump of φ at sample k (None when a side has fewer than SLIP_MIN_SIDE samples).
+
+    A line with one slope and a step fitted to φ[lo:hi] (k in (lo, hi)).
+    """
     if k - lo < SLIP_MIN_SIDE or hi - k < SLIP_MIN_SIDE:
         return None
     tt = t[lo:hi] - t[k]
@@ -261,14 +270,19 @@ def undo_slips(theta1, slips) -> np.ndarray:
 
 
 def too_many_slips(n_slips: int, n: int) -> bool:
-    """More than MAX_SLIPS_ANY slips and more than MAX_SLIP_FRACTION of the n − 1
-    increments: the encoder is broken, the crank angle not usable."""
+    """Whether the encoder is broken, the crank angle not usable.
+
+    More than MAX_SLIPS_ANY slips and more than MAX_SLIP_FRACTION of the n − 1
+    increments.
+    """
     return n_slips > max(MAX_SLIPS_ANY, MAX_SLIP_FRACTION * (n - 1))
 
 
 def data_spikes(x, sigma, threshold=SPIKE_SIGMA_DATA) -> np.ndarray:
-    """(N,) bool: isolated single-sample excursions of x (noise sd sigma) — see the
-    module docstring. NaN samples are never flagged (already masked)."""
+    """(N,) bool: isolated single-sample excursions of x (noise sd sigma).
+
+    See the module docstring. NaN samples are never flagged (already masked).
+    """
     x = np.asarray(x, float)
     flag = np.zeros(x.size, bool)
     if x.size < 3:
@@ -285,8 +299,11 @@ def data_spikes(x, sigma, threshold=SPIKE_SIGMA_DATA) -> np.ndarray:
 
 
 def residual_outliers(r, mask, threshold=OUTLIER_SIGMA) -> np.ndarray:
-    """(3, N) bool: samples (currently fitted, mask True) whose weighted residual r (3, N)
-    exceeds `threshold` and `threshold` robust sd of the fitted residuals."""
+    """(3, N) bool: the outliers among the samples fitted (mask True).
+
+    Those whose weighted residual r (3, N) exceeds `threshold` and `threshold` robust sd
+    of the fitted residuals.
+    """
     r = np.asarray(r, float).reshape(np.shape(mask))
     used = np.asarray(mask, bool)
     if not used.any():

@@ -1,7 +1,8 @@
-"""A record prepared for a fit, the one path every record model takes: its noise std
-(the sidecar's, else estimated), screening for rig faults, the measured channels as
-arrays with a mask, and, after a fit, the judgement of held-out samples and the
-rejection of outlying ones.
+"""A record prepared for a fit, the one path every record model takes.
+
+Its noise std (the sidecar's, else estimated), screening for rig faults, the measured
+channels as arrays with a mask, and, after a fit, the judgement of held-out samples and
+the rejection of outlying ones.
 
 A channel the record lacks, a sample that is NaN (a dropout, a missing row put back by
 the reader, or a spike masked by :func:`screen`) and a held-out sample (a possible spike
@@ -38,8 +39,10 @@ ESTIMATED = "estimated from the data (sidecar has no noise_std)"
 
 
 def estimate_noise(trace: MeasuredTrace) -> dict:
-    """Noise std per channel from second differences (robust, MAD): for white noise of
-    std σ on a smooth signal, Δ²x has std √6 σ. Masked (NaN) samples are skipped.
+    """Noise std per channel from second differences (robust, MAD).
+
+    For white noise of std σ on a smooth signal, Δ²x has std √6 σ. Masked (NaN) samples
+    are skipped.
 
     Args:
         trace: the record.
@@ -140,9 +143,11 @@ def prepare(trace: MeasuredTrace, given_noise: dict | None = None) -> PreparedRe
 def screen(
     trace: MeasuredTrace, noise_std: dict, *, hold_suspects: bool = True
 ) -> tuple[MeasuredTrace, FA.FaultReport]:
-    """Before the fit: encoder slips undone (a record read from a file had them undone
-    by the reader; both are reported), spikes in α and M_d masked (NaN), possible spikes
-    in ÿ3 held out (:mod:`identify.records`).
+    """Before the fit: encoder slips undone, spikes masked, possible spikes held out.
+
+    A record read from a file had its slips undone by the reader; both are reported.
+    Spikes in α and M_d are masked (NaN), possible spikes in ÿ3 held out
+    (:mod:`identify.records`).
 
     Args:
         trace: the record.
@@ -186,8 +191,7 @@ def screen(
 
 
 def screen_records(traces, given_noise: dict | None = None, *, hold_suspects: bool = True):
-    """:func:`screen` on every record with its noise std (the sidecar's, else
-    estimated).
+    """:func:`screen` on every record with its noise std (the sidecar's, else estimated).
 
     Args:
         traces: records.

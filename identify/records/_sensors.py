@@ -91,9 +91,11 @@ class SensorChain:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> SensorChain:
-        """The chain a sidecar's ``sensors`` block declares; keys it omits take the
-        defaults of this class. An unknown key is an InputError (a typo must not pass as
-        the default chain)."""
+        """The chain a sidecar's ``sensors`` block declares.
+
+        Keys it omits take the defaults of this class. An unknown key is an InputError
+        (a typo must not pass as the default chain).
+        """
         if not d:
             return cls()
         if not isinstance(d, dict):
@@ -113,7 +115,15 @@ IDEAL = SensorChain(oversample=1, accel_cutoff_hz=None, torque_cutoff_hz=None, a
 def fine_times(t_samples, oversample: int):
     """Times (N·m,) at which the model is evaluated for samples at t_samples (N,).
 
-    Sample i integrates (t_i − Δ, t_i]; its m points sit at t_i − Δ·(m−1−j)/m."""
+    Sample i integrates (t_i − Δ, t_i]; its m points sit at t_i − Δ·(m−1−j)/m.
+
+    Args:
+        t_samples: (N,) sample times, s (evenly spaced).
+        oversample: m, the points per sample.
+
+    Returns:
+        (N·m,) the fine times, s.
+    """
     t = jnp.asarray(t_samples)
     dt = (t[-1] - t[0]) / (t.shape[0] - 1)
     offs = -dt * (oversample - 1 - jnp.arange(oversample)) / oversample
@@ -123,7 +133,8 @@ def fine_times(t_samples, oversample: int):
 def first_order_lowpass(x, dt, cutoff_hz):
     """Causal first-order low-pass (exact for a piecewise-constant input): y' = (x − y)/τ.
 
-    x (M,) sampled every dt (s); τ = 1/(2π f_c); starts at rest on x[0]."""
+    x (M,) sampled every dt (s); τ = 1/(2π f_c); starts at rest on x[0].
+    """
     a = jnp.exp(-2.0 * jnp.pi * cutoff_hz * dt)
 
     def step(y, xk):
@@ -142,8 +153,14 @@ def block_mean(x_fine, oversample: int):
 def measure(fine: dict, dt_fine, chain: SensorChain) -> dict:
     """Noise-free sampled channels from model signals on the fine grid.
 
-    fine: 'alpha' (rad), 'y3_ddot' (m/s²), 'Md' (N·m), each (N·m,); dt_fine (s).
-    Returns the same keys, (N,) each."""
+    Args:
+        fine: 'alpha' (rad), 'y3_ddot' (m/s²), 'Md' (N·m), each (N·m,).
+        dt_fine: the fine grid's step, s.
+        chain: the sensor chain.
+
+    Returns:
+        The same keys, (N,) each.
+    """
     m = chain.oversample
     # (d2 − d1)/L of two displacement sensors, or α itself (ideal sensors)
     alpha = jnp.sin(fine["alpha"]) if chain.alpha_from_eddy else fine["alpha"]

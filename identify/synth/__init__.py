@@ -1,5 +1,7 @@
-"""Synthetic stand-ins for the rig's records, made by a solver of their own
-(fused Kvaerno5 at 1e-9, not the fit's), written in the record format."""
+"""Synthetic stand-ins for the rig's records, written in the record format.
+
+Made by a solver of their own (fused Kvaerno5 at 1e-9, not the fit's).
+"""
 
 from ._generate import NOISE_FRACTION as NOISE_FRACTION
 from ._generate import QS_CONDITIONS as QS_CONDITIONS

@@ -4,7 +4,7 @@ Each stand-in is the run-up of the mechanism from the paper's §5 initial state
 (nominal mechanism, shaft centred) over a window of ``window_s`` seconds, simulated
 with a tolerance 1000× tighter than the fit's (so the fit's own solver error is part
 of what it must tolerate), passed through the sensor chain of
-:mod:`identify.records`, plus Gaussian noise of a stated fraction of each channel's
+`identify.records`, plus Gaussian noise of a stated fraction of each channel's
 clean range. The truth and the noise levels are written into the sidecar.
 """
 
@@ -65,7 +65,17 @@ SYNTH_SOLVER = SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9, max_steps=1_000_
 
 @dataclass(frozen=True)
 class SynthSpec:
-    """What one stand-in is made of (SI inside, rig units in names that say so)."""
+    """What one stand-in is made of (SI inside, rig units in names that say so).
+
+    Attributes:
+        clearance_mm: the TBS joint's radial clearance, mm.
+        rpm: the crank speed, rpm.
+        K: the contact stiffness, N/m^1.5.
+        mu: the contact damping, N·s/m^(1+n).
+        window_s: the recorded window of a run-up, s (from t = 0).
+        sample_rate_hz: the DAQ's sample rate, Hz.
+        chain: the sensor chain the channels pass through.
+    """
 
     clearance_mm: float
     rpm: float
@@ -81,13 +91,33 @@ class SynthSpec:
 
 
 def sample_times(spec: SynthSpec) -> np.ndarray:
-    """(N,) sample times at the DAQ's fixed rate; sample i ends its integration
-    interval at t_i = (i + 1)/f_s, so the first one covers (0, 1/f_s]."""
+    """(N,) sample times at the DAQ's fixed rate.
+
+    Sample i ends its integration interval at t_i = (i + 1)/f_s, so the first one covers
+    (0, 1/f_s].
+
+    Args:
+        spec: the stand-in (its window and sample rate).
+
+    Returns:
+        np.ndarray: (N,) times, s, N = round(window_s · sample_rate_hz).
+    """
     return np.arange(1, spec.n_samples + 1) / spec.sample_rate_hz
 
 
 def clean_channels(spec: SynthSpec, *, solver: SolverConfig = SYNTH_SOLVER):
-    """Noise-free sampled channels (dict name -> (N,)) and θ1 (N,) of one stand-in."""
+    """Noise-free sampled channels (dict name -> (N,)) and θ1 (N,) of one stand-in.
+
+    Args:
+        spec: the stand-in (condition, truth, window, rate and chain).
+        solver: the generation solver of the run-up from the paper's §5 start.
+
+    Returns:
+        tuple: ({channel: (N,) SI values through spec.chain}, θ1 (N,) rad).
+
+    Raises:
+        SimulationError: the solve failed.
+    """
     p = Params.from_rig(clearance_mm=spec.clearance_mm, rpm=spec.rpm, K=spec.K, mu=spec.mu)
     t = sample_times(spec)
     t_fine = fine_times(t, spec.chain.oversample)
@@ -101,8 +131,10 @@ _SOLVE = {}
 
 
 def _solve(p, t_save, solver, *, what, y0=None, adjoint="recursive"):
-    """The stand-in's solve (compiled once per solver, grid and start kind) saving at
-    t_save from y0 (None: the paper's centred start); SimulationError if it fails."""
+    """The stand-in's solve saving at t_save from y0; SimulationError if it fails.
+
+    Compiled once per solver, grid and start kind; y0 None is the paper's centred start.
+    """
     key = (solver, np.shape(t_save), y0 is None, adjoint)
     if key not in _SOLVE:
         _SOLVE[key] = jax.jit(
@@ -121,7 +153,15 @@ def _solve(p, t_save, solver, *, what, y0=None, adjoint="recursive"):
 
 
 def noise_levels(clean: dict, fractions: dict = NOISE_FRACTION) -> dict:
-    """Noise std (SI) of each channel: a fraction of its clean range."""
+    """Noise std (SI) of each channel: a fraction of its clean range.
+
+    Args:
+        clean: {channel: (N,)} the noise-free channels, SI.
+        fractions: {channel: fraction of its range (max − min)}.
+
+    Returns:
+        dict: {channel: noise std in the channel's SI unit}.
+    """
     return {c: float(fractions[c] * np.ptp(clean[c])) for c in CHANNELS}
 
 
@@ -142,7 +182,28 @@ def make_trace_files(
     """Write one stand-in per (clearance_mm, rpm) condition into out_dir.
 
     File names: {prefix}_{clearance µm}um_{rpm}rpm.csv (+ .json). Seeds: trace k uses
-    numpy's default_rng([seed, k]), so each file is reproducible on its own."""
+    numpy's default_rng([seed, k]), so each file is reproducible on its own.
+
+    Args:
+        out_dir: the folder written into.
+        seed: an integer ≥ 0, the noise's seed.
+        conditions: (clearance_mm, rpm) pairs, one record each.
+        K: the true contact stiffness, N/m^1.5.
+        mu: the true contact damping, N·s/m^(1+n).
+        window_s: the recorded window from t = 0, s, in (0, 20].
+        sample_rate_hz: the DAQ's sample rate, Hz, in [10, 1e6].
+        chain: the sensor chain the channels pass through.
+        prefix: the files' name prefix.
+        command: the command the sidecar says made the file (None: an ``identify synth``
+            line).
+        progress: called with one line per file written.
+
+    Returns:
+        list[Path]: the CSV files written (each beside its JSON sidecar).
+
+    Raises:
+        InputError: a bad seed, window or sample rate (fewer than 8 samples).
+    """
     _check_seed(seed)
     if not 0 < window_s <= 20:
         raise InputError(f"window_s: must be in (0, 20] s, got {window_s!r}")
@@ -247,7 +308,14 @@ def settle(p, sample_rate_hz, *, solver=QS_SOLVER, progress=None):
     first cycle k with Δ_k < QS_SETTLE_MARGIN, checked after each QS_CHUNK_CYCLES. Returns
     (state at the end of the settled cycle (n_states,), cycles simulated, settled: bool,
     [Δ_k per cycle]); a motion that has not settled after QS_MAX_CYCLES (rattling)
-    returns the state after those."""
+    returns the state after those.
+
+    A settling loop of its own, beside tbsjax.periodic.settle (a fixed number of
+    revolutions, traced) and the steady sweep's pool (many members in lockstep, judged on
+    the state): a stand-in is settled when its *observables* stop changing at the scale
+    of the noise it will get, which neither of those can judge, and it runs on the
+    generator's own solver, not the fit's.
+    """
     noise_fractions, margin, chunk, max_cycles = (
         NOISE_FRACTION,
         QS_SETTLE_MARGIN,
@@ -285,16 +353,29 @@ def settle(p, sample_rate_hz, *, solver=QS_SOLVER, progress=None):
 
 
 def quasi_steady_record(spec: SynthSpec, *, seed=0, index=0, cycles=None, progress=None):
-    """One quasi-steady stand-in of spec's condition, truth, rate and chain (its window_s
-    is not used): (t_s, θ1, noisy channels, noise std, info).
+    """One quasi-steady stand-in of spec's condition, truth, rate and chain.
 
-    Settled by :func:`settle`; then a record of `cycles` crank cycles (default
+    Its window_s is not used.
+
+    Settled by `settle`; then a record of `cycles` crank cycles (default
     QS_RECORD_CYCLES) starting at a random crank phase, on a rig clock with a random
     origin, the θ1 column an encoder's unwrapped angle (a random whole number of earlier
     revolutions, QS_ENCODER_COUNTS counts per revolution), passed through spec.chain
     (filters running since QS_LEAD_S before the first sample), plus white noise of
     NOISE_FRACTION of each clean channel's range. All randomness from
-    numpy.random.default_rng([seed, index])."""
+    numpy.random.default_rng([seed, index]).
+
+    Args:
+        spec: the stand-in (condition, truth, sample rate, chain).
+        seed: the first entry of the random generator's seed.
+        index: the second entry (the record's condition index).
+        cycles: crank cycles recorded (None: QS_RECORD_CYCLES for the speed, else 3).
+        progress: called with a line per settling chunk (None: silent).
+
+    Returns:
+        tuple: (rig times (N,) s, θ1 (N,) rad, {channel: (N,)} noisy channels, {channel:
+        noise std}, info dict of the settling and recording).
+    """
     clearance_mm, rpm, K, mu = spec.clearance_mm, spec.rpm, spec.K, spec.mu
     sample_rate_hz, chain = spec.sample_rate_hz, spec.chain
     rng = np.random.default_rng([seed, index])
@@ -349,15 +430,36 @@ def make_quasi_steady_files(
     progress=print,
     stated_clearance_offset_mm: float = 0.0,
 ) -> list[Path]:
-    """Write one quasi-steady stand-in per (clearance_mm, rpm) into out_dir:
-    {prefix}_{clearance µm:03d}um_{rpm:03d}rpm.csv + .json. A record draws from
+    """Write one quasi-steady stand-in per (clearance_mm, rpm) into out_dir.
+
+    Files {prefix}_{clearance µm:03d}um_{rpm:03d}rpm.csv + .json. A record draws from
     default_rng([seed, k]), k = its condition's index in QS_CONDITIONS (others: 8, 9, …
     in order), so each record regenerates alone with the same bytes:
     ``identify synth --quasi-steady --out DIR --clearance-mm 0.13 --rpm 300``.
 
-    stated_clearance_offset_mm: the sidecar states the true clearance plus this (a ball
-    set whose clearance is not what its drawing says; the name and ``clearance_mm`` are
-    the stated one, ``truth.clearance_mm`` the simulated one)."""
+    Args:
+        out_dir: the folder written into.
+        seed: an integer ≥ 0, the first entry of each record's random seed.
+        conditions: (clearance_mm, rpm) pairs, one record each.
+        K: the true contact stiffness, N/m^1.5.
+        mu: the true contact damping, N·s/m^(1+n).
+        sample_rate_hz: the DAQ's sample rate, Hz.
+        chain: the sensor chain the channels pass through.
+        prefix: the files' name prefix.
+        command: the command the sidecar says made the file (None: an ``identify synth``
+            line).
+        progress: called with one line per settling chunk and per file written.
+        stated_clearance_offset_mm: the sidecar states the true clearance plus this, mm,
+            in (−0.05, 0.05) (a ball set whose clearance is not what its drawing says;
+            the name and ``clearance_mm`` are the stated one, ``truth.clearance_mm`` the
+            simulated one).
+
+    Returns:
+        list[Path]: the CSV files written (each beside its JSON sidecar).
+
+    Raises:
+        InputError: a bad seed or clearance offset.
+    """
     _check_seed(seed)
     if not (math.isfinite(stated_clearance_offset_mm) and abs(stated_clearance_offset_mm) < 0.05):
         raise InputError(

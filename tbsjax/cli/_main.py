@@ -1,8 +1,11 @@
-"""The `tbsjax` command line. Each subcommand lives in ``tbsjax/cli/_<name>.py`` and
-provides ``add_parser(subparsers)`` and ``run(args) -> int``.
+"""The `tbsjax` command line.
+
+Each subcommand lives in ``tbsjax/cli/_<name>.py`` and provides
+``add_parser(subparsers)`` and ``run(args) -> int``.
 
 Errors in user input or a failed solve print one line ``tbsjax: error: ...`` to
-stderr and exit with status 2 (no traceback)."""
+stderr and exit with status 2 (no traceback).
+"""
 
 from __future__ import annotations
 

@@ -1,5 +1,7 @@
-"""`tbsjax report`: the paper's results section (Figs 5–15 and its eight claims) rerun
-with our model; figures, claims.json and claims.md go to --out."""
+"""`tbsjax report`: the paper's results section rerun with our model.
+
+Figs 5–15 and the paper's eight claims; figures, claims.json and claims.md go to --out.
+"""
 
 from __future__ import annotations
 

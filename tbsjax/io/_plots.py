@@ -1,6 +1,9 @@
-"""Figures (matplotlib). Built on ``matplotlib.figure.Figure`` directly, never pyplot:
+"""Figures (matplotlib).
+
+Built on ``matplotlib.figure.Figure`` directly, never pyplot:
 no backend is chosen or changed (a notebook keeps its inline backend) and no display
-is needed; ``Figure.savefig`` renders PNG with Agg."""
+is needed; ``Figure.savefig`` renders PNG with Agg.
+"""
 
 from __future__ import annotations
 
@@ -89,7 +92,9 @@ def plot_trace(trace, path, *, title: str | None = None):
 
 def _sweep_plane(result, **fixed):
     """(clearances (nc,), speeds (nr,), member index (nc, nr)) of the clearance × rpm plane.
-    Other swept parameters are held at `fixed` values (default: their first value)."""
+
+    Other swept parameters are held at `fixed` values (default: their first value).
+    """
     from .._errors import InputError
 
     for key in ("clearance_mm", "rpm"):

@@ -136,7 +136,7 @@ def write_record(csv_path, columns: dict[str, np.ndarray], sidecar: dict, *, ext
         sidecar: the JSON sidecar (JSON-serialisable).
         extras: (path, write(tmp_path)) pairs written in the same all-or-nothing step
             (a figure beside the record).
-        **csv_options: ``digits`` and ``time_digits`` of :func:`write_csv`.
+        **csv_options: ``digits`` and ``time_digits`` of [`write_csv`][tbsjax.io.write_csv].
 
     Returns:
         list[Path]: the CSV, the sidecar, then the extras' paths.

@@ -95,7 +95,8 @@ def _place(values, idx, n=4):
 
     Built from static slices and a stack: a scatter (``.at[idx].set``) or a gather with
     an index array costs more than the arithmetic of this small model on CPU, and
-    batched (vmap, jacfwd) it is slower still."""
+    batched (vmap, jacfwd) it is slower still.
+    """
     pos = {i: k for k, i in enumerate(idx)}
     zero = jnp.zeros((), values.dtype)
     return jnp.stack([values[pos[i]] if i in pos else zero for i in range(n)])

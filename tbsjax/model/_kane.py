@@ -46,8 +46,9 @@ def mass_matrix(bodies: tuple[BodyKinematics, ...]) -> jnp.ndarray:
 
 
 def velocity_forces(bodies: tuple[BodyKinematics, ...]) -> jnp.ndarray:
-    """The velocity-product forces h(q, u) = Σ m vᵀ a_bias: the generalized inertia
-    force at u̇ = 0, negated.
+    """The velocity-product forces h(q, u) = Σ m vᵀ a_bias.
+
+    They are the generalized inertia force at u̇ = 0, negated.
 
     Args:
         bodies: the bodies' kinematics at (q, u), N speeds each.

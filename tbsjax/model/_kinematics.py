@@ -40,8 +40,9 @@ class BodyKinematics(NamedTuple):
 
 
 class Trig(NamedTuple):
-    """sin q and cos q of a state, computed once per evaluation and shared by the
-    bodies and the contact (made by [`trig`][tbsjax.model.trig]).
+    """The sines and cosines of a state's q, computed once per evaluation.
+
+    Shared by the bodies and the contact (made by [`trig`][tbsjax.model.trig]).
 
     Attributes:
         s: (4,) sin θ1..θ4.
@@ -53,7 +54,7 @@ class Trig(NamedTuple):
 
 
 def _sin_cos_once(a):
-    """sin a and cos a of a vector a (n,), evaluated once and stored.
+    """The sine and cosine of a vector a (n,), evaluated once and stored.
 
     XLA fuses an elementwise producer into every kernel that consumes it, so without
     care sin q would be re-evaluated in each of the ~8 kernels using it (and there per
@@ -61,14 +62,15 @@ def _sin_cos_once(a):
     gather is a consumer that reuses its operand's elements; XLA does not fuse an
     expensive op (sin, cos) into such a consumer, so the two are computed in one kernel
     and the gather (exact, cheap) is what the other kernels fuse (the speed-up is in
-    docs/accuracy.md, "Why diffrax's Kvaerno5 was slow here")."""
+    docs/accuracy.md, "Why diffrax's Kvaerno5 was slow here").
+    """
     n = a.shape[-1]
     sc = jnp.concatenate([jnp.sin(a), jnp.cos(a)])[np.arange(2 * n)]
     return sc[:n], sc[n:]
 
 
 def trig(q) -> Trig:
-    """sin q and cos q: one vector sine and cosine for all four coordinates.
+    """The sines and cosines of q: one vector sine and cosine for all four coordinates.
 
     Args:
         q: (4,) generalized coordinates [θ1, θ2, θ3, θ4] (rad).
@@ -83,7 +85,8 @@ def shifted(tr: Trig, i: int, zeta):
     """(sin, cos)(q_i + ζ) by the angle-addition formula from sin/cos q_i and sin/cos ζ.
 
     sin/cos ζ depend on parameters only: a vmap over states does not batch them, and
-    in a loop with fixed parameters XLA hoists them out (seen for lax.fori_loop)."""
+    in a loop with fixed parameters XLA hoists them out (seen for lax.fori_loop).
+    """
     sz, cz = _sin_cos_once(jnp.reshape(zeta, (1,)))
     s, c = tr.s[i], tr.c[i]
     return s * cz[0] + c * sz[0], c * cz[0] - s * sz[0]
@@ -158,7 +161,9 @@ def bodies(q, u, p, tr: Trig | None = None) -> tuple[BodyKinematics, ...]:
 
 
 def partial_velocity_matrix(q, p):
-    """The paper's Appendix A matrix v: rows r = 1..4 (speeds), columns bodies 1..4,
-    entries (x, y) components. Shape (4, 4, 2)."""
+    """The paper's Appendix A matrix v, shape (4, 4, 2).
+
+    Rows r = 1..4 (speeds), columns bodies 1..4, entries (x, y) components.
+    """
     bs = bodies(q, jnp.zeros(4), p)
     return jnp.stack([jnp.transpose(b.v) for b in bs], axis=1)

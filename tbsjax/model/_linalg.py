@@ -19,7 +19,7 @@ MAX_UNROLLED = 6
 
 
 def solve_spd(A: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
-    """x with A x = b for a symmetric positive definite A, shape (n, n), b (n,).
+    """The solution x of A x = b for a symmetric positive definite A (n, n) and b (n,).
 
     n ≤ MAX_UNROLLED: Cholesky A = L Lᵀ unrolled at trace time; larger n falls back
     to ``jnp.linalg.solve``. A matrix that is not positive definite gives NaN (the

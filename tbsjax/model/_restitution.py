@@ -49,7 +49,8 @@ def restitution(p: Params, *, m_eff=1.05, v_impact=0.01, damping: str = "paper")
         damping: the damping law ([`tbsjax.model.DAMPINGS`][tbsjax.model.DAMPINGS]).
 
     Returns:
-        jax.Array: () e ∈ (0, 1]; differentiable in every argument.
+        jax.Array: () e ∈ (0, 1]; differentiable in every argument; NaN where the impact
+        solve did not finish.
     """
     v = jnp.asarray(v_impact, jnp.float64)
     tH = hertz_duration(p.K, m_eff, v)
@@ -60,6 +61,9 @@ def restitution(p: Params, *, m_eff=1.05, v_impact=0.01, damping: str = "paper")
         return jnp.stack([dd, -force[0] / m_eff])
 
     y0 = jnp.stack([jnp.zeros_like(v) + 1e-30, v])  # just inside contact
+    # Not through tbsjax.solve.stepping: this one-DOF impact has no scene, no state scales
+    # and none of the mechanism's solver options, and model/ may not import the layer
+    # built on it. A fixed explicit pair at a tight tolerance is all it needs.
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
         diffrax.Tsit5(),
@@ -71,7 +75,10 @@ def restitution(p: Params, *, m_eff=1.05, v_impact=0.01, damping: str = "paper")
         max_steps=20_000,
         throw=False,
     )
-    return -sol.ys[-1, 1] / v
+    # throw=False leaves inf in an unfinished solve: a failed impact is NaN, never a
+    # plausible-looking e
+    ok = sol.result == diffrax.RESULTS.successful
+    return jnp.where(ok, -sol.ys[-1, 1] / v, jnp.nan)
 
 
 def energy_loss(p: Params, **kw):

@@ -1,8 +1,11 @@
-"""Periodic steady states, the one orbit and sensitivity engine of tbsjax: the flow with
-forward sensitivities integrated with the primal, the stroboscopic map and its
-monodromy, settling, Newton and chord fixed points, period-N orbits by multiple shooting, Floquet multipliers and the orbit's
-derivative. Sweeps and :mod:`tbsjax.identify` call these; statuses are codes of
-:data:`tbsjax.solve.STATUS_NAMES`."""
+"""Periodic steady states, the one orbit and sensitivity engine of tbsjax.
+
+The flow with forward sensitivities integrated with the primal, the stroboscopic map
+and its monodromy, settling, Newton and chord fixed points, period-N orbits by multiple
+shooting, Floquet multipliers and the orbit's derivative. Sweeps and
+[`tbsjax.identify`][identify] call these; statuses are codes of
+[`tbsjax.solve.STATUS_NAMES`][tbsjax.solve.STATUS_NAMES].
+"""
 
 from ._flow import DEFAULT_SOLVER as DEFAULT_SOLVER
 from ._flow import check_scene as check_scene

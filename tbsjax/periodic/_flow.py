@@ -1,33 +1,34 @@
 """The flow from a given state, and its forward sensitivities integrated with the primal.
-(One module: six public functions whose docstrings state their arrays, shapes and
-statuses, and the one sensitivity rule they all use.)
+
+One module: six public functions whose docstrings state their arrays, shapes and
+statuses, and the one sensitivity rule they all use.
 
 At constant crank speed the vector field is periodic in time with the crank period
 T = 2π/ω. Everything here starts from y(0) = y0 at t = 0 (crank angle θ10) and solves
-forward through :func:`tbsjax.solve.stepping`, the one controller-and-solver factory.
+forward through [`tbsjax.solve.stepping`][tbsjax.solve.stepping], the one controller-and-solver factory.
 
-**The one way forward sensitivities are computed in tbsjax.** :func:`flow` is a
-:func:`jax.custom_jvp` whose rule integrates one tangent s = ∂y/∂(y0, θ)·(dy0, dθ) with
+**The one way forward sensitivities are computed in tbsjax.** [`flow`][tbsjax.periodic.flow] is a
+`jax.custom_jvp` whose rule integrates one tangent s = ∂y/∂(y0, θ)·(dy0, dθ) with
 the primal in the same diffeqsolve, ds/dt = J s + (∂f/∂θ) dθ (a JVP of the vector field
 per stage: CVODES's simultaneous corrector for explicit solvers). The step-size
-controller measures the primal's error only (:func:`tbsjax.solve.primal_norm`), so the
+controller measures the primal's error only (`tbsjax.solve.primal_norm`), so the
 steps and the states are exactly those of a plain solve, and the rule differentiates f
 with respect to exactly the inputs that carry a tangent (symbolic zeros tell which).
 Under ``jax.vmap`` of ``jax.jvp`` (``jax.jacfwd``, optimistix's Newton) the rule's tangent
 solve has its own batching rule (``jax.custom_batching.custom_vmap``): one solve carries
-all directions, with the field linearised once per stage; :func:`flow_with_tangents` and
-:func:`monodromy` call that solve directly. Everything else here is this flow under
+all directions, with the field linearised once per stage; [`flow_with_tangents`][tbsjax.periodic.flow_with_tangents] and
+[`monodromy`][tbsjax.periodic.monodromy] call that solve directly. Everything else here is this flow under
 JAX's forward mode:
 
-* :func:`flow_with_tangents` — states and their derivatives along m caller-given
+* [`flow_with_tangents`][tbsjax.periodic.flow_with_tangents] — states and their derivatives along m caller-given
   directions in the initial state and any ``Params`` fields;
-* :func:`flow_with_sensitivities` — the full matrices ∂y/∂y0 and ∂y/∂θ;
-* :func:`revolution_map` (P^N) and :func:`monodromy` (P, ∂P/∂y, ∂P/∂θ);
-* :func:`settle` — revolutions by plain simulation.
+* [`flow_with_sensitivities`][tbsjax.periodic.flow_with_sensitivities] — the full matrices ∂y/∂y0 and ∂y/∂θ;
+* [`revolution_map`][tbsjax.periodic.revolution_map] (P^N) and [`monodromy`][tbsjax.periodic.monodromy] (P, ∂P/∂y, ∂P/∂θ);
+* [`settle`][tbsjax.periodic.settle] — revolutions by plain simulation.
 
-Every function returns a status, an int32 code of :data:`tbsjax.solve.STATUS_NAMES`
+Every function returns a status, an int32 code of [`tbsjax.solve.STATUS_NAMES`][tbsjax.solve.STATUS_NAMES]
 (0 = successful), and NaN states where it is not 0. States use the layout of
-:func:`tbsjax.model.vector_field`.
+[`tbsjax.model.vector_field`][tbsjax.model.vector_field].
 """
 
 from __future__ import annotations
@@ -85,8 +86,10 @@ def check_scene(scene: Scene, solver: SolverConfig) -> None:
 
 
 def _solve(p: Params, saveat, t1, state, *, scene, solver, term=None, args=None):
-    """One diffeqsolve from t = 0 (throw=False, forward-mode adjoint) with the error
-    control on the primal states only."""
+    """One diffeqsolve from t = 0 with the error control on the primal states only.
+
+    throw=False, forward-mode adjoint.
+    """
     ctrl, stepper = stepping(p, scene, solver, reverse=False, norm=primal_norm)
     return diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field) if term is None else term,
@@ -109,14 +112,17 @@ TUPLE_TANGENTS = 2
 
 
 def _tangent_term(names: tuple[str, ...], scene: Scene):
-    """ODETerm of (y, S), S the m tangents: ds_j/dt = J s_j + (∂f/∂θ) dθ_j for the Params
-    fields `names`. The field is linearised once per stage (``jax.linearize``) and the
+    """ODETerm of (y, S), S the m tangents: ds_j/dt = J s_j + (∂f/∂θ) dθ_j.
+
+    The tangents are along the Params fields `names`. The field is linearised once per
+    stage (``jax.linearize``) and the
     linear map applied to every direction. args = (params, scene, dθ {name: (m,)}).
 
     S is a tuple of m vectors (n,) for m ≤ TUPLE_TANGENTS, else one (m, n) array: on CPU
     the solve with two tangents as a tuple took 2.6× a plain solve, as an (m, n) array
     (what batching a solve over its tangents makes) 5–8×, while from four tangents on the
-    array was the faster (``tools/jacobian_layouts.py``)."""
+    array was the faster (``tools/jacobian_layouts.py``).
+    """
 
     def field(t, state, args):
         p, _, dtheta = args
@@ -135,8 +141,10 @@ def _tangent_term(names: tuple[str, ...], scene: Scene):
 
 
 def _solve_tangents(p, y0, ts, S0, dtheta, *, names, scene, solver):
-    """One solve of the primal with m tangents S0 (m, n): ys (M, n), dys (m, M, n),
-    status; NaN outputs unless the status is 0."""
+    """One solve of the primal with m tangents S0 (m, n).
+
+    Returns ys (M, n), dys (m, M, n) and the status; NaN outputs unless the status is 0.
+    """
     S = tuple(S0) if S0.shape[0] <= TUPLE_TANGENTS else S0
     sol = _solve(
         p,
@@ -157,12 +165,14 @@ def _solve_tangents(p, y0, ts, S0, dtheta, *, names, scene, solver):
 
 @functools.cache
 def _tangent_fn(names: tuple[str, ...], scene: Scene, solver: SolverConfig):
-    """(p, y0, ts, s0 (n,), dθ {name: ()}) -> (ys, dys (M, n), status): the solve with one
-    tangent, whose batching over tangents (``jax.vmap`` of ``jax.jvp``: jacfwd,
-    :func:`flow_with_tangents`, Newton's Jacobian) is one solve with all of them as a
-    tuple (:func:`_solve_tangents`) instead of JAX's batched while loop, which carries an
+    """(p, y0, ts, s0 (n,), dθ {name: ()}) -> (ys, dys (M, n), status): one tangent's solve.
+
+    Its batching over tangents (``jax.vmap`` of ``jax.jvp``: jacfwd,
+    [`flow_with_tangents`][tbsjax.periodic.flow_with_tangents], Newton's Jacobian) is one solve with all of them as a
+    tuple (`_solve_tangents`) instead of JAX's batched while loop, which carries an
     (m, n) array. A batched primal (vmap over parameter sets) falls back to one solve
-    per set."""
+    per set.
+    """
     many = functools.partial(_solve_tangents, names=names, scene=scene, solver=solver)
 
     def one(p, y0, ts, s0, dtheta):
@@ -216,10 +226,12 @@ def _float0_zero():
 
 @functools.cache
 def _flow_fn(scene: Scene, solver: SolverConfig):
-    """(params, y0, t_save) -> (ys (M, n), status () int32) for static (scene, solver),
-    with the sensitivity rule as its JVP (explicit solvers; an implicit one is
+    """(params, y0, t_save) -> (ys (M, n), status () int32) for static (scene, solver).
+
+    The sensitivity rule is its JVP (explicit solvers; an implicit one is
     differentiated through diffrax in forward mode). Save times that carry a tangent
-    (a revolution's end T = N·2π/ω moves with ω) add f(t_i, y_i) dt_i."""
+    (a revolution's end T = N·2π/ω moves with ω) add f(t_i, y_i) dt_i.
+    """
 
     def primal(p, y0, ts):
         sol = _solve(p, diffrax.SaveAt(ts=ts), ts[-1], y0, scene=scene, solver=solver)
@@ -268,7 +280,7 @@ def flow(params: Params, y0, t_save, *, scene: Scene = Scene(), solver: SolverCo
 
     Returns:
         (ys, status): ys (M, n) the states (NaN unless status is 0); status () int32
-        code of :data:`tbsjax.solve.STATUS_NAMES`.
+        code of [`tbsjax.solve.STATUS_NAMES`][tbsjax.solve.STATUS_NAMES].
     """
     return _flow_fn(scene, solver)(params, jnp.asarray(y0, jnp.float64), jnp.asarray(t_save, jnp.float64))
 
@@ -284,8 +296,9 @@ def flow_with_tangents(
     scene: Scene = Scene(),
     solver: SolverConfig = DEFAULT_SOLVER,
 ):
-    """States at `t_save` and their derivatives along m given directions, one solve
-    (pure; jit/vmap-able; never raises).
+    """States at `t_save` and their derivatives along m given directions, in one solve.
+
+    Pure; jit/vmap-able; never raises.
 
     Direction j moves the initial state by ``dy0[j]`` and each named Params field by
     ``dtheta[name][j]``; the tangents ride in the primal's steps (the module's rule).
@@ -335,9 +348,10 @@ def flow_with_sensitivities(
     solver: SolverConfig = DEFAULT_SOLVER,
     wrt=("K", "mu"),
 ):
-    """States and their full forward sensitivities at `t_save`, one solve (pure;
-    jit/vmap-able; never raises): :func:`flow_with_tangents` along every initial-state
-    axis and every named parameter.
+    """States and their full forward sensitivities at `t_save`, in one solve.
+
+    Pure; jit/vmap-able; never raises: [`flow_with_tangents`][tbsjax.periodic.flow_with_tangents]
+    along every initial-state axis and every named parameter.
 
     Args:
         params: the parameters (traced).
@@ -368,9 +382,10 @@ def flow_with_sensitivities(
 def revolution_map(
     params: Params, y0, *, period: int = 1, scene: Scene = Scene(), solver: SolverConfig = DEFAULT_SOLVER
 ):
-    """P^N(y0): the state after N = `period` crank revolutions from y0 at t = 0 (pure;
-    jit/vmap/jacfwd-able; never raises). Derivatives as :func:`flow` (the end time
-    N·2π/ω carries ω's tangent).
+    """P^N(y0): the state after N = `period` crank revolutions from y0 at t = 0.
+
+    Pure; jit/vmap/jacfwd-able; never raises. Derivatives as [`flow`][tbsjax.periodic.flow]
+    (the end time N·2π/ω carries ω's tangent).
 
     Args:
         params: the parameters (traced).
@@ -398,8 +413,9 @@ def monodromy(
     scene: Scene = Scene(),
     solver: SolverConfig = DEFAULT_SOLVER,
 ):
-    """The map P^N at y0, its monodromy ∂P^N/∂y and its derivative along parameter
-    directions, one solve with n + k tangents (pure; jit/vmap-able; never raises).
+    """The map P^N at y0, its monodromy ∂P^N/∂y and its derivative along parameter directions.
+
+    One solve with n + k tangents (pure; jit/vmap-able; never raises).
 
     Args:
         params: the parameters (traced).

@@ -1,6 +1,7 @@
-"""Periodic steady states: fixed points of the stroboscopic map, Floquet multipliers,
-the orbit's derivative, and the user's entry point. (One module: the fixed
-points and the driver that tries them are one job.)
+"""Periodic steady states: fixed points of the stroboscopic map and the user's entry point.
+
+Also Floquet multipliers and the orbit's derivative. One module: the fixed points and
+the driver that tries them are one job.
 
 At constant crank speed the vector field is periodic in time with the crank period
 T = 2π/ω (θ1 = θ10 + ωt enters only through sin and cos). The stroboscopic map
@@ -9,23 +10,23 @@ T = 2π/ω (θ1 = θ10 + ωt enters only through sin and cos). The stroboscopic 
 
 has the settled motion as a fixed point y* = P(y*) when that motion is periodic; a
 period-N orbit (N revolutions) is a fixed point of P^N. On the flow of
-:mod:`tbsjax.periodic` (``_flow``):
+`tbsjax.periodic` (``_flow``):
 
-* :func:`periodic_orbit_fixed` — pure, jit/vmap-able, never raises: Newton on P^N
+* [`periodic_orbit_fixed`][tbsjax.periodic.periodic_orbit_fixed] — pure, jit/vmap-able, never raises: Newton on P^N
   (``optimistix.root_find`` with ``ImplicitAdjoint``, so ``jax.jacfwd`` of any function of
   the orbit with respect to Params is dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ), or the chord
   iteration with a monodromy kept fixed (the caller's, e.g. the previous fit iterate's,
   so a warm start costs one plain revolution per iteration); the multipliers, residual
   and a status code.
-* :func:`floquet_multipliers` and :func:`orbit_sensitivities` — from a monodromy.
-* :func:`periodic_orbit` — the user's entry point: validates, settles a few cycles,
+* [`floquet_multipliers`][tbsjax.periodic.floquet_multipliers] and [`orbit_sensitivities`][tbsjax.periodic.orbit_sensitivities] — from a monodromy.
+* [`periodic_orbit`][tbsjax.periodic.periodic_orbit] — the user's entry point: validates, settles a few cycles,
   tries N = 1 and then N = 2..max_period from further settled states, returns a
-  :class:`PeriodicOrbit`.
+  [`PeriodicOrbit`][tbsjax.periodic.PeriodicOrbit].
 
-Statuses are int32 codes of :data:`tbsjax.solve.STATUS_NAMES`: 0 a stable orbit,
+Statuses are int32 codes of [`tbsjax.solve.STATUS_NAMES`][tbsjax.solve.STATUS_NAMES]: 0 a stable orbit,
 ``not_converged``, ``unstable`` (|m| ≥ 1), or the solver's own failure code. States use
-the layout of :mod:`tbsjax.model`; "scaled" means divided by
-:func:`tbsjax.model.state_scale` (0.1 mm at each lever arm, ×100/s for rates).
+the layout of `tbsjax.model`; "scaled" means divided by
+[`tbsjax.model.state_scale`][tbsjax.model.state_scale] (0.1 mm at each lever arm, ×100/s for rates).
 """
 
 from __future__ import annotations
@@ -53,8 +54,9 @@ Array = jax.Array | np.ndarray
 
 
 def default_tol(solver: SolverConfig) -> float:
-    """Newton's default tolerance on the scaled step and residual (max norm): 0.1 × the
-    solver's tolerance.
+    """Newton's default tolerance on the scaled step and residual (max norm).
+
+    It is 0.1 × the solver's tolerance.
 
     The map computed by an adaptive solve is smooth only down to ~1e-2 of the solver's
     tolerance (accept/reject decisions move with y), so a tighter fixed-point tolerance
@@ -70,8 +72,10 @@ def default_tol(solver: SolverConfig) -> float:
 
 
 class AbstractOrbit(eqx.Module):
-    """What every orbit result reports beside its fields: its status as a word and its
-    largest multiplier (the fields are the concrete class's)."""
+    """What every orbit result reports beside its fields.
+
+    Its status as a word and its largest multiplier (the fields are the concrete class's).
+    """
 
     multipliers: eqx.AbstractVar[Array]
     status: eqx.AbstractVar[Array]
@@ -83,8 +87,7 @@ class AbstractOrbit(eqx.Module):
 
     @property
     def max_multiplier(self):
-        """|m|max: the factor a deviation from the orbit grows (≥ 1) or contracts by per
-        N revolutions."""
+        """|m|max: the factor a deviation from the orbit grows (≥ 1) or contracts by per N revolutions."""
         return jnp.max(jnp.abs(self.multipliers), axis=-1)
 
 
@@ -96,7 +99,7 @@ class PeriodicOrbit(AbstractOrbit):
         period: () int32 revolutions N of the orbit (1, 2, ...); 0 when none was found.
         multipliers: (n_states,) complex Floquet multipliers, eigenvalues of ∂P^N/∂y at
             y0 sorted by decreasing modulus (NaN when not computed or no orbit found).
-        status: () int32 code of :data:`tbsjax.solve.STATUS_NAMES` (0: a stable orbit).
+        status: () int32 code of [`tbsjax.solve.STATUS_NAMES`][tbsjax.solve.STATUS_NAMES] (0: a stable orbit).
         ok: () bool, status == 0.
         residual: () ‖P^N(y0) − y0‖∞ in units of the state scales.
         newton_iterations: () int32 iterations of the fixed-point method.
@@ -135,9 +138,10 @@ def orbit_sensitivities(
     solver: SolverConfig = DEFAULT_SOLVER,
     wrt=("K", "mu"),
 ):
-    """dy*/dθ at a fixed point y0 of P^N by the implicit function theorem,
-    dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ, both factors from one :func:`monodromy` solve
-    (pure; jit/vmap-able; never raises).
+    """dy*/dθ at a fixed point y0 of P^N by the implicit function theorem.
+
+    dy*/dθ = (I − ∂P/∂y)⁻¹ ∂P/∂θ, both factors from one
+    [`monodromy`][tbsjax.periodic.monodromy] solve (pure; jit/vmap-able; never raises).
 
     With the record's own tangents from y0 the model's Jacobian is
     dys/dθ = dys_dy0 @ dy*/dθ + dys_dparams[θ], without differentiating Newton.
@@ -166,11 +170,13 @@ def orbit_sensitivities(
 
 
 def _chord(p, y_guess, jac, *, period, scene, solver, tol, max_iter):
-    """The chord iteration y ← y + (I − Φ)⁻¹ (P^N(y) − y) with Φ = `jac` fixed: one plain
-    revolution map per iteration. Stops when the scaled residual at y is ≤ 10·tol
+    """The chord iteration y ← y + (I − Φ)⁻¹ (P^N(y) − y) with Φ = `jac` fixed.
+
+    One plain revolution map per iteration. Stops when the scaled residual at y is ≤ 10·tol
     (status 0), when it does not at least halve (``not_converged``: stalled, a fresh
     Newton is due), on a solver failure (its code), or after max_iter iterations.
-    Returns (y, residual at y, iterations, status)."""
+    Returns (y, residual at y, iterations, status).
+    """
     scale = state_scale(scene, p)
     lu = jax.scipy.linalg.lu_factor(jnp.eye(jac.shape[0]) - jac)
 
@@ -203,8 +209,11 @@ def _chord(p, y_guess, jac, *, period, scene, solver, tol, max_iter):
 
 
 def _newton(p, y_guess, *, period, scene, solver, tol, max_iter):
-    """Newton (optimistix, ImplicitAdjoint: y is differentiable with respect to p) on the
-    scaled offset from y_guess. Returns (y, iterations, converged, solver code)."""
+    """Newton on the scaled offset from y_guess.
+
+    optimistix, ImplicitAdjoint: y is differentiable with respect to p. Returns
+    (y, iterations, converged, solver code).
+    """
 
     def residual(z, args):
         q, yg = args
@@ -241,8 +250,9 @@ def periodic_orbit_fixed(
     monodromy_guess=None,
     multipliers: bool = True,
 ) -> PeriodicOrbit:
-    """The fixed point of P^N near y_guess for a static period N (pure; jit/vmap-able;
-    never raises: the status says what happened).
+    """The fixed point of P^N near y_guess for a static period N.
+
+    Pure; jit/vmap-able; never raises: the status says what happened.
 
     ``method="newton"``: optimistix Newton on the scaled offset z = (y − y_guess)/scale,
     stopping when both its step and the residual are ≤ tol in the max norm; the map's
@@ -264,7 +274,7 @@ def periodic_orbit_fixed(
         period: revolutions N (static, ≥ 1).
         scene: the scene (static).
         solver: the solver (static; the chord and the multipliers need an explicit one).
-        tol: fixed-point tolerance on the scaled residual (default :func:`default_tol`).
+        tol: fixed-point tolerance on the scaled residual (default [`default_tol`][tbsjax.periodic.default_tol]).
         max_newton: iterations at most (static).
         monodromy_guess: (n, n) Φ for the chord (None: computed at y_guess).
         multipliers: static; False skips the Floquet multipliers (one more sensitivity
@@ -375,7 +385,7 @@ def periodic_orbit(
     Tries N = 1 after `settle_cycles` revolutions from y_guess; if that fails (no
     convergence, |m| ≥ 1), N = 2..max_period, each from max(settle_cycles, 5) further
     settled revolutions (a failed warm start is retried from 5). Never raises for a
-    motion that is not periodic. Differentiate with :func:`periodic_orbit_fixed` at
+    motion that is not periodic. Differentiate with [`periodic_orbit_fixed`][tbsjax.periodic.periodic_orbit_fixed] at
     the found period, warm-started from orbit.y0.
 
     Args:
@@ -389,9 +399,9 @@ def periodic_orbit(
             (Newton from 2 settled cycles can diverge, from 5 it converges in 2–3
             iterations).
         max_period: the longest period N tried.
-        tol: the fixed-point tolerance (see :func:`default_tol`).
+        tol: the fixed-point tolerance (see [`default_tol`][tbsjax.periodic.default_tol]).
         max_newton: iterations at most per period.
-        method: ``"newton"`` or ``"chord"`` (see :func:`periodic_orbit_fixed`).
+        method: ``"newton"`` or ``"chord"`` (see [`periodic_orbit_fixed`][tbsjax.periodic.periodic_orbit_fixed]).
 
     Returns:
         PeriodicOrbit (unbatched numpy fields): the first stable orbit found; otherwise

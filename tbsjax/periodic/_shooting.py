@@ -1,15 +1,16 @@
-"""Period-N orbits by multiple shooting: N one-revolution segments, each with its own
-start state, joined by continuity conditions, solved by a damped Newton whose step is
-condensed to one n × n system.
+"""Period-N orbits by multiple shooting.
+
+N one-revolution segments, each with its own start state, joined by continuity
+conditions, solved by a damped Newton whose step is condensed to one n × n system.
 
 The vector field is T-periodic (T = 2π/ω), so the segment from s_i at t = i·T is the
-plain one-revolution map P of :mod:`tbsjax.periodic`. With S = (s_0, ..., s_{N-1}) the
+plain one-revolution map P of `tbsjax.periodic`. With S = (s_0, ..., s_{N-1}) the
 residuals are
 
     c_i = P(s_i) − s_{(i+1) mod N},       i = 0..N−1,
 
 and the Jacobian has the monodromies M_i = ∂P/∂y(s_i) on the block diagonal and −I on
-the cyclic super-diagonal. Newton on P^N (:func:`tbsjax.periodic.periodic_orbit_fixed`
+the cyclic super-diagonal. Newton on P^N ([`tbsjax.periodic.periodic_orbit_fixed`][tbsjax.periodic.periodic_orbit_fixed]
 with period N) differentiates one N-revolution solve, whose map is far more nonlinear
 (and, through the impacts, less smooth) than each revolution; shooting keeps every
 segment one revolution long, so a Newton step is accurate over a wider neighbourhood.
@@ -19,12 +20,12 @@ so Δs_i = Φ_i Δs_0 + a_i with Φ_0 = I, a_0 = 0, Φ_{i+1} = M_i Φ_i, a_{i+1}
 and closing the cycle (Δs_N = Δs_0) gives (I − Φ_N) Δs_0 = a_N, Φ_N = M_{N-1}…M_0 the
 monodromy of P^N at s_0 (its eigenvalues are the orbit's Floquet multipliers). One
 n × n solve per step, never the (N·n)² matrix. Everything is in the scaled states
-y / :func:`tbsjax.model.state_scale`.
+y / [`tbsjax.model.state_scale`][tbsjax.model.state_scale].
 
-* :func:`shooting_orbit_fixed` — pure, jit/vmap-able, never raises: the damped Newton
+* [`shooting_orbit_fixed`][tbsjax.periodic.shooting_orbit_fixed] — pure, jit/vmap-able, never raises: the damped Newton
   from given start states, the N segment solves vmapped into one program.
-* :func:`shooting_orbit` — the user's entry point: validates, settles to build the
-  start states, returns a :class:`ShootingOrbit` of numpy arrays.
+* [`shooting_orbit`][tbsjax.periodic.shooting_orbit] — the user's entry point: validates, settles to build the
+  start states, returns a [`ShootingOrbit`][tbsjax.periodic.ShootingOrbit] of numpy arrays.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ from ..solve._simulate import NOT_CONVERGED, UNSTABLE, initial_y
 from ._flow import DEFAULT_SOLVER, _check_explicit, check_scene, monodromy, revolution_map, settle
 from ._orbit import AbstractOrbit, _check_count, default_tol, floquet_multipliers
 
-#: the longest period :func:`shooting_orbit` accepts: the condensed step multiplies N
+#: the longest period [`shooting_orbit`][tbsjax.periodic.shooting_orbit] accepts: the condensed step multiplies N
 #: monodromies, whose product loses accuracy as fast as it grows along unstable
 #: directions
 MAX_PERIOD = 8
@@ -68,7 +69,7 @@ class ShootingOrbit(AbstractOrbit):
         multipliers: (n_states,) complex Floquet multipliers of the orbit, eigenvalues
             of M_{N-1}…M_0 = ∂P^N/∂y at states[0], sorted by decreasing modulus (NaN
             when no orbit was found).
-        status: () int32 code of :data:`tbsjax.solve.STATUS_NAMES`: 0 a stable orbit,
+        status: () int32 code of [`tbsjax.solve.STATUS_NAMES`][tbsjax.solve.STATUS_NAMES]: 0 a stable orbit,
             ``unstable`` (|m| ≥ 1), ``not_converged``, or a solver failure code.
         ok: () bool, status == 0.
         residual: () max_i ‖P(s_i) − s_{i+1}‖∞ in units of the state scales.
@@ -135,20 +136,21 @@ def shooting_orbit_fixed(
     tol: float | None = None,
     max_iter: int = 20,
 ) -> ShootingOrbit:
-    """The period-N orbit through the N start states nearest S_guess, by damped Newton
-    on the multiple-shooting residuals (pure; jit/vmap-able; never raises: the status
-    says what happened).
+    """The period-N orbit through the N start states nearest S_guess.
+
+    By damped Newton on the multiple-shooting residuals (pure; jit/vmap-able; never
+    raises: the status says what happened).
 
     Each iteration solves the N segments (vmapped: one compiled solve for all), takes
     the condensed Newton step and backtracks it (halving, at most
-    :data:`MAX_BACKTRACKS` times) until ‖c‖∞ (scaled) falls by a sufficient
+    `MAX_BACKTRACKS` times) until ‖c‖∞ (scaled) falls by a sufficient
     decrease, with plain revolution maps; the monodromies are computed at
     the accepted point only. The map is nonsmooth where an impact appears or
     disappears, so a full step can overshoot; the line search keeps every accepted
     iterate closer to continuity. It stops when the scaled residual is ≤ tol (or the
     step is ≤ tol with the residual ≤ 10·tol: the map's noise floor), when the line
     search fails, on a solver failure, or after max_iter iterations. The states carry
-    no derivative; for dy*/dθ warm-start :func:`tbsjax.periodic.periodic_orbit_fixed`
+    no derivative; for dy*/dθ warm-start [`tbsjax.periodic.periodic_orbit_fixed`][tbsjax.periodic.periodic_orbit_fixed]
     (period N) from ``states[0]``.
 
     Args:
@@ -156,7 +158,7 @@ def shooting_orbit_fixed(
         S_guess: (N, n) start states, S_guess[i] at t = i·T (N static, ≥ 1).
         scene: the scene (static).
         solver: an explicit solver (static).
-        tol: tolerance on the scaled residual, max norm (default :func:`default_tol`).
+        tol: tolerance on the scaled residual, max norm (default [`default_tol`][tbsjax.periodic.default_tol]).
         max_iter: Newton iterations at most (static).
 
     Returns:
@@ -287,7 +289,7 @@ def shooting_orbit(
 
     From a single state the start states are built by simulation: `settle_cycles`
     revolutions from y_guess give s_0, each further revolution the next s_i (the
-    settled motion's own consecutive states). Then :func:`shooting_orbit_fixed`.
+    settled motion's own consecutive states). Then [`shooting_orbit_fixed`][tbsjax.periodic.shooting_orbit_fixed].
 
     Args:
         params: the parameters (concrete; validated).
@@ -301,7 +303,7 @@ def shooting_orbit(
             default 20 from a single state, and it must be 0 (or None) with
             (period, n) start states.
         tol: tolerance on the scaled residual, in [1e-15, 0.01] (default
-            :func:`default_tol`).
+            [`default_tol`][tbsjax.periodic.default_tol]).
         max_iter: Newton iterations at most (integer in [1, 1000]).
 
     Returns:

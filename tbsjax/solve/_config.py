@@ -1,5 +1,7 @@
-"""Static solver settings: which diffrax solver, its tolerances and step-size
-controller coefficients (hashable; a change recompiles)."""
+"""Static solver settings: which diffrax solver, its tolerances and controller coefficients.
+
+Hashable; a change recompiles.
+"""
 
 from __future__ import annotations
 

@@ -12,9 +12,11 @@ from ._config import SOLVERS_IMPLICIT, SolverConfig
 
 
 def primal_norm(err):
-    """Error norm of a state augmented with tangents, ``(y, S)``: the primal's only (RMS,
-    as diffrax's default); a plain state's RMS otherwise (CVODES' simultaneous corrector
-    with errconS = false)."""
+    """Error norm of a state augmented with tangents, ``(y, S)``: the primal's only.
+
+    RMS, as diffrax's default; a plain state's RMS otherwise (CVODES' simultaneous
+    corrector with errconS = false).
+    """
     return optx.rms_norm(err[0]) if isinstance(err, tuple) else optx.rms_norm(err)
 
 

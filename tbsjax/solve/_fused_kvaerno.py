@@ -116,10 +116,29 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
             raise ValueError(f"loop: must be 'lax' or 'bounded', got {self.loop!r}")
 
     def order(self, terms):
+        """The method's order (diffrax's solver interface).
+
+        Args:
+            terms: the diffrax term (unused: the order is the tableau's).
+
+        Returns:
+            int: 3, 4 or 5 (``order_``).
+        """
         del terms
         return self.order_
 
     def func(self, terms, t0, y0, args):
+        """The vector field at (t0, y0) (diffrax's solver interface).
+
+        Args:
+            terms: the diffrax term whose vector field is evaluated.
+            t0: the time, s.
+            y0: (n,) the state.
+            args: the term's arguments.
+
+        Returns:
+            jax.Array: (n,) dy/dt at (t0, y0).
+        """
         return terms.vf(t0, y0, args)
 
     def _jacobian(self, terms, t, y, args):
@@ -128,6 +147,19 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
         return jax.lax.stop_gradient(jax.jacfwd(lambda yy: terms.vf(t, yy, args))(y))
 
     def init(self, terms, t0, t1, y0, args):
+        """The solver state before the first step (diffrax's solver interface).
+
+        Args:
+            terms: the diffrax term of the solve.
+            t0: the start time of the solve, s.
+            t1: the end time of the first step, s (unused).
+            y0: (n,) the initial state.
+            args: the term's arguments.
+
+        Returns:
+            FusedState: f(t0, y0), no Jacobian yet (the first step computes it), zero
+            counters.
+        """
         zero = jnp.zeros((), jnp.int32)
         # no Jacobian yet: the first step computes it (one copy fewer in the compiled graph)
         n = y0.shape[0]
@@ -142,6 +174,23 @@ class FusedKvaerno(diffrax.AbstractAdaptiveSolver):
         )
 
     def step(self, terms, t0, t1, y0, args, solver_state: FusedState, made_jump):
+        """One ESDIRK step from t0 to t1 (diffrax's solver interface).
+
+        Args:
+            terms: the diffrax term of the solve.
+            t0: the step's start time, s.
+            t1: the step's end time, s.
+            y0: (n,) the state at t0.
+            args: the term's arguments.
+            solver_state: what the previous accepted step handed on.
+            made_jump: whether the vector field jumped at t0 (then f(t0, y0) is
+                re-evaluated); the Python ``False`` when it never does.
+
+        Returns:
+            tuple: (y1 (n,), the embedded error estimate (n,; inf where a stage failed,
+            so the controller rejects the step), the dense output's information, the new
+            solver state, ``diffrax.RESULTS.successful``).
+        """
         tab = _TABLEAUS[self.order_]
         # an ESDIRK tableau always has them; diffrax types both optional (explicit methods)
         assert tab.a_diagonal is not None and tab.a_predictor is not None

@@ -92,8 +92,10 @@ def _machinery(p: Params, scene: Scene, solver: SolverConfig):
 
 
 def start(p: Params, member, cycles, *, scene: Scene, solver: SolverConfig, samples: int, y0=None) -> Slot:
-    """Member `member` (parameters p) at t = 0 from y0 (default the paper's centred
-    start), set up as diffeqsolve sets it up."""
+    """Member `member` (parameters p) at t = 0 from y0, set up as diffeqsolve sets it up.
+
+    y0 defaults to the paper's centred start.
+    """
     terms, controller, stepper = _machinery(p, scene, solver)
     args = (p, scene)
     t_end = jnp.asarray(cycles * p.period, jnp.float64)
@@ -123,7 +125,7 @@ def start(p: Params, member, cycles, *, scene: Scene, solver: SolverConfig, samp
 
 
 def running(m: Motion, t_end, max_steps: int):
-    """diffrax's loop condition: not at the end, no error, step budget left."""
+    """The loop condition of diffrax: not at the end, no error, step budget left."""
     return (m.tprev < t_end) & (m.result == SUCCESSFUL) & (m.steps < max_steps)
 
 
@@ -135,8 +137,10 @@ def status(m: Motion, t_end, max_steps: int):
 
 
 def advance(p: Params, t_end, t_floor, m: Motion, *, scene: Scene, solver: SolverConfig):
-    """One step of one member, diffrax's loop body (``diffrax._integrate.loop``):
-    returns the new Motion, whether the step was kept, and its dense output."""
+    """One step of one member, diffrax's loop body (``diffrax._integrate.loop``).
+
+    Returns the new Motion, whether the step was kept, and its dense output.
+    """
     terms, controller, stepper = _machinery(p, scene, solver)
     args = (p, scene)
     y1, y_error, dense, sstate, sres = stepper.step(terms, m.tprev, m.tnext, m.y, args, m.solver_state, False)
@@ -193,9 +197,11 @@ def step_slots(sl: Slot, live, *, scene: Scene, solver: SolverConfig) -> Slot:
 
 
 def default_budget(members: int, slots: int, max_steps: int) -> int:
-    """More batched steps than a correct pool of `members` in `slots` can take: while the
-    queue lasts every slot steps a member (≤ members × max_steps / slots iterations), then
-    the last members finish (≤ max_steps more). Clipped to int32."""
+    """More batched steps than a correct pool of `members` in `slots` can take.
+
+    While the queue lasts every slot steps a member (≤ members × max_steps / slots iterations), then
+    the last members finish (≤ max_steps more). Clipped to int32.
+    """
     b = max(1, min(int(slots), int(members)))
     return int(min((-(-int(members) // b) + 1) * int(max_steps), 2**31 - 1))
 
@@ -303,9 +309,11 @@ def run_pool(
 
     def stepping_phase(sl, iters, live_sum):
         """Step every live slot until some slot's member finishes or the budget is spent.
+
         This is the hot loop; its carry is the slots alone: carrying the output buffers
         and testing for a harvest in every step measured about as costly as the solve
-        itself."""
+        itself.
+        """
 
         def body(z):
             sl, iters, live_sum = z

@@ -302,8 +302,9 @@ class SolveStats:
 
 @dataclass
 class Trace:
-    """One simulated quasi-steady cycle (numpy arrays, SI units); ``trace[name]`` is
-    ``trace.observables[name]``.
+    """One simulated quasi-steady cycle (numpy arrays, SI units).
+
+    ``trace[name]`` is ``trace.observables[name]``.
 
     Attributes:
         t: (N,) saved times, s.

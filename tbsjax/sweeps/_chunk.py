@@ -1,8 +1,10 @@
-"""The compiled chunk of a sweep (the *run* phase's unit of work): one
-jit(shard_map(pool or vmap(solve))) executable per static set-up, run on one chunk of
+"""The compiled chunk of a sweep (the *run* phase's unit of work).
+
+One jit(shard_map(pool or vmap(solve))) executable per static set-up, run on one chunk of
 members at a time. Everything a chunk needs travels in a ``ChunkSpec`` (static,
 hashable, picklable) plus the chunk's SI field arrays, so the same function runs a
-chunk in this process or as a task on a Dask worker (``_cluster.py``)."""
+chunk in this process or as a task on a Dask worker (``_cluster.py``).
+"""
 
 from __future__ import annotations
 
@@ -38,12 +40,15 @@ per chunk (needed for gradients)."""
 
 @dataclass(frozen=True)
 class ChunkSpec:
-    """The static set-up of every chunk of one sweep (one compiled executable per spec
-    and device set). `wrt` are SI fields; `of` is empty without `wrt`; `slots` is None
+    """The static set-up of every chunk of one sweep.
+
+    One compiled executable per spec and device set. `wrt` are SI fields; `of` is empty
+    without `wrt`; `slots` is None
     for the lockstep. `budget`: the pool's batched steps per device per chunk (None: the
     pool's default, which only a bug reaches); passed to the executable, not compiled
     in. `steady`: the settings of a steady sweep (tbsjax.sweeps (steady)), None for a
-    settling sweep."""
+    settling sweep.
+    """
 
     scene: Scene
     solver: SolverConfig
@@ -172,7 +177,8 @@ def _pool_function(mesh: Mesh, *, scene, solver, samples, keep, slots, cycles):
     """jit(shard_map(run_pool)): each device re-batches its own share of the queue.
 
     `cycles` is compiled in (a constant): measured 15-20% faster per sweep than passing
-    it as an argument, for a recompile when it changes."""
+    it as an argument, for a recompile when it changes.
+    """
 
     def run(p, valid, budget):
         out, stats = run_pool(
@@ -200,8 +206,11 @@ def _to_host(tree):
 
 
 def compiled_chunk(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid) -> tuple:
-    """(executable, compile seconds) for `spec` on `mesh`; 0 s when already compiled in
-    this process. The chunk's arrays only give the shapes (every chunk has the same)."""
+    """(executable, compile seconds) for `spec` on `mesh`; 0 s when already compiled.
+
+    Compiled once per process. The chunk's arrays only give the shapes (every chunk has
+    the same).
+    """
     # the lockstep takes the cycles as an argument: one executable serves any count;
     # the budget is an argument of the pool's
     key = (replace(spec, budget=None) if spec.pool else replace(spec, cycles=0), tuple(mesh.devices.flat))
@@ -254,9 +263,11 @@ def _call_args(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid):
 
 
 def run_chunk(spec: ChunkSpec, mesh: Mesh, fields_chunk: dict, valid) -> dict:
-    """Solve one chunk: {figure: (chunk, ...) numpy} in the chunk's slot order, plus
-    "_capacity" (the pool's slot-steps; 0 for the lockstep) and "_compile_s". A steady
-    sweep's chunk is run by tbsjax.sweeps (steady)."""
+    """Solve one chunk: {figure: (chunk, ...) numpy} in the chunk's slot order.
+
+    Plus "_capacity" (the pool's slot-steps; 0 for the lockstep) and "_compile_s". A steady
+    sweep's chunk is run by tbsjax.sweeps (steady).
+    """
     if spec.steady is not None:
         from ._steady import run_steady_chunk
 

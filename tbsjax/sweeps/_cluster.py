@@ -105,9 +105,11 @@ class DaskEngine:
         self.devices_per_worker = min(v["devices"] for v in info.values())
 
     def run(self, plan, todo, on_result) -> None:
-        """Submit every chunk of `todo` (costliest first, as planned) and hand each
-        result to on_result(chunk, result) as it lands; unfinished tasks are cancelled
-        when this returns or raises (Ctrl-C: the store keeps what finished)."""
+        """Submit every chunk of `todo` and hand each result to on_result(chunk, result).
+
+        Costliest first, as planned; each result as it lands; unfinished tasks are cancelled
+        when this returns or raises (Ctrl-C: the store keeps what finished).
+        """
         from distributed import as_completed
 
         token = uuid.uuid4().hex[:8]

@@ -1,7 +1,10 @@
-"""Sweep grids: parse the value specs, expand the Cartesian product, validate the
-members, and order them into chunks (the *plan* phase of [`tbsjax.sweep`][tbsjax.sweep]).
+"""Sweep grids: the *plan* phase of [`tbsjax.sweep`][tbsjax.sweep].
 
-Pure numpy: nothing here compiles or runs a solve."""
+Parse the value specs, expand the Cartesian product, validate the members, and order
+them into chunks.
+
+Pure numpy: nothing here compiles or runs a solve.
+"""
 
 from __future__ import annotations
 
@@ -196,7 +199,8 @@ def execution_plan(cost: np.ndarray | None, m: int, chunk: int, n_dev: int, retu
     into chunks; inside a chunk, slot d·(chunk/n_dev) + k of device d holds the member
     of rank k·n_dev + d (round-robin), so each device's block has the same mix. The last
     chunk is padded with its own last member (a valid, equally cheap duplicate); with
-    return_valid, also the (n_chunks, chunk) bool mask that is False on the padding."""
+    return_valid, also the (n_chunks, chunk) bool mask that is False on the padding.
+    """
     order = np.arange(m) if cost is None else np.argsort(-cost, kind="stable")
     n_chunks = -(-m // chunk)
     padded = np.concatenate([order, np.full(n_chunks * chunk - m, order[-1])])

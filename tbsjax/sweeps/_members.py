@@ -1,6 +1,9 @@
-"""A sweep's members on a device mesh: the figures of one member's solve, the host
-arrays placed along the mesh, and one program run over every device's share. Shared by
-the plain chunks and the steady ones (neither imports the other's module for these)."""
+"""A sweep's members on a device mesh.
+
+The figures of one member's solve, the host arrays placed along the mesh, and one
+program run over every device's share. Shared by
+the plain chunks and the steady ones (neither imports the other's module for these).
+"""
 
 from __future__ import annotations
 
@@ -44,8 +47,10 @@ def member_figures(raw) -> dict[str, jnp.ndarray]:
 
 
 def shard_members(mesh: Mesh, solver: SolverConfig, fn, n_args: int):
-    """jit of fn(*member-axis arrays) -> (member-axis outputs, per-device stats), each
-    device running its own loops over its share (shard_map; one device: plain jit)."""
+    """The jit of fn(*member-axis arrays) -> (member-axis outputs, per-device stats).
+
+    Each device runs its own loops over its share (shard_map; one device: plain jit).
+    """
     if mesh.devices.size == 1:
         return jax.jit(fn)
     member = NamedSharding(mesh, PartitionSpec(MESH_AXIS))
@@ -60,8 +65,11 @@ def shard_members(mesh: Mesh, solver: SolverConfig, fn, n_args: int):
 
 
 def _put(tree, sharding):
-    """Place a host pytree (leading member axis) on the mesh; every process passes the
-    same full arrays and contributes its addressable shards (multi-host safe)."""
+    """Place a host pytree (leading member axis) on the mesh.
+
+    Every process passes the same full arrays and contributes its addressable shards
+    (multi-host safe).
+    """
 
     def one(x):
         x = np.asarray(x)

@@ -1,7 +1,10 @@
-"""The *validate* and *plan* phases of [`tbsjax.sweep`][tbsjax.sweep]: every argument checked and
-normalised, the grid expanded into validated members, and the members cost-ordered into
+"""The *validate* and *plan* phases of [`tbsjax.sweep`][tbsjax.sweep].
+
+Every argument checked and normalised, the grid expanded into validated members, and
+the members cost-ordered into
 chunks of a multiple of the device count with the static set-up of their compiled call
-(``SweepPlan``)."""
+(``SweepPlan``).
+"""
 
 from __future__ import annotations
 
@@ -211,8 +214,10 @@ def validate(
 
 
 def grid_members(base, grid) -> tuple:
-    """(names, values (M, k), grid shape, SI fields {name: (M,)}) of the grid, every
-    member validated (InputError names the field and the first bad value)."""
+    """(names, values (M, k), grid shape, SI fields {name: (M,)}) of the grid.
+
+    Every member validated (InputError names the field and the first bad value).
+    """
     names, values, shape = expand_grid(grid)
     fields_si = member_fields(base, names, values)
     check_members(names, values, fields_si)

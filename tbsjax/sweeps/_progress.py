@@ -1,5 +1,8 @@
-"""Sweep progress on stderr: a tqdm bar on a terminal (members done, rate, ETA), one
-plain line per finished chunk otherwise (logs, CI, a batch job's output file)."""
+"""Sweep progress on stderr.
+
+A tqdm bar on a terminal (members done, rate, ETA), one plain line per finished chunk
+otherwise (logs, CI, a batch job's output file).
+"""
 
 from __future__ import annotations
 
@@ -8,8 +11,11 @@ import time
 
 
 class Progress:
-    """progress: True (stderr), a file object, or False/None (silent).
-    total members; `initial` of them already done (a resumed store)."""
+    """A sweep's progress report.
+
+    progress: True (stderr), a file object, or False/None (silent).
+    total members; `initial` of them already done (a resumed store).
+    """
 
     def __init__(self, progress, *, total: int, chunks: int, initial: int = 0, initial_chunks: int = 0):
         self.file = None if not progress else (sys.stderr if progress is True else progress)

@@ -1,5 +1,7 @@
-"""A sweep's results (the *assemble* phase of [`tbsjax.sweep`][tbsjax.sweep]): the
-[`SweepResult`][tbsjax.SweepResult] dataclass, its CSV columns and JSON sidecar."""
+"""A sweep's results (the *assemble* phase of [`tbsjax.sweep`][tbsjax.sweep]).
+
+The [`SweepResult`][tbsjax.SweepResult] dataclass, its CSV columns and JSON sidecar.
+"""
 
 from __future__ import annotations
 

@@ -1,7 +1,10 @@
-"""The *run* and *assemble* phases of [`tbsjax.sweep`][tbsjax.sweep]: an engine solves the chunks
-the store lacks (in this process, or as tasks on a Dask cluster), every result goes to
+"""The *run* and *assemble* phases of [`tbsjax.sweep`][tbsjax.sweep].
+
+An engine solves the chunks the store lacks (in this process, or as tasks on a Dask
+cluster), every result goes to
 the store as it lands, and the chunks' results are put back in grid order as a
-[`SweepResult`][tbsjax.SweepResult]."""
+[`SweepResult`][tbsjax.SweepResult].
+"""
 
 from __future__ import annotations
 
@@ -23,9 +26,10 @@ from ._store import ChunkStore
 
 
 class Engine(Protocol):
-    """Where chunks run: in this process (``LocalEngine``) or on a Dask cluster
-    (``DaskEngine``). ``devices_per_worker`` is how many devices each chunk is sharded
-    over."""
+    """Where chunks run: in this process (``LocalEngine``) or on a Dask cluster (``DaskEngine``).
+
+    ``devices_per_worker`` is how many devices each chunk is sharded over.
+    """
 
     devices_per_worker: int
     n_workers: int
@@ -68,8 +72,10 @@ def engine(workers, scheduler, devices) -> Iterator[Engine]:
 
 
 def run_sweep(plan: SweepPlan, engine: Engine, *, store=None, resume=False, progress=False):
-    """Solve every chunk the store lacks on `engine`, each result into the store as it
-    lands: ({chunk: result}, timing)."""
+    """Solve every chunk the store lacks on `engine`: ({chunk: result}, timing).
+
+    Each result goes into the store as it lands.
+    """
     n_chunks = len(plan.plan)
     box = ChunkStore(store, plan.store_parts(), n_chunks, resume=resume) if store else None
     results = box.load() if (box is not None and resume) else {}
@@ -178,8 +184,10 @@ def assemble(plan: SweepPlan, results: dict[int, dict], timing: dict) -> SweepRe
 
 
 def _steady_columns(settings, st: dict) -> tuple[dict, dict]:
-    """SweepResult.steady and the timing entries of a steady sweep from its chunks'
-    "steady" outputs (grid order)."""
+    """SweepResult.steady and the timing entries of a steady sweep.
+
+    From its chunks' "steady" outputs (grid order).
+    """
     path = np.array([PATHS[i] for i in st["path"]], dtype=object)
     source = np.where(path == "newton", "shooting", np.where(path == "failed", "", "settling")).astype(object)
     steady = {

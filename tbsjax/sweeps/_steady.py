@@ -119,10 +119,13 @@ def period_label(n: int) -> str:
 
 
 def minimal_period(strobe_alpha, strobe_dev, max_period: int, rtol: float, found: int = 0) -> int:
-    """The smallest p ≤ max_period (a divisor of `found` when an orbit of `found`
-    revolutions was shot) with x[j + p] = x[j] for every observed revolution j, for α and
+    """The smallest period p ≤ max_period of the observed revolutions; 0 when none.
+
+    p is a divisor of `found` when an orbit of `found` revolutions was shot, with
+    x[j + p] = x[j] for every observed revolution j, for α and
     Md − Md0 at the strobe angle, to rtol of their largest magnitude; 0 when none
-    (or when fewer than 2p revolutions were observed to tell)."""
+    (or when fewer than 2p revolutions were observed to tell).
+    """
     xs = [np.asarray(strobe_alpha, float), np.asarray(strobe_dev, float)]
     if not all(np.all(np.isfinite(x)) for x in xs):
         return 0
@@ -137,9 +140,11 @@ def minimal_period(strobe_alpha, strobe_dev, max_period: int, rtol: float, found
 
 
 def settled_period(counts: np.ndarray, last: int) -> np.ndarray:
-    """(M,) the smallest period p whose repeat test has held for the last
-    max(1, last − p + 1) revolutions running (counts (M, max_period + 1): column p the
-    run length of revolutions whose start state equals the one p earlier); 0 if none."""
+    """(M,) the smallest period p whose repeat test has held long enough; 0 if none.
+
+    Held for the last max(1, last − p + 1) revolutions running (counts (M, max_period + 1): column p the
+    run length of revolutions whose start state equals the one p earlier); 0 if none.
+    """
     out = np.zeros(counts.shape[0], np.int64)
     for p in range(counts.shape[1] - 1, 0, -1):  # the smallest wins
         out = np.where(counts[:, p] >= max(1, last - p + 1), p, out)
@@ -391,10 +396,12 @@ class _Chunk:
 
 
 def run_steady_chunk(spec, mesh, fields_chunk: dict, valid) -> dict:
-    """Solve one chunk of a steady sweep (see the module docstring): {figure: (chunk,
-    ...) numpy} in slot order, with "steady" (the steady columns), "_capacity" (the
+    """Solve one chunk of a steady sweep (see the module docstring).
+
+    Returns {figure: (chunk, ...) numpy} in slot order, with "steady" (the steady columns), "_capacity" (the
     pool's slot-steps over every pass) and "_compile_s". Deterministic: the same chunk
-    gives the same bits in any process (the store's --resume relies on it)."""
+    gives the same bits in any process (the store's --resume relies on it).
+    """
     st, scene, solver = spec.steady, spec.scene, spec.solver
     valid = np.asarray(valid, bool)
     n_dev = mesh.devices.size

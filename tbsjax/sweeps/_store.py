@@ -69,8 +69,11 @@ def default_store_path(out) -> Path:
 
 
 def refuse_unfinished(path, resume: bool) -> None:
-    """Without resume, refuse a store that holds finished chunks (before any engine
-    starts; ChunkStore checks the same, and the hashes, once the plan is known)."""
+    """Without resume, refuse a store that holds finished chunks.
+
+    Checked before any engine starts; ChunkStore checks the same, and the hashes, once
+    the plan is known.
+    """
     path = Path(path)
     if resume or not (path / MANIFEST).exists():
         return
@@ -156,8 +159,11 @@ class ChunkStore:
         return self.path / f"chunk-{c:06d}.npz"
 
     def load(self) -> dict[int, dict]:
-        """{chunk: result} of every valid chunk file; an unreadable one (cut short, wrong
-        checksum, another sweep's key) is deleted and listed in `corrupt`."""
+        """{chunk: result} of every valid chunk file.
+
+        An unreadable one (cut short, wrong checksum, another sweep's key) is deleted and
+        listed in `corrupt`.
+        """
         done = {}
         for c, p in sorted(self._chunk_files().items()):
             res = self._read_chunk(p, c) if c < self.chunks else None

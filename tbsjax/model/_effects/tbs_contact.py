@@ -25,8 +25,8 @@ import numpy as np
 from .._kinematics import Trig, shifted, trig
 
 N_STATIONS = 6
-GAMMA = jnp.repeat(jnp.deg2rad(jnp.array([0.0, 120.0, 240.0])), 2)  # (6,)
-SIDE = jnp.tile(jnp.array([-1.0, 1.0]), 3)  # s_k / b  (6,)
+# numpy, not jnp: a jnp constant made at import time is float32 (x64 is switched on later)
+SIDE = np.tile(np.array([-1.0, 1.0]), 3)  # s_k / b  (6,)
 # cos γ_i, sin γ_i of the three groups (float64 numpy constants, as jnp.cos(GAMMA) gives)
 _GAMMA3 = np.deg2rad(np.array([0.0, 120.0, 240.0]))
 _COS_G3, _SIN_G3 = np.cos(_GAMMA3), np.sin(_GAMMA3)
@@ -69,9 +69,11 @@ def safe_pow(x, a):
 
 
 def safe_pow_half(x, k: int):
-    """x₊**(k + 1/2) for a static integer k ≥ 0 as x₊ᵏ·√x₊: the value of
-    ``safe_pow(x, k + 0.5)`` to rounding, with one square root instead of a power
-    (exp and log), and the same double `where` (finite derivatives, 0 for x ≤ 0)."""
+    """The power x₊**(k + 1/2) for a static integer k ≥ 0, computed as x₊ᵏ·√x₊.
+
+    The value of ``safe_pow(x, k + 0.5)`` to rounding, with one square root instead of a power
+    (exp and log), and the same double `where` (finite derivatives, 0 for x ≤ 0).
+    """
     pos = x > 0
     xs = jnp.where(pos, x, 1.0)
     return jnp.where(pos, xs**k * jnp.sqrt(xs), 0.0)

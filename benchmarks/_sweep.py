@@ -1,63 +1,178 @@
-"""The steady sweep (sweep steady='periodic') against settling, and the bifurcation
-diagram (docs/sweeps.md). Public API only.
+"""The bodies of benchmarks/sweep.py's ``throughput`` and ``steady`` subcommands (what
+each measures: its ``--help``).
 
-    python benchmarks/sweep_steady.py speed      # 2 clearances x 8 speeds: vs settling 8 cycles
-    python benchmarks/sweep_steady.py near       # |m| >= 0.8 (near a period doubling): vs
-                                                 # settling to the same accuracy
-    python benchmarks/sweep_steady.py diagram --mu 3.5e7 --out /tmp/bif_damped.npz
-    python benchmarks/sweep_steady.py plot /tmp/bif_damped.npz /tmp/bif_paper.npz \
-        --png docs/figures/bifurcation.png
-
-speed: 0.07 and 0.13 mm x 60-240 rpm (8 speeds), mu = 3.5e7, Tsit5 1e-6 (the periodic
-default solver), 90 samples. First each command once through the CLI in a fresh process
-(wall time of the whole run: start, persistent-cache loads, solve, files), then both
-in this process, compiles done, best of --rounds interleaved rounds; the figures'
-differences on the members reported periodic; the paths the members took; and the cost
-of one batched fixed-point step (a sensitivity revolution of every member, the core of
-periodic_orbit_fixed) against a settled revolution in the pool.
-near: 0.07 mm x 342, 342.1, 342.4, 342.5 rpm (|m|max 0.88-0.965, below the period
-doubling at ~343 rpm; at 342.2-342.3 the centred start settles on another attractor):
-reference orbits by tbsjax.periodic_orbit at Tsit5 1e-9 observed by solve_cycles; the
-steady sweep's error and time; the revolutions settling needs for the same error and
-the time of that settling sweep.
+Imported by benchmarks/sweep.py after it has set XLA_FLAGS (``throughput``: the forced CPU
+host devices) and called ``tbsjax.configure()``: it imports jax at once.
 """
 
 from __future__ import annotations
 
-import argparse
+import math
 import os
 import subprocess
 import sys
 import tempfile
-import time
 
+import jax
 import numpy as np
+from _timing import clock, timed
+
+import tbsjax
+from tbsjax.sweeps import SWEEP_OUTPUTS, expand_grid, member_fields, member_figures
+
+# --- throughput ----------------------------------------------------------------------------
 
 
-def _args(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    s = sub.add_parser("speed")
-    s.add_argument("--rounds", type=int, default=2)
-    s.add_argument("--cycles", type=int, default=8, help="revolutions of the settling sweep")
-    n = sub.add_parser("near")
-    n.add_argument("--rpm", default="342,342.1,342.4,342.5")
-    n.add_argument("--clearance-mm", type=float, default=0.07)
-    n.add_argument("--max-revolutions", type=int, default=600)
-    d = sub.add_parser("diagram")
-    d.add_argument("--mu", type=float, default=3.5e7)
-    d.add_argument("--clearance-mm", default="0.07,0.13")
-    d.add_argument("--rpm", default="60:1500:12:log")
-    d.add_argument("--last", type=int, default=8)
-    d.add_argument("--max-period", type=int, default=2)
-    d.add_argument("--samples", type=int, default=90)
-    d.add_argument("--max-newton", type=int, default=10)
-    d.add_argument("--out", required=True)
-    p = sub.add_parser("plot")
-    p.add_argument("npz", nargs="+")
-    p.add_argument("--png", required=True)
-    return ap.parse_args(argv)
+def batch_scaling(args):
+    """CPU time per member-step of a vmapped solve of B identical members (1500 rpm, 0.13 mm)."""
+    from tbsjax.sweeps import member_solve
 
+    solver = tbsjax.SolverConfig(name=args.solver, rtol=args.tol, atol=args.tol)
+    scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
+    p = tbsjax.Params.paper(clearance_mm=0.13, rpm=1500, mu=args.mu)
+    f = lambda pp: member_solve(
+        pp,
+        float(args.cycles),
+        scene=scene,
+        solver=solver,  # noqa: E731
+        samples=args.samples,
+    )["steps"]
+    single = jax.jit(f)
+    steps1 = int(single(p))
+    print(
+        f"{solver.name} rtol=atol={args.tol:g}, {args.cycles} cycle(s) at 1500 rpm, 0.13 mm: "
+        f"{steps1} steps; best of 3, CPU time"
+    )
+    print(f"{'batch':>6s} {'us/member-step':>15s} {'single solve us/step':>21s} {'ratio':>6s}")
+    for b in (2, 4, 8, 16, 64, 256):
+        pb = jax.tree.map(lambda x: jax.numpy.broadcast_to(x, (b,)), p)
+        batched = jax.jit(jax.vmap(f))
+        steps = int(jax.block_until_ready(batched(pb)).max())
+        best_b = best_1 = math.inf
+        for _ in range(3):
+            best_b = min(best_b, timed(lambda: jax.block_until_ready(batched(pb)))[2])
+            best_1 = min(best_1, timed(lambda: jax.block_until_ready(single(p)))[2])
+        per_b, per_1 = best_b / b / steps * 1e6, best_1 / steps1 * 1e6
+        print(f"{b:6d} {per_b:15.2f} {per_1:21.2f} {per_1 / per_b:6.2f}", flush=True)
+
+
+def run_throughput(args):
+    if args.batch_scaling:
+        return batch_scaling(args)
+    solver = tbsjax.SolverConfig(name=args.solver, rtol=args.tol, atol=args.tol)
+    base = tbsjax.Params.paper(mu=args.mu)
+    grid = {"clearance_mm": args.clearance_mm, "rpm": args.rpm}
+    run = dict(solver=solver, cycles=args.cycles, samples=args.samples)
+    lockstep = dict(run, schedule="lockstep", chunk_size=args.chunk_size)
+    pool = dict(run, schedule="pool", slots=args.slots, chunk_size=args.pool_chunk_size)
+    names, values, shape = expand_grid(grid)
+    fields = member_fields(base, names, values)
+    m = len(values)
+    devs = jax.devices()
+    print(
+        f"jax {jax.__version__}, {len(devs)} {devs[0].platform} devices, {os.cpu_count()} cores, "
+        f"load average {os.getloadavg()[0]:.1f}"
+    )
+    print(
+        f"grid clearance_mm={args.clearance_mm} x rpm={args.rpm}: {m} members, mu={args.mu:g}, "
+        f"{solver.name} rtol=atol={args.tol:g}, {args.cycles} cycle(s), {args.samples} samples, "
+        f"lockstep chunk {args.chunk_size}, pool slots {args.slots or 'auto'}"
+    )
+
+    # --- 1. Python loop of single jitted solves (compile once, then one call per member)
+    scene = tbsjax.Scene().replace(outputs=SWEEP_OUTPUTS)
+    # cycles compiled in, as the pool does (a constant: 15-20% faster than an argument)
+    cyc = float(args.cycles)
+    single = jax.jit(
+        lambda p: member_figures(
+            tbsjax.solve_cycles(p, cyc, scene=scene, solver=solver, samples=args.samples, adjoint="forward")
+        )
+    )
+    members = [tbsjax.Params(**{k: v[i] for k, v in fields.items()}) for i in range(m)]
+    t0 = clock()
+    single_c = single.lower(members[0]).compile()
+    compile_single = clock() - t0
+
+    def loop():
+        return [jax.block_until_ready(single_c(p)) for p in members]
+
+    configs = [
+        ("pool, cost order", "cost", devs[:1], pool),
+        ("lockstep, grid order", "given", devs[:1], lockstep),
+        ("lockstep, cost order", "cost", devs[:1], lockstep),
+        (f"pool, cost order, {len(devs)} devices", "cost", devs, pool),
+    ]
+    compiles = [f"single solve {compile_single:.1f} s"]
+    runs = {"Python loop of single jitted solves": loop}
+    for label, order, devices, kw in configs:
+        first = tbsjax.sweep(base, grid=grid, order=order, devices=devices, **kw)  # compiles
+        compiles.append(f"{label}: {first.timing['compile_s']:.1f} s")
+        runs[label] = lambda o=order, d=devices, kw=kw: tbsjax.sweep(
+            base, grid=grid, order=o, devices=d, **kw
+        )
+    # Interleave the configurations and keep each one's fastest round: on a shared machine
+    # the load changes from second to second, and the minimum is the least disturbed run.
+    best = {k: (math.inf, math.inf, None) for k in runs}
+    for _ in range(args.rounds):
+        for label, fn in runs.items():
+            out, wall, cpu = timed(fn)
+            if wall < best[label][0]:
+                best[label] = (wall, cpu, out)
+    loop_out = best["Python loop of single jitted solves"][2]
+    loop_steps = np.array([int(o["steps"]) for o in loop_out])
+    loop_eta = np.array([float(o["eta_Md"]) for o in loop_out])
+    # A batched implicit solve takes other step sequences than a single one (the fused
+    # Kvaerno re-linearises every step under vmap instead of when its iteration slows,
+    # see the fused Kvaerno, tbsjax/solve/_fused_kvaerno.py), so its members agree only to the tolerance's accuracy, and the
+    # rattling members (high speed) are chaotic: their η_Md agrees only to ~5%.
+    implicit = tbsjax.SolverConfig(name=args.solver).implicit
+    steps_rtol, eta_rtol = (None, 0.1) if implicit else (0.02, 1e-6)
+    for label, *_ in configs:
+        r = best[label][2]
+        if steps_rtol is not None:
+            assert np.allclose(r.steps, loop_steps, rtol=steps_rtol), "sweep and loop disagree on steps"
+        else:
+            print(
+                f"{label}: steps / loop's steps: median {np.median(r.steps / loop_steps):.3f}, "
+                f"range {np.min(r.steps / loop_steps):.3f}-{np.max(r.steps / loop_steps):.3f}"
+            )
+        np.testing.assert_allclose(r.eta_Md, loop_eta, rtol=eta_rtol, equal_nan=True)
+
+    total = loop_steps.sum()
+    print(
+        f"\nsteps per member: min {loop_steps.min()}, median {int(np.median(loop_steps))}, "
+        f"max {loop_steps.max()} (sum {total}); failed: {int(np.sum(np.isnan(loop_eta)))}"
+    )
+    print("compile: " + "; ".join(compiles))
+    print(f"best of {args.rounds} interleaved rounds:")
+    print(
+        f"{'run':44s} {'wall s':>7s} {'cpu s':>6s} {'cpu/wall':>8s} {'us/member-step':>14s} "
+        f"{'lockstep eff.':>13s} {'speed-up':>8s}"
+    )
+    lw, lc, _ = best["Python loop of single jitted solves"]
+    for label in runs:
+        wall, cpu, r = best[label]
+        eff = 1.0 if label.startswith("Python") else r.lockstep_efficiency
+        print(
+            f"{label:44s} {wall:7.2f} {cpu:6.2f} {cpu / wall:8.2f} {wall / total * 1e6:14.1f} "
+            f"{eff:13.2f} {lw / wall:8.2f}"
+        )
+    p1, g, c1, p2 = (best[label] for label, *_ in configs)
+    print(
+        f"\npool vs Python loop: {lw / p1[0]:.2f}x wall, {lc / p1[1]:.2f}x cpu time "
+        f"(efficiency {p1[2].lockstep_efficiency:.2f}, {p1[2].timing['slots']} slots)"
+    )
+    print(f"lockstep (cost order) vs Python loop: {lw / c1[0]:.2f}x wall, {lc / c1[1]:.2f}x cpu time")
+    print(f"pool vs lockstep (cost order): {c1[0] / p1[0]:.2f}x wall, {c1[1] / p1[1]:.2f}x cpu time")
+    print(
+        f"lockstep: cost order vs grid order: {g[0] / c1[0]:.2f}x wall, {g[1] / c1[1]:.2f}x cpu time "
+        f"(efficiency {c1[2].lockstep_efficiency:.2f} vs {g[2].lockstep_efficiency:.2f})"
+    )
+    print(f"{len(devs)} devices vs 1 (pool, cost order): {p1[0] / p2[0]:.2f}x wall")
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+
+
+# --- steady --------------------------------------------------------------------------------
 
 SPEED_GRID = {"clearance_mm": [0.07, 0.13], "rpm": "60:240:8"}
 SPEED_ARGV = ["sweep", "--clearance-mm", "0.07,0.13", "--rpm", "60:240:8", "--mu", "3.5e7"]
@@ -68,16 +183,14 @@ SPEED_ARGV += ["--samples", "90", "--quiet"]
 def _cli(argv) -> float:
     """Wall seconds of one `tbsjax ...` run in a fresh process."""
     exe = os.path.join(os.path.dirname(sys.executable), "tbsjax")
-    t0 = time.perf_counter()
-    subprocess.run([exe, *argv], check=True, capture_output=True)
-    return time.perf_counter() - t0
+    return timed(subprocess.run, [exe, *argv], check=True, capture_output=True)[1]
 
 
 def _rel(a, b):
     return np.abs(np.asarray(a) / np.asarray(b) - 1)
 
 
-def speed(a):
+def steady_speed(a):
     import jax
     import jax.numpy as jnp
 
@@ -99,12 +212,12 @@ def speed(a):
     steady = tbsjax.sweep(base, steady="periodic", **kw)
     ts, tp = [], []
     for _ in range(a.rounds):
-        t0 = time.perf_counter()
+        t0 = clock()
         settle = tbsjax.sweep(base, cycles=a.cycles, **kw)
-        ts.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        ts.append(clock() - t0)
+        t0 = clock()
         steady = tbsjax.sweep(base, steady="periodic", **kw)
-        tp.append(time.perf_counter() - t0)
+        tp.append(clock() - t0)
     st = steady.steady
     per = st["label"] == "periodic"
     print(
@@ -132,13 +245,13 @@ def speed(a):
         jax.vmap(lambda p, y: flow_with_sensitivities(p, y, p.period[None], solver=DEFAULT_SOLVER, wrt=()))
     )
     jax.block_until_ready(sens(P, ys))
-    t0 = time.perf_counter()
+    t0 = clock()
     jax.block_until_ready(sens(P, ys))
-    t_sens = time.perf_counter() - t0
+    t_sens = clock() - t0
     one = tbsjax.sweep(base, cycles=1, **kw)
-    t0 = time.perf_counter()
+    t0 = clock()
     one = tbsjax.sweep(base, cycles=1, **kw)
-    t_rev = time.perf_counter() - t0
+    t_rev = clock() - t0
     print(
         f"a batched fixed-point step (jit(vmap) sensitivity revolution of all {len(ps)} members, "
         f"from settled states): {t_sens:.2f} s = {t_sens / t_rev:.1f} pool revolutions "
@@ -157,7 +270,7 @@ def speed(a):
     print(f"load average {os.getloadavg()[0]:.1f}")
 
 
-def near(a):
+def steady_near(a):
     import jax
     import jax.numpy as jnp
 
@@ -201,9 +314,9 @@ def near(a):
     def err(da, eta):
         return float(max(_rel(da, ref_da).max(), _rel(eta, ref_eta).max()))
 
-    t0 = time.perf_counter()
+    t0 = clock()
     steady = tbsjax.sweep(base, steady="periodic", max_period=1, **kw)
-    t_steady = time.perf_counter() - t0
+    t_steady = clock() - t0
     e_steady = err(steady.delta_alpha, steady.eta_Md)
     st = steady.steady
     print(
@@ -247,9 +360,9 @@ def near(a):
         kw, solver=tbsjax.SolverConfig(name="Tsit5", rtol=1e-6, atol=1e-6, max_steps=8000 * need)
     )
     settle = tbsjax.sweep(base, cycles=need, **kw_settle)  # compiles the pool for `need` cycles
-    t0 = time.perf_counter()
+    t0 = clock()
     settle = tbsjax.sweep(base, cycles=need, **kw_settle)
-    t_settle = time.perf_counter() - t0
+    t_settle = clock() - t0
     print(
         f"settling sweep of {need} cycles (the same error, {err(settle.delta_alpha, settle.eta_Md):.1e}): "
         f"{t_settle:.2f} s; steady {t_steady:.2f} s: {t_settle / t_steady:.2f}x faster"
@@ -257,12 +370,12 @@ def near(a):
     print(f"load average {os.getloadavg()[0]:.1f}")
 
 
-def diagram(a):
+def steady_diagram(a):
     import tbsjax
     from tbsjax.periodic import DEFAULT_SOLVER
 
     base = tbsjax.Params.paper(mu=a.mu)
-    t0 = time.perf_counter()
+    t0 = clock()
     r = tbsjax.sweep(
         base,
         grid={"clearance_mm": a.clearance_mm, "rpm": a.rpm},
@@ -276,7 +389,7 @@ def diagram(a):
         progress=True,
     )
     print(
-        f"mu={a.mu:g}: {len(r)} members in {time.perf_counter() - t0:.1f} s; paths {r.timing['paths']}",
+        f"mu={a.mu:g}: {len(r)} members in {clock() - t0:.1f} s; paths {r.timing['paths']}",
         flush=True,
     )
     cols = {k: np.asarray(v) for k, v in r.columns().items()}
@@ -292,7 +405,7 @@ def diagram(a):
         )
 
 
-def plot(a):
+def steady_plot(a):
     from matplotlib.figure import Figure
 
     data = [dict(np.load(p)) for p in a.npz]  # this script's own `diagram` files
@@ -340,15 +453,3 @@ def plot(a):
     )
     fig.savefig(a.png, dpi=110)
     print("wrote", a.png)
-
-
-def main(argv=None):
-    a = _args(argv)
-    import tbsjax
-
-    tbsjax.configure()
-    {"speed": speed, "near": near, "diagram": diagram, "plot": plot}[a.cmd](a)
-
-
-if __name__ == "__main__":
-    main()

@@ -1,7 +1,7 @@
 """How fast do nearby motions part? The finite-time Lyapunov exponent of the rattling
 motions, which sets the longest multiple-shooting segment (identify.shooting).
 
-    python benchmarks/divergence.py [--quick]
+    python tools/divergence.py [--quick]
 
 For each condition the motion is settled from the paper's §5 start (SETTLE cycles at
 Tsit5 1e-8), then from start points t0 every STEP_S along the next revolution the
@@ -18,11 +18,14 @@ from __future__ import annotations
 
 import argparse
 import math
-import time
+import sys
+from pathlib import Path
 
+sys.path.append(str(Path(__file__).resolve().parents[1] / "benchmarks"))  # benchmarks/_timing.py
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _timing import clock
 
 import tbsjax
 from tbsjax import Params, Scene, SolverConfig
@@ -60,7 +63,7 @@ def main(argv=None):
     taus = np.array(TAUS_MS) * 1e-3
     grow = jax.jit(growth)
     for label, kw in CASES:
-        t_start = time.perf_counter()
+        t_start = clock()
         p = Params.from_rig(**kw)
         T = float(p.period)
         y, st = tbsjax.periodic.settle(p, initial_y(p, SCENE), float(SETTLE), scene=SCENE, solver=SOLVER)
@@ -90,7 +93,7 @@ def main(argv=None):
         print(
             f"median growth reaches 10 at tau = {over[0] if over else math.inf} ms; "
             f"lambda over the longest window {lam[-1]:.1f}/s (e-folding time "
-            f"{1e3 / lam[-1] if lam[-1] > 0 else math.inf:.1f} ms); {time.perf_counter() - t_start:.0f} s"
+            f"{1e3 / lam[-1] if lam[-1] > 0 else math.inf:.1f} ms); {clock() - t_start:.0f} s"
         )
 
 
