@@ -11,7 +11,6 @@ the clean channels come from and which interval is counted.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
@@ -20,6 +19,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from _cli import subcommands
 from _timing import clock
 
 import tbsjax
@@ -280,14 +280,7 @@ def design_condition(clearance_mm, rpm, n_seeds):
 
 
 def parse_args(argv=None):
-    raw = argparse.RawDescriptionHelpFormatter
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=raw)
-    sub = ap.add_subparsers(dest="cmd", required=True, metavar="SUBCOMMAND")
-
-    def add(name, text):
-        return sub.add_parser(
-            name, help=text.splitlines()[0].replace("%", "%%"), description=text, formatter_class=raw
-        )
+    ap, add = subcommands(__doc__)
 
     r = add("record", RECORD)
     r.add_argument("record")

@@ -15,9 +15,10 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
+
+from _cli import subcommands
 
 STARTS = """From starts 10× too low/high in each parameter, does `identify fit` recover K and μ?
 
@@ -127,14 +128,7 @@ the truth once, one Gauss–Newton step per seed."""
 
 
 def parse_args(argv=None):
-    raw = argparse.RawDescriptionHelpFormatter
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=raw)
-    sub = ap.add_subparsers(dest="cmd", required=True, metavar="SUBCOMMAND")
-
-    def add(name, text):
-        return sub.add_parser(
-            name, help=text.splitlines()[0].replace("%", "%%"), description=text, formatter_class=raw
-        )
+    ap, add = subcommands(__doc__)
 
     for name, text in (("starts", STARTS), ("optimizers", OPTIMIZERS)):
         add(name, text).add_argument("records", nargs="*", help="run-up records (default: data/rig_*.csv)")

@@ -12,11 +12,11 @@ worker probes must be pickled by value, from this script's ``__main__``).
 
 from __future__ import annotations
 
-import argparse
 import logging
 import os
 import sys
 
+from _cli import subcommands
 from _timing import clock, cpu_clock, timed
 
 THROUGHPUT = """Sweep throughput, measured side by side in one run (docs/sweeps.md).
@@ -79,14 +79,7 @@ the time of that settling sweep."""
 
 
 def parse_args(argv=None):
-    raw = argparse.RawDescriptionHelpFormatter
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=raw)
-    sub = ap.add_subparsers(dest="cmd", required=True, metavar="SUBCOMMAND")
-
-    def add(name, text):
-        return sub.add_parser(
-            name, help=text.splitlines()[0].replace("%", "%%"), description=text, formatter_class=raw
-        )
+    ap, add = subcommands(__doc__)
 
     t = add("throughput", THROUGHPUT)
     t.add_argument("--clearance-mm", default="0.06:1.5:16")

@@ -16,12 +16,16 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def faces():
+def _load_faces():
     spec = importlib.util.spec_from_file_location("api_faces", ROOT / "docs" / "api_faces.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+@pytest.fixture(scope="module")
+def faces():
+    return _load_faces()
 
 
 def test_every_exported_name_has_an_api_entry(faces):
@@ -62,16 +66,8 @@ def test_the_check_catches_a_name_without_an_entry_and_a_stale_table(faces, monk
 #: the public faces: the library's (docs/api_faces.py FACES), identify's subpackages and
 #: the paper study's modules (tbsjax.studies has no __all__: a module's public names are
 #: the functions and classes defined in it)
-_CONVERTING = pytest.mark.xfail(strict=False, reason="being converted")
 DOCSTRING_FACES = [
-    "tbsjax",
-    "tbsjax.model",
-    "tbsjax.solve",
-    "tbsjax.periodic",
-    "tbsjax.sweeps",
-    "tbsjax.io",
-    "tbsjax.cli",
-    "tbsjax.identify",
+    *_load_faces().FACES,
     "tbsjax.identify.records",
     "tbsjax.identify.models",
     "tbsjax.identify.fitting",

@@ -113,7 +113,9 @@ def test_a_parameter_resting_on_cycle_statistics_is_not_identifiable():
 
 N = 30
 RPM = 183.0
-LOOSE = SolverConfig(name="Tsit5", rtol=1e-4, atol=1e-4, max_steps=200_000)
+# 3e-4: the solver's error in μ (1.2 %) is 20× the noise-limited sd (0.06 %), so the bare
+# interval misses the truth by construction, not by the draw (at 1e-4 the two are equal)
+LOOSE = SolverConfig(name="Tsit5", rtol=3e-4, atol=3e-4, max_steps=200_000)
 TIGHT = SolverConfig(name="Tsit5", rtol=1e-10, atol=1e-10, max_steps=2_000_000)
 
 

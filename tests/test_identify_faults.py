@@ -110,3 +110,86 @@ def test_spikes_are_rejected_and_counted(ideal_clean):
     raw = fit([spiky], screen=False, reject_outliers=False, **kw)
     unc_raw = analyse(raw.z, raw.jacobian, raw.residuals)
     assert unc_raw.chi2_reduced > 10 and not unc_raw.K.identifiable
+
+
+# --- the post-fit outlier pass judges only a fit that reproduces the record --------------
+
+
+def _residuals(seed, systematic=0.0, spikes=0, share=0.0):
+    """Weighted residuals (3, 400) of a fit: unit noise, a systematic misfit of this
+    amplitude (a wrong model), `spikes` 20-σ samples in α, and a `share` of α at 12 σ."""
+    rng = np.random.default_rng(seed)
+    r = rng.standard_normal((3, 400)) + systematic * np.sin(np.linspace(0, 12, 400))[None, :]
+    r[0, 5 : 5 + spikes] = 20.0
+    k = int(share * 400)
+    r[0, 100 : 100 + k] = 12.0
+    return r
+
+
+class _Model:
+    def __init__(self, rec, r):
+        self.record, self._r = rec, r
+
+    def residuals(self, z):
+        return self._r.reshape(-1)
+
+
+class _Problem:
+    def __init__(self, model):
+        self.models = [model]
+
+    def blocks(self):
+        return [(0, self.models[0].record.mask.size)]
+
+
+def _judge(r, held=None):
+    """reject_outliers on one record with residuals r: (changed, record, report)."""
+    from tbsjax.identify.records import FaultReport, PreparedRecord, reject_outliers
+
+    held = np.zeros(r.shape, bool) if held is None else held
+    rec = PreparedRecord(None, np.zeros(r.shape), ~held, np.ones(3), "sidecar", held.copy())
+    rep = FaultReport(spikes_data={c: int(held[i].sum()) for i, c in enumerate(CHANNELS)})
+    changed = reject_outliers(_Problem(_Model(rec, r)), np.zeros(2), r.reshape(-1), [rep])
+    return changed, rec, rep
+
+
+def test_a_good_fit_masks_exactly_its_spikes():
+    from tbsjax.identify.records import misfit_reason, residual_outliers
+
+    r = _residuals(0, spikes=3)
+    mask = np.ones(r.shape, bool)
+    flag = residual_outliers(r, mask)
+    assert flag.sum() == 3 and flag[0, 5:8].all()
+    assert misfit_reason(r, mask, flag) is None
+    changed, rec, rep = _judge(r)
+    assert changed and rep.outliers_fit == {"alpha": 3} and rep.not_judged is None
+    assert (~rec.mask).sum() == 3
+
+
+def test_a_poor_fit_masks_nothing_and_says_so():
+    """A wrong model (systematic misfit, χ²/n > 5) with 6 held-out suspects: nothing is
+    masked after the fit, the suspects stay out, the report names the misfit."""
+    r = _residuals(1, systematic=3.0, spikes=6)
+    held = np.zeros(r.shape, bool)
+    held[0, 5:11] = True
+    changed, rec, rep = _judge(r, held)
+    assert not changed
+    assert rep.outliers_fit == {} and rep.kept_after_fit == {}
+    import re
+
+    assert "does not fit" in rep.not_judged
+    assert float(re.search(r"reduced chi2 ([\d.]+)", rep.not_judged).group(1)) > 5.0
+    assert (~rec.mask).sum() == 6 and rec.held_out[0, 5:11].all()
+    assert rep.to_dict()["not_judged"] == rep.not_judged
+
+
+def test_more_outliers_than_a_sensor_makes_is_the_models_misfit():
+    """8 % of α at 12 σ: the kept samples fit (χ²/n ≈ 1) but a channel would lose more
+    than MAX_OUTLIER_FRACTION (5 %), so nothing is masked."""
+    from tbsjax.identify.records import residual_outliers
+
+    r = _residuals(2, share=0.08)
+    assert residual_outliers(r, np.ones(r.shape, bool)).sum() == 32
+    changed, rec, rep = _judge(r)
+    assert not changed and rec.mask.all()
+    assert "8.0% of channel 0" in rep.not_judged

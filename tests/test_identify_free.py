@@ -121,6 +121,22 @@ def test_analyse_free_intervals_and_confounded_pairs_of_a_linear_model():
     np.testing.assert_allclose(M, M.T)
 
 
+def test_a_poor_fit_flags_the_per_record_parameters_too():
+    """The same linear model with residuals 2× the noise (χ²/n ≈ 4, above the poor-fit
+    limit 2): K, μ and r0 are all not identifiable, each for the poor fit; at unit
+    residuals r0 is identifiable (its interval is small: only the fit's quality flags it)."""
+    rng = np.random.default_rng(6)
+    R = 3000
+    J = rng.standard_normal((R, 4)) * np.array([0.5, 0.3, 0.03, 0.01])
+    theta = np.array([0.7, 2.0, 1.5, -3.0])
+    good = U.analyse_free(_LinearProblem(J), theta, J, rng.standard_normal(R))
+    assert good.local[0].identifiable and good.K.identifiable
+    poor = U.analyse_free(_LinearProblem(J), theta, J, 2.0 * rng.standard_normal(R))
+    assert poor.chi2_reduced == pytest.approx(4.0, rel=0.1)
+    for est in (poor.K, poor.mu, poor.local[0]):
+        assert not est.identifiable and "poor fit: reduced chi2" in est.reason, est
+
+
 # --- on shipped records (solves) ---------------------------------------------------------------
 
 
@@ -183,6 +199,22 @@ def test_wrong_clearance_is_found_with_r0_free(tmp_path):
         lo, hi = d[name]["ci95"]
         assert lo <= truth <= hi, (name, d[name])
     assert d["correlation"]["names"][:2] == ["ln K", "ln mu"] and len(d["correlation"]["matrix"]) == 5
+
+
+@pytest.mark.stress
+def test_wrong_clearance_with_r0_fixed_masks_nothing_and_says_the_model_does_not_fit(tmp_path):
+    """data/qsr0_070um_075rpm (simulated at 0.076 mm, its sidecar says 0.070) fitted with r0
+    fixed: the model cannot reproduce it, so the post-fit outlier pass masks nothing and the
+    record's faults say why; the poor fit flags K and μ."""
+    out = tmp_path / "r.json"
+    rc = main(["fit", str(DATA / "qsr0_070um_075rpm.csv"), "--json", str(out), "--quiet"])
+    assert rc == 0
+    d = json.loads(out.read_text())
+    f = d["faults"][0]
+    assert "does not fit" in f["not_judged"]
+    assert sum(f["outliers_after_fit"].values()) == 0
+    assert d["chi2_reduced"] > 1.5
+    assert not d["K"]["identifiable"] and not d["mu"]["identifiable"]
 
 
 # --- the profile likelihood ----------------------------------------------------------------------

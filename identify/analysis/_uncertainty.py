@@ -198,6 +198,24 @@ def covariance(J: np.ndarray, r: np.ndarray, n_params: int | None = None):
     return cov, chi2_red, scale, cond
 
 
+def poor_fit_reasons(chi2_red: float) -> list[str]:
+    """The poor-fit rule, the same for every parameter of a fit (K, μ and per record).
+
+    Args:
+        chi2_red: the fit's reduced χ².
+
+    Returns:
+        [] when the model reproduces the traces, else the reason in one string.
+    """
+    if chi2_red > MAX_CHI2_REDUCED:
+        return [
+            f"poor fit: reduced chi2 {chi2_red:.3g} > {MAX_CHI2_REDUCED:g}, the "
+            f"model does not reproduce the traces at this optimum (a local minimum "
+            f"or a wrong model), so its interval cannot be trusted"
+        ]
+    return []
+
+
 def analyse(z, J, r, n_params: int | None = None) -> Uncertainty:
     """Intervals and identifiability of K and μ at an optimum (the rules of the module docstring).
 
@@ -248,12 +266,7 @@ def analyse(z, J, r, n_params: int | None = None) -> Uncertainty:
         # z_K pinned on the box pins μ's estimate too
         if at_bound[i] or (i == 1 and at_bound[0]):
             reasons.append("estimate on the search box edge")
-        if chi2_red > MAX_CHI2_REDUCED:
-            reasons.append(
-                f"poor fit: reduced chi2 {chi2_red:.3g} > {MAX_CHI2_REDUCED:g}, the "
-                f"model does not reproduce the traces at this optimum (a local minimum "
-                f"or a wrong model), so its interval cannot be trusted"
-            )
+        reasons += poor_fit_reasons(chi2_red)
         if name == "mu" and abs(loss_1cm) < MIN_ENERGY_LOSS:
             reasons.append(f"damping too weak to see (< {MIN_ENERGY_LOSS:g} energy loss per impact)")
         if reasons and name == "mu":
@@ -430,6 +443,11 @@ def analyse_free(problem, theta, J: np.ndarray, r: np.ndarray) -> Uncertainty:
             reasons.append(f"95% interval ±{Z95 * sd:.3g} {lp.unit} wider than half its box")
         if u <= lo[k] + 1e-6 or u >= hi[k] - 1e-6:
             reasons.append("estimate on its box's edge (widen the bound, e.g. --r0-tol-um)")
+        # a per-record parameter fitted beside a K and μ that do not reproduce the traces
+        # absorbs what the model lacks: its small interval would mislead as much as theirs
+        reasons += poor_fit_reasons(unc.chi2_reduced)
+        if "estimate on the search box edge" in unc.K.reason:
+            reasons.append("K's estimate is on the search box edge (the fit did not find the basin)")
         unc.local.append(
             LocalEstimate(
                 name,

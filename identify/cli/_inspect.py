@@ -23,7 +23,7 @@ def inspect_table(records: list[dict]) -> str:
     """The printed inspection, one block per record.
 
     Args:
-        records: :func:`identify.records.describe` of each record.
+        records: `identify.records.describe` of each record.
 
     Returns:
         The text: per record its file and format, a table of source channel →
@@ -91,7 +91,7 @@ def plot_inspect(traces, records: list[dict], path) -> None:
 
     Args:
         traces: the MeasuredTraces.
-        records: their :func:`identify.records.describe`.
+        records: their `identify.records.describe`.
         path: the PNG to write.
     """
     from tbsjax.io import save_figure, subplots

@@ -1,7 +1,7 @@
 """The `identify` command line: fit, design, synth and inspect.
 
-`identify fit TRACES...` (through :func:`identify.fit`), `identify design` (which record to
-take next, :mod:`identify.analysis`), `identify synth` and `identify inspect` (what the
+`identify fit TRACES...` (through `identify.fit`), `identify design` (which record to
+take next, `identify.analysis`), `identify synth` and `identify inspect` (what the
 reader understood of each record).
 
 Bad input prints one line ``identify: error: ...`` and exits with status 2 (no

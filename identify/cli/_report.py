@@ -213,13 +213,13 @@ def _digits(estimate, ci95) -> int:
 
 
 def table(out: dict) -> str:
-    """The printed result, from a :func:`result_dict`.
+    """The printed result, from a `result_dict`.
 
     Estimates, 95% intervals, truth, identifiability, the reasons, the records' sources,
     the rejected samples and the fit's figures.
 
     Args:
-        out: a :func:`result_dict`.
+        out: a `result_dict`.
 
     Returns:
         The table's text.
@@ -297,7 +297,9 @@ def _fault_line(f: dict) -> str | None:
     before = {c: n for c, n in f.get("spikes_before_fit", {}).items() if n}
     after = {c: n for c, n in f.get("outliers_after_fit", {}).items() if n}
     kept = {c: n for c, n in f.get("kept_after_fit", {}).items() if n}
-    if not (before or after or kept or f.get("encoder_slips") or f.get("missing_rows")):
+    if not (
+        before or after or kept or f.get("encoder_slips") or f.get("missing_rows") or f.get("not_judged")
+    ):
         return None
 
     def per(d):
@@ -309,6 +311,8 @@ def _fault_line(f: dict) -> str | None:
     ]
     if kept:
         parts.append(f"held out and kept (the model explains them) {per(kept)}")
+    if f.get("not_judged"):
+        parts.append(f["not_judged"])
     slips = f.get("slips") or []
     if f.get("encoder_slips"):
         at = ", ".join(

@@ -9,6 +9,8 @@ uses tbsjax's public faces only.
 """
 
 from ._faults import FaultReport as FaultReport
+from ._faults import misfit_reason as misfit_reason
+from ._faults import residual_outliers as residual_outliers
 from ._format import CHANNELS as CHANNELS
 from ._format import REQUIRED as REQUIRED
 from ._format import MeasuredTrace as MeasuredTrace
@@ -47,9 +49,11 @@ __all__ = [
     "estimate_noise",
     "fine_times",
     "measure",
+    "misfit_reason",
     "prepare",
     "read_trace",
     "reject_outliers",
+    "residual_outliers",
     "restore_encoder",
     "screen",
     "screen_records",

@@ -97,7 +97,7 @@ class Source:
 
 
 def channel_map(jpath, side: dict) -> dict[str, Source]:
-    """The channels block of a sidecar, checked (units are checked by :func:`si_factor`).
+    """The channels block of a sidecar, checked (units are checked by `si_factor`).
 
     Without a block, the file's channels are looked for under our CSV names in SI
     (``theta1_rad`` required; ``t_s``, ``alpha_rad``, ``y3_ddot_m_s2``, ``Md_Nm`` if

@@ -1,9 +1,9 @@
 """Rig faults in a record: what is found, from the arrays alone.
 
-The reader and the fit's preparation (:mod:`identify.records`) call these and act on
+The reader and the fit's preparation (`identify.records`) call these and act on
 what they return.
 
-* **Encoder slips** (:func:`encoder_slips`): an encoder that drops or gains a few counts
+* **Encoder slips** (`encoder_slips`): an encoder that drops or gains a few counts
   shifts every later θ1 by whole counts, forwards or backwards (a drop larger than one
   sample's advance makes θ1 step back). The crank turns at constant speed, so
   φ = θ1 − ω̂t follows a smooth trend and a slip is a step in it. A candidate is an
@@ -15,23 +15,23 @@ what they return.
   samples (θ1 off at one sample and back is a glitch, not a slip) and, for a quantised
   column, θ1 after it is still on the count grid of θ1 before it (within SLIP_GRID_TOL
   counts: a step of 3.5 counts is no encoder's). The count is 2π / the sidecar's
-  ``encoder_counts_per_rev``, else the θ1 column's quantum (:func:`encoder_quantum`).
+  ``encoder_counts_per_rev``, else the θ1 column's quantum (`encoder_quantum`).
   Found: every slip of ≥ 3 counts, most of the 2-count ones; a 1-count slip is within
   the encoder's own resolution (0.09° at 4096 counts/rev) and left alone. An
   unquantised θ1 without a stated count: a step above ENCODER_SLIP_SIGMA robust sd of
   the increments' deviations (and ENCODER_SLIP_MIN_RAD) is undone as measured.
-* **Spikes** (:func:`data_spikes`): a sample whose distance from the mean of its two
+* **Spikes** (`data_spikes`): a sample whose distance from the mean of its two
   neighbours exceeds SPIKE_SIGMA_DATA noise sd while the neighbours agree with each
   other. In α (the shaft's tilt) and M_d (a drive torque) that is physically impossible,
   so the sample is masked. In ÿ3 a real impact can be one sample wide and look the same,
   so there it is only *held out* (SUSPECT_CHANNELS): not fitted, and judged after the fit
   by the model, which knows where the impacts are.
-* **Residual outliers** (:func:`residual_outliers`): after the fit, a sample whose
+* **Residual outliers** (`residual_outliers`): after the fit, a sample whose
   weighted residual exceeds OUTLIER_SIGMA (and OUTLIER_SIGMA robust sd of all residuals)
   is a spike; a held-out sample within it is real and goes back into the fit. For
   Gaussian noise P(|r| > 8) ≈ 1e-15 per sample, so a good fit rejects nothing real.
 
-Masked samples (NaN) carry weight 0 in the residuals (:mod:`identify.records`).
+Masked samples (NaN) carry weight 0 in the residuals (`identify.records`).
 """
 
 from __future__ import annotations
@@ -74,6 +74,17 @@ MAX_SLIP_FRACTION = 0.01
 MAX_SLIPS_ANY = 5  # a few slips are fine in any record, however short
 SPIKE_SIGMA_DATA = 20.0
 OUTLIER_SIGMA = 8.0
+#: the post-fit outlier pass judges a record only when the fit reproduces the samples it
+#: would keep: their reduced χ² at most this (a fit that reproduces a record is ≈ 1; the
+#: shipped stand-ins fit at 1.0–1.1). Above it the misfit is the model's, and masking the
+#: samples it cannot reproduce would edit the data to suit a wrong model.
+GOOD_FIT_CHI2 = 1.5
+#: and it never masks more than this fraction of a channel's fitted samples (a few are
+#: fine in any record, however short): that many outliers is a model that does not fit,
+#: not a sensor fault. The rig stand-ins' injected spikes are 1–2 % of a channel; a wrong
+#: model's fit of a 300 rpm record flagged 14 % of α.
+MAX_OUTLIER_FRACTION = 0.05
+MAX_OUTLIERS_ANY = 5
 #: channels screened from the data alone (smooth by physics or by their filter): a spike
 #: found there is masked
 DATA_SCREENED = ("alpha", "Md")
@@ -97,6 +108,9 @@ class FaultReport:
         outliers_fit: channel -> samples masked as outliers after the fit.
         kept_after_fit: channel -> held-out samples the fitted model explains (real
             impacts: fitted again).
+        not_judged: why the fit did not judge the samples (the model does not reproduce
+            the record: nothing masked after the fit, the held-out samples stay out), or
+            None.
     """
 
     encoder_slips: list[tuple[int, float]] = field(default_factory=list)
@@ -106,6 +120,7 @@ class FaultReport:
     spikes_data: dict[str, int] = field(default_factory=dict)
     outliers_fit: dict[str, int] = field(default_factory=dict)
     kept_after_fit: dict[str, int] = field(default_factory=dict)
+    not_judged: str | None = None
 
     @property
     def rejected(self) -> int:
@@ -133,6 +148,7 @@ class FaultReport:
             "spikes_before_fit": dict(self.spikes_data),
             "outliers_after_fit": dict(self.outliers_fit),
             "kept_after_fit": dict(self.kept_after_fit),
+            "not_judged": self.not_judged,
             "rejected_samples": self.rejected,
         }
 
@@ -301,8 +317,16 @@ def data_spikes(x, sigma, threshold=SPIKE_SIGMA_DATA) -> np.ndarray:
 def residual_outliers(r, mask, threshold=OUTLIER_SIGMA) -> np.ndarray:
     """(3, N) bool: the outliers among the samples fitted (mask True).
 
-    Those whose weighted residual r (3, N) exceeds `threshold` and `threshold` robust sd
-    of the fitted residuals.
+    Those whose weighted residual exceeds `threshold` and `threshold` robust sd of the
+    fitted residuals.
+
+    Args:
+        r: (3, N) weighted residuals at the fit.
+        mask: (3, N) bool, the samples fitted.
+        threshold: the limit, in noise sd (and in robust sd of the residuals).
+
+    Returns:
+        (3, N) bool, True at an outlier.
     """
     r = np.asarray(r, float).reshape(np.shape(mask))
     used = np.asarray(mask, bool)
@@ -312,3 +336,40 @@ def residual_outliers(r, mask, threshold=OUTLIER_SIGMA) -> np.ndarray:
     s = 1.4826 * float(np.median(np.abs(ru - np.median(ru))))
     lim = threshold * max(1.0, s)
     return used & (np.abs(r) > lim)
+
+
+def misfit_reason(r, mask, flag) -> str | None:
+    """Why a fit may not judge a record's samples, or None where it may.
+
+    It may when the samples it would keep (mask and not flag) have a reduced χ² of at
+    most GOOD_FIT_CHI2 and no channel would lose more than MAX_OUTLIER_FRACTION of its
+    fitted samples (MAX_OUTLIERS_ANY are allowed in any channel).
+
+    Args:
+        r: (3, N) weighted residuals at the fit.
+        mask: (3, N) bool, the samples fitted.
+        flag: (3, N) bool, the outliers `residual_outliers` found.
+
+    Returns:
+        A one-line reason ("the model does not fit: ...") or None.
+    """
+    r = np.asarray(r, float).reshape(np.shape(mask))
+    keep = np.asarray(mask, bool) & ~np.asarray(flag, bool)
+    if not keep.any():
+        return None
+    chi2 = float(np.sum(r[keep] ** 2) / keep.sum())
+    if chi2 > GOOD_FIT_CHI2:
+        return (
+            f"the model does not fit this record (reduced chi2 {chi2:.3g} of the samples it would "
+            f"keep, above {GOOD_FIT_CHI2:g}): no sample judged or masked after the fit"
+        )
+    fitted = np.asarray(mask, bool).sum(axis=1)
+    flagged = np.asarray(flag, bool).sum(axis=1)
+    share = flagged / np.maximum(fitted, 1)
+    if ((share > MAX_OUTLIER_FRACTION) & (flagged > MAX_OUTLIERS_ANY)).any():
+        i = int(np.argmax(share))
+        return (
+            f"the model does not fit this record ({share[i]:.1%} of channel {i} would be outliers, "
+            f"more than {MAX_OUTLIER_FRACTION:.0%}): no sample judged or masked after the fit"
+        )
+    return None

@@ -1,9 +1,9 @@
 """Measured records: docs/conventions.md's CSV + JSON sidecar format, parsed and written.
 
 This module holds the format (the record type, the CSV's cells, the atomic writer); the
-checks every reader shares after its columns are in SI are :mod:`identify.records`'s
+checks every reader shares after its columns are in SI are `identify.records`'s
 ``_validate``, the readers of the rig's own files (TDMS, MDF, MATLAB, HDF5, CSV with any
-headers) its ``_native``, and :func:`identify.records.read_trace` chooses between them.
+headers) its ``_native``, and `identify.records.read_trace` chooses between them.
 
 A record is a CSV with one row per sample and unit-suffixed headers: ``t_s`` (the
 rig's clock, any origin) and ``theta1_rad`` (the encoder's unwrapped crank angle, any
@@ -11,7 +11,7 @@ starting value, increasing) and at least one of the measured channels ``alpha_ra
 ``y3_ddot_m_s2``, ``Md_Nm`` (a channel the record lacks is not fitted); other
 ``name_unit`` columns are kept but not used. A JSON sidecar with the same stem has at
 least the top-level numbers ``clearance_mm`` and ``rpm``; it may add ``noise_std``
-(per column, SI), ``sensors`` (the signal chain of :mod:`identify.records`; **no
+(per column, SI), ``sensors`` (the signal chain of `identify.records`; **no
 ``sensors`` block means ideal sensors**: point samples of the physical quantities),
 ``start`` (the record is a run-up from a known state) and ``truth``.
 
@@ -20,14 +20,14 @@ accepted. A measured cell that is empty or ``nan`` is a **masked sample** (a dro
 it is not fitted; a channel that is masked everywhere is an error. ``t_s`` and
 ``theta1_rad`` must be complete.
 
-Rig faults the reader repairs (docs/conventions.md; :mod:`identify.records` finds them, the
-:class:`MeasuredTrace` records what was done): **missing rows** (a step in t of a whole
+Rig faults the reader repairs (docs/conventions.md; `identify.records` finds them, the
+`MeasuredTrace` records what was done): **missing rows** (a step in t of a whole
 number k ≥ 2 of sampling intervals) are put back as masked samples (θ1 interpolated), so
 the record stays on one even grid; **encoder slips** (θ1 shifted by whole counts,
 forwards or backwards; the optional sidecar integer ``encoder_counts_per_rev`` gives
 the count, else the column's quantisation) are undone *before* θ1 is checked.
 
-Checks (each a :class:`TraceError`, an :class:`tbsjax.InputError`, whose one-line
+Checks (each a `TraceError`, an `tbsjax.InputError`, whose one-line
 message names the file, and the row (1 = header line) and column where it applies):
 columns and units; numbers; t strictly increasing and evenly sampled (jitter within
 SPACING_RTOL of the step; a gap a whole number of steps, shorter than the rows recorded);
@@ -340,7 +340,7 @@ def _counts_per_rev(jpath, side) -> int | None:
 
 
 def restore_encoder(path, t, theta1, sidecar: dict, row_nos=None, *, where: Where | None = None):
-    """θ1 with its encoder slips undone (:func:`identify.records.encoder_slips`).
+    """θ1 with its encoder slips undone (`identify.records.encoder_slips`).
 
     Args:
         path: the record's file (for messages).

@@ -27,7 +27,7 @@ def describe(trace: MeasuredTrace) -> dict:
     """What the reader understood of one record, JSON-ready (SI unless a key says so).
 
     Args:
-        trace: the record as read (:func:`identify.records.read_trace`).
+        trace: the record as read (`identify.records.read_trace`).
 
     Returns:
         {"file", "format", "time", "kind", "clearance_mm", "channels": [{"observable",

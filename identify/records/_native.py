@@ -6,8 +6,8 @@ HDF5), HDF5 (h5py: ``.h5``, ``.hdf5``) and a CSV/TSV with any headers (the CSV r
 ``_format``).
 
 Each reader finds the channels the sidecar's ``channels`` block names
-(:mod:`identify.records`'s ``_channels``) and returns them in the file's units with the
-file's own unit and timing; :func:`read_columns` checks their lengths and clocks, takes
+(`identify.records`'s ``_channels``) and returns them in the file's units with the
+file's own unit and timing; `read_columns` checks their lengths and clocks, takes
 the time (the ``t`` channel, else the file's timing: TDMS ``wf_start_offset`` +
 k·``wf_increment``, MDF's master channel), converts every column to SI and hands the
 columns under our CSV headers to the checks every reader shares (``_validate``). The

@@ -5,9 +5,9 @@ channels as arrays with a mask, and, after a fit, the judgement of held-out samp
 the rejection of outlying ones.
 
 A channel the record lacks, a sample that is NaN (a dropout, a missing row put back by
-the reader, or a spike masked by :func:`screen`) and a held-out sample (a possible spike
+the reader, or a spike masked by `screen`) and a held-out sample (a possible spike
 in ÿ3, where a real impact looks the same) have weight 0: they are not fitted. After the
-fit, :func:`reject_outliers` puts back the held-out samples the fitted model explains,
+fit, `reject_outliers` puts back the held-out samples the fitted model explains,
 masks the ones it does not and any other outlier, and says whether to refit.
 """
 
@@ -72,7 +72,7 @@ def noise_std(trace: MeasuredTrace, given: dict | None = None) -> tuple[dict, st
 
     Returns:
         ({channel: σ}, SIDECAR or ESTIMATED): a channel the record has but neither
-        states is estimated from the data (:func:`estimate_noise`).
+        states is estimated from the data (`estimate_noise`).
     """
     std = dict(given or trace.noise_std or {})
     if any(c not in std for c in trace.present):
@@ -92,7 +92,7 @@ class PreparedRecord:
         sigma: (3,) noise std per channel (1.0 for an absent one).
         noise_source: SIDECAR or ESTIMATED.
         held_out: (3, N) bool, samples kept in `measured` but not fitted until the
-            fitted model judges them (:func:`reject_outliers`).
+            fitted model judges them (`reject_outliers`).
     """
 
     trace: MeasuredTrace
@@ -117,7 +117,7 @@ class PreparedRecord:
 
 
 def prepare(trace: MeasuredTrace, given_noise: dict | None = None) -> PreparedRecord:
-    """The record's arrays for its residuals (see :class:`PreparedRecord`).
+    """The record's arrays for its residuals (see `PreparedRecord`).
 
     Args:
         trace: the record (screened already, if it is to be: its ``held_out``).
@@ -147,7 +147,7 @@ def screen(
 
     A record read from a file had its slips undone by the reader; both are reported.
     Spikes in α and M_d are masked (NaN), possible spikes in ÿ3 held out
-    (:mod:`identify.records`).
+    (`identify.records`).
 
     Args:
         trace: the record.
@@ -191,12 +191,12 @@ def screen(
 
 
 def screen_records(traces, given_noise: dict | None = None, *, hold_suspects: bool = True):
-    """:func:`screen` on every record with its noise std (the sidecar's, else estimated).
+    """`screen` on every record with its noise std (the sidecar's, else estimated).
 
     Args:
         traces: records.
         given_noise: {channel: σ} overriding the sidecars'.
-        hold_suspects: passed to :func:`screen`.
+        hold_suspects: passed to `screen`.
 
     Returns:
         ([screened records], [FaultReport]).
@@ -214,8 +214,11 @@ def reject_outliers(problem, z, r, reports) -> bool:
     """After a fit at z: judge the held-out samples and reject outliers, per record.
 
     A record model with pointwise residuals is evaluated once more with its held-out
-    samples included (only when it has any); a held-out sample whose weighted residual
-    is not an outlier (:func:`identify.records.residual_outliers`) is real (an impact the
+    samples included (only when it has any). Only a fit that reproduces the record judges
+    it (`identify.records.misfit_reason`: the kept samples' reduced χ² and the
+    share of a channel it would mask); otherwise nothing is masked, the held-out samples
+    stay out and the record's report says why. A held-out sample whose weighted residual
+    is not an outlier (`identify.records.residual_outliers`) is real (an impact the
     model has) and is fitted again (``kept_after_fit``), one that is stays masked
     (``spikes_before_fit``), and any other outlier is masked (``outliers_after_fit``).
     A model without pointwise residuals (cycle statistics, which use every sample)
@@ -241,6 +244,11 @@ def reject_outliers(problem, z, r, reports) -> bool:
             continue
         rr = np.asarray(m.residuals(z) if held.any() else r[a:b]).reshape(rec.mask.shape)
         flag = FA.residual_outliers(rr, rec.mask)
+        rep.not_judged = FA.misfit_reason(rr, rec.mask, flag)
+        if rep.not_judged is not None:  # a fit that does not reproduce the record judges nothing
+            rec.mask &= ~held
+            rec.held_out[:] = held
+            continue
         rec.mask &= ~flag
         _move(rep.spikes_data, rep.kept_after_fit, held & ~flag)
         for i, ch in enumerate(CHANNELS):

@@ -23,7 +23,7 @@ of its Fig. 14 would correlate the noise and void the Fisher covariance).
 
 This is the one chain: the run-up model, the periodic model (over one preceding
 revolution of the orbit, so the filters start in their periodic state), the
-statistics model and the stand-ins all pass their signals through :func:`measure`.
+statistics model and the stand-ins all pass their signals through `measure`.
 
 Shapes: fine-grid signals (N·m,), sampled signals (N,), with N samples and
 m = ``oversample``.

@@ -1,9 +1,9 @@
 """The checks every reader shares once a record's columns are in SI: one copy.
 
-Our CSV (:mod:`identify.records`'s ``_format``) and the readers of the rig's own files
-(``_native``) hand :func:`build_trace` the same thing, ``{header: (N,) SI array}`` under
+Our CSV (`identify.records`'s ``_format``) and the readers of the rig's own files
+(``_native``) hand `build_trace` the same thing, ``{header: (N,) SI array}`` under
 our headers (``t_s``, ``theta1_rad``, ``alpha_rad``, ``y3_ddot_m_s2``, ``Md_Nm``), and a
-:class:`Where` that says how the file names its rows and columns. Everything after that
+`Where` that says how the file names its rows and columns. Everything after that
 is here: time strictly increasing and evenly sampled (gaps of whole steps put back as
 masked samples), the sidecar's numbers, encoder slips undone, θ1 increasing, the crank
 speed per cycle and over the record against the sidecar's rpm, ``samples`` and
