@@ -189,7 +189,7 @@ def test_gradient_cost_against_forward_solve():
     jax.block_until_ready(fwd(theta))
     jax.block_until_ready(jac(theta))
     t_f, t_g = [], []
-    for _ in range(3):  # interleaved, so both see the same load
+    for _ in range(5):  # interleaved, so both see the same load
         # CPU time of this process: other jobs on the machine do not count
         t0 = time.process_time()
         jax.block_until_ready(fwd(theta))
@@ -204,7 +204,10 @@ def test_gradient_cost_against_forward_solve():
     h = 1e-2  # a 1% change: smaller steps see the adaptive step sequence's jitter
     fd = np.array([(float(fwd(theta + h * e)) - float(fwd(theta - h * e))) / (2 * h) for e in jnp.eye(2)])
     np.testing.assert_allclose(g, fd, rtol=0.05)
-    assert min(t_g) < 4 * min(t_f), f"forward-mode gradient {min(t_g):.3f} s vs solve {min(t_f):.3f} s CPU"
+    # the ratio within a round: a fastest solve and a fastest gradient from different rounds
+    # compare different loads (the other test process idle in one, busy in the other)
+    ratios = [g_ / f_ for g_, f_ in zip(t_g, t_f)]
+    assert min(ratios) < 4, f"forward-mode gradient / solve CPU time per round: {np.round(ratios, 2)}"
 
 
 def _linear_stiff(order, lam, rtol):
