@@ -1,6 +1,7 @@
 """Coverage of the 95 % intervals over noise seeds, with refits, one subcommand each.
 
     python benchmarks/coverage.py record data/qs_070um_183rpm.csv --seeds 20   # one record, full refits
+    python benchmarks/coverage.py readme --seeds 20  # the README's three records, jointly
     python benchmarks/coverage.py runup 20          # the six run-up conditions, LM refits
     python benchmarks/coverage.py design            # `identify design`'s predicted intervals
 
@@ -276,6 +277,76 @@ def design_condition(clearance_mm, rpm, n_seeds):
         )
 
 
+README = """Coverage of the reported intervals on the README's three records, full refits.
+
+The generator (identify.synth's quasi-steady records: Kvaerno5 at 1e-9, the sensor
+chain) makes the clean channels of the README's three conditions (0.07 mm at 75, 183,
+300 rpm) once; each seed adds fresh noise at the stated σ to all three, writes them as
+rig records (CSV + sidecar), and `identify.fit` + `identify.analysis.assess` (what
+`identify fit` prints) fit them jointly from the default start. Per seed: the
+estimates' errors, whether each reported interval holds the truth (— where it is
+withheld), and whether the parameter is flagged; then the counts.
+
+    python benchmarks/coverage.py readme --seeds 20"""
+
+
+def readme(args) -> int:
+    conds = [(0.07, 75.0), (0.07, 183.0), (0.07, 300.0)]
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = clock()
+        made = [clean_record(c, r, tmp) for c, r in conds]
+        print(f"the README's three conditions made in {clock() - t0:.0f} s", flush=True)
+        print(
+            f"{'seed':>4} {'K err':>10} {'K cov':>5} {'K id':>4} {'mu err':>10} {'mu cov':>6} {'mu id':>5} {'s':>5}"
+        )
+        counts = {"K": [0, 0, 0], "mu": [0, 0, 0]}  # covers, withheld, flagged
+        seeds = args.only or list(range(args.first_seed, args.first_seed + args.seeds))
+        for seed in seeds:
+            rng = np.random.default_rng([2000 + seed])
+            traces = []
+            for k, (path, clean, std) in enumerate(made):
+                base = read_trace(path)
+                noisy = {c: clean[c] + std[c] * rng.standard_normal(clean[c].shape) for c in CHANNELS}
+                out = Path(tmp) / f"seed{seed:02d}_{k}.csv"
+                sidecar = json.loads(Path(path).with_suffix(".json").read_text())
+                write_trace(
+                    out,
+                    t=base.t,
+                    theta1=base.theta1,
+                    channels=noisy,
+                    clearance_mm=base.clearance_mm,
+                    rpm=base.rpm,
+                    sidecar=sidecar,
+                    digits_time=12,
+                )
+                traces.append(read_trace(out))
+            t0 = clock()
+            res = fit(traces)
+            unc = assess(res)
+            cells = []
+            for name, est, truth in (("K", unc.K, TRUE_K), ("mu", unc.mu, TRUE_MU)):
+                held = bool(getattr(est, "withheld", ""))
+                cov = (not held) and est.ci95[0] <= truth <= est.ci95[1]
+                counts[name][0] += cov
+                counts[name][1] += held
+                counts[name][2] += not est.identifiable
+                cells.append(
+                    (est.estimate / truth - 1, "—" if held else "yes" if cov else "NO", est.identifiable)
+                )
+            (ek, ck, ik), (em, cm, im) = cells
+            print(
+                f"{seed:>4} {ek:>+10.2e} {ck:>5} {'yes' if ik else 'NO':>4} {em:>+10.2e} {cm:>6} "
+                f"{'yes' if im else 'NO':>5} {clock() - t0:>5.0f}",
+                flush=True,
+            )
+    n = len(seeds)
+    for name, (cov, held, flagged) in counts.items():
+        print(
+            f"{name}: interval holds the truth {cov}/{n}, withheld {held}/{n}, excludes it {n - cov - held}/{n}; flagged {flagged}/{n}"
+        )
+    return 0
+
+
 # --- command line --------------------------------------------------------------------------
 
 
@@ -288,6 +359,12 @@ def parse_args(argv=None):
     r.add_argument("--first-seed", type=int, default=0)
     r.add_argument("--no-budget", action="store_true", help="skip the 10× tighter re-solve")
     add("runup", RUNUP).add_argument("n_seeds", nargs="?", type=int, default=20)
+    m = add("readme", README)
+    m.add_argument("--seeds", type=int, default=20)
+    m.add_argument("--first-seed", type=int, default=0)
+    m.add_argument(
+        "--only", type=lambda t: [int(v) for v in t.split(",")], default=None, help="these seeds (a,b,c)"
+    )
     d = add("design", DESIGN)
     d.add_argument("clearance_mm", nargs="?", type=float, help="one condition (default: 0.13 and 0.07 mm)")
     d.add_argument("rpm", nargs="?", type=float, help="its speed (default: 300)")
@@ -299,6 +376,8 @@ def main(argv=None) -> int:
     a = parse_args(argv)
     if a.cmd == "record":
         return record(a)
+    if a.cmd == "readme":
+        return readme(a)
     if a.cmd == "runup":
         runup(a.n_seeds)
     elif a.clearance_mm is not None:

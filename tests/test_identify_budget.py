@@ -97,6 +97,41 @@ def test_widen_adds_the_solver_error_in_quadrature_and_says_so():
     assert unc.cov_log[1, 1] == pytest.approx(sd0[1] ** 2 + e_log[1] ** 2, rel=1e-9)
 
 
+def test_an_estimate_short_of_the_optimum_is_widened_by_its_distance_to_it():
+    """A linear model, the estimate 3 sd short of the optimum in ln μ (LM's rule stops
+    once the decrease left is below the loss's jitter): the interval around the
+    estimate misses the optimum; widened by `distance_z` (the re-solved model's
+    Gauss–Newton step, its solver error added) it holds it, and the optimizer's part
+    is reported beside the solver's."""
+    sd = (0.01, 0.05)
+    J = np.diag(1.0 / np.asarray(sd)) @ C.LOG_JACOBIAN  # ∂r/∂z = ∂r/∂ln θ · ∂ln θ/∂z
+    J = np.vstack([J, np.zeros((48, 2))])
+    z_opt = C.from_physical(K_TRUE, MU_TRUE)
+    noise = np.random.default_rng(3).standard_normal(50) * 0.9
+    noise[:2] = 0.0  # the optimum of ½‖J(z − z_opt) + noise‖² is z_opt itself
+    z_est = z_opt + np.linalg.solve(C.LOG_JACOBIAN, [0.0, 3.0 * sd[1]])  # 3 sd off in ln μ
+    r_fit = J @ (z_est - z_opt) + noise
+    dr = np.zeros(50)
+    dr[1] = 0.3  # the re-solve moves the μ row a little: a solver error of 0.3 sd
+    shift = B.solver_shift(J, dr)
+    to_opt = -np.linalg.lstsq(J, r_fit + dr, rcond=None)[0]
+    err = B.SolverError(shift, B.TIGHTER, 1e-7, [], J, B.TIGHTER, np.ones(2, bool), to_opt)
+    # the re-solved model's optimum, exactly: z_opt moved by the shift
+    np.testing.assert_allclose(z_est + to_opt, z_opt + shift, rtol=0, atol=1e-12)
+    unc = U.analyse(z_est, J, r_fit)
+    assert unc.mu.sd_log == pytest.approx(sd[1] * math.sqrt(unc.scale), rel=1e-9)
+    lo, hi = unc.mu.ci95
+    assert not lo <= MU_TRUE <= hi  # 3 sd off: the bare interval misses the optimum
+    B.widen(unc, err)
+    d_log = C.LOG_JACOBIAN @ err.distance_z
+    assert unc.mu.solver_error_rel == pytest.approx(abs((C.LOG_JACOBIAN @ err.error_z)[1]), rel=1e-9)
+    assert unc.mu.optimizer_error_rel == pytest.approx(abs(d_log[1]) - unc.mu.solver_error_rel, rel=1e-6)
+    assert unc.mu.optimizer_error_rel == pytest.approx(3.0 * sd[1], rel=0.01)
+    lo, hi = unc.mu.ci95
+    assert lo <= MU_TRUE <= hi and "optimizer's step left" in unc.mu.widened
+    assert not unc.K.widened  # K sits at its optimum
+
+
 def test_a_parameter_resting_on_cycle_statistics_is_not_identifiable():
     unc = _analysed()
     assert unc.mu.identifiable and unc.K.identifiable
@@ -166,7 +201,7 @@ def test_shipped_rattling_record_is_never_reported_identifiable_by_cycle_statist
     z = C.from_physical(tr.truth["K"], tr.truth["mu"])
     r, J = problem.evaluate(z, exact=True)
     used = problem.used()
-    res = SimpleNamespace(z=z, jacobian=J[used], residuals=r[used], problem=problem)
+    res = SimpleNamespace(z=z, jacobian=J[used], residuals=r[used], problem=problem, converged=True)
     unc = B.assess(res, budget=False)
     assert unc.information_shares[0]["method"] == "statistics"
     for est in (unc.K, unc.mu):

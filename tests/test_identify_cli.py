@@ -137,10 +137,18 @@ def test_readme_command_recovers_truth(tmp_path, capsys, optimizer):
     for f in DATA.glob("rig_*"):
         shutil.copy(f, tmp_path / f.name)
     out, png = tmp_path / "result.json", tmp_path / "fit.png"
-    extra = [] if optimizer == "lbfgs" else ["--optimizer", optimizer]
+    extra = [] if optimizer == "lbfgs" else ["--optimizer", optimizer, "--timings"]
     rc = main(["fit", str(tmp_path / "rig_*.csv"), "--json", str(out), "--plot", str(png), "--quiet"] + extra)
     assert rc == 0
     res = json.loads(out.read_text())
+    if optimizer == "lm":  # --timings: the stages, in the JSON written after the plot
+        t = res["timings"]
+        names = list(t["stages"])
+        assert names[0] == "read the records" and "start lattice" in names and names[-1] == "plot"
+        assert any(n.startswith("lm window") for n in names)
+        top = sum(t["stages"][n]["seconds"] for n in names if not n.startswith("re-solve"))
+        assert 0 < top <= t["total_s"]
+        assert t["evaluations"] == res["evaluations"] and t["programs_lowered"] > 0
     assert res["optimizer"] == optimizer
     # docs/identify.md: "K within 0.2% and μ within 0.05% of the truth from every start,
     # every 95% interval covering it" (measured 0.9980-1.0000 and 0.9995-1.0001)
@@ -154,6 +162,7 @@ def test_readme_command_recovers_truth(tmp_path, capsys, optimizer):
     assert png.stat().st_size > 10_000
     table = capsys.readouterr().out
     assert "95% interval" in table and "truth" in table
+    assert ("programs lowered" in table) == (optimizer == "lm")  # --timings' table
 
 
 def _no_fit(monkeypatch):
@@ -434,3 +443,15 @@ def test_both_programs_print_their_version(program, capsys):
         run(["--version"])
     assert e.value.code == 0
     assert capsys.readouterr().out.strip() == f"{program} {tbsjax.__version__}"
+
+
+@pytest.mark.stress
+def test_a_start_with_no_orbit_anywhere_on_its_scan_says_so_in_one_line(capsys):
+    """From μ 10× too low (and K 10× too stiff) the start scan, which walks K at the start's
+    μ, visits no point where the model has a stable orbit: one line that says so and what
+    to do (it said "the model failed at the start K = 7.36e+09", a K nobody gave), exit 2."""
+    files = [str(DATA / f"qs_070um_{r:03d}rpm.csv") for r in (75, 183, 300)]
+    rc = main(["fit", *files, "--start", "2e10,7.83e6", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1
+    assert "no stable orbit at any point of the start scan" in err[0] and "--start" in err[0]

@@ -202,6 +202,33 @@ def test_wrong_clearance_is_found_with_r0_free(tmp_path):
 
 
 @pytest.mark.stress
+def test_wrong_clearance_with_r0_free_from_a_bad_start_gets_there_or_flags_everything(tmp_path):
+    """The records of the test above from a start 10× too stiff and 5× too damped: the fit
+    either reaches the optimum (χ²/n ≤ 1.1, each r0 within 2 µm, every interval holding
+    the truth) or reports no parameter identifiable and withholds every interval; a
+    narrow interval at a point that is not the optimum is the one outcome refused."""
+    files = [DATA / "qsr0_070um_075rpm.csv", DATA / "qs_070um_183rpm.csv", DATA / "qs_070um_300rpm.csv"]
+    out = tmp_path / "r.json"
+    rc = main(
+        ["fit", *map(str, files), "--free", "K,mu,r0", "--start", "2e10,4e8", "--json", str(out), "--quiet"]
+    )
+    assert rc == 0
+    d = json.loads(out.read_text())
+    names = ["K", "mu"] + [f"r0@{f.stem}" for f in files]
+    truths = {"K": TRUE_K, "mu": TRUE_MU, "r0@qsr0_070um_075rpm": 76e-6}
+    if d["chi2_reduced"] <= 1.1 and d["converged"]:
+        for name in names:
+            lo, hi = d[name]["ci95"]
+            truth = truths.get(name, 70e-6)
+            assert lo <= truth <= hi, (name, d[name])
+            if name.startswith("r0@"):
+                assert abs(d[name]["estimate"] - truth) < 2e-6, (name, d[name])
+    else:
+        for name in names:
+            assert not d[name]["identifiable"] and d[name]["ci95"] is None, (name, d[name])
+
+
+@pytest.mark.stress
 def test_wrong_clearance_with_r0_fixed_masks_nothing_and_says_the_model_does_not_fit(tmp_path):
     """data/qsr0_070um_075rpm (simulated at 0.076 mm, its sidecar says 0.070) fitted with r0
     fixed: the model cannot reproduce it, so the post-fit outlier pass masks nothing and the
@@ -215,6 +242,11 @@ def test_wrong_clearance_with_r0_fixed_masks_nothing_and_says_the_model_does_not
     assert sum(f["outliers_after_fit"].values()) == 0
     assert d["chi2_reduced"] > 1.5
     assert not d["K"]["identifiable"] and not d["mu"]["identifiable"]
+    # its curvature says K 4.28e8 ± 0.1 % (truth 2e9): no interval is reported
+    for name in ("K", "mu"):
+        assert d[name]["ci95"] is None and "poor fit" in d[name]["withheld"]
+        assert d[name]["covers_truth"] is None
+    assert not d["K"]["ci95_local"][0] <= d["K"]["truth"] <= d["K"]["ci95_local"][1]
 
 
 # --- the profile likelihood ----------------------------------------------------------------------

@@ -158,3 +158,37 @@ def test_progress_redraws_only_on_a_terminal():
     assert lines[1].startswith("stage B") and "1/5" in lines[1] and "loss" not in lines[1]
     assert term.getvalue().count("\r") == 4 and term.getvalue().count("\n") == 2
     end_stage(lambda *a: None)  # a plain callback has no stages
+
+
+class TrappedStart(Quadratic):
+    """The linear model with a loss that is higher than the start's everywhere but at the
+    start: the Gauss–Newton model predicts a large decrease that no step finds (the
+    solver's jitter around a start that a scan picked)."""
+
+    def __init__(self, seed, z0):
+        super().__init__(seed)
+        self.z0 = np.asarray(z0, float)
+
+    def evaluate(self, z, window_s=None):
+        r, J = super().evaluate(z)
+        if not np.allclose(z, self.z0, rtol=0, atol=1e-12):
+            r = r + 10.0 * np.sign(r)  # every trial point worse than the start
+        return r, J
+
+
+def test_lm_that_never_leaves_its_start_says_it_did_not_converge():
+    p = TrappedStart(1, [0.8, -0.7])
+    decrement = O.gauss_newton_decrement(*p.evaluate(p.z0))
+    assert decrement > 10  # far from the optimum by the model's own account
+    z, r, J, c, it, conv = O.levenberg_marquardt(p, p.z0, max_iter=30)
+    np.testing.assert_array_equal(z, p.z0)  # no step taken
+    assert not conv and it == 6  # six rejections in a row: a stall, not an optimum
+
+
+def test_lm_at_the_jitter_floor_converges():
+    # the same trap at the least-squares solution: the decrement left is ~0, so the
+    # rejected steps there are the jitter floor, and that is convergence
+    p = TrappedStart(1, Quadratic(1).solution)
+    z, r, J, c, it, conv = O.levenberg_marquardt(p, p.z0, max_iter=30, loss_tol=1e-30)
+    assert conv and it <= 2
+    np.testing.assert_allclose(z, p.z0, atol=1e-9)

@@ -8,6 +8,7 @@ report is checked against what was put in.
 """
 
 import json
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -16,7 +17,7 @@ import pytest
 
 from tbsjax.identify import coords as L
 from tbsjax.identify import fit
-from tbsjax.identify.analysis import analyse
+from tbsjax.identify.analysis import assess
 from tbsjax.identify.fitting import quasi_steady_problem
 from tbsjax.identify.models import Problem, RecordModel
 from tbsjax.identify.records import (
@@ -196,27 +197,41 @@ def test_y3_spikes_are_judged_by_the_model_and_real_samples_kept():
 RATE_HZ = 2000.0
 
 
-@pytest.fixture(scope="module")
-def qs_ideal(tmp_path_factory):
-    """{rpm: (clean path, faulty path, injected spikes per channel, slip sample)}: 0.07 mm,
-    ideal sensors, 2 kHz, by identify.synth (Kvaerno5 at 1e-9); the faulty copy has 0.5 %
-    of each channel's samples moved by ±50 σ and a 3-count slip half-way (at 75 rpm,
-    2.56 counts per sample, one that makes θ1 step back)."""
+#: the clean records, shipped (identify.synth's quasi-steady generator at 2 kHz through
+#: ideal sensors, 0.07 mm): `python tests/test_identify_qs_faults.py data` writes them
+IDEAL_RECORDS = {rpm: DATA / f"qsi_070um_{int(rpm):03d}rpm.csv" for rpm in (300.0, 75.0)}
+
+
+def write_ideal_records(out: Path) -> list[Path]:
+    """The clean records of `qs_ideal`, made by identify.synth (Kvaerno5 at 1e-9)."""
     from tbsjax.identify.records import IDEAL
     from tbsjax.identify.synth import make_quasi_steady_files
 
-    out = tmp_path_factory.mktemp("qs_faults")
-    recs = {}
-    for rpm in (300.0, 75.0):
-        (clean,) = make_quasi_steady_files(
+    paths = []
+    for rpm in IDEAL_RECORDS:
+        paths += make_quasi_steady_files(
             out,
             conditions=[(0.07, rpm)],
             sample_rate_hz=RATE_HZ,
             chain=IDEAL,
-            prefix="c",
+            prefix="qsi",
+            command="python tests/test_identify_qs_faults.py data",
             progress=lambda *a: None,
         )
+    return paths
+
+
+@pytest.fixture(scope="module")
+def qs_ideal(tmp_path_factory):
+    """{rpm: (clean path, faulty path, injected spikes per channel, slip sample)}: 0.07 mm,
+    ideal sensors, 2 kHz, by identify.synth (Kvaerno5 at 1e-9; shipped in data/); the
+    faulty copy has 0.5 % of each channel's samples moved by ±50 σ and a 3-count slip
+    half-way (at 75 rpm, 2.56 counts per sample, one that makes θ1 step back)."""
+    out = tmp_path_factory.mktemp("qs_faults")
+    recs = {}
+    for rpm, clean in IDEAL_RECORDS.items():
         tr = read_trace(clean)
+        assert tr.sample_rate_hz == pytest.approx(RATE_HZ) and tr.rpm == rpm
         rng = np.random.default_rng(int(rpm))
         ch = {c: np.array(v, float) for c, v in tr.channels.items()}
         m = int(round(0.005 * tr.n))
@@ -241,17 +256,29 @@ def test_faulty_quasi_steady_record_fits_as_the_clean_one(qs_ideal, rpm):
     clean, bad, m, k = qs_ideal[rpm]
     ref = fit([read_trace(clean)])
     res = fit([read_trace(bad)])
-    u0 = analyse(ref.z, ref.jacobian, ref.residuals)
-    u = analyse(res.z, res.jacobian, res.residuals)
+    u0, u = assess(ref), assess(res)  # as reported: sensitivities converged, solver error in
     assert abs(res.K / TRUE_K - 1) < 0.01 and u.chi2_reduced <= 1.3
-    if u0.mu.identifiable:  # as on the clean record: inside its interval, covering if it does
+    for est in (u0.K, u.K):
+        assert est.identifiable and est.ci95[0] <= TRUE_K <= est.ci95[1]
+    for est in (u0.mu, u.mu):  # flagged or not, an interval that excludes the truth misleads
+        assert est.ci95[0] <= TRUE_MU <= est.ci95[1], est
+    if u0.mu.identifiable:  # as on the clean record: inside its interval
         assert u.mu.identifiable and u0.mu.ci95[0] <= res.mu <= u0.mu.ci95[1]
-        if u0.mu.ci95[0] <= TRUE_MU <= u0.mu.ci95[1]:
-            assert u.mu.ci95[0] <= TRUE_MU <= u.mu.ci95[1]
-    else:
-        assert not u.mu.identifiable and u.mu.reason.split(":")[0] == u0.mu.reason.split(":")[0]
+    else:  # flagged by the same rule (its numbers aside)
+        rule = lambda reason: re.sub(r"[0-9.]+", "#", reason.split(";")[0])  # noqa: E731
+        assert not u.mu.identifiable and rule(u.mu.reason) == rule(u0.mu.reason)
     f = res.faults[0]
     assert [(s["sample"], s["counts"]) for s in f["slips"]] == [(k, 3)]
     for c in CHANNELS:
         found = f["spikes_before_fit"].get(c, 0) + f["outliers_after_fit"].get(c, 0)
         assert m - 1 <= found <= m + 1, (c, f)
+
+
+if __name__ == "__main__":  # the shipped clean records of qs_ideal
+    import sys
+
+    import tbsjax
+
+    tbsjax.configure()  # float64 (conftest does it under pytest)
+    for path in write_ideal_records(Path(sys.argv[1] if len(sys.argv) > 1 else ".")):
+        print(f"wrote {path} and {path.with_suffix('.json')}")

@@ -7,6 +7,7 @@ fused Kvaerno5 at 1e-9, not by this code), the sensor chain run over many revolu
 finite differences.
 """
 
+import math
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -254,3 +255,21 @@ def test_period_two_model_follows_the_record_at_the_truth():
     assert np.sum(r[used] ** 2) / used.sum() < 1.3
     assert model.state is not None and model.accepts(model.state.multipliers)
     assert np.max(np.abs(model.state.multipliers)) > 1.0  # the orbit is unstable here
+
+
+def test_scan_minimum_is_refined_at_the_vertex_between_its_neighbours():
+    """`refined_minimum` against a closed form: costs exp(q(z_K)) with q a parabola (the
+    dip in ln(cost)) give q's vertex exactly, in any order of the points; the best point
+    at an end of the scan, a neighbour whose solve failed or a concave triple give none."""
+    q = lambda z: 8.0 + 3.0 * (z + 2.3) ** 2  # noqa: E731
+    pts = [(z, 0.4, math.exp(q(z))) for z in (0.0, -1.0, -2.0, -3.0, -4.0)]
+    assert FS.refined_minimum(pts) == pytest.approx(-2.3, abs=1e-12)
+    assert FS.refined_minimum(pts[::-1] + [(-2.3, 0.4, math.exp(q(-2.3)))]) is None  # at it
+    assert FS.refined_minimum(pts[:3]) is None  # the best point (-2) is the scan's end
+    failed = [(z, w, c if z != -3.0 else math.nan) for z, w, c in pts]
+    assert FS.refined_minimum(failed) is None  # no parabola across a failed solve
+    # unequal neighbours: the vertex leans to the lower one, -1 − ½ (y₀ − y₋₂)/(y₀ + y₋₂)
+    uneven = [(0.0, 0, 2.0), (-1.0, 0, 1.0), (-2.0, 0, 1.5), (-3.0, 0, 1.6)]
+    lean = 0.5 * (math.log(2.0) - math.log(1.5)) / (math.log(2.0) + math.log(1.5))
+    assert FS.refined_minimum(uneven) == pytest.approx(-1.0 - lean, abs=1e-12)
+    assert FS.refined_minimum([(0.0, 0, 1.0), (-1.0, 0, 2.0), (-2.0, 0, 3.0)]) is None

@@ -81,6 +81,34 @@ def test_reduced_chi2_rule_flags_both_and_widens_the_intervals(good):
     assert ok.K.identifiable and ok.mu.identifiable and ok.scale == pytest.approx(1.9)
 
 
+def test_an_interval_is_withheld_where_the_fit_is_no_optimum_that_reproduces_the_traces(good):
+    """A poor fit, an optimizer that did not converge or an estimate on the box's edge:
+    no interval is reported (JSON ci95 null, the curvature kept as ci95_local), and a
+    coverage count sees no interval rather than one that excludes the truth. A flag on
+    its own (a wide interval, weak damping) keeps the interval."""
+    J, K_off = _jacobian([0.01, 0.02], corr=-0.5), 1.3 * K0  # the truth outside the ellipse
+    cases = {
+        "poor fit": U.analyse(_z(K=K_off), J, _residuals(3.0)),
+        "the optimizer did not converge": U.analyse(_z(K=K_off), J, _residuals(1.0), converged=False),
+    }
+    edge = _z(K=K_off)
+    edge[0] = L.Z_UPPER[0]
+    cases["estimate on the search box edge"] = U.analyse(edge, J, _residuals(1.0))
+    for why, u in cases.items():
+        est = u.K
+        assert est.withheld.startswith(why), (why, est.withheld)
+        d = est.to_dict(truth=K0)
+        assert d["ci95"] is None and d["covers_truth"] is None
+        assert d["ci95_local"] == pytest.approx(list(est.ci95)) and d["withheld"] == est.withheld
+        assert not est.ci95[0] <= K0 <= est.ci95[1]  # what it would have said: wrong
+    # flags that keep the interval: the fit is an optimum that reproduces the traces
+    wide = U.analyse(_z(), _jacobian([0.8, 0.02]), _residuals(1.0))
+    weak = U.analyse(_z(mu=1e5), _jacobian([0.01, 0.02]), _residuals(1.0))
+    for est in (good.K, good.mu, wide.K, weak.mu):
+        assert est.withheld == "" and est.to_dict(truth=est.estimate)["ci95"] == list(est.ci95)
+    assert not wide.K.identifiable and not weak.mu.identifiable
+
+
 def test_energy_loss_rule_flags_a_damping_too_weak_to_see():
     # μ = 1e5 at K = 2e9: a 1 cm/s impact loses ~0.03% of its energy, yet its (hand-made)
     # interval is narrow: only the energy-loss rule can flag it, and only μ

@@ -182,8 +182,10 @@ fig.tight_layout()
 # To see it, make a run-up stand-in with the paper's μ = 2 (an impact keeps all but
 # ~1e-7 of its energy) and fit it. With (almost) elastic impacts the shaft rattles, the
 # records cannot see μ, and the optimizer may stop where the model does not reproduce
-# the record at all; the interval it would print can look tight and still miss the
-# truth. The verdicts are what tell you not to use it:
+# the record at all; the loss's curvature there can look tight and still miss the
+# truth, so `assess` then reports no interval (`withheld` says why; the curvature's
+# interval stays in `ci95`, and the JSON writes it as `ci95_local`). The verdicts are
+# what tell you not to use it:
 
 # %%
 identify("synth", "--out", "paper_mu", "--mu", 2, "--clearance-mm", 0.07, "--rpm", 183)
@@ -193,7 +195,12 @@ flagged = assess(flagged_fit)
 for e in (flagged.K, flagged.mu):
     lo, hi = e.ci95
     t = elastic.sidecar["truth"][e.name]
-    print(f"{e.name}: {e.estimate:.3g} in [{lo:.3g}, {hi:.3g}], truth {t:.3g}")
+    if e.withheld:
+        print(
+            f"{e.name}: {e.estimate:.3g}, no interval (the curvature says [{lo:.3g}, {hi:.3g}]), truth {t:.3g}"
+        )
+    else:
+        print(f"{e.name}: {e.estimate:.3g} in [{lo:.3g}, {hi:.3g}], truth {t:.3g}")
     print(f"    identifiable: {e.identifiable}")
     why = textwrap.fill(e.reason or "-", 84, subsequent_indent=" " * 9)
     print(f"    why: {why}")

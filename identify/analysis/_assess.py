@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import coords as C
+from ..fitting import stage
 from ..models import LOCAL, Problem, RecordModel, map_records
 from ._uncertainty import Z95, Uncertainty, analyse, analyse_free, insensitivity_reasons, profiled_jacobian
 
@@ -40,10 +41,12 @@ __all__ = [
     "SHIFT_NOTICE",
     "STATISTICS_SHARE_MAX",
     "TIGHTER",
+    "JACOBIAN_AGREE",
     "SolverError",
     "assess",
     "flag_statistics",
     "information_shares",
+    "marginal_sd",
     "solver_error",
     "solver_shift",
     "tightened",
@@ -79,12 +82,28 @@ class SolverError:
         factor: the check's tolerance over the fit's.
         rtol_fit: the fit's relative tolerance (the loosest over records).
         skipped: labels of records not re-solved (cycle statistics).
+        jacobian: (n_used, P) the Jacobian at the optimum from the re-solve (the
+            skipped records' rows from the fit), None where none was re-solved. A
+            sensitivity far smaller than the residuals' own solver error converges
+            only at tighter tolerances (μ's on a slow record: 10× too large at the fit's
+            1e-7), so the intervals are computed from it (`assess`).
+        jacobian_factor: the tolerance factor that Jacobian is from (the check goes one
+            level tighter where the two levels disagree, `JACOBIAN_AGREE`).
+        jacobian_converged: (P,) False for a coordinate whose sd from the tightest level
+            still disagreed with the level before it: its sensitivity has not converged
+            with the tolerance.
+        to_optimum_z: (P,) −(J_tᵀJ_t)⁻¹J_tᵀ r_t, the re-solved model's Gauss–Newton step
+            from the estimate (None: no Jacobian re-solved); see `distance_z`.
     """
 
     shift_z: np.ndarray
     factor: float
     rtol_fit: float
     skipped: list[str]
+    jacobian: np.ndarray | None = None
+    jacobian_factor: float = 1.0
+    jacobian_converged: np.ndarray | None = None
+    to_optimum_z: np.ndarray | None = None
 
     @property
     def error_z(self) -> np.ndarray:
@@ -96,6 +115,26 @@ class SolverError:
         """(2,) the fit's own solver error in (ln K, ln μ)."""
         return C.LOG_JACOBIAN @ self.error_z[:2]
 
+    @property
+    def distance_z(self) -> np.ndarray:
+        """(P,) from the estimate to the accurate model's optimum: the solver's error plus the optimizer's.
+
+        The Gauss–Newton step of the re-solved residuals with their Jacobian,
+        −(J_tᵀJ_t)⁻¹J_tᵀ r_t, with the re-solve's own solver error added (shift ×
+        factor/(1 − factor)): where LM stopped short of the optimum (its rule stops once
+        the decrease left is below the loss's jitter, up to 2 in ½χ², i.e. up to ~2 sd
+        along a weakly seen parameter), that part is the optimizer's. The error_z alone
+        where no Jacobian was re-solved.
+        """
+        if self.to_optimum_z is None:
+            return self.error_z
+        return self.to_optimum_z + self.shift_z * self.factor / (1.0 - self.factor)
+
+    @property
+    def distance_log(self) -> np.ndarray:
+        """(2,) `distance_z` in (ln K, ln μ)."""
+        return C.LOG_JACOBIAN @ self.distance_z[:2]
+
 
 def solver_shift(J: np.ndarray, dr: np.ndarray) -> np.ndarray:
     """δz = −(JᵀJ)⁻¹Jᵀ Δr (P,): the Gauss–Newton shift of z for a change Δr of the residuals.
@@ -105,8 +144,74 @@ def solver_shift(J: np.ndarray, dr: np.ndarray) -> np.ndarray:
     return -np.linalg.lstsq(J, dr, rcond=None)[0]
 
 
+def marginal_sd(J: np.ndarray) -> np.ndarray:
+    """(P,) each fit coordinate's sd from the information JᵀJ (at χ²_red 1), inf where singular."""
+    try:
+        return np.sqrt(np.maximum(np.diag(np.linalg.inv(J.T @ J)), 0.0))
+    except np.linalg.LinAlgError:
+        return np.full(J.shape[1], math.inf)
+
+
+def _resolve(problem: Problem, z, factor: float, with_jacobian: bool):
+    """Every record re-solved at `factor` × its tolerance at z: [(r_tight, J_tight, rtol)].
+
+    (None, None, rtol) for a record that has no tighter model (cycle statistics).
+    """
+
+    def one(km):
+        k, m = km
+        tight, rtol = tightened(m, factor)
+        if tight is None:
+            return None, None, rtol
+        zk = problem.model_z(k, z)
+
+        def run():
+            if with_jacobian:
+                r_t, J_t = tight.residuals_and_jacobian(zk, None, True)
+                return np.asarray(r_t)[m.used()], np.asarray(J_t)[m.used()]
+            return np.asarray(tight.residuals(zk))[m.used()], None
+
+        r_tight, J_tight = run()
+        if not np.all(np.isfinite(r_tight)) and getattr(tight, "state", None) is not None:
+            # the fit's orbit as the warm start did not converge at the tighter tolerance
+            # (the chord stalls where the map is stiff): find the orbit afresh
+            tight.state = None
+            r_tight, J_tight = run()
+        if not np.all(np.isfinite(r_tight)):
+            raise RuntimeError(f"{m.record.label}: the model failed at {factor:g} × the fit's tolerance")
+        return r_tight, J_tight, rtol
+
+    return map_records(one, list(enumerate(problem.models)), getattr(problem, "threads", None))
+
+
+def _jacobian_rows(problem: Problem, J: np.ndarray, parts) -> np.ndarray:
+    """The full Jacobian from the re-solved records' rows (the fit's for the others)."""
+    rows = []
+    for cols, (_, J_tight, _), (a, b) in zip(problem.columns(), parts, _used_blocks(problem)):
+        if J_tight is None:
+            rows.append(J[a:b])
+            continue
+        block = np.zeros((b - a, J.shape[1]))
+        block[:, cols] = J_tight
+        rows.append(block)
+    return np.concatenate(rows) if rows else J
+
+
+#: two tolerance levels' Jacobians agree when every fit coordinate's sd from them differs by
+#: less than this (relative); otherwise the check goes one level (10×) tighter, at most
+#: JACOBIAN_LEVELS levels below the fit's (μ's on data/qsi_070um_075rpm: sd 0.090 at the
+#: fit's 1e-7, 0.664 at 1e-8, 0.837 at 1e-9, 0.838 at 1e-10)
+JACOBIAN_AGREE = 0.1
+JACOBIAN_LEVELS = 3
+
+
 def solver_error(problem: Problem, z, J: np.ndarray, r: np.ndarray, factor: float = TIGHTER) -> SolverError:
-    """Re-solve every record at `factor` × the tolerance at z and the estimate's shift.
+    """Re-solve every record at `factor` × the tolerance at z: the estimate's shift and a converged Jacobian.
+
+    The residuals' change gives the shift; the re-solve's Jacobian (the orbit
+    tangents converged, ``exact``) is compared with the fit's by the sd each gives every
+    coordinate: where they differ by more than JACOBIAN_AGREE, the Jacobian is computed
+    once more `factor` × tighter, and the tightest one is returned.
 
     Args:
         problem: the fitted problem.
@@ -119,38 +224,38 @@ def solver_error(problem: Problem, z, J: np.ndarray, r: np.ndarray, factor: floa
         SolverError (shift 0 and a note when no record could be re-solved).
     """
     z = np.asarray(z, float)
-
-    def one(km):
-        k, m = km
-        tight, rtol = tightened(m, factor)
-        if tight is None:
-            return None, rtol
-        zk = problem.model_z(k, z)
-        r_tight = np.asarray(tight.residuals(zk))[m.used()]
-        if not np.all(np.isfinite(r_tight)) and getattr(tight, "state", None) is not None:
-            # the fit's orbit as the warm start did not converge at the tighter tolerance
-            # (the chord stalls where the map is stiff): find the orbit afresh
-            tight.state = None
-            r_tight = np.asarray(tight.residuals(zk))[m.used()]
-        if not np.all(np.isfinite(r_tight)):
-            raise RuntimeError(f"{m.record.label}: the model failed at {factor:g} × the fit's tolerance")
-        return r_tight, rtol
-
+    parts = _resolve(problem, z, factor, with_jacobian=True)
     pieces, skipped, rtols = [], [], []
-    for m, (r_tight, rtol), (a, b) in zip(
-        problem.models,
-        map_records(one, list(enumerate(problem.models)), getattr(problem, "threads", None)),
-        _used_blocks(problem),
-    ):
+    for m, (r_tight, _, rtol), (a, b) in zip(problem.models, parts, _used_blocks(problem)):
         if r_tight is None:
             skipped.append(m.record.label)
             pieces.append(np.zeros(b - a))
             continue
         rtols.append(rtol)
         pieces.append(r_tight - r[a:b])
-    dr = np.concatenate(pieces) if pieces else np.zeros(0)
-    shift = solver_shift(J, dr) if rtols else np.zeros(J.shape[1])
-    return SolverError(shift, factor, max(rtols) if rtols else math.nan, skipped)
+    if not rtols:
+        return SolverError(np.zeros(J.shape[1]), factor, math.nan, skipped)
+    dr = np.concatenate(pieces)
+    J_tight = _jacobian_rows(problem, J, parts)
+    shift = solver_shift(J_tight, dr)
+    used_factor, agree = factor, _agree(J, J_tight)
+    for _ in range(JACOBIAN_LEVELS - 1):
+        if agree.all():
+            break
+        used_factor *= factor
+        J_deeper = _jacobian_rows(problem, J, _resolve(problem, z, used_factor, with_jacobian=True))
+        agree, J_tight = _agree(J_tight, J_deeper), J_deeper
+    r_tight = np.concatenate(
+        [rt if rt is not None else r[a:b] for (rt, _, _), (a, b) in zip(parts, _used_blocks(problem))]
+    )
+    to_optimum = -np.linalg.lstsq(J_tight, r_tight, rcond=None)[0]
+    return SolverError(shift, factor, max(rtols), skipped, J_tight, used_factor, agree, to_optimum)
+
+
+def _agree(J_a: np.ndarray, J_b: np.ndarray) -> np.ndarray:
+    """(P,) whether two Jacobians give each coordinate the same sd within JACOBIAN_AGREE."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.abs(marginal_sd(J_b) / marginal_sd(J_a) - 1.0) < JACOBIAN_AGREE
 
 
 def _used_blocks(problem: Problem) -> list[tuple[int, int]]:
@@ -164,34 +269,36 @@ def _used_blocks(problem: Problem) -> list[tuple[int, int]]:
 
 
 def widen(unc: Uncertainty, err: SolverError) -> Uncertainty:
-    """Fold the solver error into unc (in place).
+    """Fold the estimate's distance to the accurate optimum into unc (in place).
 
-    Each parameter gets ``solver_error_rel`` and, where the error exceeds SHIFT_NOTICE
-    of its sd, an interval
-    widened in quadrature and the reason (``widened``). Nothing is set when no record
+    Each parameter gets ``solver_error_rel`` and ``optimizer_error_rel`` and, where their
+    sum (`SolverError.distance_z`) exceeds SHIFT_NOTICE of its sd, an interval widened in
+    quadrature and the reason (``widened``). Nothing is set when no record
     could be re-solved (all cycle statistics): their parameters are flagged instead.
     """
     if not math.isfinite(err.rtol_fit):
         return unc
-    e_log = err.error_log
+    e_log, d_log = err.error_log, err.distance_log
     for i, est in enumerate((unc.K, unc.mu)):
-        e = float(abs(e_log[i]))
+        e, d = float(abs(e_log[i])), float(abs(d_log[i]))
         est.solver_error_rel = e
+        est.optimizer_error_rel = float(abs(d_log[i] - e_log[i]))
         sd = est.sd_log
-        if math.isfinite(sd) and e > SHIFT_NOTICE * sd:
-            total = math.hypot(sd, e)
+        if math.isfinite(sd) and d > SHIFT_NOTICE * sd:
+            total = math.hypot(sd, d)
             est.ci95 = (est.estimate * math.exp(-Z95 * total), est.estimate * math.exp(Z95 * total))
             est.widened = (
-                f"interval widened by the solver's own error {e:.2g} (relative; the estimate "
-                f"moved {e * (1 - err.factor):.2g} when re-solved at {err.factor:g} × the fit's "
-                f"rtol {err.rtol_fit:g}), {e / sd:.2g}× its statistical sd {sd:.2g}"
+                f"interval widened by the estimate's distance {d:.2g} (relative) to the optimum of "
+                f"the model re-solved at {err.factor:g} × the fit's rtol {err.rtol_fit:g}: the "
+                f"solver's own error {e:.2g} and the optimizer's step left "
+                f"{est.optimizer_error_rel:.2g}; {d / sd:.2g}× its statistical sd {sd:.2g}"
             )
             est.sd_log = total
-    e2 = err.error_z[:2]
+    e2 = err.distance_z[:2]
     unc.cov_z = unc.cov_z + np.outer(e2, e2)
     unc.cov_log = C.LOG_JACOBIAN @ unc.cov_z @ C.LOG_JACOBIAN.T
     for k, est in enumerate(unc.local, start=2):  # per-record parameters: in quadrature
-        e = float(abs(err.error_z[k])) * LOCAL[est.name.split("@")[0]].scale
+        e = float(abs(err.distance_z[k])) * LOCAL[est.name.split("@")[0]].scale
         if e > SHIFT_NOTICE * est.sd:
             est.sd = math.hypot(est.sd, e)
             est.ci95 = (est.estimate - Z95 * est.sd, est.estimate + Z95 * est.sd)
@@ -259,18 +366,49 @@ def assess(result, *, budget: bool = True) -> Uncertainty:
         ``solver_error_rel`` (None when budget is False).
     """
     J_full, r, problem = result.jacobian, result.residuals, result.problem
+    err = None
+    if budget:
+        with stage("re-solve at 10x tighter tolerance (solver error, Jacobian)"):
+            err = solver_error(problem, result.z, J_full, r)
+        if err.jacobian is not None:  # the intervals from the converged sensitivities
+            sd_fit = marginal_sd(J_full)
+            J_full = err.jacobian
     if np.size(result.z) > 2:  # per-record parameters free: K and μ with them profiled out
-        unc = analyse_free(problem, result.z, J_full, r)
+        unc = analyse_free(problem, result.z, J_full, r, converged=result.converged)
         J = profiled_jacobian(J_full[:, :2], J_full[:, 2:])
     else:
         J = J_full
-        unc = analyse(result.z, J, r)
+        unc = analyse(result.z, J, r, converged=result.converged)
     words = insensitivity_reasons(problem, J, unc)
     for name, est in (("K", unc.K), ("mu", unc.mu)):
         if name in words:
             est.reason = f"{est.reason}; {words[name]}" if est.reason else words[name]
     unc.information_shares = information_shares(problem, J)
     flag_statistics(unc, unc.information_shares)
-    if budget:
-        widen(unc, solver_error(problem, result.z, J_full, r))
+    if err is not None:
+        widen(unc, err)
+        if err.jacobian is not None:
+            _say_jacobian_change(unc, sd_fit, marginal_sd(err.jacobian), err)
     return unc
+
+
+def _say_jacobian_change(
+    unc: Uncertainty, sd_fit: np.ndarray, sd_tight: np.ndarray, err: SolverError
+) -> None:
+    """Say where the fit tolerance's Jacobian would have given another interval."""
+    for i, est in enumerate((unc.K, unc.mu)):
+        ratio = float(sd_tight[i] / sd_fit[i]) if sd_fit[i] > 0 else math.inf
+        if abs(ratio - 1.0) >= JACOBIAN_AGREE:
+            note = (
+                f"interval from the sensitivities re-solved at {err.jacobian_factor:g} × the fit's "
+                f"rtol {err.rtol_fit:g}: its sd is {ratio:.3g}× the one the fit's tolerance gives"
+            )
+            est.widened = f"{est.widened}; {note}" if est.widened else note
+        if err.jacobian_converged is not None and not err.jacobian_converged[i]:
+            why = (
+                f"its sensitivity has not converged with the solver's tolerance (the sd moved by more "
+                f"than {JACOBIAN_AGREE:.0%} from {err.jacobian_factor / err.factor:g}× to "
+                f"{err.jacobian_factor:g}× the fit's rtol)"
+            )
+            est.identifiable = False
+            est.reason = f"{est.reason}; {why}" if est.reason else why

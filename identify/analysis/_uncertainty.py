@@ -79,6 +79,12 @@ class ParameterEstimate:
         solver_error_rel: the estimate's own solver error, relative (None: not
             assessed; identify.analysis).
         widened: why the interval was widened by the solver's error (empty: it was not).
+        optimizer_error_rel: how far (relative) the optimizer stopped from the optimum of
+            the re-solved model, beyond the solver's error (None: not assessed).
+        withheld: why no interval is reported (empty: ``ci95`` is the interval). Set
+            when the fit did not reach an optimum that reproduces the traces: ``ci95`` is
+            then only the loss's local curvature there, which says nothing about where
+            the truth is, and is written as ``ci95_local``.
     """
 
     name: str
@@ -89,12 +95,14 @@ class ParameterEstimate:
     sd_log: float
     solver_error_rel: float | None = None
     widened: str = ""
+    withheld: str = ""
+    optimizer_error_rel: float | None = None
 
     def to_dict(self, truth: float | None = None):
         """JSON-ready fields; with a truth also its relative error and coverage."""
         d = {
             "estimate": self.estimate,
-            "ci95": list(self.ci95),
+            **_interval_fields(self.ci95, self.withheld),
             "identifiable": self.identifiable,
             "sd_log": self.sd_log,
         }
@@ -102,13 +110,27 @@ class ParameterEstimate:
             d["reason"] = self.reason
         if self.solver_error_rel is not None:
             d["solver_error_rel"] = self.solver_error_rel
+        if self.optimizer_error_rel is not None:
+            d["optimizer_error_rel"] = self.optimizer_error_rel
         if self.widened:
             d["widened"] = self.widened
         if truth is not None:
             d["truth"] = truth
             d["relative_error"] = self.estimate / truth - 1.0
-            d["covers_truth"] = bool(self.ci95[0] <= truth <= self.ci95[1])
+            d["covers_truth"] = _covers(self.ci95, self.withheld, truth)
         return d
+
+
+def _interval_fields(ci95, withheld: str) -> dict:
+    """The JSON interval: ``ci95``, or null with the local curvature and the reason."""
+    if withheld:
+        return {"ci95": None, "ci95_local": list(ci95), "withheld": withheld}
+    return {"ci95": list(ci95)}
+
+
+def _covers(ci95, withheld: str, truth: float) -> bool | None:
+    """Whether the reported interval holds the truth (None: no interval reported)."""
+    return None if withheld else bool(ci95[0] <= truth <= ci95[1])
 
 
 @dataclass
@@ -198,25 +220,55 @@ def covariance(J: np.ndarray, r: np.ndarray, n_params: int | None = None):
     return cov, chi2_red, scale, cond
 
 
-def poor_fit_reasons(chi2_red: float) -> list[str]:
+def poor_fit_reasons(chi2_red: float, converged: bool = True) -> list[str]:
     """The poor-fit rule, the same for every parameter of a fit (K, μ and per record).
 
     Args:
         chi2_red: the fit's reduced χ².
+        converged: whether the optimizer met its stopping rule (False: it stopped at
+            its iteration limit, or after rejected steps in a row while the predicted
+            decrease left was above the loss's jitter).
 
     Returns:
-        [] when the model reproduces the traces, else the reason in one string.
+        [] when the optimizer reached an optimum that reproduces the traces, else the
+        reasons, one string each. A parameter with any of them has its interval
+        withheld (`withheld_reasons`).
     """
+    reasons = []
+    if not converged:
+        reasons.append(
+            "the optimizer did not converge (iteration limit, or no step it tried lowered "
+            "the loss while the Gauss-Newton model still predicted a decrease above the "
+            "loss's jitter), so this is not an optimum"
+        )
     if chi2_red > MAX_CHI2_REDUCED:
-        return [
+        reasons.append(
             f"poor fit: reduced chi2 {chi2_red:.3g} > {MAX_CHI2_REDUCED:g}, the "
             f"model does not reproduce the traces at this optimum (a local minimum "
             f"or a wrong model), so its interval cannot be trusted"
-        ]
-    return []
+        )
+    return reasons
 
 
-def analyse(z, J, r, n_params: int | None = None) -> Uncertainty:
+#: the start of each reason that withholds an interval: the curvature of the loss at a
+#: point that is not an optimum reproducing the traces (or is pinned by the box) says
+#: nothing about where the truth is, and an interval drawn from it excludes the truth
+#: as often as not (a 6 µm wrong clearance with r0 fixed: K 4.28e8 ± 0.1 %, truth 2e9)
+WITHHOLDING = (
+    "the optimizer did not converge",
+    "poor fit",
+    "estimate on the search box edge",
+    "estimate on its box's edge",
+    "K's estimate is on the search box edge",
+)
+
+
+def withheld_reasons(reasons: list[str]) -> str:
+    """The reasons among `reasons` that withhold a parameter's interval, joined ("" if none)."""
+    return "; ".join(r for r in reasons if r.startswith(WITHHOLDING))
+
+
+def analyse(z, J, r, n_params: int | None = None, converged: bool = True) -> Uncertainty:
     """Intervals and identifiability of K and μ at an optimum (the rules of the module docstring).
 
     Args:
@@ -227,6 +279,7 @@ def analyse(z, J, r, n_params: int | None = None) -> Uncertainty:
         J: (R, 2) or (R, P) weighted Jacobian there (rows that carry weight).
         r: (R,) weighted residuals there.
         n_params: parameters fitted (χ²'s degrees of freedom; None: J's columns).
+        converged: whether the optimizer met its stopping rule (`poor_fit_reasons`).
 
     Returns:
         Uncertainty.
@@ -266,7 +319,7 @@ def analyse(z, J, r, n_params: int | None = None) -> Uncertainty:
         # z_K pinned on the box pins μ's estimate too
         if at_bound[i] or (i == 1 and at_bound[0]):
             reasons.append("estimate on the search box edge")
-        reasons += poor_fit_reasons(chi2_red)
+        reasons += poor_fit_reasons(chi2_red, converged)
         if name == "mu" and abs(loss_1cm) < MIN_ENERGY_LOSS:
             reasons.append(f"damping too weak to see (< {MIN_ENERGY_LOSS:g} energy loss per impact)")
         if reasons and name == "mu":
@@ -274,7 +327,11 @@ def analyse(z, J, r, n_params: int | None = None) -> Uncertainty:
                 f"damping force of a 1 cm/s impact ~{damping_force(K, mu):.1g} N; it "
                 f"loses {abs(loss_1cm):.1g} of its energy: the traces cannot see it"
             )
-        ests.append(ParameterEstimate(name, value, (lo, hi), not reasons, "; ".join(reasons), s))
+        ests.append(
+            ParameterEstimate(
+                name, value, (lo, hi), not reasons, "; ".join(reasons), s, withheld=withheld_reasons(reasons)
+            )
+        )
     return Uncertainty(ests[0], ests[1], corr, cov_log, cov_z, chi2_red, scale, cond, loss_1cm)
 
 
@@ -377,6 +434,7 @@ class LocalEstimate:
         identifiable: False when its interval is wider than half its box or it sits on
             the box's edge.
         reason: why not.
+        withheld: why no interval is reported (as ParameterEstimate's).
     """
 
     name: str
@@ -387,11 +445,12 @@ class LocalEstimate:
     stated: float
     identifiable: bool
     reason: str = ""
+    withheld: str = ""
 
     def to_dict(self, truth: float | None = None) -> dict:
         d = {
             "estimate": self.estimate,
-            "ci95": list(self.ci95),
+            **_interval_fields(self.ci95, self.withheld),
             "sd": self.sd,
             "stated": self.stated,
             "unit": self.unit,
@@ -401,11 +460,11 @@ class LocalEstimate:
             d["reason"] = self.reason
         if truth is not None:
             d["truth"] = truth
-            d["covers_truth"] = bool(self.ci95[0] <= truth <= self.ci95[1])
+            d["covers_truth"] = _covers(self.ci95, self.withheld, truth)
         return d
 
 
-def analyse_free(problem, theta, J: np.ndarray, r: np.ndarray) -> Uncertainty:
+def analyse_free(problem, theta, J: np.ndarray, r: np.ndarray, converged: bool = True) -> Uncertainty:
     """`analyse` of a fit whose θ carries per-record parameters (identify.models).
 
     K's and μ's intervals with those profiled out (the Schur complement of the
@@ -418,6 +477,7 @@ def analyse_free(problem, theta, J: np.ndarray, r: np.ndarray) -> Uncertainty:
         theta: (P,) the optimum.
         J: (R, P) weighted Jacobian there (rows that carry weight).
         r: (R,) weighted residuals there.
+        converged: whether the optimizer met its stopping rule (`poor_fit_reasons`).
 
     Returns:
         Uncertainty: K's and μ's marginal intervals, each per-record parameter's and the
@@ -425,7 +485,7 @@ def analyse_free(problem, theta, J: np.ndarray, r: np.ndarray) -> Uncertainty:
     """
     theta = np.asarray(theta, float)
     P = theta.size
-    unc = analyse(theta, J, r)
+    unc = analyse(theta, J, r, converged=converged)
     cov, _, _, _ = covariance(J, r)
     lo, hi = problem.bounds()
     names = problem.names()
@@ -445,9 +505,10 @@ def analyse_free(problem, theta, J: np.ndarray, r: np.ndarray) -> Uncertainty:
             reasons.append("estimate on its box's edge (widen the bound, e.g. --r0-tol-um)")
         # a per-record parameter fitted beside a K and μ that do not reproduce the traces
         # absorbs what the model lacks: its small interval would mislead as much as theirs
-        reasons += poor_fit_reasons(unc.chi2_reduced)
+        reasons += poor_fit_reasons(unc.chi2_reduced, converged)
         if "estimate on the search box edge" in unc.K.reason:
             reasons.append("K's estimate is on the search box edge (the fit did not find the basin)")
+        withheld = withheld_reasons(reasons)
         unc.local.append(
             LocalEstimate(
                 name,
@@ -458,6 +519,7 @@ def analyse_free(problem, theta, J: np.ndarray, r: np.ndarray) -> Uncertainty:
                 stated,
                 not reasons,
                 "; ".join(reasons),
+                withheld,
             )
         )
     T = np.diag(scales)

@@ -127,6 +127,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --free ...,r0: each record's r0 within ± this of its sidecar's clearance_mm (µm; default 10)",
     )
     f.add_argument("--quiet", action="store_true", help="no progress bar")
+    f.add_argument(
+        "--timings",
+        action="store_true",
+        help="after the table, where the seconds went: wall time per stage, the model "
+        "evaluations, and JAX's programs lowered and compiled (and their seconds)",
+    )
     f.set_defaults(_run=run_fit)
 
     s = sub.add_parser(
@@ -257,26 +263,28 @@ def _check_outputs(*outputs) -> None:
             check_writable(path, name)
 
 
-def _write_outputs(writers: dict) -> None:
-    """Write every output {path or None: writer(tmp path)} at once or none of them."""
+def _write_outputs(writers: dict, last=None) -> None:
+    """Write every output {path or None: writer(tmp path)} at once or none of them.
+
+    Args:
+        writers: {path or None: writer(tmp path)}, announced in this order.
+        last: the path whose writer runs after the others' (the JSON that holds the
+            time they took), or None.
+    """
     from tbsjax.io import atomic_outputs
 
     paths = [p for p in writers if p]
     if not paths:
         return
     with atomic_outputs(*paths) as tmp:
-        for path, t in zip(paths, tmp):
+        for path, t in sorted(zip(paths, tmp), key=lambda pt: pt[0] == last):
             writers[path](t)
     print("wrote " + ", ".join(paths))
 
 
 def run_fit(args) -> int:
-
-    from ..analysis import assess, profile
-    from ..fitting import fit, text_progress
+    from ..fitting import Timings
     from ..models import local_name, parse_free
-    from ..records import read_trace
-    from ._report import plot_fit, plot_profiles, result_dict, table
 
     _check_outputs(
         ("--json", args.json_out, ".json"),
@@ -295,7 +303,30 @@ def run_fit(args) -> int:
     for name in args.profile or ():
         if name not in fitted:
             raise InputError(f"--profile: {name!r} is not fitted here; fitted: {', '.join(fitted)}")
-    traces = [read_trace(p) for p in files]
+    with Timings() as timings:
+        out, writers = _fit_and_report(args, files, free)
+        timings.evaluations = dict(out.get("evaluations", {}))
+
+        def write_json(p):
+            if args.timings:  # the JSON is written last: its timings hold the plot's
+                out["timings"] = timings.to_dict()
+            p.write_text(json.dumps(out, indent=2) + "\n")
+
+        _write_outputs({args.json_out: write_json, **writers}, last=args.json_out)
+    if args.timings:
+        print(timings.report())
+    return 0
+
+
+def _fit_and_report(args, files, free):
+    """Read, fit, assess, print the table; returns (result dict, {plot path: writer})."""
+    from ..analysis import assess, profile
+    from ..fitting import fit, stage, text_progress
+    from ..records import read_trace
+    from ._report import plot_fit, plot_profiles, result_dict, table
+
+    with stage("read the records"):
+        traces = [read_trace(p) for p in files]
     progress = None if args.quiet else text_progress()
     extra = {"free": free} if free.local else {}
     try:
@@ -311,26 +342,28 @@ def run_fit(args) -> int:
         if str(exc).startswith(("optimizer:", "free:")):
             raise InputError(f"--{exc}") from None
         raise
-    unc = assess(result)
+    with stage("assess (intervals, shares)"):
+        unc = assess(result)
     out = result_dict(result, unc, traces)
     profiles = []
     for name in args.profile or ():
         t0 = time.perf_counter()
-        prof = profile(result.problem, result.z, result.jacobian, result.residuals, name, progress=progress)
+        with stage("profiles"):
+            prof = profile(
+                result.problem, result.z, result.jacobian, result.residuals, name, progress=progress
+            )
         profiles.append({**prof.to_dict(), "seconds": time.perf_counter() - t0})
     if profiles:
         out["profiles"] = profiles
     print(table(out))
     for m in out["methods"]:
         print(f"{m['record']}: {m['method']} ({m['reason']})")
-    _write_outputs(
-        {
-            args.json_out: lambda p: p.write_text(json.dumps(out, indent=2) + "\n"),
-            args.plot: lambda p: plot_fit(result, traces, p),
-            args.profile_plot: lambda p: plot_profiles(profiles, p),
-        }
-    )
-    return 0
+
+    def plot(p):
+        with stage("plot"):
+            plot_fit(result, traces, p)
+
+    return out, {args.plot: plot, args.profile_plot: lambda p: plot_profiles(profiles, p)}
 
 
 def run_inspect(args) -> int:

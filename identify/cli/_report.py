@@ -227,18 +227,22 @@ def table(out: dict) -> str:
     rows = [("parameter", "estimate", "95% interval", "truth", "identifiable")]
 
     def row(label, d, g, k=1.0):
-        lo, hi = d["ci95"]
+        if d["ci95"] is None:  # no optimum that reproduces the traces: no interval to give
+            interval = "withheld (see below)"
+        else:
+            lo, hi = d["ci95"]
+            interval = f"[{lo * k:.{g}g}, {hi * k:.{g}g}]"
         return (
             label,
             f"{d['estimate'] * k:.{g}g}",
-            f"[{lo * k:.{g}g}, {hi * k:.{g}g}]",
+            interval,
             f"{d['truth'] * k:.{g}g}" if "truth" in d else "-",
             "yes" if d["identifiable"] else "NO",
         )
 
     for name, unit in (("K", "N/m^1.5"), ("mu", "N·s/m²")):
         d = out[name]
-        rows.append(row(f"{name} ({unit})", d, _digits(d["estimate"], d["ci95"])))
+        rows.append(row(f"{name} ({unit})", d, _digits(d["estimate"], d["ci95"] or d["ci95_local"])))
     for name, d in out.items():
         if "@" in name and isinstance(d, dict):
             r0 = name.startswith("r0@")  # r0 printed in µm
@@ -251,11 +255,19 @@ def table(out: dict) -> str:
             lines.append(f"{name} not identifiable: {out[name]['reason']}")
         if out[name].get("widened"):
             lines.append(f"{name}: {out[name]['widened']}")
+        if out[name].get("withheld"):
+            lines.append(f"{name}: no interval reported: {out[name]['withheld']}")
     errs = [(n, out[n].get("solver_error_rel")) for n in ("K", "mu")]
     if all(e is not None for _, e in errs):
         lines.append(
             "solver error (relative, from a re-solve at 10× tighter tolerance): "
             + ", ".join(f"{n} {e:.2g}" for n, e in errs)
+        )
+    steps = [(n, out[n].get("optimizer_error_rel")) for n in ("K", "mu")]
+    if all(e is not None for _, e in steps):
+        lines.append(
+            "optimizer's step left (relative, to the re-solved model's optimum): "
+            + ", ".join(f"{n} {e:.2g}" for n, e in steps)
         )
     for d in out.get("information_shares", []):
         lines.append(f"information share {d['record']} ({d['method']}): K {d['K']:.1%}, mu {d['mu']:.1%}")

@@ -3,20 +3,23 @@
 Where a fit starts (the physics start, the lattice), the minimisers (optimistix
 Levenberg–Marquardt, optax L-BFGS), the two strategies (run-up records by growing
 windows, quasi-steady records by a start scan and LM) and the one entry point
-[`fit`][identify.fit]. Uses records and models.
+[`fit`][identify.fit], and the timer of its stages (`Timings`, `stage`: where the
+seconds go, with JAX's compilations). Uses records and models.
 """
 
 from ._fit import FitResult as FitResult
 from ._fit import fit as fit
 from ._optimize import OPTIMIZERS as OPTIMIZERS
-from ._optimize import TextProgress as TextProgress
 from ._optimize import cost as cost
-from ._optimize import end_stage as end_stage
 from ._optimize import levenberg_marquardt as levenberg_marquardt
-from ._optimize import text_progress as text_progress
+from ._progress import TextProgress as TextProgress
+from ._progress import end_stage as end_stage
+from ._progress import text_progress as text_progress
 from ._quasi_steady import quasi_steady_problem as quasi_steady_problem
 from ._runup import runup_problem as runup_problem
 from ._start import physics_start as physics_start
+from ._timings import Timings as Timings
+from ._timings import stage as stage
 
 __all__ = [
     "FitResult",
@@ -30,4 +33,6 @@ __all__ = [
     "TextProgress",
     "end_stage",
     "text_progress",
+    "Timings",
+    "stage",
 ]

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import sys
 import threading
 
 import equinox as eqx
@@ -56,9 +55,6 @@ __all__ = [
     "levenberg_marquardt",
     "minimise",
     "objective",
-    "TextProgress",
-    "end_stage",
-    "text_progress",
 ]
 
 #: optimizers of [`identify.fit`][identify.fit] (``optimizer=``)
@@ -446,10 +442,11 @@ def levenberg_marquardt(
     Stopping rule (ours, checked on the host after each step), as L-BFGS's: the
     Gauss–Newton estimate of the remaining decrease ½gᵀ(JᵀJ)⁻¹g at the accepted point is
     below loss_tol (0.05: a tenth of the Δ(½χ²) = 0.5 of one standard deviation, i.e.
-    statistically nothing left), checked also at the start; or max_rejections rejected
-    steps in a row (the adaptive solve makes the cost jitter at the 1e-5 relative level,
-    below which no step can descend; 6: the trust region shrinks its radius 4× per
-    rejection, so 6 in a row is a step 4096× shorter); or max_iter steps. (The
+    statistically nothing left), checked also at the start. It ends *not converged*
+    after max_rejections rejected steps in a row while the decrement left is above
+    jitter_decrement (6: the trust region shrinks its radius 4× per rejection, so 6 in a
+    row is a step 4096× shorter: a stall, e.g. a start the model's jitter traps, is not
+    an optimum and its curvature is no interval), or after max_iter steps. (The
     hand-written LM stopped on "the last accepted step lowered the cost by < loss_tol";
     a trust region's short steps meet that early: from K×0.85, μ×1.25 it stopped 0.5 in
     ½χ² above the optimum, tools/identify_lm.py.) xtol, ftol: also stop when an
@@ -489,8 +486,8 @@ def levenberg_marquardt(
         zj, state = _lm_step(zj, state, args)  # first step: evaluates z0 (cached), accepted
         it = 0
         rejected_in_row = 0
-        predicted = None
-        converged = gauss_newton_decrement(r, J) < loss_tol
+        predicted = gauss_newton_decrement(r, J)
+        converged = predicted < loss_tol
         n_acc = int(state.num_accepted_steps)
         while it < max_iter and not converged:
             z_prev = np.asarray(zj)
@@ -513,9 +510,13 @@ def levenberg_marquardt(
             if accepted and (predicted < loss_tol or rel < ftol or (dz < xtol and predicted < 10 * loss_tol)):
                 converged = True
                 break
-            at_floor = predicted is not None and predicted < jitter_decrement and rejected_in_row >= 2
-            if rejected_in_row >= max_rejections or at_floor:
+            if predicted < jitter_decrement and rejected_in_row >= 2:
                 converged = True  # at the cost's jitter floor: no descent left to find
+                break
+            if rejected_in_row >= max_rejections:
+                # stalled: no step lowers the loss although the Gauss-Newton model
+                # predicts a decrease above the jitter (a start the trust region cannot
+                # leave): not an optimum, and not reported as one
                 break
         z = np.asarray(zj, float)
         r, J, c = host.evaluate(z)  # cached
@@ -533,66 +534,3 @@ def minimise(optimizer, problem, z0, carry=None, **kw):
     if optimizer == "lm":
         return levenberg_marquardt(problem, z0, **kw)
     raise InputError(f"optimizer: must be one of {', '.join(OPTIMIZERS)}, got {optimizer!r}")
-
-
-class TextProgress:
-    """The fit's progress on a stream.
-
-    On a terminal a one-line bar with the loss, redrawn in place; elsewhere (a log file,
-    CI, a batch job's output) one plain line per stage, written when the stage ends, so a
-    file holds no redrawn bars.
-
-    Called as ``progress(tag, it, total, loss, K, mu)`` after each iteration of a stage;
-    `end_stage` closes the stage.
-
-    Args:
-        stream: a text stream (None: stderr); a bar is redrawn only where its
-            ``isatty()`` is true.
-        width: the bar's width in characters.
-    """
-
-    def __init__(self, stream=None, width: int = 24):
-        self.stream = sys.stderr if stream is None else stream
-        self.width = width
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self._line: str | None = None
-
-    def __call__(self, tag, it, total, c, K, mu):
-        n = int(self.width * it / max(total, 1))
-        tail = "" if math.isnan(c) else f" loss {c:12.6g}  K {K:9.3e}  mu {mu:9.3e}"
-        self._line = f"{tag:<22} [{'#' * n}{'.' * (self.width - n)}] {it:>3}/{total}{tail}"
-        if self.tty:
-            self.stream.write("\r" + self._line)
-            self.stream.flush()
-
-    def end(self) -> None:
-        """The stage is over: a new line on a terminal, the stage's last line elsewhere."""
-        if self._line is not None:
-            self.stream.write("\n" if self.tty else self._line + "\n")
-            self.stream.flush()
-        self._line = None
-
-
-def text_progress(stream=None, width=24) -> TextProgress:
-    """The fit's progress on `stream` (default stderr): see `TextProgress`.
-
-    Args:
-        stream: a text stream (None: stderr).
-        width: the bar's width in characters.
-
-    Returns:
-        TextProgress: the progress callback.
-    """
-    return TextProgress(stream, width)
-
-
-def end_stage(progress) -> None:
-    """Close a stage of `progress`.
-
-    Args:
-        progress: a `TextProgress`, or any other callback or None: one without an
-            ``end()`` has no stages and is left alone.
-    """
-    end = getattr(progress, "end", None)
-    if callable(end):
-        end()

@@ -34,7 +34,9 @@ from ..models import (
 )
 from ..records import CHANNELS, FaultReport, MeasuredTrace, prepare, screen_records
 from ..records import reject_outliers as mask_outliers
-from ._optimize import cost, end_stage, levenberg_marquardt
+from ._optimize import cost, levenberg_marquardt
+from ._progress import end_stage
+from ._timings import stage
 
 __all__ = [
     "MAX_PERIOD",
@@ -57,6 +59,9 @@ SCAN_ZK = (0.0, -1.0, -2.0, -3.0, -4.0, -5.0, -6.0)
 #: times the minimum's (or not finite): the walk is past the basin (on the README's
 #: records the point after the minimum is 49× it, the next 350×)
 SCAN_STEEP = 10.0
+#: the scan's minimum is refined by one more point between its neighbours, at most this
+#: far (z_K) from the best point (`refined_minimum`)
+REFINE_MAX_STEP = 0.75
 #: a free r0 is profiled at each scan point by a parabola through points this far apart (µm)
 R0_SCAN_STEP_UM = 2.0
 #: the scan uses periodic records at or below this speed when there are any: at 429 rpm
@@ -208,44 +213,49 @@ def fit_quasi_steady(
     """
     reports = [FaultReport() for _ in traces]
     if screen and problem is None:
-        traces, reports = screen_records(traces, noise_std)
-    problem = problem or quasi_steady_problem(
-        traces, cfg=cfg, noise_std=noise_std, force_method=force_method, free=free
-    )
+        with stage("screen the records for rig faults"):
+            traces, reports = screen_records(traces, noise_std)
+    if problem is None:
+        with stage("build the problem (cycle spreads, models)"):
+            problem = quasi_steady_problem(
+                traces, cfg=cfg, noise_std=noise_std, force_method=force_method, free=free
+            )
     z0 = C.from_physical(*starts[0])
     history: list[dict] = []
     scan = []
     if scan_start:
-        z0, scan = start_scan(problem, z0, progress=progress)
+        with stage("start scan"):
+            z0, scan = start_scan(problem, z0, progress=progress)
         if not np.all(np.isfinite(problem.residuals(z0))):
             # a record's model fails at the scan's best point (at 429 rpm the orbit may not
             # exist 25 % off in K): fit the scanned records first, then all from there
             sub = problem.subset(scan_records(problem))
             scanned = problem.extend(z0)[2:]
-            z0 = levenberg_marquardt(
-                sub, z0[:2], max_iter=max_iter, loss_tol=0.5, progress=progress, tag="scanned records"
-            )[0][:2]
-            z0 = np.concatenate([z0, scanned])
+            z0 = np.concatenate([_fit_scanned(sub, z0[:2], scan, max_iter, progress), scanned])
             end_stage(progress)
             _statistics_where_no_orbit(problem, z0[:2], cfg)
     z0 = np.asarray(z0, float)
     if z0.size not in (2, problem.n_params):  # a record went to statistics: its r0 with it
         z0 = z0[:2]
     z0 = problem.extend(z0)
-    z, r, J, c, it, conv = levenberg_marquardt(
-        problem, z0, max_iter=max_iter, history=history, progress=progress, tag="quasi-steady"
-    )
+    with stage("Levenberg-Marquardt (first orbits included)"):
+        z, r, J, c, it, conv = levenberg_marquardt(
+            problem, z0, max_iter=max_iter, history=history, progress=progress, tag="quasi-steady"
+        )
     end_stage(progress)
-    r, J = problem.evaluate(z, exact=True)
+    with stage("r and J at the optimum, fresh orbits"):
+        r, J = problem.evaluate(z, exact=True)
     stages = [(float("nan"), it, 0.5 * float(r @ r))]
     for _ in range(max_rejection_passes if reject_outliers else 0):
-        if not mask_outliers(problem, z, r, reports):
-            break
-        z, r, J, c, more, conv = levenberg_marquardt(
-            problem, z, max_iter=max_iter, history=history, progress=progress, tag="after rejection"
-        )
-        end_stage(progress)
-        r, J = problem.evaluate(z, exact=True)
+        with stage("judge held-out samples, outliers"):
+            if not mask_outliers(problem, z, r, reports):
+                break
+        with stage("Levenberg-Marquardt after rejection"):
+            z, r, J, c, more, conv = levenberg_marquardt(
+                problem, z, max_iter=max_iter, history=history, progress=progress, tag="after rejection"
+            )
+            end_stage(progress)
+            r, J = problem.evaluate(z, exact=True)
         it += more
         stages.append((float("nan"), more, 0.5 * float(r @ r)))
     used = problem.used()
@@ -263,6 +273,69 @@ def fit_quasi_steady(
         masked=[rec.masked_counts() for rec in problem.records],
         faults=[rep.to_dict() for rep in reports],
     )
+
+
+def _fit_scanned(sub: Problem, z_best, scan, max_iter: int, progress) -> np.ndarray:
+    """LM on the scanned records from the scan's best point, or from the next best ones.
+
+    The scan ranks settled motions; the orbit the fit needs may not exist at its best
+    point (from a start 10× too stiff and 10× too weakly damped the best point, K 7.4e9,
+    μ 7.8e6, has no stable orbit), so the points are tried in the order of their cost.
+    The scan walks K at the start's μ: where no point has an orbit (that start: μ 10×
+    too low leaves none at any K visited) the error says to start nearer.
+
+    Raises:
+        SimulationError: the model fails at every point the scan visited.
+    """
+    others = [np.array(p[:2]) for p in sorted(scan, key=lambda p: p[2]) if math.isfinite(p[2])]
+    for z in [np.asarray(z_best, float), *others]:
+        try:
+            return levenberg_marquardt(
+                sub, z, max_iter=max_iter, loss_tol=0.5, progress=progress, tag="scanned records"
+            )[0][:2]
+        except tbsjax.SimulationError:
+            continue
+    raise tbsjax.SimulationError(
+        "fit: the model has no stable orbit at any point of the start scan; give a start nearer "
+        "the records' K and mu (--start K,MU)"
+    )
+
+
+def refined_minimum(pts) -> float | None:
+    """The z_K between the scan's best point and its neighbours where the loss is least.
+
+    The vertex of the parabola in ln(cost) through the best point and its two
+    neighbours in z_K (the loss rises by 10–350× one step, 1 in z_K, from its minimum,
+    so a parabola in the cost itself puts the vertex at the lower neighbour's side of
+    any asymmetry; in ln(cost) it is the Gaussian-shaped dip the steps show), kept
+    within REFINE_MAX_STEP of the best point.
+
+    Args:
+        pts: [(z_K, z_D, cost)] of the scan's points (one z_D).
+
+    Returns:
+        The vertex's z_K, or None where the best point is an end of the scan, a
+        neighbour's cost is not finite, or the three points are not convex.
+    """
+    done = sorted(pts, key=lambda p: p[0])
+    finite = [k for k, p in enumerate(done) if np.isfinite(p[2])]
+    if not finite:
+        return None
+    i = min(finite, key=lambda k: done[k][2])
+    if i == 0 or i == len(done) - 1:
+        return None
+    (x0, _, c0), (x1, _, c1), (x2, _, c2) = done[i - 1 : i + 2]
+    if not (np.isfinite(c0) and np.isfinite(c2)):
+        return None
+    y0, y1, y2 = (math.log(max(c, 1e-300)) for c in (c0, c1, c2))
+    # Newton's divided differences through the three points: a is the parabola's
+    # curvature, b its slope at x1
+    a = ((y2 - y1) / (x2 - x1) - (y1 - y0) / (x1 - x0)) / (x2 - x0)
+    if not a > 0:
+        return None
+    b = (y2 - y1) / (x2 - x1) - a * (x2 - x1)  # slope of the parabola at x1
+    dx = float(np.clip(-b / (2.0 * a), -REFINE_MAX_STEP, REFINE_MAX_STEP))
+    return x1 + dx if abs(dx) > 1e-3 else None
 
 
 def _statistics_where_no_orbit(problem: Problem, z, cfg: SteadyConfig) -> None:
@@ -373,6 +446,9 @@ def start_scan(problem: Problem, z0, *, progress=None):
         rising = rising + 1 if best[0] >= before else 0
         if rising >= 2 or (rising >= 1 and not pts[-1][2] < SCAN_STEEP * best[0]):
             break
+    vertex = refined_minimum(pts)
+    if vertex is not None:  # between the best point's neighbours: one more point there
+        visit(np.clip(np.array([vertex, z0[1]]), C.Z_LOWER, C.Z_UPPER))
     for k, y in saved.items():  # the fit's first orbits start from the best point's states
         problem.models[k].scan_y = y
         problem.models[k].state = None

@@ -30,8 +30,10 @@ from .. import coords as C
 from ..models import CompiledRunup, Problem, RunupRecordModel
 from ..records import FaultReport, MeasuredTrace, prepare, screen_records
 from ..records import reject_outliers as mask_outliers
-from ._optimize import cost, end_stage, minimise
+from ._optimize import cost, minimise
+from ._progress import end_stage
 from ._start import start_lattice
+from ._timings import stage
 
 __all__ = ["DEFAULT_WINDOWS_S", "fit_runup", "runup_problem"]
 
@@ -117,19 +119,21 @@ def fit_runup(
 
     def run(z0, w, tag, carry, loss_tol=0.5):
         kw = dict(carry=carry, window_s=w, max_iter=max_iter, loss_tol=loss_tol, tag=tag)
-        out = minimise(optimizer, problem, z0, history=history, progress=progress, **kw)
+        with stage(f"{optimizer} {tag}"):
+            out = minimise(optimizer, problem, z0, history=history, progress=progress, **kw)
         end_stage(progress)
         return out
 
     lattice_info = None
     if lattice:
         pts = np.concatenate([start_lattice(z) for z in z_starts])
-        costs = np.array(
-            [
-                cost(problem.residuals(z, windows[0]))
-                for z in _iter_progress(pts, progress, f"lattice {tag_of(windows[0])}")
-            ]
-        )
+        with stage("start lattice"):
+            costs = np.array(
+                [
+                    cost(problem.residuals(z, windows[0]))
+                    for z in _iter_progress(pts, progress, f"lattice {tag_of(windows[0])}")
+                ]
+            )
         end_stage(progress)
         order = np.argsort(costs)
         z_starts = [pts[k] for k in order[:n_refine] if np.isfinite(costs[k])] or z_starts
