@@ -72,6 +72,86 @@ def run_starts(files):
         )
 
 
+#: three truths unlike the stand-ins' (K 5e8–5e9, μ 1e7–2e8: soft and heavily damped, middle,
+#: stiff and lightly damped), each recorded at 0.07 mm at 75 and 300 rpm
+TRUTHS = ((5.0e8, 2.0e8), (1.5e9, 4.0e7), (5.0e9, 1.0e7))
+TRUTH_CONDITIONS = ((0.07, 75.0), (0.07, 300.0))
+#: a fit reaches the optimum when its ½χ² is within this of the best fit's of its truth
+#: (the fit tolerance's loss departs from a parabola by ~1 along z_D, docs/identify.md)
+SAME_OPTIMUM = 1.0
+
+
+def truth_records(out: Path, K: float, mu: float) -> list[Path]:
+    """The generator's quasi-steady records of one truth (made once, cached in out)."""
+    from tbsjax.identify.synth import make_quasi_steady_files
+
+    folder = out / f"K{K:.0e}_mu{mu:.0e}".replace("+", "")
+    paths = [folder / f"tr_{round(c * 1000):03d}um_{round(r):03d}rpm.csv" for c, r in TRUTH_CONDITIONS]
+    if not all(p.exists() for p in paths):
+        t0 = clock()
+        make_quasi_steady_files(
+            folder, K=K, mu=mu, conditions=TRUTH_CONDITIONS, prefix="tr", progress=lambda *a: None
+        )
+        print(
+            f"made K {K:.3g}, μ {mu:.3g} records (the generator's solver) in {clock() - t0:.0f} s", flush=True
+        )
+    return paths
+
+
+def run_truths(out: Path):
+    """From the default start and 0.1× / 10× the truth in K and μ, on three truths."""
+    print(
+        f"{'truth':<16} {'start':<16} {'K/Kt':>7} {'μ/μt':>7} {'½χ²−best':>9} {'conv':>4} "
+        f"{'intervals':<9} {'K cov':>5} {'μ cov':>5} {'verdict':<22} {'s':>5}"
+    )
+    tally = {"same optimum": 0, "says so": 0, "MISLEADS": 0}
+    for Kt, mt in TRUTHS:
+        traces = [read_trace(p) for p in truth_records(out, Kt, mt)]
+        starts = [("default", None)] + [(n, s) for n, s in offset_starts(Kt, mt, physics_start=None)[1:]]
+        rows = []
+        for name, s in starts:
+            t0 = clock()
+            try:
+                res = fit(traces) if s is None else fit(traces, starts=[s])
+            except tbsjax.SimulationError as exc:
+                rows.append((name, None, str(exc).splitlines()[0], clock() - t0))
+                continue
+            rows.append((name, (res, assess(res)), "", clock() - t0))
+        best = min((r[1][0].loss for r in rows if r[1] and r[1][0].converged), default=math.inf)
+        for name, got, err, dt in rows:
+            label = f"K {Kt:.2g} μ {mt:.2g}"
+            if got is None:
+                print(f"{label:<16} {name:<16} error: {err}", flush=True)
+                tally["says so"] += 1
+                continue
+            res, unc = got
+            held = bool(unc.K.withheld or unc.mu.withheld)
+            covers = [
+                "—" if e.withheld else "yes" if e.ci95[0] <= t <= e.ci95[1] else "NO"
+                for e, t in ((unc.K, Kt), (unc.mu, mt))
+            ]
+            gap = res.loss - best
+            if res.converged and not held and gap <= SAME_OPTIMUM:
+                verdict = "same optimum"
+            elif not res.converged or held or not (unc.K.identifiable and unc.mu.identifiable):
+                verdict = "says so"
+            else:
+                verdict = "MISLEADS"
+            tally[verdict] += 1
+            print(
+                f"{label:<16} {name:<16} {res.K / Kt:7.4f} {res.mu / mt:7.4f} {gap:9.3g} "
+                f"{'yes' if res.converged else 'NO':>4} {'withheld' if held else 'shown':<9} "
+                f"{covers[0]:>5} {covers[1]:>5} {verdict:<22} {dt:5.0f}",
+                flush=True,
+            )
+    n = sum(tally.values())
+    print(
+        f"{n} fits: the same optimum (½χ² within {SAME_OPTIMUM:g} of the best of its truth) "
+        f"{tally['same optimum']}, not converged and said so {tally['says so']}, "
+        f"misleading {tally['MISLEADS']}"
+    )
+
+
 # --- optimizers ----------------------------------------------------------------------------
 
 

@@ -1,6 +1,7 @@
 """identify's benchmarks, one subcommand each (the bodies: benchmarks/_identify.py).
 
     python benchmarks/identify.py starts [records...]        # recovery from starts 10× off
+    python benchmarks/identify.py truths [--out DIR]           # three truths, starts 0.1×–10×
     python benchmarks/identify.py optimizers [records...]    # optax L-BFGS vs LM
     python benchmarks/identify.py scipy                      # LM + jacfwd vs scipy least_squares
     python benchmarks/identify.py free [offset]              # a wrong clearance, r0 fixed / free
@@ -26,6 +27,17 @@ Runs the default pipeline (start lattice → LM over growing windows) on the shi
 stand-ins data/rig_*.csv from the physics start and from the four corners
 (K_true·10^±1, μ_true·10^±1). One compiled model is shared, so only the first fit pays
 the compile."""
+
+TRUTHS = """On three truths unlike the stand-ins', does `identify fit` reach the optimum from any start?
+
+The truths span K 5e8–5e9 and μ 1e7–2e8 (K 5e8 μ 2e8, K 1.5e9 μ 4e7, K 5e9 μ 1e7); each
+is recorded at 0.07 mm at 75 and 300 rpm by identify.synth's quasi-steady generator (its
+own solver, not the fit's; cached in --out). Each is fitted from the default start and
+from the four corners K·10^±1 × μ·10^±1 of its truth (`identify fit --start`), and
+assessed as the command line does. A fit reaches the optimum when it converged, shows
+its intervals and its ½χ² is within 1 of the best fit's of that truth; it "says so" when
+it did not converge, withheld its intervals or flagged a parameter; anything else (an
+interval shown at a worse optimum) misleads."""
 
 OPTIMIZERS = """optax L-BFGS vs Levenberg–Marquardt inside the same `identify fit` pipeline.
 
@@ -132,6 +144,9 @@ def parse_args(argv=None):
 
     for name, text in (("starts", STARTS), ("optimizers", OPTIMIZERS)):
         add(name, text).add_argument("records", nargs="*", help="run-up records (default: data/rig_*.csv)")
+    add("truths", TRUTHS).add_argument(
+        "--out", type=Path, default=Path("/tmp/tbsjax_truths"), help="record cache"
+    )
     add("scipy", SCIPY)
     add("free", FREE).add_argument("which", nargs="?", default="all", choices=("all", "offset"))
     add("free-jacobian", FREE_JACOBIAN)
@@ -167,6 +182,8 @@ def main(argv=None):
 
     if a.cmd == "starts":
         B.run_starts(a.records)
+    elif a.cmd == "truths":
+        B.run_truths(a.out)
     elif a.cmd == "optimizers":
         B.run_optimizers(a.records)
     elif a.cmd == "scipy":

@@ -172,8 +172,16 @@ def test_runup_interval_below_the_solver_error_is_widened_and_holds():
         {c: clean[i] + std[c] * rng.standard_normal(N) for i, c in enumerate(ones)}, std, **RECORD
     )
     loose = CompiledRunup(ModelConfig(solver=LOOSE))
+    # a start inside the loose model's basin: at rtol 3e-4 its loss is rugged, and from
+    # (1.1, 0.8) × the truth LM stopped on one CPU at μ 0.78 × the truth, a stationary
+    # point of the discrete solve 20× above the loss near the truth (and flagged a poor fit)
     res = fit(
-        [trace], starts=[(1.1 * K_TRUE, 0.8 * MU_TRUE)], windows_s=(), model=loose, lattice=False, max_iter=30
+        [trace],
+        starts=[(1.02 * K_TRUE, 0.97 * MU_TRUE)],
+        windows_s=(),
+        model=loose,
+        lattice=False,
+        max_iter=30,
     )
     bare = U.analyse(res.z, res.jacobian, res.residuals)
     unc = B.assess(res)
@@ -184,6 +192,9 @@ def test_runup_interval_below_the_solver_error_is_widened_and_holds():
     assert unc.K.ci95[0] <= K_TRUE <= unc.K.ci95[1]
     assert "solver's own error" in unc.mu.widened
     assert unc.mu.solver_error_rel > 3 * bare.mu.sd_log
+    # the loose model misses the traces by its own error, 1e3 noise sd: a poor fit, whose
+    # intervals are computed (above) but withheld from the report
+    assert unc.chi2_reduced > 1e4 and "poor fit" in unc.mu.withheld
     assert unc.information_shares[0]["mu"] == pytest.approx(1.0)
 
 

@@ -250,7 +250,13 @@ def test_steady_sweep_interrupted_by_sigint_resumes_byte_identical(tmp_path, mon
         signal.raise_signal(signal.SIGINT)  # Python's handler raises KeyboardInterrupt
 
     monkeypatch.setattr(ChunkStore, "put", sigint_put)
-    assert main(STEADY_ARGV + ["--out", str(cut)]) == 130
+    # Python's own handler, whatever an earlier test in this process left installed (a
+    # Dask cluster's, or SIG_IGN): the CLI must see SIGINT as a user's Ctrl-C
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        assert main(STEADY_ARGV + ["--out", str(cut)]) == 130
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert not cut.exists() and not cut.with_suffix(".json").exists()
     store = default_store_path(cut)
     assert sorted(p.name for p in store.glob("chunk-*.npz")) == ["chunk-000000.npz"]

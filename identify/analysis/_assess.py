@@ -152,10 +152,12 @@ def marginal_sd(J: np.ndarray) -> np.ndarray:
         return np.full(J.shape[1], math.inf)
 
 
-def _resolve(problem: Problem, z, factor: float, with_jacobian: bool):
+def _resolve(problem: Problem, z, factor: float):
     """Every record re-solved at `factor` × its tolerance at z: [(r_tight, J_tight, rtol)].
 
-    (None, None, rtol) for a record that has no tighter model (cycle statistics).
+    The residuals and the Jacobian come from one forward-sensitivity solve (the residuals
+    are its by-product). (None, None, rtol) for a record that has no tighter model (cycle
+    statistics).
     """
 
     def one(km):
@@ -166,10 +168,8 @@ def _resolve(problem: Problem, z, factor: float, with_jacobian: bool):
         zk = problem.model_z(k, z)
 
         def run():
-            if with_jacobian:
-                r_t, J_t = tight.residuals_and_jacobian(zk, None, True)
-                return np.asarray(r_t)[m.used()], np.asarray(J_t)[m.used()]
-            return np.asarray(tight.residuals(zk))[m.used()], None
+            r_t, J_t = tight.residuals_and_jacobian(zk, None, True)
+            return np.asarray(r_t)[m.used()], np.asarray(J_t)[m.used()]
 
         r_tight, J_tight = run()
         if not np.all(np.isfinite(r_tight)) and getattr(tight, "state", None) is not None:
@@ -224,7 +224,7 @@ def solver_error(problem: Problem, z, J: np.ndarray, r: np.ndarray, factor: floa
         SolverError (shift 0 and a note when no record could be re-solved).
     """
     z = np.asarray(z, float)
-    parts = _resolve(problem, z, factor, with_jacobian=True)
+    parts = _resolve(problem, z, factor)
     pieces, skipped, rtols = [], [], []
     for m, (r_tight, _, rtol), (a, b) in zip(problem.models, parts, _used_blocks(problem)):
         if r_tight is None:
@@ -243,7 +243,7 @@ def solver_error(problem: Problem, z, J: np.ndarray, r: np.ndarray, factor: floa
         if agree.all():
             break
         used_factor *= factor
-        J_deeper = _jacobian_rows(problem, J, _resolve(problem, z, used_factor, with_jacobian=True))
+        J_deeper = _jacobian_rows(problem, J, _resolve(problem, z, used_factor))
         agree, J_tight = _agree(J_tight, J_deeper), J_deeper
     r_tight = np.concatenate(
         [rt if rt is not None else r[a:b] for (rt, _, _), (a, b) in zip(parts, _used_blocks(problem))]
