@@ -29,7 +29,7 @@ from tbsjax.identify.fitting import (
     runup_problem,
 )
 from tbsjax.identify.fitting import cost as half_chi2
-from tbsjax.identify.models import CompiledRunup, PeriodicRecordModel, SteadyConfig, parse_free
+from tbsjax.identify.models import TIGHTER, CompiledRunup, PeriodicRecordModel, SteadyConfig, parse_free
 from tbsjax.identify.records import CHANNELS, write_trace
 
 # --- shared setup --------------------------------------------------------------------------
@@ -76,8 +76,8 @@ def run_starts(files):
 #: stiff and lightly damped), each recorded at 0.07 mm at 75 and 300 rpm
 TRUTHS = ((5.0e8, 2.0e8), (1.5e9, 4.0e7), (5.0e9, 1.0e7))
 TRUTH_CONDITIONS = ((0.07, 75.0), (0.07, 300.0))
-#: a fit reaches the optimum when its ½χ² is within this of the best fit's of its truth
-#: (the fit tolerance's loss departs from a parabola by ~1 along z_D, docs/identify.md)
+#: a fit reaches the optimum when its ½χ², re-solved at TIGHTER × the fit's tolerance, is
+#: within this of the best fit's of its truth
 SAME_OPTIMUM = 1.0
 
 
@@ -98,6 +98,20 @@ def truth_records(out: Path, K: float, mu: float) -> list[Path]:
     return paths
 
 
+def accurate_loss(res) -> float:
+    """½χ² of a fit's records re-solved TIGHTER × more tightly at its estimate.
+
+    The fit tolerance's own loss jitters by up to ~±10 in ½χ² between points a fraction
+    of an sd apart on a weakly seen μ; the tighter solve's does not (docs/identify.md).
+    """
+    problem = res.problem
+    tight = problem.tightened(TIGHTER) or problem
+    parts = tight.exact_parts(res.z)
+    r = np.concatenate([p[0] for p in parts]) if parts is not None else tight.residuals(res.z)
+    u = problem.used()
+    return 0.5 * float(r[u] @ r[u])
+
+
 def run_truths(out: Path):
     """From the default start and 0.1× / 10× the truth in K and μ, on three truths."""
     print(
@@ -116,21 +130,21 @@ def run_truths(out: Path):
             except tbsjax.SimulationError as exc:
                 rows.append((name, None, str(exc).splitlines()[0], clock() - t0))
                 continue
-            rows.append((name, (res, assess(res)), "", clock() - t0))
-        best = min((r[1][0].loss for r in rows if r[1] and r[1][0].converged), default=math.inf)
+            rows.append((name, (res, assess(res), accurate_loss(res)), "", clock() - t0))
+        best = min((r[1][2] for r in rows if r[1] and r[1][0].converged), default=math.inf)
         for name, got, err, dt in rows:
             label = f"K {Kt:.2g} μ {mt:.2g}"
             if got is None:
                 print(f"{label:<16} {name:<16} error: {err}", flush=True)
                 tally["says so"] += 1
                 continue
-            res, unc = got
+            res, unc, loss = got
             held = bool(unc.K.withheld or unc.mu.withheld)
             covers = [
                 "—" if e.withheld else "yes" if e.ci95[0] <= t <= e.ci95[1] else "NO"
                 for e, t in ((unc.K, Kt), (unc.mu, mt))
             ]
-            gap = res.loss - best
+            gap = loss - best
             if res.converged and not held and gap <= SAME_OPTIMUM:
                 verdict = "same optimum"
             elif not res.converged or held or not (unc.K.identifiable and unc.mu.identifiable):

@@ -35,7 +35,8 @@ is recorded at 0.07 mm at 75 and 300 rpm by identify.synth's quasi-steady genera
 own solver, not the fit's; cached in --out). Each is fitted from the default start and
 from the four corners K·10^±1 × μ·10^±1 of its truth (`identify fit --start`), and
 assessed as the command line does. A fit reaches the optimum when it converged, shows
-its intervals and its ½χ² is within 1 of the best fit's of that truth; it "says so" when
+its intervals and its ½χ² (its records re-solved at 10× the fit's tolerance, whose loss
+does not jitter as the fit tolerance's does) is within 1 of the best fit's of that truth; it "says so" when
 it did not converge, withheld its intervals or flagged a parameter; anything else (an
 interval shown at a worse optimum) misleads."""
 

@@ -49,8 +49,10 @@ def configure(
             or DEFAULT_CACHE_DIR
         )
         jax.config.update("jax_compilation_cache_dir", str(path))
-        # small executables too: a solve's compile is long even when its binary is small
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+        # every executable, the small ones too: a fit lowers ~65 programs, ~55 of them
+        # compile in under 0.5 s each, and together they cost 2.6 s of XLA compilation
+        # per process that the cache answers in milliseconds each (README fit, warm)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
         applied["jax_compilation_cache_dir"] = str(path)
     return applied

@@ -34,7 +34,7 @@ import numpy as np
 
 from .. import coords as C
 from ..fitting import stage
-from ..models import LOCAL, Problem, RecordModel, map_records
+from ..models import LOCAL, TIGHTER, Problem, map_records
 from ._uncertainty import Z95, Uncertainty, analyse, analyse_free, insensitivity_reasons, profiled_jacobian
 
 __all__ = [
@@ -49,27 +49,15 @@ __all__ = [
     "marginal_sd",
     "solver_error",
     "solver_shift",
-    "tightened",
     "widen",
 ]
 
-#: the check solve's tolerances relative to the fit's
-TIGHTER = 0.1
 #: a solver error above this many statistical sd (in ln K or ln μ) widens the interval
 #: (below it the quadrature sum changes the sd by < 2 %)
 SHIFT_NOTICE = 0.2
 #: a parameter drawing more than this share of its information from records fitted by
 #: cycle statistics is not identifiable
 STATISTICS_SHARE_MAX = 0.01
-
-
-def tightened(model: RecordModel, factor: float = TIGHTER) -> tuple[RecordModel | None, float]:
-    """The same record model with its solver `factor` × tighter, and the fit's rtol.
-
-    See [`RecordModel.tightened`][identify.RecordModel.tightened]; None for cycle
-    statistics, flagged by `flag_statistics` instead.
-    """
-    return model.tightened(factor), model.solver_rtol
 
 
 @dataclass
@@ -155,33 +143,38 @@ def marginal_sd(J: np.ndarray) -> np.ndarray:
 def _resolve(problem: Problem, z, factor: float):
     """Every record re-solved at `factor` × its tolerance at z: [(r_tight, J_tight, rtol)].
 
-    The residuals and the Jacobian come from one forward-sensitivity solve (the residuals
+    On `Problem.tightened`'s models (warm from the fit's orbits, or from the fit's polish
+    at the same factor, whose exact evaluation at z is read instead of solved again). The
+    residuals and the Jacobian come from one forward-sensitivity solve (the residuals
     are its by-product). (None, None, rtol) for a record that has no tighter model (cycle
     statistics).
     """
+    tight = problem.tightened(factor)
+    done = None if tight is None else tight.exact_parts(z)
 
-    def one(km):
-        k, m = km
-        tight, rtol = tightened(m, factor)
-        if tight is None:
+    def one(k):
+        m = problem.models[k]
+        rtol = m.solver_rtol
+        if tight is None or not tight.tight_records[k]:
             return None, None, rtol
+        t = tight.models[k]
         zk = problem.model_z(k, z)
 
         def run():
-            r_t, J_t = tight.residuals_and_jacobian(zk, None, True)
+            r_t, J_t = t.residuals_and_jacobian(zk, None, True)
             return np.asarray(r_t)[m.used()], np.asarray(J_t)[m.used()]
 
-        r_tight, J_tight = run()
-        if not np.all(np.isfinite(r_tight)) and getattr(tight, "state", None) is not None:
+        r_tight, J_tight = (done[k][0][m.used()], done[k][1][m.used()]) if done is not None else run()
+        if not np.all(np.isfinite(r_tight)) and getattr(t, "state", None) is not None:
             # the fit's orbit as the warm start did not converge at the tighter tolerance
             # (the chord stalls where the map is stiff): find the orbit afresh
-            tight.state = None
+            t.state = None
             r_tight, J_tight = run()
         if not np.all(np.isfinite(r_tight)):
             raise RuntimeError(f"{m.record.label}: the model failed at {factor:g} × the fit's tolerance")
         return r_tight, J_tight, rtol
 
-    return map_records(one, list(enumerate(problem.models)), getattr(problem, "threads", None))
+    return map_records(one, range(len(problem.models)), getattr(problem, "threads", None))
 
 
 def _jacobian_rows(problem: Problem, J: np.ndarray, parts) -> np.ndarray:

@@ -2,7 +2,8 @@
 
 Where a fit starts (the physics start, the lattice), the minimisers (optimistix
 Levenberg–Marquardt, optax L-BFGS), the two strategies (run-up records by growing
-windows, quasi-steady records by a start scan and LM) and the one entry point
+windows, quasi-steady records by a start scan, LM and a polish at the tighter
+tolerance) and the one entry point
 [`fit`][identify.fit], and the timer of its stages (`Timings`, `stage`: where the
 seconds go, with JAX's compilations). Uses records and models.
 """
@@ -15,6 +16,8 @@ from ._optimize import levenberg_marquardt as levenberg_marquardt
 from ._progress import TextProgress as TextProgress
 from ._progress import end_stage as end_stage
 from ._progress import text_progress as text_progress
+from ._quasi_steady import POLISH_DECREMENT as POLISH_DECREMENT
+from ._quasi_steady import polish as polish
 from ._quasi_steady import quasi_steady_problem as quasi_steady_problem
 from ._runup import runup_problem as runup_problem
 from ._start import physics_start as physics_start
@@ -28,6 +31,8 @@ __all__ = [
     "cost",
     "levenberg_marquardt",
     "physics_start",
+    "POLISH_DECREMENT",
+    "polish",
     "quasi_steady_problem",
     "runup_problem",
     "TextProgress",

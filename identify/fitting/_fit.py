@@ -81,6 +81,10 @@ class FitResult:
         evaluations: {"residuals": n (no Jacobian), "jacobian": n (r and J)}.
         masked: per record, samples not fitted per channel.
         faults: per record, identify.records.FaultReport.to_dict().
+        polish: quasi-steady: {"decrement": the Gauss–Newton decrease the records
+            re-solved at "factor" × the tolerance predicted at LM's optimum,
+            "iterations": LM iterations on them (0: it was below POLISH_DECREMENT and
+            none ran), "factor"}; None for run-ups.
     """
 
     z: np.ndarray
@@ -104,6 +108,7 @@ class FitResult:
     evaluations: dict = field(default_factory=dict)
     masked: list[dict] = field(default_factory=list)
     faults: list[dict] = field(default_factory=list)
+    polish: dict | None = None
 
 
 def record_kind(traces: list[MeasuredTrace]) -> str:

@@ -22,6 +22,7 @@ import tbsjax
 from .. import coords as C
 from ..models import (
     REPEAT_SPREAD_MAX,
+    TIGHTER,
     FreeSet,
     PeriodicRecordModel,
     Problem,
@@ -34,15 +35,17 @@ from ..models import (
 )
 from ..records import CHANNELS, FaultReport, MeasuredTrace, prepare, screen_records
 from ..records import reject_outliers as mask_outliers
-from ._optimize import cost, levenberg_marquardt
+from ._optimize import cost, gauss_newton_decrement, levenberg_marquardt
 from ._progress import end_stage
 from ._timings import stage
 
 __all__ = [
     "MAX_PERIOD",
+    "POLISH_DECREMENT",
     "R0_SCAN_STEP_UM",
     "SCAN_ZK",
     "fit_quasi_steady",
+    "polish",
     "quasi_steady_problem",
     "repeat_period",
     "scan_records",
@@ -62,6 +65,10 @@ SCAN_STEEP = 10.0
 #: the scan's minimum is refined by one more point between its neighbours, at most this
 #: far (z_K) from the best point (`refined_minimum`)
 REFINE_MAX_STEP = 0.75
+#: the fit is polished at TIGHTER × its tolerance when the Gauss–Newton decrease the
+#: tighter model predicts at the fit's optimum exceeds this (½χ²: one sd along its
+#: direction; on the README's records it predicts 0.004)
+POLISH_DECREMENT = 0.5
 #: a free r0 is profiled at each scan point by a parabola through points this far apart (µm)
 R0_SCAN_STEP_UM = 2.0
 #: the scan uses periodic records at or below this speed when there are any: at 429 rpm
@@ -258,6 +265,13 @@ def fit_quasi_steady(
             r, J = problem.evaluate(z, exact=True)
         it += more
         stages.append((float("nan"), more, 0.5 * float(r @ r)))
+    with stage("polish at the tighter tolerance"):
+        z_polished, decrement, more, conv_polish = polish(problem, z, max_iter, history, progress)
+        if more:
+            z, conv = z_polished, conv_polish
+            r, J = problem.evaluate(z, exact=True)
+            it += more
+            stages.append((float("nan"), more, 0.5 * float(r @ r)))
     used = problem.used()
     return dict(
         z=np.asarray(z),
@@ -272,7 +286,73 @@ def fit_quasi_steady(
         problem=problem,
         masked=[rec.masked_counts() for rec in problem.records],
         faults=[rep.to_dict() for rep in reports],
+        polish={"decrement": decrement, "iterations": more, "factor": TIGHTER},
     )
+
+
+class _ExactJacobian:
+    """A problem whose every evaluation converges its orbit tangents (``exact``).
+
+    The polish steps far (from μ 2.6× to 1.3× the truth in one step on a lightly damped
+    joint, K 1.5e9, μ 4e7), and the tangents the chord carries over from the previous
+    orbit are then too far off: LM's trial steps from there were rejected 6 times in a
+    row, 4.6 above the optimum; with converged tangents the next step reaches it (μ
+    1.05×, the minimum of the tighter loss evaluated point by point).
+    """
+
+    def __init__(self, problem: Problem):
+        self.problem = problem
+
+    def evaluate(self, z, window_s=None, exact=True):
+        return self.problem.evaluate(z, window_s, exact=True)
+
+    def __getattr__(self, name):
+        return getattr(self.problem, name)
+
+
+def polish(problem: Problem, z, max_iter: int, history, progress) -> tuple[np.ndarray, float, int, bool]:
+    """LM on the records re-solved TIGHTER × more tightly, from the fit's optimum, where they see a decrease.
+
+    At the fit's tolerance the loss along a weakly seen μ jitters by several units of
+    ½χ² from one point to the next, and its Jacobian there has not converged: LM stops
+    on the jitter where the accurate loss still falls (a soft, heavily damped joint:
+    μ 11 % short, 21 above the optimum another start reached, with the Gauss–Newton
+    decrease the tighter solve predicts 11.7). One exact evaluation of the tighter
+    model at z says whether there is more than POLISH_DECREMENT to gain; only then LM
+    runs on it. Its orbits and that evaluation are kept by `Problem.tightened` for the
+    error budget's re-solve at the same factor (identify.analysis), which reads it.
+
+    Args:
+        problem: the fitted quasi-steady problem.
+        z: (P,) LM's optimum at the fit's tolerance.
+        max_iter: LM iterations at most.
+        history: the iterations' list (None: none kept).
+        progress: a progress callback or None.
+
+    Returns:
+        (z, the decrement the tighter model predicted at the fit's z, LM iterations of
+        the polish (0: none run), whether the polish converged).
+    """
+    tight = problem.tightened(TIGHTER)
+    if tight is None:
+        return z, 0.0, 0, True
+    try:
+        r, J = tight.evaluate(z, exact=True)
+    except tbsjax.SimulationError:
+        return z, math.nan, 0, True
+    u = problem.used()
+    decrement = gauss_newton_decrement(r[u], J[u]) if np.all(np.isfinite(r[u])) else math.nan
+    if not (math.isfinite(decrement) and decrement > POLISH_DECREMENT):
+        return z, decrement, 0, True
+    try:
+        z_new, _, _, _, more, conv = levenberg_marquardt(
+            _ExactJacobian(tight), z, max_iter=max_iter, history=history, progress=progress, tag="polish"
+        )
+    except tbsjax.SimulationError:
+        return z, decrement, 0, True
+    end_stage(progress)
+    tight.evaluate(z_new, exact=True)  # the error budget's re-solve reads it
+    return np.asarray(z_new, float), decrement, max(more, 1), conv
 
 
 def _fit_scanned(sub: Problem, z_best, scan, max_iter: int, progress) -> np.ndarray:

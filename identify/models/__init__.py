@@ -11,6 +11,7 @@ from ._free import FreeSet as FreeSet
 from ._free import local_name as local_name
 from ._free import parse_free as parse_free
 from ._periodic import PeriodicRecordModel as PeriodicRecordModel
+from ._protocol import TIGHTER as TIGHTER
 from ._protocol import Problem as Problem
 from ._protocol import RecordModel as RecordModel
 from ._protocol import map_records as map_records
@@ -42,6 +43,7 @@ __all__ = [
     "RunupRecordModel",
     "STEADY_SOLVER",
     "StatisticsRecordModel",
+    "TIGHTER",
     "SteadyConfig",
     "SteadyRecord",
     "compiled_runup",

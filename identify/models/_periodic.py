@@ -293,9 +293,13 @@ class PeriodicRecordModel(RecordModel):
         if int(status) != 0:
             return None
         Phi, dP_dz = np.asarray(Phi), np.asarray(dP_dz)
+        # a solve can end with status 0 and tangents that overflowed (a settled state
+        # far from any orbit): no orbit here, and eigvals would raise on them
+        if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(dP_dz))):
+            return None
         mult = np.linalg.eigvals(Phi)
         mult = mult[np.argsort(-np.abs(mult))]
-        if not np.all(np.isfinite(Phi)) or not (judged or self.accepts(mult)):
+        if not (judged or self.accepts(mult)):
             return None
         orb = self._chord(self._params(z), jnp.asarray(y), monodromy_guess=jnp.asarray(Phi))
         self.stats["revolutions"] += int(orb.newton_iterations)

@@ -139,6 +139,9 @@ def check_whole(window_s, method: str) -> None:
 
 #: records of one problem evaluated at once, on threads (None: one per CPU core)
 THREADS: int | None = None
+#: the tolerance factor of the accurate re-solve (the fit's polish after LM and the error
+#: budget's check, identify.analysis): the check solve's tolerances over the fit's
+TIGHTER = 0.1
 
 
 @functools.cache
@@ -189,6 +192,11 @@ class Problem:
         self.models = list(models)
         self.evaluations = {"residuals": 0, "jacobian": 0}
         self.threads = threads
+        #: per record, whether `tightened` gave it a tighter model (True in a problem of
+        #: the models themselves)
+        self.tight_records = [True] * len(self.models)
+        self._tightened: dict[float, Problem | None] = {}
+        self._exact: tuple[np.ndarray, list] | None = None
 
     @property
     def records(self) -> list[PreparedRecord]:
@@ -300,6 +308,8 @@ class Problem:
                 self.threads,
             )
         )
+        if exact and window_s is None:
+            self._exact = (np.array(z, float), [(np.asarray(r), np.asarray(J)) for r, J in zip(rs, Js)])
         P = self.n_params
         if P == 2:
             return np.concatenate(rs), np.concatenate(Js)
@@ -309,6 +319,45 @@ class Problem:
             Jk[:, cols] = J
             full.append(Jk)
         return np.concatenate(rs), np.concatenate(full)
+
+    def exact_parts(self, z) -> list | None:
+        """Each record's (r, J) of the last exact whole-record `evaluate`, if it was at z.
+
+        Args:
+            z: θ (as passed to `evaluate`).
+
+        Returns:
+            list: per record, (r (R_k,), J (R_k, 2 + L_k)) as its model returned them, or
+            None when the last exact evaluation was elsewhere (or there was none).
+        """
+        if self._exact is None or not np.array_equal(self._exact[0], np.asarray(z, float)):
+            return None
+        return self._exact[1]
+
+    def tightened(self, factor: float) -> Problem | None:
+        """The records on solvers `factor` × tighter, warm-started from these models' orbits.
+
+        Made once per factor and kept, so its orbits stay warm from one call to the next
+        (the fit's polish and the error budget's re-solve share it, and the budget reads
+        the polish's last exact evaluation through `exact_parts`). A record without a
+        tighter model (cycle statistics: `RecordModel.tightened` None) keeps its own;
+        ``tight_records`` says which were tightened.
+
+        Args:
+            factor: the tolerance factor (< 1: tighter).
+
+        Returns:
+            Problem, or None when no record has a tighter model.
+        """
+        if factor not in self._tightened:
+            tight = [m.tightened(factor) for m in self.models]
+            out = None
+            if any(t is not None for t in tight):
+                out = Problem([m if t is None else t for t, m in zip(tight, self.models)], self.threads)
+                out.tight_records = [t is not None for t in tight]
+                out.evaluations = self.evaluations  # one count of what the fit cost
+            self._tightened[factor] = out
+        return self._tightened[factor]
 
     def used(self) -> np.ndarray:
         """(R,) bool: the stacked rows that carry weight."""
@@ -350,4 +399,6 @@ class Problem:
         """
         sub = copy.copy(self)
         sub.models = [self.models[k] for k in idx]
+        sub.tight_records = [self.tight_records[k] for k in idx]
+        sub._tightened, sub._exact = {}, None
         return sub
