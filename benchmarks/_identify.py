@@ -25,6 +25,7 @@ from tbsjax.identify.fitting import (
     OPTIMIZERS,
     levenberg_marquardt,
     physics_start,
+    polish,
     quasi_steady_problem,
     runup_problem,
 )
@@ -674,6 +675,14 @@ def steady_compare(paths):
     dt = clock() - t
     ev = prob.evaluations["jacobian"] - n0["jacobian"]
     rows.append(("identify LM + sensitivities (r+J evals)", dt, ev, c, z))
+    reset()
+    n0 = dict(prob.evaluations)
+    t = clock()
+    z, r, J, c, it, _ = levenberg_marquardt(prob, z0, max_iter=30)
+    z, *_ = polish(prob, z, 30, None, None)  # as identify.fit: LM, then the polish at 1e-8
+    dt = clock() - t
+    ev = prob.evaluations["jacobian"] - n0["jacobian"]
+    rows.append(("identify LM + polish at 0.1× rtol (r+J evals)", dt, ev, half_chi2(prob.residuals(z)), z))
     for step, name in ((1e-2, "diff_step 1e-2"), (3e-3, "diff_step 3e-3"), (None, "default step")):
         reset()
         n0 = dict(prob.evaluations)
@@ -691,16 +700,22 @@ def steady_compare(paths):
         rows.append(
             (f"scipy least_squares trf, 2-point, {name}", dt, ev, 0.5 * float(sol.fun @ sol.fun), sol.x)
         )
-    print(f"{'method':<48}{'time':>8}{'evals':>7}{'cost':>13}  K/K_true−1  μ/μ_true−1")
-    for name, dt, ev, c, z in rows:
+    # each end point's cost on the records re-solved 10× more tightly: at the fit's
+    # tolerance the loss jitters by ~1 in ½χ², more than the methods' ends differ by
+    tight = prob.tightened(TIGHTER)
+    accurate = [half_chi2(tight.residuals(row[4])) for row in rows]
+    print(f"{'method':<48}{'time':>8}{'evals':>7}{'cost':>13}{'cost 1e-8':>13}  K/K_true−1  μ/μ_true−1")
+    for (name, dt, ev, c, z), ca in zip(rows, accurate):
         K, mu = (float(v) for v in L.to_physical(z))
-        print(f"{name:<48}{dt:7.1f}s{ev:7d}{c:13.3f}  {K / TRUE_K - 1:+.5f}   {mu / TRUE_MU - 1:+.5f}")
-    ours = rows[0]
-    for row in rows[1:]:
         print(
-            f"ratio {row[0][34:]} / identify: time {row[1] / ours[1]:.2f}×, cost excess "
-            f"{row[3] - ours[3]:+.3f}"
+            f"{name:<48}{dt:7.1f}s{ev:7d}{c:13.3f}{ca:13.3f}  {K / TRUE_K - 1:+.5f}   {mu / TRUE_MU - 1:+.5f}"
         )
+    for k in (0, 1):
+        for row, ca in zip(rows[2:], accurate[2:]):
+            print(
+                f"ratio {row[0][34:]} / {rows[k][0][:30]}: time {row[1] / rows[k][1]:.2f}×, cost excess "
+                f"{row[3] - rows[k][3]:+.3f}, at 1e-8 {ca - accurate[k]:+.3f}"
+            )
 
 
 def _clean_channels(trs, z_true):
