@@ -679,7 +679,7 @@ def steady_compare(paths):
     n0 = dict(prob.evaluations)
     t = clock()
     z, r, J, c, it, _ = levenberg_marquardt(prob, z0, max_iter=30)
-    z, *_ = polish(prob, z, 30, None, None)  # as identify.fit: LM, then the polish at 1e-8
+    z, *_ = polish(prob, z, r, 30, None, None)  # as identify.fit: LM, then the polish at 1e-8
     dt = clock() - t
     ev = prob.evaluations["jacobian"] - n0["jacobian"]
     rows.append(("identify LM + polish at 0.1× rtol (r+J evals)", dt, ev, half_chi2(prob.residuals(z)), z))

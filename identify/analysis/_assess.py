@@ -32,9 +32,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import tbsjax
+
 from .. import coords as C
 from ..fitting import stage
 from ..models import LOCAL, TIGHTER, Problem, map_records
+from ._profile import profile
 from ._uncertainty import Z95, Uncertainty, analyse, analyse_free, insensitivity_reasons, profiled_jacobian
 
 __all__ = [
@@ -47,6 +50,7 @@ __all__ = [
     "flag_statistics",
     "information_shares",
     "marginal_sd",
+    "profile_flagged",
     "solver_error",
     "solver_shift",
     "widen",
@@ -342,7 +346,7 @@ def flag_statistics(unc: Uncertainty, shares: list[dict]) -> Uncertainty:
     return unc
 
 
-def assess(result, *, budget: bool = True) -> Uncertainty:
+def assess(result, *, budget: bool = True, profiles: bool = True) -> Uncertainty:
     """The analysis a fit is reported with.
 
     Intervals and identifiability (identify.analysis.analyse, with the words of
@@ -353,6 +357,9 @@ def assess(result, *, budget: bool = True) -> Uncertainty:
         result: an identify.fitting.FitResult.
         budget: re-solve at TIGHTER × the tolerance (one more solve per record; compiles
             the tighter model once per configuration).
+        profiles: with budget, a parameter flagged not identifiable gets the interval
+            of its profile likelihood on the records re-solved at TIGHTER × the
+            tolerance (`profile_flagged`).
 
     Returns:
         Uncertainty, with ``information_shares`` set and each parameter's
@@ -382,7 +389,68 @@ def assess(result, *, budget: bool = True) -> Uncertainty:
         widen(unc, err)
         if err.jacobian is not None:
             _say_jacobian_change(unc, sd_fit, marginal_sd(err.jacobian), err)
+        if profiles:
+            profile_flagged(result, unc, J_full)
     return unc
+
+
+def profile_flagged(result, unc: Uncertainty, J: np.ndarray) -> None:
+    """Replace a flagged parameter's ellipse by its profile likelihood's interval (in place).
+
+    A parameter flagged not identifiable has a Gauss–Newton interval that the loss need
+    not follow (a weakly seen μ: far from quadratic in ln μ, or open on one side), and a
+    flag beside a wrong interval still misleads. Its profile (identify.analysis.profile:
+    the loss minimised over the other parameters with it held, walked out to 3 sd each
+    way) on the records re-solved at TIGHTER × the tolerance, where the loss is smooth
+    enough to read (`Problem.tightened`; the fit's polish left its orbits and its
+    evaluation at the estimate there), gives the interval: where the profile rises by
+    ½ · 3.84 · s², ±inf on a side where it does not within the walk (a steep crossing
+    refined by bisection). Where it cannot be walked on both sides, the interval is
+    withheld instead. Only for a fit that converged and whose intervals are not already
+    withheld.
+
+    Args:
+        result: the identify.fitting.FitResult.
+        unc: its Uncertainty (after the error budget).
+        J: (n_used, P) the Jacobian the intervals came from (the re-solve's).
+    """
+    todo = [e for e in (unc.K, unc.mu) if not e.identifiable and not e.withheld]
+    if not todo or not result.converged:
+        return
+    problem = result.problem
+    tight = problem.tightened(TIGHTER)
+    walked = tight if tight is not None else problem
+    used = problem.used()
+    parts = walked.exact_parts(result.z)
+    r_all = np.concatenate([p[0] for p in parts]) if parts is not None else walked.residuals(result.z)
+    r = r_all[used]
+    factor = TIGHTER if tight is not None else 1.0
+    for est in todo:
+        with stage(f"profile of {est.name} (not identifiable)"):
+            try:
+                prof = profile(walked, result.z, J, r, est.name, max_iter=6)
+            except (tbsjax.SimulationError, np.linalg.LinAlgError) as exc:
+                est.withheld = f"not identifiable, and its profile could not be walked ({exc})"
+                continue
+        info = {
+            "ci95_ellipse": [float(v) for v in est.ci95],
+            "rtol_factor": factor,
+            "jitter": prof.jitter if math.isfinite(prof.jitter) else None,
+            "values": prof.values,
+            "delta_loss": prof.delta_loss,
+            "threshold": prof.threshold,
+            "words": prof.words,
+        }
+        if len(prof.values) < 3:
+            est.withheld = (
+                f"not identifiable, and its profile at {factor:g} × the fit's rtol could not be "
+                f"walked on both sides of the estimate: no interval can be given"
+            )
+            est.profile = info
+            continue
+        est.profile = info
+        lo, hi = prof.ci95_profile
+        est.ci95 = (max(lo, 0.0) if math.isfinite(lo) else -math.inf, hi)
 
 
 def _say_jacobian_change(

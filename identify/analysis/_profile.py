@@ -36,6 +36,10 @@ __all__ = ["PROFILE_STEPS", "Profile", "profile"]
 #: the walk's points on each side, in Gauss–Newton sd of ψ: past 2.8 sd the quadratic
 #: profile is at 3.9 > the threshold 1.92 · 2
 PROFILE_STEPS = (1.0, 2.0, 3.0)
+#: bisections of a crossing whose outer point is more than twice the threshold, and the
+#: bracket (in Gauss–Newton sd) below which no more are made
+BISECTIONS = 4
+BISECT_MIN_SD = 0.05
 #: a side whose parabola's interval end differs from the ellipse's by more than this
 #: (relative to the ellipse's half-width) is reported as disagreeing
 DISAGREE = 0.2
@@ -183,22 +187,46 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
     # the other parameters' Gauss–Newton response to ψ, per sd of ψ: each point starts
     # from its neighbour's optimum moved by it
     response = cov_p[others, index] / cov_p[index, index] * sd if sd > 0 else np.zeros(P - 1)
+    rests = {0.0: (A @ theta_hat)[others]}
+
+    def point(x: float, near: float) -> float:
+        """Δ loss at ψ̂ + x sd, LM from the optimum at `near` moved by the response."""
+        held = _Held(problem, theta_hat, index, psi_hat + x * sd)
+        guess = rests[near] + response * (x - near)
+        rest, _, _, c, _, _ = levenberg_marquardt(
+            held, guess, max_iter=max_iter, loss_tol=0.05, tag=f"profile {name}", progress=progress
+        )
+        rests[x] = rest
+        return c - loss_hat
+
     for side in (1.0, -1.0):
-        rest, at = (A @ theta_hat)[others], 0.0
+        at = 0.0
         for step in PROFILE_STEPS:
-            held = _Held(problem, theta_hat, index, psi_hat + side * step * sd)
-            guess = rest + response * side * (step - at)
             try:
-                rest, _, _, c, _, _ = levenberg_marquardt(
-                    held, guess, max_iter=max_iter, loss_tol=0.05, tag=f"profile {name}", progress=progress
-                )
+                d = point(side * step, at)
             except SimulationError as exc:  # the model fails at this ψ: the walk ends on this side
                 if progress:
                     sys.stderr.write(f"\nprofile {name}: stopped at {side * step:+g} sd ({exc})\n")
                 break
-            at = step
-            pts.append((side * step, c - loss_hat))
-            if c - loss_hat > 2.0 * out.threshold:
+            at = side * step
+            pts.append((at, d))
+            if d > 2.0 * out.threshold:
+                break
+        # a crossing between a point below the threshold and one far above it is refined by
+        # bisection: linear interpolation across a steep rise (a weakly seen μ: 0 → 614 over
+        # one sd) would put the end next to the estimate
+        for _ in range(BISECTIONS):
+            mine = sorted((p for p in pts if p[0] * side >= 0), key=lambda p: abs(p[0]))
+            k = next((i for i, p in enumerate(mine) if p[1] >= out.threshold), None)
+            if k is None or k == 0 or mine[k][1] <= 2.0 * out.threshold:
+                break
+            (x0, _), (x1, _) = mine[k - 1], mine[k]
+            if abs(x1 - x0) < BISECT_MIN_SD:
+                break
+            mid = 0.5 * (x0 + x1)
+            try:
+                pts.append((mid, point(mid, x0)))
+            except SimulationError:
                 break
     end_stage(progress)
     out.evaluations = problem.evaluations["jacobian"] - start

@@ -30,7 +30,7 @@ import numpy as np
 from tbsjax import Params
 
 from .. import coords as C
-from ..models import LOCAL
+from ..models import LOCAL, MAX_CHI2_REDUCED
 
 __all__ = [
     "CONFOUNDED",
@@ -55,8 +55,6 @@ __all__ = [
 Z95 = 1.959963984540054
 MAX_RATIO = 3.0
 MAX_CONDITION = 1e12
-#: a fit whose residuals exceed the stated noise this much does not reproduce the traces
-MAX_CHI2_REDUCED = 2.0
 #: below this energy loss per 1 cm/s impact, damping changes a rebound by < 0.5%, under
 #: the 2–4% sensor noise of any one bounce: μ is indistinguishable from zero damping
 MIN_ENERGY_LOSS = 0.01
@@ -85,6 +83,11 @@ class ParameterEstimate:
             when the fit did not reach an optimum that reproduces the traces: ``ci95`` is
             then only the loss's local curvature there, which says nothing about where
             the truth is, and is written as ``ci95_local``.
+        profile: for a parameter flagged not identifiable, its profile likelihood
+            (identify.analysis.assess): {"ci95_ellipse": the Gauss–Newton interval it
+            replaced, "rtol_factor", "jitter", "values", "delta_loss", "threshold",
+            "words"}; ``ci95`` is then the profile's, ±inf where it does not close (None
+            in the JSON). None: the ellipse is the interval.
     """
 
     name: str
@@ -97,6 +100,7 @@ class ParameterEstimate:
     widened: str = ""
     withheld: str = ""
     optimizer_error_rel: float | None = None
+    profile: dict | None = None
 
     def to_dict(self, truth: float | None = None):
         """JSON-ready fields; with a truth also its relative error and coverage."""
@@ -106,6 +110,9 @@ class ParameterEstimate:
             "identifiable": self.identifiable,
             "sd_log": self.sd_log,
         }
+        if self.profile is not None:
+            d["interval_from"] = "profile"
+            d["profile"] = self.profile
         if self.reason:
             d["reason"] = self.reason
         if self.solver_error_rel is not None:
@@ -124,8 +131,13 @@ class ParameterEstimate:
 def _interval_fields(ci95, withheld: str) -> dict:
     """The JSON interval: ``ci95``, or null with the local curvature and the reason."""
     if withheld:
-        return {"ci95": None, "ci95_local": list(ci95), "withheld": withheld}
-    return {"ci95": list(ci95)}
+        return {"ci95": None, "ci95_local": _ends(ci95), "withheld": withheld}
+    return {"ci95": _ends(ci95)}
+
+
+def _ends(ci95) -> list:
+    """An interval's ends for JSON: None where it is open (a profile that does not close)."""
+    return [float(v) if math.isfinite(v) else None for v in ci95]
 
 
 def _covers(ci95, withheld: str, truth: float) -> bool | None:

@@ -212,6 +212,18 @@ def _digits(estimate, ci95) -> int:
     return int(min(10, max(4, math.ceil(-math.log10(rel)) + 2)))
 
 
+def _interval_text(ci95, g: int, k: float = 1.0) -> str:
+    """``[lo, hi]``, or one-sided (``< hi``, ``> lo``) where an end is open (None)."""
+    lo, hi = ci95
+    if lo is None and hi is None:
+        return "unbounded within the profile"
+    if lo is None:
+        return f"< {hi * k:.{g}g}"
+    if hi is None:
+        return f"> {lo * k:.{g}g}"
+    return f"[{lo * k:.{g}g}, {hi * k:.{g}g}]"
+
+
 def table(out: dict) -> str:
     """The printed result, from a `result_dict`.
 
@@ -230,8 +242,7 @@ def table(out: dict) -> str:
         if d["ci95"] is None:  # no optimum that reproduces the traces: no interval to give
             interval = "withheld (see below)"
         else:
-            lo, hi = d["ci95"]
-            interval = f"[{lo * k:.{g}g}, {hi * k:.{g}g}]"
+            interval = _interval_text(d["ci95"], g, k)
         return (
             label,
             f"{d['estimate'] * k:.{g}g}",
@@ -242,7 +253,9 @@ def table(out: dict) -> str:
 
     for name, unit in (("K", "N/m^1.5"), ("mu", "N·s/m²")):
         d = out[name]
-        rows.append(row(f"{name} ({unit})", d, _digits(d["estimate"], d["ci95"] or d["ci95_local"])))
+        ends = [v for v in (d["ci95"] or d["ci95_local"]) if v is not None]
+        g = _digits(d["estimate"], ends) if len(ends) == 2 else 4
+        rows.append(row(f"{name} ({unit})", d, g))
     for name, d in out.items():
         if "@" in name and isinstance(d, dict):
             r0 = name.startswith("r0@")  # r0 printed in µm
@@ -257,6 +270,14 @@ def table(out: dict) -> str:
             lines.append(f"{name}: {out[name]['widened']}")
         if out[name].get("withheld"):
             lines.append(f"{name}: no interval reported: {out[name]['withheld']}")
+        prof = out[name].get("profile")
+        if prof and not out[name].get("withheld"):
+            lo, hi = prof["ci95_ellipse"]
+            lines.append(
+                f"{name}: interval from its profile likelihood (records re-solved at "
+                f"{prof['rtol_factor']:g} × the fit's rtol; not identifiable, so not the "
+                f"Gauss–Newton ellipse [{lo:.4g}, {hi:.4g}])"
+            )
     errs = [(n, out[n].get("solver_error_rel")) for n in ("K", "mu")]
     if all(e is not None for _, e in errs):
         lines.append(

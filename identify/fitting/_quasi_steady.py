@@ -21,6 +21,7 @@ import tbsjax
 
 from .. import coords as C
 from ..models import (
+    MAX_CHI2_REDUCED,
     REPEAT_SPREAD_MAX,
     TIGHTER,
     FreeSet,
@@ -266,7 +267,7 @@ def fit_quasi_steady(
         it += more
         stages.append((float("nan"), more, 0.5 * float(r @ r)))
     with stage("polish at the tighter tolerance"):
-        z_polished, decrement, more, conv_polish = polish(problem, z, max_iter, history, progress)
+        z_polished, decrement, more, conv_polish = polish(problem, z, r, max_iter, history, progress)
         if more:
             z, conv = z_polished, conv_polish
             r, J = problem.evaluate(z, exact=True)
@@ -310,7 +311,7 @@ class _ExactJacobian:
         return getattr(self.problem, name)
 
 
-def polish(problem: Problem, z, max_iter: int, history, progress) -> tuple[np.ndarray, float, int, bool]:
+def polish(problem: Problem, z, r, max_iter: int, history, progress) -> tuple[np.ndarray, float, int, bool]:
     """LM on the records re-solved TIGHTER × more tightly, from the fit's optimum, where they see a decrease.
 
     At the fit's tolerance the loss along a weakly seen μ jitters by several units of
@@ -325,22 +326,30 @@ def polish(problem: Problem, z, max_iter: int, history, progress) -> tuple[np.nd
     Args:
         problem: the fitted quasi-steady problem.
         z: (P,) LM's optimum at the fit's tolerance.
+        r: (R,) the residuals there, every row (Problem.evaluate's).
         max_iter: LM iterations at most.
         history: the iterations' list (None: none kept).
         progress: a progress callback or None.
 
     Returns:
-        (z, the decrement the tighter model predicted at the fit's z, LM iterations of
-        the polish (0: none run), whether the polish converged).
+        (z, the decrement the tighter model predicted at the fit's z (NaN: not checked,
+        the fit is poor, χ²_red > MAX_CHI2_REDUCED), LM iterations of the polish (0:
+        none run), whether the polish converged).
     """
     tight = problem.tightened(TIGHTER)
     if tight is None:
         return z, 0.0, 0, True
+    u = problem.used()
+    if not float(r[u] @ r[u]) <= MAX_CHI2_REDUCED * u.sum():
+        # the model does not reproduce the traces here (a wrong clearance, another orbit):
+        # its intervals are withheld whatever the polish does, and LM at the tighter
+        # tolerance only wanders (on a record 6 µm off its stated clearance it doubled
+        # the fit's time)
+        return z, math.nan, 0, True
     try:
         r, J = tight.evaluate(z, exact=True)
     except tbsjax.SimulationError:
         return z, math.nan, 0, True
-    u = problem.used()
     decrement = gauss_newton_decrement(r[u], J[u]) if np.all(np.isfinite(r[u])) else math.nan
     if not (math.isfinite(decrement) and decrement > POLISH_DECREMENT):
         return z, decrement, 0, True

@@ -11,6 +11,7 @@ from ._free import FreeSet as FreeSet
 from ._free import local_name as local_name
 from ._free import parse_free as parse_free
 from ._periodic import PeriodicRecordModel as PeriodicRecordModel
+from ._protocol import MAX_CHI2_REDUCED as MAX_CHI2_REDUCED
 from ._protocol import TIGHTER as TIGHTER
 from ._protocol import Problem as Problem
 from ._protocol import RecordModel as RecordModel
@@ -35,6 +36,7 @@ __all__ = [
     "FIT_SOLVER",
     "FreeSet",
     "LOCAL",
+    "MAX_CHI2_REDUCED",
     "ModelConfig",
     "PeriodicRecordModel",
     "Problem",

@@ -142,6 +142,9 @@ THREADS: int | None = None
 #: the tolerance factor of the accurate re-solve (the fit's polish after LM and the error
 #: budget's check, identify.analysis): the check solve's tolerances over the fit's
 TIGHTER = 0.1
+#: a fit whose residuals exceed the stated noise this much does not reproduce the traces
+#: (identify.analysis withholds its intervals; the fit does not polish it)
+MAX_CHI2_REDUCED = 2.0
 
 
 @functools.cache
