@@ -158,6 +158,7 @@ TIGHT = SolverConfig(name="Tsit5", rtol=1e-10, atol=1e-10, max_steps=2_000_000)
 RECORD = dict(rpm=RPM, start="paper §5", path="synthetic_budget.csv")
 
 
+@pytest.mark.stress  # a 1e-10 reference solve and a fit: 17 s of the default run's busiest process
 def test_runup_interval_below_the_solver_error_is_widened_and_holds():
     # truth channels from a solve 1e6× tighter than the fit's; noise 1e-6 of each range
     ones = {"alpha": 1.0, "y3_ddot": 1.0, "Md": 1.0}

@@ -12,9 +12,11 @@ the optimum in steps of the Gauss–Newton sd until the profile rises past the t
 on each side. The adaptive solve makes the loss jitter by ~1 in ½χ² between nearby
 points (docs/identify.md), which is of the order of the 95 % threshold (1.92): the
 interval's ends are where the walk first crosses the threshold (linear between the
-points), and the jitter (the points' rms about a parabola through them) is reported
+points; a crossing onto a point above twice the threshold is bisected first), and the
+jitter (the rms about a parabola of the points within twice the threshold) is reported
 beside it; a profile whose jitter is a quarter of the threshold or more is said to be
-at the solve's resolution.
+at the solve's resolution. `identify.analysis.assess` walks it for a parameter flagged
+not identifiable on the records re-solved at 0.1 × the fit's rtol.
 """
 
 from __future__ import annotations
@@ -105,7 +107,8 @@ class Profile:
         threshold: ½ · 3.84 · s².
         ci95_profile: where the profile crosses the threshold (SI; ±inf: open there).
         ci95_gauss_newton: the ellipse's (SI).
-        jitter: rms of the points about their parabolas (½χ²).
+        jitter: rms about a parabola of the points within twice the threshold (½χ²;
+            NaN with three or fewer).
         evaluations: residual-and-Jacobian evaluations the profile cost.
         agrees: both ends within DISAGREE of the ellipse's half-width.
         words: where and how much they disagree (empty when they agree).
@@ -250,10 +253,13 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
                 end = xs[k - 1] + frac * (xs[k] - xs[k - 1])
                 break
         ends.append(end)
-    # the loss's own jitter: the points' rms about a parabola through the optimum
-    X = np.stack([x**2, x], axis=1)
-    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
-    out.jitter = float(np.sqrt(np.mean(np.square(y - X @ coef)))) if x.size > 2 else math.nan
+    # the loss's own jitter: the rms about a parabola through the optimum of the points
+    # within twice the threshold (beyond, a profile may rise as a cliff: 0 → 614 over one
+    # sd on a weakly seen μ, which is its shape, not jitter)
+    near = y <= 2.0 * out.threshold
+    X = np.stack([x[near] ** 2, x[near]], axis=1)
+    coef, *_ = np.linalg.lstsq(X, y[near], rcond=None)
+    out.jitter = float(np.sqrt(np.mean(np.square(y[near] - X @ coef)))) if near.sum() > 3 else math.nan
     lo, hi = (
         _to_si(name, psi_hat + e * sd, problem, theta_hat, index) if math.isfinite(e) else e * math.inf
         for e in ends
