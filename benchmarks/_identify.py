@@ -106,9 +106,7 @@ def accurate_loss(res) -> float:
     of an sd apart on a weakly seen μ; the tighter solve's does not (docs/identify.md).
     """
     problem = res.problem
-    tight = problem.tightened(TIGHTER) or problem
-    parts = tight.exact_parts(res.z)
-    r = np.concatenate([p[0] for p in parts]) if parts is not None else tight.residuals(res.z)
+    r = (problem.tightened(TIGHTER) or problem).residuals_at(res.z)
     u = problem.used()
     return 0.5 * float(r[u] @ r[u])
 

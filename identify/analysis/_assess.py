@@ -421,9 +421,7 @@ def profile_flagged(result, unc: Uncertainty, J: np.ndarray) -> None:
     tight = problem.tightened(TIGHTER)
     walked = tight if tight is not None else problem
     used = problem.used()
-    parts = walked.exact_parts(result.z)
-    r_all = np.concatenate([p[0] for p in parts]) if parts is not None else walked.residuals(result.z)
-    r = r_all[used]
+    r = walked.residuals_at(result.z)[used]
     factor = TIGHTER if tight is not None else 1.0
     for est in todo:
         with stage(f"profile of {est.name} (not identifiable)"):

@@ -360,7 +360,8 @@ def polish(problem: Problem, z, r, max_iter: int, history, progress) -> tuple[np
     except tbsjax.SimulationError:
         return z, decrement, 0, True
     end_stage(progress)
-    tight.evaluate(z_new, exact=True)  # the error budget's re-solve reads it
+    if tight.exact_parts(z_new) is None:  # LM's last trial was elsewhere: the budget reads z
+        tight.evaluate(z_new, exact=True)
     return np.asarray(z_new, float), decrement, max(more, 1), conv
 
 

@@ -337,6 +337,21 @@ class Problem:
             return None
         return self._exact[1]
 
+    def residuals_at(self, z) -> np.ndarray:
+        """(R,) the stacked residuals at z, read from the last exact evaluation when it was there.
+
+        For a problem whose masks no longer change (a finished fit): the exact
+        evaluation's residuals are the residuals, so reading them saves a solve.
+
+        Args:
+            z: θ.
+
+        Returns:
+            np.ndarray: (R,) every record's weighted residuals, in record order.
+        """
+        parts = self.exact_parts(z)
+        return np.concatenate([r for r, _ in parts]) if parts is not None else self.residuals(z)
+
     def tightened(self, factor: float) -> Problem | None:
         """The records on solvers `factor` × tighter, warm-started from these models' orbits.
 
