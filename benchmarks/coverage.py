@@ -2,6 +2,7 @@
 
     python benchmarks/coverage.py record data/qs_070um_183rpm.csv --seeds 20   # one record, full refits
     python benchmarks/coverage.py readme --seeds 20  # the README's three records, jointly
+    python benchmarks/coverage.py oracle --seeds 200 # an ideal estimator on the same draws
     python benchmarks/coverage.py runup 20          # the six run-up conditions, LM refits
     python benchmarks/coverage.py design            # `identify design`'s predicted intervals
 
@@ -78,6 +79,7 @@ inside the fit's own interval; and the spread of the estimates against the predi
     python benchmarks/coverage.py design 0.13 300 20     # one condition, N seeds"""
 
 TRUE_K, TRUE_MU = S.TRUE_K, S.TRUE_MU
+Z95 = 1.959963984540054  # the normal distribution's 97.5 % point
 
 
 # --- record --------------------------------------------------------------------------------
@@ -98,9 +100,10 @@ def record(args) -> int:
     sigma = model.record.sigma
     print(f"{tr.label}: method {model.method}; truth K {K:.4g}, mu {mu:.4g}; {args.seeds} seeds")
     print(
-        f"{'seed':>4} {'K err':>10} {'K cov':>5} {'mu err':>10} {'mu cov':>6} {'mu id':>5} {'widened':>7} {'s':>6}"
+        f"{'seed':>4} {'K err':>10} {'K cov':>5} {'mu err':>10} {'mu cov':>6} {'mu id':>5} {'widened':>7} "
+        f"{'mu from':>9} {'s':>6}"
     )
-    cover = np.zeros(2)
+    cover, held = np.zeros(2), np.zeros(2)
     n = 0
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         rng = np.random.default_rng([seed, 12345])
@@ -114,19 +117,24 @@ def record(args) -> int:
         res = fit([noisy])
         unc = assess(res, budget=not args.no_budget)
         sec = clock() - t0
-        ck = unc.K.ci95[0] <= K <= unc.K.ci95[1]
-        cm = unc.mu.ci95[0] <= mu <= unc.mu.ci95[1]
+        # a withheld interval holds nothing; a profile's open end is ±inf
+        ck = not unc.K.withheld and unc.K.ci95[0] <= K <= unc.K.ci95[1]
+        cm = not unc.mu.withheld and unc.mu.ci95[0] <= mu <= unc.mu.ci95[1]
         cover += [ck, cm]
+        held += [bool(unc.K.withheld), bool(unc.mu.withheld)]
         n += 1
         wid = "K" * bool(unc.K.widened) + "mu" * bool(unc.mu.widened) or "-"
+        src = "withheld" if unc.mu.withheld else "profile" if unc.mu.profile is not None else "ellipse"
         print(
             f"{seed:>4} {res.K / K - 1:>+10.2e} {'yes' if ck else 'NO':>5} {res.mu / mu - 1:>+10.2e} "
-            f"{'yes' if cm else 'NO':>6} {'yes' if unc.mu.identifiable else 'NO':>5} {wid:>7} {sec:>6.0f}",
+            f"{'yes' if cm else 'NO':>6} {'yes' if unc.mu.identifiable else 'NO':>5} {wid:>7} {src:>9} "
+            f"{sec:>6.0f}",
             flush=True,
         )
     sd = np.sqrt(0.05 * 0.95 / max(n, 1))
     print(
-        f"coverage over {n} seeds: K {cover[0] / n:.0%}, mu {cover[1] / n:.0%} (binomial sd at 95 %: {sd:.0%})"
+        f"coverage over {n} seeds: K {cover[0] / n:.0%}, mu {cover[1] / n:.0%} (binomial sd at 95 %: {sd:.0%}); "
+        f"withheld: K {held[0]:.0f}, mu {held[1]:.0f}"
     )
     return 0
 
@@ -290,11 +298,48 @@ withheld), and whether the parameter is flagged; then the counts.
     python benchmarks/coverage.py readme --seeds 20"""
 
 
+ORACLE = """The coverage an ideal estimator has on the same noise draws as `readme`.
+
+The same clean channels and the same seeds' noise as `readme`; no fit. The exact
+information at the truth (the periodic model's Jacobian re-solved at 0.1 × the fit's
+rtol) projects each seed's weighted noise onto ln K and ln μ: the optimum of the
+linearised model, which a 95 % interval of sd √((JᵀJ)⁻¹) covers with probability 0.95
+exactly. Per seed the deviation in sd; then how often |dev| < 1.96 and the deviations'
+sd (1 for white noise of the stated σ). Where `readme`'s fit misses on a seed the
+oracle also misses, the miss is the noise draw's, not the method's.
+
+    python benchmarks/coverage.py oracle --seeds 200"""
+
+README_CONDITIONS = [(0.07, 75.0), (0.07, 183.0), (0.07, 300.0)]
+
+
+def readme_traces(made, seed, folder, scale=1.0):
+    """The README conditions' records with seed's noise (× scale) on their clean channels."""
+    rng = np.random.default_rng([2000 + seed])
+    traces = []
+    for k, (path, clean, std) in enumerate(made):
+        base = read_trace(path)
+        noisy = {c: clean[c] + scale * std[c] * rng.standard_normal(clean[c].shape) for c in CHANNELS}
+        out = Path(folder) / f"seed{seed:02d}_{k}.csv"
+        sidecar = json.loads(Path(path).with_suffix(".json").read_text())
+        write_trace(
+            out,
+            t=base.t,
+            theta1=base.theta1,
+            channels=noisy,
+            clearance_mm=base.clearance_mm,
+            rpm=base.rpm,
+            sidecar=sidecar,
+            digits_time=12,
+        )
+        traces.append(read_trace(out))
+    return traces
+
+
 def readme(args) -> int:
-    conds = [(0.07, 75.0), (0.07, 183.0), (0.07, 300.0)]
     with tempfile.TemporaryDirectory() as tmp:
         t0 = clock()
-        made = [clean_record(c, r, tmp) for c, r in conds]
+        made = [clean_record(c, r, tmp) for c, r in README_CONDITIONS]
         print(f"the README's three conditions made in {clock() - t0:.0f} s", flush=True)
         print(
             f"{'seed':>4} {'K err':>10} {'K cov':>5} {'K id':>4} {'mu err':>10} {'mu cov':>6} {'mu id':>5} {'s':>5}"
@@ -302,24 +347,7 @@ def readme(args) -> int:
         counts = {"K": [0, 0, 0], "mu": [0, 0, 0]}  # covers, withheld, flagged
         seeds = args.only or list(range(args.first_seed, args.first_seed + args.seeds))
         for seed in seeds:
-            rng = np.random.default_rng([2000 + seed])
-            traces = []
-            for k, (path, clean, std) in enumerate(made):
-                base = read_trace(path)
-                noisy = {c: clean[c] + std[c] * rng.standard_normal(clean[c].shape) for c in CHANNELS}
-                out = Path(tmp) / f"seed{seed:02d}_{k}.csv"
-                sidecar = json.loads(Path(path).with_suffix(".json").read_text())
-                write_trace(
-                    out,
-                    t=base.t,
-                    theta1=base.theta1,
-                    channels=noisy,
-                    clearance_mm=base.clearance_mm,
-                    rpm=base.rpm,
-                    sidecar=sidecar,
-                    digits_time=12,
-                )
-                traces.append(read_trace(out))
+            traces = readme_traces(made, seed, tmp)
             t0 = clock()
             res = fit(traces)
             unc = assess(res)
@@ -347,6 +375,48 @@ def readme(args) -> int:
     return 0
 
 
+def oracle(args) -> int:
+    """The coverage an ideal estimator would have on the same noise draws as `readme`."""
+    z_true = C.from_physical(TRUE_K, TRUE_MU)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = clock()
+        made = [clean_record(c, r, tmp) for c, r in README_CONDITIONS]
+        clean = quasi_steady_problem(readme_traces(made, 0, tmp, scale=0.0))
+        _, J = clean.tightened(0.1).evaluate(z_true, exact=True)
+        used = clean.used()
+        J = J[used]
+        cov = C.LOG_JACOBIAN @ np.linalg.inv(J.T @ J) @ C.LOG_JACOBIAN.T
+        sd = np.sqrt(np.diag(cov))
+        print(
+            f"the README's three conditions made, J at the truth at 0.1 × rtol: {clock() - t0:.0f} s; "
+            f"sd ln K {sd[0]:.3g}, sd ln mu {sd[1]:.3g}",
+            flush=True,
+        )
+
+        def weighted(prob):
+            return np.concatenate([(m.record.weight * m.record.measured).reshape(-1) for m in prob.models])
+
+        base = weighted(clean)
+        seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+        print(f"{'seed':>4} {'ln K dev / sd':>14} {'ln mu dev / sd':>15}")
+        devs = []
+        for seed in seeds:
+            noise = (weighted(quasi_steady_problem(readme_traces(made, seed, tmp))) - base)[used]
+            # the optimum of the linearised model: r = w(measured − model), J = −w ∂model
+            d = C.LOG_JACOBIAN @ -np.linalg.lstsq(J, noise, rcond=None)[0] / sd
+            devs.append(d)
+            print(f"{seed:>4} {d[0]:>+14.2f} {d[1]:>+15.2f}", flush=True)
+    devs = np.array(devs)
+    n = len(seeds)
+    for i, name in enumerate(("K", "mu")):
+        held = int(np.sum(np.abs(devs[:, i]) < Z95))
+        misses = [s for s, v in zip(seeds, devs[:, i]) if abs(v) >= Z95]
+        print(
+            f"{name}: the ideal interval holds the truth {held}/{n}; sd of the deviations {devs[:, i].std():.3f} (ideal 1); misses at seeds {misses}"
+        )
+    return 0
+
+
 # --- command line --------------------------------------------------------------------------
 
 
@@ -365,6 +435,9 @@ def parse_args(argv=None):
     m.add_argument(
         "--only", type=lambda t: [int(v) for v in t.split(",")], default=None, help="these seeds (a,b,c)"
     )
+    o = add("oracle", ORACLE)
+    o.add_argument("--seeds", type=int, default=20)
+    o.add_argument("--first-seed", type=int, default=0)
     d = add("design", DESIGN)
     d.add_argument("clearance_mm", nargs="?", type=float, help="one condition (default: 0.13 and 0.07 mm)")
     d.add_argument("rpm", nargs="?", type=float, help="its speed (default: 300)")
@@ -378,6 +451,8 @@ def main(argv=None) -> int:
         return record(a)
     if a.cmd == "readme":
         return readme(a)
+    if a.cmd == "oracle":
+        return oracle(a)
     if a.cmd == "runup":
         runup(a.n_seeds)
     elif a.clearance_mm is not None:

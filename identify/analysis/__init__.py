@@ -7,6 +7,7 @@ records, models and fitting.
 """
 
 from ._assess import assess as assess
+from ._assess import profile_fit as profile_fit
 from ._design import Condition as Condition
 from ._design import design as design
 from ._design import greedy as greedy
@@ -24,4 +25,5 @@ __all__ = [
     "design",
     "greedy",
     "profile",
+    "profile_fit",
 ]

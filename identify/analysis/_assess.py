@@ -37,7 +37,7 @@ import tbsjax
 from .. import coords as C
 from ..fitting import stage
 from ..models import LOCAL, TIGHTER, Problem, map_records
-from ._profile import profile
+from ._profile import CHECK_BELOW, loss_at_ends, profile
 from ._uncertainty import Z95, Uncertainty, analyse, analyse_free, insensitivity_reasons, profiled_jacobian
 
 __all__ = [
@@ -45,11 +45,15 @@ __all__ = [
     "STATISTICS_SHARE_MAX",
     "TIGHTER",
     "JACOBIAN_AGREE",
+    "CHECK_MIN_HALF_WIDTH",
+    "CHECK_SHARE_MIN",
     "SolverError",
     "assess",
+    "check_intervals",
     "flag_statistics",
     "information_shares",
     "marginal_sd",
+    "profile_fit",
     "profile_flagged",
     "solver_error",
     "solver_shift",
@@ -359,7 +363,9 @@ def assess(result, *, budget: bool = True, profiles: bool = True) -> Uncertainty
             the tighter model once per configuration).
         profiles: with budget, a parameter flagged not identifiable gets the interval
             of its profile likelihood on the records re-solved at TIGHTER × the
-            tolerance (`profile_flagged`).
+            tolerance (`profile_flagged`); an identifiable K or μ whose loss at an end
+            of its interval is below the threshold there, the union with its
+            profile's (`check_intervals`: two residual evaluations each).
 
     Returns:
         Uncertainty, with ``information_shares`` set and each parameter's
@@ -391,7 +397,58 @@ def assess(result, *, budget: bool = True, profiles: bool = True) -> Uncertainty
             _say_jacobian_change(unc, sd_fit, marginal_sd(err.jacobian), err)
         if profiles:
             profile_flagged(result, unc, J_full)
+            check_intervals(result, unc, J_full)
     return unc
+
+
+def _walked(result):
+    """The problem profiles and checks walk (TIGHTER × the tolerance where it exists), its residuals at the estimate and that factor."""
+    problem = result.problem
+    tight = problem.tightened(TIGHTER)
+    walked = tight if tight is not None else problem
+    r = walked.residuals_at(result.z)[problem.used()]
+    return walked, r, (TIGHTER if tight is not None else 1.0)
+
+
+def _walk(walked, result, J, r, est, factor: float, why: str):
+    """The profile of est on `walked` and its JSON record: (Profile, info)."""
+    with stage(f"profile of {est.name} ({why})"):
+        prof = profile(walked, result.z, J, r, est.name, max_iter=6)
+    info = {
+        "ci95_ellipse": [float(v) for v in est.ci95],
+        "rtol_factor": factor,
+        "jitter": prof.jitter if math.isfinite(prof.jitter) else None,
+        "values": prof.values,
+        "delta_loss": prof.delta_loss,
+        "threshold": prof.threshold,
+        "words": prof.words,
+    }
+    return prof, info
+
+
+def profile_fit(result, name: str, *, progress=None):
+    """The profile likelihood of a fitted parameter, on the records the flagged profiles use.
+
+    `identify fit --profile NAME`: identify.analysis.profile on the records re-solved at
+    TIGHTER × the tolerance (warm from the fit's polish), where the loss is smooth enough
+    for a profile to read (its jitter at the fit's tolerance is of the order of the 95 %
+    threshold), walked in steps of the fit's Gauss–Newton sd.
+
+    Args:
+        result: the identify.fitting.FitResult.
+        name: "K", "mu" or a per-record name ("r0@<record stem>").
+        progress: a progress callback or None.
+
+    Returns:
+        Profile, with ``rtol_factor`` the tolerance factor it was walked at.
+
+    Raises:
+        InputError: a name the fit does not have.
+    """
+    walked, r, factor = _walked(result)
+    prof = profile(walked, result.z, result.jacobian, r, name, progress=progress)
+    prof.rtol_factor = factor
+    return prof
 
 
 def profile_flagged(result, unc: Uncertainty, J: np.ndarray) -> None:
@@ -417,38 +474,94 @@ def profile_flagged(result, unc: Uncertainty, J: np.ndarray) -> None:
     todo = [e for e in (unc.K, unc.mu) if not e.identifiable and not e.withheld]
     if not todo or not result.converged:
         return
-    problem = result.problem
-    tight = problem.tightened(TIGHTER)
-    walked = tight if tight is not None else problem
-    used = problem.used()
-    r = walked.residuals_at(result.z)[used]
-    factor = TIGHTER if tight is not None else 1.0
+    walked, r, factor = _walked(result)
     for est in todo:
-        with stage(f"profile of {est.name} (not identifiable)"):
-            try:
-                prof = profile(walked, result.z, J, r, est.name, max_iter=6)
-            except (tbsjax.SimulationError, np.linalg.LinAlgError) as exc:
-                est.withheld = f"not identifiable, and its profile could not be walked ({exc})"
-                continue
-        info = {
-            "ci95_ellipse": [float(v) for v in est.ci95],
-            "rtol_factor": factor,
-            "jitter": prof.jitter if math.isfinite(prof.jitter) else None,
-            "values": prof.values,
-            "delta_loss": prof.delta_loss,
-            "threshold": prof.threshold,
-            "words": prof.words,
-        }
+        try:
+            prof, info = _walk(walked, result, J, r, est, factor, "not identifiable")
+        except (tbsjax.SimulationError, np.linalg.LinAlgError) as exc:
+            est.withheld = f"not identifiable, and its profile could not be walked ({exc})"
+            continue
+        est.profile = info
         if len(prof.values) < 3:
             est.withheld = (
                 f"not identifiable, and its profile at {factor:g} × the fit's rtol could not be "
                 f"walked on both sides of the estimate: no interval can be given"
             )
-            est.profile = info
+            continue
+        lo, hi = prof.ci95_profile
+        est.ci95 = (max(lo, 0.0) if math.isfinite(lo) else -math.inf, hi)
+
+
+#: an interval narrower than this (relative half-width) is not checked: over ±1 % of a
+#: parameter the loss is quadratic in this model (K's profiles on the README records
+#: agree with the ellipse to 1e-5 of K), and the check costs two solves
+CHECK_MIN_HALF_WIDTH = 0.01
+#: the check solves the records holding at least this share of the parameter's
+#: information; the others' change is their Gauss–Newton model's (`loss_at_ends`)
+CHECK_SHARE_MIN = 0.05
+
+
+def check_intervals(result, unc: Uncertainty, J: np.ndarray) -> None:
+    """Walk the profile where the loss says an interval is too narrow (in place).
+
+    For K and μ with an interval of their own (identifiable, not withheld, not a
+    profile's already) at least CHECK_MIN_HALF_WIDTH wide: the loss at its two ends on
+    the records re-solved at TIGHTER × the tolerance, the other parameter at its
+    Gauss–Newton response (`loss_at_ends`: two residual evaluations of each record
+    holding CHECK_SHARE_MIN of its information or more; an upper bound of the profile
+    there). On a loss quadratic over the interval both are at the threshold
+    ½ · 3.84 · s² or above (above where the solver's error widened it); below
+    CHECK_BELOW of it on a side, the profile's end lies beyond the interval's there by
+    more than DISAGREE of its half-width, and the profile is walked: the interval
+    becomes the union of the two (the ellipse holds the solver's and optimizer's
+    error, the profile the loss's shape) and ``profile`` is set. Every checked
+    parameter gets ``interval_check`` = {"delta_loss_at_ends", "threshold", "profiled"}.
+
+    Args:
+        result: the identify.fitting.FitResult (converged, else nothing is checked).
+        unc: its Uncertainty (after the error budget and `profile_flagged`).
+        J: (n_used, P) the Jacobian the intervals came from.
+    """
+    todo = [
+        e
+        for e in (unc.K, unc.mu)
+        if e.identifiable
+        and not e.withheld
+        and e.profile is None
+        and all(math.isfinite(v) and v > 0 for v in e.ci95)
+        and math.log(e.ci95[1] / e.ci95[0]) / 2 >= CHECK_MIN_HALF_WIDTH
+    ]
+    if not todo or not result.converged:
+        return
+    walked, r, factor = _walked(result)
+    for est in todo:
+        with stage(f"interval check of {est.name}"):
+            try:
+                shares = [d[est.name] for d in unc.information_shares or []]
+                records = [k for k, v in enumerate(shares) if not v < CHECK_SHARE_MIN] or None
+                deltas, threshold = loss_at_ends(walked, result.z, J, r, est.name, est.ci95, records)
+            except (tbsjax.SimulationError, np.linalg.LinAlgError):
+                continue
+        flat = [d < CHECK_BELOW * threshold for d in deltas if math.isfinite(d)]
+        est.interval_check = {
+            "delta_loss_at_ends": [d if math.isfinite(d) else None for d in deltas],
+            "threshold": threshold,
+            "rtol_factor": factor,
+            "profiled": any(flat),
+        }
+        if not any(flat):
+            continue
+        try:
+            prof, info = _walk(walked, result, J, r, est, factor, "the loss at its interval's end is low")
+        except (tbsjax.SimulationError, np.linalg.LinAlgError) as exc:
+            est.withheld = (
+                f"the loss at an end of its interval is below the 95 % threshold, and its profile "
+                f"could not be walked ({exc})"
+            )
             continue
         est.profile = info
         lo, hi = prof.ci95_profile
-        est.ci95 = (max(lo, 0.0) if math.isfinite(lo) else -math.inf, hi)
+        est.ci95 = (min(est.ci95[0], max(lo, 0.0)) if math.isfinite(lo) else -math.inf, max(est.ci95[1], hi))
 
 
 def _say_jacobian_change(

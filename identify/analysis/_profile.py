@@ -33,7 +33,7 @@ from .. import coords as C
 from ..fitting import end_stage, levenberg_marquardt
 from ._uncertainty import Z95, covariance
 
-__all__ = ["PROFILE_STEPS", "Profile", "profile"]
+__all__ = ["CHECK_BELOW", "PROFILE_STEPS", "Profile", "loss_at_ends", "profile"]
 
 #: the walk's points on each side, in Gauss–Newton sd of ψ: past 2.8 sd the quadratic
 #: profile is at 3.9 > the threshold 1.92 · 2
@@ -112,6 +112,7 @@ class Profile:
         evaluations: residual-and-Jacobian evaluations the profile cost.
         agrees: both ends within DISAGREE of the ellipse's half-width.
         words: where and how much they disagree (empty when they agree).
+        rtol_factor: the solver tolerance it was walked at, over the fit's.
     """
 
     name: str
@@ -124,6 +125,7 @@ class Profile:
     evaluations: int = 0
     agrees: bool = True
     words: str = ""
+    rtol_factor: float = 1.0
 
     def to_dict(self) -> dict:
         return {
@@ -137,6 +139,7 @@ class Profile:
             "evaluations": self.evaluations,
             "agrees": self.agrees,
             "words": self.words,
+            "rtol_factor": self.rtol_factor,
         }
 
 
@@ -283,3 +286,69 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
     out.agrees = not words
     out.words = "; ".join(words)
     return out
+
+
+#: the loss at an end of an interval below this fraction of the threshold says the
+#: profile's end lies beyond it by more than DISAGREE of the half-width (on a quadratic
+#: profile the end is at 1.96 sd · √(threshold / Δ))
+CHECK_BELOW = 1.0 / (1.0 + DISAGREE) ** 2
+
+
+def loss_at_ends(problem, theta_hat, J, r, name: str, ends, records=None) -> tuple[list[float], float]:
+    """Δ½χ² at an interval's two ends of K or μ, the other parameters at their Gauss–Newton response.
+
+    Not re-minimised over the others, so an upper bound of the profile there: where it is
+    below the threshold the profile is too, and the profile's interval reaches beyond
+    that end. Two residual evaluations of each record in `records`; the others' change
+    is their Gauss–Newton model's, rᵀJΔθ + ½‖JΔθ‖² (exact to the records' own
+    nonlinearity, a fraction of their small share of the information).
+
+    Args:
+        problem: the problem to evaluate (identify.models.Problem).
+        theta_hat: (P,) the optimum.
+        J: (R, P) the Jacobian there (weighted rows only): the response and the scale.
+        r: (R,) the residuals there (weighted rows only; its loss is the reference).
+        name: "K" or "mu".
+        ends: (lo, hi) the interval's ends (SI, finite, around the estimate).
+        records: indices of the problem's records to solve at the ends (None: all).
+
+    Returns:
+        ([Δ_lo, Δ_hi], threshold): NaN where the point is outside the box or the model
+        fails there; threshold ½ · 3.84 · s².
+    """
+    if name not in ("K", "mu"):
+        raise InputError(f"interval check: {name!r} is not K or mu")
+    theta_hat = np.asarray(theta_hat, float)
+    P = theta_hat.size
+    index = 0 if name == "K" else 1
+    A = _transform(P)
+    cov, _, scale, _ = covariance(J, r)
+    cov_p = A @ cov @ A.T
+    others = np.arange(P) != index
+    response = cov_p[others, index] / cov_p[index, index]
+    tp_hat = A @ theta_hat
+    ref = C.K_REF if index == 0 else C.MU_REF
+    lo_box, hi_box = problem.bounds()
+    models = problem.models
+    solved = set(range(len(models)) if records is None else records)
+    starts = np.cumsum([0] + [int(m.used().sum()) for m in models])
+    out = []
+    for end in ends:
+        tp = tp_hat.copy()
+        tp[index] = math.log(end / ref)
+        tp[others] += response * (tp[index] - tp_hat[index])
+        th = np.linalg.solve(A, tp)
+        if np.any(th < lo_box) or np.any(th > hi_box):
+            out.append(math.nan)
+            continue
+        delta = 0.0
+        for k, m in enumerate(models):
+            rk, Jk = r[starts[k] : starts[k + 1]], J[starts[k] : starts[k + 1]]
+            if k in solved:
+                res = np.asarray(m.residuals(problem.model_z(k, th)))[m.used()]
+                delta += 0.5 * float(res @ res - rk @ rk)
+            else:
+                step = Jk @ (th - theta_hat)
+                delta += float(rk @ step) + 0.5 * float(step @ step)
+        out.append(delta if math.isfinite(delta) else math.nan)
+    return out, 0.5 * 3.841458820694124 * scale

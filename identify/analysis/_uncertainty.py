@@ -87,7 +87,12 @@ class ParameterEstimate:
             (identify.analysis.assess): {"ci95_ellipse": the Gauss–Newton interval it
             replaced, "rtol_factor", "jitter", "values", "delta_loss", "threshold",
             "words"}; ``ci95`` is then the profile's, ±inf where it does not close (None
-            in the JSON). None: the ellipse is the interval.
+            in the JSON). Also set where `check_intervals` found the loss below the
+            threshold at an end of the ellipse (``ci95`` is then the union of the two).
+            None: the ellipse is the interval.
+        interval_check: the loss at the interval's ends (identify.analysis.check_intervals):
+            {"delta_loss_at_ends", "threshold", "rtol_factor", "profiled"}; None: not
+            checked.
     """
 
     name: str
@@ -101,6 +106,7 @@ class ParameterEstimate:
     withheld: str = ""
     optimizer_error_rel: float | None = None
     profile: dict | None = None
+    interval_check: dict | None = None
 
     def to_dict(self, truth: float | None = None):
         """JSON-ready fields; with a truth also its relative error and coverage."""
@@ -113,6 +119,8 @@ class ParameterEstimate:
         if self.profile is not None:
             d["interval_from"] = "profile"
             d["profile"] = self.profile
+        if self.interval_check is not None:
+            d["interval_check"] = self.interval_check
         if self.reason:
             d["reason"] = self.reason
         if self.solver_error_rel is not None:

@@ -320,7 +320,7 @@ def run_fit(args) -> int:
 
 def _fit_and_report(args, files, free):
     """Read, fit, assess, print the table; returns (result dict, {plot path: writer})."""
-    from ..analysis import assess, profile
+    from ..analysis import assess, profile_fit
     from ..fitting import fit, stage, text_progress
     from ..records import read_trace
     from ._report import plot_fit, plot_profiles, result_dict, table
@@ -349,9 +349,7 @@ def _fit_and_report(args, files, free):
     for name in args.profile or ():
         t0 = time.perf_counter()
         with stage("profiles"):
-            prof = profile(
-                result.problem, result.z, result.jacobian, result.residuals, name, progress=progress
-            )
+            prof = profile_fit(result, name, progress=progress)
         profiles.append({**prof.to_dict(), "seconds": time.perf_counter() - t0})
     if profiles:
         out["profiles"] = profiles

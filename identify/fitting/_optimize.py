@@ -195,7 +195,10 @@ def _first(host: HostObjective, z0):
     z = np.clip(z, host.lower, host.upper)
     r, J, c = host.evaluate(z)
     if not math.isfinite(c):
-        raise tbsjax.SimulationError(f"fit: the model failed at the start K = {C.to_physical(z)[0]:.3g}")
+        # a problem holding some coordinates fixed (a profile's point) maps its free ones
+        # to the full θ for the message
+        K, mu = (float(v) for v in C.to_physical(host.theta(z)[:2]))
+        raise tbsjax.SimulationError(f"fit: the model failed at the start K = {K:.3g}, mu = {mu:.3g}")
     return z, r, J, c
 
 
