@@ -40,7 +40,8 @@ RECORD = """Coverage of the reported 95 % intervals over noise seeds, with full 
 
 For one record (its conditions, times, crank angles and stated noise), the clean
 channels are the fit's own model at the record's truth (the method the fit chooses for
-it: run-up or periodic orbit); each seed adds fresh white noise of the stated σ, and
+it: run-up or periodic orbit), solved at --clean-factor × its tolerance (0.01: data
+that do not carry the fit solver's own error); each seed adds fresh white noise of the stated σ, and
 the record is refitted by ``identify.fit`` from the default start (not from the truth),
 then reported by ``identify.analysis.assess`` (intervals, identifiability, the solver's
 error budget). The table gives each seed's relative errors and whether each reported
@@ -96,9 +97,17 @@ def record(args) -> int:
     if model.method == "statistics":
         print(f"{args.record}: fitted by cycle statistics, reported not identifiable: nothing to cover")
         return 0
-    clean = model.prediction(C.from_physical(K, mu))
+    # the clean channels from the model re-solved --clean-factor × more tightly: data made at
+    # the fit's own tolerance carry its solver's error, which on a weakly seen μ is the
+    # size of μ's own signal (qsi 75 rpm: every refit's μ 1.26-2.2 × the truth)
+    accurate = problem.tightened(args.clean_factor) if args.clean_factor < 1 else None
+    source = accurate.models[0] if accurate is not None else model
+    clean = source.prediction(C.from_physical(K, mu))
     sigma = model.record.sigma
-    print(f"{tr.label}: method {model.method}; truth K {K:.4g}, mu {mu:.4g}; {args.seeds} seeds")
+    print(
+        f"{tr.label}: method {model.method}; truth K {K:.4g}, mu {mu:.4g}; {args.seeds} seeds; "
+        f"clean channels at {args.clean_factor if accurate is not None else 1:g} × the fit's rtol"
+    )
     print(
         f"{'seed':>4} {'K err':>10} {'K cov':>5} {'mu err':>10} {'mu cov':>6} {'mu id':>5} {'widened':>7} "
         f"{'mu from':>9} {'s':>6}"
@@ -428,6 +437,12 @@ def parse_args(argv=None):
     r.add_argument("--seeds", type=int, default=20)
     r.add_argument("--first-seed", type=int, default=0)
     r.add_argument("--no-budget", action="store_true", help="skip the 10× tighter re-solve")
+    r.add_argument(
+        "--clean-factor",
+        type=float,
+        default=0.01,
+        help="the clean channels' solver tolerance over the fit's (1: the fit's own; default 0.01)",
+    )
     add("runup", RUNUP).add_argument("n_seeds", nargs="?", type=int, default=20)
     m = add("readme", README)
     m.add_argument("--seeds", type=int, default=20)

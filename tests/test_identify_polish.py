@@ -78,3 +78,38 @@ def test_a_fit_stopped_on_the_loss_jitter_is_polished_to_the_accurate_optimum():
     assert 0.5 * float(r[used] @ r[used]) <= min(losses) + 0.5
     assert unc.mu.ci95[0] <= mu_true <= unc.mu.ci95[1] and not unc.mu.withheld
     assert unc.K.ci95[0] <= K_true <= unc.K.ci95[1]
+
+
+@pytest.mark.stress
+def test_a_fit_whose_lm_stalls_on_the_fit_tolerance_is_converged_where_the_accurate_model_says_so():
+    """data/qsi_070um_075rpm alone (μ barely seen), its clean channels re-solved at 0.01 ×
+    the fit's rtol, noise seed 14 of `benchmarks/coverage.py record`: LM at 1e-7 stalled
+    there (rejections while its Jacobian, whose μ column is 12× off at that tolerance,
+    predicted a decrease above the jitter floor) and every interval was withheld as "not
+    an optimum", while the records re-solved at 0.1 × the tolerance leave a decrement of
+    0.24 ≤ POLISH_DECREMENT. The fit is now converged, and its intervals (μ's from its
+    profile, flagged) hold the truth."""
+    import dataclasses
+
+    from tbsjax.identify.records import CHANNELS
+
+    tr = read_trace(DATA / "qsi_070um_075rpm.csv")
+    K, mu = tr.truth["K"], tr.truth["mu"]
+    problem = quasi_steady_problem([tr])
+    clean = problem.tightened(0.01).models[0].prediction(C.from_physical(K, mu))
+    sigma = problem.models[0].record.sigma
+    rng = np.random.default_rng([14, 12345])
+    channels = {
+        c: clean[i] + sigma[i] * rng.standard_normal(clean.shape[1])
+        for i, c in enumerate(CHANNELS)
+        if c in tr.channels
+    }
+    res = fit([dataclasses.replace(tr, channels=channels)])
+    assert res.converged
+    if not res.polish["lm_converged"]:  # the case this test was written for
+        assert res.polish["iterations"] == 0 and res.polish["decrement"] <= POLISH_DECREMENT
+    unc = assess(res)
+    assert not unc.K.withheld and not unc.mu.withheld
+    assert unc.K.ci95[0] <= K <= unc.K.ci95[1]
+    assert unc.mu.ci95[0] <= mu <= unc.mu.ci95[1]
+    assert not unc.mu.identifiable and unc.mu.profile is not None

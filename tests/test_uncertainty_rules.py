@@ -189,3 +189,14 @@ def test_condition_rule_flags_the_parameters_of_the_weak_direction():
     # the same weak direction at a benign condition number (1e11): no flag
     fine = U.analyse(_z(), _near_singular_jacobian([1.0, 1.0], lam=(1e18, 1e7)), _residuals(1.0))
     assert fine.condition < U.MAX_CONDITION and fine.K.identifiable and fine.mu.identifiable
+
+
+@pytest.mark.parametrize("sd_mu", [150.0, 200.0, 290.0])
+def test_a_parameter_with_almost_no_information_is_flagged_not_an_overflow(sd_mu):
+    """sd of ln μ between 181 and 300 (e^{2·1.96·sd} past a float's range: it raised
+    OverflowError from inside `analyse` on a fit from a start 10× off): the interval spans
+    an infinite factor or more than any rule allows, and μ is flagged."""
+    unc = U.analyse(_z(), _jacobian([0.01, sd_mu]), _residuals(1.0))
+    assert not unc.mu.identifiable
+    assert "95% interval spans a factor" in unc.mu.reason
+    assert unc.mu.sd_log == pytest.approx(sd_mu, rel=0.05)

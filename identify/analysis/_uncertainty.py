@@ -329,7 +329,7 @@ def analyse(z, J, r, n_params: int | None = None, converged: bool = True) -> Unc
     for i, (name, value) in enumerate((("K", K), ("mu", mu))):
         s = float(sd[i])
         lo, hi = value * math.exp(-Z95 * min(s, 700.0 / Z95)), value * math.exp(Z95 * min(s, 700.0 / Z95))
-        ratio = math.exp(2 * Z95 * s) if s < 300 else math.inf
+        ratio = math.exp(2 * Z95 * s) if 2 * Z95 * s < 700.0 else math.inf  # exp overflows past 709
         reasons = []
         if ratio > MAX_RATIO:
             reasons.append(f"95% interval spans a factor {ratio:.3g} (> {MAX_RATIO:g})")

@@ -84,7 +84,9 @@ class FitResult:
         polish: quasi-steady: {"decrement": the Gauss–Newton decrease the records
             re-solved at "factor" × the tolerance predicted at LM's optimum,
             "iterations": LM iterations on them (0: it was below POLISH_DECREMENT and
-            none ran), "factor"}; None for run-ups.
+            none ran), "factor", "lm_converged": whether LM at the fit's tolerance met
+            its stopping rule}; None for run-ups. A fit whose LM stalled is converged
+            when the re-solved records' decrement at its end is ≤ POLISH_DECREMENT.
     """
 
     z: np.ndarray

@@ -266,6 +266,7 @@ def fit_quasi_steady(
             r, J = problem.evaluate(z, exact=True)
         it += more
         stages.append((float("nan"), more, 0.5 * float(r @ r)))
+    conv_lm = conv
     with stage("polish at the tighter tolerance"):
         z_polished, decrement, more, conv_polish = polish(problem, z, r, max_iter, history, progress)
         if more:
@@ -273,6 +274,13 @@ def fit_quasi_steady(
             r, J = problem.evaluate(z, exact=True)
             it += more
             stages.append((float("nan"), more, 0.5 * float(r @ r)))
+        elif not conv and math.isfinite(decrement) and decrement <= POLISH_DECREMENT:
+            # LM stalled on the fit tolerance's loss (its jitter, and a Jacobian whose μ
+            # column has not converged, predicted a decrease no step found), but the model
+            # re-solved TIGHTER × more tightly, with converged tangents, leaves at most
+            # POLISH_DECREMENT to gain at z: z is that model's optimum to within it
+            # (data/qsi_070um_075rpm, 3 of 20 noise seeds)
+            conv = True
     used = problem.used()
     return dict(
         z=np.asarray(z),
@@ -287,7 +295,7 @@ def fit_quasi_steady(
         problem=problem,
         masked=[rec.masked_counts() for rec in problem.records],
         faults=[rep.to_dict() for rep in reports],
-        polish={"decrement": decrement, "iterations": more, "factor": TIGHTER},
+        polish={"decrement": decrement, "iterations": more, "factor": TIGHTER, "lm_converged": conv_lm},
     )
 
 
