@@ -134,9 +134,10 @@ def record(args) -> int:
         n += 1
         wid = "K" * bool(unc.K.widened) + "mu" * bool(unc.mu.widened) or "-"
         src = "withheld" if unc.mu.withheld else "profile" if unc.mu.profile is not None else "ellipse"
+        cells = ["—" if e.withheld else "yes" if c else "NO" for e, c in ((unc.K, ck), (unc.mu, cm))]
         print(
-            f"{seed:>4} {res.K / K - 1:>+10.2e} {'yes' if ck else 'NO':>5} {res.mu / mu - 1:>+10.2e} "
-            f"{'yes' if cm else 'NO':>6} {'yes' if unc.mu.identifiable else 'NO':>5} {wid:>7} {src:>9} "
+            f"{seed:>4} {res.K / K - 1:>+10.2e} {cells[0]:>5} {res.mu / mu - 1:>+10.2e} "
+            f"{cells[1]:>6} {'yes' if unc.mu.identifiable else 'NO':>5} {wid:>7} {src:>9} "
             f"{sec:>6.0f}",
             flush=True,
         )
