@@ -340,13 +340,14 @@ def polish(problem: Problem, z, r, max_iter: int, history, progress) -> tuple[np
         progress: a progress callback or None.
 
     Returns:
-        (z, the decrement the tighter model predicted at the fit's z (NaN: not checked,
-        the fit is poor, χ²_red > MAX_CHI2_REDUCED), LM iterations of the polish (0:
+        (z, the decrement the tighter model predicted at the fit's z (NaN: not checked:
+        no record has a tighter model, the fit is poor, χ²_red > MAX_CHI2_REDUCED, or the
+        tighter model failed), LM iterations of the polish (0:
         none run), whether the polish converged).
     """
     tight = problem.tightened(TIGHTER)
-    if tight is None:
-        return z, 0.0, 0, True
+    if tight is None:  # no record has a tighter model (cycle statistics): nothing checked
+        return z, math.nan, 0, True
     u = problem.used()
     if not float(r[u] @ r[u]) <= MAX_CHI2_REDUCED * u.sum():
         # the model does not reproduce the traces here (a wrong clearance, another orbit):
