@@ -26,6 +26,7 @@ __all__ = [
     "Z_LOWER",
     "Z_UPPER",
     "from_physical",
+    "log_interval",
     "params_at",
     "tangent_directions",
     "to_physical",
@@ -63,6 +64,36 @@ def from_physical(K, mu) -> np.ndarray:
     """
     zK = math.log(K / K_REF)
     return np.array([zK, math.log(mu / MU_REF) - DISSIPATION_EXPONENT * zK])
+
+
+#: ln of the largest float: exp of more overflows (math.exp raises OverflowError there)
+_LN_MAX = math.log(np.finfo(float).max)
+
+
+def log_interval(value: float, half_width_log: float) -> tuple[float, float, bool]:
+    """The interval value·exp(∓half_width_log) in SI, saturating instead of overflowing.
+
+    The one step from a spread in ln-space to SI bounds (intervals, the widening by the
+    solver's error, a profile's points and the design's predictions all take it). An end
+    past the floats saturates to 0 or +inf; a half-width that is NaN or negative, or a
+    value that is not a positive finite number, gives (0, +inf): nothing is known.
+
+    Args:
+        value: the estimate (positive, SI).
+        half_width_log: the half-width in ln (e.g. 1.96 sd of ln θ); inf is allowed.
+
+    Returns:
+        (lo, hi, saturated): saturated is True where an end is 0 or +inf by saturation
+        (the interval is then one-sided or empty of information, and must be said so).
+    """
+    value, h = float(value), float(half_width_log)
+    if not (math.isfinite(value) and value > 0.0) or not h >= 0.0:  # NaN fails h >= 0
+        return 0.0, math.inf, True
+    ln_v = math.log(value)
+    ln_lo, ln_hi = ln_v - h, ln_v + h
+    lo = math.exp(ln_lo)  # underflows to 0.0 (no exception)
+    hi = math.exp(ln_hi) if ln_hi < _LN_MAX else math.inf
+    return lo, hi, (lo == 0.0 or hi == math.inf)
 
 
 def params_at(base: Params, z) -> Params:

@@ -325,7 +325,7 @@ def test_profile_of_a_name_not_fitted_is_refused():
 
     prob = _CurvedProblem()
     r, J = prob.evaluate(np.zeros(2))
-    with pytest.raises(tbsjax.InputError, match="^--profile: 'r0@x' is not fitted here; fitted: K, mu"):
+    with pytest.raises(tbsjax.InputError, match="^profile: 'r0@x' is not fitted here; fitted: K, mu"):
         profile(prob, np.zeros(2), J, r, "r0@x")
 
 

@@ -16,9 +16,10 @@
   rattling record's cycles are fitted against a model run of a few cycles whose own
   cycle-to-cycle sampling spread, and the noise of the central difference of its
   averages, are not in the covariance; on the shipped stand-ins μ came out 6 % off with
-  a 95 % interval [1.028, 1.093]× the truth. A parameter that draws more than
-  STATISTICS_SHARE_MAX of its information from such records is therefore reported not
-  identifiable, with that reason (the estimate is still printed).
+  a 95 % interval [1.028, 1.093]× the truth, and profiles over the statistics model
+  excluded the truth too. A parameter that draws more than STATISTICS_SHARE_MAX of its
+  information from such records is therefore reported not identifiable and its interval
+  withheld, with the reason and what to record instead (the estimate is still printed).
 * **Where each parameter's information comes from**: each record's share of the Fisher
   information of ln K and ln μ, the diagonal of its own block JᵢᵀJᵢ over the total's.
   Records share only K and μ (a periodic orbit's state is fixed by the orbit condition,
@@ -287,7 +288,11 @@ def widen(unc: Uncertainty, err: SolverError) -> Uncertainty:
         sd = est.sd_log
         if math.isfinite(sd) and d > SHIFT_NOTICE * sd:
             total = math.hypot(sd, d)
-            est.ci95 = (est.estimate * math.exp(-Z95 * total), est.estimate * math.exp(Z95 * total))
+            lo, hi, saturated = C.log_interval(est.estimate, Z95 * total)
+            est.ci95 = (lo, hi)
+            if saturated and est.identifiable:  # a spread past the floats says nothing
+                est.identifiable = False
+                est.reason = f"95% interval spans a factor {math.inf:g} once widened by the solver's error"
             est.widened = (
                 f"interval widened by the estimate's distance {d:.2g} (relative) to the optimum of "
                 f"the model re-solved at {err.factor:g} × the fit's rtol {err.rtol_fit:g}: the "
@@ -347,6 +352,13 @@ def flag_statistics(unc: Uncertainty, shares: list[dict]) -> Uncertainty:
             )
             est.identifiable = False
             est.reason = f"{est.reason}; {why}" if est.reason else why
+            # neither its ellipse nor a profile over the statistics model is an interval
+            # that holds (both excluded the truth on stand-ins): none is printed
+            est.withheld = (
+                f"{s:.0%} of its information comes from cycle statistics ({who}), whose intervals "
+                f"are not shown to hold; record it where the joint repeats (a lower speed or a "
+                f"larger clearance) or as a run-up from a known start"
+            )
     return unc
 
 
@@ -462,9 +474,11 @@ def profile_flagged(result, unc: Uncertainty, J: np.ndarray) -> None:
     enough to read (`Problem.tightened`; the fit's polish left its orbits and its
     evaluation at the estimate there), gives the interval: where the profile rises by
     ½ · 3.84 · s², ±inf on a side where it does not within the walk (a steep crossing
-    refined by bisection). Where it cannot be walked on both sides, the interval is
-    withheld instead. Only for a fit that converged and whose intervals are not already
-    withheld.
+    refined by bisection). A profile at the loss's jitter floor
+    (`Profile.at_jitter_floor`: its crossings are the adaptive solve's) only widens: the
+    interval is then its union with the ellipse (``union_with_ellipse`` in ``profile``).
+    Where it cannot be walked on both sides, the interval is withheld instead. Only for a
+    fit that converged and whose intervals are not already withheld.
 
     Args:
         result: the identify.fitting.FitResult.
@@ -489,7 +503,11 @@ def profile_flagged(result, unc: Uncertainty, J: np.ndarray) -> None:
             )
             continue
         lo, hi = prof.ci95_profile
-        est.ci95 = (max(lo, 0.0) if math.isfinite(lo) else -math.inf, hi)
+        lo = max(lo, 0.0) if math.isfinite(lo) else -math.inf
+        if prof.at_jitter_floor:  # its crossings are the jitter's: it may widen, never narrow
+            info["union_with_ellipse"] = True
+            lo, hi = min(lo, est.ci95[0]), max(hi, est.ci95[1])
+        est.ci95 = (lo, hi)
 
 
 #: an interval narrower than this (relative half-width) is not checked: over ±1 % of a

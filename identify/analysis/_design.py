@@ -154,13 +154,30 @@ def record_information(
 
 
 def ci95_rel(F: np.ndarray) -> dict:
-    """{"K", "mu"}: predicted relative half-widths of the 95 % intervals (inf: singular)."""
+    """{"K", "mu"}: predicted relative half-widths of the 95 % intervals (inf: singular).
+
+    The half-width is in ln θ (1.96 sd of ln θ); `ci95_factors` gives the interval's ends.
+    """
     try:
         cov = np.linalg.inv(F)
     except np.linalg.LinAlgError:
         return {"K": math.inf, "mu": math.inf}
     d = np.diag(cov)
     return {k: (Z95 * math.sqrt(v) if v > 0 else math.inf) for k, v in zip(("K", "mu"), d)}
+
+
+def ci95_factors(half_widths: dict) -> dict:
+    """{"K", "mu"}: the predicted 95 % intervals as [lo, hi] factors of the guess (None: open).
+
+    From `ci95_rel`'s half-widths in ln θ, through the one ln → SI step
+    (identify.coords.log_interval): a singular or overflowing prediction saturates to
+    [0, None] instead of raising.
+    """
+    out = {}
+    for k, h in half_widths.items():
+        lo, hi, _ = C.log_interval(1.0, h)
+        out[k] = [lo, hi if math.isfinite(hi) else None]
+    return out
 
 
 def _criterion(F: np.ndarray, kind: str) -> float:
@@ -217,7 +234,7 @@ class Design:
 
     Attributes:
         guess: (K, μ) the information is computed at.
-        conditions: per condition {"clearance_mm", "rpm", "cycles", "ci95_rel",
+        conditions: per condition {"clearance_mm", "rpm", "cycles", "ci95_rel", "ci95_factors",
             "noise_std", "excluded"}.
         best: {"D": [...], "A": [...]}: the chosen conditions' indices and the set's
             predicted ci95_rel.
@@ -295,6 +312,8 @@ def design(
             "ci95_rel": ci95_rel(row["F"]) if row["F"] is not None else None,
             "noise_std": row["noise_std"],
         }
+        if entry["ci95_rel"] is not None:
+            entry["ci95_factors"] = ci95_factors(entry["ci95_rel"])
         if F_have is not None and row["F"] is not None:
             entry["ci95_rel_with_have"] = ci95_rel(F_have + row["F"])
         if row["reason"]:

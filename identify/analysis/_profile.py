@@ -33,7 +33,7 @@ from .. import coords as C
 from ..fitting import end_stage, levenberg_marquardt
 from ._uncertainty import Z95, covariance
 
-__all__ = ["CHECK_BELOW", "PROFILE_STEPS", "Profile", "loss_at_ends", "profile"]
+__all__ = ["CHECK_BELOW", "JITTER_FLOOR", "PROFILE_STEPS", "Profile", "loss_at_ends", "profile"]
 
 #: the walk's points on each side, in Gauss–Newton sd of ψ: past 2.8 sd the quadratic
 #: profile is at 3.9 > the threshold 1.92 · 2
@@ -42,6 +42,11 @@ PROFILE_STEPS = (1.0, 2.0, 3.0)
 #: bracket (in Gauss–Newton sd) below which no more are made
 BISECTIONS = 4
 BISECT_MIN_SD = 0.05
+#: a profile whose jitter about its parabola is this share of the 95 % threshold or more is
+#: at the solve's resolution (`Profile.at_jitter_floor`)
+JITTER_FLOOR = 0.25
+#: the walk's last point stops this share of the distance short of the box's end
+BOX_MARGIN = 1e-3
 #: a side whose parabola's interval end differs from the ellipse's by more than this
 #: (relative to the ellipse's half-width) is reported as disagreeing
 DISAGREE = 0.2
@@ -127,6 +132,16 @@ class Profile:
     words: str = ""
     rtol_factor: float = 1.0
 
+    @property
+    def at_jitter_floor(self) -> bool:
+        """Whether the loss jitters by JITTER_FLOOR of the threshold or more about its parabola.
+
+        Such a profile is at the adaptive solve's resolution: its crossings are the
+        jitter's, and it may not narrow an interval (identify.analysis.assess keeps the
+        union with the ellipse).
+        """
+        return bool(self.jitter >= JITTER_FLOOR * self.threshold)
+
     def to_dict(self) -> dict:
         return {
             "parameter": self.name,
@@ -144,13 +159,43 @@ class Profile:
 
 
 def _to_si(name: str, psi: float, problem, theta_hat, index) -> float:
-    """ψ (θ' coordinate) as the reported SI value."""
+    """ψ (θ' coordinate) as the reported SI value (0 or +inf past the floats)."""
     if index < 2:
         ref = C.K_REF if index == 0 else C.MU_REF
-        return ref * math.exp(psi)
+        lo, hi, _ = C.log_interval(ref, abs(psi))
+        return hi if psi >= 0 else lo
     th = theta_hat.copy()
     th[index] = psi
     return problem.local_values(th)[name]
+
+
+def _psi_box(problem, theta_hat, index) -> tuple[float, float]:
+    """The range of ψ (θ' coordinate `index`) inside the problem's box, the others at θ̂.
+
+    ln K's is z_K's box; ln μ = z_D + 0.8 z_K (over μ_REF) moves with z_K, so its range is
+    z_D's box shifted by 0.8 ẑ_K; a per-record parameter's is its own box.
+    """
+    lo, hi = problem.bounds()
+    if index == 1:
+        shift = C.DISSIPATION_EXPONENT * float(theta_hat[0])
+        return float(lo[1]) + shift, float(hi[1]) + shift
+    return float(lo[index]), float(hi[index])
+
+
+def _units(sd: float, psi_hat: float, box: tuple[float, float]) -> dict:
+    """The walk's step in ψ on each side: the Gauss–Newton sd, or less near the box.
+
+    Less where the ladder's last point would leave the box (an ellipse that overflows or
+    spans the box): the walk then ends at the box's end, and a side still below the
+    threshold there is open.
+    """
+    out = {}
+    for side, room in ((1.0, box[1] - psi_hat), (-1.0, psi_hat - box[0])):
+        # a hair inside: the other parameters' response moves the held point's θ too
+        room = max(room, 0.0) * (1.0 - BOX_MARGIN)
+        cap = room / PROFILE_STEPS[-1] if math.isfinite(room) else math.inf
+        out[side] = sd if (math.isfinite(sd) and 0.0 < sd <= cap) else (cap if math.isfinite(cap) else 1.0)
+    return out
 
 
 def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress=None) -> Profile:
@@ -173,32 +218,51 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
     """
     names = list(problem.names())
     if name not in names:
-        raise InputError(f"--profile: {name!r} is not fitted here; fitted: {', '.join(names)}")
+        raise InputError(f"profile: {name!r} is not fitted here; fitted: {', '.join(names)}")
     theta_hat = np.asarray(theta_hat, float)
     P = theta_hat.size
     index = names.index(name)
     A = _transform(P)
     cov, chi2_red, scale, _ = covariance(J, r)
     cov_p = A @ cov @ A.T
-    sd = math.sqrt(max(cov_p[index, index], 0.0))
+    var = float(cov_p[index, index])
+    sd = math.sqrt(var) if var >= 0.0 else math.nan  # NaN stays NaN: no sd to step by
     psi_hat = float((A @ theta_hat)[index])
     loss_hat = 0.5 * float(r @ r)
     out = Profile(name, threshold=0.5 * 3.841458820694124 * scale)
-    out.ci95_gauss_newton = tuple(
-        sorted(_to_si(name, psi_hat + s * Z95 * sd, problem, theta_hat, index) for s in (-1, 1))
-    )
+    est = _to_si(name, psi_hat, problem, theta_hat, index)
+    if index < 2:
+        g_lo, g_hi, _ = C.log_interval(est, Z95 * sd)
+        out.ci95_gauss_newton = (g_lo, g_hi)
+    else:
+        out.ci95_gauss_newton = tuple(
+            sorted(_to_si(name, psi_hat + s * Z95 * sd, problem, theta_hat, index) for s in (-1, 1))
+        )
+    unit = _units(sd, psi_hat, _psi_box(problem, theta_hat, index))
     start = problem.evaluations["jacobian"]
-    pts = [(0.0, 0.0)]  # (ψ − ψ̂ in sd, Δ loss)
+    pts = [(0.0, 0.0)]  # (ψ − ψ̂, Δ loss)
     others = np.arange(P) != index
-    # the other parameters' Gauss–Newton response to ψ, per sd of ψ: each point starts
+    # the other parameters' Gauss–Newton response to ψ, per unit of ψ: each point starts
     # from its neighbour's optimum moved by it
-    response = cov_p[others, index] / cov_p[index, index] * sd if sd > 0 else np.zeros(P - 1)
+    finite = math.isfinite(var) and var > 0 and np.all(np.isfinite(cov_p[others, index]))
+    response = cov_p[others, index] / var if finite else np.zeros(P - 1)
     rests = {0.0: (A @ theta_hat)[others]}
 
     def point(x: float, near: float) -> float:
-        """Δ loss at ψ̂ + x sd, LM from the optimum at `near` moved by the response."""
-        held = _Held(problem, theta_hat, index, psi_hat + x * sd)
-        guess = rests[near] + response * (x - near)
+        """Δ loss at ψ̂ + x, LM from the optimum at `near` moved by the response."""
+        held = _Held(problem, theta_hat, index, psi_hat + x)
+        # the response, shortened where it would leave the box (a strongly correlated
+        # parameter's response to a wide step: the start must be a point the model solves)
+        lo_box, hi_box = held.box
+        t = 1.0
+        for _ in range(30):
+            guess = rests[near] + t * response * (x - near)
+            th = held.theta(guess)
+            if np.all(th >= lo_box) and np.all(th <= hi_box):
+                break
+            t *= 0.5
+        else:
+            guess = rests[near]
         rest, _, _, c, _, _ = levenberg_marquardt(
             held, guess, max_iter=max_iter, loss_tol=0.05, tag=f"profile {name}", progress=progress
         )
@@ -208,13 +272,14 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
     for side in (1.0, -1.0):
         at = 0.0
         for step in PROFILE_STEPS:
+            x = side * step * unit[side]
             try:
-                d = point(side * step, at)
+                d = point(x, at)
             except SimulationError as exc:  # the model fails at this ψ: the walk ends on this side
                 if progress:
-                    sys.stderr.write(f"\nprofile {name}: stopped at {side * step:+g} sd ({exc})\n")
+                    sys.stderr.write(f"\nprofile {name}: stopped at {x:+g} in ψ ({exc})\n")
                 break
-            at = side * step
+            at = x
             pts.append((at, d))
             if d > 2.0 * out.threshold:
                 break
@@ -227,7 +292,7 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
             if k is None or k == 0 or mine[k][1] <= 2.0 * out.threshold:
                 break
             (x0, _), (x1, _) = mine[k - 1], mine[k]
-            if abs(x1 - x0) < BISECT_MIN_SD:
+            if abs(x1 - x0) < BISECT_MIN_SD * unit[side]:
                 break
             mid = 0.5 * (x0 + x1)
             try:
@@ -239,7 +304,7 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
     pts.sort()
     x = np.array([p[0] for p in pts])
     y = np.array([p[1] for p in pts])
-    out.values = [_to_si(name, psi_hat + v * sd, problem, theta_hat, index) for v in x]
+    out.values = [_to_si(name, psi_hat + v, problem, theta_hat, index) for v in x]
     out.delta_loss = y.tolist()
     # each side's end: where the profile first crosses the threshold, linear between the
     # neighbouring points (Kreutz et al.); no crossing within the walk: open on that side
@@ -258,28 +323,33 @@ def profile(problem, theta_hat, J, r, name: str, *, max_iter: int = 10, progress
         ends.append(end)
     # the loss's own jitter: the rms about a parabola through the optimum of the points
     # within twice the threshold (beyond, a profile may rise as a cliff: 0 → 614 over one
-    # sd on a weakly seen μ, which is its shape, not jitter)
+    # sd on a weakly seen μ, which is its shape, not jitter); in units of the step, so the
+    # fit is conditioned alike whatever ψ's scale
     near = y <= 2.0 * out.threshold
-    X = np.stack([x[near] ** 2, x[near]], axis=1)
+    u = max(unit.values())
+    X = np.stack([(x[near] / u) ** 2, x[near] / u], axis=1)
     coef, *_ = np.linalg.lstsq(X, y[near], rcond=None)
     out.jitter = float(np.sqrt(np.mean(np.square(y[near] - X @ coef)))) if near.sum() > 3 else math.nan
     lo, hi = (
-        _to_si(name, psi_hat + e * sd, problem, theta_hat, index) if math.isfinite(e) else e * math.inf
+        _to_si(name, psi_hat + e, problem, theta_hat, index) if math.isfinite(e) else e * math.inf
         for e in ends
     )
     out.ci95_profile = (lo, hi)
     words = []
-    for label, e in (("lower", ends[0]), ("upper", ends[1])):
+    for label, e, side in (("lower", ends[0], -1.0), ("upper", ends[1], 1.0)):
         if not math.isfinite(e):
+            reach = f"{PROFILE_STEPS[-1]:g} sd" if unit[side] == sd else "the search box's end"
             words.append(
                 f"the profile stays below the threshold on the {label} side within "
-                f"{PROFILE_STEPS[-1]:g} sd (the interval is open there)"
+                f"{reach} (the interval is open there)"
             )
-        elif abs(abs(e) - Z95) > DISAGREE * Z95:
-            words.append(f"{label} end at {abs(e):.3g} sd of the Gauss–Newton ellipse (1.96 there)")
-    if out.jitter >= 0.25 * out.threshold:
+        elif not (math.isfinite(sd) and sd > 0):
+            words.append(f"{label} end where the Gauss–Newton ellipse has no finite width")
+        elif abs(abs(e) / sd - Z95) > DISAGREE * Z95:
+            words.append(f"{label} end at {abs(e) / sd:.3g} sd of the Gauss–Newton ellipse (1.96 there)")
+    if out.at_jitter_floor:
         words.append(
-            f"the loss jitters by {out.jitter:.2g} in ½χ² about a parabola (≥ a quarter of the "
+            f"the loss jitters by {out.jitter:.2g} in ½χ² about a parabola (≥ {JITTER_FLOOR:g} of the "
             f"threshold {out.threshold:.3g}): the profile is at the adaptive solve's resolution "
             f"and does not sharpen the Gauss–Newton interval"
         )

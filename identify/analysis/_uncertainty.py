@@ -328,10 +328,10 @@ def analyse(z, J, r, n_params: int | None = None, converged: bool = True) -> Unc
     ests = []
     for i, (name, value) in enumerate((("K", K), ("mu", mu))):
         s = float(sd[i])
-        lo, hi = value * math.exp(-Z95 * min(s, 700.0 / Z95)), value * math.exp(Z95 * min(s, 700.0 / Z95))
-        ratio = math.exp(2 * Z95 * s) if 2 * Z95 * s < 700.0 else math.inf  # exp overflows past 709
+        lo, hi, saturated = C.log_interval(value, Z95 * s)
+        ratio = C.log_interval(1.0, 2 * Z95 * s)[1]  # the factor the interval spans
         reasons = []
-        if ratio > MAX_RATIO:
+        if saturated or not ratio <= MAX_RATIO:
             reasons.append(f"95% interval spans a factor {ratio:.3g} (> {MAX_RATIO:g})")
         if cond > MAX_CONDITION and weak[i] > 0.3:
             reasons.append(f"Fisher information near-singular (condition {cond:.2g})")
