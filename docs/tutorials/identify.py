@@ -8,9 +8,9 @@
 # from top to bottom on the shipped stand-ins in `data/`: every output below was
 # computed when the page was built.
 #
-# Everything goes through `tbsjax.identify`'s public names (`read_trace`, `fit`,
-# `analyse`); the same fit from a shell is `identify fit FILES... --json result.json
-# --plot fit.png`. Swap in your own files: a CSV in docs/conventions.md's trace format with a
+# Everything goes through public names: `tbsjax.identify`'s `read_trace`, `fit` and
+# `assess`, and `tbsjax.identify.analysis.analyse`; the same fit from a shell is
+# `identify fit FILES... --json result.json --plot fit.png`. Swap in your own files: a CSV in docs/conventions.md's trace format with a
 # same-stem JSON sidecar that holds at least `clearance_mm` and `rpm` (`data/README.md`
 # describes both).
 #

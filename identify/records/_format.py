@@ -340,7 +340,7 @@ def _counts_per_rev(jpath, side) -> int | None:
 
 
 def restore_encoder(path, t, theta1, sidecar: dict, row_nos=None, *, where: Where | None = None):
-    """θ1 with its encoder slips undone (`identify.records.encoder_slips`).
+    """θ1 with its encoder slips undone (`identify.records._faults.encoder_slips`).
 
     Args:
         path: the record's file (for messages).
