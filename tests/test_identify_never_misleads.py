@@ -9,6 +9,7 @@ curved model with one parameter it cannot see is checked against the box it must
 """
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -156,3 +157,81 @@ def test_profile_of_a_parameter_the_data_cannot_see_walks_to_the_box_and_stays_o
     # K is seen: its profile closes and agrees with its ellipse
     pk = profile(prob, theta, J, r, "K", max_iter=5)
     assert all(math.isfinite(v) and v > 0 for v in pk.ci95_profile)
+
+
+# --- the must-shows on shipped records (stress: CI runs them) ---------------------------------
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+README_RECORDS = ("qs_070um_075rpm.csv", "qs_070um_183rpm.csv", "qs_070um_300rpm.csv")
+RATTLING = ("qs_070um_429rpm.csv", "qs_130um_429rpm.csv")
+
+
+def _holds_or_withheld(unc, truth: dict) -> None:
+    for name, est in (("K", unc.K), ("mu", unc.mu)):
+        if est.withheld:
+            continue
+        lo, hi = est.ci95
+        assert lo <= truth[name] <= hi, (name, est.estimate, est.ci95, truth[name], est.reason)
+
+
+@pytest.mark.stress
+def test_joint_fit_with_the_rattling_records_prints_no_interval_that_misses():
+    """The README's three records plus both shipped 429 rpm records, fitted jointly: every
+    interval printed holds the truth of the sidecars; a parameter drawing more than
+    STATISTICS_SHARE_MAX of its information from cycle statistics is withheld (reason and
+    what to record instead), in the report and the JSON alike."""
+    from tbsjax.identify import fit, read_trace
+    from tbsjax.identify.analysis import assess
+    from tbsjax.identify.analysis._assess import STATISTICS_SHARE_MAX
+    from tbsjax.identify.cli import result_dict, table
+
+    records = [read_trace(DATA / f) for f in README_RECORDS + RATTLING]
+    truth = {"K": records[0].truth["K"], "mu": records[0].truth["mu"]}
+    res = fit(records)
+    unc = assess(res)
+    _holds_or_withheld(unc, truth)
+    for name, est in (("K", unc.K), ("mu", unc.mu)):
+        stats = sum(d[name] for d in unc.information_shares if d["method"] == "statistics")
+        if stats > STATISTICS_SHARE_MAX:
+            assert "cycle statistics" in est.withheld and "record it where the joint repeats" in est.withheld
+        elif est.withheld:  # withheld for the fit's own reason (no optimum, poor fit), not statistics
+            assert "cycle statistics" not in est.withheld and (
+                "not an optimum" in est.withheld or "poor" in est.withheld
+            )
+    out = result_dict(res, unc, records)
+    text = table(out)
+    for name in ("K", "mu"):
+        if out[name].get("withheld"):
+            assert out[name]["ci95"] is None and f"{name}: no interval reported" in text
+
+
+def test_sweep_classifies_a_traceback_as_failed_and_an_error_line_as_refused():
+    """The sweep's own rule (tests/fit_sweep.py), on the outputs it must tell apart."""
+    import fit_sweep as S
+
+    tb = 'Traceback (most recent call last):\n  File "x.py", line 1\nOverflowError: math range error\n'
+    assert S.classify("a.csv", 1, "", tb, None, 1.0)["outcome"] == "FAILED"
+    assert S.classify("a.csv", 0, "", tb, {}, 1.0)["outcome"] == "FAILED"  # exit 0 does not hide it
+    row = S.classify("a.csv", 2, "", "progress\nidentify: error: fit: no stable orbit\n", None, 1.0)
+    assert row["outcome"] == "refused" and row["one_line"] and row["line"].endswith("no stable orbit")
+    ok = {"K": {"estimate": 2e9, "ci95": [1.9e9, 2.1e9], "identifiable": True, "truth": 2e9}}
+    ok["mu"] = {"estimate": 7e7, "ci95": [None, 8e7], "identifiable": False, "truth": 9e7, "reason": "r"}
+    row = S.classify("a.csv", 0, "", "", ok, 1.0)
+    assert row["outcome"] == "flagged" and row["holds"] == {"K": True, "mu": False}
+
+
+#: the sweep's records CI fits (each ~1–2 min): the lightly damped 75 rpm record whose
+#: profile raised OverflowError, its μ/100 sibling, and the rattling record alone
+SWEEP_IN_CI = ("qsl10_070um_075rpm.csv", "qsl100_070um_075rpm.csv", "qs_130um_429rpm.csv")
+
+
+@pytest.mark.stress
+@pytest.mark.parametrize("name", SWEEP_IN_CI)
+def test_identify_fit_exits_cleanly_and_prints_no_interval_that_misses(name):
+    import fit_sweep as S
+
+    row = S.run_fit(DATA / name)
+    assert row["outcome"] != "FAILED", row
+    if row["outcome"] == "refused":
+        assert row["one_line"], row
+    assert all(v is not False for v in row["holds"].values()), row
