@@ -223,10 +223,7 @@ NOT_IN_THE_REPOSITORY = {
 HISTORY_TABLES = {("benchmarks/README.md", "| former script | now |")}
 #: docstring references in identify/ that do not resolve yet, as (file, what it names): to
 #: be fixed in the docstring and dropped here (one that resolves while listed fails too)
-KNOWN_DOCSTRING_GAPS: set[tuple[str, str]] = {
-    ("identify/fitting/_fit.py", "identify.fitting.fit_runup"),  # identify.fitting._runup.fit_runup
-    ("identify/fitting/_fit.py", "identify.fitting.fit_quasi_steady"),  # ..._quasi_steady.fit_quasi_steady
-}
+KNOWN_DOCSTRING_GAPS: set[tuple[str, str]] = set()
 #: a path segment that stands for the reader's own: an output folder, a script, a record
 PLACEHOLDERS = {"OUT", "SCRIPT", "REC", "DIR", "FILES", "_x"}
 REPO_DIRS = (

@@ -103,7 +103,7 @@ def test_library_option_that_does_not_apply_is_refused():
         fit(qs, windows_s=(0.02,))
     with pytest.raises(tbsjax.InputError, match="^scan_start: applies to quasi-steady records only"):
         fit([read_trace(DATA / "rig_070um_75rpm.csv")], scan_start=False)
-    with pytest.raises(tbsjax.InputError, match="^bogus: unknown option"):
+    with pytest.raises(TypeError, match="bogus"):  # every option is a keyword of fit
         fit(qs, bogus=1)
 
 

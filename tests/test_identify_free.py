@@ -30,9 +30,9 @@ def test_parse_free_orders_names_and_refuses_bad_ones():
         ("K,r0", "mu must be free"),
         ("K,mu,r0,r0", "named twice"),
     ):
-        with pytest.raises(tbsjax.InputError, match=f"^--free: .*{needle}"):
+        with pytest.raises(tbsjax.InputError, match=f"^free: .*{needle}"):
             F.parse_free(text)
-    with pytest.raises(tbsjax.InputError, match=r"^--r0-tol-um: must be in \(0, 50\]"):
+    with pytest.raises(tbsjax.InputError, match=r"^r0_tol_um: must be in \(0, 50\]"):
         F.parse_free("K,mu,r0", r0_tol_um=0.0)
 
 
@@ -294,7 +294,7 @@ def test_profile_matches_the_exact_profile_of_a_curved_model():
     from scipy.optimize import brentq, least_squares
 
     from tbsjax.identify import coords as L
-    from tbsjax.identify import profile
+    from tbsjax.identify.analysis import profile
 
     prob = _CurvedProblem()
     fit = least_squares(
@@ -321,7 +321,7 @@ def test_profile_matches_the_exact_profile_of_a_curved_model():
 
 
 def test_profile_of_a_name_not_fitted_is_refused():
-    from tbsjax.identify import profile
+    from tbsjax.identify.analysis import profile
 
     prob = _CurvedProblem()
     r, J = prob.evaluate(np.zeros(2))

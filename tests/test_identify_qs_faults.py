@@ -154,7 +154,7 @@ def test_held_out_impacts_kept_spikes_masked_without_a_solve():
     assert d["outliers_after_fit"] == {"y3_ddot": 2} and d["rejected_samples"] == 5
     assert set(np.flatnonzero(~problem.records[0].mask[1])) == set(spikes + [200, 201])
     assert problem.records[0].mask[[0, 2]].all()
-    from tbsjax.identify.cli._report import _fault_line
+    from tbsjax.identify.analysis._report import _fault_line
 
     assert _fault_line({"file": "k.csv", **d}) == (
         "k.csv: 5 samples rejected as spikes/outliers (before fit ÿ3 3; after fit ÿ3 2); "

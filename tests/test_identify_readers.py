@@ -477,7 +477,7 @@ def test_inspect_table_json_and_plot(tmp_path, capsys):
 
 
 def test_report_names_the_source_file_and_channels(tmp_path):
-    from tbsjax.identify.cli._report import source_line
+    from tbsjax.identify.analysis import source_line
     from tbsjax.identify.records import read_trace
 
     tr = read_trace(_write(".tdms", STEMS[0], tmp_path))

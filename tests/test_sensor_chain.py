@@ -137,10 +137,10 @@ def test_fit_json_and_table_state_K_and_mu_in_si(tmp_path):
     """A sidecar's truth (SI keys K, mu) read back, and the fit's JSON and table at an
     optimum z = (K, μ) in the fit coordinates: the numbers in N/m^1.5 and N·s/m², the
     units named, and μ's value tied to physics (a 1 cm/s impact then loses 25 %)."""
+    from tbsjax.identify import analysis as report
     from tbsjax.identify import coords as L
     from tbsjax.identify import read_trace, write_trace
     from tbsjax.identify.analysis import analyse
-    from tbsjax.identify.cli import _report as report
 
     t = 1e-3 * np.arange(1, 31)
     zeros = np.zeros_like(t)

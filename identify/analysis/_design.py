@@ -149,7 +149,7 @@ def record_information(
     model = PeriodicRecordModel(SteadyRecord(prepare(trace)), free=free)
     r, J = model.residuals_and_jacobian(C.from_physical(K, mu), exact=True)
     if not np.all(np.isfinite(r)):
-        raise InputError(f"--have: {trace.path}: the model has no stable orbit at the guess")
+        raise InputError(f"have: {trace.path}: the model has no stable orbit at the guess")
     return _information(J[model.used()], free)
 
 
@@ -291,7 +291,7 @@ def design(
     if not conditions:
         raise InputError("conditions: need at least one candidate")
     if not 1 <= k <= len(conditions):
-        raise InputError(f"--best: must be in [1, {len(conditions)}], got {k}")
+        raise InputError(f"k: must be in [1, {len(conditions)}], got {k}")
     rows = map_records(
         lambda c: condition_information(c, K, mu, free=free, noise_fraction=noise_fraction),
         conditions,

@@ -1,8 +1,8 @@
 """The `identify` command line: fit, design, synth and inspect.
 
-`identify fit TRACES...` (through `identify.fit`), `identify design` (which record to
-take next, `identify.analysis`), `identify synth` and `identify inspect` (what the
-reader understood of each record).
+`identify fit TRACES...` (through `identify.fit`: it prints the Fit's report and writes
+its to_dict), `identify design` (which record to take next, `identify.analysis`),
+`identify synth` and `identify inspect` (what the reader understood of each record).
 
 Bad input prints one line ``identify: error: ...`` and exits with status 2 (no
 traceback, no partial output files).
@@ -11,6 +11,7 @@ traceback, no partial output files).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import glob
 import json
 import math
@@ -293,7 +294,8 @@ def run_fit(args) -> int:
     )
     if not 1 <= args.max_iter <= 1000:
         raise InputError(f"--max-iter: must be in [1, 1000], got {args.max_iter}")
-    free = parse_free(args.free, args.r0_tol_um)
+    with _flags({"free": "--free", "r0_tol_um": "--r0-tol-um"}):
+        free = parse_free(args.free, args.r0_tol_um)
     if args.free is None and args.r0_tol_um != 10.0:
         raise InputError("--r0-tol-um: applies with --free ...,r0 only")
     files = expand(args.traces)
@@ -319,17 +321,17 @@ def run_fit(args) -> int:
 
 
 def _fit_and_report(args, files, free):
-    """Read, fit, assess, print the table; returns (result dict, {plot path: writer})."""
-    from ..analysis import assess, profile_fit
-    from ..fitting import fit, stage, text_progress
+    """Read, fit, print the fit's report; returns (its JSON, {plot path: writer})."""
+    from ..analysis import fit, profile_fit, table
+    from ..fitting import stage, text_progress
     from ..records import read_trace
-    from ._report import plot_fit, plot_profiles, result_dict, table
+    from ._report import plot_fit, plot_profiles
 
     with stage("read the records"):
         traces = [read_trace(p) for p in files]
     progress = None if args.quiet else text_progress()
     extra = {"free": free} if free.local else {}
-    try:
+    with _flags({"optimizer": "--optimizer", "free": "--free"}):
         result = fit(
             traces,
             starts=args.start,
@@ -338,13 +340,8 @@ def _fit_and_report(args, files, free):
             progress=progress,
             **extra,
         )
-    except InputError as exc:
-        if str(exc).startswith(("optimizer:", "free:")):
-            raise InputError(f"--{exc}") from None
-        raise
     with stage("assess (intervals, shares)"):
-        unc = assess(result)
-    out = result_dict(result, unc, traces)
+        out = result.to_dict()
     profiles = []
     for name in args.profile or ():
         t0 = time.perf_counter()
@@ -353,15 +350,29 @@ def _fit_and_report(args, files, free):
         profiles.append({**prof.to_dict(), "seconds": time.perf_counter() - t0})
     if profiles:
         out["profiles"] = profiles
-    print(table(out))
-    for m in out["methods"]:
-        print(f"{m['record']}: {m['method']} ({m['reason']})")
+    print(table(out))  # without profiles: result.report()
 
     def plot(p):
         with stage("plot"):
             plot_fit(result, traces, p)
 
     return out, {args.plot: plot, args.profile_plot: lambda p: plot_profiles(profiles, p)}
+
+
+@contextlib.contextmanager
+def _flags(flags: dict):
+    """Re-word the library's errors that name a keyword ("free: ...") by its flag ("--free: ...").
+
+    Args:
+        flags: {keyword: flag}.
+    """
+    try:
+        yield
+    except InputError as exc:
+        name, sep, rest = str(exc).partition(": ")
+        if sep and name in flags:
+            raise InputError(f"{flags[name]}: {rest}") from None
+        raise
 
 
 def run_inspect(args) -> int:
@@ -479,10 +490,12 @@ def run_design(args) -> int:
     speeds = _values("--rpm", args.rpm, "75:429:8")
     clearances = _values("--clearance-mm", args.clearance_mm, "0.07,0.13")
     conds = [Condition(c, r, args.cycles) for c in clearances for r in speeds]
-    free = parse_free(args.free)
+    with _flags({"free": "--free"}):
+        free = parse_free(args.free)
     have = [read_trace(p) for p in expand(args.have)] if args.have else None
     t0 = time.perf_counter()
-    d = design(conds, K, mu, k=args.best, free=free if free.local else None, have=have)
+    with _flags({"k": "--best", "have": "--have"}):
+        d = design(conds, K, mu, k=args.best, free=free if free.local else None, have=have)
     out = {**d.to_dict(), "seconds": time.perf_counter() - t0}
     print(design_table(out))
     _write_outputs(

@@ -6,7 +6,7 @@ the settled motion from an unknown state is **quasi-steady**: fitted by the stra
 `identify.fitting` on its periodic orbit, or the statistics of its cycles when
 it does not repeat. One fit shares one (K, μ); records of both kinds in one fit are
 refused (their strategies differ). Options that apply to one kind only are refused for
-the other, with a one-line message.
+the other, with a one-line message that names the option.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import numpy as np
 from tbsjax import InputError, Params
 
 from .. import coords as C
-from ..models import Problem
+from ..models import CompiledRunup, FreeSet, Problem, SteadyConfig
 from ..records import MeasuredTrace
 from ._optimize import DEFAULT_OPTIMIZER, OPTIMIZERS
 from ._quasi_steady import fit_quasi_steady
@@ -60,7 +60,8 @@ class FitResult:
     """Outcome of [`fit`][identify.fit] (SI units). Built by keyword only.
 
     Attributes:
-        z: (2,) fit coordinates at the optimum (identify.coords).
+        z: (P,) fit coordinates at the optimum: (z_K, z_D) (identify.coords), then
+            the per-record parameters fitted beside K and μ (``free``; P = 2 without).
         K: N/m^1.5.
         mu: N·s/m² (n = 1).
         loss: ½Σr² over all records, whole records.
@@ -71,7 +72,8 @@ class FitResult:
         history: one entry per optimizer iteration.
         stages: the stages, in order.
         starts: the outcome of each start.
-        jacobian: (n_residuals, 2) at the optimum, weighted rows only.
+        jacobian: (n_residuals, P) at the optimum, weighted rows only (one column per
+            entry of ``z``).
         residuals: (n_residuals,).
         noise_source: where the noise std came from.
         converged: the last stage met its stopping rule.
@@ -97,11 +99,12 @@ class FitResult:
     iterations: int
     seconds: float
     kind: str = "runup"
-    history: list[dict] = field(default_factory=list)
+    # the per-iteration log and the arrays are left out of the repr: thousands of numbers
+    history: list[dict] = field(default_factory=list, repr=False)
     stages: list[StageRecord] = field(default_factory=list)
     starts: list[dict] = field(default_factory=list)
-    jacobian: np.ndarray | None = None
-    residuals: np.ndarray | None = None
+    jacobian: np.ndarray | None = field(default=None, repr=False)
+    residuals: np.ndarray | None = field(default=None, repr=False)
     noise_source: str = "sidecar"
     converged: bool = True
     problem: Problem | None = field(default=None, repr=False)
@@ -140,9 +143,22 @@ def fit(
     progress=None,
     noise_std: dict | None = None,
     screen: bool = True,
-    **options,
+    reject_outliers: bool = True,
+    max_rejection_passes: int = 2,
+    free: FreeSet | None = None,
+    cfg: SteadyConfig | None = None,
+    force_method: str | None = None,
+    problem: Problem | None = None,
+    scan_start: bool | None = None,
+    windows_s: tuple[float, ...] | None = None,
+    lattice: bool | None = None,
+    n_refine: int | None = None,
+    model: CompiledRunup | None = None,
 ) -> FitResult:
     """Fit one (K, μ) to records, choosing the model by their kind.
+
+    The options after ``max_rejection_passes`` apply to one kind of record: None is
+    that kind's default, and a value given for records of the other kind is refused.
 
     Args:
         traces: records of one kind (identify.records.read_trace).
@@ -154,17 +170,31 @@ def fit(
         progress: a progress callback (identify.fitting.text_progress) or None.
         noise_std: {channel: σ} overriding the sidecars'.
         screen: screen each record for rig faults first (identify.records.screen).
-        **options: options of the kind's strategy (`identify.fitting.fit_runup`:
-            windows_s, lattice, n_refine, model, reject_outliers, max_rejection_passes;
-            `identify.fitting.fit_quasi_steady`: cfg, force_method, problem,
-            scan_start, reject_outliers, max_rejection_passes).
+        reject_outliers: after the fit, judge the held-out samples, mask the outliers
+            (identify.records.reject_outliers) and refit if that changed the fitted
+            samples.
+        max_rejection_passes: refits after rejection, at most.
+        free: quasi-steady: per-record parameters fitted beside K and μ
+            (identify.models.parse_free; None: K and μ only).
+        cfg: quasi-steady: the static configuration of the models (None:
+            identify.models.SteadyConfig()).
+        force_method: quasi-steady: "statistics" for every record (None: chosen per
+            record, the periodic orbit where the motion repeats).
+        problem: quasi-steady: a Problem built already (its orbit states are reused;
+            no screening).
+        scan_start: quasi-steady: scan z_K from the start before LM (None: True).
+        windows_s: run-up: the growing windows, s (None: (0.02, 0.04, 0.08)).
+        lattice: run-up: score the start lattice first (None: True).
+        n_refine: run-up: lattice points the optimizer starts from (None: 3).
+        model: run-up: one compiled model for every record (identify.models.CompiledRunup;
+            None: one per record's chain).
 
     Returns:
         FitResult.
 
     Raises:
         InputError: bad input, records of both kinds, or an option or optimizer that
-            does not apply to this kind of record.
+            does not apply to this kind of record (the message names it).
     """
     kind = record_kind(traces)
     strategy, optimizers, default = KINDS[kind]
@@ -176,6 +206,21 @@ def fit(
                 f"quasi-steady (fitted by {', '.join(optimizers)})"
             )
         raise InputError(f"optimizer: must be one of {', '.join(optimizers)}, got {optimizer!r}")
+    options = {
+        name: value
+        for name, value in (
+            ("free", free),
+            ("cfg", cfg),
+            ("force_method", force_method),
+            ("problem", problem),
+            ("scan_start", scan_start),
+            ("windows_s", windows_s),
+            ("lattice", lattice),
+            ("n_refine", n_refine),
+            ("model", model),
+        )
+        if value is not None
+    }
     accepted = set(inspect.signature(strategy).parameters)
     for name in options:
         if name not in accepted:
@@ -186,20 +231,29 @@ def fit(
     for K, mu in starts:
         Params.from_rig(K=K, mu=mu)  # validates (InputError names the field)
     t0 = time.perf_counter()
-    common = dict(starts=starts, optimizer=optimizer, max_iter=max_iter, progress=progress)
-    out = strategy(traces, noise_std=noise_std, screen=screen, **common, **options)
-    problem = out["problem"]
+    common = dict(
+        starts=starts,
+        optimizer=optimizer,
+        max_iter=max_iter,
+        progress=progress,
+        noise_std=noise_std,
+        screen=screen,
+        reject_outliers=reject_outliers,
+        max_rejection_passes=max_rejection_passes,
+    )
+    out = strategy(traces, **common, **options)
+    fitted = out["problem"]
     stages = [StageRecord(*s) for s in out.pop("stages", [])]
     K, mu = (float(v) for v in C.to_physical(out["z"]))
     return FitResult(
         **out,
         K=K,
         mu=mu,
-        n_residuals=int(problem.used().sum()),
+        n_residuals=int(fitted.used().sum()),
         seconds=time.perf_counter() - t0,
         kind=kind,
         stages=stages,
-        noise_source=problem.noise_source,
+        noise_source=fitted.noise_source,
         optimizer=optimizer,
-        evaluations=dict(problem.evaluations),
+        evaluations=dict(fitted.evaluations),
     )

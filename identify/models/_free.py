@@ -115,21 +115,21 @@ def parse_free(text: str | None, r0_tol_um: float = 10.0) -> FreeSet:
         InputError: an unknown name, K or μ missing, a repeated name, or a bad r0 bound.
     """
     if not (math.isfinite(r0_tol_um) and 0.0 < r0_tol_um <= 50.0):
-        raise InputError(f"--r0-tol-um: must be in (0, 50] µm, got {r0_tol_um!r}")
+        raise InputError(f"r0_tol_um: must be in (0, 50] µm, got {r0_tol_um!r}")
     if text is None:
         return FreeSet((), r0_tol_um)
     names = [n.strip() for n in text.split(",") if n.strip()]
     known = list(SHARED) + list(LOCAL)
     for n in names:
         if n not in known:
-            raise InputError(f"--free: unknown parameter {n!r}; known: {', '.join(known)}")
+            raise InputError(f"free: unknown parameter {n!r}; known: {', '.join(known)}")
     if len(set(names)) != len(names):
-        raise InputError(f"--free: a parameter named twice in {text!r}")
+        raise InputError(f"free: a parameter named twice in {text!r}")
     missing = [n for n in SHARED if n not in names]
     if missing:
         raise InputError(
-            f"--free: {' and '.join(missing)} must be free (the fit is of the contact law); "
-            f"got {text!r}, e.g. --free K,mu,r0"
+            f"free: {' and '.join(missing)} must be free (the fit is of the contact law); "
+            f"got {text!r}, e.g. 'K,mu,r0'"
         )
     return FreeSet(tuple(n for n in LOCAL if n in names), r0_tol_um)
 
