@@ -167,6 +167,16 @@ def classify(name: str, rc: int, stdout: str, stderr: str, result: dict | None, 
     else:
         row["outcome"] = "fitted"
     row["estimates"] = {k: (p["estimate"], p.get("truth")) for k, p in params.items()}
+    row["profiles"] = {
+        k: {
+            "jittery": "jitters by" in p["profile"].get("words", ""),
+            "union": bool(p["profile"].get("union_with_ellipse")),
+            "ellipse": p["profile"].get("ci95_ellipse"),
+            "ci95": p.get("ci95"),
+        }
+        for k, p in params.items()
+        if p.get("profile") and p.get("interval_from") == "profile"
+    }
     return row
 
 

@@ -235,3 +235,10 @@ def test_identify_fit_exits_cleanly_and_prints_no_interval_that_misses(name):
     if row["outcome"] == "refused":
         assert row["one_line"], row
     assert all(v is not False for v in row["holds"].values()), row
+    for name, prof in row.get("profiles", {}).items():  # a jittery profile never narrows
+        if prof["jittery"] and not prof["union"]:
+            raise AssertionError(f"{name}: profile at the jitter floor replaced the ellipse: {prof}")
+        if prof["union"]:
+            lo, hi = (v if v is not None else s * math.inf for v, s in zip(prof["ci95"], (-1, 1)))
+            e_lo, e_hi = (v if v is not None else math.inf for v in prof["ellipse"])
+            assert lo <= e_lo and hi >= e_hi, prof

@@ -374,7 +374,7 @@ def _walk(walked, result, J, r, est, factor: float, why: str):
     with stage(f"profile of {est.name} ({why})"):
         prof = profile(walked, result.z, J, r, est.name, max_iter=6)
     info = {
-        "ci95_ellipse": [float(v) for v in est.ci95],
+        "ci95_ellipse": [float(v) if math.isfinite(v) else None for v in est.ci95],  # JSON: no inf
         "rtol_factor": factor,
         "jitter": prof.jitter if math.isfinite(prof.jitter) else None,
         "values": prof.values,

@@ -264,12 +264,19 @@ def table(out: dict) -> str:
             lines.append(f"{name}: no interval reported: {out[name]['withheld']}")
         prof = out[name].get("profile")
         if prof and not out[name].get("withheld"):
-            lo, hi = prof["ci95_ellipse"]
-            lines.append(
-                f"{name}: interval from its profile likelihood (records re-solved at "
-                f"{prof['rtol_factor']:g} × the fit's rtol; not identifiable, so not the "
-                f"Gauss–Newton ellipse [{lo:.4g}, {hi:.4g}])"
-            )
+            lo, hi = (math.inf if v is None else v for v in prof["ci95_ellipse"])
+            if prof.get("union_with_ellipse"):  # a jittery profile may widen, never narrow
+                lines.append(
+                    f"{name}: interval the union of its profile likelihood's (records re-solved at "
+                    f"{prof['rtol_factor']:g} × the fit's rtol) and the Gauss–Newton ellipse "
+                    f"[{lo:.4g}, {hi:.4g}]: the profile is at the loss's jitter floor"
+                )
+            else:
+                lines.append(
+                    f"{name}: interval from its profile likelihood (records re-solved at "
+                    f"{prof['rtol_factor']:g} × the fit's rtol; not identifiable, so not the "
+                    f"Gauss–Newton ellipse [{lo:.4g}, {hi:.4g}])"
+                )
     errs = [(n, out[n].get("solver_error_rel")) for n in ("K", "mu")]
     if all(e is not None for _, e in errs):
         lines.append(
