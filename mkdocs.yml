@@ -55,6 +55,8 @@ nav:
       - Sweeps: sweeps.md
       - Periodic orbits: periodic.md
       - Identify K and μ: identify.md
+      - "Identify: models and methods": identify-methods.md
+      - "Identify: measurements": identify-measurements.md
       - Hard cases and bad input: stability.md
       - "The paper's claims": paper.md
   - Status and measured figures: status.md

@@ -32,6 +32,7 @@ from ._sensors import IDEAL as IDEAL
 from ._sensors import SensorChain as SensorChain
 from ._sensors import fine_times as fine_times
 from ._sensors import measure as measure
+from ._sensors import measure_segment as measure_segment
 
 __all__ = [
     "CHANNELS",
@@ -44,6 +45,7 @@ __all__ = [
     "REQUIRED",
     "SIDECAR",
     "SensorChain",
+    "measure_segment",
     "TraceError",
     "describe",
     "estimate_noise",

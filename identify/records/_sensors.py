@@ -161,20 +161,37 @@ def measure(fine: dict, dt_fine, chain: SensorChain) -> dict:
     Returns:
         The same keys, (N,) each.
     """
+    return measure_segment(fine, dt_fine, chain)[0]
+
+
+def measure_segment(fine: dict, dt_fine, chain: SensorChain, filters0=None):
+    """`measure` over one stretch of the fine grid whose filters start from given outputs.
+
+    Args:
+        fine: 'alpha' (rad), 'y3_ddot' (m/s²), 'Md' (N·m), each (N·m,).
+        dt_fine: the fine grid's step, s.
+        chain: the sensor chain.
+        filters0: the outputs of the chain's filters (the accelerometer's, then the torque
+            channel's, those it has) just before the first point; None: at rest on their
+            first inputs (a record's lead-in).
+
+    Returns:
+        ({channel: (N,)}, (n_filters,) the filters' outputs at the last point).
+    """
     m = chain.oversample
     # (d2 − d1)/L of two displacement sensors, or α itself (ideal sensors)
     alpha = jnp.sin(fine["alpha"]) if chain.alpha_from_eddy else fine["alpha"]
-    acc = (
-        fine["y3_ddot"]
-        if chain.accel_cutoff_hz is None
-        else first_order_lowpass(fine["y3_ddot"], dt_fine, chain.accel_cutoff_hz)
-    )
-    md = (
-        fine["Md"]
-        if chain.torque_cutoff_hz is None
-        else first_order_lowpass(fine["Md"], dt_fine, chain.torque_cutoff_hz)
-    )
-    return {"alpha": block_mean(alpha, m), "y3_ddot": block_mean(acc, m), "Md": block_mean(md, m)}
+    out, ends, k = {"alpha": block_mean(alpha, m)}, [], 0
+    for name, fc in (("y3_ddot", chain.accel_cutoff_hz), ("Md", chain.torque_cutoff_hz)):
+        x = fine[name]
+        if fc is not None:
+            # a filter started from output f is the chain's filter run over [f, x]
+            x0 = x[:1] if filters0 is None else jnp.reshape(filters0[k], (1,))
+            x = first_order_lowpass(jnp.concatenate([x0, x]), dt_fine, fc)[1:]
+            ends.append(x[-1])
+            k += 1
+        out[name] = block_mean(x, m)
+    return out, (jnp.stack(ends) if ends else jnp.zeros((0,)))
 
 
 def alpha_noise_from_eddy(sigma_displacement_m, chain: SensorChain):
