@@ -178,6 +178,7 @@ def make_trace_files(
     prefix: str = "rig",
     command: str | None = None,
     progress=print,
+    overwrite: bool = True,
 ) -> list[Path]:
     """Write one stand-in per (clearance_mm, rpm) condition into out_dir.
 
@@ -197,12 +198,15 @@ def make_trace_files(
         command: the command the sidecar says made the file (None: an ``identify synth``
             line).
         progress: called with one line per file written.
+        overwrite: replace files of the same names; False: refuse before any solve if
+            one exists.
 
     Returns:
         list[Path]: the CSV files written (each beside its JSON sidecar).
 
     Raises:
-        InputError: a bad seed, window or sample rate (fewer than 8 samples).
+        InputError: a bad seed, window or sample rate (fewer than 8 samples), or (with
+            overwrite False) a file that would be replaced.
     """
     _check_seed(seed)
     if not 0 < window_s <= 20:
@@ -212,8 +216,11 @@ def make_trace_files(
     if window_s * sample_rate_hz < 8:
         raise InputError(f"window_s: {window_s:g} s at {sample_rate_hz:g} Hz gives fewer than 8 samples")
     out = Path(out_dir)
+    conditions = [(float(c), float(r)) for c, r in conditions]
+    names = [f"{prefix}_{int(round(c * 1000)):03d}um_{int(round(r))}rpm.csv" for c, r in conditions]
+    _refuse_existing(out, names, overwrite)
     written = []
-    for k, (clearance_mm, rpm) in enumerate(conditions):
+    for k, ((clearance_mm, rpm), name) in enumerate(zip(conditions, names)):
         spec = SynthSpec(
             float(clearance_mm),
             float(rpm),
@@ -238,7 +245,6 @@ def make_trace_files(
                 "solver": {"name": SYNTH_SOLVER.name, "rtol": SYNTH_SOLVER.rtol, "atol": SYNTH_SOLVER.atol},
             },
         }
-        name = f"{prefix}_{int(round(spec.clearance_mm * 1000)):03d}um_{int(round(spec.rpm))}rpm.csv"
         cond = (spec.clearance_mm, spec.rpm)
         path = _write(out / name, sample_times(spec), theta1, noisy, cond, sidecar)
         progress(
@@ -248,6 +254,16 @@ def make_trace_files(
         )
         written.append(path)
     return written
+
+
+def _refuse_existing(out: Path, names: list[str], overwrite: bool) -> None:
+    """Unless overwrite: refuse, before any solve, to replace a record or sidecar of these names."""
+    if overwrite:
+        return
+    there = [out / f for n in names for f in (n, n[: -len(".csv")] + ".json") if (out / f).exists()]
+    if there:
+        more = f" (and {len(there) - 1} more files)" if len(there) > 1 else ""
+        raise InputError(f"out_dir: {there[0]} exists{more}: writing would replace it")
 
 
 def _add_noise(clean, std, rng):
@@ -352,7 +368,7 @@ def settle(p, sample_rate_hz, *, solver=QS_SOLVER, progress=None):
     return y, done, False, changes
 
 
-def quasi_steady_record(spec: SynthSpec, *, seed=0, index=0, cycles=None, progress=None):
+def quasi_steady_record(spec: SynthSpec, *, seed=0, index=0, cycles=None, progress=None, keep_states=False):
     """One quasi-steady stand-in of spec's condition, truth, rate and chain.
 
     Its window_s is not used.
@@ -371,6 +387,8 @@ def quasi_steady_record(spec: SynthSpec, *, seed=0, index=0, cycles=None, progre
         index: the second entry (the record's condition index).
         cycles: crank cycles recorded (None: QS_RECORD_CYCLES for the speed, else 3).
         progress: called with a line per settling chunk (None: silent).
+        keep_states: also return the true state at each sample's time (info["states"],
+            (N, n_states)): what a study of a fit's node states compares with.
 
     Returns:
         tuple: (rig times (N,) s, θ1 (N,) rad, {channel: (N,)} noisy channels, {channel:
@@ -413,6 +431,9 @@ def quasi_steady_record(spec: SynthSpec, *, seed=0, index=0, cycles=None, progre
         "encoder_counts_per_rev": QS_ENCODER_COUNTS,
         "steps": int(sol.steps),
     }
+    if keep_states:  # the last of each sample's m fine points is the sample's time itself
+        m = chain.oversample
+        info["states"] = np.asarray(sol.y).reshape(n_lead + n, m, -1)[n_lead:, -1]
     return t_rig0 + dt * np.arange(n), theta1, noisy, std, info
 
 
@@ -429,6 +450,7 @@ def make_quasi_steady_files(
     command=None,
     progress=print,
     stated_clearance_offset_mm: float = 0.0,
+    overwrite: bool = True,
 ) -> list[Path]:
     """Write one quasi-steady stand-in per (clearance_mm, rpm) into out_dir.
 
@@ -453,12 +475,15 @@ def make_quasi_steady_files(
             in (−0.05, 0.05) (a ball set whose clearance is not what its drawing says;
             the name and ``clearance_mm`` are the stated one, ``truth.clearance_mm`` the
             simulated one).
+        overwrite: replace files of the same names; False: refuse before any solve if
+            one exists.
 
     Returns:
         list[Path]: the CSV files written (each beside its JSON sidecar).
 
     Raises:
-        InputError: a bad seed or clearance offset.
+        InputError: a bad seed or clearance offset, or (with overwrite False) a file that
+            would be replaced.
     """
     _check_seed(seed)
     if not (math.isfinite(stated_clearance_offset_mm) and abs(stated_clearance_offset_mm) < 0.05):
@@ -466,17 +491,24 @@ def make_quasi_steady_files(
             f"stated_clearance_offset_mm: must be in (-0.05, 0.05) mm, got {stated_clearance_offset_mm!r}"
         )
     out = Path(out_dir)
+    conditions = [(float(c), float(r)) for c, r in conditions]
+    # the name is the stated clearance's
+    stated_mm = [round(c + float(stated_clearance_offset_mm), 9) for c, _ in conditions]
+    names = [
+        f"{prefix}_{int(round(c * 1000)):03d}um_{int(round(r)):03d}rpm.csv"
+        for c, (_, r) in zip(stated_mm, conditions)
+    ]
+    _refuse_existing(out, names, overwrite)
     written = []
     extra = itertools.count(len(QS_CONDITIONS))
-    for clearance_mm, rpm in conditions:
-        cond = (float(clearance_mm), float(rpm))
+    for (clearance_mm, rpm), said, name in zip(conditions, stated_mm, names):
+        cond = (clearance_mm, rpm)
         k = QS_CONDITIONS.index(cond) if cond in QS_CONDITIONS else next(extra)
         spec = SynthSpec(*cond, float(K), float(mu), sample_rate_hz=float(sample_rate_hz), chain=chain)
         t, theta1, noisy, std, info = quasi_steady_record(spec, seed=seed, index=k, progress=progress)
         stated = _stated(chain, std, clearance_mm, rpm, K, mu)
         if stated_clearance_offset_mm:
             stated["truth"]["clearance_mm"] = float(clearance_mm)
-        said = round(float(clearance_mm) + float(stated_clearance_offset_mm), 9)
         sidecar = {
             **stated,
             "generator": {
@@ -497,7 +529,6 @@ def make_quasi_steady_files(
         }
         if stated_clearance_offset_mm:
             sidecar["generator"]["stated_clearance_offset_mm"] = float(stated_clearance_offset_mm)
-        name = f"{prefix}_{int(round(said * 1000)):03d}um_{int(round(rpm)):03d}rpm.csv"
         path = _write(out / name, t, theta1, noisy, (said, rpm), sidecar, digits_time=12)
         progress(
             f"wrote {path} ({len(t)} samples, {info['record_cycles']:g} cycles after "
