@@ -66,3 +66,30 @@ __all__ = [
     "sweep",
 ]
 __version__ = "0.1.0"
+
+
+def _checkout_subpackages() -> None:
+    """From a checkout, find ``tbsjax.identify`` and ``tbsjax.studies`` in its top-level folders.
+
+    An install maps them into tbsjax/ (pyproject's package-dir). Python started in the
+    checkout's root finds this source folder first, where they are not, so the checkout's
+    root joins this package's search path: ``tbsjax.identify`` is then ``<root>/identify``.
+    Only where tbsjax/ has no identify/ and a pyproject.toml lies beside it: never in an
+    install (whose site-packages may hold PyPI's unrelated ``identify`` beside tbsjax/).
+    The root's other folders become reachable as ``tbsjax.<folder>`` too (``tbsjax.tests``);
+    nothing imports them so, and a name tbsjax/ has is always found there first.
+    """
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    root = here.parent
+    if (
+        not (here / "identify").exists()
+        and (root / "identify" / "__init__.py").is_file()
+        and (root / "pyproject.toml").is_file()
+        and str(root) not in __path__
+    ):
+        __path__.append(str(root))
+
+
+_checkout_subpackages()

@@ -679,3 +679,19 @@ python benchmarks/coverage.py record data/qs_070um_075rpm.csv --seeds 20 --no-su
         "--store: 'tbsjax sweep' has no --store",
         "--no-such: benchmarks/coverage.py has no --no-such",
     ], bad
+
+
+@pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "docs" / "tutorials").glob("*.py")))
+def test_the_tutorials_run_as_plain_scripts_without_ipython_or_a_subprocess(script):
+    """`python docs/tutorials/X.py` must run where IPython is not installed, and every step
+    is a library call: IPython only inside a function (the notebook's image display,
+    behind its ipykernel check), no subprocess."""
+    import ast
+
+    tree = ast.parse((ROOT / "docs" / "tutorials" / script).read_text(encoding="utf-8"))
+    top = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
+    names = {a.name.split(".")[0] for n in top if isinstance(n, ast.Import) for a in n.names}
+    names |= {n.module.split(".")[0] for n in top if isinstance(n, ast.ImportFrom) and n.module}
+    assert "IPython" not in names and "subprocess" not in names, names
+    every = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert "subprocess" not in every

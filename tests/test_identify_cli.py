@@ -411,15 +411,82 @@ def test_table_shows_narrow_intervals_with_enough_digits():
     assert "[7.22e+07, 9.401e+07]" in table(out)
 
 
-@pytest.mark.parametrize("command", ["fit", "synth", "design"])
-def test_every_subcommands_help_prints(command, capsys):
+@pytest.mark.parametrize("command", ["fit", "synth", "design", "inspect"])
+def test_every_subcommands_help_prints_and_ends_with_an_example_that_parses(command, capsys):
     """argparse formats help texts with %: a help built from the parameters' own texts
-    ("±20 %") once made `identify fit --help` raise instead of printing."""
+    ("±20 %") once made `identify fit --help` raise instead of printing; a description is
+    not %-formatted, so a "%%" there printed doubled (design's "2/2/4 %%"). The last line
+    is an example, kept on one line, that the parser accepts."""
+    import shlex
+
+    from tbsjax.identify.cli._main import build_parser
+
     with pytest.raises(SystemExit) as e:
         main([command, "--help"])
     assert e.value.code == 0
     out = capsys.readouterr().out
     assert out.startswith(f"usage: identify {command}") and "--" in out
+    assert "%%" not in out
+    if command == "design":
+        assert "(2/2/4 % of each channel's range)" in " ".join(out.split())
+    last = out.rstrip().splitlines()[-1]
+    assert last.startswith(f"  identify {command} "), last
+    words = shlex.split(last)
+    args = build_parser().parse_args(words[1:])
+    assert args.command == command
+
+
+def test_synth_needs_out_and_never_overwrites_without_force(tmp_path, monkeypatch, capsys):
+    """`identify synth` once wrote into data/ by default, over the shipped records: --out
+    is required (one line), and a file the run would replace is refused before any solve
+    unless --force."""
+    from tbsjax.identify import synth as S
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["synth", "--quasi-steady", "--clearance-mm", "0.07", "--rpm", "75"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("identify: error: --out: required"), err
+    assert not any(tmp_path.iterdir())
+    # a copy of a shipped record: the run that would remake it is refused, the copy kept
+    data = tmp_path / "data"
+    data.mkdir()
+    for suffix in (".csv", ".json"):
+        shutil.copy(DATA / f"qs_070um_075rpm{suffix}", data)
+    before = (data / "qs_070um_075rpm.csv").read_bytes()
+    argv = ["synth", "--quasi-steady", "--clearance-mm", "0.07", "--rpm", "75,183", "--out", str(data)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0] == (
+        f"identify: error: --out: {data / 'qs_070um_075rpm.csv'} exists (and 1 more file): "
+        "writing would replace it (--force overwrites)"
+    )
+    assert (data / "qs_070um_075rpm.csv").read_bytes() == before
+    assert sorted(p.name for p in data.iterdir()) == ["qs_070um_075rpm.csv", "qs_070um_075rpm.json"]
+    # a run-up's sidecar alone is enough to refuse
+    (tmp_path / "runups").mkdir()
+    (tmp_path / "runups" / "rig_070um_183rpm.json").write_text("{}")
+    assert main(["synth", "--clearance-mm", "0.07", "--rpm", "183", "--out", "runups"]) == 2
+    assert "rig_070um_183rpm.json exists: writing would replace it" in capsys.readouterr().err
+    # --force reaches the generator as overwrite=True (the generator stubbed: no solve)
+    seen = []
+    monkeypatch.setattr(S, "make_quasi_steady_files", lambda out, **kw: seen.append(kw["overwrite"]))
+    assert main([*argv, "--force"]) == 0 and main(argv) == 0
+    assert seen == [True, False]
+
+
+def test_a_quasi_steady_fit_refuses_a_second_start(capsys):
+    """The quasi-steady fit scans from one start: a second --start was dropped silently."""
+    from tbsjax.identify import fit, read_trace
+
+    qs = str(DATA / "qs_070um_075rpm.csv")
+    rc = main(["fit", qs, "--start", "2e9,7.83e7", "--start", "3e9,5e7", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and err == [
+        "identify: error: --start: quasi-steady records take one start (the start scan walks K "
+        "down from it), got 2"
+    ]
+    with pytest.raises(tbsjax.InputError, match=r"^starts: quasi-steady records take one start"):
+        fit([read_trace(qs)], starts=[(2e9, 7.83e7), (3e9, 5e7)])
 
 
 def test_condition_flags_take_the_sweeps_lists_and_ranges():

@@ -162,7 +162,7 @@ def test_paper_mu_flagged_not_identifiable(model):
     unc = U.analyse(z, J, r)
     assert not unc.mu.identifiable
     assert "damping force" in unc.mu.reason and "cannot see it" in unc.mu.reason
-    assert unc.mu.ci95[1] / unc.mu.ci95[0] > 1e3
+    assert unc.mu.ci95[1] > 1e3 * unc.mu.ci95[0]  # a factor above 1e3, or saturated to (0, inf)
     assert unc.K.identifiable  # stiffness is still seen: the impacts are elastic
     assert U.damping_force(1.0e9, 2.0) < 1e-6
 

@@ -269,6 +269,158 @@ def test_the_sources_name_channels_units_and_time(tmp_path):
     assert ours.source["format"] == "CSV" and ours.source["channels"]["alpha"]["name"] == "alpha_rad"
 
 
+# --- a logger's CSV in its own dialect ---------------------------------------------------
+
+#: the metadata lines a logger writes above its header (one with a comma and a name in it)
+PREAMBLE = ["Logger: DAQ-9000 (firmware 2.1)", "Comment: TBS rig, theta1_rad from the encoder, 1 kHz", ""]
+GERMAN_PREAMBLE = ["Messung;Prüfstand TBS", "Datum;01.03.2026;10:00", "Abtastrate;1000,0;Hz", "Bediener;rig"]
+UNITS = ["s", "rad", "rad", "m/s^2", "N*m"]
+
+
+def write_dialect(stem, path, dialect):
+    """The shipped CSV rewritten cell for cell (the same digits) as a logger writes it:
+    "preamble" (metadata lines above the header), "german" (a German locale's: metadata,
+    ';' between fields, decimal commas), "tab_units" (tab-separated, a units line under the
+    header); the sidecar copied."""
+    lines = (DATA / f"{stem}.csv").read_text().splitlines()
+    rows = [ln.split(",") for ln in lines]
+    if dialect == "preamble":
+        out = PREAMBLE + lines
+    elif dialect == "german":
+        out = (
+            GERMAN_PREAMBLE
+            + [";".join(rows[0])]
+            + [";".join(c.replace(".", ",") for c in r) for r in rows[1:]]
+        )
+    elif dialect == "tab_units":
+        out = ["\t".join(rows[0]), "\t".join(UNITS)] + ["\t".join(r) for r in rows[1:]]
+    else:
+        raise ValueError(dialect)
+    path.write_text("\r\n".join(out) + "\r\n", encoding="utf-8")
+    path.with_suffix(".json").write_text((DATA / f"{stem}.json").read_text())
+    return path
+
+
+DIALECTS = {
+    "preamble": "','-separated, decimal '.', header on line 4 (3 lines above it skipped)",
+    "german": "';'-separated, decimal ',', header on line 5 (4 lines above it skipped)",
+    "tab_units": "tab-separated, decimal '.', header on line 1, a units line under it",
+}
+
+
+def _same_record(tr, ref):
+    np.testing.assert_allclose(tr.t, ref.t, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(tr.theta1, ref.theta1, rtol=1e-12, atol=0)
+    assert set(tr.channels) == set(ref.channels) == {"alpha", "y3_ddot", "Md"}
+    for c in ref.channels:
+        np.testing.assert_allclose(tr.channels[c], ref.channels[c], rtol=1e-12, atol=0)
+    assert (tr.clearance_mm, tr.rpm, tr.kind, tr.noise_std, tr.chain) == (
+        ref.clearance_mm,
+        ref.rpm,
+        ref.kind,
+        ref.noise_std,
+        ref.chain,
+    )
+    assert tr.encoder_slips == ref.encoder_slips and tr.gaps == ref.gaps
+
+
+@pytest.mark.parametrize("dialect", list(DIALECTS))
+def test_a_loggers_csv_reads_as_ours_and_inspect_names_its_dialect(tmp_path, csv_traces, capsys, dialect):
+    from tbsjax.identify.cli import main
+    from tbsjax.identify.records import read_trace
+
+    for stem in STEMS:
+        path = write_dialect(stem, tmp_path / f"{stem}_{dialect}.csv", dialect)
+        tr = read_trace(path)
+        _same_record(tr, csv_traces[stem])
+        assert tr.source["format"] == "CSV" and tr.source["dialect"]["words"] == DIALECTS[dialect]
+        assert tr.source["dialect"]["stated"] == []
+    assert main(["inspect", str(path), "--json", str(tmp_path / "i.json")]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first == f"{path}  (CSV: {DIALECTS[dialect]}; time: column 't_s')"
+    described = json.loads((tmp_path / "i.json").read_text())["records"][0]["dialect"]
+    assert described["delimiter"] == {"preamble": ",", "german": ";", "tab_units": "\t"}[dialect]
+    assert described["decimal"] == ("," if dialect == "german" else ".")
+
+
+def test_a_loggers_csv_with_its_own_names_and_a_units_line(tmp_path, csv_traces):
+    """A rig's CSV (a channels block names its columns) in a German locale, with a units
+    line: the units come from that line (α in mrad here), the numbers from decimal commas."""
+    from tbsjax.identify.records import read_trace
+
+    stem = STEMS[0]
+    col, side = _columns(stem)
+    names = ["Zeit", "Kurbelwinkel", "Stangenwinkel", "Beschleunigung", "Moment"]
+    values = [col["t_s"], col["theta1_rad"], 1e3 * col["alpha_rad"], col["y3_ddot_m_s2"], col["Md_Nm"]]
+    lines = GERMAN_PREAMBLE + [";".join(names), ";".join(["s", "rad", "mrad", "m/s^2", "N*m"])]
+    lines += [";".join(repr(float(v[k])).replace(".", ",") for v in values) for k in range(len(col["t_s"]))]
+    path = tmp_path / "logger.csv"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    channels = {o: {"name": n} for o, n in zip(("t", "theta1", "alpha", "y3_ddot", "Md"), names)}
+    _sidecar(path, side, channels)
+    tr = read_trace(path)
+    _same_record(tr, csv_traces[stem])
+    assert (
+        tr.source["channels"]["alpha"]["unit"] == "mrad" and tr.source["channels"]["alpha"]["factor"] == 1e-3
+    )
+    assert tr.source["dialect"]["words"] == (
+        "';'-separated, decimal ',', header on line 5 (4 lines above it skipped), a units line under it"
+    )
+
+
+def test_the_sidecar_states_the_dialect_and_a_bad_block_is_one_line(tmp_path, csv_traces, capsys):
+    from tbsjax.identify.records import read_trace
+
+    stem = STEMS[1]
+    path = write_dialect(stem, tmp_path / "german.csv", "german")
+    side = json.loads(path.with_suffix(".json").read_text())
+    block = {"delimiter": ";", "decimal": ",", "header_row": 5, "units_row": False}
+    path.with_suffix(".json").write_text(json.dumps({**side, "csv": block}))
+    tr = read_trace(path)
+    _same_record(tr, csv_traces[stem])
+    assert tr.source["dialect"]["stated"] == list(block)
+    assert tr.source["dialect"]["words"].endswith("(sidecar csv: delimiter, decimal, header_row, units_row)")
+    # a bad cell is named by its file line (the header is line 5)
+    lines = path.read_text().splitlines()
+    lines[5 + 9] = ";".join(lines[5 + 9].split(";")[:4] + ["abc"])
+    path.write_text("\n".join(lines) + "\n")
+    _refused(tmp_path, capsys, path, "german.csv", "row 15", "'Md_Nm'", "not a number: 'abc'")
+    for bad, needle in (
+        ({"delimiter": ";;"}, "key 'csv.delimiter': must be one character"),
+        ({"sep": ";"}, "key 'csv.sep': unknown (known: delimiter, decimal, header_row, units_row)"),
+        ({"header_row": 0}, "key 'csv.header_row': must be the file line"),
+        ({"decimal": ","}, "key 'csv.decimal': ',' is also the delimiter"),
+        (
+            {"header_row": 99999},
+            "line 99999, the header by its sidecar's csv.header_row, is past the file's end",
+        ),
+    ):
+        csv_block = {**bad, "delimiter": ","} if bad == {"decimal": ","} else bad
+        path.with_suffix(".json").write_text(json.dumps({**side, "csv": csv_block}))
+        _refused(tmp_path, capsys, path, needle)
+
+
+def test_the_fit_table_names_a_record_only_where_it_was_not_our_csv(tmp_path, csv_traces):
+    """Our CSV as tbsjax writes it gets no source line in `identify fit`'s table (the
+    README's table has none); a logger's CSV gets one with its dialect, a rig's file too."""
+    from tbsjax.identify.analysis import table
+    from tbsjax.identify.records import read_trace
+
+    ours = csv_traces[STEMS[0]]
+    german = read_trace(write_dialect(STEMS[0], tmp_path / "german.csv", "german"))
+    tdms = read_trace(_write(".tdms", STEMS[0], tmp_path))
+    est = {"estimate": 2e9, "ci95": [1.9e9, 2.1e9], "identifiable": True}
+    out = {"K": est, "mu": est, "correlation_lnK_lnmu": 0.0, "loss": 1.0, "chi2_reduced": 1.0}
+    out |= {"n_residuals": 10, "iterations": 1, "seconds": 1.0}
+    out["traces"] = [
+        {"file": str(t.path), "format": t.source["format"], "source": t.source} for t in (ours, german, tdms)
+    ]
+    lines = [ln for ln in table(out).splitlines() if ln.startswith("record ")]
+    assert [ln.split(" (")[0] for ln in lines] == [f"record {german.path}", f"record {tdms.path}"]
+    assert lines[0].startswith(f"record {german.path} (CSV: {DIALECTS['german']}): t 't_s' [s], ")
+    assert lines[1].startswith(f"record {tdms.path} (TDMS): ")
+
+
 # --- errors: one line, and the command line exits 2 writing nothing --------------------
 
 

@@ -61,6 +61,31 @@ def test_import_changes_no_global_state():
     assert out.split() == ["clean", "False"]
 
 
+def test_identify_and_studies_import_from_the_checkouts_root_without_an_editable_mapping():
+    """Python started in the checkout's root finds the source folder tbsjax/ before an
+    install; with a plain `pip install .` nothing mapped tbsjax.identify to identify/ and
+    `import tbsjax.identify` failed there. The editable install's finder (this
+    environment's) is dropped here, as a plain install has none; the checkout's root joins
+    tbsjax's search path instead, and only tbsjax's own submodules stay in tbsjax/."""
+    code = textwrap.dedent("""
+        import sys
+        sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in getattr(f, "__module__", "")]
+        import tbsjax, tbsjax.identify, tbsjax.studies, tbsjax.identify.cli
+        print(tbsjax.__file__, tbsjax.identify.__file__, tbsjax.studies.__file__, len(tbsjax.__path__))
+    """)
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("EQX_", "JAX_", "MPL"))}
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env, cwd=ROOT
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert res.stdout.split() == [
+        str(ROOT / "tbsjax" / "__init__.py"),
+        str(ROOT / "identify" / "__init__.py"),
+        str(ROOT / "studies" / "__init__.py"),
+        "2",
+    ]
+
+
 def test_user_throw_true_still_raises_after_tbsjax():
     """The check: after `import tbsjax` and after a tbsjax solve has traced and
     run in the same process, a user's diffeqsolve(max_steps=4, throw=True) raises."""
@@ -207,10 +232,13 @@ def test_install_beside_pre_commit_keeps_both(tmp_path):
         timeout=120,
     )
     assert res.returncode == 0 and "python" in res.stdout, res.stdout + res.stderr
+    # an install's tbsjax/ holds identify/: PyPI's identify beside it is never on its path
     code = (
         "import identify.identify as pi, tbsjax, tbsjax.identify as ti, sys; "
         f"assert tbsjax.__file__.startswith({str(target)!r}), tbsjax.__file__; "
         f"assert pi.__file__.startswith({str(target)!r}), pi.__file__; "
+        "assert len(tbsjax.__path__) == 1, tbsjax.__path__; "
+        f"assert ti.__file__.startswith({str(target / 'tbsjax')!r}), ti.__file__; "
         "print('python' in pi.tags_from_path(sys.argv[1]), ti.__name__)"
     )
     res = subprocess.run(

@@ -1,24 +1,31 @@
 # %% [markdown]
 # # Tutorial: simulate the mechanism, sweep it, find its periodic orbit
 #
-# A scene, one simulation, a small clearance × speed sweep with its plot, and the periodic
-# steady state with its Floquet multipliers. This page is a script
+# A scene, one simulation, a small clearance × speed sweep with its plot, the simulator
+# under `jax.jit`, `jax.grad` and `jax.vmap`, and the periodic steady state with its
+# Floquet multipliers. This page is a script
 # (`docs/tutorials/simulate.py`, jupytext percent format) that the site build runs from top
 # to bottom: every output below was computed when the page was built. Run it yourself
 # with `python docs/tutorials/simulate.py`, or open it as a notebook with jupytext.
 #
-# It takes about a minute on a 2-core CPU with a warm compilation cache (most of it
-# compiling; `tbsjax.configure()` keeps compiled solves on disk, so a second run is
+# It takes about a minute and a half on a 2-core CPU with a warm compilation cache (most of
+# it compiling; `tbsjax.configure()` keeps compiled solves on disk, so a second run is
 # faster).
 
 # %%
+import sys
 import tempfile
 import time
 from pathlib import Path
 
+import matplotlib
+
+if "ipykernel" not in sys.modules:  # a plain `python` run: no display, files only
+    matplotlib.use("Agg")
+import jax
+import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
-from IPython.display import Image
 
 import tbsjax
 import tbsjax.io
@@ -26,6 +33,17 @@ import tbsjax.io
 tbsjax.configure()  # once per program: 64-bit mode, compilation cache
 out = Path(tempfile.mkdtemp())  # where this page writes its files
 t_start = time.perf_counter()
+
+
+def show(png, width=760):
+    """A figure this page wrote: drawn in a notebook (the site), named when run as a script."""
+    if "ipykernel" in sys.modules:
+        from IPython.display import Image, display
+
+        display(Image(filename=str(png), width=width))
+    else:
+        print(f"wrote {png}")
+
 
 # %% [markdown]
 # ## A scene and its parameters
@@ -115,7 +133,68 @@ print(np.array2string(res.on_grid(res.eta_Md), precision=3))
 
 # %%
 tbsjax.io.plot_merit_vs_speed(res, out / "sweep_merit.png")
-Image(out / "sweep_merit.png", width=760)
+show(out / "sweep_merit.png")
+
+# %% [markdown]
+# ## jit, grad and vmap
+#
+# The simulator is JAX code: `tbsjax.solve_cycles` is the pure core (`simulate` is it plus
+# the status check and numpy), so `jax.jit` compiles it once for every traced parameter
+# value, `jax.grad` differentiates through the solver (reverse mode, the default
+# `adjoint="recursive"`), and `jax.vmap` runs a batch of parameters as one solve. Here the
+# rod-angle swing δ_α of one revolution at 0.07 mm and 300 rpm, as a function of ln μ, on
+# an explicit solver at 1e-9 (short and smooth enough for a finite difference to check the
+# gradient against).
+
+# %%
+p300 = tbsjax.Params.paper(clearance_mm=0.07, rpm=300, mu=3.5e7)
+tight = tbsjax.SolverConfig(name="Tsit5", rtol=1e-9, atol=1e-9)
+
+
+@jax.jit
+def delta_alpha(ln_mu):
+    """δ_α (rad) of one revolution at 0.07 mm, 300 rpm, with μ = exp(ln_mu)."""
+    raw = tbsjax.solve_cycles(p300.replace(mu=jnp.exp(ln_mu)), 1, solver=tight, samples=90)
+    return raw.merit["delta_alpha"]
+
+
+ln_mu = jnp.log(p300.mu)
+for what in ("compile and run", "run again"):
+    t0 = time.perf_counter()
+    value = float(delta_alpha(ln_mu))
+    print(f"jit, {what}: delta_alpha = {value:.6e} rad in {time.perf_counter() - t0:.2f} s")
+
+# %% [markdown]
+# `jax.grad` of the same function: the sensitivity of δ_α to ln μ through every solver
+# step, against a central difference of two more solves.
+
+# %%
+t0 = time.perf_counter()
+slope = float(jax.grad(delta_alpha)(ln_mu))
+print(f"grad: d delta_alpha / d ln mu = {slope:.5e} rad ({time.perf_counter() - t0:.1f} s, compile included)")
+h = 1e-4
+fd = float(delta_alpha(ln_mu + h) - delta_alpha(ln_mu - h)) / (2 * h)
+print(f"central difference (h = {h:g}): {fd:.5e} rad, relative difference {abs(slope / fd - 1):.1e}")
+
+# %% [markdown]
+# `jax.vmap` over five values of μ: one batched solve, its own compilation. The gradient
+# is the tangent of that curve at μ = 3.5e7.
+
+# %%
+ln_mus = ln_mu + jnp.linspace(-0.5, 0.5, 5)
+t0 = time.perf_counter()
+swings = np.asarray(jax.vmap(delta_alpha)(ln_mus))
+print(f"vmap: 5 members in {time.perf_counter() - t0:.1f} s (compile included)")
+print("mu (N*s/m^2):", np.array2string(np.exp(np.asarray(ln_mus)), precision=3))
+print("delta_alpha (mrad):", np.array2string(1e3 * swings, precision=4))
+
+fig, ax = plt.subplots(figsize=(5, 3.2))
+ax.plot(np.asarray(ln_mus), 1e3 * swings, "o-", label="vmap: δ_α at five μ")
+x = np.array([float(ln_mu) - 0.25, float(ln_mu) + 0.25])
+ax.plot(x, 1e3 * (value + slope * (x - float(ln_mu))), "--", label="grad: the tangent at μ = 3.5e7")
+ax.set(xlabel="ln μ", ylabel="δ_α (mrad)", title="0.07 mm, 300 rpm, one revolution")
+ax.legend(fontsize=8)
+fig.tight_layout()
 
 # %% [markdown]
 # ## The periodic orbit and its multipliers
@@ -126,7 +205,6 @@ Image(out / "sweep_merit.png", width=760)
 # all inside the unit circle is a stable orbit ([periodic guide](../periodic.md)).
 
 # %%
-p300 = tbsjax.Params.paper(clearance_mm=0.07, rpm=300, mu=3.5e7)
 orbit = tbsjax.periodic_orbit(p300)
 m = np.asarray(orbit.multipliers)
 print(orbit.status_name, "period", int(orbit.period))

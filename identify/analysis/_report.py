@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 from ..models import MAX_CHI2_REDUCED, local_name
+from ..records import REQUIRED
 
 __all__ = [
     "OPTIMIZER_NAMES",
@@ -306,8 +307,11 @@ def table(out: dict) -> str:
             f"(threshold {p['threshold']:.3g}), {p['evaluations']} evaluations in {p['seconds']:.0f} s"
         )
     for tr in out.get("traces", []):
-        if tr.get("source"):
-            lines.append(f"record {tr['file']} ({tr['format']}): {source_text(tr['source'])}")
+        src = tr.get("source") or {}
+        if src and not _our_own_csv(src):  # our CSV as we write it: nothing to say
+            dialect = src.get("dialect")
+            fmt = tr["format"] + (f": {dialect['words']}" if dialect and not _our_dialect(dialect) else "")
+            lines.append(f"record {tr['file']} ({fmt}): {source_text(src)}")
     for f in out.get("faults", []):
         line = _fault_line(f)
         if line:
@@ -324,6 +328,25 @@ def table(out: dict) -> str:
 
 
 _CHANNEL_NAMES = {"alpha": "α", "y3_ddot": "ÿ3", "Md": "M_d"}
+
+
+#: the dialect tbsjax writes its CSV in (identify.records' Dialect, as a dict)
+OUR_DIALECT = {"delimiter": ",", "decimal": ".", "header_row": 1, "units_row": False}
+
+
+def _our_dialect(dialect: dict) -> bool:
+    """Whether a text table's dialect is the one tbsjax writes."""
+    return all(dialect.get(k) == v for k, v in OUR_DIALECT.items())
+
+
+def _our_own_csv(source: dict) -> bool:
+    """Whether a record was read from docs/conventions.md's CSV as tbsjax writes it."""
+    names = {d.get("name") for d in source.get("channels", {}).values()}
+    return (
+        source.get("format") == "CSV"
+        and names <= set(REQUIRED.values())
+        and _our_dialect(source.get("dialect") or OUR_DIALECT)
+    )
 
 
 def _fault_line(f: dict) -> str | None:

@@ -147,6 +147,9 @@ class Fit(FitResult):
         )
 
 
+# The signature and Args below are identify.fitting.fit's, written out rather than
+# forwarded by **kwargs: the API reference is read from the source, and a user's editor
+# completes the keywords (tests/test_identify_result.py checks that the two agree).
 def fit(
     traces: list[MeasuredTrace],
     *,
@@ -177,8 +180,9 @@ def fit(
 
     Args:
         traces: records of one kind (identify.records.read_trace).
-        starts: [(K N/m^1.5, μ N·s/m²)] starts (default: [physics_start()]; the
-            quasi-steady strategy uses the first).
+        starts: [(K N/m^1.5, μ N·s/m²)] starts (default: [physics_start()]): run-up
+            records take several (a start lattice is scored around each), quasi-steady
+            ones one (the start scan walks K down from it).
         optimizer: "lbfgs" (optax L-BFGS, the run-up default) or "lm" (optimistix
             Levenberg–Marquardt, the only one for quasi-steady records).
         max_iter: optimizer iterations per stage.
@@ -208,8 +212,9 @@ def fit(
         Fit: the FitResult with its records; its analysis, report and JSON on first use.
 
     Raises:
-        InputError: bad input, records of both kinds, or an option or optimizer that
-            does not apply to this kind of record (the message names it).
+        InputError: bad input, records of both kinds, more than one start for
+            quasi-steady records, or an option or optimizer that does not apply to this
+            kind of record (the message names it).
     """
     result = fit_records(
         traces,
@@ -235,6 +240,7 @@ def fit(
     return Fit(**fields, records=list(traces))
 
 
+# the docstring is identify.analysis._assess.assess's, for the same reason as fit's
 def assess(result, *, budget: bool = True, profiles: bool = True) -> Uncertainty:
     """The analysis a fit is reported with.
 

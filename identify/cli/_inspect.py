@@ -32,7 +32,8 @@ def inspect_table(records: list[dict]) -> str:
     """
     out = []
     for r in records:
-        out.append(f"{r['file']}  ({r['format']}; time: {r['time']})")
+        dialect = f": {r['dialect']['words']}" if r.get("dialect") else ""
+        out.append(f"{r['file']}  ({r['format']}{dialect}; time: {r['time']})")
         rows = [
             (
                 "observable",

@@ -25,6 +25,8 @@ from tbsjax import InputError
 from tbsjax.cli import add_version, run_cli
 from tbsjax.sweeps import parse_values
 
+from ._help import EXAMPLES, HelpFormatter
+
 __all__ = [
     "build_parser",
     "expand",
@@ -61,12 +63,16 @@ def build_parser() -> argparse.ArgumentParser:
         prog="identify",
         description="Fit the TBS joint's contact stiffness K and damping μ to "
         "measured α, ÿ3 and M_d traces (docs/conventions.md's CSV + JSON sidecar), with 95% intervals.",
+        epilog="identify COMMAND --help: each command's options and an example.\n\n" + EXAMPLES["fit"],
+        formatter_class=HelpFormatter,
     )
     add_version(parser)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     f = sub.add_parser(
         "fit",
+        epilog=EXAMPLES["fit"],
+        formatter_class=HelpFormatter,
         help="fit K and μ to one or more traces (one K, μ shared)",
         description="Fit one K and μ jointly to all traces (clearance and speed of "
         "each from its sidecar). Prints a table and optionally writes JSON and a plot.",
@@ -87,8 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=None,
         metavar="K,MU",
-        help="a start (N/m^1.5, N·s/m²); repeat for several; a 9×9 lattice is scored "
-        "around each (default: Hertz's K at restitution 0.9)",
+        help="the start (N/m^1.5, N·s/m²; default: Hertz's K at restitution 0.9). Quasi-steady "
+        "records take one (a scan walks K down from it; a second is refused); run-up records take "
+        "several (repeat the flag), a 9×9 lattice scored around each",
     )
     f.add_argument(
         "--optimizer",
@@ -138,11 +145,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser(
         "synth",
+        epilog=EXAMPLES["synth"],
+        formatter_class=HelpFormatter,
         help="write synthetic rig stand-ins (seeded, reproducible)",
         description="Simulate the rig's conditions, pass them through the sensor "
         "chain, add noise and write CSV + JSON sidecars with the truth.",
     )
-    s.add_argument("--out", default="data", help="output folder (default data/)")
+    s.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="output folder (required: the shipped records in data/ are never a default)",
+    )
+    s.add_argument(
+        "--force", action="store_true", help="overwrite records of the same names in --out (default: refuse)"
+    )
     s.add_argument("--seed", type=int, default=0, help="noise seed (trace k uses rng([seed, k]))")
     s.add_argument("--K", type=_positive, default=None, help="true K, N/m^1.5 (default 2e9)")
     s.add_argument(
@@ -184,9 +201,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser(
         "design",
+        epilog=EXAMPLES["design"],
+        formatter_class=HelpFormatter,
         help="predict the 95%% intervals of K and μ per candidate record and choose the best ones",
         description="Fisher information of K and μ per candidate condition (clearance × speed), "
-        "from the orbit's sensitivities at a guess of (K, μ), the stand-ins' noise (2/2/4 %% of "
+        "from the orbit's sensitivities at a guess of (K, μ), the stand-ins' noise (2/2/4 % of "
         "each channel's range); the best k conditions by greedy D- and A-optimal selection, "
         "added to the records you have (--have).",
     )
@@ -219,6 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     i = sub.add_parser(
         "inspect",
+        epilog=EXAMPLES["inspect"],
+        formatter_class=HelpFormatter,
         help="what the reader understood of each record (the first command on a new file)",
         description="Read each record (our CSV, or a rig's TDMS, MDF, MATLAB, HDF5 or CSV file "
         "with a sidecar 'channels' block) and print, per record: its source channels -> observables "
@@ -331,7 +352,7 @@ def _fit_and_report(args, files, free):
         traces = [read_trace(p) for p in files]
     progress = None if args.quiet else text_progress()
     extra = {"free": free} if free.local else {}
-    with _flags({"optimizer": "--optimizer", "free": "--free"}):
+    with _flags({"optimizer": "--optimizer", "free": "--free", "starts": "--start"}):
         result = fit(
             traces,
             starts=args.start,
@@ -406,13 +427,19 @@ def run_synth(args) -> int:
     from .. import synth as S
 
     command = "identify synth " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["synth"] else None
+    if args.out is None:
+        raise InputError("--out: required: the folder to write the records into (e.g. --out stand_ins)")
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise InputError(f"--out: {args.out!r} is a file; give a folder")
     check_writable(Path(args.out) / "x.csv", "--out")
     if args.mu is not None and not (math.isfinite(args.mu) and args.mu >= 0):
         raise InputError(f"--mu: must be a finite number >= 0, got {args.mu}")
     common = dict(
-        seed=args.seed, K=args.K or S.TRUE_K, mu=S.TRUE_MU if args.mu is None else args.mu, command=command
+        seed=args.seed,
+        K=args.K or S.TRUE_K,
+        mu=S.TRUE_MU if args.mu is None else args.mu,
+        command=command,
+        overwrite=args.force,
     )
     if args.quasi_steady:
         if args.window_s is not None:
@@ -421,34 +448,47 @@ def run_synth(args) -> int:
             raise InputError(
                 f"--stated-clearance-offset-um: must be in (-50, 50) µm, got {args.stated_clearance_offset_um}"
             )
-        speeds = _values("--rpm", args.rpm, "75,183,300,429")
-        S.make_quasi_steady_files(
-            args.out,
-            conditions=[
-                (c, r) for c in _values("--clearance-mm", args.clearance_mm, "0.07,0.13") for r in speeds
-            ],
-            prefix=args.prefix or "qs",
-            sample_rate_hz=args.sample_rate_hz or S.SAMPLE_RATE_HZ,
-            stated_clearance_offset_mm=args.stated_clearance_offset_um * 1e-3,
-            **common,
-        )
+        with _refusal_to_replace():
+            S.make_quasi_steady_files(
+                args.out,
+                conditions=_conditions(args, "75,183,300,429"),
+                prefix=args.prefix or "qs",
+                sample_rate_hz=args.sample_rate_hz or S.SAMPLE_RATE_HZ,
+                stated_clearance_offset_mm=args.stated_clearance_offset_um * 1e-3,
+                **common,
+            )
         return 0
     kw = {}
     if args.window_s is not None:
         kw["window_s"] = args.window_s
     if args.sample_rate_hz is not None:
         kw["sample_rate_hz"] = args.sample_rate_hz
-    speeds = _values("--rpm", args.rpm, "75,183,429")
-    S.make_trace_files(
-        args.out,
-        conditions=[
-            (c, r) for c in _values("--clearance-mm", args.clearance_mm, "0.07,0.13") for r in speeds
-        ],
-        prefix=args.prefix or "rig",
-        **common,
-        **kw,
-    )
+    with _refusal_to_replace():
+        S.make_trace_files(
+            args.out,
+            conditions=_conditions(args, "75,183,429"),
+            prefix=args.prefix or "rig",
+            **common,
+            **kw,
+        )
     return 0
+
+
+def _conditions(args, default_rpm: str) -> list[tuple[float, float]]:
+    """(clearance mm, rpm) of every combination the synth flags ask for."""
+    speeds = _values("--rpm", args.rpm, default_rpm)
+    return [(c, r) for c in _values("--clearance-mm", args.clearance_mm, "0.07,0.13") for r in speeds]
+
+
+@contextlib.contextmanager
+def _refusal_to_replace():
+    """The generator's refusal to replace a file, worded for the command (--out, --force)."""
+    try:
+        yield
+    except InputError as exc:
+        if str(exc).startswith("out_dir: "):
+            raise InputError(f"--out: {str(exc).removeprefix('out_dir: ')} (--force overwrites)") from None
+        raise
 
 
 def _values(flag: str, specs, default) -> list[float]:

@@ -79,7 +79,12 @@ def fitted_channels(result):
 def plot_fit(result, traces, path):
     """Measured vs fitted α, ÿ3, M_d per record (columns) and the loss history.
 
-    Writes a PNG to path.
+    The figure `identify fit --plot` writes.
+
+    Args:
+        result: the fit (identify.fit's Fit, or a FitResult).
+        traces: its records (identify.read_trace), in the fit's order.
+        path: the PNG to write.
     """
     from tbsjax.io import subplots
 
@@ -132,14 +137,16 @@ def plot_fit(result, traces, path):
 def plot_profiles(profiles: list[dict], path) -> None:
     """A PNG of profile likelihoods: Δ½χ² against each parameter.
 
-    With the threshold, the parabola's 95 % interval and the Gauss–Newton one.
+    With the threshold, the parabola's 95 % interval and the Gauss–Newton one: the figure
+    `identify fit --profile-plot` writes.
+
+    Args:
+        profiles: each profile's ``to_dict()`` (identify.profile's Profile).
+        path: the PNG to write.
     """
-    import matplotlib
+    from tbsjax.io import subplots  # no pyplot: a caller's backend stays as it was
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(profiles), figsize=(4.5 * len(profiles), 3.6), squeeze=False)
+    fig, axes = subplots(1, len(profiles), figsize=(4.5 * len(profiles), 3.6), squeeze=False)
     for ax, p in zip(axes[0], profiles):
         ax.plot(p["values"], p["delta_loss"], "o-", label="profile")
         ax.axhline(p["threshold"], color="k", lw=0.8, ls=":", label="95% threshold")
@@ -161,13 +168,19 @@ def plot_profiles(profiles: list[dict], path) -> None:
         ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def design_table(out: dict) -> str:
     """The printed design: each condition's predicted relative 95 % half-widths.
 
-    Then the D- and A-optimal choices.
+    Then the D- and A-optimal choices: what `identify design` prints.
+
+    Args:
+        out: the design's ``to_dict()`` (identify.analysis.design) with ``"seconds"``
+            (the time it took) added.
+
+    Returns:
+        The table.
     """
     g = out["guess"]
     lines = [f"predicted 95% intervals (relative half-width) at K = {g['K']:.4g}, mu = {g['mu']:.4g}:"]
@@ -198,16 +211,14 @@ def plot_design(out: dict, path) -> None:
 
     Over clearance × speed (log colour scale; excluded conditions blank).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm
+
+    from tbsjax.io import subplots  # no pyplot: a caller's backend stays as it was
 
     conds = out["conditions"]
     cl = sorted({c["clearance_mm"] for c in conds})
     rp = sorted({c["rpm"] for c in conds})
-    fig, axes = plt.subplots(1, 2, figsize=(10, 1.2 + 0.6 * len(cl)), squeeze=False)
+    fig, axes = subplots(1, 2, figsize=(10, 1.2 + 0.6 * len(cl)), squeeze=False)
     for ax, name in zip(axes[0], ("K", "mu")):
         grid = np.full((len(cl), len(rp)), np.nan)
         for c in conds:
@@ -227,4 +238,3 @@ def plot_design(out: dict, path) -> None:
             ax.plot(rp.index(c["rpm"]), cl.index(c["clearance_mm"]), "r*", ms=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

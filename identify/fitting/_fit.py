@@ -162,8 +162,9 @@ def fit(
 
     Args:
         traces: records of one kind (identify.records.read_trace).
-        starts: [(K N/m^1.5, μ N·s/m²)] starts (default: [physics_start()]; the
-            quasi-steady strategy uses the first).
+        starts: [(K N/m^1.5, μ N·s/m²)] starts (default: [physics_start()]): run-up
+            records take several (a start lattice is scored around each), quasi-steady
+            ones one (the start scan walks K down from it).
         optimizer: "lbfgs" (optax L-BFGS, the run-up default) or "lm" (optimistix
             Levenberg–Marquardt, the only one for quasi-steady records).
         max_iter: optimizer iterations per stage.
@@ -193,8 +194,9 @@ def fit(
         FitResult.
 
     Raises:
-        InputError: bad input, records of both kinds, or an option or optimizer that
-            does not apply to this kind of record (the message names it).
+        InputError: bad input, records of both kinds, more than one start for
+            quasi-steady records, or an option or optimizer that does not apply to this
+            kind of record (the message names it).
     """
     kind = record_kind(traces)
     strategy, optimizers, default = KINDS[kind]
@@ -228,6 +230,14 @@ def fit(
             what = f"applies to {WORDS[other[0]]} records only" if other else "unknown option"
             raise InputError(f"{name}: {what}; these are {WORDS[kind]}")
     starts = [physics_start()] if starts is None else list(starts)
+    if not starts:
+        raise InputError("starts: need at least one (K, mu) start")
+    if kind == "quasi_steady" and len(starts) > 1:
+        # the quasi-steady strategy scans K down from one start; taking the first and
+        # dropping the rest would let a caller believe the others were tried
+        raise InputError(
+            f"starts: quasi-steady records take one start (the start scan walks K down from it), got {len(starts)}"
+        )
     for K, mu in starts:
         Params.from_rig(K=K, mu=mu)  # validates (InputError names the field)
     t0 = time.perf_counter()

@@ -193,14 +193,14 @@ def fit_quasi_steady(
 ) -> dict:
     """The quasi-steady strategy (called by [`identify.fit`][identify.fit], which validates).
 
-    Start scan, then LM from the first start's best scan point; then the held-out
+    Start scan, then LM from the start's best scan point; then the held-out
     samples are judged and outliers rejected (identify.records.reject_outliers) and, if
     that changed the fitted samples, LM again from the optimum (at most
     max_rejection_passes times).
 
     Args:
         traces: quasi-steady records.
-        starts: [(K, μ)]: the first is used.
+        starts: [(K, μ)]: one start (identify.fit refuses more).
         optimizer: "lm" (the only one this strategy runs).
         max_iter: LM iterations.
         progress: a progress callback or None.

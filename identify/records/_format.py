@@ -16,7 +16,9 @@ least the top-level numbers ``clearance_mm`` and ``rpm``; it may add ``noise_std
 ``start`` (the record is a run-up from a known state) and ``truth``.
 
 Spreadsheet exports read like numpy's: a UTF-8 byte-order mark and CRLF line ends are
-accepted. A measured cell that is empty or ``nan`` is a **masked sample** (a dropout):
+accepted. A logger's dialect is read too (identify.records' ``_dialect``): metadata lines
+above the header, ``;`` or tab delimiters, decimal commas, a units line under the
+header, found from the file or stated by the sidecar's ``csv`` block. A measured cell that is empty or ``nan`` is a **masked sample** (a dropout):
 it is not fitted; a channel that is masked everywhere is an error. ``t_s`` and
 ``theta1_rad`` must be complete.
 
@@ -28,7 +30,8 @@ forwards or backwards; the optional sidecar integer ``encoder_counts_per_rev`` g
 the count, else the column's quantisation) are undone *before* θ1 is checked.
 
 Checks (each a `TraceError`, an `tbsjax.InputError`, whose one-line
-message names the file, and the row (1 = header line) and column where it applies):
+message names the file, and the row (the file's line: 1 = the first, our CSV's header)
+and column where it applies):
 columns and units; numbers; t strictly increasing and evenly sampled (jitter within
 SPACING_RTOL of the step; a gap a whole number of steps, shorter than the rows recorded);
 θ1 never decreasing once slips are undone; a record without ``start`` whose recorded rows
@@ -50,6 +53,7 @@ from tbsjax import InputError
 from tbsjax.io import column_name, write_record
 
 from . import _faults as FA
+from ._dialect import CSV_KEYS, Dialect, find_dialect
 
 __all__ = [
     "CHANNELS",
@@ -59,6 +63,7 @@ __all__ = [
     "Where",
     "restore_encoder",
     "sidecar_path",
+    "stated_dialect",
     "write_trace",
 ]
 
@@ -251,8 +256,51 @@ def _unit_mismatch(name: str, header: list[str]) -> str | None:
     return None
 
 
-def _csv_rows(path: Path, delimiter: str = ","):
-    """The header (stripped) and the data rows [(file row, cells)] of a text table."""
+def stated_dialect(jpath, side: dict | None) -> dict:
+    """The keys a sidecar's ``csv`` block states, checked ({} without one).
+
+    Args:
+        jpath: the sidecar's path (for messages).
+        side: the sidecar (None: none could be read).
+
+    Raises:
+        TraceError: a block that is not an object, an unknown key, or a value of the
+            wrong kind (the message names ``csv.<key>``).
+    """
+    block = (side or {}).get("csv")
+    if block is None:
+        return {}
+    if not isinstance(block, dict):
+        raise TraceError(f"{jpath}: key 'csv': must be an object with keys {', '.join(CSV_KEYS)}")
+    for key, value in block.items():
+        if key not in CSV_KEYS:
+            raise TraceError(f"{jpath}: key 'csv.{key}': unknown (known: {', '.join(CSV_KEYS)})")
+        ok = {
+            "delimiter": isinstance(value, str) and len(value) == 1 and value not in '\r\n"',
+            "decimal": value in (".", ","),
+            "header_row": isinstance(value, int) and not isinstance(value, bool) and value >= 1,
+            "units_row": isinstance(value, bool),
+        }[key]
+        if not ok:
+            raise TraceError(f"{jpath}: key 'csv.{key}': must be {CSV_KEYS[key]}, got {value!r}")
+    if block.get("delimiter") == block.get("decimal") == ",":
+        raise TraceError(f"{jpath}: key 'csv.decimal': ',' is also the delimiter; give csv.delimiter ';'")
+    return dict(block)
+
+
+def _csv_rows(path: Path, names, default: str = ",", stated: dict | None = None):
+    """A text table in its own dialect (identify.records' ``_dialect``).
+
+    Args:
+        path: the file.
+        names: the column names the reader looks for (they locate the header).
+        default: the delimiter where no header is found.
+        stated: the sidecar's ``csv`` keys.
+
+    Returns:
+        (header (stripped), data rows [(file line, cells)], Dialect, the units line's
+        cells or None).
+    """
     try:
         text = path.read_text(encoding="utf-8-sig")  # a spreadsheet's byte-order mark
     except FileNotFoundError:
@@ -261,47 +309,69 @@ def _csv_rows(path: Path, delimiter: str = ","):
         raise TraceError(f"{path}: is a directory, expected a .csv trace") from None
     except UnicodeDecodeError:
         raise TraceError(f"{path}: not a text CSV file") from None
-    lines = [ln for ln in text.splitlines()]
+    lines = text.splitlines()
     if not any(ln.strip() for ln in lines):
         raise TraceError(f"{path}: empty file (expected a header {', '.join(REQUIRED.values())})")
-    rows = list(csv.reader(lines, delimiter=delimiter))
+    dialect = find_dialect(lines, names, default=default, stated=stated)
+    first = dialect.header_row
+    if "header_row" in dialect.stated and (first > len(lines) or not lines[first - 1].strip()):
+        raise TraceError(
+            f"{path}: line {first}, the header by its sidecar's csv.header_row, is "
+            + ("past the file's end" if first > len(lines) else "empty")
+        )
+    rows = list(csv.reader(lines[first - 1 :], delimiter=dialect.delimiter))
     header = [h.strip() for h in rows[0]]
     if len(set(header)) != len(header):
         j = next(j for j, h in enumerate(header) if h in header[:j])
-        raise TraceError(f"{path}: row 1 (header), column {j + 1} {header[j]!r}: duplicated column name")
-    return header, [(i + 1, r) for i, r in enumerate(rows) if i > 0 and any(c.strip() for c in r)]
+        raise TraceError(
+            f"{path}: row {first} (header), column {j + 1} {header[j]!r}: duplicated column name"
+        )
+    body = [(first + i, r) for i, r in enumerate(rows) if i > 0 and any(c.strip() for c in r)]
+    units = None
+    if dialect.units_row and body:
+        units, body = [c.strip() for c in body[0][1]], body[1:]
+    return header, body, dialect, units
 
 
-def _read_csv(path: Path):
-    """Our CSV: its header checked, then its cells; (header, (N, columns), file rows)."""
-    header, body = _csv_rows(path)
+def _read_csv(path: Path, stated: dict | None = None):
+    """Our CSV, in any dialect: its header checked, then its cells.
+
+    Args:
+        path: the file.
+        stated: the sidecar's ``csv`` keys (its dialect, where it states one).
+
+    Returns:
+        (header, (N, columns), file rows, Dialect).
+    """
+    header, body, dialect, _ = _csv_rows(path, REQUIRED.values(), ",", stated)
+    at = f"row {dialect.header_row} (header)"
     for j, name in enumerate(header):
         right = _unit_mismatch(name, header)
         if right is not None:
             raise TraceError(
-                f"{path}: row 1 (header), column {j + 1} {name!r}: wrong unit, expected {right!r} (SI units)"
+                f"{path}: {at}, column {j + 1} {name!r}: wrong unit, expected {right!r} (SI units)"
             )
     missing = [h for h in ALWAYS if h not in header]
     if missing:
         raise TraceError(
-            f"{path}: row 1 (header): missing column {missing[0]!r} (found: {', '.join(header) or 'nothing'})"
+            f"{path}: {at}: missing column {missing[0]!r} (found: {', '.join(header) or 'nothing'})"
         )
     if not any(REQUIRED[c] in header for c in CHANNELS):
         raise TraceError(
-            f"{path}: row 1 (header): no measured channel (needs at least one of "
+            f"{path}: {at}: no measured channel (needs at least one of "
             f"{', '.join(REQUIRED[c] for c in CHANNELS)}; found: {', '.join(header)})"
         )
     if len(body) < MIN_ROWS:
         raise TraceError(f"{path}: has {len(body)} data rows, needs at least {MIN_ROWS}")
-    data = _csv_cells(path, header, body, range(len(header)), {REQUIRED[c] for c in CHANNELS})
-    return header, data, [r for r, _ in body]
+    data = _csv_cells(path, header, body, range(len(header)), {REQUIRED[c] for c in CHANNELS}, dialect)
+    return header, data, [r for r, _ in body], dialect
 
 
-def _csv_cells(path, header, body, columns, masked) -> np.ndarray:
+def _csv_cells(path, header, body, columns, masked, dialect: Dialect = Dialect()) -> np.ndarray:
     """The numbers of `columns` (indices) of every row, (N, len(columns)).
 
     An empty or ``nan`` cell of a column in `masked` (names) is NaN, any other
-    non-number an error.
+    non-number an error; numbers are read in the table's dialect (its decimal mark).
     """
     data = np.empty((len(body), len(columns)))
     for k, (row_no, cells) in enumerate(body):
@@ -313,7 +383,7 @@ def _csv_cells(path, header, body, columns, masked) -> np.ndarray:
                 data[k, i] = math.nan  # a masked sample (dropout): not fitted
                 continue
             try:
-                x = float(cell)
+                x = dialect.number(cell)
             except ValueError:
                 raise TraceError(
                     f"{path}: row {row_no}, column {header[j]!r}: not a number: {cell.strip()!r}"

@@ -1,6 +1,6 @@
 """What a reader understood of a record (``identify inspect``): the first look at a new file.
 
-Per record: its format and where its time came from, each source channel with the
+Per record: its format (a text table's dialect with it) and where its time came from, each source channel with the
 observable it feeds and its unit, samples, sample rate, duration, revolutions, the
 crank speed θ1 gives against the sidecar's, a noise estimate per channel (beside the
 sidecar's, if it states one), masked samples, and the faults found and repaired (encoder
@@ -30,7 +30,8 @@ def describe(trace: MeasuredTrace) -> dict:
         trace: the record as read (`identify.records.read_trace`).
 
     Returns:
-        {"file", "format", "time", "kind", "clearance_mm", "channels": [{"observable",
+        {"file", "format", "dialect" (a text table's: "delimiter", "decimal",
+        "header_row", "units_row", "stated", "words"; None for other formats), "time", "kind", "clearance_mm", "channels": [{"observable",
         "name", "group", "unit", "file_unit", "si_unit", "factor"}], "samples",
         "sample_rate_hz", "duration_s" (first to last sample), "t_first_s",
         "revolutions" (θ1's advance first to last sample / 2π), "rpm_measured" (θ1's
@@ -49,6 +50,7 @@ def describe(trace: MeasuredTrace) -> dict:
     return {
         "file": str(trace.path),
         "format": src.get("format", "CSV"),
+        "dialect": src.get("dialect"),
         "time": src.get("time"),
         "kind": trace.kind,
         "clearance_mm": trace.clearance_mm,

@@ -23,7 +23,16 @@ from pathlib import Path
 import numpy as np
 
 from ._channels import SI_UNITS, Source, channel_map, need, si_factor
-from ._format import CHANNELS, REQUIRED, TraceError, Where, _csv_cells, _csv_rows, sidecar_path
+from ._format import (
+    CHANNELS,
+    REQUIRED,
+    TraceError,
+    Where,
+    _csv_cells,
+    _csv_rows,
+    sidecar_path,
+    stated_dialect,
+)
 
 __all__ = [
     "FORMATS",
@@ -223,13 +232,15 @@ def _hdf5(path, sources, fmt):
     return out, fmt
 
 
-def _table(path, sources, fmt):
-    """A CSV or TSV with any headers (our CSV reader's parser).
+def _table(path, sources, fmt, side):
+    """A CSV or TSV with any headers, in its own dialect (our CSV reader's parser).
 
-    A header's ``[ms]`` or ``(ms)`` is its unit. The samples keep their file rows for
-    messages.
+    A header's ``[ms]`` or ``(ms)`` is its unit, else the units line's cell under it.
+    The samples keep their file rows for messages. Returns (columns, file rows, Dialect).
     """
-    header, body = _csv_rows(path, "\t" if fmt == "TSV" else ",")
+    names = [src.name for src in sources.values()]
+    stated = stated_dialect(sidecar_path(path), side)
+    header, body, dialect, units = _csv_rows(path, names, "\t" if fmt == "TSV" else ",", stated)
     cols, out = {}, {}
     for obs, src in sources.items():
         if src.name in header:
@@ -237,7 +248,7 @@ def _table(path, sources, fmt):
         elif src.required:
             raise _missing(path, src, header)
     masked = {sources[o].name for o in cols if o in CHANNELS}
-    data = _csv_cells(path, header, body, list(cols.values()), masked)
+    data = _csv_cells(path, header, body, list(cols.values()), masked, dialect)
     for i, (obs, j) in enumerate(cols.items()):
         name = header[j]
         unit = None
@@ -245,8 +256,10 @@ def _table(path, sources, fmt):
             if name.endswith(b) and a in name:
                 unit = name[name.rindex(a) + 1 : -1].strip() or None
                 break
+        if unit is None and units is not None and j < len(units):
+            unit = units[j] or None
         out[obs] = _Column(data[:, i], repr(name), unit)
-    return out, [r for r, _ in body]
+    return out, [r for r, _ in body], dialect
 
 
 _READERS = {"TDMS": _tdms, "MDF": _mdf, "MATLAB": _mat, "HDF5": _hdf5}
@@ -262,7 +275,7 @@ def read_columns(path, side: dict):
     Returns:
         ({header: (N,) SI array}, Where (how messages name its samples and channels),
         source: {"format", "time", "channels": {observable: {"name", "unit",
-        "file_unit", "si_unit", "factor"}}}).
+        "file_unit", "si_unit", "factor"}}, and a text table's "dialect"}).
 
     Raises:
         TraceError: a malformed channels block, a missing library (naming the extra), a
@@ -278,8 +291,9 @@ def read_columns(path, side: dict):
     if not path.is_file():
         raise TraceError(f"{path}: file not found" if not path.exists() else f"{path}: not a file")
     sources = channel_map(jpath, side)
+    dialect = None
     if fmt in ("CSV", "TSV"):
-        cols, rows = _table(path, sources, fmt)
+        cols, rows, dialect = _table(path, sources, fmt, side)
     else:
         (cols, fmt), rows = _READERS[fmt](path, sources, fmt), None
     if "theta1" not in cols or not any(c in cols for c in CHANNELS):
@@ -352,7 +366,10 @@ def read_columns(path, side: dict):
             raise TraceError(
                 f"{path}: {where.row(int(bad[0]))}, {where.col(h)}: must be finite, got {x[bad[0]]}"
             )
-    return out, where, {"format": fmt, "time": timing, "channels": described}
+    source = {"format": fmt, "time": timing, "channels": described}
+    if dialect is not None:
+        source["dialect"] = dialect.to_dict()
+    return out, where, source
 
 
 def _clock(t) -> str:

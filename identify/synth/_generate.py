@@ -262,7 +262,8 @@ def _refuse_existing(out: Path, names: list[str], overwrite: bool) -> None:
         return
     there = [out / f for n in names for f in (n, n[: -len(".csv")] + ".json") if (out / f).exists()]
     if there:
-        more = f" (and {len(there) - 1} more files)" if len(there) > 1 else ""
+        n = len(there) - 1
+        more = f" (and {n} more file{'s' if n > 1 else ''})" if n else ""
         raise InputError(f"out_dir: {there[0]} exists{more}: writing would replace it")
 
 
