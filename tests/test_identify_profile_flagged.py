@@ -42,7 +42,13 @@ def test_a_flagged_mu_is_reported_with_its_profile_interval_which_holds_the_trut
     # each closed end is where the profile's points cross the threshold (linear between
     # the two points around it), on the side of the estimate it belongs to
     v, d = np.log(np.asarray(prof["values"])), np.asarray(prof["delta_loss"])
+    ellipse = [math.inf if e is None else e for e in prof["ci95_ellipse"]]
+    union = bool(prof.get("union_with_ellipse"))  # a profile at the jitter floor only widens
+    if union:
+        assert lo <= ellipse[0] and hi >= ellipse[1] and "jitters by" in prof["words"]
     for end, side in ((lo, -1.0), (hi, 1.0)):
+        if union and end == pytest.approx(ellipse[0 if side < 0 else 1], rel=1e-12):
+            continue  # the ellipse's end, beyond the profile's
         if not math.isfinite(end):
             assert np.all(d[side * (v - math.log(mu.estimate)) >= 0] < prof["threshold"])
             continue
@@ -56,6 +62,10 @@ def test_a_flagged_mu_is_reported_with_its_profile_interval_which_holds_the_trut
     assert out["mu"]["ci95"] == [None if not math.isfinite(e) else pytest.approx(e) for e in (lo, hi)]
     assert out["mu"]["covers_truth"] is True
     text = table(out)
-    assert "mu: interval from its profile likelihood" in text
+    assert (
+        "mu: interval the union of its profile likelihood's"
+        if union
+        else "mu: interval from its profile likelihood"
+    ) in text
     if not math.isfinite(lo):
         assert f"< {hi:.4g}"[:5] in text
