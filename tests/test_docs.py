@@ -443,6 +443,23 @@ def _jupytext_as_markdown(lines: list[str]) -> list[str]:
     return out + (["```"] if cell == "code" else [])
 
 
+def _checkout_path(file: Path) -> str:
+    """The checkout's path of a module file, imported from the checkout or from an install.
+
+    A plain `pip install .` (the README's test command) imports tbsjax from site-packages,
+    where identify/ and studies/ live inside tbsjax/ (pyproject's package-dir).
+    """
+    file = file.resolve()
+    if file.is_relative_to(ROOT):
+        return file.relative_to(ROOT).as_posix()
+    parts = file.parts
+    k = len(parts) - 1 - parts[::-1].index("tbsjax")
+    inner = parts[k + 1 :]
+    if inner and inner[0] in ("identify", "studies"):
+        return "/".join(inner)
+    return "/".join(("tbsjax", *inner))
+
+
 def _docstrings() -> list[tuple[str, int, str]]:
     """(file, first line, text) of each public docstring of DOCSTRING_MODULES' faces."""
     import ast
@@ -470,8 +487,8 @@ def _docstrings() -> list[tuple[str, int, str]]:
                 wanted.setdefault(file, set()).add(name)
     out = []
     for file, names in sorted(wanted.items()):
-        tree = ast.parse(file.read_text(encoding="utf-8"))
-        rel = file.resolve().relative_to(ROOT).as_posix()
+        rel = _checkout_path(file)
+        tree = ast.parse((ROOT / rel).read_text(encoding="utf-8"))
 
         def take(node, rel=rel):
             if (

@@ -60,6 +60,9 @@ def _masked(value):
     return value
 
 
+# stress: a second fit of the same records in a subprocess (~50 s); the command line prints
+# table(result.to_dict()) by construction, which the default run checks in-process below
+@pytest.mark.stress
 def test_report_and_to_dict_are_what_the_command_line_prints_and_writes(result, tmp_path):
     out = tmp_path / "fit.json"
     paths = [str(DATA / name) for name in README_RECORDS]
