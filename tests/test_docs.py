@@ -198,15 +198,7 @@ DOC_PAGES = [
 ]
 #: the faces whose docstrings are read: each module's own, and those of the names in its
 #: ``__all__`` and of their public members (what the API reference renders)
-DOCSTRING_MODULES = [
-    *_load_faces().FACES,
-    "tbsjax.identify.records",
-    "tbsjax.identify.models",
-    "tbsjax.identify.fitting",
-    "tbsjax.identify.analysis",
-    "tbsjax.identify.synth",
-    "tbsjax.identify.cli",
-]
+DOCSTRING_MODULES = [m for m in DOCSTRING_FACES if not m.startswith("tbsjax.studies")]
 #: what the docs write on purpose that is not in the repository: files a shown command
 #: or example writes, bad input an example feeds, a module the text says is not there
 NOT_IN_THE_REPOSITORY = {
