@@ -134,9 +134,9 @@ class _BlindProblem:
 
 
 def test_profile_of_a_parameter_the_data_cannot_see_walks_to_the_box_and_stays_open():
-    """Before the one ln → SI step, the ellipse's ends (ψ̂ ± 1.96 · 1e8) raised OverflowError
-    in the profile; now the ellipse saturates to (0, inf), the walk's points lie inside the
-    box (its last at the box's end) and the profile is open on both sides."""
+    """An sd of ~1e3 in ln μ puts the ellipse's ends (ψ̂ ± 1.96 sd) past exp's range (math.exp
+    raises OverflowError there): the ellipse saturates to (0, inf), the walk's points lie
+    inside the box (its last at the box's end) and the profile is open on both sides."""
     prob = _BlindProblem()
     theta = np.array([0.3, 0.0])
     for _ in range(20):  # Gauss–Newton on θ_0: the profile starts at an optimum
@@ -220,8 +220,9 @@ def test_sweep_classifies_a_traceback_as_failed_and_an_error_line_as_refused():
     assert row["outcome"] == "flagged" and row["holds"] == {"K": True, "mu": False}
 
 
-#: the sweep's records CI fits (each ~1–2 min): the lightly damped 75 rpm record whose
-#: profile raised OverflowError, its μ/100 sibling, and the rattling record alone
+#: the sweep's records CI fits (each ~1–2 min): the lightly damped 75 rpm record (μ flagged,
+#: its profile walked at the jitter floor), its μ/100 sibling (no orbit on the start scan:
+#: refused), and the rattling record alone (cycle statistics: withheld)
 SWEEP_IN_CI = ("qsl10_070um_075rpm.csv", "qsl100_070um_075rpm.csv", "qs_130um_429rpm.csv")
 
 
