@@ -19,12 +19,15 @@ c_j + G_j Δu_j + P_j Δz − Δu_{j+1} = 0, with D_j = ∂r_j/∂u_j, E_j = ∂
 G_j = ∂U_j/∂u_j, P_j = ∂U_j/∂z. The constraints give Δu_j = Φ_j Δu_0 + Ψ_j Δz + a_j
 (Φ_0 = I, Ψ_0 = 0, a_0 = 0; Φ_{j+1} = G_j Φ_j, Ψ_{j+1} = G_j Ψ_j + P_j,
 a_{j+1} = G_j a_j + c_j), and the step is the least-squares problem in (Δu_0, Δz)
-alone: cost linear in M, never the (M·q)² system.
+alone: cost linear in M, never the (M·q)² system. Over a long record the product of the
+G_j grows along the motion's unstable directions and the condensed system loses its
+accuracy, so `fit_trajectory` takes the same step from the full constrained system
+(`constrained_step`: dense, (M·q)² memory; a banded solve would keep it linear).
 
 **Acceptance**: the ℓ1 merit ½‖r‖² + ρ Σ_j ‖c_j‖₁ with a backtracking line search, ρ
 raised where the step's predicted data loss rises so that every accepted step lowers
 the merit (the usual SQP rule); a Levenberg term on (Δu_0, Δz) where the Gauss–Newton
-model is not trusted.
+model is not trusted (on every unknown, in `constrained_step`).
 
 **Nodes from the data** (`identify.models._nodes`): α, α̇ from a local polynomial of the
 measured α, θ2, θ̇2 from the tripod-centre constraint, β = β̇ = 0 (the groove does not
