@@ -17,6 +17,7 @@ Kvaerno, ``simulate``), ``tbsjax.periodic`` (orbits and sensitivities),
 from ._config import configure as configure
 from ._errors import InputError as InputError
 from ._errors import SimulationError as SimulationError
+from ._stored import stored_jit as stored_jit
 from .model import MM as MM
 from .model import OBSERVABLES as OBSERVABLES
 from .model import RPM as RPM
@@ -63,6 +64,7 @@ __all__ = [
     "revolution_map",
     "simulate",
     "solve_cycles",
+    "stored_jit",
     "sweep",
 ]
 __version__ = "0.1.0"

@@ -137,3 +137,34 @@ def make_trace(
     return MeasuredTrace(
         Path(path or f"synthetic_{clearance_mm}.csv"), t, theta1, channels, clearance_mm, rpm, side
     )
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Each test file's time (setup, call and teardown summed) and, under xdist, each
+    worker's: the suite's budget is spent per file (``--dist loadfile`` keeps a file on
+    one worker), so the file list shows where the time goes and whether both workers
+    stay busy to the end. Printed with ``--durations`` (CI's log)."""
+    if terminalreporter.config.getoption("durations", None) is None:
+        return
+    files: dict = {}
+    workers: dict = {}
+    for reports in terminalreporter.stats.values():
+        for rep in reports:
+            nodeid = getattr(rep, "nodeid", None)
+            duration = getattr(rep, "duration", None)
+            if not nodeid or duration is None:
+                continue
+            path = nodeid.split("::", 1)[0]
+            files[path] = files.get(path, 0.0) + duration
+            worker = getattr(rep, "node", None)
+            name = getattr(getattr(worker, "gateway", None), "id", "main")
+            workers[name] = workers.get(name, 0.0) + duration
+    if not files:
+        return
+    tr = terminalreporter
+    tr.write_sep("=", "time per test file (s, setup + call + teardown)")
+    for path, seconds in sorted(files.items(), key=lambda kv: -kv[1]):
+        tr.write_line(f"{seconds:8.1f}  {path}")
+    tr.write_line(f"{sum(files.values()):8.1f}  all files")
+    for name, seconds in sorted(workers.items()):
+        tr.write_line(f"{seconds:8.1f}  worker {name}")

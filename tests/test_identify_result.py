@@ -1,8 +1,8 @@
 """One result: `fit` returns a Fit whose report and to_dict are what `identify fit` prints and writes.
 
 One fit of the README's three records is shared by the file (module fixture); the
-command line is run on the same records in a subprocess and its table and JSON compared
-with the Fit's, the seconds masked.
+command line is run in-process on the same records, its call of `fit` answered with that
+fit, and its table and JSON compared with the Fit's, the seconds masked.
 """
 
 from __future__ import annotations
@@ -11,10 +11,9 @@ import copy
 import inspect
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tbsjax.identify import analysis, fitting
@@ -60,16 +59,39 @@ def _masked(value):
     return value
 
 
-# stress: a second fit of the same records in a subprocess (~50 s); the command line prints
-# table(result.to_dict()) by construction, which the default run checks in-process below
-@pytest.mark.stress
-def test_report_and_to_dict_are_what_the_command_line_prints_and_writes(result, tmp_path):
+def test_report_and_to_dict_are_what_the_command_line_prints_and_writes(
+    result, tmp_path, capsys, monkeypatch
+):
+    """`identify fit` on the README's records prints result.report() and writes result.to_dict().
+
+    The command runs in-process on the file's fit: its call of `fit` is answered with the
+    fixture's result after checking that it passed the records and nothing but the
+    library's defaults (a flag whose default differs from the library's would make the
+    command's fit another fit than the one a user gets in Python).
+    """
+    from tbsjax.identify import analysis, read_trace
+    from tbsjax.identify.cli import main
+
+    calls = []
+    defaults = {k: v.default for k, v in inspect.signature(analysis.fit).parameters.items() if k != "traces"}
+
+    def answered(traces, **kw):
+        calls.append((traces, kw))
+        return result
+
+    monkeypatch.setattr(analysis, "fit", answered)
     out = tmp_path / "fit.json"
     paths = [str(DATA / name) for name in README_RECORDS]
-    cmd = [sys.executable, "-m", "tbsjax.identify.cli", "fit", *paths, "--json", str(out), "--quiet"]
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
-    assert run.returncode == 0, run.stderr
-    printed = [line for line in run.stdout.splitlines() if not line.startswith("wrote ")]
+    assert main(["fit", *paths, "--json", str(out), "--quiet"]) == 0
+    ((traces, kw),) = calls
+    assert [tr.path.name for tr in traces] == list(README_RECORDS)
+    for tr, name in zip(traces, README_RECORDS):
+        mine = read_trace(DATA / name)
+        assert np.array_equal(tr.t, mine.t) and tr.channels.keys() == mine.channels.keys()
+        for c in mine.channels:
+            assert np.array_equal(tr.channels[c], mine.channels[c], equal_nan=True), c
+    assert {k: v for k, v in kw.items() if v != defaults[k]} == {}
+    printed = [line for line in capsys.readouterr().out.splitlines() if not line.startswith("wrote ")]
     report = result.report().splitlines()
     assert [SECONDS.sub("in # s", line) for line in printed] == [
         SECONDS.sub("in # s", line) for line in report

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import tbsjax
-from tbsjax import SolverConfig
+from tbsjax import SolverConfig, stored_jit
 from tbsjax.model import observe, state_scale
 from tbsjax.periodic import (
     default_tol,
@@ -107,11 +107,10 @@ def _solve_directions(z, fields):
 
 @functools.cache
 def _compiled(cfg: SteadyConfig, period: int = 1, fields: tuple = ()):
-    """The compiled pieces of the periodic model for one configuration, period and fields.
+    """The compiled pieces of the periodic model for one configuration, period N (revolutions) and fields.
 
-    The orbit period N is in revolutions; the free Params fields beside K and μ are
-    ((field, SI per unit), …). Shared by all records; changing K, μ, clearance, speed,
-    phase or data never recompiles.
+    The free Params fields beside K and μ: ((field, SI per unit), …). Shared by all
+    records; changing K, μ, clearance, speed, phase or data never recompiles.
     """
     kw = dict(scene=cfg.scene, solver=cfg.solver)
     params_of = functools.partial(_solve_params, fields=fields)
@@ -121,7 +120,6 @@ def _compiled(cfg: SteadyConfig, period: int = 1, fields: tuple = ()):
         obs = jax.vmap(lambda t, y: observe(t, y, p, cfg.scene))(ts, ys)
         return jnp.stack([obs[c] for c in CHANNELS])  # (3, P)
 
-    @jax.jit
     def sample(base, z, y0, save_ts):
         """Observables (3, P) at save_ts (sorted, < N·T) on the N revolutions from y0, y(N·T), status."""
         p = params_of(base, z)
@@ -129,7 +127,6 @@ def _compiled(cfg: SteadyConfig, period: int = 1, fields: tuple = ()):
         ys, status = flow(p, y0, ts, **kw)
         return observables(p, save_ts, ys[:-1]), ys[-1], status
 
-    @jax.jit
     def sample_tangent(base, z, y0, dy0, save_ts):
         """As sample, with derivatives along the tangents (dy0[:, k], e_k), k < m = len(z).
 
@@ -154,7 +151,6 @@ def _compiled(cfg: SteadyConfig, period: int = 1, fields: tuple = ()):
         cfg.solver, rtol=cfg.solver.rtol * MONODROMY_LOOSER, atol=cfg.solver.atol * MONODROMY_LOOSER
     )
 
-    @jax.jit
     def period_map(base, z, y0):
         """Φ = ∂P^N/∂y0 (n, n), ∂P^N/∂z (n, m) at y0, P^N(y0) of that solve, status.
 
@@ -162,11 +158,15 @@ def _compiled(cfg: SteadyConfig, period: int = 1, fields: tuple = ()):
         """
         return monodromy(params_of(base, z), y0, directions(z), period=period, scene=cfg.scene, solver=loose)
 
-    @jax.jit
     def settle_from(base, z, y0, cycles):
         """The state after `cycles` revolutions from y0 (plain simulation), and the status."""
         return settle(params_of(base, z), y0, cycles, **kw)
 
+    # kept on disk: a later process skips their tracing (5.8 s of the README fit's 7.4 s)
+    sample, sample_tangent, period_map, settle_from = (
+        stored_jit(f, name=f"identify-{f.__name__}", static=(cfg, period, fields))
+        for f in (sample, sample_tangent, period_map, settle_from)
+    )
     tol = orbit_tol(cfg.solver, period)
     shoot = jax.jit(functools.partial(shooting_orbit_fixed, tol=tol, max_iter=SHOOT_ITER, **kw))
     chord = jax.jit(
