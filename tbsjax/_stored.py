@@ -11,12 +11,14 @@ compiles it from the cache.
 What the key holds: the function's name and its static configuration (``repr``), the
 arguments' tree structure, shapes and dtypes, the versions of jax and jaxlib, the
 backend, and a hash of tbsjax's own source files (a changed solver can never be answered
-by an old program). A function whose output is not a tuple of arrays, or whose export
-fails for another reason, is plain ``jax.jit`` for the rest of the process.
+by an old program). A function whose output is neither a tuple of arrays nor the
+dataclass it names, or whose export fails for another reason, is plain ``jax.jit`` for
+the rest of the process.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import importlib.metadata
 import importlib.util
@@ -78,19 +80,22 @@ def _store_dir(store: Path | None = None) -> Path | None:
 class _Stored:
     """The callable [`stored_jit`][tbsjax.stored_jit] returns."""
 
-    def __init__(self, fn, name: str, static, store):
+    def __init__(self, fn, name: str, static, store, output):
         self._jit = jax.jit(fn)
         self._store = store
+        # an output class: its fields travel as a tuple and are built back into it
+        self._output = output
+        self._fields = tuple(f.name for f in dataclasses.fields(output)) if output is not None else ()
         self._name = name
         self._static = repr(static)
         self._calls: dict = {}
         self._plain = False
         self.stats = {"loaded": 0, "exported": 0, "plain": 0}
 
-    def __call__(self, *args):
+    def __call__(self, *args, **kwargs):
         if self._plain:
-            return self._jit(*args)
-        leaves, treedef = jax.tree_util.tree_flatten(args)
+            return self._jit(*args, **kwargs)
+        leaves, treedef = jax.tree_util.tree_flatten((args, kwargs))
         leaves = [jnp.asarray(x) for x in leaves]
         sig = (str(treedef), tuple((x.shape, str(x.dtype)) for x in leaves))
         call = self._calls.get(sig)
@@ -100,8 +105,9 @@ class _Stored:
                 if call is None:
                     call = self._calls[sig] = self._program(treedef, leaves, sig)
         if call is None:
-            return self._jit(*args)
-        return call(leaves)
+            return self._jit(*args, **kwargs)
+        out = call(leaves)
+        return self._output(**dict(zip(self._fields, out))) if self._output is not None else out
 
     def _program(self, treedef, leaves, sig):
         """The compiled call of the stored program for this signature (None: plain jit)."""
@@ -114,6 +120,7 @@ class _Stored:
                 self._name,
                 self._static,
                 repr(sig),
+                repr(self._fields),
                 *(f"{k} {_version(k)}" for k in PACKAGES),
                 jax.default_backend(),
                 str(jax.config.jax_enable_x64),  # type: ignore[attr-defined]  # options are set at runtime
@@ -129,10 +136,12 @@ class _Stored:
             except Exception:  # a torn or foreign file: export anew
                 exported = None
         if exported is None:
-            fn = self._jit
+            fn, fields = self._jit, self._fields
 
             def flat(lv):
-                out = fn(*jax.tree_util.tree_unflatten(treedef, lv))
+                args, kwargs = jax.tree_util.tree_unflatten(treedef, lv)
+                out = fn(*args, **kwargs)
+                out = tuple(getattr(out, f) for f in fields) if fields else out
                 if not (isinstance(out, tuple) and all(isinstance(o, jax.Array) for o in out)):
                     raise TypeError("stored_jit: the output must be a tuple of arrays")
                 return out
@@ -152,7 +161,7 @@ class _Stored:
         return jax.jit(exported.call)
 
 
-def stored_jit(fn, *, name: str, static=(), store: str | Path | None = None):
+def stored_jit(fn, *, name: str, static=(), store: str | Path | None = None, output=None):
     """``jax.jit(fn)``, its lowered programs kept on disk for the next process.
 
     The first call with a new argument signature exports the function (``jax.export``:
@@ -164,18 +173,21 @@ def stored_jit(fn, *, name: str, static=(), store: str | Path | None = None):
     not a tuple of arrays, it is plain ``jax.jit``.
 
     The call's numbers are those of ``jax.jit(fn)`` (the same program). Arguments are
-    positional pytrees of arrays (Python scalars become arrays); a function of static
-    arguments takes them in ``static`` and closes over them.
+    pytrees of arrays (Python scalars become arrays); a function of static arguments
+    takes them in ``static`` and closes over them.
 
     Args:
-        fn: the function (pure; positional arguments; returns a tuple of arrays).
+        fn: the function (pure; returns a tuple of arrays, or an ``output``).
         name: a name unique among stored functions (a file-name prefix).
         static: what ``fn`` closes over that changes its program (its ``repr`` is part
             of the key): the scene, the solver, a period.
         store: the folder of the stored programs (None: ``tbsjax-exported`` under the
             persistent compilation cache's folder).
+        output: the dataclass (an ``equinox.Module`` of arrays: a
+            [`PeriodicOrbit`][tbsjax.PeriodicOrbit]) ``fn`` returns, built back from
+            its fields; None: ``fn`` returns a tuple of arrays.
 
     Returns:
         A callable with ``fn``'s signature.
     """
-    return _Stored(fn, name, static, store)
+    return _Stored(fn, name, static, store, output)

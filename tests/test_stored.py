@@ -7,6 +7,7 @@ so the program it runs is the one read back from disk.
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -98,3 +99,25 @@ def test_a_stored_solve_is_the_jitted_solve_bit_for_bit(tmp_path, read_back):
     assert int(out[1]) == 0
     for a, b in zip(out, ref):
         np.testing.assert_array_equal(a, b)
+
+
+class _Pair(eqx.Module):
+    total: jax.Array
+    last: jax.Array
+
+
+def test_a_module_output_is_built_back_from_its_fields_and_keywords_travel(tmp_path):
+    x = jnp.linspace(0.1, 1.0, 7)
+
+    def pair(a, *, scale):
+        return _Pair(total=jnp.sum(a) * scale, last=a[-1] * scale)
+
+    fns = [tbsjax.stored_jit(pair, name="pair", store=tmp_path, output=_Pair) for _ in range(2)]
+    out = [fn(x, scale=jnp.float64(2.0)) for fn in fns]  # exported, then read back by the second
+    assert [fn.stats["exported"] for fn in fns] == [1, 0] and fns[1].stats["loaded"] == 1
+    ref = jax.jit(pair)(x, scale=2.0)
+    for o in out:
+        assert type(o) is _Pair
+        np.testing.assert_array_equal(o.total, ref.total)
+        np.testing.assert_array_equal(o.last, ref.last)
+    assert len(list(tmp_path.glob("pair-*.bin"))) == 1

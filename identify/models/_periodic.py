@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import tbsjax
-from tbsjax import SolverConfig, stored_jit
+from tbsjax import PeriodicOrbit, SolverConfig, stored_jit
 from tbsjax.model import observe, state_scale
 from tbsjax.periodic import (
     default_tol,
@@ -169,17 +169,16 @@ def _compiled(cfg: SteadyConfig, period: int = 1, fields: tuple = ()):
     )
     tol = orbit_tol(cfg.solver, period)
     shoot = jax.jit(functools.partial(shooting_orbit_fixed, tol=tol, max_iter=SHOOT_ITER, **kw))
-    chord = jax.jit(
-        functools.partial(
-            periodic_orbit_fixed,
-            period=period,
-            tol=tol,
-            max_newton=MAX_CHORD,
-            method="chord",
-            multipliers=False,
-            **kw,
-        )
+    chord_fn = functools.partial(
+        periodic_orbit_fixed,
+        period=period,
+        tol=tol,
+        max_newton=MAX_CHORD,
+        method="chord",
+        multipliers=False,
+        **kw,
     )
+    chord = stored_jit(chord_fn, name="identify-chord", static=(cfg, period), output=PeriodicOrbit)
     return sample, sample_tangent, period_map, chord, settle_from, params_of, shoot
 
 
