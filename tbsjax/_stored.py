@@ -18,6 +18,7 @@ the rest of the process.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import importlib.metadata
@@ -153,11 +154,15 @@ class _Stored:
                 self._plain = True
                 self.stats["plain"] += 1
                 return None
-            store.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
-            tmp.write_bytes(blob)
-            os.replace(tmp, path)  # whole or not at all: a reader never sees half a file
             self.stats["exported"] += 1
+            tmp = path.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp")
+            try:
+                store.mkdir(parents=True, exist_ok=True)
+                tmp.write_bytes(blob)
+                os.replace(tmp, path)  # whole or not at all: a reader never sees half a file
+            except OSError:  # a read-only or full cache folder: this process runs it all the same
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
         return jax.jit(exported.call)
 
 

@@ -121,3 +121,12 @@ def test_a_module_output_is_built_back_from_its_fields_and_keywords_travel(tmp_p
         np.testing.assert_array_equal(o.total, ref.total)
         np.testing.assert_array_equal(o.last, ref.last)
     assert len(list(tmp_path.glob("pair-*.bin"))) == 1
+
+
+def test_a_folder_that_cannot_be_written_runs_the_program_all_the_same(tmp_path):
+    x, y = jnp.linspace(0.1, 1.0, 7), jnp.float64(0.3)
+    blocked = tmp_path / "file"
+    blocked.write_text("a file where the folder would be")
+    fn = tbsjax.stored_jit(_scaled(2.0), name="blocked", static=2.0, store=blocked / "sub")
+    np.testing.assert_array_equal(fn(x, y)[0], jax.jit(_scaled(2.0))(x, y)[0])
+    assert fn.stats["exported"] == 1 and blocked.read_text().startswith("a file")
