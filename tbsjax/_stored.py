@@ -9,9 +9,9 @@ everything that could change it, so a later process deserialises it (millisecond
 compiles it from the cache.
 
 What the key holds: the function's name and its static configuration (``repr``), the
-arguments' tree structure, shapes and dtypes, the versions of jax and jaxlib, the
-backend, and a hash of tbsjax's own source files (a changed solver can never be answered
-by an old program). A function whose output is neither a tuple of arrays nor the
+arguments' tree structure, shapes and dtypes, the versions of jax, jaxlib, diffrax,
+equinox, lineax and optimistix, the backend, and a hash of the source files of tbsjax and
+tbsjax.identify (a changed solver can never be answered by an old program). A function whose output is neither a tuple of arrays nor the
 dataclass it names, or whose export fails for another reason, is plain ``jax.jit`` for
 the rest of the process.
 """
