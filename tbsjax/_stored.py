@@ -97,8 +97,10 @@ class _Stored:
         if self._plain:
             return self._jit(*args, **kwargs)
         leaves, treedef = jax.tree_util.tree_flatten((args, kwargs))
-        leaves = [jnp.asarray(x) for x in leaves]
-        sig = (str(treedef), tuple((x.shape, str(x.dtype)) for x in leaves))
+        # every call passes here: the in-process key is the treedef itself (hashable), its
+        # string (slow for a Params of ~30 fields) is built only for the file's key
+        leaves = [x if isinstance(x, jax.Array) else jnp.asarray(x) for x in leaves]
+        sig = (treedef, tuple((x.shape, x.dtype) for x in leaves))
         call = self._calls.get(sig)
         if call is None:
             with _LOCK:  # records are evaluated on threads: one export per signature
@@ -120,7 +122,8 @@ class _Stored:
             (
                 self._name,
                 self._static,
-                repr(sig),
+                str(sig[0]),
+                repr(tuple((shape, str(dtype)) for shape, dtype in sig[1])),
                 repr(self._fields),
                 *(f"{k} {_version(k)}" for k in PACKAGES),
                 jax.default_backend(),
